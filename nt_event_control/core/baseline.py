@@ -1,0 +1,100 @@
+"""Baseline of the paper's comparison (Sec. 5, its ref. [17]): command-filtered
+backstepping with a relative + absolute + maximum-interval event trigger, and
+no disturbance observer.
+
+The paper's eq. (28) is too garbled to recover verbatim, so this is the
+standard command-filtered backstepping design with error compensation
+(Farrell, Polycarpou, Sharma & Dong, IEEE TAC 54(6), 2009) for the plant of
+eq. (1) with d = 0, written for any order n:
+
+    z_1 = x_1 - y_r,              x_{1,c} = y_r
+    z_i = x_i - x_{i,c}           i = 2..n
+    v_i = z_i - xi_i              (compensated errors, v_0 = 0, xi_n = 0)
+    alpha_i = -k_i z_i + dx_{i,c}/dt - f_i(x_1..x_i) - v_{i-1}      i = 1..n-1
+    u       = -k_n z_n + dx_{n,c}/dt - f_n(x) - v_{n-1}
+    dx_{i+1,c}/dt = w_i (alpha_i - x_{i+1,c})                         (command filters)
+    dxi_i/dt = -k_i xi_i + xi_{i+1} + (x_{i+1,c} - alpha_i)           (compensation)
+
+The filters are updated exactly (first order, alpha held over a sample), the
+compensation states by forward Euler.  The paper's auxiliary control dynamics
+(its k_v and filter bandwidth 15) could not be recovered and are not modelled;
+the paper's trigger (eq. 29) is used as printed: update when
+|v - u| >= gamma |u| + sigma or t - t_k >= t_max.
+"""
+from __future__ import annotations
+
+import math
+
+from .controller import Decision, saturate
+from .errors import ParameterError
+from .model import StrictFeedbackModel
+from .trigger import EventTrigger
+from .validation import check_finite_vector
+
+
+class CommandFilteredBackstepping:
+    """Baseline controller with the same ``step`` interface as the proposed one."""
+
+    def __init__(self, model: StrictFeedbackModel, gains, filter_bandwidths, trigger: EventTrigger, dt: float,
+                 u_limit: float | None = None):
+        n = model.n
+        self.k = check_finite_vector("baseline_gains", gains, length=n)
+        if any(k <= 0 for k in self.k):
+            raise ParameterError("baseline_gains", f"must all be > 0, got {self.k}")
+        self.bw = check_finite_vector("baseline_filter_bandwidths", filter_bandwidths, length=n - 1)
+        if any(w <= 0 for w in self.bw):
+            raise ParameterError("baseline_filter_bandwidths", f"must all be > 0, got {self.bw}")
+        if any(k * dt >= 2.0 for k in self.k):
+            raise ParameterError("baseline_gains", "k_i * sample period must be < 2 (forward-Euler compensation)")
+        self.model, self.n, self.dt = model, n, dt
+        self._f = model.f_functions()
+        self._decay = [1.0 - math.exp(-w * dt) for w in self.bw]
+        self.trigger = trigger
+        self.u_limit = u_limit
+        self._inv_b = 1.0 / model.input_gain
+        self.saturation_count = 0
+        self.reset()
+
+    def reset(self) -> None:
+        self.trigger.reset()
+        self.xc = None  # x_{2,c} .. x_{n,c}
+        self.xi = [0.0] * max(self.n - 1, 0)
+
+    def step(self, t, x, yr_derivs, estimates=(), exo=()) -> Decision:
+        """One sample; ``estimates`` are ignored (the baseline has no observer)."""
+        n, k = self.n, self.k
+        args = list(x) + list(exo)
+        f = [fn(*args) for fn in self._f]
+        alphas = []
+        xc, xcd = yr_derivs[0], yr_derivs[1]
+        v_prev = 0.0
+        first = self.xc is None
+        if first:
+            self.xc = [0.0] * (n - 1)
+        for i in range(n):
+            z = x[i] - xc
+            a = -k[i] * z + xcd - f[i] - v_prev
+            if i == n - 1:
+                u_paper = a
+                break
+            alphas.append(a)
+            v_prev = z - self.xi[i]
+            if first:
+                self.xc[i] = a
+            xc = self.xc[i]
+            xcd = self.bw[i] * (a - xc)
+        # advance filters and compensation (values used above are those of this sample)
+        for i in range(n - 1):
+            old = self.xc[i]
+            self.xc[i] = old + self._decay[i] * (alphas[i] - old)
+            nxt = self.xi[i + 1] if i + 1 < n - 1 else 0.0
+            self.xi[i] += self.dt * (-k[i] * self.xi[i] + nxt + (old - alphas[i]))
+        w, clipped = saturate(u_paper * self._inv_b, self.u_limit)
+        if clipped:
+            self.saturation_count += 1
+        fired, u = self.trigger.update(t, w)
+        return Decision(fired, u, w, clipped)
+
+    @property
+    def trigger_count(self) -> int:
+        return self.trigger.count

@@ -1,0 +1,68 @@
+"""The matrix P of eq. (15): P = P^T > 0 with A^T P + P A <= -I.
+
+A is the companion matrix of K (shift matrix with last row -K), B = [0..0, 1]^T.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import solve_continuous_lyapunov
+
+from .errors import ParameterError
+
+
+def companion_matrix(k: list[float]) -> np.ndarray:
+    """A of eq. (14): ones on the superdiagonal, last row -[k_1..k_n]."""
+    n = len(k)
+    a = np.zeros((n, n))
+    for i in range(n - 1):
+        a[i, i + 1] = 1.0
+    a[n - 1, :] = -np.asarray(k, dtype=float)
+    return a
+
+
+def lyapunov_p(k: list[float]) -> np.ndarray:
+    """The P with A^T P + P A = -I exactly (eq. 15 with equality)."""
+    a = companion_matrix(k)
+    p = solve_continuous_lyapunov(a.T, -np.eye(len(k)))
+    return 0.5 * (p + p.T)
+
+
+@dataclass
+class PCheck:
+    """Result of checking a P against eq. (15)."""
+
+    symmetric: bool
+    positive_definite: bool
+    min_eigenvalue: float
+    eq15_holds: bool
+    eq15_max_eigenvalue: float  # of A^T P + P A + I; <= 0 means eq. (15) holds
+
+    def report(self) -> str:
+        """One line for logs."""
+        if self.eq15_holds:
+            return (f"P is symmetric positive definite (min eig {self.min_eigenvalue:.4g}) and satisfies "
+                    f"eq. (15): max eig(A^T P + P A + I) = {self.eq15_max_eigenvalue:.4g} <= 0")
+        return (f"P is symmetric positive definite (min eig {self.min_eigenvalue:.4g}) but does NOT satisfy "
+                f"eq. (15) for this K: max eig(A^T P + P A + I) = {self.eq15_max_eigenvalue:.4g} > 0; "
+                f"the Lyapunov bound of Theorem 1 does not apply")
+
+
+def check_p(p: np.ndarray, k: list[float], name: str = "lyapunov_P") -> PCheck:
+    """Validate a user P: raises for non-symmetric or not positive definite, reports eq. (15)."""
+    n = len(k)
+    if p.shape != (n, n):
+        raise ParameterError(name, f"must be {n}x{n} ({n * n} numbers, row-major) for a K of length {n}")
+    if not np.all(np.isfinite(p)):
+        raise ParameterError(name, "must be finite")
+    scale = max(1.0, float(np.max(np.abs(p))))
+    if np.max(np.abs(p - p.T)) > 1e-9 * scale:
+        raise ParameterError(name, f"must be symmetric (P = P^T); got {p.tolist()}")
+    eig = np.linalg.eigvalsh(p)
+    if eig[0] <= 0.0:
+        raise ParameterError(name, f"must be positive definite; smallest eigenvalue is {eig[0]:.4g}")
+    a = companion_matrix(k)
+    m = a.T @ p + p @ a + np.eye(n)
+    top = float(np.max(np.linalg.eigvalsh(0.5 * (m + m.T))))
+    return PCheck(True, True, float(eig[0]), top <= 1e-9, top)

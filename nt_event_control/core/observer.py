@@ -1,0 +1,156 @@
+"""Disturbance observers of eq. (4), discretized exactly (zero-order hold).
+
+For a disturbed channel i of an order-n plant the extended state has
+r = n - i + 2 entries, z_1 = x_i and z_{j+2} = d_i^{(j)} (eq. 3):
+
+    dz^_1/dt = v + z^_2 + h_1 l   (x_i - z^_1),      v = x_{i+1} + f_i(x_1..x_i)
+    dz^_j/dt = z^_{j+1} + h_j l^j (x_i - z^_1)       j = 2..r-1
+    dz^_r/dt =            h_r l^r (x_i - z^_1)
+
+(x_{n+1} := u).  The observer is linear in its own state with the inputs
+(v, x_i), so with the inputs held over one sample (ZOH) its exact discrete
+form is ``z^[k+1] = Ad z^[k] + Bd [v_k, x_i,k]`` with
+``[[Ad, Bd], [0, I]] = expm([[A, B], [0, 0]] * dt)``.  Forward Euler and RK4
+are unstable for the paper's PMSM gains at 20 kHz (|lambda dt| ~ 3.1); the
+ZOH form is stable for any dt.
+"""
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+from scipy.linalg import expm
+
+from .errors import ParameterError
+from .validation import check_finite_vector, check_hurwitz_coefficients, check_positive
+
+
+def observer_matrices(gains: Sequence[float], bandwidth: float) -> tuple[np.ndarray, np.ndarray]:
+    """Continuous-time (A, B) of eq. (4) for inputs [v, x_i]; order r = len(gains)."""
+    r = len(gains)
+    a = np.zeros((r, r))
+    b = np.zeros((r, 2))
+    for j in range(r):
+        gain = gains[j] * bandwidth ** (j + 1)
+        if j + 1 < r:
+            a[j, j + 1] = 1.0
+        a[j, 0] -= gain
+        b[j, 1] = gain
+    b[0, 0] = 1.0
+    return a, b
+
+
+def zoh_discretize(a: np.ndarray, b: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact zero-order-hold discretization of dz/dt = A z + B w with w held over dt."""
+    r, m = b.shape
+    aug = np.zeros((r + m, r + m))
+    aug[:r, :r] = a
+    aug[:r, r:] = b
+    e = expm(aug * dt)
+    return e[:r, :r], e[:r, r:]
+
+
+class ChannelObserver:
+    """Observer (4) for one disturbed channel ``channel`` (1-based) of an order-n plant.
+
+    ``estimates`` are [d_i, d_i', ..., d_i^{(n-i)}] = z^_{i,2..r}.
+    """
+
+    def __init__(self, channel: int, n: int, gains: Sequence[float], bandwidth: float,
+                 dt: float, name: str | None = None):
+        name = name or f"observer_gains_{channel}"
+        r = n - channel + 2
+        gains = check_finite_vector(name, gains, length=r)
+        check_hurwitz_coefficients(name, gains, what="s^%d + h_1 s^%d + ... + h_%d" % (r, r - 1, r))
+        bw_name = name.replace("gains", "bandwidth")
+        check_positive(bw_name, bandwidth)
+        if bandwidth < 1.0:
+            raise ParameterError(bw_name, f"the bandwidth scale l must be >= 1 (eq. 4), got {bandwidth}")
+        check_positive("sample_rate_hz", 1.0 / dt if dt > 0 else -1.0)
+        self.channel = channel
+        self.order = r
+        self.gains = tuple(gains)
+        self.bandwidth = float(bandwidth)
+        self.dt = float(dt)
+        self.a, self.b = observer_matrices(gains, bandwidth)
+        ad, bd = zoh_discretize(self.a, self.b, dt)
+        self.ad, self.bd = ad, bd
+        # plain tuples: a Python loop over floats beats numpy for r <= 4
+        self._rows = tuple(tuple(ad[j]) + tuple(bd[j]) for j in range(r))
+        self.z = [0.0] * r
+
+    def reset(self, x_i: float) -> None:
+        """Start at z^_1 = x_i with zero disturbance estimates."""
+        self.z = [float(x_i)] + [0.0] * (self.order - 1)
+
+    def step(self, v: float, x_i: float) -> None:
+        """Advance one sample with v = x_{i+1} + f_i and x_i held over it."""
+        z = self.z
+        self.z = [sum(row[k] * z[k] for k in range(len(z))) + row[-2] * v + row[-1] * x_i
+                  for row in self._rows]
+
+    @property
+    def estimates(self) -> list[float]:
+        """[d_i, d_i^(1), ..., d_i^(n-i)] estimates (z^_{i,2..r})."""
+        return self.z[1:]
+
+
+class ObserverBank:
+    """One :class:`ChannelObserver` per disturbed channel of a model (eq. 4).
+
+    The flat estimate vector (``estimates``) concatenates, channel by channel in
+    increasing order, [d_i, d_i', ..., d_i^{(n-i)}]; this is the layout the
+    steady-state function (:mod:`steady_state`) takes and the layout of the
+    ``estimates`` topic.
+
+    ``exo`` are the exogenous values the observer's f_i are evaluated with.  For
+    the PMSM the observer runs in the reference-free frame (omega_ref = 0),
+    where f is the same function and the state has no jumps at reference steps;
+    see :mod:`pmsm`.
+    """
+
+    def __init__(self, model, gains: dict, bandwidths: dict, dt: float):
+        self.model = model
+        self.n = model.n
+        self.observers = []
+        for ch in model.disturbed_channels:
+            if ch not in gains:
+                raise ParameterError(f"observer_gains_{ch}", "missing: channel %d is disturbed" % ch)
+            if ch not in bandwidths:
+                raise ParameterError(f"observer_bandwidth_{ch}", "missing: channel %d is disturbed" % ch)
+            self.observers.append(ChannelObserver(ch, self.n, gains[ch], bandwidths[ch], dt))
+        self._f = model.f_functions()
+        self.started = False
+
+    @property
+    def size(self) -> int:
+        """Length of the flat estimate vector."""
+        return sum(o.order - 1 for o in self.observers)
+
+    def labels(self) -> list[str]:
+        """Names of the flat estimates in the paper's notation, z_<i>_<j> = z^_{i,j}."""
+        return [f"z_{o.channel}_{j}" for o in self.observers for j in range(2, o.order + 1)]
+
+    def reset(self, x: Sequence[float]) -> None:
+        """Initialize every channel at the measured state with zero disturbance estimates."""
+        for o in self.observers:
+            o.reset(x[o.channel - 1])
+        self.started = True
+
+    def step(self, x: Sequence[float], u: float, exo: Sequence[float] = ()) -> None:
+        """Advance every channel one sample, with state x and paper-unit input u held over it."""
+        n = self.n
+        args = list(x) + list(exo)
+        f = self._f
+        for o in self.observers:
+            i = o.channel - 1
+            nxt = x[i + 1] if i + 1 < n else u
+            o.step(nxt + f[i](*args), x[i])
+
+    @property
+    def estimates(self) -> list[float]:
+        """Flat estimate vector (see class docstring)."""
+        out = []
+        for o in self.observers:
+            out.extend(o.z[1:])
+        return out

@@ -1,0 +1,261 @@
+"""The parameter schema shared by the offline simulator and the ROS nodes.
+
+A parameters file is in the ROS ``ros__parameters`` layout with one section per
+node (``plant``, ``observer``, ``controller``) plus ``/**`` for what every node
+reads (model, sample rate, motor data).  Parameter names are unique across
+sections, so ``--set NAME=VALUE`` needs no section.  The same file drives
+``ros2 run nt_event_control controller --ros-args --params-file pmsm.yaml``.
+
+This module only knows names, types, defaults, units and descriptions; the
+rules are checked where the parameters enter the core objects
+(:mod:`.build`), so a node and the offline simulator reject exactly the same
+values with exactly the same message.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import yaml
+
+from .errors import ParameterError
+from .pmsm import PMSMParameters
+
+SHARED, PLANT, OBSERVER, CONTROLLER = "/**", "plant", "observer", "controller"
+NODE_SECTIONS = (PLANT, OBSERVER, CONTROLLER)
+MODELS = ("pmsm", "robot_arm", "strict_feedback")
+
+FLOAT, INT, STR, BOOL, FLOATS, STRS, BOOLS = "double", "integer", "string", "bool", "double_array", "string_array", "bool_array"
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One parameter: where it lives, its type, default, unit and meaning."""
+
+    name: str
+    section: str
+    kind: str
+    default: Any
+    description: str
+    unit: str = ""
+    live: bool = False  # may change at run time through the parameter services
+
+    def coerce(self, value):
+        """Check and convert a value to this parameter's type; raises ParameterError."""
+        return _coerce(self.name, self.kind, value)
+
+
+def _coerce(name, kind, value):
+    def one(v, k):
+        if k == FLOAT:
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise ParameterError(name, f"must be a number, got {v!r}")
+            return float(v)
+        if k == INT:
+            if isinstance(v, bool) or not isinstance(v, int):
+                raise ParameterError(name, f"must be an integer, got {v!r}")
+            return int(v)
+        if k == STR:
+            if not isinstance(v, str):
+                raise ParameterError(name, f"must be a string, got {v!r}")
+            return v
+        if k == BOOL:
+            if not isinstance(v, bool):
+                raise ParameterError(name, f"must be true or false, got {v!r}")
+            return v
+        raise AssertionError(k)
+
+    if kind in (FLOATS, STRS, BOOLS):
+        if not isinstance(value, (list, tuple)):
+            raise ParameterError(name, f"must be a list, got {value!r}")
+        base = {FLOATS: FLOAT, STRS: STR, BOOLS: BOOL}[kind]
+        return [one(v, base) for v in value]
+    return one(value, kind)
+
+
+_P = PMSMParameters()
+
+_SHARED = [
+    ParamSpec("model", SHARED, STR, "pmsm", "plant model: " + ", ".join(MODELS)),
+    ParamSpec("sample_rate_hz", SHARED, FLOAT, 20000.0, "controller and observer sample rate", "Hz"),
+    ParamSpec("duration_s", SHARED, FLOAT, 12.0, "length of a simulated run", "s"),
+    ParamSpec("metrics_transient_s", SHARED, FLOAT, 1.0,
+              "errors within this time after start and after each reference change are left out of "
+              "max_abs_error", "s"),
+]
+_PMSM_SHARED = [
+    ParamSpec("pole_pairs", SHARED, FLOAT, _P.pole_pairs, "pole pairs n_p (Table 1)"),
+    ParamSpec("stator_inductance_h", SHARED, FLOAT, _P.stator_inductance_h, "L_s (Table 1)", "H"),
+    ParamSpec("stator_resistance_ohm", SHARED, FLOAT, _P.stator_resistance_ohm, "R_s (Table 1)", "ohm"),
+    ParamSpec("viscous_damping_nms_per_rad", SHARED, FLOAT, _P.viscous_damping_nms_per_rad, "B (Table 1)", "N m s/rad"),
+    ParamSpec("rotor_inertia_kgm2", SHARED, FLOAT, _P.rotor_inertia_kgm2, "J (Table 1)", "kg m^2"),
+    ParamSpec("flux_linkage_wb", SHARED, FLOAT, _P.flux_linkage_wb, "psi_f (Table 1)", "Wb"),
+    ParamSpec("bus_voltage_v", SHARED, FLOAT, _P.bus_voltage_v, "V_dc; |u_q| <= V_dc/sqrt(3)", "V"),
+    ParamSpec("rated_current_a", SHARED, FLOAT, _P.rated_current_a, "rated current I_N (Table 1)", "A"),
+    ParamSpec("rated_speed_rpm", SHARED, FLOAT, _P.rated_speed_rpm, "rated speed (Table 1)", "rpm"),
+    ParamSpec("metrics_recovery_band_rpm", SHARED, FLOAT, 5.0,
+              "recovery time after the load step: until |speed error| stays within this band", "rpm"),
+]
+_GENERIC_SHARED = [
+    ParamSpec("f_expressions", SHARED, STRS, [], "known f_1..f_n of eq. (1) in x1..xn (sympy syntax)"),
+    ParamSpec("disturbed_channels", SHARED, BOOLS, [], "per channel: true where d_i may be non-zero"),
+    ParamSpec("input_gain", SHARED, FLOAT, 1.0, "b in u = b * u_tx"),
+    ParamSpec("u_limit", SHARED, FLOAT, 0.0, "|u_tx| limit, 0 for none", "transmitted units"),
+]
+
+
+def _observer_specs(channels):
+    out = []
+    for ch in channels:
+        out.append(ParamSpec(f"observer_gains_{ch}", OBSERVER, FLOATS, [],
+                             f"h_{ch},1..h_{ch},r of eq. (4) for channel {ch} (Hurwitz polynomial)", live=True))
+        out.append(ParamSpec(f"observer_bandwidth_{ch}", OBSERVER, FLOAT, 1.0,
+                             f"l_{ch} >= 1 of eq. (4) for channel {ch}", "rad/s", live=True))
+    return out
+
+
+_CONTROLLER = [
+    ParamSpec("controller_type", CONTROLLER, STR, "nonrecursive",
+              "nonrecursive (eqs. 9-12) or baseline (command-filtered backstepping, ref. [17])"),
+    ParamSpec("high_gain_L", CONTROLLER, FLOAT, 1.0, "L >= 1 of eq. (10)", live=True),
+    ParamSpec("gain_K", CONTROLLER, FLOATS, [], "k_1..k_n of eq. (11); s^n + k_n s^(n-1) + ... + k_1 Hurwitz", live=True),
+    ParamSpec("lyapunov_P", CONTROLLER, FLOATS, [],
+              "P of eq. (15), row-major n*n; empty: solve A^T P + P A = -I", live=True),
+    ParamSpec("epsilon", CONTROLLER, FLOAT, 1.0, "epsilon > 0 of eq. (11)", live=True),
+    ParamSpec("m", CONTROLLER, FLOAT, 0.0, "trigger threshold of eq. (12); 0 = periodic", "transmitted units (V for the PMSM)", live=True),
+    ParamSpec("m_bar", CONTROLLER, FLOAT, 0.0, "compensation amplitude of eq. (11); > m when m > 0",
+              "transmitted units (V for the PMSM)", live=True),
+    ParamSpec("baseline_gains", CONTROLLER, FLOATS, [], "baseline k_1..k_n (backstepping gains)"),
+    ParamSpec("baseline_filter_bandwidths", CONTROLLER, FLOATS, [],
+              "baseline command-filter bandwidths for alpha_1..alpha_(n-1)", "rad/s"),
+    ParamSpec("baseline_gamma", CONTROLLER, FLOAT, 0.03, "baseline relative trigger threshold gamma"),
+    ParamSpec("baseline_sigma", CONTROLLER, FLOAT, 0.5, "baseline absolute trigger threshold sigma", "transmitted units"),
+    ParamSpec("baseline_t_max_s", CONTROLLER, FLOAT, 0.5, "baseline maximum interval between updates", "s"),
+]
+_PMSM_CONTROLLER = [
+    ParamSpec("reference_times_s", CONTROLLER, FLOATS, [0.0], "speed reference schedule: change times (first 0)", "s"),
+    ParamSpec("reference_speed_rpm", CONTROLLER, FLOATS, [0.0], "speed reference schedule: values", "rpm"),
+]
+_GENERIC_CONTROLLER = [
+    ParamSpec("reference_expression", CONTROLLER, STR, "0", "y_r(t) in t (sympy syntax); derivatives are symbolic"),
+]
+_PMSM_PLANT = [
+    ParamSpec("initial_speed_rpm", PLANT, FLOAT, 0.0, "simulated motor starts in steady state at this speed", "rpm"),
+    ParamSpec("load_times_s", PLANT, FLOATS, [0.0], "load torque schedule: change times (first 0)", "s"),
+    ParamSpec("load_torque_nm", PLANT, FLOATS, [0.0], "load torque schedule: values T_L", "N m"),
+]
+_GENERIC_PLANT = [
+    ParamSpec("initial_state", PLANT, FLOATS, [], "x(0)"),
+    ParamSpec("disturbance_expressions", PLANT, STRS, [], "d_1(t)..d_n(t) of the simulated plant (sympy syntax)"),
+    ParamSpec("plant_substeps", PLANT, INT, 4, "RK4 steps per sample for the simulated plant"),
+]
+
+_DISTURBED = {"pmsm": [1, 2], "robot_arm": [2, 3]}
+
+
+def specs_for(model: str, disturbed_channels: list[int] | None = None) -> dict[str, ParamSpec]:
+    """All parameter specs for a model, by name."""
+    if model not in MODELS:
+        raise ParameterError("model", f"unknown model {model!r}; known: {', '.join(MODELS)}")
+    specs = list(_SHARED)
+    if model == "pmsm":
+        specs += _PMSM_SHARED + _PMSM_CONTROLLER + _PMSM_PLANT
+    else:
+        specs += _GENERIC_SHARED + _GENERIC_CONTROLLER + _GENERIC_PLANT
+    channels = _DISTURBED.get(model, disturbed_channels or [])
+    specs += _observer_specs(channels) + _CONTROLLER
+    return {s.name: s for s in specs}
+
+
+def read_params_file(path: str) -> dict[str, dict[str, Any]]:
+    """Sections of a ROS parameters file: {section: {name: value}}."""
+    try:
+        with open(path, encoding="utf-8") as fh:
+            doc = yaml.safe_load(fh)
+    except OSError as exc:
+        raise ParameterError("params_file", f"cannot read {path}: {exc.strerror}") from None
+    except yaml.YAMLError as exc:
+        raise ParameterError("params_file", f"{path} is not valid YAML: {exc}") from None
+    if not isinstance(doc, dict):
+        raise ParameterError("params_file", f"{path} must map node names to 'ros__parameters'")
+    out = {}
+    for section, body in doc.items():
+        if not isinstance(body, dict) or "ros__parameters" not in body:
+            raise ParameterError("params_file", f"section {section!r} of {path} has no 'ros__parameters'")
+        key = SHARED if section in ("/**", "**") else str(section).lstrip("/")
+        out[key] = dict(body["ros__parameters"] or {})
+    return out
+
+
+def parse_set(assignment: str) -> tuple[str, Any]:
+    """``NAME=VALUE`` with VALUE in YAML syntax (``m=0.4``, ``gain_K=[2.5, 3.0]``)."""
+    if "=" not in assignment:
+        raise ParameterError("--set", f"expected NAME=VALUE, got {assignment!r}")
+    name, text = assignment.split("=", 1)
+    name = name.strip()
+    try:
+        value = yaml.safe_load(text)
+    except yaml.YAMLError:
+        value = text
+    if value is None:
+        value = text
+    return name, value
+
+
+def _promote(spec: ParamSpec, value):
+    """YAML writes 1 for 1.0 and [14, 5, 2] for floats; accept integers where floats are meant."""
+    if spec.kind == FLOAT and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if spec.kind == FLOATS and isinstance(value, list):
+        return [float(v) if isinstance(v, int) and not isinstance(v, bool) else v for v in value]
+    return value
+
+
+def resolve(sections: dict[str, dict[str, Any]], overrides: dict[str, Any] | None = None,
+            only_section: str | None = None) -> dict[str, Any]:
+    """Merge defaults, file sections and overrides into one checked {name: value}.
+
+    ``only_section``: a node's view (``/**`` plus its own section).  Unknown names
+    in the file's sections for this model, and unknown overrides, are errors.
+    """
+    overrides = dict(overrides or {})
+    merged: dict[str, Any] = {}
+    for section, body in sections.items():
+        if section not in (SHARED,) + NODE_SECTIONS:
+            continue  # sections of other nodes (e.g. a bridge) are not ours
+        merged.update({k: v for k, v in body.items() if k != "use_sim_time"})
+    model = overrides.get("model", merged.get("model", "pmsm"))
+    if not isinstance(model, str):
+        raise ParameterError("model", f"must be a string, got {model!r}")
+    disturbed = merged.get("disturbed_channels", overrides.get("disturbed_channels", []))
+    channels = [i + 1 for i, d in enumerate(disturbed) if d] if isinstance(disturbed, list) else []
+    specs = specs_for(model, channels)
+    for section, body in sections.items():
+        if section not in (SHARED,) + NODE_SECTIONS:
+            continue
+        for name in body:
+            if name == "use_sim_time" or name.startswith("ros_") or name in _NODE_ONLY:
+                continue
+            if name not in specs:
+                raise ParameterError(name, f"unknown parameter for model {model!r} (section {section!r})")
+            if specs[name].section != section and section != SHARED:
+                raise ParameterError(name, f"belongs in section {specs[name].section!r}, found in {section!r}")
+    for name in overrides:
+        if name not in specs and name not in _NODE_ONLY:
+            raise ParameterError(name, f"unknown parameter for model {model!r}")
+    merged.update(overrides)
+    out = {}
+    for name, spec in specs.items():
+        if only_section is not None and spec.section not in (SHARED, only_section):
+            continue
+        out[name] = spec.coerce(_promote(spec, merged.get(name, spec.default)))
+    return out
+
+
+# Parameters that only the ROS nodes read (transport, timing); declared by the nodes.
+_NODE_ONLY: set[str] = set()
+
+
+def register_node_only(*names: str) -> None:
+    """Let node-only parameters (e.g. lockstep mode) live in the same file."""
+    _NODE_ONLY.update(names)

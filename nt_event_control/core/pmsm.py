@@ -1,0 +1,145 @@
+"""Surface PMSM speed loop of the paper's Sec. 6 (eqs. 30-31, Table 1).
+
+Physical model (dq frame, mechanical speed omega; the drive's own d-axis loop
+holds i_d = 0, so the cross-coupling terms vanish):
+
+    J omega'  = n_p psi_f i_q - B omega - T_L
+    L_s i_q'  = -R_s i_q - n_p psi_f omega + u_q
+
+States of eq. (31), with omega_ref piecewise constant:
+
+    x_1 = omega_ref - omega
+    x_2 = (-n_p psi_f i_q + B omega_ref) / J
+    x_1' = x_2 - (B/J) x_1 + d_1,        d_1 = T_L / J
+    x_2' = u + f(x) + d_2,               u = b u_q,  b = -n_p psi_f / (J L_s)
+    f(x) = [-n_p^2 psi_f^2 x_1 - R_s J x_2 + (n_p^2 psi_f^2 + R_s B) omega_ref] / (J L_s)
+
+**Observer frame.**  Substituting x = x_0 + (omega_ref, B omega_ref / J) shows
+that f_1 and f are the same functions of x_0 (the state with omega_ref = 0),
+so the observer of eq. (4) gives identical estimates of d_1, d_1', d_2 when run
+on x_0 = (-omega, -n_p psi_f i_q / J) with omega_ref = 0 -- and x_0 has no jump
+at a reference step, which x has.  The observer therefore runs in that frame
+(``OBSERVER_EXO``) and needs no reference.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import sympy as sp
+
+from .model import StrictFeedbackModel
+from .observer import zoh_discretize
+from .validation import check_positive
+
+OBSERVER_EXO = (0.0,)
+
+
+@dataclass(frozen=True)
+class PMSMParameters:
+    """Table 1 of the paper (SI units)."""
+
+    pole_pairs: float = 4.0
+    stator_inductance_h: float = 2.0e-4
+    stator_resistance_ohm: float = 0.36
+    viscous_damping_nms_per_rad: float = 2.637e-6
+    rotor_inertia_kgm2: float = 7.066e-6
+    flux_linkage_wb: float = 0.0064
+    bus_voltage_v: float = 24.0
+    rated_current_a: float = 7.0
+    rated_speed_rpm: float = 4107.0
+
+    def __post_init__(self):
+        for name in self.__dataclass_fields__:
+            check_positive(name, getattr(self, name))
+
+    @property
+    def torque_constant(self) -> float:
+        """n_p psi_f [N m / A]: T_e = n_p psi_f i_q for the model above."""
+        return self.pole_pairs * self.flux_linkage_wb
+
+    @property
+    def input_gain(self) -> float:
+        """b in u = b u_q [(rad/s^3) / V]."""
+        return -self.torque_constant / (self.rotor_inertia_kgm2 * self.stator_inductance_h)
+
+    @property
+    def voltage_limit_v(self) -> float:
+        """|u_q| <= V_dc / sqrt(3) (space-vector modulation)."""
+        return self.bus_voltage_v / math.sqrt(3.0)
+
+    def model(self) -> StrictFeedbackModel:
+        """Eq. (31) as a :class:`StrictFeedbackModel` with exogenous omega_ref."""
+        x1, x2, w_ref = sp.symbols("x1 x2 omega_ref", real=True)
+        c = self.torque_constant ** 2
+        j, ls, rs, b = (self.rotor_inertia_kgm2, self.stator_inductance_h,
+                        self.stator_resistance_ohm, self.viscous_damping_nms_per_rad)
+        f1 = -(b / j) * x1
+        f2 = (-c * x1 - rs * j * x2 + (c + rs * b) * w_ref) / (j * ls)
+        return StrictFeedbackModel(
+            name="pmsm", f=[f1, f2], disturbed=[True, True], input_gain=self.input_gain,
+            exogenous=["omega_ref"], u_limit=self.voltage_limit_v,
+            output_name="speed error omega_ref - omega", output_unit="rad/s",
+            actuation_name="u_q", actuation_unit="V")
+
+    def state(self, speed_rad_s: float, i_q_a: float, omega_ref_rad_s: float) -> tuple[float, float]:
+        """x of eq. (31) from measured speed and q-axis current."""
+        return (omega_ref_rad_s - speed_rad_s,
+                (-self.torque_constant * i_q_a + self.viscous_damping_nms_per_rad * omega_ref_rad_s)
+                / self.rotor_inertia_kgm2)
+
+    def signals(self, x1: float, x2: float, omega_ref_rad_s: float) -> tuple[float, float]:
+        """(speed [rad/s], i_q [A]) from x of eq. (31): the inverse of :meth:`state`."""
+        speed = omega_ref_rad_s - x1
+        i_q = (self.viscous_damping_nms_per_rad * omega_ref_rad_s - self.rotor_inertia_kgm2 * x2) / self.torque_constant
+        return speed, i_q
+
+
+class PMSMPlant:
+    """The physical PMSM, integrated exactly (ZOH in u_q and T_L) at the sample period.
+
+    State: speed omega [rad/s], q-axis current i_q [A], rotor angle theta [rad].
+    u_q is clipped to the voltage limit; ``voltage_clipped`` counts clipped samples.
+    """
+
+    def __init__(self, params: PMSMParameters, dt: float, speed_rad_s: float = 0.0, load_torque_nm: float = 0.0):
+        self.params = params
+        self.dt = check_positive("sample period", dt)
+        p = params
+        kt, j, ls, rs, b = (p.torque_constant, p.rotor_inertia_kgm2, p.stator_inductance_h,
+                            p.stator_resistance_ohm, p.viscous_damping_nms_per_rad)
+        a = np.array([[-b / j, kt / j, 0.0],
+                      [-kt / ls, -rs / ls, 0.0],
+                      [1.0, 0.0, 0.0]])
+        bm = np.array([[0.0, -1.0 / j],
+                       [1.0 / ls, 0.0],
+                       [0.0, 0.0]])
+        ad, bd = zoh_discretize(a, bm, dt)
+        self._rows = tuple(tuple(ad[r]) + tuple(bd[r]) for r in range(3))
+        self.voltage_limit = p.voltage_limit_v
+        self.voltage_clipped = 0
+        self.reset(speed_rad_s, load_torque_nm)
+
+    def reset(self, speed_rad_s: float, load_torque_nm: float = 0.0) -> None:
+        """Steady state at the given speed and load (i_q balances friction and load)."""
+        p = self.params
+        self.speed = float(speed_rad_s)
+        self.i_q = (p.viscous_damping_nms_per_rad * self.speed + load_torque_nm) / p.torque_constant
+        self.theta = 0.0
+
+    def step(self, u_q: float, load_torque_nm: float) -> float:
+        """Advance one sample with u_q [V] and T_L [N m] held; returns the applied (clipped) u_q."""
+        lim = self.voltage_limit
+        if u_q > lim:
+            u_q = lim
+            self.voltage_clipped += 1
+        elif u_q < -lim:
+            u_q = -lim
+            self.voltage_clipped += 1
+        w, i, th = self.speed, self.i_q, self.theta
+        r0, r1, r2 = self._rows
+        self.speed = r0[0] * w + r0[1] * i + r0[3] * u_q + r0[4] * load_torque_nm
+        self.i_q = r1[0] * w + r1[1] * i + r1[3] * u_q + r1[4] * load_torque_nm
+        self.theta = th + r2[0] * w + r2[1] * i + r2[3] * u_q + r2[4] * load_torque_nm
+        return u_q
