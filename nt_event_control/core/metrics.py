@@ -14,7 +14,7 @@ def _window_mask(t: np.ndarray, starts, transient_s: float) -> np.ndarray:
     return keep
 
 
-def summarize(trace, transient_s: float = 1.0, recovery_band_rpm: float = 5.0) -> dict:
+def summarize(trace, transient_s: float = 1.0, recovery_band_rpm: float = 5.0, pre_window_s: float = 0.01) -> dict:
     """Metrics of a :class:`~.simulator.Trace` as a JSON-ready dict.
 
     * ``samples``, ``triggers``, ``updates_saved_share`` (1 - triggers/samples);
@@ -24,9 +24,13 @@ def summarize(trace, transient_s: float = 1.0, recovery_band_rpm: float = 5.0) -
       after each reference change (load steps are inside the window);
     * ``final_abs_error``: |y - y_r| at the last sample;
     * ``control_energy``: integral of u^2 dt of the applied (transmitted) actuation [V^2 s for the PMSM];
-    * PMSM: ``speed_dip_rpm`` (largest shortfall of speed below the reference after the
-      first load step) and ``recovery_time_s`` (from that load step until |speed error|
-      stays within ``recovery_band_rpm``; null when it never does).
+    * PMSM (true, noise-free speed), in the window from the first load step to the next
+      reference change or the end: ``speed_dip_rpm`` = largest shortfall below the
+      reference; ``load_response_dip_rpm`` = mean speed over ``pre_window_s`` before the
+      step minus the lowest speed after it (the load response without the steady
+      offset an event-triggered hold leaves, which can be up to m / (n_p psi_f) rad/s);
+      ``recovery_time_s`` = from the load step until the speed stays within
+      ``recovery_band_rpm`` of the pre-step speed (null: never).
     """
     t = trace.t
     dt = trace.meta["dt"]
@@ -55,17 +59,23 @@ def summarize(trace, transient_s: float = 1.0, recovery_band_rpm: float = 5.0) -
         loads = [c for c in trace.meta.get("load_changes_s", []) if c <= t[-1]]
         out["speed_dip_rpm"] = None
         out["recovery_time_s"] = None
+        speed = sig["speed_rpm"]
         if loads:
             t0 = loads[0]
             later = [c for c in trace.meta.get("reference_changes_s", []) if c > t0]
             t1 = later[0] if later else t[-1] + dt
+            before = (t >= t0 - pre_window_s - 1e-12) & (t < t0 - 1e-12)
             win = (t >= t0 - 1e-12) & (t < t1)
-            out["speed_dip_rpm"] = float(err_rpm[win].max())
-            outside = np.abs(err_rpm[win]) > recovery_band_rpm
-            tw = t[win]
-            if not outside[-1]:
-                idx = np.nonzero(outside)[0]
-                out["recovery_time_s"] = float(tw[idx[-1] + 1] - t0) if idx.size else 0.0
+            if before.any() and win.any():
+                pre = float(speed[before].mean())
+                out["speed_before_load_rpm"] = pre
+                out["load_response_dip_rpm"] = float(pre - speed[win].min())
+                out["speed_dip_rpm"] = float((sig["speed_ref_rpm"][win] - speed[win]).max())
+                outside = np.abs(speed[win] - pre) > recovery_band_rpm
+                tw = t[win]
+                if not outside[-1]:
+                    idx = np.nonzero(outside)[0]
+                    out["recovery_time_s"] = float(tw[idx[-1] + 1] - t0) if idx.size else 0.0
         out["speed_error_rms_rpm"] = float(np.sqrt(np.mean(np.square(err_rpm[keep])))) if keep.any() else None
         out["max_abs_i_q_a"] = float(np.abs(sig["i_q_a"]).max())
         out["voltage_clipped_samples"] = int(trace.meta.get("voltage_clipped_samples", 0))

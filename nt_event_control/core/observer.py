@@ -50,6 +50,25 @@ def zoh_discretize(a: np.ndarray, b: np.ndarray, dt: float) -> tuple[np.ndarray,
     return e[:r, :r], e[:r, r:]
 
 
+def affine_update(ad: np.ndarray, bd: np.ndarray):
+    """Compile ``z -> Ad z + Bd [v, x]`` into straight-line Python on floats.
+
+    numpy's per-call overhead (~1 us per small matrix product) dominates at
+    r <= 4; the unrolled function is several times faster and is what runs
+    per sample in both the offline simulator and the observer node.
+    """
+    r = ad.shape[0]
+    terms = []
+    for j in range(r):
+        parts = [f"{float(ad[j, k])!r} * z[{k}]" for k in range(r) if ad[j, k] != 0.0]
+        parts += [f"{float(bd[j, 0])!r} * v", f"{float(bd[j, 1])!r} * x"]
+        terms.append(" + ".join(parts))
+    src = "def _update(z, v, x):\n    return [" + ",\n            ".join(terms) + "]\n"
+    namespace: dict = {}
+    exec(compile(src, "<observer ZOH update>", "exec"), namespace)  # noqa: S102 - our own numeric source
+    return namespace["_update"]
+
+
 class ChannelObserver:
     """Observer (4) for one disturbed channel ``channel`` (1-based) of an order-n plant.
 
@@ -75,8 +94,7 @@ class ChannelObserver:
         self.a, self.b = observer_matrices(gains, bandwidth)
         ad, bd = zoh_discretize(self.a, self.b, dt)
         self.ad, self.bd = ad, bd
-        # plain tuples: a Python loop over floats beats numpy for r <= 4
-        self._rows = tuple(tuple(ad[j]) + tuple(bd[j]) for j in range(r))
+        self._step = affine_update(ad, bd)
         self.z = [0.0] * r
 
     def reset(self, x_i: float) -> None:
@@ -85,9 +103,7 @@ class ChannelObserver:
 
     def step(self, v: float, x_i: float) -> None:
         """Advance one sample with v = x_{i+1} + f_i and x_i held over it."""
-        z = self.z
-        self.z = [sum(row[k] * z[k] for k in range(len(z))) + row[-2] * v + row[-1] * x_i
-                  for row in self._rows]
+        self.z = self._step(self.z, v, x_i)
 
     @property
     def estimates(self) -> list[float]:
@@ -140,12 +156,11 @@ class ObserverBank:
     def step(self, x: Sequence[float], u: float, exo: Sequence[float] = ()) -> None:
         """Advance every channel one sample, with state x and paper-unit input u held over it."""
         n = self.n
-        args = list(x) + list(exo)
         f = self._f
         for o in self.observers:
             i = o.channel - 1
             nxt = x[i + 1] if i + 1 < n else u
-            o.step(nxt + f[i](*args), x[i])
+            o.z = o._step(o.z, nxt + f[i](*x, *exo), x[i])
 
     @property
     def estimates(self) -> list[float]:

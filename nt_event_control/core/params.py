@@ -143,6 +143,9 @@ _PMSM_PLANT = [
     ParamSpec("initial_speed_rpm", PLANT, FLOAT, 0.0, "simulated motor starts in steady state at this speed", "rpm"),
     ParamSpec("load_times_s", PLANT, FLOATS, [0.0], "load torque schedule: change times (first 0)", "s"),
     ParamSpec("load_torque_nm", PLANT, FLOATS, [0.0], "load torque schedule: values T_L", "N m"),
+    ParamSpec("speed_noise_rpm", PLANT, FLOAT, 0.0, "std of white noise on the measured speed", "rpm"),
+    ParamSpec("current_noise_a", PLANT, FLOAT, 0.0, "std of white noise on the measured i_q", "A"),
+    ParamSpec("noise_seed", PLANT, INT, 0, "seed of the sensor-noise generator (runs are repeatable)"),
 ]
 _GENERIC_PLANT = [
     ParamSpec("initial_state", PLANT, FLOATS, [], "x(0)"),

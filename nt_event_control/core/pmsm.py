@@ -24,6 +24,7 @@ at a reference step, which x has.  The observer therefore runs in that frame
 from __future__ import annotations
 
 import math
+import random
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,7 +32,7 @@ import sympy as sp
 
 from .model import StrictFeedbackModel
 from .observer import zoh_discretize
-from .validation import check_positive
+from .validation import check_nonnegative, check_positive
 
 OBSERVER_EXO = (0.0,)
 
@@ -101,9 +102,14 @@ class PMSMPlant:
 
     State: speed omega [rad/s], q-axis current i_q [A], rotor angle theta [rad].
     u_q is clipped to the voltage limit; ``voltage_clipped`` counts clipped samples.
+
+    :meth:`measure` adds white Gaussian sensor noise (standard deviations
+    ``speed_noise_rad_s`` and ``current_noise_a``, from a seeded generator so
+    runs are repeatable); the true state stays in ``speed`` and ``i_q``.
     """
 
-    def __init__(self, params: PMSMParameters, dt: float, speed_rad_s: float = 0.0, load_torque_nm: float = 0.0):
+    def __init__(self, params: PMSMParameters, dt: float, speed_rad_s: float = 0.0, load_torque_nm: float = 0.0,
+                 speed_noise_rad_s: float = 0.0, current_noise_a: float = 0.0, noise_seed: int = 0):
         self.params = params
         self.dt = check_positive("sample period", dt)
         p = params
@@ -119,6 +125,9 @@ class PMSMPlant:
         self._rows = tuple(tuple(ad[r]) + tuple(bd[r]) for r in range(3))
         self.voltage_limit = p.voltage_limit_v
         self.voltage_clipped = 0
+        self.speed_noise = check_nonnegative("speed_noise_rpm", speed_noise_rad_s)
+        self.current_noise = check_nonnegative("current_noise_a", current_noise_a)
+        self.noise_seed = int(noise_seed)
         self.reset(speed_rad_s, load_torque_nm)
 
     def reset(self, speed_rad_s: float, load_torque_nm: float = 0.0) -> None:
@@ -127,6 +136,14 @@ class PMSMPlant:
         self.speed = float(speed_rad_s)
         self.i_q = (p.viscous_damping_nms_per_rad * self.speed + load_torque_nm) / p.torque_constant
         self.theta = 0.0
+        self._rng = random.Random(self.noise_seed)
+
+    def measure(self) -> tuple[float, float]:
+        """(speed [rad/s], i_q [A]) as a sensor sees them: true values plus noise."""
+        if self.speed_noise or self.current_noise:
+            g = self._rng.gauss
+            return self.speed + g(0.0, self.speed_noise), self.i_q + g(0.0, self.current_noise)
+        return self.speed, self.i_q
 
     def step(self, u_q: float, load_torque_nm: float) -> float:
         """Advance one sample with u_q [V] and T_L [N m] held; returns the applied (clipped) u_q."""

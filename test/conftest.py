@@ -1,0 +1,23 @@
+"""Shared fixtures: parameter dicts resolved from the shipped configuration files."""
+import os
+
+import pytest
+
+from nt_event_control.core.params import read_params_file, resolve
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+CONFIG = os.path.join(ROOT, "config")
+
+
+def load(name, **overrides):
+    return resolve(read_params_file(os.path.join(CONFIG, name)), overrides)
+
+
+@pytest.fixture
+def pmsm_params():
+    return load("pmsm.yaml")
+
+
+@pytest.fixture
+def arm_params():
+    return load("robot_arm.yaml")
