@@ -1,6 +1,10 @@
 # PMSM speed regulation, Dong & Zhao (2024) Sec. 6.  One section per node plus /** for all.
-# The offline simulator reads this same file:
+# The offline simulator and the ROS nodes read this same file:
 #   python -m nt_event_control.offline --params-file config/pmsm.yaml
+#   ros2 run nt_event_control controller --ros-args --params-file config/pmsm.yaml
+# Scenario, motor, observer, L and K are the paper's.  Where this file departs from the paper
+# (P, epsilon, m_bar, sensor noise) and why: README, "PMSM: literal vs shipped settings";
+# the literal settings are in config/pmsm_paper_literal.yaml.
 /**:
   ros__parameters:
     model: pmsm
@@ -17,13 +21,18 @@
     rated_current_a: 7.0
     rated_speed_rpm: 4107.0
     metrics_transient_s: 1.0
-    metrics_recovery_band_rpm: 5.0
+    metrics_recovery_band_rpm: 20.0
 
 plant:
   ros__parameters:
     initial_speed_rpm: 500.0
     load_times_s: [0.0, 10.0]
     load_torque_nm: [0.0, 0.5]
+    # white sensor noise (std); 0 for an ideal sensor.  With ideal sensors the loop goes
+    # quiet after each transient and counts are tens of triggers, not a trade-off curve.
+    speed_noise_rpm: 3.0
+    current_noise_a: 0.05
+    noise_seed: 0
 
 observer:
   ros__parameters:
@@ -39,7 +48,7 @@ controller:
     reference_speed_rpm: [500.0, 1500.0]
     high_gain_L: 3.0
     gain_K: [2.5, 3.0]
-    lyapunov_P: [200.0, 0.5, 0.5, 200.0]
-    epsilon: 0.3
-    m: 0.2          # V
-    m_bar: 0.3      # V
+    # lyapunov_P not set: the solution of A^T P + P A = -I (eq. 15)
+    epsilon: 300.0  # the paper's 0.3 with its P makes the tanh a relay that chatters
+    m: 0.2          # V, threshold of eq. (12) on the q-axis voltage
+    m_bar: 1.2      # V, > every m of the sweep {0.2, 0.4, 0.8}; the paper gives none

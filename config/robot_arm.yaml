@@ -28,8 +28,8 @@ controller:
     high_gain_L: 3.0
     gain_K: [6.0, 8.0, 8.0]
     epsilon: 0.1
-    m: 0.5
-    m_bar: 1.0
+    m: 1.0
+    m_bar: 1.5
     # baseline (command-filtered backstepping, paper ref. [17]), used with --controller baseline
     baseline_gains: [4.0, 2.0, 14.0]
     baseline_filter_bandwidths: [200.0, 200.0]

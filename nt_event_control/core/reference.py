@@ -51,12 +51,12 @@ class Schedule:
         values = check_finite_vector(values_name, values)
         if len(times) == 0:
             raise ParameterError(times_name, "needs at least one entry (the value at t = 0)")
-        if len(times) != len(values):
-            raise ParameterError(values_name, f"needs as many entries as {times_name} ({len(times)}), got {len(values)}")
         if times[0] != 0.0:
             raise ParameterError(times_name, f"must start at 0.0 s, got {times[0]}")
         if any(b <= a for a, b in zip(times, times[1:])):
             raise ParameterError(times_name, f"must be strictly increasing, got {times}")
+        if len(times) != len(values):
+            raise ParameterError(values_name, f"needs as many entries as {times_name} ({len(times)}), got {len(values)}")
         self.times = times
         self.values = values
 

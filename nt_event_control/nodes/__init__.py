@@ -1,0 +1,1 @@
+"""rclpy node entry points (plant, observer, controller, simulation driver)."""
