@@ -62,7 +62,7 @@ def _cli(*args, cwd=ROOT):
 
 def test_cli_bad_set_exits_2_with_one_line_and_writes_nothing(tmp_path):
     out = tmp_path / "o"
-    r = _cli("--params-file", os.path.join(CONFIG, "pmsm.yaml"), "--set", "m=0.9", "--out", str(out))
+    r = _cli("--params-file", os.path.join(CONFIG, "pmsm.yaml"), "--set", "m=1.3", "--out", str(out))
     assert r.returncode == 2
     assert r.stdout == ""
     lines = r.stderr.strip().splitlines()

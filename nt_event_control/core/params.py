@@ -153,6 +153,15 @@ _GENERIC_PLANT = [
     ParamSpec("plant_substeps", PLANT, INT, 4, "RK4 steps per sample for the simulated plant"),
 ]
 
+# Read by the ROS nodes only (the offline simulator has no transport).
+_NODES = [
+    ParamSpec("time_mode", SHARED, STR, "lockstep",
+              "lockstep: the plant advances only after the controller decided; paced: at real_time_factor"),
+    ParamSpec("joint_name", SHARED, STR, "motor", "name of the motor in joint_states (see the topic contract)"),
+    ParamSpec("real_time_factor", PLANT, FLOAT, 1.0, "paced mode: simulated seconds per wall second"),
+    ParamSpec("clock_every_samples", PLANT, INT, 20, "publish /clock every this many samples"),
+]
+
 _DISTURBED = {"pmsm": [1, 2], "robot_arm": [2, 3]}
 
 
@@ -166,7 +175,7 @@ def specs_for(model: str, disturbed_channels: list[int] | None = None) -> dict[s
     else:
         specs += _GENERIC_SHARED + _GENERIC_CONTROLLER + _GENERIC_PLANT
     channels = _DISTURBED.get(model, disturbed_channels or [])
-    specs += _observer_specs(channels) + _CONTROLLER
+    specs += _observer_specs(channels) + _CONTROLLER + _NODES
     return {s.name: s for s in specs}
 
 
@@ -237,14 +246,14 @@ def resolve(sections: dict[str, dict[str, Any]], overrides: dict[str, Any] | Non
         if section not in (SHARED,) + NODE_SECTIONS:
             continue
         for name in body:
-            if name == "use_sim_time" or name.startswith("ros_") or name in _NODE_ONLY:
+            if name == "use_sim_time":
                 continue
             if name not in specs:
                 raise ParameterError(name, f"unknown parameter for model {model!r} (section {section!r})")
             if specs[name].section != section and section != SHARED:
                 raise ParameterError(name, f"belongs in section {specs[name].section!r}, found in {section!r}")
     for name in overrides:
-        if name not in specs and name not in _NODE_ONLY:
+        if name not in specs:
             raise ParameterError(name, f"unknown parameter for model {model!r}")
     merged.update(overrides)
     out = {}
@@ -253,12 +262,3 @@ def resolve(sections: dict[str, dict[str, Any]], overrides: dict[str, Any] | Non
             continue
         out[name] = spec.coerce(_promote(spec, merged.get(name, spec.default)))
     return out
-
-
-# Parameters that only the ROS nodes read (transport, timing); declared by the nodes.
-_NODE_ONLY: set[str] = set()
-
-
-def register_node_only(*names: str) -> None:
-    """Let node-only parameters (e.g. lockstep mode) live in the same file."""
-    _NODE_ONLY.update(names)

@@ -1,0 +1,207 @@
+"""What the three nodes share: the topic contract, QoS, parameters, stamps.
+
+Topic contract (README, "Topic contract", is the normative text):
+
+* ``joint_states`` (sensor_msgs/JointState), plant or bridge -> observer, controller;
+  one message per sample, ``header.stamp`` = the sample instant t_k.
+  ``name = [J, J + "_u_q"]`` with J = ``joint_name`` (default ``motor``):
+  entry 0: position = rotor angle [rad], velocity = mechanical speed [rad/s],
+  effort = q-axis current i_q [A]; entry 1: effort = the q-axis voltage u_q [V]
+  that was applied over [t_{k-1}, t_k) (NaN position/velocity, as ros2_control's
+  joint_state_broadcaster marks absent interfaces).
+* ``disturbance_estimates`` (sensor_msgs/JointState), observer -> controller;
+  ``header.stamp`` = the t_k of the measurement it was computed from,
+  ``name`` = z_<i>_<j> (the paper's z^_{i,j}), ``position`` = the values.
+* ``u_q_command`` (std_msgs/Float64MultiArray), controller -> plant or bridge;
+  ``data = [u_q]`` in volts, published **only at trigger instants**.
+* ``lockstep/decided`` (std_msgs/UInt64MultiArray), controller -> plant;
+  ``data = [k, triggers]`` after the controller decided on sample k; the plant
+  uses it to advance in lockstep (only after receiving ``triggers`` commands)
+  and, when paced, to measure how late the controller is.
+* ``/clock`` (rosgraph_msgs/Clock) from the simulated plant.
+"""
+from __future__ import annotations
+
+import math
+import sys
+
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType, SetParametersResult
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from ..core.errors import ParameterError
+from ..core.params import BOOL, BOOLS, FLOAT, FLOATS, INT, SHARED, STR, STRS, ParamSpec, specs_for
+
+TOPIC_MEASUREMENT = "joint_states"
+TOPIC_ESTIMATES = "disturbance_estimates"
+TOPIC_COMMAND = "u_q_command"
+TOPIC_DECIDED = "lockstep/decided"
+
+# Reliable everywhere: a lost measurement or command is a lost sample or a lost actuation.
+QOS_MEASUREMENT = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.VOLATILE)
+QOS_ESTIMATES = QOS_MEASUREMENT
+QOS_COMMAND = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
+QOS_DECIDED = QOS_MEASUREMENT
+
+_ROS_TYPE = {FLOAT: ParameterType.PARAMETER_DOUBLE, INT: ParameterType.PARAMETER_INTEGER,
+             STR: ParameterType.PARAMETER_STRING, BOOL: ParameterType.PARAMETER_BOOL,
+             FLOATS: ParameterType.PARAMETER_DOUBLE_ARRAY, STRS: ParameterType.PARAMETER_STRING_ARRAY,
+             BOOLS: ParameterType.PARAMETER_BOOL_ARRAY}
+_PY_TYPE = {FLOAT: Parameter.Type.DOUBLE, INT: Parameter.Type.INTEGER, STR: Parameter.Type.STRING,
+            BOOL: Parameter.Type.BOOL, FLOATS: Parameter.Type.DOUBLE_ARRAY, STRS: Parameter.Type.STRING_ARRAY,
+            BOOLS: Parameter.Type.BOOL_ARRAY}
+
+
+class StartupError(RuntimeError):
+    """A node cannot start; the message is the one line to print."""
+
+
+def stamp_to_ns(stamp) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def ns_to_stamp(ns: int, stamp) -> None:
+    stamp.sec, stamp.nanosec = divmod(int(ns), 1_000_000_000)
+
+
+def sample_ns(k: int, fs: float) -> int:
+    """The stamp of sample k in integer nanoseconds."""
+    return int(round(k * 1e9 / fs))
+
+
+def sample_index(ns: int, fs: float) -> int:
+    """Inverse of :func:`sample_ns`."""
+    return int(round(ns * fs / 1e9))
+
+
+def descriptor(spec: ParamSpec) -> ParameterDescriptor:
+    text = spec.description + (f" [{spec.unit}]" if spec.unit else "")
+    if not spec.live:
+        text += " (read at start)"
+    d = ParameterDescriptor(name=spec.name, type=_ROS_TYPE[spec.kind], description=text,
+                            read_only=not spec.live, dynamic_typing=False)
+    if spec.kind == FLOAT and spec.name in _FLOAT_RANGES:
+        lo, hi = _FLOAT_RANGES[spec.name]
+        d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
+    if spec.kind == INT and spec.name in _INT_RANGES:
+        lo, hi = _INT_RANGES[spec.name]
+        d.integer_range = [IntegerRange(from_value=lo, to_value=hi, step=1)]
+    return d
+
+
+# Ranges shown to users through `ros2 param describe`; the core still checks every rule.
+_FLOAT_RANGES = {"m": (0.0, 1e3), "m_bar": (0.0, 1e3), "real_time_factor": (1e-6, 1e3)}
+_INT_RANGES = {"clock_every_samples": (1, 1_000_000)}
+
+
+def declare_core_parameters(node, section: str, extra: list[ParamSpec] = ()) -> dict:
+    """Declare ``model``, then every spec of ``section`` and ``/**`` for that model, then ``extra``.
+
+    Returns the values as a plain dict.  Type errors (a string where a number is
+    expected) surface here as StartupError naming the parameter.
+    """
+    try:
+        node.declare_parameter("model", "pmsm", ParameterDescriptor(
+            name="model", type=ParameterType.PARAMETER_STRING, read_only=True,
+            description="plant model: pmsm, robot_arm, strict_feedback (read at start)"))
+        model = node.get_parameter("model").value
+        disturbed = []
+        if model not in ("pmsm", "robot_arm"):
+            node.declare_parameter("disturbed_channels", Parameter.Type.BOOL_ARRAY)
+            disturbed = [i + 1 for i, d in enumerate(node.get_parameter("disturbed_channels").value or []) if d]
+        specs = [s for s in specs_for(model, disturbed).values()
+                 if s.section in (SHARED, section) and s.name not in ("model", "disturbed_channels")]
+    except ParameterError as err:
+        raise StartupError(str(err)) from None
+    except Exception as err:  # rclpy raises several types for wrong override types
+        raise StartupError(f"parameter 'model': {err}") from None
+    values = {"model": model}
+    if model not in ("pmsm", "robot_arm"):
+        values["disturbed_channels"] = list(node.get_parameter("disturbed_channels").value or [])
+    for spec in list(specs) + list(extra):
+        try:
+            if spec.kind in (FLOATS, STRS, BOOLS) and not spec.default:
+                node.declare_parameter(spec.name, _PY_TYPE[spec.kind], descriptor(spec))
+            else:
+                node.declare_parameter(spec.name, spec.default, descriptor(spec))
+            value = node.get_parameter(spec.name).value
+        except Exception as err:
+            raise StartupError(f"parameter '{spec.name}': {_type_message(err, spec)}") from None
+        if value is None:
+            value = spec.default
+        elif hasattr(value, "tolist"):
+            value = value.tolist()
+        elif isinstance(value, tuple):
+            value = list(value)
+        try:
+            values[spec.name] = spec.coerce(value)
+        except ParameterError as err:
+            raise StartupError(str(err)) from None
+    return values
+
+
+def _type_message(err: Exception, spec: ParamSpec) -> str:
+    text = str(err).splitlines()[0] if str(err) else type(err).__name__
+    return f"must be of type {spec.kind} ({text})"
+
+
+def set_parameters_result(ok: bool, reason: str = "") -> SetParametersResult:
+    return SetParametersResult(successful=ok, reason=reason)
+
+
+def parameter_values(params) -> dict:
+    """{name: python value} of a list of rclpy Parameters (arrays as lists)."""
+    out = {}
+    for p in params:
+        v = p.value
+        if hasattr(v, "tolist"):
+            v = v.tolist()
+        elif isinstance(v, tuple):
+            v = list(v)
+        out[p.name] = v
+    return out
+
+
+def run_node(factory, args=None) -> int:
+    """Standard main: init, build (StartupError -> one line, exit 2), spin, shutdown."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    rclpy.init(args=args)
+    node = None
+    try:
+        try:
+            node = factory()
+        except StartupError as err:
+            print(f"error: {err}", file=sys.stderr, flush=True)
+            return 2
+        executor = make_executor()
+        executor.add_node(node)
+        try:
+            while rclpy.ok() and not getattr(node, "finished", False):
+                executor.spin_once(timeout_sec=0.1)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        on_exit = getattr(node, "on_exit", None)
+        return int(on_exit() or 0) if on_exit else 0
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.try_shutdown()
+
+
+def make_executor():
+    """EventsExecutor where it works (Jazzy), else SingleThreadedExecutor."""
+    try:
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor()
+    except Exception:  # pragma: no cover - older rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        return SingleThreadedExecutor()
+
+
+def finite(*values) -> bool:
+    return all(math.isfinite(v) for v in values)
