@@ -160,6 +160,8 @@ _NODES = [
     ParamSpec("joint_name", SHARED, STR, "motor", "name of the motor in joint_states (see the topic contract)"),
     ParamSpec("real_time_factor", PLANT, FLOAT, 1.0, "paced mode: simulated seconds per wall second"),
     ParamSpec("clock_every_samples", PLANT, INT, 20, "publish /clock every this many samples"),
+    ParamSpec("lockstep_peers", PLANT, INT, 2,
+              "start once this many subscribers listen to joint_states (observer + controller)"),
 ]
 
 _DISTURBED = {"pmsm": [1, 2], "robot_arm": [2, 3]}

@@ -26,6 +26,7 @@ import math
 import sys
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType, SetParametersResult
+from rclpy.exceptions import ParameterUninitializedException
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -126,7 +127,10 @@ def declare_core_parameters(node, section: str, extra: list[ParamSpec] = ()) -> 
                 node.declare_parameter(spec.name, _PY_TYPE[spec.kind], descriptor(spec))
             else:
                 node.declare_parameter(spec.name, spec.default, descriptor(spec))
-            value = node.get_parameter(spec.name).value
+            try:
+                value = node.get_parameter(spec.name).value
+            except ParameterUninitializedException:
+                value = None  # an empty array: the spec's default applies
         except Exception as err:
             raise StartupError(f"parameter '{spec.name}': {_type_message(err, spec)}") from None
         if value is None:

@@ -1,0 +1,100 @@
+"""Disturbance observer node: eq. (4) per disturbed channel, on every measurement.
+
+On the measurement of sample k (which carries the u_q applied over
+[t_{k-1}, t_k)) it advances :class:`nt_event_control.core.observer.ObserverBank`
+from k-1 to k and publishes the estimates stamped t_k.  For the PMSM it runs in
+the reference-free frame (omega_ref = 0, see ``core/pmsm.py``), so it needs no
+reference and no jump handling.
+"""
+from __future__ import annotations
+
+import math
+
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from ..core.build import build_observer, observer_exo, pmsm_parameters
+from ..core.errors import ParameterError
+from ..core.params import OBSERVER
+from .common import (QOS_ESTIMATES, QOS_MEASUREMENT, TOPIC_ESTIMATES, TOPIC_MEASUREMENT, StartupError,
+                     declare_core_parameters, parameter_values, run_node, sample_index, set_parameters_result,
+                     stamp_to_ns)
+
+
+class ObserverNode(Node):
+    """Thin wrapper: JointState in, one ObserverBank step, JointState of estimates out."""
+
+    def __init__(self, **kwargs):
+        super().__init__("observer", **kwargs)
+        self.params = p = declare_core_parameters(self, OBSERVER)
+        if p["model"] != "pmsm":
+            raise StartupError(f"parameter 'model': the observer node handles the PMSM only, got {p['model']!r}")
+        try:
+            self.bank = build_observer(p)
+            self.pm = pmsm_parameters(p)
+        except ParameterError as err:
+            raise StartupError(str(err)) from None
+        self.fs = p["sample_rate_hz"]
+        self.exo = observer_exo(p)
+        self.b = self.bank.model.input_gain
+        self.joint = p["joint_name"]
+        self.pub = self.create_publisher(JointState, TOPIC_ESTIMATES, QOS_ESTIMATES)
+        self.create_subscription(JointState, TOPIC_MEASUREMENT, self._on_measurement, QOS_MEASUREMENT)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._out = JointState()
+        self._out.name = self.bank.labels()
+        self.prev_k = None
+        self.prev_x0 = None
+        self.samples = 0
+        self.rejected = 0
+
+    def _on_measurement(self, msg: JointState) -> None:
+        try:
+            speed, i_q, u_applied = msg.velocity[0], msg.effort[0], msg.effort[1]
+        except IndexError:
+            self.rejected += 1
+            return
+        if not (math.isfinite(speed) and math.isfinite(i_q) and math.isfinite(u_applied)):
+            self.rejected += 1
+            return
+        ns = stamp_to_ns(msg.header.stamp)
+        k = sample_index(ns, self.fs)
+        x0 = self.pm.state(speed, i_q, 0.0)
+        if self.prev_k is None:
+            self.bank.reset(x0)
+        else:
+            gap = k - self.prev_k
+            if gap <= 0:
+                self.rejected += 1
+                return
+            for _ in range(gap):  # a missed sample: hold its inputs (reported as gaps)
+                self.bank.step(self.prev_x0, self.b * u_applied, self.exo)
+        self.prev_k, self.prev_x0 = k, x0
+        self.samples += 1
+        out = self._out
+        out.header.stamp = msg.header.stamp
+        out.position = self.bank.estimates
+        self.pub.publish(out)
+
+    def _on_set_parameters(self, params):
+        """Observer gains and bandwidths can change live; rebuilt and checked before they apply."""
+        new = dict(self.params)
+        new.update(parameter_values(params))
+        try:
+            bank = build_observer(new)
+        except ParameterError as err:
+            return set_parameters_result(False, str(err))
+        for nb, ob in zip(bank.observers, self.bank.observers):
+            nb.z = list(ob.z)  # keep the estimates; the new gains apply from the next sample
+        bank.started = self.bank.started
+        self.bank = bank
+        self.params = new
+        return set_parameters_result(True)
+
+
+def main(args=None) -> int:
+    return run_node(ObserverNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
