@@ -1,0 +1,97 @@
+#!/usr/bin/env bash
+# The one command that sets up and runs the tests:
+#   1. scripts/setup_env.sh            (create/refresh .venv, idempotent)
+#   2. colcon build of this package    into .colcon/{build,install,log}
+#      and a check of what got installed
+#   3. pytest on test/                 (extra arguments are passed to pytest)
+#
+# Usage: scripts/run_tests.sh [pytest args...]
+# Environment:
+#   NT_SKIP_COLCON=1   skip step 2 (quicker local iteration on the tests)
+set -euo pipefail
+
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$ROOT"
+
+PKG=nt_event_control
+VENV="$ROOT/.venv"
+COLCON_DIR="$ROOT/.colcon"
+PREFIX="$COLCON_DIR/install/$PKG"
+
+log() { printf '[run_tests] %s\n' "$*" >&2; }
+die() { printf '[run_tests] ERROR: %s\n' "$*" >&2; exit 1; }
+
+"$ROOT/scripts/setup_env.sh"
+
+# Make the venv the active Python for everything below (colcon runs setup.py
+# with the python it is installed in; PATH matters for subprocesses of tests).
+export VIRTUAL_ENV="$VENV"
+export PATH="$VENV/bin:$PATH"
+# The ros_wheels_bootstrapper .pth re-execs python once to put this venv's
+# ROS libraries on LD_LIBRARY_PATH; a guard inherited from another venv's
+# python would skip that.
+unset _ROS_WHEELS_BOOTSTRAP_COMPLETE
+# Keep DDS discovery on the loopback interface unless the caller chose otherwise.
+export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
+
+if [[ "${NT_SKIP_COLCON:-0}" != "1" ]]; then
+    log "colcon build ($PKG) into ${COLCON_DIR#"$ROOT"/}/"
+    rm -rf "$COLCON_DIR/build" "$COLCON_DIR/install"
+    mkdir -p "$COLCON_DIR"
+    # --paths names the package directly (no recursive crawl; the venv holds
+    # share/*/package.xml files of the ROS wheels).  .colcon/ and .venv/ get
+    # COLCON_IGNORE markers anyway, in case someone runs --base-paths . here.
+    touch "$COLCON_DIR/COLCON_IGNORE"
+    if ! "$VENV/bin/colcon" --log-base "$COLCON_DIR/log" build \
+            --paths "$ROOT" \
+            --build-base "$COLCON_DIR/build" \
+            --install-base "$COLCON_DIR/install" \
+            --event-handlers console_direct- \
+            > "$COLCON_DIR/build.out" 2>&1; then
+        cat "$COLCON_DIR/build.out" >&2
+        pkg_log="$COLCON_DIR/log/latest_build/$PKG/stdout_stderr.log"
+        if [[ -f "$pkg_log" ]]; then
+            printf -- '--- %s\n' "$pkg_log" >&2
+            cat "$pkg_log" >&2
+        fi
+        die "colcon build failed"
+    fi
+
+    missing=()
+    for exe in plant observer controller sim offline; do
+        [[ -x "$PREFIX/lib/$PKG/$exe" ]] || missing+=("lib/$PKG/$exe (executable)")
+    done
+    [[ -f "$PREFIX/share/$PKG/package.xml" ]] || missing+=("share/$PKG/package.xml")
+    [[ -f "$PREFIX/share/ament_index/resource_index/packages/$PKG" ]] \
+        || missing+=("share/ament_index/resource_index/packages/$PKG")
+    if ((${#missing[@]})); then
+        for m in "${missing[@]}"; do
+            printf '[run_tests]   missing from %s: %s\n' "$PREFIX" "$m" >&2
+        done
+        die "colcon install of $PKG is incomplete"
+    fi
+    # The console scripts must run with the venv's python (it has rclpy).
+    shebang="$(head -n1 "$PREFIX/lib/$PKG/plant")"
+    [[ "$shebang" == "#!$VENV/bin/python"* ]] \
+        || die "unexpected shebang in lib/$PKG/plant: '$shebang' (want #!$VENV/bin/python)"
+    log "colcon install OK: lib/$PKG/{plant,observer,controller,sim,offline}, package.xml, ament index marker"
+
+    # Expose the install to the tests (PYTHONPATH, AMENT_PREFIX_PATH), as
+    # sourcing install/setup.sh would; the source tree still comes first on
+    # sys.path because pytest is run with "python -m" from the repo root.
+    set +u
+    COLCON_CURRENT_PREFIX="$COLCON_DIR/install" . "$COLCON_DIR/install/setup.sh"
+    set -u
+    export NT_EVENT_CONTROL_INSTALL_PREFIX="$PREFIX"
+fi
+
+log "pytest test/"
+set +e
+"$VENV/bin/python" -m pytest -q test/ "$@"
+rc=$?
+set -e
+case "$rc" in
+    0) ;;
+    5) die "pytest collected no tests (exit 5): CI must not pass without tests" ;;
+    *) die "pytest failed (exit $rc)" ;;
+esac
