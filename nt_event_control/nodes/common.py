@@ -197,14 +197,14 @@ def run_node(factory, args=None) -> int:
             rclpy.try_shutdown()
 
 
-def make_executor():
+def make_executor(context=None):
     """EventsExecutor where it works (Jazzy), else SingleThreadedExecutor."""
     try:
         from rclpy.experimental import EventsExecutor
-        return EventsExecutor()
+        return EventsExecutor(context=context)
     except Exception:  # pragma: no cover - older rclpy
         from rclpy.executors import SingleThreadedExecutor
-        return SingleThreadedExecutor()
+        return SingleThreadedExecutor(context=context)
 
 
 def finite(*values) -> bool:

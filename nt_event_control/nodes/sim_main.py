@@ -56,7 +56,7 @@ def build_nodes(ros_args=None, context=None):
 
 def run_lockstep(plant, nodes, progress=None, timeout_s=None):
     """Spin until the plant finishes; returns wall seconds."""
-    ex = make_executor()
+    ex = make_executor(context=plant.context)
     for n in nodes:
         ex.add_node(n)
     t0 = time.perf_counter()
