@@ -25,14 +25,14 @@ from __future__ import annotations
 
 import math
 
-from .controller import Decision, saturate
+from .controller import ActuatorStage, Decision
 from .errors import ParameterError
 from .model import StrictFeedbackModel
 from .trigger import EventTrigger
 from .validation import check_finite_vector
 
 
-class CommandFilteredBackstepping:
+class CommandFilteredBackstepping(ActuatorStage):
     """Baseline controller with the same ``step`` interface as the proposed one."""
 
     def __init__(self, model: StrictFeedbackModel, gains, filter_bandwidths, trigger: EventTrigger, dt: float,
@@ -49,10 +49,8 @@ class CommandFilteredBackstepping:
         self.model, self.n, self.dt = model, n, dt
         self._f = model.f_functions()
         self._decay = [1.0 - math.exp(-w * dt) for w in self.bw]
-        self.trigger = trigger
-        self.u_limit = u_limit
+        super().__init__(trigger, u_limit)
         self._inv_b = 1.0 / model.input_gain
-        self.saturation_count = 0
         self.reset()
 
     def reset(self) -> None:
@@ -89,12 +87,4 @@ class CommandFilteredBackstepping:
             self.xc[i] = old + self._decay[i] * (alphas[i] - old)
             nxt = self.xi[i + 1] if i + 1 < n - 1 else 0.0
             self.xi[i] += self.dt * (-k[i] * self.xi[i] + nxt + (old - alphas[i]))
-        w, clipped = saturate(u_paper * self._inv_b, self.u_limit)
-        if clipped:
-            self.saturation_count += 1
-        fired, u = self.trigger.update(t, w)
-        return Decision(fired, u, w, clipped)
-
-    @property
-    def trigger_count(self) -> int:
-        return self.trigger.count
+        return self.actuate(t, u_paper * self._inv_b)

@@ -40,7 +40,28 @@ def saturate(w: float, limit: float | None) -> tuple[float, bool]:
     return w, False
 
 
-class EventTriggeredController:
+class ActuatorStage:
+    """Saturation then trigger: the last stage of every controller here (counts clipped samples)."""
+
+    def __init__(self, trigger: EventTrigger, u_limit: float | None):
+        self.trigger = trigger
+        self.u_limit = u_limit
+        self.saturation_count = 0
+
+    def actuate(self, t: float, w_unsaturated: float) -> Decision:
+        w, clipped = saturate(w_unsaturated, self.u_limit)
+        if clipped:
+            self.saturation_count += 1
+        fired, u = self.trigger.update(t, w)
+        return Decision(fired, u, w, clipped)
+
+    @property
+    def trigger_count(self) -> int:
+        """Number of trigger instants (actuation messages) so far."""
+        return self.trigger.count
+
+
+class EventTriggeredController(ActuatorStage):
     """Steady state (9) + law (11) + saturation + trigger (12).
 
     The trigger compares the *saturated* candidate with the held value, so a
@@ -49,11 +70,9 @@ class EventTriggeredController:
 
     def __init__(self, steady_state: SteadyState, law: NonRecursiveLaw, trigger: EventTrigger,
                  u_limit: float | None = None):
+        super().__init__(trigger, u_limit)
         self.steady_state = steady_state
         self.law = law
-        self.trigger = trigger
-        self.u_limit = u_limit
-        self.saturation_count = 0
         self.last_xstar = None
 
     def reset(self) -> None:
@@ -65,13 +84,4 @@ class EventTriggeredController:
         """One sample at time t [s] with state x and the observer's estimates."""
         xstar = self.steady_state.values(yr_derivs, estimates, exo)
         self.last_xstar = xstar
-        w, clipped = saturate(self.law.w(x, xstar), self.u_limit)
-        if clipped:
-            self.saturation_count += 1
-        fired, u = self.trigger.update(t, w)
-        return Decision(fired, u, w, clipped)
-
-    @property
-    def trigger_count(self) -> int:
-        """Number of trigger instants (actuation messages) so far."""
-        return self.trigger.count
+        return self.actuate(t, self.law.w(x, xstar))

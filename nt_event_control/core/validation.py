@@ -48,15 +48,10 @@ def check_finite_vector(name: str, values, length: int | None = None) -> list[fl
 
 
 def _elem(name: str, k: int, v) -> float:
-    if isinstance(v, bool):
-        raise ParameterError(name, f"entry {k} must be a number, got a boolean")
     try:
-        f = float(v)
-    except (TypeError, ValueError):
-        raise ParameterError(name, f"entry {k} must be a number, got {v!r}") from None
-    if not math.isfinite(f):
-        raise ParameterError(name, f"entry {k} must be finite, got {f}")
-    return f
+        return check_finite(name, v)
+    except ParameterError as err:
+        raise ParameterError(name, f"entry {k} {err.rule}") from None
 
 
 def check_hurwitz_coefficients(name: str, coeffs: Sequence[float], what: str = "") -> None:

@@ -133,12 +133,7 @@ def declare_core_parameters(node, section: str, extra: list[ParamSpec] = ()) -> 
                 value = None  # an empty array: the spec's default applies
         except Exception as err:
             raise StartupError(f"parameter '{spec.name}': {_type_message(err, spec)}") from None
-        if value is None:
-            value = spec.default
-        elif hasattr(value, "tolist"):
-            value = value.tolist()
-        elif isinstance(value, tuple):
-            value = list(value)
+        value = spec.default if value is None else _plain(value)
         try:
             values[spec.name] = spec.coerce(value)
         except ParameterError as err:
@@ -157,15 +152,16 @@ def set_parameters_result(ok: bool, reason: str = "") -> SetParametersResult:
 
 def parameter_values(params) -> dict:
     """{name: python value} of a list of rclpy Parameters (arrays as lists)."""
-    out = {}
-    for p in params:
-        v = p.value
-        if hasattr(v, "tolist"):
-            v = v.tolist()
-        elif isinstance(v, tuple):
-            v = list(v)
-        out[p.name] = v
-    return out
+    return {p.name: _plain(p.value) for p in params}
+
+
+def _plain(value):
+    """rclpy returns arrays as array.array or tuples; the core takes lists."""
+    if hasattr(value, "tolist"):
+        return value.tolist()
+    if isinstance(value, tuple):
+        return list(value)
+    return value
 
 
 def run_node(factory, args=None) -> int:
