@@ -23,7 +23,7 @@
     metrics_transient_s: 1.0
     metrics_recovery_band_rpm: 20.0
 
-plant:
+/**/plant:
   ros__parameters:
     initial_speed_rpm: 500.0
     load_times_s: [0.0, 10.0]
@@ -34,14 +34,14 @@ plant:
     current_noise_a: 0.05
     noise_seed: 0
 
-observer:
+/**/observer:
   ros__parameters:
     observer_gains_1: [14.0, 5.0, 2.0]
     observer_bandwidth_1: 4500.0
     observer_gains_2: [7.0, 4.0]
     observer_bandwidth_2: 3500.0
 
-controller:
+/**/controller:
   ros__parameters:
     controller_type: nonrecursive
     reference_times_s: [0.0, 8.0]

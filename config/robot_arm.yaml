@@ -7,21 +7,21 @@
     duration_s: 20.0             # s
     metrics_transient_s: 2.0     # s
 
-plant:
+/**/plant:
   ros__parameters:
     initial_state: [1.0, 1.0, 1.0]
     # the paper's d1, d2 act on channels 2 and 3
     disturbance_expressions: ["0", "2 + 0.5*cos(t)", "0.5*exp(-t)"]
     plant_substeps: 4
 
-observer:
+/**/observer:
   ros__parameters:
     observer_gains_2: [12.0, 25.0, 10.0]
     observer_bandwidth_2: 3.0
     observer_gains_3: [20.0, 12.0]
     observer_bandwidth_3: 2.0
 
-controller:
+/**/controller:
   ros__parameters:
     controller_type: nonrecursive
     reference_expression: "sin(t) + cos(t + pi/3)"

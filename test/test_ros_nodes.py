@@ -119,7 +119,7 @@ def test_wrong_type_in_params_file_names_the_parameter(tmp_path):
     import yaml
     from ros_helpers import PMSM_YAML
     doc = yaml.safe_load(open(PMSM_YAML))
-    doc["controller"]["ros__parameters"]["m"] = "high"
+    doc["/**/controller"]["ros__parameters"]["m"] = "high"
     bad = tmp_path / "bad.yaml"
     bad.write_text(yaml.safe_dump(doc))
     with RosContext(params_file=str(bad)) as ctx:

@@ -1,8 +1,8 @@
 """The parameter schema shared by the offline simulator and the ROS nodes.
 
 A parameters file is in the ROS ``ros__parameters`` layout with one section per
-node (``plant``, ``observer``, ``controller``) plus ``/**`` for what every node
-reads (model, sample rate, motor data).  Parameter names are unique across
+node (``/**/plant``, ``/**/observer``, ``/**/controller``: any namespace) plus
+``/**`` for what every node reads (model, sample rate, motor data).  Parameter names are unique across
 sections, so ``--set NAME=VALUE`` needs no section.  The same file drives
 ``ros2 run nt_event_control controller --ros-args --params-file pmsm.yaml``.
 
@@ -196,7 +196,9 @@ def read_params_file(path: str) -> dict[str, dict[str, Any]]:
     for section, body in doc.items():
         if not isinstance(body, dict) or "ros__parameters" not in body:
             raise ParameterError("params_file", f"section {section!r} of {path} has no 'ros__parameters'")
-        key = SHARED if section in ("/**", "**") else str(section).lstrip("/")
+        # "/**/controller" (any namespace), "/controller" and "controller" all name the controller
+        name = str(section)
+        key = SHARED if name in ("/**", "**") else name.split("/")[-1]
         out[key] = dict(body["ros__parameters"] or {})
     return out
 
