@@ -83,6 +83,8 @@ if [[ "${NT_SKIP_COLCON:-0}" != "1" ]]; then
     COLCON_CURRENT_PREFIX="$COLCON_DIR/install" . "$COLCON_DIR/install/setup.sh"
     set -u
     export NT_EVENT_CONTROL_INSTALL_PREFIX="$PREFIX"
+    # colcon install base for test/test_installed_processes.py (skipped when unset)
+    export NT_INSTALL_PREFIX="$ROOT/.colcon/install"
 fi
 
 log "pytest test/"

@@ -1,0 +1,309 @@
+"""Benchmark of the ROS lockstep loop against the bare message rate (prints figures; not a test).
+
+    python bench/bench_ros.py [--duration 1.0] [--repeats 3] [--params-file config/pmsm.yaml]
+
+1. Lockstep loop: plant, observer, controller and a command counter in one process on one
+   executor (``sim_main.build_nodes`` + ``sim_main.run_lockstep``), PMSM scenario of
+   ``--duration`` simulated seconds at 20 kHz.  Reported: wall time of the sample loop
+   (first measurement to the plant's last sample; start-up wiring and the drain of
+   ``run_lockstep`` are excluded), simulated seconds, real-time factor and samples/s.
+2. Bare message rate: stand-in nodes that exchange exactly the per-sample messages of the
+   real loop (JointState measurement to two subscribers, JointState estimates, the
+   ``lockstep/decided`` handshake, ``/clock`` every ``clock_every_samples``, and
+   ``u_q_command`` at the very samples where the real run triggered) with the same QoS,
+   the same lockstep rule, the same executor and spin loop, and no computation.
+
+Each is measured ``--repeats`` times (interleaved) and the medians are quoted, with the
+issue's goals: real-time factor >= 0.3 and loop rate >= 0.5 x bare rate.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import random
+import statistics
+import sys
+import time
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, ROOT)
+# Stay off other DDS traffic on the machine (override by setting these).
+os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+os.environ.setdefault("ROS_DOMAIN_ID", str(random.randint(100, 200)))
+
+import rclpy  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, UInt64MultiArray  # noqa: E402
+
+from nt_event_control.nodes.common import (QOS_COMMAND, QOS_DECIDED, QOS_ESTIMATES,  # noqa: E402
+                                           QOS_MEASUREMENT, TOPIC_COMMAND, TOPIC_DECIDED, TOPIC_ESTIMATES,
+                                           TOPIC_MEASUREMENT, make_executor, ns_to_stamp, sample_ns,
+                                           stamp_to_ns)
+from nt_event_control.nodes.sim_main import build_nodes, run_lockstep  # noqa: E402
+
+RTF_GOAL = 0.3
+RATIO_GOAL = 0.5
+TIMEOUT_S = 900.0
+
+
+# ---- shared -------------------------------------------------------------------------------
+class SampleClock:
+    """Wall time from the first measurement published to the plant's last sample."""
+
+    def __init__(self):
+        self.start = None
+        self.end = None
+
+    def mark_start(self) -> None:
+        if self.start is None:
+            self.start = time.perf_counter()
+
+    def mark_end(self) -> None:
+        if self.end is None:
+            self.end = time.perf_counter()
+
+    @property
+    def wall(self) -> float:
+        return self.end - self.start
+
+
+def in_context(ros_args, body):
+    """Run body(context) in a fresh rclpy Context initialised with ros_args."""
+    context = rclpy.Context()
+    rclpy.init(args=["bench_ros"] + ros_args, context=context)
+    try:
+        return body(context)
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+def executor_name(context) -> str:
+    """The class make_executor() picks (the one run_lockstep spins)."""
+    executor = make_executor(context=context)
+    executor.shutdown()
+    return type(executor).__name__
+
+
+# ---- 1. the real loop ---------------------------------------------------------------------
+def instrument(plant, clock: SampleClock) -> None:
+    """Time the plant's sample loop by wrapping two of its methods on the instance."""
+    publish, advance = plant._publish_measurement, plant._advance
+
+    def timed_publish():
+        clock.mark_start()
+        publish()
+
+    def timed_advance():
+        advance()
+        if plant.finished:
+            clock.mark_end()
+
+    plant._publish_measurement = timed_publish
+    plant._advance = timed_advance
+
+
+def run_loop(params_file: str, duration: float) -> dict:
+    """One lockstep run of the three real nodes; figures and the message pattern it produced."""
+    ros_args = ["--ros-args", "--params-file", params_file, "-p", f"duration_s:={duration!r}"]
+
+    def body(context):
+        plant, observer, controller, counter_node, counter = build_nodes(context=context)
+        nodes = [plant, observer, controller, counter_node]
+        clock = SampleClock()
+        instrument(plant, clock)
+        try:
+            run_lockstep(plant, nodes, timeout_s=TIMEOUT_S)
+        finally:
+            for n in nodes:
+                n.destroy_node()
+        samples = plant.k + 1
+        if not controller.trigger_count == plant.commands_received == counter.count:
+            raise RuntimeError(f"message counts differ: triggers {controller.trigger_count}, plant received "
+                               f"{plant.commands_received}, counter saw {counter.count}")
+        return {"samples": samples, "wall": clock.wall, "sim_s": plant.k / plant.fs, "fs": plant.fs,
+                "triggers": controller.trigger_count, "trigger_samples": {k for k, _ in controller.decisions},
+                "n_estimates": len(observer.bank.labels()), "clock_every": plant.params["clock_every_samples"],
+                "peers": plant.params["lockstep_peers"], "executor": executor_name(context)}
+
+    return in_context(ros_args, body)
+
+
+# ---- 2. bare stand-ins --------------------------------------------------------------------
+class BarePlant(Node):
+    """The plant's messages and lockstep rule, no physics."""
+
+    def __init__(self, pattern: dict, clock: SampleClock, **kw):
+        super().__init__("bare_plant", **kw)
+        self.fs, self.n_samples, self.every = pattern["fs"], pattern["samples"], pattern["clock_every"]
+        self.peers, self.clock = pattern["peers"], clock
+        self.pub_meas = self.create_publisher(JointState, TOPIC_MEASUREMENT, QOS_MEASUREMENT)
+        self.pub_clock = self.create_publisher(Clock, "/clock", 10)
+        self.create_subscription(Float64MultiArray, TOPIC_COMMAND, self._on_command, QOS_COMMAND)
+        self.create_subscription(UInt64MultiArray, TOPIC_DECIDED, self._on_decided, QOS_DECIDED)
+        self._msg = JointState()
+        self._msg.name = ["motor", "motor_u_q"]
+        self._clock_msg = Clock()
+        self.k = 0
+        self.commands_received = 0
+        self.decided_k, self.decided_triggers = -1, 0
+        self.finished = False
+        self._timer = self.create_timer(0.01, self._try_start)
+
+    def _try_start(self) -> None:
+        if (self.pub_meas.get_subscription_count() >= self.peers
+                and self.count_publishers(TOPIC_DECIDED) >= 1 and self.count_subscribers(TOPIC_ESTIMATES) >= 1):
+            self._timer.cancel()
+            self.clock.mark_start()
+            self._publish()
+
+    def _on_command(self, _msg) -> None:
+        self.commands_received += 1
+        self._try_advance()
+
+    def _on_decided(self, msg) -> None:
+        self.decided_k, self.decided_triggers = int(msg.data[0]), int(msg.data[1])
+        self._try_advance()
+
+    def _try_advance(self) -> None:
+        while (not self.finished and self.decided_k == self.k
+               and self.commands_received >= self.decided_triggers):
+            if self.k + 1 >= self.n_samples:
+                self.finished = True
+                self.clock.mark_end()
+                return
+            self.k += 1
+            self._publish()
+
+    def _publish(self) -> None:
+        msg = self._msg
+        ns = sample_ns(self.k, self.fs)
+        ns_to_stamp(ns, msg.header.stamp)
+        msg.position = [0.0, float("nan")]
+        msg.velocity = [0.0, float("nan")]
+        msg.effort = [0.0, 0.0]
+        if self.k % self.every == 0:
+            ns_to_stamp(ns, self._clock_msg.clock)
+            self.pub_clock.publish(self._clock_msg)
+        self.pub_meas.publish(msg)
+
+
+class BareObserver(Node):
+    """One estimates message per measurement, same stamp, same length."""
+
+    def __init__(self, n_estimates: int, **kw):
+        super().__init__("bare_observer", **kw)
+        self.pub = self.create_publisher(JointState, TOPIC_ESTIMATES, QOS_ESTIMATES)
+        self.create_subscription(JointState, TOPIC_MEASUREMENT, self._on_measurement, QOS_MEASUREMENT)
+        self._out = JointState()
+        self._out.name = [f"z_{i}" for i in range(n_estimates)]
+        self._values = [0.0] * n_estimates
+
+    def _on_measurement(self, msg) -> None:
+        self._out.header.stamp = msg.header.stamp
+        self._out.position = self._values
+        self.pub.publish(self._out)
+
+
+class BareController(Node):
+    """Pairs measurement and estimates by stamp; commands at the real run's trigger samples."""
+
+    def __init__(self, pattern: dict, **kw):
+        super().__init__("bare_controller", **kw)
+        self.fs, self.fire_at = pattern["fs"], pattern["trigger_samples"]
+        self.pub_cmd = self.create_publisher(Float64MultiArray, TOPIC_COMMAND, QOS_COMMAND)
+        self.pub_decided = self.create_publisher(UInt64MultiArray, TOPIC_DECIDED, QOS_DECIDED)
+        self.create_subscription(JointState, TOPIC_MEASUREMENT, self._on_measurement, QOS_MEASUREMENT)
+        self.create_subscription(JointState, TOPIC_ESTIMATES, self._on_estimates, QOS_ESTIMATES)
+        self._cmd = Float64MultiArray()
+        self._cmd.layout.dim = [MultiArrayDimension(label="u_q_volts", size=1, stride=1)]
+        self._decided = UInt64MultiArray()
+        self._pending = set()   # stamps that have one of the pair
+        self.triggers = 0
+
+    def _on_measurement(self, msg) -> None:
+        self._pair(stamp_to_ns(msg.header.stamp))
+
+    def _on_estimates(self, msg) -> None:
+        self._pair(stamp_to_ns(msg.header.stamp))
+
+    def _pair(self, ns: int) -> None:
+        if ns not in self._pending:
+            self._pending.add(ns)
+            return
+        self._pending.discard(ns)
+        k = int(round(ns * self.fs / 1e9))
+        if k in self.fire_at:
+            self._cmd.data = [0.0]
+            self.pub_cmd.publish(self._cmd)
+            self.triggers += 1
+        self._decided.data = [k, self.triggers]
+        self.pub_decided.publish(self._decided)
+
+
+def run_bare(pattern: dict) -> dict:
+    """One lockstep run of the stand-ins with the real run's message pattern."""
+
+    def body(context):
+        clock = SampleClock()
+        plant = BarePlant(pattern, clock, context=context)
+        controller = BareController(pattern, context=context)
+        counter_node = rclpy.create_node("bare_command_counter", context=context)
+        counter_node.create_subscription(Float64MultiArray, TOPIC_COMMAND, lambda _m: None, QOS_COMMAND)
+        nodes = [plant, BareObserver(pattern["n_estimates"], context=context), controller, counter_node]
+        try:
+            run_lockstep(plant, nodes, timeout_s=TIMEOUT_S)
+        finally:
+            for n in nodes:
+                n.destroy_node()
+        if controller.triggers != pattern["triggers"] or plant.k + 1 != pattern["samples"]:
+            raise RuntimeError(f"bare run diverged: {plant.k + 1} samples, {controller.triggers} commands")
+        return {"samples": plant.k + 1, "wall": clock.wall}
+
+    return in_context([], body)
+
+
+# ---- report -------------------------------------------------------------------------------
+def runs_text(values, fmt="{:.3f}") -> str:
+    return ", ".join(fmt.format(v) for v in values)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--duration", type=float, default=1.0, help="simulated seconds per run (duration_s)")
+    ap.add_argument("--repeats", type=int, default=3, help="runs of each measurement; medians are quoted")
+    ap.add_argument("--params-file", default=os.path.join(ROOT, "config", "pmsm.yaml"))
+    args = ap.parse_args(argv)
+
+    loops, bares = [], []
+    for i in range(args.repeats):
+        loops.append(run_loop(args.params_file, args.duration))
+        bares.append(run_bare(loops[-1]))
+        print(f"run {i + 1}/{args.repeats}: loop {loops[-1]['wall']:.3f} s, bare {bares[-1]['wall']:.3f} s",
+              file=sys.stderr, flush=True)
+
+    first = loops[0]
+    samples, sim_s = first["samples"], first["sim_s"]
+    wall = statistics.median(r["wall"] for r in loops)
+    loop_rate = statistics.median(r["samples"] / r["wall"] for r in loops)
+    bare_rate = statistics.median(r["samples"] / r["wall"] for r in bares)
+    rtf = sim_s / wall
+    ratio = loop_rate / bare_rate
+    print(f"rclpy executor: {first['executor']}, ROS_DOMAIN_ID {os.environ['ROS_DOMAIN_ID']}, "
+          f"{os.cpu_count()} cores")
+    print(f"scenario: {args.params_file}, duration_s {args.duration:g} -> {samples} samples at {first['fs']:.0f} Hz, "
+          f"{first['triggers']} triggers ({100 * first['triggers'] / samples:.1f} % of samples)")
+    print(f"(a) lockstep loop: wall median {wall:.3f} s (runs {runs_text(r['wall'] for r in loops)}), "
+          f"simulated {sim_s:.4f} s, real-time factor {rtf:.3f}, {loop_rate:,.0f} samples/s, "
+          f"{1e6 / loop_rate:.1f} us/sample")
+    print(f"(b) bare messages: wall median {statistics.median(r['wall'] for r in bares):.3f} s "
+          f"(runs {runs_text(r['wall'] for r in bares)}), {bare_rate:,.0f} samples/s, {1e6 / bare_rate:.1f} us/sample")
+    print(f"loop_rate / bare_rate = {ratio:.3f}")
+    print(f"goal real-time factor >= {RTF_GOAL}: {'met' if rtf >= RTF_GOAL else 'NOT met'} ({rtf:.3f})")
+    print(f"goal loop rate >= {RATIO_GOAL} x bare rate: {'met' if ratio >= RATIO_GOAL else 'NOT met'} ({ratio:.3f})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
