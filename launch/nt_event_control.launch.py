@@ -4,20 +4,17 @@
     ros2 launch nt_event_control nt_event_control.launch.py namespace:=motor1 params_file:=/path/to.yaml
 
 Every node reads ``params_file`` (default: the installed ``config/pmsm.yaml``), whose
-sections are named after the nodes (``plant``, ``observer``, ``controller``, plus ``/**``).
+sections are ``/**/plant``, ``/**/observer``, ``/**/controller`` (any namespace) plus ``/**``.
 The observer and controller run on the plant's ``/clock`` (``use_sim_time``).  When the
 plant has simulated ``duration_s`` it exits, and the launch shuts the others down
 (SIGINT), so each logs its summary.
 
-``namespace`` applies to all three.  A params-file section ``plant:`` matches only the
-node ``/plant``, so with a namespace the file is passed as a copy whose relative node
-sections are rewritten to ``/**/plant`` etc. (``/**`` and absolute sections unchanged).
-``/clock`` stays global: run one namespaced loop per ROS domain.
+``namespace`` applies to all three (a section written ``plant:`` would match only ``/plant``,
+which is why the shipped files use ``/**/plant:``).  ``/clock`` stays global: run one
+namespaced loop per ROS domain.
 """
 import os
-import tempfile
 
-import yaml
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction, RegisterEventHandler
@@ -27,18 +24,6 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 PACKAGE = "nt_event_control"
-
-
-def namespaced_params_file(path: str, namespace: str) -> str:
-    """``path`` itself without a namespace, else a copy whose node sections match in any namespace."""
-    if not namespace.strip("/"):
-        return path
-    with open(path) as fh:
-        sections = yaml.safe_load(fh) or {}
-    rewritten = {key if str(key).startswith("/") else f"/**/{key}": body for key, body in sections.items()}
-    with tempfile.NamedTemporaryFile("w", prefix=f"{PACKAGE}_", suffix=".yaml", delete=False) as out:
-        yaml.safe_dump(rewritten, out, default_flow_style=None, sort_keys=False)
-    return out.name
 
 
 def node(executable: str, namespace: str, params_file: str, sim_time: bool) -> Node:
@@ -51,7 +36,7 @@ def node(executable: str, namespace: str, params_file: str, sim_time: bool) -> N
 def launch_setup(context):
     """The three nodes, and a shutdown of the launch once the plant has finished its run."""
     namespace = LaunchConfiguration("namespace").perform(context)
-    params_file = namespaced_params_file(LaunchConfiguration("params_file").perform(context), namespace)
+    params_file = LaunchConfiguration("params_file").perform(context)
     plant = node("plant", namespace, params_file, sim_time=False)
     observer = node("observer", namespace, params_file, sim_time=True)
     controller = node("controller", namespace, params_file, sim_time=True)

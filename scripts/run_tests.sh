@@ -89,7 +89,12 @@ fi
 
 log "pytest test/"
 set +e
-"$VENV/bin/python" -m pytest -q test/ "$@"
+# test/ unless the arguments name test paths themselves (options like -k still default to test/)
+targets=(test/)
+for a in "$@"; do
+    [[ -e "${a%%::*}" ]] && targets=()
+done
+"$VENV/bin/python" -m pytest -q "${targets[@]}" "$@"
 rc=$?
 set -e
 case "$rc" in

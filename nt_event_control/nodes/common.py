@@ -166,10 +166,20 @@ def _plain(value):
 
 def run_node(factory, args=None) -> int:
     """Standard main: init, build (StartupError -> one line, exit 2), spin, shutdown."""
+    import signal
+
     import rclpy
     from rclpy.executors import ExternalShutdownException
+    from rclpy.signals import SignalHandlerOptions
 
-    rclpy.init(args=args)
+    # Our own handlers, so that the node can log its summary before the context goes away.
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+
+    def _interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, _interrupt)
+    signal.signal(signal.SIGTERM, _interrupt)
     node = None
     try:
         try:

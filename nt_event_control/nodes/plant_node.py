@@ -58,8 +58,8 @@ class PlantNode(Node):
 
         self.pub_meas = self.create_publisher(JointState, TOPIC_MEASUREMENT, QOS_MEASUREMENT)
         self.pub_clock = self.create_publisher(Clock, "/clock", 10)
-        self.create_subscription(Float64MultiArray, TOPIC_COMMAND, self._on_command, QOS_COMMAND)
-        self.create_subscription(UInt64MultiArray, TOPIC_DECIDED, self._on_decided, QOS_DECIDED)
+        self.sub_cmd = self.create_subscription(Float64MultiArray, TOPIC_COMMAND, self._on_command, QOS_COMMAND)
+        self.sub_decided = self.create_subscription(UInt64MultiArray, TOPIC_DECIDED, self._on_decided, QOS_DECIDED)
 
         joint = p["joint_name"]
         self._msg = JointState()
@@ -82,8 +82,11 @@ class PlantNode(Node):
         self._start_timer = self.create_timer(0.01, self._try_start)
 
     def _loop_ready(self) -> bool:
+        # our own endpoints must be matched, not just present in the graph: a volatile first
+        # decision or command sent before the match would be lost and lockstep would stall
         return (self.pub_meas.get_subscription_count() >= self.params["lockstep_peers"]
-                and self.count_publishers(TOPIC_DECIDED) >= 1
+                and self.sub_decided.get_publisher_count() >= 1
+                and self.sub_cmd.get_publisher_count() >= 1
                 and self.count_publishers(TOPIC_ESTIMATES) >= 1
                 and self.count_subscribers(TOPIC_ESTIMATES) >= 1)
 

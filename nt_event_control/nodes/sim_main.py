@@ -55,20 +55,24 @@ def build_nodes(ros_args=None, context=None):
 
 
 def run_lockstep(plant, nodes, progress=None, timeout_s=None):
-    """Spin until the plant finishes; returns wall seconds."""
+    """Spin until the plant finishes; returns wall seconds from the first sample to the last."""
     ex = make_executor(context=plant.context)
     for n in nodes:
         ex.add_node(n)
     t0 = time.perf_counter()
+    t_first = None
     last_report = 0
     try:
         while not plant.finished:
+            if t_first is None and plant.k > 0:
+                t_first = time.perf_counter()
             ex.spin_once(timeout_sec=0.5)
             if progress is not None and plant.k - last_report >= 2000:
                 progress(plant.k - last_report)
                 last_report = plant.k
             if timeout_s is not None and time.perf_counter() - t0 > timeout_s:
                 raise TimeoutError(f"lockstep run did not finish in {timeout_s} s (plant at sample {plant.k})")
+        t_last = time.perf_counter()
         # let the last messages drain to the counter
         end = time.perf_counter() + 0.5
         while time.perf_counter() < end:
@@ -77,7 +81,7 @@ def run_lockstep(plant, nodes, progress=None, timeout_s=None):
         ex.shutdown()
     if progress is not None:
         progress(plant.k - last_report)
-    return time.perf_counter() - t0
+    return t_last - (t_first if t_first is not None else t0)
 
 
 def assemble_trace(plant, controller) -> Trace:
