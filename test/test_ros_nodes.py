@@ -138,3 +138,19 @@ def test_paced_mode_runs_and_reports_lag():
         assert controller.trigger_count == counter.count > 0
         for n in (plant, observer, controller, counter_node):
             n.destroy_node()
+
+
+def test_observer_live_gain_update_is_checked_and_keeps_estimates():
+    with RosContext({"duration_s": 0.01}) as ctx:
+        obs = ObserverNode(context=ctx)
+        obs.bank.reset([1.0, 2.0])
+        obs.bank.observers[0].z = [1.0, 5.0, 7.0]
+        bad = obs.set_parameters([Parameter("observer_gains_1", value=[14.0, -5.0, 2.0])])[0]
+        assert not bad.successful and "'observer_gains_1'" in bad.reason and "Hurwitz" in bad.reason
+        assert obs.bank.observers[0].gains == (14.0, 5.0, 2.0)
+        ok = obs.set_parameters([Parameter("observer_bandwidth_1", value=3000.0)])[0]
+        assert ok.successful and obs.bank.observers[0].bandwidth == 3000.0
+        assert obs.bank.observers[0].z == [1.0, 5.0, 7.0]  # estimates carried over
+        ro = obs.set_parameters([Parameter("sample_rate_hz", value=1000.0)])[0]
+        assert not ro.successful
+        obs.destroy_node()
