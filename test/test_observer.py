@@ -70,7 +70,7 @@ def test_observer_estimate_stays_close_while_the_state_ramps():
 
 
 def test_observer_tracks_sinusoidal_disturbance_and_its_derivative():
-    dt, w = 1e-3, 1.0
+    dt = 1e-3
     obs = ChannelObserver(2, 3, [12.0, 25.0, 10.0], 3.0, dt)
     # channel x' = v + d(t) with v = 0: x = integral of d
     x, t = 0.0, 0.0

@@ -1,5 +1,4 @@
 """The three nodes in-process: lockstep equals the offline simulator, counts match, parameters."""
-import math
 
 import numpy as np
 import pytest

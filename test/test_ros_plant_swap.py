@@ -4,7 +4,6 @@ proof that a hardware bridge can take the plant's place."""
 import math
 import time
 
-import rclpy
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState

@@ -118,8 +118,8 @@ def build_plant(params, model: StrictFeedbackModel | None = None):
         load = Schedule(params["load_times_s"], params["load_torque_nm"], "load_times_s", "load_torque_nm")
         plant = PMSMPlant(pmsm_parameters(params), dt, rpm_to_rad_s(params["initial_speed_rpm"]), load(0.0),
                           speed_noise_rad_s=rpm_to_rad_s(params["speed_noise_rpm"]),
-                          current_noise_a=params["current_noise_a"], noise_seed=params["noise_seed"])
-        plant.load_schedule = load
+                          current_noise_a=params["current_noise_a"], noise_seed=params["noise_seed"],
+                          load_schedule=load)
         return plant
     model = model or build_model(params)
     return StrictFeedbackPlant(model, dt, params["initial_state"], params["disturbance_expressions"],

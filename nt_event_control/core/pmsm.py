@@ -109,7 +109,8 @@ class PMSMPlant:
     """
 
     def __init__(self, params: PMSMParameters, dt: float, speed_rad_s: float = 0.0, load_torque_nm: float = 0.0,
-                 speed_noise_rad_s: float = 0.0, current_noise_a: float = 0.0, noise_seed: int = 0):
+                 speed_noise_rad_s: float = 0.0, current_noise_a: float = 0.0, noise_seed: int = 0,
+                 load_schedule=None):
         self.params = params
         self.dt = check_positive("sample period", dt)
         p = params
@@ -128,6 +129,7 @@ class PMSMPlant:
         self.speed_noise = check_nonnegative("speed_noise_rpm", speed_noise_rad_s)
         self.current_noise = check_nonnegative("current_noise_a", current_noise_a)
         self.noise_seed = int(noise_seed)
+        self.load_schedule = load_schedule  # T_L(t) [N m] for advance(); None: no load
         self.reset(speed_rad_s, load_torque_nm)
 
     def reset(self, speed_rad_s: float, load_torque_nm: float = 0.0) -> None:
@@ -144,6 +146,14 @@ class PMSMPlant:
             g = self._rng.gauss
             return self.speed + g(0.0, self.speed_noise), self.i_q + g(0.0, self.current_noise)
         return self.speed, self.i_q
+
+    def advance(self, u_q: float, t: float) -> tuple[float, float]:
+        """Advance over [t, t + dt) with u_q and the load schedule's T_L(t); returns (applied u_q, T_L).
+
+        The one per-sample plant update of both the offline simulator and the plant node.
+        """
+        tl = self.load_schedule(t) if self.load_schedule is not None else 0.0
+        return self.step(u_q, tl), tl
 
     def step(self, u_q: float, load_torque_nm: float) -> float:
         """Advance one sample with u_q [V] and T_L [N m] held; returns the applied (clipped) u_q."""

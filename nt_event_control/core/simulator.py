@@ -79,7 +79,6 @@ def simulate(params, duration_s: float | None = None, progress: Callable[[int, i
     if is_pmsm:
         pm = pmsm_parameters(params)
         state = pm.state
-        load_at = plant.load_schedule
     exo_at, yr_at = ref.exo, ref.derivatives
     bank_step, ctrl_step = bank.step, ctrl.step
     has_xstar = hasattr(ctrl, "last_xstar")
@@ -115,12 +114,11 @@ def simulate(params, duration_s: float | None = None, progress: Callable[[int, i
         if has_xstar:
             rec_xstar.append(ctrl.last_xstar[:n])
         if is_pmsm:
-            tl = load_at(t)
             rec_speed.append(speed)
             rec_iq.append(iq)
-            rec_load.append(tl)
             rec_wref.append(exo[0])
-            u_prev = plant.step(dec.u, tl)
+            u_prev, tl = plant.advance(dec.u, t)
+            rec_load.append(tl)
             rec_uapp.append(u_prev)
         else:
             plant.step(b * dec.u)

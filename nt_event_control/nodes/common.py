@@ -98,7 +98,8 @@ _INT_RANGES = {"clock_every_samples": (1, 1_000_000)}
 
 
 def declare_core_parameters(node, section: str, extra: list[ParamSpec] = ()) -> dict:
-    """Declare ``model``, then every spec of ``section`` and ``/**`` for that model, then ``extra``.
+    """Declare ``model`` (the nodes drive the PMSM only), then every spec of ``section`` and
+    ``/**``, then ``extra``.
 
     Returns the values as a plain dict.  Type errors (a string where a number is
     expected) surface here as StartupError naming the parameter.
@@ -106,21 +107,15 @@ def declare_core_parameters(node, section: str, extra: list[ParamSpec] = ()) -> 
     try:
         node.declare_parameter("model", "pmsm", ParameterDescriptor(
             name="model", type=ParameterType.PARAMETER_STRING, read_only=True,
-            description="plant model: pmsm, robot_arm, strict_feedback (read at start)"))
+            description="plant model; the ROS nodes support pmsm (read at start)"))
         model = node.get_parameter("model").value
-        disturbed = []
-        if model not in ("pmsm", "robot_arm"):
-            node.declare_parameter("disturbed_channels", Parameter.Type.BOOL_ARRAY)
-            disturbed = [i + 1 for i, d in enumerate(node.get_parameter("disturbed_channels").value or []) if d]
-        specs = [s for s in specs_for(model, disturbed).values()
-                 if s.section in (SHARED, section) and s.name not in ("model", "disturbed_channels")]
-    except ParameterError as err:
-        raise StartupError(str(err)) from None
     except Exception as err:  # rclpy raises several types for wrong override types
         raise StartupError(f"parameter 'model': {err}") from None
+    if model != "pmsm":
+        raise StartupError(f"parameter 'model': the ROS nodes drive the PMSM only (other models run "
+                           f"offline), got {model!r}")
+    specs = [s for s in specs_for(model).values() if s.section in (SHARED, section) and s.name != "model"]
     values = {"model": model}
-    if model not in ("pmsm", "robot_arm"):
-        values["disturbed_channels"] = list(node.get_parameter("disturbed_channels").value or [])
     for spec in list(specs) + list(extra):
         try:
             if spec.kind in (FLOATS, STRS, BOOLS) and not spec.default:

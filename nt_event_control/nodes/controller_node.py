@@ -34,8 +34,6 @@ class ControllerNode(Node):
     def __init__(self, **kwargs):
         super().__init__("controller", **kwargs)
         self.params = p = declare_core_parameters(self, CONTROLLER)
-        if p["model"] != "pmsm":
-            raise StartupError(f"parameter 'model': the controller node drives the PMSM only, got {p['model']!r}")
         if p["controller_type"] != "nonrecursive":
             raise StartupError("parameter 'controller_type': the ROS controller runs 'nonrecursive' "
                                "(the baseline is offline only)")

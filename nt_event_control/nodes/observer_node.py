@@ -27,8 +27,6 @@ class ObserverNode(Node):
     def __init__(self, **kwargs):
         super().__init__("observer", **kwargs)
         self.params = p = declare_core_parameters(self, OBSERVER)
-        if p["model"] != "pmsm":
-            raise StartupError(f"parameter 'model': the observer node handles the PMSM only, got {p['model']!r}")
         try:
             self.bank = build_observer(p)
             self.pm = pmsm_parameters(p)

@@ -37,8 +37,6 @@ class PlantNode(Node):
     def __init__(self, **kwargs):
         super().__init__("plant", **kwargs)
         self.params = p = declare_core_parameters(self, PLANT)
-        if p["model"] != "pmsm":
-            raise StartupError(f"parameter 'model': the plant node simulates the PMSM only, got {p['model']!r}")
         if p["time_mode"] not in ("lockstep", "paced"):
             raise StartupError(f"parameter 'time_mode': must be 'lockstep' or 'paced', got {p['time_mode']!r}")
         try:
@@ -54,7 +52,6 @@ class PlantNode(Node):
         self.fs = p["sample_rate_hz"]
         self.n_samples = int(round(p["duration_s"] * self.fs)) + 1
         self.lockstep = p["time_mode"] == "lockstep"
-        self.load = self.plant.load_schedule
 
         self.pub_meas = self.create_publisher(JointState, TOPIC_MEASUREMENT, QOS_MEASUREMENT)
         self.pub_clock = self.create_publisher(Clock, "/clock", 10)
@@ -127,16 +124,16 @@ class PlantNode(Node):
     def _advance(self) -> None:
         """Integrate [t_k, t_{k+1}) with the command in force and publish sample k+1."""
         t = self.k / self.fs
-        tl = self.load(t)
         rec = self.record
         rec["speed"].append(self.plant.speed)
         rec["i_q"].append(self.plant.i_q)
-        rec["load"].append(tl)
         if self.k + 1 >= self.n_samples:
+            rec["load"].append(self.plant.load_schedule(t))
             rec["u_applied"].append(self.u_q)
             self.finished = True
             return
-        self.u_applied = self.plant.step(self.u_q, tl)
+        self.u_applied, tl = self.plant.advance(self.u_q, t)
+        rec["load"].append(tl)
         rec["u_applied"].append(self.u_applied)
         self.k += 1
         self._publish_measurement()

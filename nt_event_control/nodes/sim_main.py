@@ -106,7 +106,7 @@ def assemble_trace(plant, controller) -> Trace:
     meta = {"model": "pmsm", "controller_type": "nonrecursive", "dt": 1.0 / fs,
             "reference_changes_s": controller.ref.change_times, "trigger_count": controller.trigger_count,
             "estimate_labels": [], "actuation_unit": "V", "output_unit": "rad/s",
-            "load_changes_s": plant.load.change_times(), "voltage_clipped_samples": plant.plant.voltage_clipped}
+            "load_changes_s": plant.plant.load_schedule.change_times(), "voltage_clipped_samples": plant.plant.voltage_clipped}
     signals = {"speed_rpm": rad_s_to_rpm(speed), "speed_ref_rpm": rad_s_to_rpm(wref),
                "i_q_a": np.asarray(plant.record["i_q"]), "u_q_applied_v": np.asarray(plant.record["u_applied"]),
                "load_torque_nm": np.asarray(plant.record["load"])}
