@@ -60,3 +60,11 @@ def test_general_fourth_order_derivation_by_independent_recursion():
     yr_d = [float(sp.diff(yr, t, k).subs(t, t0)) for k in range(5)]
     est = [float(sp.diff(d1, t, k).subs(t, t0)) for k in range(4)] + [float(sp.diff(d3, t, k).subs(t, t0)) for k in range(2)]
     assert ss.values(yr_d, est) == pytest.approx(want, rel=1e-10)
+
+
+def test_estimate_labels_match_the_observer_bank_layout():
+    from nt_event_control.core.observer import ObserverBank
+    for model, gains, bws in [(PMSMParameters().model(), {1: [14, 5, 2], 2: [7, 4]}, {1: 4500.0, 2: 3500.0}),
+                              (robot_arm_model(), {2: [12, 25, 10], 3: [20, 12]}, {2: 3.0, 3: 2.0})]:
+        bank = ObserverBank(model, gains, bws, 1e-4)
+        assert SteadyState(model).estimate_labels() == bank.labels()

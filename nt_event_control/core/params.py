@@ -158,6 +158,14 @@ _NODES = [
     ParamSpec("time_mode", SHARED, STR, "lockstep",
               "lockstep: the plant advances only after the controller decided; paced: at real_time_factor"),
     ParamSpec("joint_name", SHARED, STR, "motor", "name of the motor in joint_states (see the topic contract)"),
+    ParamSpec("clock_reset_s", SHARED, FLOAT, 0.1,
+              "a stamp this far before the last one is a clock reset (state is dropped); smaller steps "
+              "back are rejected as out of order", "s"),
+    ParamSpec("estimate_timeout_samples", CONTROLLER, INT, 20,
+              "estimates older than this many samples are stale: estimate_loss_policy applies"),
+    ParamSpec("estimate_loss_policy", CONTROLLER, STR, "zero_feedforward",
+              "with stale estimates: zero_feedforward (decide with zero disturbance estimates) or "
+              "hold_command (send nothing, keep the last command)"),
     ParamSpec("real_time_factor", PLANT, FLOAT, 1.0, "paced mode: simulated seconds per wall second"),
     ParamSpec("clock_every_samples", PLANT, INT, 20, "publish /clock every this many samples"),
     ParamSpec("lockstep_peers", PLANT, INT, 2,

@@ -82,6 +82,15 @@ class SteadyState:
         """[x*_1, ..., x*_{n+1}] as floats."""
         return self._fn(*yr_derivs, *estimates, *exo)
 
+    def estimate_labels(self) -> list[str]:
+        """The estimates this takes, in the paper's notation z_<i>_<j> = z^_{i,j} (j = k + 2 for d_i^(k)):
+        the layout of :meth:`ObserverBank.labels` and of the ``disturbance_estimates`` topic."""
+        out = []
+        for s in self.estimate_symbols:
+            i, k = s.name[1:].split("_")
+            out.append(f"z_{i}_{int(k) + 2}")
+        return out
+
     def pretty(self) -> list[str]:
         """The derived expressions with d<i>_<k> standing for z^_{i,k+2}."""
         return [f"x*_{i + 1} = {sp.sstr(e)}" for i, e in enumerate(self.expressions)]

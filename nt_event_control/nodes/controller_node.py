@@ -12,8 +12,6 @@ from the next sample.
 """
 from __future__ import annotations
 
-import math
-
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, UInt64MultiArray
@@ -21,10 +19,13 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension, UInt64MultiArra
 from ..core.build import Reference, build_controller, build_law, build_model, pmsm_parameters
 from ..core.errors import ParameterError
 from ..core.params import CONTROLLER
+from ..core.validation import check_positive
+from .inputs import CLOCK_RESET, Reject, RejectCounter, SampleOrder, parse_estimates, parse_measurement
 from .common import (QOS_COMMAND, QOS_DECIDED, QOS_ESTIMATES, QOS_MEASUREMENT, TOPIC_COMMAND, TOPIC_DECIDED,
                      TOPIC_ESTIMATES, TOPIC_MEASUREMENT, StartupError, declare_core_parameters, parameter_values,
                      run_node, sample_index, set_parameters_result, stamp_to_ns)
 
+_LOSS_POLICIES = ("zero_feedforward", "hold_command")
 _LAW_PARAMS = {"high_gain_L", "gain_K", "lyapunov_P", "epsilon", "m", "m_bar"}
 
 
@@ -55,45 +56,102 @@ class ControllerNode(Node):
         self._cmd = Float64MultiArray()
         self._cmd.layout.dim = [MultiArrayDimension(label="u_q_volts", size=1, stride=1)]
         self._decided = UInt64MultiArray()
-        self._meas = {}     # sample -> (speed, i_q)
-        self._est = {}      # sample -> estimates
-        self.last_k = -1
+        if p["estimate_loss_policy"] not in _LOSS_POLICIES:
+            raise StartupError(f"parameter 'estimate_loss_policy': must be one of {', '.join(_LOSS_POLICIES)}, "
+                               f"got {p['estimate_loss_policy']!r}")
+        if p["estimate_timeout_samples"] < 1:
+            raise StartupError(f"parameter 'estimate_timeout_samples': must be >= 1, got {p['estimate_timeout_samples']}")
+        try:
+            reset_samples = int(round(check_positive("clock_reset_s", p["clock_reset_s"]) * self.fs))
+        except ParameterError as err:
+            raise StartupError(str(err)) from None
+        self.joint = p["joint_name"]
+        self.labels = self.ctrl.steady_state.estimate_labels()
+        self.meas_order = SampleOrder(reset_samples)
+        self.est_order = SampleOrder(reset_samples)
+        self.rejects = RejectCounter(self.get_logger())
+        self._zero_est = [0.0] * self.n_est
+        self._reset_timeline()
         self.decisions = []  # (k, u) at trigger instants
-        self.rejected = 0
+        self.stale_samples = 0  # samples decided (or skipped) under estimate_loss_policy
+
+    def _reset_timeline(self) -> None:
+        """Forget everything tied to the sample clock (start, or a clock reset)."""
+        self._meas = {}     # sample -> (speed, i_q), waiting for its estimates
+        self._est = {}      # sample -> estimates, waiting for its measurement
+        self.last_k = -1
+        self.first_k = None
+        self.last_est_k = None
+        self.estimates_stale = False
 
     # ---- inputs -------------------------------------------------------------------------
     def _on_measurement(self, msg: JointState) -> None:
-        try:
-            speed, i_q = msg.velocity[0], msg.effort[0]
-        except IndexError:
-            self.rejected += 1
-            return
-        if not (math.isfinite(speed) and math.isfinite(i_q)):
-            self.rejected += 1
-            return
         k = sample_index(stamp_to_ns(msg.header.stamp), self.fs)
+        try:
+            speed, i_q, _ = parse_measurement(msg, self.joint, with_voltage=False)
+            self.meas_order.check(k)
+        except Reject as err:
+            if err.cause == CLOCK_RESET:
+                self._clock_reset()
+            self.rejects(err, TOPIC_MEASUREMENT)
+            return
+        self.meas_order.accept(k)
+        if self.first_k is None:
+            self.first_k = k
         if k in self._est:
             self._decide(k, speed, i_q, self._est.pop(k))
+            return
+        newest = self.last_est_k if self.last_est_k is not None else self.first_k
+        if k - newest > self.params["estimate_timeout_samples"]:
+            self._decide_without_estimates(k, speed, i_q)
         else:
             self._meas[k] = (speed, i_q)
 
     def _on_estimates(self, msg: JointState) -> None:
-        est = list(msg.position)
-        if len(est) != self.n_est or not all(math.isfinite(v) for v in est):
-            self.rejected += 1
-            return
         k = sample_index(stamp_to_ns(msg.header.stamp), self.fs)
+        try:
+            est = parse_estimates(msg, self.labels)
+            self.est_order.check(k)
+        except Reject as err:
+            if err.cause == CLOCK_RESET:
+                self._clock_reset()
+            self.rejects(err, TOPIC_ESTIMATES)
+            return
+        self.est_order.accept(k)
+        self.last_est_k = k
         m = self._meas.pop(k, None)
-        if m is None:
-            self._est[k] = est
-        else:
+        if m is not None:
             self._decide(k, m[0], m[1], est)
+        elif k > self.last_k:
+            self._est[k] = est
+
+    def _clock_reset(self) -> None:
+        """The sample clock jumped back (a restarted simulation): start over like a fresh node."""
+        self._reset_timeline()
+        self.meas_order.last = self.est_order.last = None
+        self.ctrl.reset()
+        self.get_logger().warning("sample clock jumped back: controller state reset, next good sample fires")
+
+    def _decide_without_estimates(self, k: int, speed: float, i_q: float) -> None:
+        """Estimates are stale: apply estimate_loss_policy for sample k."""
+        self.stale_samples += 1
+        if not self.estimates_stale:
+            self.estimates_stale = True
+            self.get_logger().error(
+                f"disturbance estimates stale (none within {self.params['estimate_timeout_samples']} samples): "
+                f"policy {self.params['estimate_loss_policy']}")
+        if self.params["estimate_loss_policy"] == "zero_feedforward":
+            self._decide(k, speed, i_q, self._zero_est, fresh=False)
+        else:  # hold_command: no decision, the last command stays in force
+            self.last_k = k
+            self._meas = {j: v for j, v in self._meas.items() if j > k}
+            self._publish_decided(k)
 
     # ---- one sample ---------------------------------------------------------------------
-    def _decide(self, k: int, speed: float, i_q: float, est) -> None:
-        if k <= self.last_k:
-            self.rejected += 1
-            return
+    def _decide(self, k: int, speed: float, i_q: float, est, fresh: bool = True) -> None:
+        if fresh and self.estimates_stale:
+            self.estimates_stale = False
+            self.get_logger().info(f"disturbance estimates back at sample {k}")
         # drop pairs that can no longer complete (older than this sample)
         if self._meas:
             self._meas = {j: v for j, v in self._meas.items() if j > k}
@@ -104,10 +162,15 @@ class ControllerNode(Node):
         x = self.pm.state(speed, i_q, exo[0])
         dec = self.ctrl.step(t, x, self.ref.derivatives(t), est, exo)
         self.last_k = k
+        if dec.saturated:
+            self.get_logger().warning("command saturated at the voltage limit", throttle_duration_sec=1.0)
         if dec.fired:
             self._cmd.data = [dec.u]
             self.pub_cmd.publish(self._cmd)
             self.decisions.append((k, dec.u))
+        self._publish_decided(k)
+
+    def _publish_decided(self, k: int) -> None:
         self._decided.data = [k, self.ctrl.trigger_count]
         self.pub_decided.publish(self._decided)
 
@@ -133,8 +196,10 @@ class ControllerNode(Node):
         return set_parameters_result(True)
 
     def on_exit(self) -> int:
+        rejected = ", ".join(f"{c}={n}" for c, n in sorted(self.rejects.counts.items())) or "none"
         self.get_logger().info(f"controller summary: samples={self.last_k + 1}, triggers={self.trigger_count}, "
-                               f"saturated={self.ctrl.saturation_count}, rejected={self.rejected}")
+                               f"saturated={self.ctrl.saturation_count}, stale_estimate_samples={self.stale_samples}, "
+                               f"rejected: {rejected}")
         return 0
 
 

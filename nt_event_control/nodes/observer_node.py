@@ -8,14 +8,14 @@ reference and no jump handling.
 """
 from __future__ import annotations
 
-import math
-
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from ..core.build import build_observer, observer_exo, pmsm_parameters
 from ..core.errors import ParameterError
 from ..core.params import OBSERVER
+from ..core.validation import check_positive
+from .inputs import CLOCK_RESET, Reject, RejectCounter, SampleOrder, parse_measurement
 from .common import (QOS_ESTIMATES, QOS_MEASUREMENT, TOPIC_ESTIMATES, TOPIC_MEASUREMENT, StartupError,
                      declare_core_parameters, parameter_values, run_node, sample_index, set_parameters_result,
                      stamp_to_ns)
@@ -41,31 +41,34 @@ class ObserverNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._out = JointState()
         self._out.name = self.bank.labels()
+        try:
+            self.order = SampleOrder(int(round(check_positive("clock_reset_s", p["clock_reset_s"]) * self.fs)))
+        except ParameterError as err:
+            raise StartupError(str(err)) from None
+        self.rejects = RejectCounter(self.get_logger())
         self.prev_k = None
         self.prev_x0 = None
         self.samples = 0
-        self.rejected = 0
+        self.missed_samples = 0
 
     def _on_measurement(self, msg: JointState) -> None:
+        k = sample_index(stamp_to_ns(msg.header.stamp), self.fs)
         try:
-            speed, i_q, u_applied = msg.velocity[0], msg.effort[0], msg.effort[1]
-        except IndexError:
-            self.rejected += 1
+            speed, i_q, u_applied = parse_measurement(msg, self.joint, with_voltage=True)
+            self.order.check(k)
+        except Reject as err:
+            if err.cause == CLOCK_RESET:
+                self.prev_k = None  # start again from the next good sample
+            self.rejects(err, TOPIC_MEASUREMENT)
             return
-        if not (math.isfinite(speed) and math.isfinite(i_q) and math.isfinite(u_applied)):
-            self.rejected += 1
-            return
-        ns = stamp_to_ns(msg.header.stamp)
-        k = sample_index(ns, self.fs)
+        self.order.accept(k)
         x0 = self.pm.state(speed, i_q, 0.0)
         if self.prev_k is None:
             self.bank.reset(x0)
         else:
             gap = k - self.prev_k
-            if gap <= 0:
-                self.rejected += 1
-                return
-            for _ in range(gap):  # a missed sample: hold its inputs (reported as gaps)
+            self.missed_samples += gap - 1
+            for _ in range(gap):  # a missed sample: hold its inputs (counted in missed_samples)
                 self.bank.step(self.prev_x0, self.b * u_applied, self.exo)
         self.prev_k, self.prev_x0 = k, x0
         self.samples += 1
