@@ -171,8 +171,11 @@ def test_installed_nodes_as_three_processes_close_the_loop(tmp_path, monkeypatch
     counter = CommandCounter(domain_id)
     procs = {}
     try:
+        # a reference step at 50 ms fires a burst of consecutive triggers across the process boundary
+        burst = ["-p", "controller:reference_times_s:=[0.0,0.05]", "-p", "controller:reference_speed_rpm:=[500.0,1500.0]"]
         for name in ("observer", "controller"):
-            procs[name] = Proc(name, [exes[name]] + base + sim_time, env, str(tmp_path))
+            procs[name] = Proc(name, [exes[name]] + base + sim_time + (burst if name == "controller" else []),
+                               env, str(tmp_path))
         # The counter must be matched before the first command: the topic is volatile.
         spin_until(counter, lambda: counter.sub.get_publisher_count() >= 1, deadline,
                    "the controller's u_q_command publisher to match the counter")
