@@ -12,7 +12,7 @@ from .controller import EventTriggeredController
 from .errors import ParameterError
 from .model import StrictFeedbackModel
 from .observer import ObserverBank
-from .pmsm import OBSERVER_EXO, PMSMParameters, PMSMPlant
+from .pmsm import OBSERVER_EXO, PMSMParameters, PMSMPlant, overcurrent_trip_current
 from .reference import ExpressionReference, Schedule, rpm_to_rad_s
 from .robot_arm import StrictFeedbackPlant, robot_arm_model
 from .steady_state import SteadyState
@@ -116,10 +116,12 @@ def build_plant(params, model: StrictFeedbackModel | None = None):
     dt = sample_period(params)
     if params["model"] == "pmsm":
         load = Schedule(params["load_times_s"], params["load_torque_nm"], "load_times_s", "load_torque_nm")
-        plant = PMSMPlant(pmsm_parameters(params), dt, rpm_to_rad_s(params["initial_speed_rpm"]), load(0.0),
+        pm = pmsm_parameters(params)
+        plant = PMSMPlant(pm, dt, rpm_to_rad_s(params["initial_speed_rpm"]), load(0.0),
                           speed_noise_rad_s=rpm_to_rad_s(params["speed_noise_rpm"]),
                           current_noise_a=params["current_noise_a"], noise_seed=params["noise_seed"],
-                          load_schedule=load)
+                          load_schedule=load,
+                          trip_current_a=overcurrent_trip_current(pm, params["overcurrent_trip_multiple"]))
         return plant
     model = model or build_model(params)
     return StrictFeedbackPlant(model, dt, params["initial_state"], params["disturbance_expressions"],

@@ -146,6 +146,12 @@ _PMSM_PLANT = [
     ParamSpec("speed_noise_rpm", PLANT, FLOAT, 0.0, "std of white noise on the measured speed", "rpm"),
     ParamSpec("current_noise_a", PLANT, FLOAT, 0.0, "std of white noise on the measured i_q", "A"),
     ParamSpec("noise_seed", PLANT, INT, 0, "seed of the sensor-noise generator (runs are repeatable)"),
+    ParamSpec("overcurrent_trip_multiple", PLANT, FLOAT, 4.5,
+              "the simulated drive trips when |i_q| exceeds this multiple of rated_current_a, and latches: "
+              "0 V from then on (>= 1; .inf: no trip)", "x rated current"),
+    ParamSpec("command_lease_s", PLANT, FLOAT, 0.5,
+              "liveliness lease the plant requests on u_q_command; a controller silent at the DDS level this "
+              "long is dead and the plant applies 0 V (>= the 0.25 s the controller offers)", "s"),
 ]
 _GENERIC_PLANT = [
     ParamSpec("initial_state", PLANT, FLOATS, [], "x(0)"),

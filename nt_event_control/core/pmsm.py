@@ -30,9 +30,10 @@ from dataclasses import dataclass
 import numpy as np
 import sympy as sp
 
+from .errors import ParameterError
 from .model import StrictFeedbackModel
 from .observer import zoh_discretize
-from .validation import check_nonnegative, check_positive
+from .validation import check_finite, check_nonnegative, check_positive
 
 OBSERVER_EXO = (0.0,)
 
@@ -97,11 +98,35 @@ class PMSMParameters:
         return speed, i_q
 
 
+def overcurrent_trip_current(params: PMSMParameters, multiple) -> float:
+    """The drive's over-current trip level [A]: ``multiple`` x the rated current.
+
+    ``multiple`` is the parameter ``overcurrent_trip_multiple``: a number >= 1
+    (below the rating the motor could not carry its rated current), or .inf for
+    no trip.
+    """
+    name = "overcurrent_trip_multiple"
+    if multiple == math.inf:
+        return math.inf
+    m = check_finite(name, multiple)
+    if not m >= 1.0:
+        raise ParameterError(name, f"must be >= 1 (a multiple of rated_current_a; .inf: no trip), got {m}")
+    return m * params.rated_current_a
+
+
 class PMSMPlant:
     """The physical PMSM, integrated exactly (ZOH in u_q and T_L) at the sample period.
 
     State: speed omega [rad/s], q-axis current i_q [A], rotor angle theta [rad].
     u_q is clipped to the voltage limit; ``voltage_clipped`` counts clipped samples.
+
+    **Over-current trip.**  When |i_q| exceeds ``trip_current_a`` at the end of a
+    sample, the drive trips and latches: from the next sample on it applies
+    u_q = 0 V whatever it is commanded, for the life of this object.
+    ``tripped`` is the latch, ``trip_i_q_a`` the current that tripped it and
+    ``trip_time_s`` the sample instant at which it was seen (set by
+    :meth:`advance`).  Without a trip the arithmetic is exactly that of an
+    untripped plant (the check only reads i_q).
 
     :meth:`measure` adds white Gaussian sensor noise (standard deviations
     ``speed_noise_rad_s`` and ``current_noise_a``, from a seeded generator so
@@ -110,7 +135,7 @@ class PMSMPlant:
 
     def __init__(self, params: PMSMParameters, dt: float, speed_rad_s: float = 0.0, load_torque_nm: float = 0.0,
                  speed_noise_rad_s: float = 0.0, current_noise_a: float = 0.0, noise_seed: int = 0,
-                 load_schedule=None):
+                 load_schedule=None, trip_current_a: float = math.inf):
         self.params = params
         self.dt = check_positive("sample period", dt)
         p = params
@@ -130,6 +155,10 @@ class PMSMPlant:
         self.current_noise = check_nonnegative("current_noise_a", current_noise_a)
         self.noise_seed = int(noise_seed)
         self.load_schedule = load_schedule  # T_L(t) [N m] for advance(); None: no load
+        self.trip_current = math.inf if trip_current_a == math.inf else check_positive("trip current", trip_current_a)
+        self.tripped = False
+        self.trip_i_q_a = None
+        self.trip_time_s = None
         self.reset(speed_rad_s, load_torque_nm)
 
     def reset(self, speed_rad_s: float, load_torque_nm: float = 0.0) -> None:
@@ -153,12 +182,17 @@ class PMSMPlant:
         The one per-sample plant update of both the offline simulator and the plant node.
         """
         tl = self.load_schedule(t) if self.load_schedule is not None else 0.0
-        return self.step(u_q, tl), tl
+        u_q = self.step(u_q, tl)
+        if self.tripped and self.trip_time_s is None:
+            self.trip_time_s = t + self.dt
+        return u_q, tl
 
     def step(self, u_q: float, load_torque_nm: float) -> float:
-        """Advance one sample with u_q [V] and T_L [N m] held; returns the applied (clipped) u_q."""
+        """Advance one sample with u_q [V] and T_L [N m] held; returns the applied u_q (clipped, 0 if tripped)."""
         lim = self.voltage_limit
-        if u_q > lim:
+        if self.tripped:
+            u_q = 0.0
+        elif u_q > lim:
             u_q = lim
             self.voltage_clipped += 1
         elif u_q < -lim:
@@ -169,4 +203,8 @@ class PMSMPlant:
         self.speed = r0[0] * w + r0[1] * i + r0[3] * u_q + r0[4] * load_torque_nm
         self.i_q = r1[0] * w + r1[1] * i + r1[3] * u_q + r1[4] * load_torque_nm
         self.theta = th + r2[0] * w + r2[1] * i + r2[3] * u_q + r2[4] * load_torque_nm
+        i = self.i_q
+        if (i > self.trip_current or i < -self.trip_current) and not self.tripped:
+            self.tripped = True
+            self.trip_i_q_a = i
         return u_q

@@ -26,9 +26,10 @@ import math
 import sys
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType, SetParametersResult
+from rclpy.duration import Duration
 from rclpy.exceptions import ParameterUninitializedException
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
 
 from ..core.errors import ParameterError
 from ..core.params import BOOL, BOOLS, FLOAT, FLOATS, INT, SHARED, STR, STRS, ParamSpec, specs_for
@@ -42,9 +43,28 @@ TOPIC_DECIDED = "lockstep/decided"
 QOS_MEASUREMENT = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.VOLATILE)
 QOS_ESTIMATES = QOS_MEASUREMENT
+# u_q_command also carries DDS liveliness, so that a plant or bridge can tell a dead controller from
+# event-triggered silence (which is normal and may last seconds).  AUTOMATIC: the controller's DDS
+# participant asserts it; the controller offers a 0.25 s lease.  A subscriber requests its own lease
+# (the plant: command_lease_s), compatible only if it is >= the offered one.  Volatile on purpose:
+# a late-joining plant gets no replay of old commands (it applies 0 V until the next trigger).
+COMMAND_LEASE_OFFERED_S = 0.25
 QOS_COMMAND = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.VOLATILE)
+                         durability=DurabilityPolicy.VOLATILE, liveliness=LivelinessPolicy.AUTOMATIC,
+                         liveliness_lease_duration=Duration(seconds=COMMAND_LEASE_OFFERED_S))
 QOS_DECIDED = QOS_MEASUREMENT
+
+
+def qos_command_subscription(lease_s: float) -> QoSProfile:
+    """The plant's side of QOS_COMMAND: a liveliness lease of ``lease_s`` (>= COMMAND_LEASE_OFFERED_S).
+
+    It requests the weakest kind, AUTOMATIC, so that publishers offering AUTOMATIC, MANUAL_BY_PARTICIPANT
+    or MANUAL_BY_TOPIC (with a lease <= ``lease_s``) are all compatible.
+    """
+    return QoSProfile(history=QOS_COMMAND.history, depth=QOS_COMMAND.depth, reliability=QOS_COMMAND.reliability,
+                      durability=QOS_COMMAND.durability, liveliness=LivelinessPolicy.AUTOMATIC,
+                      liveliness_lease_duration=Duration(nanoseconds=int(round(lease_s * 1e9))))
+
 
 _ROS_TYPE = {FLOAT: ParameterType.PARAMETER_DOUBLE, INT: ParameterType.PARAMETER_INTEGER,
              STR: ParameterType.PARAMETER_STRING, BOOL: ParameterType.PARAMETER_BOOL,

@@ -12,12 +12,27 @@ Publishes one ``joint_states`` message per sample and ``/clock``; applies each
 
 The physics is :class:`nt_event_control.core.pmsm.PMSMPlant`, the same object
 the offline simulator integrates.
+
+Faults (``docs/faults_plant.md``):
+
+* **dead or frozen controller**: the ``u_q_command`` subscription requests a DDS
+  liveliness lease of ``command_lease_s``; when no publisher of the topic is
+  alive any more (its alive count drops to 0 after having been > 0) the plant
+  applies the safe output u_q = 0 V from the next sample, logs one error and
+  counts it; it applies commands again as soon as they arrive.  Event-triggered
+  silence is *not* a fault: the controller's DDS participant keeps asserting
+  liveliness while it sends nothing;
+* **late join / restart**: the topic is volatile, so the plant receives no old
+  command and applies 0 V until the next trigger;
+* **over-current**: the simulated drive trips above ``overcurrent_trip_multiple``
+  x rated current and latches at 0 V (logged once, ``tripped`` in the summary).
 """
 from __future__ import annotations
 
 import math
 import time
 
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -26,9 +41,11 @@ from std_msgs.msg import Float64MultiArray, UInt64MultiArray
 from ..core.build import build_plant
 from ..core.errors import ParameterError
 from ..core.params import PLANT
-from .common import (QOS_COMMAND, QOS_DECIDED, QOS_MEASUREMENT, TOPIC_COMMAND, TOPIC_DECIDED, TOPIC_ESTIMATES,
-                     TOPIC_MEASUREMENT,
-                     StartupError, declare_core_parameters, ns_to_stamp, run_node, sample_ns)
+from .common import (COMMAND_LEASE_OFFERED_S, QOS_DECIDED, QOS_MEASUREMENT, TOPIC_COMMAND, TOPIC_DECIDED,
+                     TOPIC_ESTIMATES, TOPIC_MEASUREMENT, StartupError, declare_core_parameters, ns_to_stamp,
+                     qos_command_subscription, run_node, sample_ns)
+
+SAFE_U_Q_V = 0.0  # what the plant applies without a live controller, before the first command, and once tripped
 
 
 class PlantNode(Node):
@@ -49,13 +66,22 @@ class PlantNode(Node):
             raise StartupError(f"parameter 'clock_every_samples': must be >= 1, got {p['clock_every_samples']}")
         if not p["duration_s"] > 0:
             raise StartupError(f"parameter 'duration_s': must be > 0, got {p['duration_s']}")
+        lease = p["command_lease_s"]
+        if not (math.isfinite(lease) and lease >= COMMAND_LEASE_OFFERED_S):
+            raise StartupError(f"parameter 'command_lease_s': must be >= {COMMAND_LEASE_OFFERED_S} s, the liveliness "
+                               f"lease the controller offers on {TOPIC_COMMAND} (a shorter request is incompatible: "
+                               f"no command would arrive), got {lease}")
         self.fs = p["sample_rate_hz"]
         self.n_samples = int(round(p["duration_s"] * self.fs)) + 1
         self.lockstep = p["time_mode"] == "lockstep"
 
         self.pub_meas = self.create_publisher(JointState, TOPIC_MEASUREMENT, QOS_MEASUREMENT)
         self.pub_clock = self.create_publisher(Clock, "/clock", 10)
-        self.sub_cmd = self.create_subscription(Float64MultiArray, TOPIC_COMMAND, self._on_command, QOS_COMMAND)
+        self.sub_cmd = self.create_subscription(
+            Float64MultiArray, TOPIC_COMMAND, self._on_command, qos_command_subscription(lease),
+            event_callbacks=SubscriptionEventCallbacks(liveliness=self._on_command_liveliness,
+                                                       incompatible_qos=self._on_command_incompatible,
+                                                       message_lost=self._on_command_lost))
         self.sub_decided = self.create_subscription(UInt64MultiArray, TOPIC_DECIDED, self._on_decided, QOS_DECIDED)
 
         joint = p["joint_name"]
@@ -63,7 +89,7 @@ class PlantNode(Node):
         self._msg.name = [joint, joint + "_u_q"]
         self._clock_msg = Clock()
         self.k = 0                      # the sample whose measurement was published last
-        self.u_q = 0.0                  # command in force (V) before the first one arrives
+        self.u_q = SAFE_U_Q_V           # command in force (V); the safe value before the first one arrives
         self.u_applied = 0.0            # what was applied over [t_{k-1}, t_k)
         self.commands_received = 0
         self.decided_k = -1
@@ -72,6 +98,13 @@ class PlantNode(Node):
         self.record = {"speed": [], "i_q": [], "u_applied": [], "load": []}
         self.lag_samples = []           # paced: plant sample - controller's last decided sample
         self.command_log = []           # (sample at which it is applied, u_q)
+        self.controller_alive = False   # some u_q_command publisher is alive (DDS liveliness)
+        self.controller_lost = 0        # times the alive count dropped to 0 after having been alive
+        self.safe_log = []              # (sample from which 0 V applies, time.monotonic()) per loss
+        self.commands_lost = 0          # reported by DDS (message_lost); should stay 0
+        self._trip_logged = False
+        self._own_gid_prefix = None
+        self._in_process_noted = False
         self._started = False
         self._t0 = None
         # Start only when the loop is wired: a volatile first measurement sent before the
@@ -115,6 +148,59 @@ class PlantNode(Node):
         if self.lockstep:
             self._try_advance()
 
+    def _on_command_liveliness(self, info) -> None:
+        """Alive count of the u_q_command publishers changed (lease expired, publisher gone or back)."""
+        if info.alive_count > 0:
+            if not self.controller_alive and self.controller_lost:
+                self.get_logger().info(f"{TOPIC_COMMAND} publisher alive again; applying commands as they arrive "
+                                       f"(0 V until the next one)")
+            self.controller_alive = True
+            return
+        if not self.controller_alive:
+            return
+        if self._command_publisher_in_this_process():
+            # Fast DDS asserts AUTOMATIC liveliness to a reader in the *same* participant only when a
+            # message is written, so a silent controller in this process looks dead after one lease.
+            # It cannot die without this plant: not a fault (and no safe output in the in-process sim).
+            if not self._in_process_noted:
+                self._in_process_noted = True
+                self.get_logger().info(f"the {TOPIC_COMMAND} publisher runs in this process: its silence is not "
+                                       f"a lost controller (DDS does not assert its liveliness in-process)")
+            return
+        self.controller_alive = False
+        self.controller_lost += 1
+        self.u_q = SAFE_U_Q_V
+        self.safe_log.append((self.k + 1, time.monotonic()))
+        self.get_logger().error(
+            f"controller lost: no live {TOPIC_COMMAND} publisher (liveliness lease {self.params['command_lease_s']} s "
+            f"expired or publisher gone); applying the safe output u_q = {SAFE_U_Q_V} V from sample {self.k + 1} "
+            f"until a command arrives (loss {self.controller_lost})")
+
+    def _command_publisher_in_this_process(self) -> bool:
+        """Is some u_q_command publisher in this node's DDS participant (same GUID prefix, the first
+        12 bytes of the endpoint gid)?  False when that cannot be told."""
+        if self._own_gid_prefix is None:
+            for e in self.get_publishers_info_by_topic(TOPIC_MEASUREMENT):
+                if e.node_name == self.get_name() and e.node_namespace == self.get_namespace():
+                    self._own_gid_prefix = bytes(e.endpoint_gid)[:12]
+                    break
+            else:
+                return False
+        return any(bytes(e.endpoint_gid)[:12] == self._own_gid_prefix
+                   for e in self.get_publishers_info_by_topic(TOPIC_COMMAND))
+
+    def _on_command_incompatible(self, info) -> None:
+        self.get_logger().error(
+            f"a {TOPIC_COMMAND} publisher offers QoS incompatible with this plant (policy "
+            f"{getattr(info.last_policy_kind, 'name', info.last_policy_kind)}); publishers must be reliable with AUTOMATIC liveliness and a lease <= "
+            f"command_lease_s = {self.params['command_lease_s']} s (common.QOS_COMMAND); its commands are not "
+            f"received", throttle_duration_sec=5.0)
+
+    def _on_command_lost(self, info) -> None:
+        self.commands_lost += info.total_count_change
+        self.get_logger().error(f"{info.total_count_change} {TOPIC_COMMAND} message(s) lost in transport",
+                                throttle_duration_sec=1.0)
+
     # ---- time ---------------------------------------------------------------------------
     def _try_advance(self) -> None:
         while (not self.finished and self.decided_k == self.k
@@ -127,14 +213,17 @@ class PlantNode(Node):
         rec = self.record
         rec["speed"].append(self.plant.speed)
         rec["i_q"].append(self.plant.i_q)
+        # the last interval is integrated too (not published), as the offline simulator does, so the
+        # record and the clip and trip counts are the simulator's
+        u_applied, tl = self.plant.advance(self.u_q, t)
+        if self.plant.tripped and not self._trip_logged:
+            self._log_trip()
+        rec["load"].append(tl)
+        rec["u_applied"].append(u_applied)
         if self.k + 1 >= self.n_samples:
-            rec["load"].append(self.plant.load_schedule(t))
-            rec["u_applied"].append(self.u_q)
             self.finished = True
             return
-        self.u_applied, tl = self.plant.advance(self.u_q, t)
-        rec["load"].append(tl)
-        rec["u_applied"].append(self.u_applied)
+        self.u_applied = u_applied
         self.k += 1
         self._publish_measurement()
 
@@ -162,11 +251,25 @@ class PlantNode(Node):
             self._advance()
         self.lag_samples.append(self.k - self.decided_k)
 
+    def _log_trip(self) -> None:
+        self._trip_logged = True
+        pl = self.plant
+        self.get_logger().error(
+            f"over-current trip: |i_q| = {abs(pl.trip_i_q_a):.2f} A > {pl.trip_current:.2f} A "
+            f"({self.params['overcurrent_trip_multiple']:g} x rated) at t = {pl.trip_time_s:.6f} s; "
+            f"the drive is latched off and applies {SAFE_U_Q_V} V from now on")
+
     # ---- end ----------------------------------------------------------------------------
     def summary(self) -> dict:
+        pl = self.plant
         out = {"samples": self.k + 1, "commands_received": self.commands_received,
-               "controller_triggers": self.decided_triggers, "voltage_clipped_samples": self.plant.voltage_clipped,
-               "time_mode": self.params["time_mode"]}
+               "controller_triggers": self.decided_triggers, "voltage_clipped_samples": pl.voltage_clipped,
+               "time_mode": self.params["time_mode"], "tripped": pl.tripped,
+               "overcurrent_trips": int(pl.tripped), "controller_lost": self.controller_lost,
+               "commands_lost": self.commands_lost}
+        if pl.tripped:
+            out["trip_time_s"] = pl.trip_time_s
+            out["trip_i_q_a"] = pl.trip_i_q_a
         if self.lag_samples:
             lags = sorted(self.lag_samples)
             out["controller_lag_samples_median"] = lags[len(lags) // 2]
