@@ -21,7 +21,8 @@ import time
 import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.duration import Duration
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray
 
 PKG = "nt_event_control"
@@ -29,7 +30,8 @@ EXECUTABLES = ("plant", "observer", "controller")
 TOPIC_COMMAND = "u_q_command"
 # The topic contract's QoS for u_q_command, spelled out (checked against the package below).
 QOS_COMMAND = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.VOLATILE)
+                         durability=DurabilityPolicy.VOLATILE, liveliness=LivelinessPolicy.AUTOMATIC,
+                         liveliness_lease_duration=Duration(seconds=0.25))
 DURATION_S = 0.1
 EXPECTED_SAMPLES = 2001          # round(0.1 s * 20 kHz) + 1
 TIMEOUT_S = 120.0
