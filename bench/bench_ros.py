@@ -40,7 +40,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension, UInt64MultiArra
 from nt_event_control.nodes.common import (QOS_COMMAND, QOS_DECIDED, QOS_ESTIMATES,  # noqa: E402
                                            QOS_MEASUREMENT, TOPIC_COMMAND, TOPIC_DECIDED, TOPIC_ESTIMATES,
                                            TOPIC_MEASUREMENT, make_executor, ns_to_stamp, sample_ns,
-                                           stamp_to_ns)
+                                           stamp_to_ns, create_command_publisher)
 from nt_event_control.nodes.sim_main import build_nodes, run_lockstep  # noqa: E402
 
 RTF_GOAL = 0.3
@@ -212,7 +212,7 @@ class BareController(Node):
     def __init__(self, pattern: dict, **kw):
         super().__init__("bare_controller", **kw)
         self.fs, self.fire_at = pattern["fs"], pattern["trigger_samples"]
-        self.pub_cmd = self.create_publisher(Float64MultiArray, TOPIC_COMMAND, QOS_COMMAND)
+        self.pub_cmd = create_command_publisher(self)
         self.pub_decided = self.create_publisher(UInt64MultiArray, TOPIC_DECIDED, QOS_DECIDED)
         self.create_subscription(JointState, TOPIC_MEASUREMENT, self._on_measurement, QOS_MEASUREMENT)
         self.create_subscription(JointState, TOPIC_ESTIMATES, self._on_estimates, QOS_ESTIMATES)

@@ -90,14 +90,15 @@ class ControllerProcess:
     segments behind in /dev/shm (liveliness works the same over UDP loopback).
     """
 
-    def __init__(self, domain: Domain, workdir, name="controller", udp_only=False):
+    def __init__(self, domain: Domain, workdir, name="controller", udp_only=False, script=None):
         env = dict(os.environ)
         env.update({"ROS_DOMAIN_ID": str(domain.domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
                     "ROS_LOG_DIR": os.path.join(str(workdir), "ros_log"), "PYTHONUNBUFFERED": "1"})
         if udp_only:
             env["FASTDDS_BUILTIN_TRANSPORTS"] = "UDPv4"
         self.err_path = os.path.join(str(workdir), f"{name}.err")
-        argv = [sys.executable, "-m", "nt_event_control.nodes.controller_node"] + domain.args
+        entry = [script] if script else ["-m", "nt_event_control.nodes.controller_node"]
+        argv = [sys.executable] + entry + domain.args
         with open(self.err_path, "wb") as err:
             self.popen = subprocess.Popen(argv, env=env, cwd=ROOT, stdout=err, stderr=subprocess.STDOUT,
                                           stdin=subprocess.DEVNULL)

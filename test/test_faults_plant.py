@@ -20,8 +20,8 @@ from nt_event_control.core.build import build_plant, pmsm_parameters
 from nt_event_control.core.errors import ParameterError
 from nt_event_control.core.pmsm import PMSMPlant, overcurrent_trip_current
 from nt_event_control.core.simulator import build_loop, simulate
-from nt_event_control.nodes.common import (COMMAND_LEASE_OFFERED_S, QOS_COMMAND, QOS_DECIDED, QOS_ESTIMATES,
-                                           QOS_MEASUREMENT, StartupError)
+from nt_event_control.nodes.common import (COMMAND_LEASE_OFFERED_S, QOS_DECIDED, QOS_ESTIMATES, QOS_MEASUREMENT,
+                                           StartupError, create_command_publisher)
 from nt_event_control.nodes.observer_node import ObserverNode
 from nt_event_control.nodes.plant_node import PlantNode
 from nt_event_control.nodes.sim_main import build_nodes, run_lockstep
@@ -157,7 +157,7 @@ class StandInController:
         from std_msgs.msg import Float64MultiArray, UInt64MultiArray
         self.node = dom.add(rclpy.create_node("standin_controller", context=dom.context))
         self.msg_type = Float64MultiArray
-        self.pub_cmd = self.node.create_publisher(Float64MultiArray, "u_q_command", QOS_COMMAND)
+        self.pub_cmd = create_command_publisher(self.node)
         self.pub_decided = self.node.create_publisher(UInt64MultiArray, "lockstep/decided", QOS_DECIDED)
         self.pub_est = self.node.create_publisher(JointState, "disturbance_estimates", QOS_ESTIMATES)
         self.node.create_subscription(JointState, "disturbance_estimates", lambda m: None, QOS_ESTIMATES)
@@ -284,6 +284,33 @@ def test_dead_or_frozen_controller_gets_the_safe_output_within_the_lease(tmp_pat
                 os.kill(p.pid, signal.SIGCONT)
         for p in procs:
             p.stop()
+        dom.close()
+
+
+def test_hung_controller_gets_the_safe_output_within_the_lease(tmp_path):
+    """A controller whose callbacks are stuck (process and DDS threads alive) stops asserting its
+    MANUAL_BY_TOPIC liveliness; the plant goes to 0 V within the lease."""
+    lease = 0.5
+    dom = Domain(dict(QUIET, command_lease_s=lease))
+    proc = None
+    try:
+        script = os.path.join(os.path.dirname(os.path.abspath(__file__)), "hung_controller.py")
+        proc = ControllerProcess(dom, tmp_path, "hung_controller", udp_only=True, script=script)
+        plant = dom.add(PlantNode(context=dom.context))
+        dom.add(ObserverNode(context=dom.context))
+        witness = Witness(dom)
+        assert dom.spin_until(lambda: plant.commands_received >= 1 and plant.k > 50, timeout=60), (
+            "loop did not start:\n" + proc.output())
+        dom.spin_for(2 * lease)
+        assert plant.controller_lost == 0 and plant.u_q != 0.0
+        t0 = time.monotonic()
+        os.kill(proc.pid, signal.SIGUSR1)
+        t_plant, t_wire = _time_to_safe(dom, plant, witness, t0, 1, lease)
+        print(f"hung callback: safe output {t_plant:.3f} s after the hang (plant), on the wire {t_wire:.3f} s")
+        assert 0.0 < t_plant <= t_wire <= lease + LEASE_MARGIN_S
+    finally:
+        if proc is not None:
+            proc.kill()
         dom.close()
 
 

@@ -30,7 +30,7 @@ EXECUTABLES = ("plant", "observer", "controller")
 TOPIC_COMMAND = "u_q_command"
 # The topic contract's QoS for u_q_command, spelled out (checked against the package below).
 QOS_COMMAND = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.VOLATILE, liveliness=LivelinessPolicy.AUTOMATIC,
+                         durability=DurabilityPolicy.VOLATILE, liveliness=LivelinessPolicy.MANUAL_BY_TOPIC,
                          liveliness_lease_duration=Duration(seconds=0.25))
 DURATION_S = 0.1
 EXPECTED_SAMPLES = 2001          # round(0.1 s * 20 kHz) + 1

@@ -43,15 +43,32 @@ TOPIC_DECIDED = "lockstep/decided"
 QOS_MEASUREMENT = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.VOLATILE)
 QOS_ESTIMATES = QOS_MEASUREMENT
-# u_q_command also carries DDS liveliness, so that a plant or bridge can tell a dead controller from
-# event-triggered silence (which is normal and may last seconds).  AUTOMATIC: the controller's DDS
-# participant asserts it; the controller offers a 0.25 s lease.  A subscriber requests its own lease
-# (the plant: command_lease_s), compatible only if it is >= the offered one.  Volatile on purpose:
+# u_q_command also carries DDS liveliness, so that a plant or bridge can tell a dead or hung
+# controller from event-triggered silence (which is normal and may last seconds).  MANUAL_BY_TOPIC
+# with a 0.25 s lease: the publisher asserts it from a wall-clock timer of its own executor
+# (create_command_publisher), so a controller whose callbacks are stuck loses liveliness too, which
+# AUTOMATIC (asserted by the DDS layer) would not show.  A subscriber requests its own lease (the
+# plant: command_lease_s), compatible only if it is >= the offered one.  Volatile on purpose:
 # a late-joining plant gets no replay of old commands (it applies 0 V until the next trigger).
 COMMAND_LEASE_OFFERED_S = 0.25
 QOS_COMMAND = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.VOLATILE, liveliness=LivelinessPolicy.AUTOMATIC,
+                         durability=DurabilityPolicy.VOLATILE, liveliness=LivelinessPolicy.MANUAL_BY_TOPIC,
                          liveliness_lease_duration=Duration(seconds=COMMAND_LEASE_OFFERED_S))
+
+
+def create_command_publisher(node):
+    """The u_q_command publisher with its liveliness asserted every lease/3 of wall time.
+
+    Every publisher of u_q_command must be made here (or assert liveliness the same way): with
+    MANUAL_BY_TOPIC, a silent publisher that does not assert looks dead after 0.25 s.
+    """
+    from rclpy.clock import Clock, ClockType
+    from std_msgs.msg import Float64MultiArray
+
+    pub = node.create_publisher(Float64MultiArray, TOPIC_COMMAND, QOS_COMMAND)
+    pub.assert_liveliness()
+    node.create_timer(COMMAND_LEASE_OFFERED_S / 3.0, pub.assert_liveliness, clock=Clock(clock_type=ClockType.STEADY_TIME))
+    return pub
 QOS_DECIDED = QOS_MEASUREMENT
 
 

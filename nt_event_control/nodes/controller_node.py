@@ -21,8 +21,8 @@ from ..core.errors import ParameterError
 from ..core.params import CONTROLLER
 from ..core.validation import check_positive
 from .inputs import CLOCK_RESET, Reject, RejectCounter, SampleOrder, parse_estimates, parse_measurement
-from .common import (QOS_COMMAND, QOS_DECIDED, QOS_ESTIMATES, QOS_MEASUREMENT, TOPIC_COMMAND, TOPIC_DECIDED,
-                     TOPIC_ESTIMATES, TOPIC_MEASUREMENT, StartupError, declare_core_parameters, parameter_values,
+from .common import (QOS_DECIDED, QOS_ESTIMATES, QOS_MEASUREMENT, TOPIC_DECIDED, TOPIC_ESTIMATES,
+                     TOPIC_MEASUREMENT, StartupError, create_command_publisher, declare_core_parameters, parameter_values,
                      run_node, sample_index, set_parameters_result, stamp_to_ns)
 
 _LOSS_POLICIES = ("zero_feedforward", "hold_command")
@@ -48,7 +48,7 @@ class ControllerNode(Node):
         self.get_logger().info(f"P ({self.ctrl.law.p_source}): {self.ctrl.law.p_check.report()}")
         self.fs = p["sample_rate_hz"]
         self.n_est = len(self.ctrl.steady_state.estimate_symbols)
-        self.pub_cmd = self.create_publisher(Float64MultiArray, TOPIC_COMMAND, QOS_COMMAND)
+        self.pub_cmd = create_command_publisher(self)
         self.pub_decided = self.create_publisher(UInt64MultiArray, TOPIC_DECIDED, QOS_DECIDED)
         self.create_subscription(JointState, TOPIC_MEASUREMENT, self._on_measurement, QOS_MEASUREMENT)
         self.create_subscription(JointState, TOPIC_ESTIMATES, self._on_estimates, QOS_ESTIMATES)
