@@ -524,63 +524,49 @@ def test_law_and_observer_rules_through_pmsm_yaml_name_the_parameter(kind, rule,
     expect_parameter_error(lambda: _build_from_pmsm(overrides=overrides), name, *keywords)
 
 
-# ---------------------------------------------------------------- known core bugs found by the properties
-# Strict xfails: once the core is fixed each one XPASSes (= fails), and its marker should go.
+# ---------------------------------------------------------------- core bugs the properties found (now fixed)
 
 def _law(**kw):
     return NonRecursiveLaw(**{**dict(L=1.0, K=[2.5, 3.0], P=None, epsilon=1.0, m=0.0, m_bar=0.0, input_gain=1.0), **kw})
 
 
-_MARGINAL = ("check_hurwitz_coefficients compares np.roots real parts with 0 exactly; roots on the "
-             "imaginary axis come out at about -1e-16 and pass")
-
 
 @pytest.mark.filterwarnings("ignore::RuntimeWarning")  # scipy's Lyapunov solver: eigenvalue pair summing to 0
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason=_MARGINAL)
 @pytest.mark.parametrize("K", [
     [1.44, 1.44, 1.0],                      # (s + 1)(s^2 + 1.44): poles -1, +-1.2j; accepted, P ~ 2e15
     [0.14, 0.0, 1.5000000000000002, 0.0],   # (s^2 + 0.1)(s^2 + 1.4): error names lyapunov_P, not gain_K
 ])
-def test_known_bug_marginally_stable_K_is_not_hurwitz(K):
+def test_fixed_marginally_stable_K_is_not_hurwitz(K):
     expect_parameter_error(lambda: _law(K=K), "gain_K", "not Hurwitz")
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason=_MARGINAL)
 @pytest.mark.parametrize("channel,n,gains", [
     (1, 2, [1.0, 1.44, 1.44]),                    # spectral radius of Ad = 1: the estimates never settle
     (1, 3, [0.0, 1.5000000000000002, 0.0, 0.14]),
 ])
-def test_known_bug_marginally_stable_observer_gains_are_not_hurwitz(channel, n, gains):
+def test_fixed_marginally_stable_observer_gains_are_not_hurwitz(channel, n, gains):
     expect_parameter_error(lambda: ChannelObserver(channel, n, gains, 10.0, 1e-3), f"observer_gains_{channel}",
                            "not Hurwitz")
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="StrictFeedbackModel rejects NaN and 0 but not +-inf input_gain; every w is then NaN")
 @pytest.mark.parametrize("b", [math.inf, -math.inf])
-def test_known_bug_infinite_input_gain_is_rejected(b):
+def test_fixed_infinite_input_gain_is_rejected(b):
     expect_parameter_error(lambda: build_loop(load(
         "robot_arm.yaml", model="strict_feedback", f_expressions=["0", "0", "0"],
         disturbed_channels=[False, True, True], input_gain=b)), "input_gain", "finite")
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="NonRecursiveLaw does not check input_gain or the element types/shape of P itself "
-                          "(build.py's path is guarded by StrictFeedbackModel and params coercion)")
 @pytest.mark.parametrize("kw,name", [
     (dict(input_gain=0.0), "input_gain"),                # ZeroDivisionError
     (dict(input_gain=math.nan), "input_gain"),           # accepted, w is NaN
     (dict(P=[[1.0, 0.0], [0.0]]), "lyapunov_P"),         # ValueError from numpy
     (dict(P=["a", 0.0, 0.0, 1.0]), "lyapunov_P"),        # ValueError from numpy
 ])
-def test_known_bug_law_checks_its_own_input_gain_and_P(kw, name):
+def test_fixed_law_checks_its_own_input_gain_and_P(kw, name):
     expect_parameter_error(lambda: _law(**kw), name)
 
 
-@pytest.mark.xfail(strict=True, reason="check_p's eq. (15) test uses an absolute 1e-9; the rounding error of "
-                                       "A^T P + P A + I grows with |A| |P|, so the exact Lyapunov P is logged as "
-                                       "'does NOT satisfy eq. (15)'")
-def test_known_bug_default_lyapunov_P_is_reported_as_satisfying_eq15():
+def test_fixed_default_lyapunov_P_is_reported_as_satisfying_eq15():
     K = [1601.5625, 396.875, 92.0625, 6.5]  # poles -0.25 +- 8j, -3 +- 4j
     law = _law(K=K)
     assert law.p_source == "lyapunov" and law.p_check.eq15_holds, law.p_check.report()

@@ -16,7 +16,7 @@ import numpy as np
 
 from .errors import ParameterError
 from .lyapunov import PCheck, check_p, lyapunov_p
-from .validation import check_finite_vector, check_hurwitz_coefficients, check_nonnegative, check_positive
+from .validation import check_finite, check_finite_vector, check_hurwitz_coefficients, check_nonnegative, check_positive
 
 
 class NonRecursiveLaw:
@@ -51,11 +51,18 @@ class NonRecursiveLaw:
             p = lyapunov_p(K)
             self.p_source = "lyapunov"
         else:
-            flat = check_finite_vector("lyapunov_P", np.asarray(P, dtype=float).ravel().tolist())
+            try:
+                flat = np.asarray(P, dtype=float).ravel().tolist()
+            except (TypeError, ValueError):
+                raise ParameterError("lyapunov_P", f"must be {n * n} numbers (row-major {n}x{n}), got {P!r}") from None
+            flat = check_finite_vector("lyapunov_P", flat)
             if len(flat) != n * n:
                 raise ParameterError("lyapunov_P", f"needs {n * n} numbers (row-major {n}x{n}), got {len(flat)}")
             p = np.asarray(flat).reshape(n, n)
             self.p_source = "user"
+        b = check_finite("input_gain", input_gain)
+        if b == 0.0:
+            raise ParameterError("input_gain", "must be a finite non-zero number, got 0")
         self.p_check: PCheck = check_p(p, K)
         self.n, self.L, self.K, self.P = n, L, K, p
         self.epsilon, self.m, self.m_bar = epsilon, m, m_bar

@@ -65,4 +65,6 @@ def check_p(p: np.ndarray, k: list[float], name: str = "lyapunov_P") -> PCheck:
     a = companion_matrix(k)
     m = a.T @ p + p @ a + np.eye(n)
     top = float(np.max(np.linalg.eigvalsh(0.5 * (m + m.T))))
-    return PCheck(True, True, float(eig[0]), top <= 1e-9, top)
+    # rounding in A^T P + P A grows with |A| |P|: compare with a tolerance relative to that
+    tol = 1e-9 * max(1.0, float(np.linalg.norm(a, 2) * np.linalg.norm(p, 2)))
+    return PCheck(True, True, float(eig[0]), top <= tol, top)

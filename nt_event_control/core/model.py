@@ -15,6 +15,7 @@ are expressed in the units of u_tx (see equations.md, "Units of the trigger").
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
@@ -63,7 +64,7 @@ class StrictFeedbackModel:
         if len(self.disturbed) != n:
             raise ParameterError(
                 "disturbed_channels", f"needs {n} entries (one per channel), got {len(self.disturbed)}")
-        if not (self.input_gain == self.input_gain) or self.input_gain == 0.0:
+        if not math.isfinite(self.input_gain) or self.input_gain == 0.0:
             raise ParameterError("input_gain", "must be a finite non-zero number")
         if self.u_limit is not None and not self.u_limit > 0.0:
             raise ParameterError("u_limit", f"must be > 0, got {self.u_limit}")

@@ -55,10 +55,20 @@ def _elem(name: str, k: int, v) -> float:
 
 
 def check_hurwitz_coefficients(name: str, coeffs: Sequence[float], what: str = "") -> None:
-    """Monic polynomial s^r + c_1 s^{r-1} + ... + c_r (coeffs = [c_1..c_r]) must be Hurwitz."""
+    """Monic polynomial s^r + c_1 s^{r-1} + ... + c_r (coeffs = [c_1..c_r]) must be Hurwitz.
+
+    Every coefficient must be > 0 (necessary), and every root must have a real part below
+    -1e-9 x (1 + its magnitude): roots on the imaginary axis come out of ``np.roots`` at about
+    -1e-16 and must not pass.
+    """
+    label = what or "s^r + c_1 s^(r-1) + ... + c_r"
+    if any(not c > 0.0 for c in coeffs):
+        raise ParameterError(name, f"polynomial {label} with coefficients {list(coeffs)} is not Hurwitz "
+                                   f"(every coefficient must be > 0)")
     roots = np.roots([1.0] + list(coeffs))
-    if len(roots) and np.max(roots.real) >= 0.0:
-        worst = roots[np.argmax(roots.real)]
+    margin = -1e-9 * (1.0 + np.abs(roots))
+    if len(roots) and np.any(roots.real >= margin):
+        worst = roots[np.argmax(roots.real - margin)]
         raise ParameterError(
-            name, f"polynomial {what or 's^r + c_1 s^(r-1) + ... + c_r'} with coefficients "
-                  f"{list(coeffs)} is not Hurwitz (root {worst:.4g} has real part >= 0)")
+            name, f"polynomial {label} with coefficients {list(coeffs)} is not Hurwitz "
+                  f"(root {worst:.4g} has real part >= 0, to rounding)")
