@@ -1,8 +1,12 @@
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
+
 from glob import glob
 import os
 
 from setuptools import find_packages
 from setuptools import setup
+
 
 package_name = 'nt_event_control'
 
@@ -11,20 +15,23 @@ setup(
     version='0.1.0',
     packages=find_packages(exclude=['test']),
     data_files=[
-        ('share/ament_index/resource_index/packages',
-            ['resource/' + package_name]),
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-        (os.path.join('share', package_name, 'config'),
-            sorted(glob(os.path.join('config', '*.yaml')))),
-        (os.path.join('share', package_name, 'launch'),
-            sorted(glob(os.path.join('launch', '*.py')))),
+        (
+            os.path.join('share', package_name, 'config'),
+            sorted(glob(os.path.join('config', '*.yaml'))),
+        ),
+        (
+            os.path.join('share', package_name, 'launch'),
+            sorted(glob(os.path.join('launch', '*.py'))),
+        ),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
     maintainer='nt_event_control maintainers',
     maintainer_email='maintainers@nt-event-control.invalid',
     description='Event-based control: rclpy nodes (plant, observer, '
-                'controller, sim) around a ROS-free numerical core.',
+    'controller, sim) around a ROS-free numerical core.',
     license='Apache-2.0',
     tests_require=['pytest'],
     entry_points={

@@ -1,4 +1,8 @@
-"""Benchmark of the ROS-free core (prints figures; not a test).
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
+
+"""
+Benchmark of the ROS-free core (prints figures; not a test).
 
     python bench/bench_core.py [--repeats 3] [--params-file config/pmsm.yaml]
 
@@ -8,6 +12,7 @@
    sample), in microseconds: median over blocks of 10,000 samples replayed
    from a recorded run.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -17,22 +22,27 @@ import statistics
 import sys
 import time
 
+
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from nt_event_control.core.build import observer_exo  # noqa: E402
-from nt_event_control.core.params import read_params_file, resolve  # noqa: E402
-from nt_event_control.core.simulator import build_loop, simulate  # noqa: E402
+from nt_event_control.core.params import read_params_file  # noqa: E402
+from nt_event_control.core.params import resolve  # noqa: E402
+from nt_event_control.core.simulator import build_loop  # noqa: E402
+from nt_event_control.core.simulator import simulate  # noqa: E402
 
 
 def main() -> int:
     ap = argparse.ArgumentParser()
     here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    ap.add_argument("--params-file", default=os.path.join(here, "config", "pmsm.yaml"))
-    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument('--params-file', default=os.path.join(here, 'config', 'pmsm.yaml'))
+    ap.add_argument('--repeats', type=int, default=3)
     args = ap.parse_args()
     params = resolve(read_params_file(args.params_file))
-    print(f"python {platform.python_version()} on {platform.machine()}, {os.cpu_count()} cores")
-    print(f"scenario: {params['duration_s']} s at {params['sample_rate_hz']:.0f} Hz, m = {params['m']} V")
+    print(f'python {platform.python_version()} on {platform.machine()}, {os.cpu_count()} cores')
+    print(
+        f'scenario: {params["duration_s"]} s at {params["sample_rate_hz"]:.0f} Hz, m = {params["m"]} V'
+    )
 
     walls = []
     trace = None
@@ -42,8 +52,10 @@ def main() -> int:
         walls.append(time.perf_counter() - t0)
     med = statistics.median(walls)
     n = trace.t.size
-    print(f"offline simulator: {n} samples, wall median {med:.3f} s (runs: {', '.join(f'{w:.3f}' for w in walls)}), "
-          f"{params['duration_s'] / med:.1f}x real time, {1e6 * med / n:.2f} us/sample (plant + observer + controller + recording)")
+    print(
+        f'offline simulator: {n} samples, wall median {med:.3f} s (runs: {", ".join(f"{w:.3f}" for w in walls)}), '
+        f'{params["duration_s"] / med:.1f}x real time, {1e6 * med / n:.2f} us/sample (plant + observer + controller + recording)'
+    )
 
     # per-sample observer + controller cost, replaying the recorded measurements
     loop = build_loop(params)
@@ -51,13 +63,14 @@ def main() -> int:
     b = loop.model.input_gain
     obs_exo = observer_exo(params)
     pm_state = None
-    if params["model"] == "pmsm":
+    if params['model'] == 'pmsm':
         from nt_event_control.core.build import pmsm_parameters
+
         pm_state = pmsm_parameters(params).state
-    fs = params["sample_rate_hz"]
-    speed = trace.signals["speed_rpm"] * (3.141592653589793 / 30.0) if pm_state else None
-    iq = trace.signals["i_q_a"] if pm_state else None
-    u_app = trace.signals["u_q_applied_v"] if pm_state else trace.u
+    fs = params['sample_rate_hz']
+    speed = trace.signals['speed_rpm'] * (3.141592653589793 / 30.0) if pm_state else None
+    iq = trace.signals['i_q_a'] if pm_state else None
+    u_app = trace.signals['u_q_applied_v'] if pm_state else trace.u
     block = 10000
     costs = []
     x0_prev = None
@@ -79,11 +92,13 @@ def main() -> int:
             ctrl.step(t, x, ref.derivatives(t), bank.estimates, exo)
             x0_prev = x0
         costs.append((time.perf_counter() - t0) / block * 1e6)
-    print(f"observer + controller per sample: median {statistics.median(costs):.2f} us "
-          f"(min {min(costs):.2f}, max {max(costs):.2f}, {len(costs)} blocks of {block}); "
-          f"budget at {fs:.0f} Hz: {1e6 / fs:.0f} us")
+    print(
+        f'observer + controller per sample: median {statistics.median(costs):.2f} us '
+        f'(min {min(costs):.2f}, max {max(costs):.2f}, {len(costs)} blocks of {block}); '
+        f'budget at {fs:.0f} Hz: {1e6 / fs:.0f} us'
+    )
     return 0
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())

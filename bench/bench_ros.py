@@ -1,4 +1,8 @@
-"""Benchmark of the ROS lockstep loop against the bare message rate (prints figures; not a test).
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
+
+"""
+Benchmark of the ROS lockstep loop against the bare message rate (prints figures; not a test).
 
     python bench/bench_ros.py [--duration 1.0] [--repeats 3] [--params-file config/pmsm.yaml]
 
@@ -16,6 +20,7 @@
 Each is measured ``--repeats`` times (interleaved) and the medians are quoted, with the
 issue's goals: real-time factor >= 0.3 and loop rate >= 0.5 x bare rate.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -25,23 +30,36 @@ import statistics
 import sys
 import time
 
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 # Stay off other DDS traffic on the machine (override by setting these).
-os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-os.environ.setdefault("ROS_DOMAIN_ID", str(random.randint(100, 200)))
+os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+os.environ.setdefault('ROS_DOMAIN_ID', str(random.randint(100, 200)))
 
+from nt_event_control.nodes.common import create_command_publisher  # noqa: E402
+from nt_event_control.nodes.common import make_executor  # noqa: E402
+from nt_event_control.nodes.common import ns_to_stamp  # noqa: E402
+from nt_event_control.nodes.common import QOS_COMMAND  # noqa: E402
+from nt_event_control.nodes.common import QOS_DECIDED  # noqa: E402
+from nt_event_control.nodes.common import QOS_ESTIMATES  # noqa: E402
+from nt_event_control.nodes.common import QOS_MEASUREMENT  # noqa: E402
+from nt_event_control.nodes.common import sample_ns  # noqa: E402
+from nt_event_control.nodes.common import stamp_to_ns  # noqa: E402
+from nt_event_control.nodes.common import TOPIC_COMMAND  # noqa: E402
+from nt_event_control.nodes.common import TOPIC_DECIDED  # noqa: E402
+from nt_event_control.nodes.common import TOPIC_ESTIMATES  # noqa: E402
+from nt_event_control.nodes.common import TOPIC_MEASUREMENT  # noqa: E402
+from nt_event_control.nodes.sim_main import build_nodes  # noqa: E402
+from nt_event_control.nodes.sim_main import run_lockstep  # noqa: E402
 import rclpy  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension, UInt64MultiArray  # noqa: E402
+from std_msgs.msg import Float64MultiArray  # noqa: E402
+from std_msgs.msg import MultiArrayDimension  # noqa: E402
+from std_msgs.msg import UInt64MultiArray  # noqa: E402
 
-from nt_event_control.nodes.common import (QOS_COMMAND, QOS_DECIDED, QOS_ESTIMATES,  # noqa: E402
-                                           QOS_MEASUREMENT, TOPIC_COMMAND, TOPIC_DECIDED, TOPIC_ESTIMATES,
-                                           TOPIC_MEASUREMENT, make_executor, ns_to_stamp, sample_ns,
-                                           stamp_to_ns, create_command_publisher)
-from nt_event_control.nodes.sim_main import build_nodes, run_lockstep  # noqa: E402
 
 RTF_GOAL = 0.3
 RATIO_GOAL = 0.5
@@ -72,7 +90,7 @@ class SampleClock:
 def in_context(ros_args, body):
     """Run body(context) in a fresh rclpy Context initialised with ros_args."""
     context = rclpy.Context()
-    rclpy.init(args=["bench_ros"] + ros_args, context=context)
+    rclpy.init(args=['bench_ros'] + ros_args, context=context)
     try:
         return body(context)
     finally:
@@ -106,7 +124,7 @@ def instrument(plant, clock: SampleClock) -> None:
 
 def run_loop(params_file: str, duration: float) -> dict:
     """One lockstep run of the three real nodes; figures and the message pattern it produced."""
-    ros_args = ["--ros-args", "--params-file", params_file, "-p", f"duration_s:={duration!r}"]
+    ros_args = ['--ros-args', '--params-file', params_file, '-p', f'duration_s:={duration!r}']
 
     def body(context):
         plant, observer, controller, counter_node, counter = build_nodes(context=context)
@@ -120,12 +138,22 @@ def run_loop(params_file: str, duration: float) -> dict:
                 n.destroy_node()
         samples = plant.k + 1
         if not controller.trigger_count == plant.commands_received == counter.count:
-            raise RuntimeError(f"message counts differ: triggers {controller.trigger_count}, plant received "
-                               f"{plant.commands_received}, counter saw {counter.count}")
-        return {"samples": samples, "wall": clock.wall, "sim_s": plant.k / plant.fs, "fs": plant.fs,
-                "triggers": controller.trigger_count, "trigger_samples": {k for k, _ in controller.decisions},
-                "n_estimates": len(observer.bank.labels()), "clock_every": plant.params["clock_every_samples"],
-                "peers": plant.params["lockstep_peers"], "executor": executor_name(context)}
+            raise RuntimeError(
+                f'message counts differ: triggers {controller.trigger_count}, plant received '
+                f'{plant.commands_received}, counter saw {counter.count}'
+            )
+        return {
+            'samples': samples,
+            'wall': clock.wall,
+            'sim_s': plant.k / plant.fs,
+            'fs': plant.fs,
+            'triggers': controller.trigger_count,
+            'trigger_samples': {k for k, _ in controller.decisions},
+            'n_estimates': len(observer.bank.labels()),
+            'clock_every': plant.params['clock_every_samples'],
+            'peers': plant.params['lockstep_peers'],
+            'executor': executor_name(context),
+        }
 
     return in_context(ros_args, body)
 
@@ -135,15 +163,19 @@ class BarePlant(Node):
     """The plant's messages and lockstep rule, no physics."""
 
     def __init__(self, pattern: dict, clock: SampleClock, **kw):
-        super().__init__("bare_plant", **kw)
-        self.fs, self.n_samples, self.every = pattern["fs"], pattern["samples"], pattern["clock_every"]
-        self.peers, self.clock = pattern["peers"], clock
+        super().__init__('bare_plant', **kw)
+        self.fs, self.n_samples, self.every = (
+            pattern['fs'],
+            pattern['samples'],
+            pattern['clock_every'],
+        )
+        self.peers, self.clock = pattern['peers'], clock
         self.pub_meas = self.create_publisher(JointState, TOPIC_MEASUREMENT, QOS_MEASUREMENT)
-        self.pub_clock = self.create_publisher(Clock, "/clock", 10)
+        self.pub_clock = self.create_publisher(Clock, '/clock', 10)
         self.create_subscription(Float64MultiArray, TOPIC_COMMAND, self._on_command, QOS_COMMAND)
         self.create_subscription(UInt64MultiArray, TOPIC_DECIDED, self._on_decided, QOS_DECIDED)
         self._msg = JointState()
-        self._msg.name = ["motor", "motor_u_q"]
+        self._msg.name = ['motor', 'motor_u_q']
         self._clock_msg = Clock()
         self.k = 0
         self.commands_received = 0
@@ -152,8 +184,11 @@ class BarePlant(Node):
         self._timer = self.create_timer(0.01, self._try_start)
 
     def _try_start(self) -> None:
-        if (self.pub_meas.get_subscription_count() >= self.peers
-                and self.count_publishers(TOPIC_DECIDED) >= 1 and self.count_subscribers(TOPIC_ESTIMATES) >= 1):
+        if (
+            self.pub_meas.get_subscription_count() >= self.peers
+            and self.count_publishers(TOPIC_DECIDED) >= 1
+            and self.count_subscribers(TOPIC_ESTIMATES) >= 1
+        ):
             self._timer.cancel()
             self.clock.mark_start()
             self._publish()
@@ -167,8 +202,11 @@ class BarePlant(Node):
         self._try_advance()
 
     def _try_advance(self) -> None:
-        while (not self.finished and self.decided_k == self.k
-               and self.commands_received >= self.decided_triggers):
+        while (
+            not self.finished
+            and self.decided_k == self.k
+            and self.commands_received >= self.decided_triggers
+        ):
             if self.k + 1 >= self.n_samples:
                 self.finished = True
                 self.clock.mark_end()
@@ -180,8 +218,8 @@ class BarePlant(Node):
         msg = self._msg
         ns = sample_ns(self.k, self.fs)
         ns_to_stamp(ns, msg.header.stamp)
-        msg.position = [0.0, float("nan")]
-        msg.velocity = [0.0, float("nan")]
+        msg.position = [0.0, float('nan')]
+        msg.velocity = [0.0, float('nan')]
         msg.effort = [0.0, 0.0]
         if self.k % self.every == 0:
             ns_to_stamp(ns, self._clock_msg.clock)
@@ -193,11 +231,13 @@ class BareObserver(Node):
     """One estimates message per measurement, same stamp, same length."""
 
     def __init__(self, n_estimates: int, **kw):
-        super().__init__("bare_observer", **kw)
+        super().__init__('bare_observer', **kw)
         self.pub = self.create_publisher(JointState, TOPIC_ESTIMATES, QOS_ESTIMATES)
-        self.create_subscription(JointState, TOPIC_MEASUREMENT, self._on_measurement, QOS_MEASUREMENT)
+        self.create_subscription(
+            JointState, TOPIC_MEASUREMENT, self._on_measurement, QOS_MEASUREMENT
+        )
         self._out = JointState()
-        self._out.name = [f"z_{i}" for i in range(n_estimates)]
+        self._out.name = [f'z_{i}' for i in range(n_estimates)]
         self._values = [0.0] * n_estimates
 
     def _on_measurement(self, msg) -> None:
@@ -210,16 +250,18 @@ class BareController(Node):
     """Pairs measurement and estimates by stamp; commands at the real run's trigger samples."""
 
     def __init__(self, pattern: dict, **kw):
-        super().__init__("bare_controller", **kw)
-        self.fs, self.fire_at = pattern["fs"], pattern["trigger_samples"]
+        super().__init__('bare_controller', **kw)
+        self.fs, self.fire_at = pattern['fs'], pattern['trigger_samples']
         self.pub_cmd = create_command_publisher(self)
         self.pub_decided = self.create_publisher(UInt64MultiArray, TOPIC_DECIDED, QOS_DECIDED)
-        self.create_subscription(JointState, TOPIC_MEASUREMENT, self._on_measurement, QOS_MEASUREMENT)
+        self.create_subscription(
+            JointState, TOPIC_MEASUREMENT, self._on_measurement, QOS_MEASUREMENT
+        )
         self.create_subscription(JointState, TOPIC_ESTIMATES, self._on_estimates, QOS_ESTIMATES)
         self._cmd = Float64MultiArray()
-        self._cmd.layout.dim = [MultiArrayDimension(label="u_q_volts", size=1, stride=1)]
+        self._cmd.layout.dim = [MultiArrayDimension(label='u_q_volts', size=1, stride=1)]
         self._decided = UInt64MultiArray()
-        self._pending = set()   # stamps that have one of the pair
+        self._pending = set()  # stamps that have one of the pair
         self.triggers = 0
 
     def _on_measurement(self, msg) -> None:
@@ -249,61 +291,89 @@ def run_bare(pattern: dict) -> dict:
         clock = SampleClock()
         plant = BarePlant(pattern, clock, context=context)
         controller = BareController(pattern, context=context)
-        counter_node = rclpy.create_node("bare_command_counter", context=context)
-        counter_node.create_subscription(Float64MultiArray, TOPIC_COMMAND, lambda _m: None, QOS_COMMAND)
-        nodes = [plant, BareObserver(pattern["n_estimates"], context=context), controller, counter_node]
+        counter_node = rclpy.create_node('bare_command_counter', context=context)
+        counter_node.create_subscription(
+            Float64MultiArray, TOPIC_COMMAND, lambda _m: None, QOS_COMMAND
+        )
+        nodes = [
+            plant,
+            BareObserver(pattern['n_estimates'], context=context),
+            controller,
+            counter_node,
+        ]
         try:
             run_lockstep(plant, nodes, timeout_s=TIMEOUT_S)
         finally:
             for n in nodes:
                 n.destroy_node()
-        if controller.triggers != pattern["triggers"] or plant.k + 1 != pattern["samples"]:
-            raise RuntimeError(f"bare run diverged: {plant.k + 1} samples, {controller.triggers} commands")
-        return {"samples": plant.k + 1, "wall": clock.wall}
+        if controller.triggers != pattern['triggers'] or plant.k + 1 != pattern['samples']:
+            raise RuntimeError(
+                f'bare run diverged: {plant.k + 1} samples, {controller.triggers} commands'
+            )
+        return {'samples': plant.k + 1, 'wall': clock.wall}
 
     return in_context([], body)
 
 
 # ---- report -------------------------------------------------------------------------------
-def runs_text(values, fmt="{:.3f}") -> str:
-    return ", ".join(fmt.format(v) for v in values)
+def runs_text(values, fmt='{:.3f}') -> str:
+    return ', '.join(fmt.format(v) for v in values)
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--duration", type=float, default=1.0, help="simulated seconds per run (duration_s)")
-    ap.add_argument("--repeats", type=int, default=3, help="runs of each measurement; medians are quoted")
-    ap.add_argument("--params-file", default=os.path.join(ROOT, "config", "pmsm.yaml"))
+    ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    ap.add_argument(
+        '--duration', type=float, default=1.0, help='simulated seconds per run (duration_s)'
+    )
+    ap.add_argument(
+        '--repeats', type=int, default=3, help='runs of each measurement; medians are quoted'
+    )
+    ap.add_argument('--params-file', default=os.path.join(ROOT, 'config', 'pmsm.yaml'))
     args = ap.parse_args(argv)
 
     loops, bares = [], []
     for i in range(args.repeats):
         loops.append(run_loop(args.params_file, args.duration))
         bares.append(run_bare(loops[-1]))
-        print(f"run {i + 1}/{args.repeats}: loop {loops[-1]['wall']:.3f} s, bare {bares[-1]['wall']:.3f} s",
-              file=sys.stderr, flush=True)
+        print(
+            f'run {i + 1}/{args.repeats}: loop {loops[-1]["wall"]:.3f} s, bare {bares[-1]["wall"]:.3f} s',
+            file=sys.stderr,
+            flush=True,
+        )
 
     first = loops[0]
-    samples, sim_s = first["samples"], first["sim_s"]
-    wall = statistics.median(r["wall"] for r in loops)
-    loop_rate = statistics.median(r["samples"] / r["wall"] for r in loops)
-    bare_rate = statistics.median(r["samples"] / r["wall"] for r in bares)
+    samples, sim_s = first['samples'], first['sim_s']
+    wall = statistics.median(r['wall'] for r in loops)
+    loop_rate = statistics.median(r['samples'] / r['wall'] for r in loops)
+    bare_rate = statistics.median(r['samples'] / r['wall'] for r in bares)
     rtf = sim_s / wall
     ratio = loop_rate / bare_rate
-    print(f"rclpy executor: {first['executor']}, ROS_DOMAIN_ID {os.environ['ROS_DOMAIN_ID']}, "
-          f"{os.cpu_count()} cores")
-    print(f"scenario: {args.params_file}, duration_s {args.duration:g} -> {samples} samples at {first['fs']:.0f} Hz, "
-          f"{first['triggers']} triggers ({100 * first['triggers'] / samples:.1f} % of samples)")
-    print(f"(a) lockstep loop: wall median {wall:.3f} s (runs {runs_text(r['wall'] for r in loops)}), "
-          f"simulated {sim_s:.4f} s, real-time factor {rtf:.3f}, {loop_rate:,.0f} samples/s, "
-          f"{1e6 / loop_rate:.1f} us/sample")
-    print(f"(b) bare messages: wall median {statistics.median(r['wall'] for r in bares):.3f} s "
-          f"(runs {runs_text(r['wall'] for r in bares)}), {bare_rate:,.0f} samples/s, {1e6 / bare_rate:.1f} us/sample")
-    print(f"loop_rate / bare_rate = {ratio:.3f}")
-    print(f"goal real-time factor >= {RTF_GOAL}: {'met' if rtf >= RTF_GOAL else 'NOT met'} ({rtf:.3f})")
-    print(f"goal loop rate >= {RATIO_GOAL} x bare rate: {'met' if ratio >= RATIO_GOAL else 'NOT met'} ({ratio:.3f})")
+    print(
+        f'rclpy executor: {first["executor"]}, ROS_DOMAIN_ID {os.environ["ROS_DOMAIN_ID"]}, '
+        f'{os.cpu_count()} cores'
+    )
+    print(
+        f'scenario: {args.params_file}, duration_s {args.duration:g} -> {samples} samples at {first["fs"]:.0f} Hz, '
+        f'{first["triggers"]} triggers ({100 * first["triggers"] / samples:.1f} % of samples)'
+    )
+    print(
+        f'(a) lockstep loop: wall median {wall:.3f} s (runs {runs_text(r["wall"] for r in loops)}), '
+        f'simulated {sim_s:.4f} s, real-time factor {rtf:.3f}, {loop_rate:,.0f} samples/s, '
+        f'{1e6 / loop_rate:.1f} us/sample'
+    )
+    print(
+        f'(b) bare messages: wall median {statistics.median(r["wall"] for r in bares):.3f} s '
+        f'(runs {runs_text(r["wall"] for r in bares)}), {bare_rate:,.0f} samples/s, {1e6 / bare_rate:.1f} us/sample'
+    )
+    print(f'loop_rate / bare_rate = {ratio:.3f}')
+    print(
+        f'goal real-time factor >= {RTF_GOAL}: {"met" if rtf >= RTF_GOAL else "NOT met"} ({rtf:.3f})'
+    )
+    print(
+        f'goal loop rate >= {RATIO_GOAL} x bare rate: {"met" if ratio >= RATIO_GOAL else "NOT met"} ({ratio:.3f})'
+    )
     return 0
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())

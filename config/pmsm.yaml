@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
 # PMSM speed regulation, Dong & Zhao (2024) Sec. 6.  One section per node plus /** for all.
 # The offline simulator and the ROS nodes read this same file:
 #   python -m nt_event_control.offline --params-file config/pmsm.yaml

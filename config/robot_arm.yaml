@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
 # Single-link robot arm, Dong & Zhao (2024) Sec. 5, eq. (27).
 #   python -m nt_event_control.offline --params-file config/robot_arm.yaml [--controller baseline]
 /**:

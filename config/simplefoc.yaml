@@ -1,3 +1,5 @@
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
 # The SimpleFOC hardware bridge in place of the simulated plant (README, "SimpleFOC hardware bridge").
 #   ros2 run nt_event_control bridge     --ros-args --params-file config/simplefoc.yaml
 #   ros2 run nt_event_control observer   --ros-args --params-file config/simplefoc.yaml

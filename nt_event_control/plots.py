@@ -1,14 +1,20 @@
-"""PNG figures of runs, in the style of the paper's Figs. 2-5 (robot arm) and 7-9 (PMSM).
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
+
+"""
+PNG figures of runs, in the style of the paper's Figs. 2-5 (robot arm) and 7-9 (PMSM).
 
 Shared by the offline simulator, the ROS ``sim`` main job and ``docs/make_figures.py``.
 """
+
 from __future__ import annotations
 
 import os
 
 import matplotlib
 
-matplotlib.use("Agg")
+
+matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
@@ -26,122 +32,125 @@ def _inter_event(trace):
     return tt[1:], np.diff(tt)
 
 
-def plot_pmsm_runs(runs: dict, out_dir: str, prefix: str = "pmsm") -> list[str]:
+def plot_pmsm_runs(runs: dict, out_dir: str, prefix: str = 'pmsm') -> list[str]:
     """Figs. 7-9 analogues for one or more PMSM runs ({label: trace})."""
     os.makedirs(out_dir, exist_ok=True)
     paths = []
     fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
-    for (label, tr), ls in zip(runs.items(), ["-", "--", "-.", ":", "-"]):
+    for (label, tr), ls in zip(runs.items(), ['-', '--', '-.', ':', '-']):
         sp = tr.signals
         for ax, (a, b) in zip(axes, [(7.95, 8.25), (9.95, 10.25)]):
             w = (tr.t >= a) & (tr.t <= b)
-            ax.plot(tr.t[w], sp["speed_rpm"][w], ls, lw=1.0, label=label)
+            ax.plot(tr.t[w], sp['speed_rpm'][w], ls, lw=1.0, label=label)
     first = next(iter(runs.values()))
-    for ax, (a, b), title in zip(axes, [(7.95, 8.25), (9.95, 10.25)],
-                                 ["reference step 500 -> 1500 rpm", "load step 0.5 N m"]):
+    for ax, (a, b), title in zip(
+        axes,
+        [(7.95, 8.25), (9.95, 10.25)],
+        ['reference step 500 -> 1500 rpm', 'load step 0.5 N m'],
+    ):
         w = (first.t >= a) & (first.t <= b)
-        ax.plot(first.t[w], first.signals["speed_ref_rpm"][w], "k:", lw=0.8, label="reference")
-        ax.set_xlabel("t [s]")
-        ax.set_ylabel("speed [rpm]")
+        ax.plot(first.t[w], first.signals['speed_ref_rpm'][w], 'k:', lw=0.8, label='reference')
+        ax.set_xlabel('t [s]')
+        ax.set_ylabel('speed [rpm]')
         ax.set_title(title)
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
-    paths.append(_save(fig, out_dir, f"{prefix}_speed.png"))
+    paths.append(_save(fig, out_dir, f'{prefix}_speed.png'))
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
-    for (label, tr), ls in zip(runs.items(), ["-", "--", "-.", ":", "-"]):
+    for (label, tr), ls in zip(runs.items(), ['-', '--', '-.', ':', '-']):
         for ax, (a, b) in zip(axes, [(7.95, 8.25), (9.95, 10.25)]):
             w = (tr.t >= a) & (tr.t <= b)
-            ax.plot(tr.t[w], tr.signals["i_q_a"][w], ls, lw=1.0, label=label)
+            ax.plot(tr.t[w], tr.signals['i_q_a'][w], ls, lw=1.0, label=label)
     for ax in axes:
-        ax.set_xlabel("t [s]")
-        ax.set_ylabel("i_q [A]")
+        ax.set_xlabel('t [s]')
+        ax.set_ylabel('i_q [A]')
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
-    paths.append(_save(fig, out_dir, f"{prefix}_iq.png"))
+    paths.append(_save(fig, out_dir, f'{prefix}_iq.png'))
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
     labels = list(runs)
     counts = [int(tr.fired.sum()) for tr in runs.values()]
-    axes[0].bar(range(len(labels)), counts, color="tab:blue")
+    axes[0].bar(range(len(labels)), counts, color='tab:blue')
     axes[0].set_xticks(range(len(labels)), labels, fontsize=8)
-    axes[0].set_yscale("log")
-    axes[0].set_ylabel("trigger count (12 s)")
+    axes[0].set_yscale('log')
+    axes[0].set_ylabel('trigger count (12 s)')
     for i, c in enumerate(counts):
-        axes[0].text(i, c, str(c), ha="center", va="bottom", fontsize=8)
+        axes[0].text(i, c, str(c), ha='center', va='bottom', fontsize=8)
     for label, tr in runs.items():
-        axes[1].step(tr.t, np.cumsum(tr.fired), where="post", lw=1.0, label=label)
-    axes[1].set_yscale("log")
-    axes[1].set_xlabel("t [s]")
-    axes[1].set_ylabel("cumulative triggers")
+        axes[1].step(tr.t, np.cumsum(tr.fired), where='post', lw=1.0, label=label)
+    axes[1].set_yscale('log')
+    axes[1].set_xlabel('t [s]')
+    axes[1].set_ylabel('cumulative triggers')
     axes[1].legend(fontsize=8)
     axes[1].grid(alpha=0.3)
-    paths.append(_save(fig, out_dir, f"{prefix}_triggers.png"))
+    paths.append(_save(fig, out_dir, f'{prefix}_triggers.png'))
 
     fig, ax = plt.subplots(figsize=(11, 3.4))
     for label, tr in runs.items():
         w = (tr.t >= 9.95) & (tr.t <= 10.1)
-        ax.step(tr.t[w], tr.u[w], where="post", lw=0.9, label=f"{label} (held u_q)")
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("u_q [V]")
+        ax.step(tr.t[w], tr.u[w], where='post', lw=0.9, label=f'{label} (held u_q)')
+    ax.set_xlabel('t [s]')
+    ax.set_ylabel('u_q [V]')
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    paths.append(_save(fig, out_dir, f"{prefix}_uq.png"))
+    paths.append(_save(fig, out_dir, f'{prefix}_uq.png'))
     return paths
 
 
-def plot_strict_feedback_runs(runs: dict, out_dir: str, prefix: str = "robot_arm") -> list[str]:
+def plot_strict_feedback_runs(runs: dict, out_dir: str, prefix: str = 'robot_arm') -> list[str]:
     """Figs. 2-5 analogues ({label: trace}): output, states, control input, inter-event times."""
     os.makedirs(out_dir, exist_ok=True)
     paths = []
     first = next(iter(runs.values()))
     fig, ax = plt.subplots(figsize=(8, 3.6))
-    ax.plot(first.t, first.y_ref, "k:", lw=1.0, label="y_r")
+    ax.plot(first.t, first.y_ref, 'k:', lw=1.0, label='y_r')
     for label, tr in runs.items():
-        ax.plot(tr.t, tr.y, lw=1.0, label=f"y ({label})")
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("output x1")
+        ax.plot(tr.t, tr.y, lw=1.0, label=f'y ({label})')
+    ax.set_xlabel('t [s]')
+    ax.set_ylabel('output x1')
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
-    paths.append(_save(fig, out_dir, f"{prefix}_output.png"))
+    paths.append(_save(fig, out_dir, f'{prefix}_output.png'))
 
     n = first.x.shape[1]
     if n > 1:
         fig, axes = plt.subplots(1, n - 1, figsize=(5 * (n - 1), 3.4), squeeze=False)
         for j in range(1, n):
             ax = axes[0, j - 1]
-            ax.plot(first.t, first.x[:, j], lw=1.0, label=f"x{j + 1}")
+            ax.plot(first.t, first.x[:, j], lw=1.0, label=f'x{j + 1}')
             if np.isfinite(first.xstar[:, j]).any():
-                ax.plot(first.t, first.xstar[:, j], "--", lw=1.0, label=f"x*{j + 1}")
-            ax.set_xlabel("t [s]")
+                ax.plot(first.t, first.xstar[:, j], '--', lw=1.0, label=f'x*{j + 1}')
+            ax.set_xlabel('t [s]')
             ax.legend(fontsize=8)
             ax.grid(alpha=0.3)
-        paths.append(_save(fig, out_dir, f"{prefix}_states.png"))
+        paths.append(_save(fig, out_dir, f'{prefix}_states.png'))
 
     fig, ax = plt.subplots(figsize=(8, 3.6))
     for label, tr in runs.items():
-        ax.step(tr.t, tr.u, where="post", lw=0.9, label=label)
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("u (held)")
+        ax.step(tr.t, tr.u, where='post', lw=0.9, label=label)
+    ax.set_xlabel('t [s]')
+    ax.set_ylabel('u (held)')
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
-    paths.append(_save(fig, out_dir, f"{prefix}_input.png"))
+    paths.append(_save(fig, out_dir, f'{prefix}_input.png'))
 
     fig, ax = plt.subplots(figsize=(8, 3.6))
     for label, tr in runs.items():
         tt, gaps = _inter_event(tr)
-        ax.plot(tt, gaps, ".", ms=3, label=f"{label}: {int(tr.fired.sum())} triggers")
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("inter-event time [s]")
-    ax.set_yscale("log")
+        ax.plot(tt, gaps, '.', ms=3, label=f'{label}: {int(tr.fired.sum())} triggers')
+    ax.set_xlabel('t [s]')
+    ax.set_ylabel('inter-event time [s]')
+    ax.set_yscale('log')
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
-    paths.append(_save(fig, out_dir, f"{prefix}_intervals.png"))
+    paths.append(_save(fig, out_dir, f'{prefix}_intervals.png'))
     return paths
 
 
 def plot_runs(model: str, runs: dict, out_dir: str, prefix: str | None = None) -> list[str]:
     """Dispatch on the model."""
-    if model == "pmsm":
-        return plot_pmsm_runs(runs, out_dir, prefix or "pmsm")
+    if model == 'pmsm':
+        return plot_pmsm_runs(runs, out_dir, prefix or 'pmsm')
     return plot_strict_feedback_runs(runs, out_dir, prefix or model)

@@ -1,4 +1,6 @@
 #!/usr/bin/env bash
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
 # The main job: set up (idempotent) and run the paper's Sec. 6 PMSM scenario through the
 # three ROS nodes in one process (lockstep), print a summary and write plots to out/sim/.
 #   scripts/run_sim.sh [extra sim arguments, e.g. --duration 2 or --ros-args -p controller:m:=0.4]

@@ -1,4 +1,6 @@
 #!/usr/bin/env bash
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
 # The one command that sets up and runs the tests:
 #   1. scripts/setup_env.sh            (create/refresh .venv, idempotent)
 #   2. colcon build of this package    into .colcon/{build,install,log}

@@ -1,4 +1,6 @@
 #!/usr/bin/env bash
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
 # Create or refresh the project virtualenv at <repo>/.venv.
 #
 # Idempotent: the venv is (re)built only when it is missing, broken, or when

@@ -1,12 +1,17 @@
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
+
 """Shared fixtures: parameter dicts resolved from the shipped configuration files."""
+
 import os
 
+from nt_event_control.core.params import read_params_file
+from nt_event_control.core.params import resolve
 import pytest
 
-from nt_event_control.core.params import read_params_file, resolve
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-CONFIG = os.path.join(ROOT, "config")
+CONFIG = os.path.join(ROOT, 'config')
 
 
 def load(name, **overrides):
@@ -15,9 +20,9 @@ def load(name, **overrides):
 
 @pytest.fixture
 def pmsm_params():
-    return load("pmsm.yaml")
+    return load('pmsm.yaml')
 
 
 @pytest.fixture
 def arm_params():
-    return load("robot_arm.yaml")
+    return load('robot_arm.yaml')

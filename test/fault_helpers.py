@@ -1,5 +1,11 @@
-"""Helpers for the plant-side fault tests: a private DDS domain shared by in-process nodes
-and a controller running as a separate OS process (``python -m ...controller_node``)."""
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
+
+"""
+Helpers for the plant-side fault tests: a private DDS domain shared by in-process nodes
+and a controller running as a separate OS process (``python -m ...controller_node``).
+"""
+
 import os
 import random
 import re
@@ -7,13 +13,16 @@ import subprocess
 import sys
 import time
 
+from conftest import ROOT
+from nt_event_control.nodes.common import make_executor
+from nt_event_control.nodes.common import QOS_COMMAND
+from nt_event_control.nodes.common import QOS_MEASUREMENT
+from nt_event_control.nodes.common import TOPIC_COMMAND
+from nt_event_control.nodes.common import TOPIC_MEASUREMENT
 import rclpy
+from ros_helpers import ros_args
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
-
-from conftest import ROOT
-from nt_event_control.nodes.common import QOS_COMMAND, QOS_MEASUREMENT, TOPIC_COMMAND, TOPIC_MEASUREMENT, make_executor
-from ros_helpers import ros_args
 
 
 def private_domain() -> int:
@@ -22,14 +31,16 @@ def private_domain() -> int:
 
 
 class Domain:
-    """An rclpy Context on ``domain_id`` initialised with --ros-args (``overrides`` as in ros_helpers,
-    plus raw ``extra`` arguments such as ``-p plant:bus_voltage_v:=12.0``), with one executor."""
+    """
+    An rclpy Context on ``domain_id`` initialised with --ros-args (``overrides`` as in ros_helpers,
+    plus raw ``extra`` arguments such as ``-p plant:bus_voltage_v:=12.0``), with one executor.
+    """
 
     def __init__(self, overrides=None, extra=(), domain_id=None):
         self.domain_id = private_domain() if domain_id is None else domain_id
         self.args = ros_args(overrides) + list(extra)
         self.context = rclpy.Context()
-        rclpy.init(args=["test"] + self.args, context=self.context, domain_id=self.domain_id)
+        rclpy.init(args=['test'] + self.args, context=self.context, domain_id=self.domain_id)
         self.executor = make_executor(context=self.context)
         self.nodes = []
 
@@ -57,19 +68,25 @@ class Domain:
 
 
 class Witness:
-    """Independent observer of the loop in this process: every ``u_q_command`` (value and arrival
-    time) and, per ``joint_states`` sample, the applied voltage (effort of entry 1) and arrival time."""
+    """
+    Independent observer of the loop in this process: every ``u_q_command`` (value and arrival
+    time) and, per ``joint_states`` sample, the applied voltage (effort of entry 1) and arrival time.
+    """
 
     def __init__(self, domain: Domain, fs: float = 20000.0):
         self.fs = fs
-        self.node = domain.add(rclpy.create_node("fault_witness", context=domain.context))
-        self.commands = []   # (time.monotonic(), u_q)
-        self.applied = []    # (time.monotonic(), sample k, applied u_q)
-        self.node.create_subscription(Float64MultiArray, TOPIC_COMMAND, self._on_command, QOS_COMMAND)
-        self.node.create_subscription(JointState, TOPIC_MEASUREMENT, self._on_measurement, QOS_MEASUREMENT)
+        self.node = domain.add(rclpy.create_node('fault_witness', context=domain.context))
+        self.commands = []  # (time.monotonic(), u_q)
+        self.applied = []  # (time.monotonic(), sample k, applied u_q)
+        self.node.create_subscription(
+            Float64MultiArray, TOPIC_COMMAND, self._on_command, QOS_COMMAND
+        )
+        self.node.create_subscription(
+            JointState, TOPIC_MEASUREMENT, self._on_measurement, QOS_MEASUREMENT
+        )
 
     def _on_command(self, msg) -> None:
-        self.commands.append((time.monotonic(), msg.data[0] if len(msg.data) else float("nan")))
+        self.commands.append((time.monotonic(), msg.data[0] if len(msg.data) else float('nan')))
 
     def _on_measurement(self, msg) -> None:
         ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
@@ -84,38 +101,54 @@ class Witness:
 
 
 class ControllerProcess:
-    """``python -m nt_event_control.nodes.controller_node`` from the repository root, on the domain.
+    """
+    ``python -m nt_event_control.nodes.controller_node`` from the repository root, on the domain.
 
     ``udp_only``: Fast DDS without its shared-memory transport, so that a SIGKILL leaves no
     segments behind in /dev/shm (liveliness works the same over UDP loopback).
     """
 
-    def __init__(self, domain: Domain, workdir, name="controller", udp_only=False, script=None):
+    def __init__(self, domain: Domain, workdir, name='controller', udp_only=False, script=None):
         env = dict(os.environ)
-        env.update({"ROS_DOMAIN_ID": str(domain.domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
-                    "ROS_LOG_DIR": os.path.join(str(workdir), "ros_log"), "PYTHONUNBUFFERED": "1"})
+        env.update(
+            {
+                'ROS_DOMAIN_ID': str(domain.domain_id),
+                'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
+                'ROS_LOG_DIR': os.path.join(str(workdir), 'ros_log'),
+                'PYTHONUNBUFFERED': '1',
+            }
+        )
         if udp_only:
-            env["FASTDDS_BUILTIN_TRANSPORTS"] = "UDPv4"
-        self.err_path = os.path.join(str(workdir), f"{name}.err")
-        entry = [script] if script else ["-m", "nt_event_control.nodes.controller_node"]
+            env['FASTDDS_BUILTIN_TRANSPORTS'] = 'UDPv4'
+        self.err_path = os.path.join(str(workdir), f'{name}.err')
+        entry = [script] if script else ['-m', 'nt_event_control.nodes.controller_node']
         argv = [sys.executable] + entry + domain.args
-        with open(self.err_path, "wb") as err:
-            self.popen = subprocess.Popen(argv, env=env, cwd=ROOT, stdout=err, stderr=subprocess.STDOUT,
-                                          stdin=subprocess.DEVNULL)
+        with open(self.err_path, 'wb') as err:
+            self.popen = subprocess.Popen(
+                argv,
+                env=env,
+                cwd=ROOT,
+                stdout=err,
+                stderr=subprocess.STDOUT,
+                stdin=subprocess.DEVNULL,
+            )
         self.pid = self.popen.pid
 
     def output(self) -> str:
-        with open(self.err_path, errors="replace") as fh:
+        with open(self.err_path, errors='replace') as fh:
             return fh.read()
 
     def triggers_in_summary(self) -> int:
-        m = re.search(r"controller summary: .*?triggers=(\d+)", self.output())
-        assert m, "the controller logged no 'controller summary: ... triggers=N' line:\n" + self.output()
+        m = re.search(r'controller summary: .*?triggers=(\d+)', self.output())
+        assert m, (
+            "the controller logged no 'controller summary: ... triggers=N' line:\n" + self.output()
+        )
         return int(m.group(1))
 
     def stop(self, timeout=10.0) -> int:
         """SIGINT and wait (the node logs its summary); SIGKILL if it does not exit."""
         import signal
+
         if self.popen.poll() is None:
             self.popen.send_signal(signal.SIGINT)
             try:

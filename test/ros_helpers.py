@@ -1,37 +1,49 @@
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
+
 """In-process rclpy helpers for the node tests (no launch_testing)."""
+
 import os
 import random
 
+from conftest import CONFIG
+from nt_event_control.core.params import SHARED
+from nt_event_control.core.params import specs_for
 import rclpy
 
-from conftest import CONFIG
-from nt_event_control.core.params import SHARED, specs_for
 
-PMSM_YAML = os.path.join(CONFIG, "pmsm.yaml")
+PMSM_YAML = os.path.join(CONFIG, 'pmsm.yaml')
 # keep these tests off any other DDS traffic on the machine
-os.environ.setdefault("ROS_DOMAIN_ID", str(random.randint(1, 99)))
-os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+os.environ.setdefault('ROS_DOMAIN_ID', str(random.randint(1, 99)))
+os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
 # A short scenario with both events of Sec. 6: reference step at 50 ms, load step at 150 ms.
-SHORT = {"duration_s": 0.3, "reference_times_s": [0.0, 0.05], "reference_speed_rpm": [500.0, 1500.0],
-         "load_times_s": [0.0, 0.15], "load_torque_nm": [0.0, 0.5]}
+SHORT = {
+    'duration_s': 0.3,
+    'reference_times_s': [0.0, 0.05],
+    'reference_speed_rpm': [500.0, 1500.0],
+    'load_times_s': [0.0, 0.15],
+    'load_torque_nm': [0.0, 0.5],
+}
 
 
 def ros_args(overrides=None, params_file=PMSM_YAML):
-    """--ros-args with overrides.  A node-specific entry of the params file outranks a global
-    ``-p name:=v``, so parameters of a node's section are overridden as ``-p node:name:=v``."""
-    specs = specs_for("pmsm")
-    args = ["--ros-args", "--params-file", params_file]
+    """
+    --ros-args with overrides.  A node-specific entry of the params file outranks a global
+    ``-p name:=v``, so parameters of a node's section are overridden as ``-p node:name:=v``.
+    """
+    specs = specs_for('pmsm')
+    args = ['--ros-args', '--params-file', params_file]
     for name, value in (overrides or {}).items():
         section = specs[name].section if name in specs else SHARED
         if isinstance(value, list):
-            text = "[" + ",".join(repr(float(v)) for v in value) + "]"
+            text = '[' + ','.join(repr(float(v)) for v in value) + ']'
         elif isinstance(value, str):
             text = value
         else:
             text = repr(value)
-        prefix = "" if section == SHARED else f"{section}:"
-        args += ["-p", f"{prefix}{name}:={text}"]
+        prefix = '' if section == SHARED else f'{section}:'
+        args += ['-p', f'{prefix}{name}:={text}']
     return args
 
 
@@ -43,7 +55,7 @@ class RosContext:
 
     def __enter__(self):
         self.context = rclpy.Context()
-        rclpy.init(args=["test"] + self.args, context=self.context)
+        rclpy.init(args=['test'] + self.args, context=self.context)
         return self.context
 
     def __exit__(self, *exc):

@@ -1,4 +1,8 @@
-"""The SimpleFOC bridge in the closed loop, over a real serial path.
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
+
+"""
+The SimpleFOC bridge in the closed loop, over a real serial path.
 
 Three OS processes plus this one:
 
@@ -15,6 +19,7 @@ nothing written while disconnected, recovery after the replug.  Tracking needs t
 up with a 2 kHz loop: if the measured latency says it did not (a VM whose CPU is stolen), the
 scenario is run once more and that run is judged.
 """
+
 import contextlib
 import json
 import math
@@ -25,37 +30,46 @@ import subprocess
 import sys
 import time
 
-import pytest
-import rclpy
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
-
 from conftest import CONFIG
-from ros_helpers import RosContext
-from nt_event_control.nodes.common import QOS_COMMAND, QOS_MEASUREMENT, create_command_publisher, make_executor
+from nt_event_control.nodes.common import create_command_publisher
+from nt_event_control.nodes.common import make_executor
+from nt_event_control.nodes.common import QOS_COMMAND
+from nt_event_control.nodes.common import QOS_MEASUREMENT
 from nt_event_control.nodes.controller_node import ControllerNode
 from nt_event_control.nodes.observer_node import ObserverNode
 from nt_event_control.simplefoc.protocol import CommanderConfig
+import pytest
+import rclpy
+from ros_helpers import RosContext
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 
-SIMPLEFOC_YAML = os.path.join(CONFIG, "simplefoc.yaml")
+
+SIMPLEFOC_YAML = os.path.join(CONFIG, 'simplefoc.yaml')
 RPM = 60.0 / (2.0 * math.pi)
 LOOP_RATE_HZ = 20000.0
-REFERENCE = {"reference_times_s": [0.0, 1.0], "reference_speed_rpm": [500.0, 1500.0]}
+REFERENCE = {'reference_times_s': [0.0, 1.0], 'reference_speed_rpm': [500.0, 1500.0]}
 # The load goes off again before the unplug: while the bridge reconfigures after the replug the motor
 # is disabled, and under load it would be driven backwards; restarting from there at full voltage can
 # exceed the simulated drive's over-current trip (4.5 x 7 A), which latches it at 0 V.
-LOAD_SET = ["--set", "load_times_s=[0.0, 2.0, 2.9]", "--set", "load_torque_nm=[0.0, 0.3, 0.0]"]
+LOAD_SET = ['--set', 'load_times_s=[0.0, 2.0, 2.9]', '--set', 'load_torque_nm=[0.0, 0.3, 0.0]']
 UNPLUG_AT_S = 3.0
 UNPLUGGED_S = 1.0
-INJECTED = [0.777, -0.555, 0.333]  # commands published while the board is gone: must never reach it
+INJECTED = [
+    0.777,
+    -0.555,
+    0.333,
+]  # commands published while the board is gone: must never reach it
 
 
-_is_target = CommanderConfig().is_target_reply  # a target line as the board received it, e.g. "M2.500"
+_is_target = (
+    CommanderConfig().is_target_reply
+)  # a target line as the board received it, e.g. "M2.500"
 
 
 def _env():
     env = dict(os.environ)
-    env["PYTHONUNBUFFERED"] = "1"
+    env['PYTHONUNBUFFERED'] = '1'
     return env
 
 
@@ -68,7 +82,7 @@ def _wait_line(proc, pattern, timeout_s):
             break
         if rx.search(line):
             return line
-    raise AssertionError(f"no line matching {pattern!r} from the device within {timeout_s} s")
+    raise AssertionError(f'no line matching {pattern!r} from the device within {timeout_s} s')
 
 
 def _spin_until(executor, cond, timeout_s):
@@ -88,7 +102,7 @@ def _spin_for(executor, seconds):
 
 def _mean_speed_rpm(record, t0, t1, session):
     v = [w for (s, t, w) in record if s == session and t0 <= t < t1]
-    assert v, f"no samples in [{t0}, {t1}) s of connection {session}"
+    assert v, f'no samples in [{t0}, {t1}) s of connection {session}'
     return sum(v) / len(v) * RPM
 
 
@@ -96,14 +110,31 @@ def _mean_speed_rpm(record, t0, t1, session):
 def _board(directory):
     """The simulated board as a process: (process, link path, wire log path)."""
     os.makedirs(directory, exist_ok=True)
-    link = os.path.join(directory, "ttyACM0")
-    wire_log = os.path.join(directory, "wire.jsonl")
+    link = os.path.join(directory, 'ttyACM0')
+    wire_log = os.path.join(directory, 'wire.jsonl')
     proc = subprocess.Popen(
-        [sys.executable, "-m", "nt_event_control.simplefoc.sim_device", "--params-file", SIMPLEFOC_YAML,
-         "--link", link, "--loop-rate-hz", str(LOOP_RATE_HZ), "--log", wire_log] + LOAD_SET,
-        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env())
+        [
+            sys.executable,
+            '-m',
+            'nt_event_control.simplefoc.sim_device',
+            '--params-file',
+            SIMPLEFOC_YAML,
+            '--link',
+            link,
+            '--loop-rate-hz',
+            str(LOOP_RATE_HZ),
+            '--log',
+            wire_log,
+        ]
+        + LOAD_SET,
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=_env(),
+    )
     try:
-        _wait_line(proc, r"^plugged ", 20.0)
+        _wait_line(proc, r'^plugged ', 20.0)
         yield proc, link, wire_log
     finally:
         if proc.poll() is None:
@@ -118,12 +149,26 @@ def board(tmp_path):
 
 
 def _start_bridge(link, log_path):
-    log = open(log_path, "w")
+    log = open(log_path, 'w')
     proc = subprocess.Popen(
-        [sys.executable, "-m", "nt_event_control.nodes.bridge_node", "--ros-args", "--params-file", SIMPLEFOC_YAML,
-         "-p", f"bridge:port:={link}", "-p", "bridge:reconnect_backoff_max_s:=0.4",
-         "-p", "bridge:wait_for_subscribers:=3"],  # observer, controller and the probe
-        stdout=log, stderr=subprocess.STDOUT, env=_env())
+        [
+            sys.executable,
+            '-m',
+            'nt_event_control.nodes.bridge_node',
+            '--ros-args',
+            '--params-file',
+            SIMPLEFOC_YAML,
+            '-p',
+            f'bridge:port:={link}',
+            '-p',
+            'bridge:reconnect_backoff_max_s:=0.4',
+            '-p',
+            'bridge:wait_for_subscribers:=3',
+        ],  # observer, controller and the probe
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        env=_env(),
+    )
     return proc, log
 
 
@@ -134,10 +179,12 @@ def _stop_bridge(bridge, log):
     bridge.wait(10)
     log.close()
     text = open(log.name).read()
-    found = re.search(r"bridge summary: (.*)", text)
-    assert found, "the bridge printed no summary:\n" + text[-3000:]
-    assert "Traceback" not in text and "Exception" not in text, text[-3000:]  # a clean stop on SIGINT
-    return dict(kv.split("=", 1) for kv in found.group(1).split(", "))
+    found = re.search(r'bridge summary: (.*)', text)
+    assert found, 'the bridge printed no summary:\n' + text[-3000:]
+    assert 'Traceback' not in text and 'Exception' not in text, text[
+        -3000:
+    ]  # a clean stop on SIGINT
+    return dict(kv.split('=', 1) for kv in found.group(1).split(', '))
 
 
 def _wire_targets(wire_log):
@@ -146,15 +193,15 @@ def _wire_targets(wire_log):
     with open(wire_log) as fh:
         for raw in fh:
             rec = json.loads(raw)
-            if "rx" in rec:  # a received command line (other records are plug/unplug events)
-                sessions.setdefault(rec["session"], []).append(rec["rx"])
+            if 'rx' in rec:  # a received command line (other records are plug/unplug events)
+                sessions.setdefault(rec['session'], []).append(rec['rx'])
     out = {}
     for s, lines in sessions.items():
-        enabled_at = lines.index("ME1") if "ME1" in lines else len(lines)
-        after = lines[enabled_at:] + [""]
+        enabled_at = lines.index('ME1') if 'ME1' in lines else len(lines)
+        after = lines[enabled_at:] + ['']
         # a zero target followed by ME0 is the bridge's safe stop or shutdown, not an actuation message
-        targets = [ln for ln, nxt in zip(after, after[1:]) if _is_target(ln) and nxt != "ME0"]
-        out[s] = {"lines": lines, "targets": targets}
+        targets = [ln for ln, nxt in zip(after, after[1:]) if _is_target(ln) and nxt != 'ME0']
+        out[s] = {'lines': lines, 'targets': targets}
     return out
 
 
@@ -166,51 +213,64 @@ REALTIME_LATENCY_MS = 2.0
 def _unplug_scenario(directory):
     """One run of the module docstring's scenario; returns what it measured (asserts only that it ran)."""
     with _board(directory) as (device, link, wire_log):
-        bridge, bridge_log = _start_bridge(link, os.path.join(directory, "bridge.log"))
-        record = []                  # (connection, t_k [s], speed [rad/s])
-        session = {"n": 1, "last_t": -1.0}
-        arrivals, cmd_arrivals = [], []  # wall times at the probe: every joint_states, every u_q_command
+        bridge, bridge_log = _start_bridge(link, os.path.join(directory, 'bridge.log'))
+        record = []  # (connection, t_k [s], speed [rad/s])
+        session = {'n': 1, 'last_t': -1.0}
+        arrivals, cmd_arrivals = (
+            [],
+            [],
+        )  # wall times at the probe: every joint_states, every u_q_command
         out = {}
         try:
             with RosContext(REFERENCE, params_file=SIMPLEFOC_YAML) as ctx:
                 observer = ObserverNode(context=ctx)
                 controller = ControllerNode(context=ctx)
-                probe = rclpy.create_node("probe", context=ctx)
+                probe = rclpy.create_node('probe', context=ctx)
 
                 def on_meas(msg):
                     t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-                    if t < session["last_t"] - 0.1:
-                        session["n"] += 1  # the bridge's timeline restarted: a new connection
-                    session["last_t"] = t
-                    record.append((session["n"], t, msg.velocity[0]))
+                    if t < session['last_t'] - 0.1:
+                        session['n'] += 1  # the bridge's timeline restarted: a new connection
+                    session['last_t'] = t
+                    record.append((session['n'], t, msg.velocity[0]))
                     arrivals.append(time.monotonic())
 
                 def on_cmd(msg):
                     cmd_arrivals.append(time.monotonic())
 
-                probe.create_subscription(JointState, "joint_states", on_meas, QOS_MEASUREMENT)
-                probe.create_subscription(Float64MultiArray, "u_q_command", on_cmd, QOS_COMMAND)
+                probe.create_subscription(JointState, 'joint_states', on_meas, QOS_MEASUREMENT)
+                probe.create_subscription(Float64MultiArray, 'u_q_command', on_cmd, QOS_COMMAND)
                 injector = create_command_publisher(probe)
                 ex = make_executor(ctx)
                 for n in (observer, controller, probe):
                     ex.add_node(n)
 
                 # ---- connection 1: speed step and load step ----------------------------------
-                assert _spin_until(ex, lambda: record and record[-1][1] >= UNPLUG_AT_S, 30.0), \
-                    f"the loop did not run {UNPLUG_AT_S} s: {len(record)} samples; bridge log:\n" + \
-                    open(bridge_log.name).read()[-3000:]
-                out["triggers_1"] = len(controller.decisions)
+                assert _spin_until(ex, lambda: record and record[-1][1] >= UNPLUG_AT_S, 30.0), (
+                    f'the loop did not run {UNPLUG_AT_S} s: {len(record)} samples; bridge log:\n'
+                    + open(bridge_log.name).read()[-3000:]
+                )
+                out['triggers_1'] = len(controller.decisions)
                 # loop latency seen in this process: a command's arrival after the sample it was decided on
-                lat = sorted(1e3 * (tc - arrivals[k]) for (k, _), tc in zip(controller.decisions, cmd_arrivals)
-                             if k < len(arrivals))
-                out["latency_ms"] = (lat[len(lat) // 2], lat[int(0.99 * len(lat))]) if lat else (math.inf, math.inf)
-                print(f"\nsample -> command latency in the test process: median {out['latency_ms'][0]:.2f} ms, "
-                      f"p99 {out['latency_ms'][1]:.2f} ms")
+                lat = sorted(
+                    1e3 * (tc - arrivals[k])
+                    for (k, _), tc in zip(controller.decisions, cmd_arrivals)
+                    if k < len(arrivals)
+                )
+                out['latency_ms'] = (
+                    (lat[len(lat) // 2], lat[int(0.99 * len(lat))])
+                    if lat
+                    else (math.inf, math.inf)
+                )
+                print(
+                    f'\nsample -> command latency in the test process: median {out["latency_ms"][0]:.2f} ms, '
+                    f'p99 {out["latency_ms"][1]:.2f} ms'
+                )
 
                 # ---- unplug, inject, plug back -----------------------------------------------
-                device.stdin.write("unplug\n")
+                device.stdin.write('unplug\n')
                 device.stdin.flush()
-                _wait_line(device, r"^unplugged", 5.0)
+                _wait_line(device, r'^unplugged', 5.0)
                 _spin_for(ex, 0.3)
                 n_unplugged = len(record)  # what was in flight at the unplug has arrived by now
                 msg = Float64MultiArray()
@@ -218,27 +278,30 @@ def _unplug_scenario(directory):
                     msg.data = [u]
                     injector.publish(msg)
                 _spin_for(ex, UNPLUGGED_S - 0.3)
-                out["samples_while_unplugged"] = len(record) - n_unplugged
-                device.stdin.write("plug\n")
+                out['samples_while_unplugged'] = len(record) - n_unplugged
+                device.stdin.write('plug\n')
                 device.stdin.flush()
-                _wait_line(device, r"^plugged ", 5.0)
+                _wait_line(device, r'^plugged ', 5.0)
                 t_plug = time.monotonic()
-                assert _spin_until(ex, lambda: session["n"] == 2 and record[-1][1] >= 1.9, 30.0), \
-                    "no second connection; bridge log:\n" + open(bridge_log.name).read()[-3000:]
-                out["reconnect_s"] = time.monotonic() - t_plug - 1.9
-                with open(os.path.join(directory, "record.json"), "w") as fh:
+                assert _spin_until(ex, lambda: session['n'] == 2 and record[-1][1] >= 1.9, 30.0), (
+                    'no second connection; bridge log:\n' + open(bridge_log.name).read()[-3000:]
+                )
+                out['reconnect_s'] = time.monotonic() - t_plug - 1.9
+                with open(os.path.join(directory, 'record.json'), 'w') as fh:
                     json.dump(record, fh)
-                out["triggers"] = len(controller.decisions)  # trigger_count restarts with the timeline
+                out['triggers'] = len(
+                    controller.decisions
+                )  # trigger_count restarts with the timeline
                 for n in (observer, controller, probe):
                     n.destroy_node()
         finally:
-            out["summary"] = _stop_bridge(bridge, bridge_log)
-        device.stdin.write("quit\n")
+            out['summary'] = _stop_bridge(bridge, bridge_log)
+        device.stdin.write('quit\n')
         device.stdin.flush()
         stdout, _ = device.communicate(timeout=10)
-    out["device"] = json.loads(stdout.strip().splitlines()[-1])
-    out["wire"] = _wire_targets(wire_log)
-    out["record"] = record
+    out['device'] = json.loads(stdout.strip().splitlines()[-1])
+    out['wire'] = _wire_targets(wire_log)
+    out['record'] = record
     return out
 
 
@@ -246,97 +309,143 @@ def test_bridge_closes_the_loop_counts_match_and_it_recovers_from_an_unplug(tmp_
     # Tracking is a real-time property: when the host did not keep up (measured latency), the
     # scenario runs once more on a fresh board; the second run is judged whatever its latency.
     for attempt in (1, 2):
-        r = _unplug_scenario(str(tmp_path / f"attempt{attempt}"))
-        latency_ms = r["latency_ms"]
+        r = _unplug_scenario(str(tmp_path / f'attempt{attempt}'))
+        latency_ms = r['latency_ms']
         if latency_ms[0] <= REALTIME_LATENCY_MS:
             break
-        print(f"\nattempt {attempt}: median latency {latency_ms[0]:.2f} ms > {REALTIME_LATENCY_MS} ms, the host "
-              f"did not run the 2 kHz loop in real time (CPU steal?); "
-              + ("running it again" if attempt == 1 else "judging this run anyway"))
-    record, summary, dev, wire = r["record"], r["summary"], r["device"], r["wire"]
-    triggers, triggers_1 = r["triggers"], r["triggers_1"]
+        print(
+            f'\nattempt {attempt}: median latency {latency_ms[0]:.2f} ms > {REALTIME_LATENCY_MS} ms, the host '
+            f'did not run the 2 kHz loop in real time (CPU steal?); '
+            + ('running it again' if attempt == 1 else 'judging this run anyway')
+        )
+    record, summary, dev, wire = r['record'], r['summary'], r['device'], r['wire']
+    triggers, triggers_1 = r['triggers'], r['triggers_1']
 
     # ---- tracking, connection 1: speed step and load step ----------------------------------
     assert _mean_speed_rpm(record, 0.7, 1.0, 1) == pytest.approx(500.0, abs=25.0), latency_ms
     assert _mean_speed_rpm(record, 1.7, 2.0, 1) == pytest.approx(1500.0, abs=25.0), latency_ms
     dip = 1500.0 - min(w * RPM for (s, t, w) in record if s == 1 and 2.0 <= t < 2.5)
     assert dip > 20.0  # the load step is felt ...
-    print(f"\nload step 0.3 N m at 1500 rpm: dip {dip:.0f} rpm")
+    print(f'\nload step 0.3 N m at 1500 rpm: dip {dip:.0f} rpm')
     # ... and rejected: offline the mean over 2.6-2.9 s is 1500.6 rpm; in real time the loop's
     # latency (printed above) slows the recovery, so a wider band
     assert _mean_speed_rpm(record, 2.6, 2.9, 1) == pytest.approx(1500.0, abs=75.0), latency_ms
-    assert r["samples_while_unplugged"] == 0  # no measurements while unplugged
+    assert r['samples_while_unplugged'] == 0  # no measurements while unplugged
     # ---- tracking, connection 2: the timeline restarted -------------------------------------
     assert _mean_speed_rpm(record, 0.7, 1.0, 2) == pytest.approx(500.0, abs=25.0), latency_ms
     assert _mean_speed_rpm(record, 1.6, 1.9, 2) == pytest.approx(1500.0, abs=25.0), latency_ms
 
-    assert dev["error"] is None and not dev["tripped"], dev
-    sent, dropped = int(summary["targets_sent"]), int(summary["targets_dropped"])
-    received = sum(len(w["targets"]) for w in wire.values())
-    print(f"\nbridge loop: triggers {triggers} (connection 1: {triggers_1}), targets on the wire {received}, "
-          f"sent {sent}, dropped {dropped} (injected {len(INJECTED)}), bytes sent {summary['bytes_sent']}, "
-          f"received {summary['bytes_received']}, reconnect after plug ~{r['reconnect_s']:.2f} s, arrival lag "
-          f"median {summary.get('arrival_lag_ms_median')} ms max {summary.get('arrival_lag_ms_max')} ms; "
-          f"device {dev}")
+    assert dev['error'] is None and not dev['tripped'], dev
+    sent, dropped = int(summary['targets_sent']), int(summary['targets_dropped'])
+    received = sum(len(w['targets']) for w in wire.values())
+    print(
+        f'\nbridge loop: triggers {triggers} (connection 1: {triggers_1}), targets on the wire {received}, '
+        f'sent {sent}, dropped {dropped} (injected {len(INJECTED)}), bytes sent {summary["bytes_sent"]}, '
+        f'received {summary["bytes_received"]}, reconnect after plug ~{r["reconnect_s"]:.2f} s, arrival lag '
+        f'median {summary.get("arrival_lag_ms_median")} ms max {summary.get("arrival_lag_ms_max")} ms; '
+        f'device {dev}'
+    )
     # every command was written or dropped; what was written reached the board, except what was still
     # in the pty's buffer when the board was unplugged (lost like bytes in a UART FIFO; seen: 0, 3, 5:
     # the last few ms of commands before the close).  Exactly equal where nothing is unplugged:
     # test_bridge_zeroes_and_disables_the_motor_when_the_controller_dies
     IN_FLIGHT = 10
     assert 0 <= sent - received <= IN_FLIGHT
-    assert int(summary["commands_received"]) == triggers + len(INJECTED)
+    assert int(summary['commands_received']) == triggers + len(INJECTED)
     assert sent + dropped == triggers + len(INJECTED)
     # the board got one target per trigger except those in flight at the unplug (none or a few)
     assert 0 <= triggers - received <= IN_FLIGHT
     assert len(INJECTED) <= dropped <= len(INJECTED) + IN_FLIGHT
     # nothing blind: the injected values never reached the board, the second connection began
     # with the configuration, and no target came before its enable
-    all_lines = [ln for w in wire.values() for ln in w["lines"]]
+    all_lines = [ln for w in wire.values() for ln in w['lines']]
     for u in INJECTED:
-        assert f"M{u:.3f}" not in all_lines
-    assert set(wire) == {1, 2} and wire[2]["lines"][0] == "@3"
-    pre_enable = wire[2]["lines"][:wire[2]["lines"].index("ME1")]
-    assert [ln for ln in pre_enable if _is_target(ln)] == ["M0.000"]  # setup's zero
-    assert int(summary["connections"]) == 2 and int(summary["serial_errors"]) >= 1
+        assert f'M{u:.3f}' not in all_lines
+    assert set(wire) == {1, 2} and wire[2]['lines'][0] == '@3'
+    pre_enable = wire[2]['lines'][: wire[2]['lines'].index('ME1')]
+    assert [ln for ln in pre_enable if _is_target(ln)] == ['M0.000']  # setup's zero
+    assert int(summary['connections']) == 2 and int(summary['serial_errors']) >= 1
     # on shutdown the bridge sent a zero target and disabled the motor
-    assert summary["disable_acknowledged"] == "True"
-    assert wire[2]["lines"][-2:] == ["M0.000", "ME0"]
+    assert summary['disable_acknowledged'] == 'True'
+    assert wire[2]['lines'][-2:] == ['M0.000', 'ME0']
 
 
 def test_bridge_rejects_bad_parameters_with_one_line(tmp_path):
-    cases = [("bridge:motor_letter:=mm", "motor_letter"), ("bridge:baud_rate:=115200", "baud_rate"),
-             ("bridge:monitor_variables:=[velocity]", "monitor_variables"),
-             ("bridge:command_lease_s:=0.1", "command_lease_s")]
+    cases = [
+        ('bridge:motor_letter:=mm', 'motor_letter'),
+        ('bridge:baud_rate:=115200', 'baud_rate'),
+        ('bridge:monitor_variables:=[velocity]', 'monitor_variables'),
+        ('bridge:command_lease_s:=0.1', 'command_lease_s'),
+    ]
     for arg, name in cases:
-        r = subprocess.run([sys.executable, "-m", "nt_event_control.nodes.bridge_node", "--ros-args",
-                            "--params-file", SIMPLEFOC_YAML, "-p", arg], capture_output=True, text=True,
-                           timeout=60, env=_env())
+        r = subprocess.run(
+            [
+                sys.executable,
+                '-m',
+                'nt_event_control.nodes.bridge_node',
+                '--ros-args',
+                '--params-file',
+                SIMPLEFOC_YAML,
+                '-p',
+                arg,
+            ],
+            capture_output=True,
+            text=True,
+            timeout=60,
+            env=_env(),
+        )
         assert r.returncode == 2, (arg, r.stdout, r.stderr)
-        assert r.stderr.strip().splitlines()[-1].startswith(f"error: parameter '{name}'"), (arg, r.stderr)
+        assert r.stderr.strip().splitlines()[-1].startswith(f"error: parameter '{name}'"), (
+            arg,
+            r.stderr,
+        )
 
 
 def test_bridge_zeroes_and_disables_the_motor_when_the_controller_dies(board, tmp_path):
-    """The controller is its own process and is SIGKILLed mid-run: its DDS liveliness on u_q_command
-    expires and the bridge writes a zero target and ME0 within the lease (command_lease_s = 0.5 s)."""
+    """
+    The controller is its own process and is SIGKILLed mid-run: its DDS liveliness on u_q_command
+    expires and the bridge writes a zero target and ME0 within the lease (command_lease_s = 0.5 s).
+    """
     device, link, wire_log = board
-    bridge, bridge_log = _start_bridge(link, str(tmp_path / "bridge.log"))
-    ref_args = ["-p", "controller:reference_times_s:=[0.0, 1.0]", "-p", "controller:reference_speed_rpm:=[500.0, 1500.0]"]
+    bridge, bridge_log = _start_bridge(link, str(tmp_path / 'bridge.log'))
+    ref_args = [
+        '-p',
+        'controller:reference_times_s:=[0.0, 1.0]',
+        '-p',
+        'controller:reference_speed_rpm:=[500.0, 1500.0]',
+    ]
     controller = subprocess.Popen(
-        [sys.executable, "-m", "nt_event_control.nodes.controller_node", "--ros-args", "--params-file",
-         SIMPLEFOC_YAML] + ref_args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=_env())
+        [
+            sys.executable,
+            '-m',
+            'nt_event_control.nodes.controller_node',
+            '--ros-args',
+            '--params-file',
+            SIMPLEFOC_YAML,
+        ]
+        + ref_args,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        env=_env(),
+    )
     record = []
     try:
         with RosContext(params_file=SIMPLEFOC_YAML) as ctx:
             observer = ObserverNode(context=ctx)
-            probe = rclpy.create_node("probe", context=ctx)
-            probe.create_subscription(JointState, "joint_states",
-                                      lambda m: record.append(m.header.stamp.sec + m.header.stamp.nanosec * 1e-9),
-                                      QOS_MEASUREMENT)
+            probe = rclpy.create_node('probe', context=ctx)
+            probe.create_subscription(
+                JointState,
+                'joint_states',
+                lambda m: record.append(m.header.stamp.sec + m.header.stamp.nanosec * 1e-9),
+                QOS_MEASUREMENT,
+            )
             ex = make_executor(ctx)
             ex.add_node(observer)
             ex.add_node(probe)
-            assert _spin_until(ex, lambda: record and record[-1] >= 1.5, 30.0), \
-                "the loop did not run; bridge log:\n" + open(str(tmp_path / "bridge.log")).read()[-3000:]
+            assert _spin_until(ex, lambda: record and record[-1] >= 1.5, 30.0), (
+                'the loop did not run; bridge log:\n'
+                + open(str(tmp_path / 'bridge.log')).read()[-3000:]
+            )
             t_kill = time.monotonic()
             n_kill = len(record)
             controller.kill()
@@ -353,16 +462,26 @@ def test_bridge_zeroes_and_disables_the_motor_when_the_controller_dies(board, tm
     with open(wire_log) as fh:
         for raw in fh:
             rec = json.loads(raw)
-            if "rx" in rec:
-                rows.append((rec["t"], rec["rx"]))  # the device's time.monotonic(): the same clock as ours
+            if 'rx' in rec:
+                rows.append(
+                    (rec['t'], rec['rx'])
+                )  # the device's time.monotonic(): the same clock as ours
     after = [(t, line) for t, line in rows if t > t_kill]
-    stop = next(i for i in range(len(after) - 1) if after[i][1] == "M0.000" and after[i + 1][1] == "ME0")
+    stop = next(
+        i for i in range(len(after) - 1) if after[i][1] == 'M0.000' and after[i + 1][1] == 'ME0'
+    )
     delay_s = after[stop][0] - t_kill
-    print(f"\ncontroller SIGKILL -> zero target + ME0 on the wire after {delay_s:.3f} s (lease 0.5 s)")
+    print(
+        f'\ncontroller SIGKILL -> zero target + ME0 on the wire after {delay_s:.3f} s (lease 0.5 s)'
+    )
     assert 0.0 < delay_s < 0.5 + 0.2
     # the targets before the stop are the dead controller's last ones in flight; after it, none
-    assert [ln for _, ln in after[stop + 2:] if _is_target(ln)] == ["M0.000"]  # shutdown
-    assert int(summary["controller_lost"]) == 1 and int(summary["safe_stops"]) == 1
+    assert [ln for _, ln in after[stop + 2 :] if _is_target(ln)] == ['M0.000']  # shutdown
+    assert int(summary['controller_lost']) == 1 and int(summary['safe_stops']) == 1
     # nothing was unplugged: every target the bridge wrote reached the board
-    assert sum(len(w["targets"]) for w in _wire_targets(wire_log).values()) == int(summary["targets_sent"])
-    assert n_after - n_kill > 2000  # 1.5 s at 2 kHz: the bridge stays connected and keeps publishing
+    assert sum(len(w['targets']) for w in _wire_targets(wire_log).values()) == int(
+        summary['targets_sent']
+    )
+    assert (
+        n_after - n_kill > 2000
+    )  # 1.5 s at 2 kHz: the bridge stays connected and keeps publishing

@@ -1,15 +1,20 @@
-"""P and eq. (15); the control law (11) in transmitted units."""
-import math
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
 
-import numpy as np
-import pytest
+"""P and eq. (15); the control law (11) in transmitted units."""
+
+import math
 
 from nt_event_control.core.control_law import NonRecursiveLaw
 from nt_event_control.core.errors import ParameterError
-from nt_event_control.core.lyapunov import check_p, companion_matrix, lyapunov_p
+from nt_event_control.core.lyapunov import check_p
+from nt_event_control.core.lyapunov import companion_matrix
+from nt_event_control.core.lyapunov import lyapunov_p
+import numpy as np
+import pytest
 
 
-@pytest.mark.parametrize("k", [[2.5, 3.0], [6.0, 8.0, 8.0], [1.0, 4.0, 6.0, 4.0]])
+@pytest.mark.parametrize('k', [[2.5, 3.0], [6.0, 8.0, 8.0], [1.0, 4.0, 6.0, 4.0]])
 def test_default_p_solves_eq15(k):
     p = lyapunov_p(k)
     a = companion_matrix(k)
@@ -21,25 +26,36 @@ def test_default_p_solves_eq15(k):
 def test_papers_pmsm_p_is_accepted_but_fails_eq15_and_says_so():
     chk = check_p(np.array([[200.0, 0.5], [0.5, 200.0]]), [2.5, 3.0])
     assert chk.positive_definite and not chk.eq15_holds
-    assert "does NOT satisfy eq. (15)" in chk.report()
+    assert 'does NOT satisfy eq. (15)' in chk.report()
 
 
 def test_papers_robot_arm_p_as_extracted_is_rejected_as_indefinite():
-    with pytest.raises(ParameterError, match="positive definite"):
+    with pytest.raises(ParameterError, match='positive definite'):
         NonRecursiveLaw(3.0, [6.0, 8.0, 8.0], [6, 2, 4, 2, 2, 4, 4, 4, 2], 0.1, 0.5, 1.0, 1.0)
 
 
-@pytest.mark.parametrize("kwargs,name,rule", [
-    (dict(K=[2.5, -3.0]), "gain_K", "not Hurwitz"),
-    (dict(L=0.5), "high_gain_L", ">= 1"),
-    (dict(epsilon=0.0), "epsilon", "> 0"),
-    (dict(m=0.4, m_bar=0.4), "m_bar", "> m"),
-    (dict(P=[1.0, 0.2, 0.3, 1.0]), "lyapunov_P", "symmetric"),
-    (dict(P=[1.0, 2.0, 2.0, 1.0]), "lyapunov_P", "positive definite"),
-    (dict(P=[1.0, 0.0, 0.0]), "lyapunov_P", "needs 4"),
-])
+@pytest.mark.parametrize(
+    'kwargs,name,rule',
+    [
+        ({'K': [2.5, -3.0]}, 'gain_K', 'not Hurwitz'),
+        ({'L': 0.5}, 'high_gain_L', '>= 1'),
+        ({'epsilon': 0.0}, 'epsilon', '> 0'),
+        ({'m': 0.4, 'm_bar': 0.4}, 'm_bar', '> m'),
+        ({'P': [1.0, 0.2, 0.3, 1.0]}, 'lyapunov_P', 'symmetric'),
+        ({'P': [1.0, 2.0, 2.0, 1.0]}, 'lyapunov_P', 'positive definite'),
+        ({'P': [1.0, 0.0, 0.0]}, 'lyapunov_P', 'needs 4'),
+    ],
+)
 def test_bad_law_parameters(kwargs, name, rule):
-    args = dict(L=3.0, K=[2.5, 3.0], P=None, epsilon=0.3, m=0.2, m_bar=0.3, input_gain=-1.8e7)
+    args = {
+        'L': 3.0,
+        'K': [2.5, 3.0],
+        'P': None,
+        'epsilon': 0.3,
+        'm': 0.2,
+        'm_bar': 0.3,
+        'input_gain': -1.8e7,
+    }
     args.update(kwargs)
     with pytest.raises(ParameterError) as ei:
         NonRecursiveLaw(**args)
@@ -51,9 +67,9 @@ def test_law_value_matches_eq11_written_out():
     law = NonRecursiveLaw(L, K, None, eps, 0.5, mbar, b)
     x = [0.3, -0.2, 0.5]
     xs = [0.1, 0.1, -0.4, 2.0]
-    eta = np.array([(x[i] - xs[i]) / L ** i for i in range(3)])
+    eta = np.array([(x[i] - xs[i]) / L**i for i in range(3)])
     pb = law.P[:, 2]
-    w_u = -L ** 3 * np.dot(K, eta) + xs[3] - abs(b) * mbar * math.tanh(eta @ pb / (eps * L ** 2))
+    w_u = -(L**3) * np.dot(K, eta) + xs[3] - abs(b) * mbar * math.tanh(eta @ pb / (eps * L**2))
     assert law.w(x, xs) == pytest.approx(w_u / b, rel=1e-12)
     assert law.eta(x, xs) == pytest.approx(list(eta))
 

@@ -1,41 +1,58 @@
-"""Plant-side faults: a dead or frozen controller (DDS liveliness on u_q_command), a late-joining
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
+
+"""
+Plant-side faults: a dead or frozen controller (DDS liveliness on u_q_command), a late-joining
 plant, the over-current trip, the voltage limit, and no lost actuation in command bursts.
 
 The liveliness and burst tests run the controller as a separate OS process
 (``python -m nt_event_control.nodes.controller_node``) on a private DDS domain; the plant,
 the observer and an independent witness run in this process.
 """
+
 import math
 import os
 import signal
 import time
 
+from conftest import load
+from fault_helpers import ControllerProcess
+from fault_helpers import Domain
+from fault_helpers import Witness
+from nt_event_control.core.build import build_plant
+from nt_event_control.core.build import pmsm_parameters
+from nt_event_control.core.errors import ParameterError
+from nt_event_control.core.pmsm import overcurrent_trip_current
+from nt_event_control.core.pmsm import PMSMPlant
+from nt_event_control.core.simulator import build_loop
+from nt_event_control.core.simulator import simulate
+from nt_event_control.nodes.common import COMMAND_LEASE_OFFERED_S
+from nt_event_control.nodes.common import create_command_publisher
+from nt_event_control.nodes.common import QOS_DECIDED
+from nt_event_control.nodes.common import QOS_ESTIMATES
+from nt_event_control.nodes.common import QOS_MEASUREMENT
+from nt_event_control.nodes.common import StartupError
+from nt_event_control.nodes.observer_node import ObserverNode
+from nt_event_control.nodes.plant_node import PlantNode
+from nt_event_control.nodes.sim_main import build_nodes
+from nt_event_control.nodes.sim_main import run_lockstep
 import numpy as np
 import pytest
 import rclpy
+from ros_helpers import RosContext
+from ros_helpers import SHORT
 
-from conftest import load
-from fault_helpers import ControllerProcess, Domain, Witness
-from nt_event_control.core.build import build_plant, pmsm_parameters
-from nt_event_control.core.errors import ParameterError
-from nt_event_control.core.pmsm import PMSMPlant, overcurrent_trip_current
-from nt_event_control.core.simulator import build_loop, simulate
-from nt_event_control.nodes.common import (COMMAND_LEASE_OFFERED_S, QOS_DECIDED, QOS_ESTIMATES, QOS_MEASUREMENT,
-                                           StartupError, create_command_publisher)
-from nt_event_control.nodes.observer_node import ObserverNode
-from nt_event_control.nodes.plant_node import PlantNode
-from nt_event_control.nodes.sim_main import build_nodes, run_lockstep
-from ros_helpers import SHORT, RosContext
 
 FS = 20000.0
-LEASE_MARGIN_S = 0.25   # executor granularity and scheduling on a loaded machine
+LEASE_MARGIN_S = 0.25  # executor granularity and scheduling on a loaded machine
 
 
 # ---- over-current trip (core) --------------------------------------------------------------------
 
+
 def test_trip_level_is_a_multiple_of_rated_current_and_is_checked(pmsm_params):
     pm = pmsm_parameters(pmsm_params)
-    assert pmsm_params["overcurrent_trip_multiple"] == 4.5
+    assert pmsm_params['overcurrent_trip_multiple'] == 4.5
     assert build_plant(pmsm_params).trip_current == pytest.approx(31.5)
     assert overcurrent_trip_current(pm, math.inf) == math.inf
     for bad in (0.5, 0.0, -2.0, math.nan):
@@ -43,15 +60,15 @@ def test_trip_level_is_a_multiple_of_rated_current_and_is_checked(pmsm_params):
             overcurrent_trip_current(pm, bad)
         assert "'overcurrent_trip_multiple'" in str(ei.value)
     with pytest.raises(ParameterError, match="'overcurrent_trip_multiple'"):
-        build_loop(load("pmsm.yaml", overcurrent_trip_multiple=0.9))
+        build_loop(load('pmsm.yaml', overcurrent_trip_multiple=0.9))
 
 
 def test_huge_voltage_trips_and_the_trip_latches():
-    pm = pmsm_parameters(load("pmsm.yaml"))
+    pm = pmsm_parameters(load('pmsm.yaml'))
     plant = PMSMPlant(pm, 1 / FS, trip_current_a=overcurrent_trip_current(pm, 1.0))  # 7 A
     applied = []
     for k in range(200):
-        applied.append(plant.advance(1e3, k / FS)[0])   # far above the 13.86 V limit
+        applied.append(plant.advance(1e3, k / FS)[0])  # far above the 13.86 V limit
         if plant.tripped:
             break
     k_trip = len(applied) - 1
@@ -60,49 +77,60 @@ def test_huge_voltage_trips_and_the_trip_latches():
     assert abs(plant.trip_i_q_a) > 7.0 and plant.trip_time_s == pytest.approx((k_trip + 1) / FS)
     clipped = plant.voltage_clipped
     # latched: 0 V whatever is commanded, also once the current has decayed below the level
-    after = [plant.advance(u, (k_trip + 1 + j) / FS)[0] for j, u in enumerate([1e3, -1e3, 5.0, 0.0] * 500)]
+    after = [
+        plant.advance(u, (k_trip + 1 + j) / FS)[0]
+        for j, u in enumerate([1e3, -1e3, 5.0, 0.0] * 500)
+    ]
     assert after == [0.0] * len(after)
     assert abs(plant.i_q) < 1.0 and plant.tripped and plant.voltage_clipped == clipped
     assert plant.trip_time_s == pytest.approx((k_trip + 1) / FS)  # the first trip, not overwritten
 
 
 def test_offline_trip_applies_zero_and_leaves_the_run_before_it_untouched():
-    free = simulate(load("pmsm.yaml", overcurrent_trip_multiple=math.inf, **SHORT))
-    loop = build_loop(load("pmsm.yaml", overcurrent_trip_multiple=2.0, **SHORT))  # 14 A: the step exceeds it
+    free = simulate(load('pmsm.yaml', overcurrent_trip_multiple=math.inf, **SHORT))
+    loop = build_loop(
+        load('pmsm.yaml', overcurrent_trip_multiple=2.0, **SHORT)
+    )  # 14 A: the step exceeds it
     tripped = simulate(loop.params, loop=loop)
-    i_free, u_trip = free.signals["i_q_a"], tripped.signals["u_q_applied_v"]
+    i_free, u_trip = free.signals['i_q_a'], tripped.signals['u_q_applied_v']
     k = int(np.argmax(np.abs(i_free) > 14.0))  # first sample whose current is above the level
     assert k > 0 and loop.plant.tripped and loop.plant.trip_time_s == pytest.approx(k / FS)
     # identical up to the sample that tripped, 0 V applied from then on
-    assert np.array_equal(tripped.signals["i_q_a"][:k + 1], i_free[:k + 1])
-    assert np.array_equal(u_trip[:k], free.signals["u_q_applied_v"][:k])
-    assert np.all(u_trip[k:] == 0.0) and np.any(free.signals["u_q_applied_v"][k:] != 0.0)
+    assert np.array_equal(tripped.signals['i_q_a'][: k + 1], i_free[: k + 1])
+    assert np.array_equal(u_trip[:k], free.signals['u_q_applied_v'][:k])
+    assert np.all(u_trip[k:] == 0.0) and np.any(free.signals['u_q_applied_v'][k:] != 0.0)
 
 
 def test_shipped_scenario_does_not_trip_and_is_bit_identical_without_a_trip_level():
-    loop = build_loop(load("pmsm.yaml"))
+    loop = build_loop(load('pmsm.yaml'))
     shipped = simulate(loop.params, loop=loop)
-    peak = float(np.abs(shipped.signals["i_q_a"]).max())
-    print(f"shipped scenario: peak |i_q| {peak:.2f} A, trip level {loop.plant.trip_current:.1f} A")
+    peak = float(np.abs(shipped.signals['i_q_a']).max())
+    print(f'shipped scenario: peak |i_q| {peak:.2f} A, trip level {loop.plant.trip_current:.1f} A')
     assert not loop.plant.tripped and loop.plant.trip_time_s is None
     assert 19.5 < peak < 31.5  # the 0.5 N m load needs 19.5 A; the peak stays below 4.5 x 7 A
-    short = simulate(load("pmsm.yaml", **SHORT))
-    untripped = simulate(load("pmsm.yaml", overcurrent_trip_multiple=math.inf, **SHORT))
-    for name in ("i_q_a", "speed_rpm", "u_q_applied_v"):
+    short = simulate(load('pmsm.yaml', **SHORT))
+    untripped = simulate(load('pmsm.yaml', overcurrent_trip_multiple=math.inf, **SHORT))
+    for name in ('i_q_a', 'speed_rpm', 'u_q_applied_v'):
         assert np.array_equal(short.signals[name], untripped.signals[name])
     assert np.array_equal(short.fired, untripped.fired)
 
 
 # ---- plant node: parameters, trip and voltage limit in lockstep ------------------------------------
 
-@pytest.mark.parametrize("overrides,name", [({"command_lease_s": 0.2}, "command_lease_s"),
-                                            ({"overcurrent_trip_multiple": 0.5}, "overcurrent_trip_multiple")])
+
+@pytest.mark.parametrize(
+    'overrides,name',
+    [
+        ({'command_lease_s': 0.2}, 'command_lease_s'),
+        ({'overcurrent_trip_multiple': 0.5}, 'overcurrent_trip_multiple'),
+    ],
+)
 def test_plant_rejects_bad_fault_parameters(overrides, name):
     with RosContext(overrides) as ctx:
         with pytest.raises(StartupError) as ei:
             PlantNode(context=ctx)
-    assert f"'{name}'" in str(ei.value) and "\n" not in str(ei.value)
-    if name == "command_lease_s":
+    assert f"'{name}'" in str(ei.value) and '\n' not in str(ei.value)
+    if name == 'command_lease_s':
         assert str(COMMAND_LEASE_OFFERED_S) in str(ei.value)
 
 
@@ -111,10 +139,15 @@ def _lockstep(overrides, extra=()):
     try:
         plant, observer, controller, counter_node, counter = build_nodes(context=dom.context)
         run_lockstep(plant, [plant, observer, controller, counter_node], timeout_s=120)
-        out = {"summary": plant.summary(), "u_applied": np.array(plant.record["u_applied"]),
-               "u_cmd": [u for _, u in controller.decisions], "limit": plant.plant.voltage_limit,
-               "ctrl_limit": controller.model.u_limit, "triggers": controller.trigger_count,
-               "counter": counter.count}
+        out = {
+            'summary': plant.summary(),
+            'u_applied': np.array(plant.record['u_applied']),
+            'u_cmd': [u for _, u in controller.decisions],
+            'limit': plant.plant.voltage_limit,
+            'ctrl_limit': controller.model.u_limit,
+            'triggers': controller.trigger_count,
+            'counter': counter.count,
+        }
         for n in (plant, observer, controller, counter_node):
             n.destroy_node()
         return out
@@ -125,67 +158,84 @@ def _lockstep(overrides, extra=()):
 def test_plant_node_trips_latches_and_reports_it():
     # 2 x 7 A: the 0.5 N m load step at 150 ms draws more
     r = _lockstep(dict(SHORT, duration_s=0.2, overcurrent_trip_multiple=2.0))
-    s = r["summary"]
-    assert s["tripped"] is True and s["overcurrent_trips"] == 1 and abs(s["trip_i_q_a"]) > 14.0
-    k = int(round(s["trip_time_s"] * FS))
-    assert 3000 < k < 4000                                  # after the load step at sample 3000
-    assert np.all(r["u_applied"][k:] == 0.0) and r["u_applied"][k - 1] != 0.0
-    assert s["commands_received"] == s["controller_triggers"] == r["triggers"] == r["counter"]
+    s = r['summary']
+    assert s['tripped'] is True and s['overcurrent_trips'] == 1 and abs(s['trip_i_q_a']) > 14.0
+    k = int(round(s['trip_time_s'] * FS))
+    assert 3000 < k < 4000  # after the load step at sample 3000
+    assert np.all(r['u_applied'][k:] == 0.0) and r['u_applied'][k - 1] != 0.0
+    assert s['commands_received'] == s['controller_triggers'] == r['triggers'] == r['counter']
 
 
 def test_drive_with_a_lower_bus_voltage_clips_and_counts_it():
     # the controller assumes 24 V (limit 13.86 V); this drive has 12 V (limit 6.93 V)
-    r = _lockstep(dict(SHORT, duration_s=0.2), extra=["-p", "plant:bus_voltage_v:=12.0"])  # load step at 0.15 s
-    lim = r["limit"]
-    assert lim == pytest.approx(12.0 / math.sqrt(3)) and r["ctrl_limit"] == pytest.approx(24.0 / math.sqrt(3))
-    u = r["u_applied"]
+    r = _lockstep(
+        dict(SHORT, duration_s=0.2), extra=['-p', 'plant:bus_voltage_v:=12.0']
+    )  # load step at 0.15 s
+    lim = r['limit']
+    assert lim == pytest.approx(12.0 / math.sqrt(3)) and r['ctrl_limit'] == pytest.approx(
+        24.0 / math.sqrt(3)
+    )
+    u = r['u_applied']
     assert np.max(np.abs(u)) <= lim + 1e-12 and np.any(np.abs(u) == lim)
     # every sample whose held command exceeds the drive's limit is clipped and counted
-    s = r["summary"]
-    assert s["voltage_clipped_samples"] == int(np.sum(np.abs(u) == lim)) > 0
-    assert max(abs(v) for v in r["u_cmd"]) > lim
-    assert s["tripped"] is False
+    s = r['summary']
+    assert s['voltage_clipped_samples'] == int(np.sum(np.abs(u) == lim)) > 0
+    assert max(abs(v) for v in r['u_cmd']) > lim
+    assert s['tripped'] is False
 
 
 # ---- late-joining plant --------------------------------------------------------------------------
+
 
 class StandInController:
     """Publishes u_q_command with the contract's QoS and supplies the endpoints the plant waits for."""
 
     def __init__(self, dom):
         from sensor_msgs.msg import JointState
-        from std_msgs.msg import Float64MultiArray, UInt64MultiArray
-        self.node = dom.add(rclpy.create_node("standin_controller", context=dom.context))
+        from std_msgs.msg import Float64MultiArray
+        from std_msgs.msg import UInt64MultiArray
+
+        self.node = dom.add(rclpy.create_node('standin_controller', context=dom.context))
         self.msg_type = Float64MultiArray
         self.pub_cmd = create_command_publisher(self.node)
-        self.pub_decided = self.node.create_publisher(UInt64MultiArray, "lockstep/decided", QOS_DECIDED)
-        self.pub_est = self.node.create_publisher(JointState, "disturbance_estimates", QOS_ESTIMATES)
-        self.node.create_subscription(JointState, "disturbance_estimates", lambda m: None, QOS_ESTIMATES)
-        self.node.create_subscription(JointState, "joint_states", lambda m: None, QOS_MEASUREMENT)
+        self.pub_decided = self.node.create_publisher(
+            UInt64MultiArray, 'lockstep/decided', QOS_DECIDED
+        )
+        self.pub_est = self.node.create_publisher(
+            JointState, 'disturbance_estimates', QOS_ESTIMATES
+        )
+        self.node.create_subscription(
+            JointState, 'disturbance_estimates', lambda m: None, QOS_ESTIMATES
+        )
+        self.node.create_subscription(JointState, 'joint_states', lambda m: None, QOS_MEASUREMENT)
 
     def send(self, u):
         self.pub_cmd.publish(self.msg_type(data=[float(u)]))
 
 
 def test_late_joining_plant_gets_no_old_command_applies_zero_then_the_next_command():
-    dom = Domain({"duration_s": 1.0, "time_mode": "paced", "real_time_factor": 0.05, "lockstep_peers": 2})
+    dom = Domain(
+        {'duration_s': 1.0, 'time_mode': 'paced', 'real_time_factor': 0.05, 'lockstep_peers': 2}
+    )
     try:
         ctrl = StandInController(dom)
         witness = Witness(dom)
-        for u in (3.0, -2.0, 4.0, 1.5, 2.0):       # sent before any plant exists
+        for u in (3.0, -2.0, 4.0, 1.5, 2.0):  # sent before any plant exists
             ctrl.send(u)
         dom.spin_for(0.3)
         plant = dom.add(PlantNode(context=dom.context))
-        assert dom.spin_until(lambda: plant.k >= 100, timeout=20), "the late plant did not start"
+        assert dom.spin_until(lambda: plant.k >= 100, timeout=20), 'the late plant did not start'
         assert plant.commands_received == 0 and plant.u_q == 0.0
-        assert plant.record["u_applied"] == [0.0] * len(plant.record["u_applied"])
+        assert plant.record['u_applied'] == [0.0] * len(plant.record['u_applied'])
         ctrl.send(2.5)
         assert dom.spin_until(lambda: plant.commands_received == 1 and plant.k >= 200, timeout=20)
         dom.spin_for(0.1)
         assert plant.commands_received == 1 and plant.command_log[0][1] == 2.5
-        j = plant.command_log[0][0]                # first sample that carries the new command
+        j = plant.command_log[0][0]  # first sample that carries the new command
         seen = {k: u for _, k, u in witness.applied}
-        assert all(seen[k] == 0.0 for k in seen if k < j) and all(seen[k] == 2.5 for k in seen if k >= j)
+        assert all(seen[k] == 0.0 for k in seen if k < j) and all(
+            seen[k] == 2.5 for k in seen if k >= j
+        )
         assert seen and min(seen) < j < max(seen)
         assert plant.controller_alive and plant.controller_lost == 0
     finally:
@@ -194,26 +244,40 @@ def test_late_joining_plant_gets_no_old_command_applies_zero_then_the_next_comma
 
 # ---- dead or frozen controller: liveliness, safe output, resume ----------------------------------
 
-QUIET = {"duration_s": 3.0, "time_mode": "paced", "real_time_factor": 0.05, "speed_noise_rpm": 0.0,
-         "current_noise_a": 0.0, "reference_times_s": [0.0], "reference_speed_rpm": [500.0],
-         "load_times_s": [0.0], "load_torque_nm": [0.0], "initial_speed_rpm": 500.0}
+QUIET = {
+    'duration_s': 3.0,
+    'time_mode': 'paced',
+    'real_time_factor': 0.05,
+    'speed_noise_rpm': 0.0,
+    'current_noise_a': 0.0,
+    'reference_times_s': [0.0],
+    'reference_speed_rpm': [500.0],
+    'load_times_s': [0.0],
+    'load_torque_nm': [0.0],
+    'initial_speed_rpm': 500.0,
+}
 
 
 def test_silent_in_process_controller_is_not_a_lost_controller():
     # one process (the sim job): Fast DDS asserts AUTOMATIC liveliness to a reader of the same
     # participant only when a message is written, so after the first command the lease expires
     # on every silence; the plant must not take that for a dead controller
-    quiet = dict(QUIET, time_mode="lockstep", duration_s=0.5)
+    quiet = dict(QUIET, time_mode='lockstep', duration_s=0.5)
     dom = Domain(quiet)
     try:
         plant, observer, controller, counter_node, counter = build_nodes(context=dom.context)
         t0 = time.monotonic()
         run_lockstep(plant, [plant, observer, controller, counter_node], timeout_s=120)
         wall = time.monotonic() - t0
-        u = plant.record["u_applied"]
+        u = plant.record['u_applied']
         assert controller.trigger_count == plant.commands_received == counter.count == 1
-        assert wall > 2 * plant.params["command_lease_s"]      # a silence of several leases
-        assert plant.controller_lost == 0 and plant.u_q != 0.0 and u[1:] == [u[0]] * (len(u) - 1) and u[0] != 0.0
+        assert wall > 2 * plant.params['command_lease_s']  # a silence of several leases
+        assert (
+            plant.controller_lost == 0
+            and plant.u_q != 0.0
+            and u[1:] == [u[0]] * (len(u) - 1)
+            and u[0] != 0.0
+        )
         for n in (plant, observer, controller, counter_node):
             n.destroy_node()
     finally:
@@ -221,9 +285,13 @@ def test_silent_in_process_controller_is_not_a_lost_controller():
 
 
 def _time_to_safe(dom, plant, witness, t_fault, losses, lease):
-    assert dom.spin_until(lambda: plant.controller_lost == losses, timeout=lease + 3.0), "no liveliness loss"
+    assert dom.spin_until(lambda: plant.controller_lost == losses, timeout=lease + 3.0), (
+        'no liveliness loss'
+    )
     k_safe, t_safe = plant.safe_log[-1]
-    assert dom.spin_until(lambda: witness.first_applied_after(t_fault, 0.0) is not None, timeout=2.0)
+    assert dom.spin_until(
+        lambda: witness.first_applied_after(t_fault, 0.0) is not None, timeout=2.0
+    )
     t_wire, k_wire = witness.first_applied_after(t_fault, 0.0)
     assert k_wire == k_safe and plant.u_q == 0.0
     return t_safe - t_fault, t_wire - t_fault
@@ -234,12 +302,13 @@ def test_dead_or_frozen_controller_gets_the_safe_output_within_the_lease(tmp_pat
     dom = Domain(dict(QUIET, command_lease_s=lease))
     procs = []
     try:
-        procs.append(ControllerProcess(dom, tmp_path, "controller1", udp_only=True))
+        procs.append(ControllerProcess(dom, tmp_path, 'controller1', udp_only=True))
         plant = dom.add(PlantNode(context=dom.context))
         dom.add(ObserverNode(context=dom.context))
         witness = Witness(dom)
         assert dom.spin_until(lambda: plant.commands_received >= 1 and plant.k > 50, timeout=60), (
-            "loop did not start:\n" + procs[0].output())
+            'loop did not start:\n' + procs[0].output()
+        )
         assert plant.controller_alive and plant.u_q != 0.0
 
         # event-triggered silence (no noise, constant reference: nothing to send) is not a fault
@@ -252,31 +321,36 @@ def test_dead_or_frozen_controller_gets_the_safe_output_within_the_lease(tmp_pat
         # frozen (SIGSTOP: every thread of the process stops, as a hung machine would)
         t0 = time.monotonic()
         os.kill(procs[0].pid, signal.SIGSTOP)
-        results["SIGSTOP"] = _time_to_safe(dom, plant, witness, t0, 1, lease)
+        results['SIGSTOP'] = _time_to_safe(dom, plant, witness, t0, 1, lease)
         n_before = plant.commands_received
         os.kill(procs[0].pid, signal.SIGCONT)
         # back: it works through its backlog and sends; the plant applies what arrives
-        assert dom.spin_until(lambda: plant.controller_alive and plant.commands_received > n_before, timeout=10)
+        assert dom.spin_until(
+            lambda: plant.controller_alive and plant.commands_received > n_before, timeout=10
+        )
         dom.spin_for(0.2)
         assert plant.u_q == plant.command_log[-1][1] != 0.0
-        assert plant.record["u_applied"][-1] == plant.u_q
+        assert plant.record['u_applied'][-1] == plant.u_q
 
         # dead (SIGKILL), then a new controller process
         t0 = time.monotonic()
         procs[0].kill()
-        results["SIGKILL"] = _time_to_safe(dom, plant, witness, t0, 2, lease)
+        results['SIGKILL'] = _time_to_safe(dom, plant, witness, t0, 2, lease)
         n_before = plant.commands_received
-        procs.append(ControllerProcess(dom, tmp_path, "controller2", udp_only=True))
-        assert dom.spin_until(lambda: plant.controller_alive and plant.commands_received > n_before, timeout=60), (
-            "restarted controller sent nothing:\n" + procs[1].output())
+        procs.append(ControllerProcess(dom, tmp_path, 'controller2', udp_only=True))
+        assert dom.spin_until(
+            lambda: plant.controller_alive and plant.commands_received > n_before, timeout=60
+        ), 'restarted controller sent nothing:\n' + procs[1].output()
         dom.spin_for(0.2)
         assert plant.u_q == plant.command_log[-1][1] != 0.0
-        assert plant.record["u_applied"][-1] == plant.u_q
+        assert plant.record['u_applied'][-1] == plant.u_q
         s = plant.summary()
-        assert s["controller_lost"] == 2 and s["commands_lost"] == 0 and s["tripped"] is False
+        assert s['controller_lost'] == 2 and s['commands_lost'] == 0 and s['tripped'] is False
         for what, (t_plant, t_wire) in results.items():
-            print(f"{what}: safe output {t_plant:.3f} s after the fault (plant), on the wire {t_wire:.3f} s "
-                  f"(lease {lease} s)")
+            print(
+                f'{what}: safe output {t_plant:.3f} s after the fault (plant), on the wire {t_wire:.3f} s '
+                f'(lease {lease} s)'
+            )
             assert 0.0 < t_plant <= t_wire <= lease + LEASE_MARGIN_S
     finally:
         for p in procs:
@@ -288,25 +362,30 @@ def test_dead_or_frozen_controller_gets_the_safe_output_within_the_lease(tmp_pat
 
 
 def test_hung_controller_gets_the_safe_output_within_the_lease(tmp_path):
-    """A controller whose callbacks are stuck (process and DDS threads alive) stops asserting its
-    MANUAL_BY_TOPIC liveliness; the plant goes to 0 V within the lease."""
+    """
+    A controller whose callbacks are stuck (process and DDS threads alive) stops asserting its
+    MANUAL_BY_TOPIC liveliness; the plant goes to 0 V within the lease.
+    """
     lease = 0.5
     dom = Domain(dict(QUIET, command_lease_s=lease))
     proc = None
     try:
-        script = os.path.join(os.path.dirname(os.path.abspath(__file__)), "hung_controller.py")
-        proc = ControllerProcess(dom, tmp_path, "hung_controller", udp_only=True, script=script)
+        script = os.path.join(os.path.dirname(os.path.abspath(__file__)), 'hung_controller.py')
+        proc = ControllerProcess(dom, tmp_path, 'hung_controller', udp_only=True, script=script)
         plant = dom.add(PlantNode(context=dom.context))
         dom.add(ObserverNode(context=dom.context))
         witness = Witness(dom)
         assert dom.spin_until(lambda: plant.commands_received >= 1 and plant.k > 50, timeout=60), (
-            "loop did not start:\n" + proc.output())
+            'loop did not start:\n' + proc.output()
+        )
         dom.spin_for(2 * lease)
         assert plant.controller_lost == 0 and plant.u_q != 0.0
         t0 = time.monotonic()
         os.kill(proc.pid, signal.SIGUSR1)
         t_plant, t_wire = _time_to_safe(dom, plant, witness, t0, 1, lease)
-        print(f"hung callback: safe output {t_plant:.3f} s after the hang (plant), on the wire {t_wire:.3f} s")
+        print(
+            f'hung callback: safe output {t_plant:.3f} s after the hang (plant), on the wire {t_wire:.3f} s'
+        )
         assert 0.0 < t_plant <= t_wire <= lease + LEASE_MARGIN_S
     finally:
         if proc is not None:
@@ -316,11 +395,18 @@ def test_hung_controller_gets_the_safe_output_within_the_lease(tmp_path):
 
 # ---- bursts: no lost actuation in paced mode ----------------------------------------------------
 
+
 def test_no_lost_actuation_in_a_burst_across_processes_paced(tmp_path):
     # m = 0: every sample fires (with the shipped m = 0.2 a step fires at most ~10 samples in a row);
     # the reference step makes the values swing across the voltage range
-    overrides = {"duration_s": 0.1, "time_mode": "paced", "real_time_factor": 0.05, "m": 0.0,
-                 "reference_times_s": [0.0, 0.02], "reference_speed_rpm": [500.0, 1500.0]}
+    overrides = {
+        'duration_s': 0.1,
+        'time_mode': 'paced',
+        'real_time_factor': 0.05,
+        'm': 0.0,
+        'reference_times_s': [0.0, 0.02],
+        'reference_speed_rpm': [500.0, 1500.0],
+    }
     dom = Domain(overrides)
     proc = None
     try:
@@ -328,22 +414,33 @@ def test_no_lost_actuation_in_a_burst_across_processes_paced(tmp_path):
         plant = dom.add(PlantNode(context=dom.context))
         dom.add(ObserverNode(context=dom.context))
         witness = Witness(dom)
-        assert dom.spin_until(lambda: plant.finished, timeout=90), "paced run did not finish:\n" + proc.output()
-        assert dom.spin_until(lambda: plant.commands_received == len(witness.commands) == plant.decided_triggers
-                              and plant.decided_k >= plant.k, timeout=10)
+        assert dom.spin_until(lambda: plant.finished, timeout=90), (
+            'paced run did not finish:\n' + proc.output()
+        )
+        assert dom.spin_until(
+            lambda: (
+                plant.commands_received == len(witness.commands) == plant.decided_triggers
+                and plant.decided_k >= plant.k
+            ),
+            timeout=10,
+        )
         dom.spin_for(0.3)
         assert proc.stop() == 0
         triggers = proc.triggers_in_summary()
-        print([line for line in proc.output().splitlines() if "summary" in line])
+        print([line for line in proc.output().splitlines() if 'summary' in line])
         s = plant.summary()
-        print(f"burst: {triggers} triggers over {s['samples']} samples, plant received {s['commands_received']}, "
-              f"witness saw {len(witness.commands)}, lag median/max {s.get('controller_lag_samples_median')}/"
-              f"{s.get('controller_lag_samples_max')} samples")
-        assert triggers == s["controller_triggers"] == s["commands_received"] == len(witness.commands)
-        assert s["commands_lost"] == 0 and s["controller_lost"] == 0
+        print(
+            f'burst: {triggers} triggers over {s["samples"]} samples, plant received {s["commands_received"]}, '
+            f'witness saw {len(witness.commands)}, lag median/max {s.get("controller_lag_samples_median")}/'
+            f'{s.get("controller_lag_samples_max")} samples'
+        )
+        assert (
+            triggers == s['controller_triggers'] == s['commands_received'] == len(witness.commands)
+        )
+        assert s['commands_lost'] == 0 and s['controller_lost'] == 0
         # hundreds of consecutive samples fired: one command applied per sample
         applied_at = [k for k, _ in plant.command_log]
-        assert triggers >= 0.9 * s["samples"] and np.all(np.diff(applied_at) >= 0)
+        assert triggers >= 0.9 * s['samples'] and np.all(np.diff(applied_at) >= 0)
         assert [u for _, u in witness.commands] == [u for _, u in plant.command_log]
     finally:
         if proc is not None:

@@ -1,4 +1,8 @@
-"""The colcon install layout, end to end: plant, observer and controller as three OS processes.
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
+
+"""
+The colcon install layout, end to end: plant, observer and controller as three OS processes.
 
 Runs the *installed* console scripts (``lib/nt_event_control/{plant,observer,controller}``)
 with the *installed* configuration (``share/nt_event_control/config/pmsm.yaml``) on a
@@ -9,6 +13,7 @@ the counter exactly once.
 The install prefix comes from ``NT_INSTALL_PREFIX`` (``scripts/run_tests.sh`` sets it
 to ``.colcon/install`` after its colcon build); without it the test is skipped.
 """
+
 import glob
 import os
 import random
@@ -20,50 +25,63 @@ import time
 
 import pytest
 import rclpy
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.duration import Duration
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import DurabilityPolicy
+from rclpy.qos import HistoryPolicy
+from rclpy.qos import LivelinessPolicy
+from rclpy.qos import QoSProfile
+from rclpy.qos import ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray
 
-PKG = "nt_event_control"
-EXECUTABLES = ("plant", "observer", "controller")
-TOPIC_COMMAND = "u_q_command"
+
+PKG = 'nt_event_control'
+EXECUTABLES = ('plant', 'observer', 'controller')
+TOPIC_COMMAND = 'u_q_command'
 # The topic contract's QoS for u_q_command, spelled out (checked against the package below).
-QOS_COMMAND = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.VOLATILE, liveliness=LivelinessPolicy.MANUAL_BY_TOPIC,
-                         liveliness_lease_duration=Duration(seconds=0.25))
+QOS_COMMAND = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+    liveliness=LivelinessPolicy.MANUAL_BY_TOPIC,
+    liveliness_lease_duration=Duration(seconds=0.25),
+)
 DURATION_S = 0.1
-EXPECTED_SAMPLES = 2001          # round(0.1 s * 20 kHz) + 1
+EXPECTED_SAMPLES = 2001  # round(0.1 s * 20 kHz) + 1
 TIMEOUT_S = 120.0
-DRAIN_S = 0.5                    # let the counter take the last commands after the plant exits
+DRAIN_S = 0.5  # let the counter take the last commands after the plant exits
 
 
 def install_prefix() -> str:
     """The colcon install base from NT_INSTALL_PREFIX, or skip."""
-    prefix = os.environ.get("NT_INSTALL_PREFIX")
+    prefix = os.environ.get('NT_INSTALL_PREFIX')
     if not prefix:
-        pytest.skip("NT_INSTALL_PREFIX is not set (scripts/run_tests.sh sets it after its colcon build)")
+        pytest.skip(
+            'NT_INSTALL_PREFIX is not set (scripts/run_tests.sh sets it after its colcon build)'
+        )
     return prefix
 
 
 def installed_paths(prefix: str) -> tuple[dict, str, str]:
     """({name: executable}, params file, site-packages) of the install; fails if anything is missing."""
     pkg_prefix = os.path.join(prefix, PKG)
-    exes = {name: os.path.join(pkg_prefix, "lib", PKG, name) for name in EXECUTABLES}
+    exes = {name: os.path.join(pkg_prefix, 'lib', PKG, name) for name in EXECUTABLES}
     missing = [path for path in exes.values() if not os.access(path, os.X_OK)]
-    params = os.path.join(pkg_prefix, "share", PKG, "config", "pmsm.yaml")
+    params = os.path.join(pkg_prefix, 'share', PKG, 'config', 'pmsm.yaml')
     if not os.path.isfile(params):
         missing.append(params)
-    site = glob.glob(os.path.join(pkg_prefix, "lib", "python3*", "site-packages"))
+    site = glob.glob(os.path.join(pkg_prefix, 'lib', 'python3*', 'site-packages'))
     if not site:
-        missing.append(os.path.join(pkg_prefix, "lib", "python3.*", "site-packages"))
+        missing.append(os.path.join(pkg_prefix, 'lib', 'python3.*', 'site-packages'))
     if missing:
-        pytest.fail(f"colcon install under {prefix} is incomplete, missing: " + ", ".join(missing))
+        pytest.fail(f'colcon install under {prefix} is incomplete, missing: ' + ', '.join(missing))
     return exes, params, site[0]
 
 
 def child_env(domain_id: int, site_packages: str, pkg_prefix: str, log_dir: str) -> dict:
-    """Environment of the node processes: private domain, loopback discovery, the install on the paths.
+    """
+    Environment of the node processes: private domain, loopback discovery, the install on the paths.
 
     The console scripts' shebang is the venv python; its ros_wheels_bootstrapper re-execs it
     once with LD_LIBRARY_PATH set to *that* venv's ROS libraries unless the guard variable is
@@ -71,18 +89,31 @@ def child_env(domain_id: int, site_packages: str, pkg_prefix: str, log_dir: str)
     the guard and its own library path, so both are dropped here.
     """
     env = dict(os.environ)
-    env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
+    env.pop('_ROS_WHEELS_BOOTSTRAP_COMPLETE', None)
     own = os.path.realpath(sys.prefix) + os.sep
-    ld = [p for p in env.get("LD_LIBRARY_PATH", "").split(os.pathsep)
-          if p and not os.path.realpath(p).startswith(own)]
+    ld = [
+        p
+        for p in env.get('LD_LIBRARY_PATH', '').split(os.pathsep)
+        if p and not os.path.realpath(p).startswith(own)
+    ]
     if ld:
-        env["LD_LIBRARY_PATH"] = os.pathsep.join(ld)
+        env['LD_LIBRARY_PATH'] = os.pathsep.join(ld)
     else:
-        env.pop("LD_LIBRARY_PATH", None)
-    env["PYTHONPATH"] = os.pathsep.join([site_packages] + [p for p in [env.get("PYTHONPATH")] if p])
-    env["AMENT_PREFIX_PATH"] = os.pathsep.join([pkg_prefix] + [p for p in [env.get("AMENT_PREFIX_PATH")] if p])
-    env.update({"ROS_DOMAIN_ID": str(domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
-                "ROS_LOG_DIR": log_dir, "PYTHONUNBUFFERED": "1"})
+        env.pop('LD_LIBRARY_PATH', None)
+    env['PYTHONPATH'] = os.pathsep.join(
+        [site_packages] + [p for p in [env.get('PYTHONPATH')] if p]
+    )
+    env['AMENT_PREFIX_PATH'] = os.pathsep.join(
+        [pkg_prefix] + [p for p in [env.get('AMENT_PREFIX_PATH')] if p]
+    )
+    env.update(
+        {
+            'ROS_DOMAIN_ID': str(domain_id),
+            'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
+            'ROS_LOG_DIR': log_dir,
+            'PYTHONUNBUFFERED': '1',
+        }
+    )
     return env
 
 
@@ -91,19 +122,20 @@ class Proc:
 
     def __init__(self, name, argv, env, workdir):
         self.name = name
-        self.out_path = os.path.join(workdir, f"{name}.out")
-        self.err_path = os.path.join(workdir, f"{name}.err")
-        with open(self.out_path, "wb") as out, open(self.err_path, "wb") as err:
-            self.popen = subprocess.Popen(argv, env=env, cwd=workdir, stdout=out, stderr=err,
-                                          stdin=subprocess.DEVNULL)
+        self.out_path = os.path.join(workdir, f'{name}.out')
+        self.err_path = os.path.join(workdir, f'{name}.err')
+        with open(self.out_path, 'wb') as out, open(self.err_path, 'wb') as err:
+            self.popen = subprocess.Popen(
+                argv, env=env, cwd=workdir, stdout=out, stderr=err, stdin=subprocess.DEVNULL
+            )
 
     def output(self) -> str:
-        """stdout and stderr together (rclpy logs to stderr by default)."""
+        """Stdout and stderr together (rclpy logs to stderr by default)."""
         text = []
         for path in (self.out_path, self.err_path):
-            with open(path, errors="replace") as fh:
+            with open(path, errors='replace') as fh:
                 text.append(fh.read())
-        return "\n".join(text)
+        return '\n'.join(text)
 
     def kill(self) -> None:
         if self.popen.poll() is None:
@@ -117,9 +149,11 @@ class CommandCounter:
     def __init__(self, domain_id: int):
         self.count = 0
         self.context = rclpy.Context()
-        rclpy.init(args=["command_counter"], context=self.context, domain_id=domain_id)
-        self.node = rclpy.create_node("independent_command_counter", context=self.context)
-        self.sub = self.node.create_subscription(Float64MultiArray, TOPIC_COMMAND, self._on_command, QOS_COMMAND)
+        rclpy.init(args=['command_counter'], context=self.context, domain_id=domain_id)
+        self.node = rclpy.create_node('independent_command_counter', context=self.context)
+        self.sub = self.node.create_subscription(
+            Float64MultiArray, TOPIC_COMMAND, self._on_command, QOS_COMMAND
+        )
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
 
@@ -141,69 +175,91 @@ def spin_until(counter: CommandCounter, done, deadline: float, what: str) -> Non
     """Spin the counter until done() or the deadline (then fail naming what was awaited)."""
     while not done():
         if time.monotonic() > deadline:
-            pytest.fail(f"timed out waiting for {what}")
+            pytest.fail(f'timed out waiting for {what}')
         counter.spin_for(0.05)
 
 
 def parse_plant_summary(text: str) -> dict:
-    m = re.search(r"plant summary: (.*)", text)
+    m = re.search(r'plant summary: (.*)', text)
     assert m, "the plant logged no 'plant summary:' line"
-    return dict(item.split("=", 1) for item in m.group(1).strip().split(", "))
+    return dict(item.split('=', 1) for item in m.group(1).strip().split(', '))
 
 
 def parse_controller_summary(text: str) -> dict:
-    m = re.search(r"controller summary: samples=(\d+), triggers=(\d+)", text)
+    m = re.search(r'controller summary: samples=(\d+), triggers=(\d+)', text)
     assert m, "the controller logged no 'controller summary: samples=..., triggers=...' line"
-    return {"samples": int(m.group(1)), "triggers": int(m.group(2))}
+    return {'samples': int(m.group(1)), 'triggers': int(m.group(2))}
 
 
 def test_installed_nodes_as_three_processes_close_the_loop(tmp_path, monkeypatch):
     prefix = install_prefix()
     exes, params, site = installed_paths(prefix)
     from nt_event_control.nodes import common
+
     assert QOS_COMMAND == common.QOS_COMMAND and TOPIC_COMMAND == common.TOPIC_COMMAND
 
     domain_id = random.randint(100, 200)
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")  # read by rcl at init
-    env = child_env(domain_id, site, os.path.join(prefix, PKG), str(tmp_path / "ros_log"))
-    base = ["--ros-args", "--params-file", params, "-p", f"duration_s:={DURATION_S}"]
-    sim_time = ["-p", "use_sim_time:=true"]
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')  # read by rcl at init
+    env = child_env(domain_id, site, os.path.join(prefix, PKG), str(tmp_path / 'ros_log'))
+    base = ['--ros-args', '--params-file', params, '-p', f'duration_s:={DURATION_S}']
+    sim_time = ['-p', 'use_sim_time:=true']
     deadline = time.monotonic() + TIMEOUT_S
 
     counter = CommandCounter(domain_id)
     procs = {}
     try:
         # a reference step at 50 ms fires a burst of consecutive triggers across the process boundary
-        burst = ["-p", "controller:reference_times_s:=[0.0,0.05]", "-p", "controller:reference_speed_rpm:=[500.0,1500.0]"]
-        for name in ("observer", "controller"):
-            procs[name] = Proc(name, [exes[name]] + base + sim_time + (burst if name == "controller" else []),
-                               env, str(tmp_path))
+        burst = [
+            '-p',
+            'controller:reference_times_s:=[0.0,0.05]',
+            '-p',
+            'controller:reference_speed_rpm:=[500.0,1500.0]',
+        ]
+        for name in ('observer', 'controller'):
+            procs[name] = Proc(
+                name,
+                [exes[name]] + base + sim_time + (burst if name == 'controller' else []),
+                env,
+                str(tmp_path),
+            )
         # The counter must be matched before the first command: the topic is volatile.
-        spin_until(counter, lambda: counter.sub.get_publisher_count() >= 1, deadline,
-                   "the controller's u_q_command publisher to match the counter")
-        procs["plant"] = Proc("plant", [exes["plant"]] + base, env, str(tmp_path))
-        plant = procs["plant"].popen
-        spin_until(counter, lambda: plant.poll() is not None, deadline, "the plant to finish its run")
+        spin_until(
+            counter,
+            lambda: counter.sub.get_publisher_count() >= 1,
+            deadline,
+            "the controller's u_q_command publisher to match the counter",
+        )
+        procs['plant'] = Proc('plant', [exes['plant']] + base, env, str(tmp_path))
+        plant = procs['plant'].popen
+        spin_until(
+            counter, lambda: plant.poll() is not None, deadline, 'the plant to finish its run'
+        )
         counter.spin_for(DRAIN_S)
-        for name in ("controller", "observer"):
+        for name in ('controller', 'observer'):
             procs[name].popen.send_signal(signal.SIGINT)
-        for name in ("controller", "observer"):
+        for name in ('controller', 'observer'):
             procs[name].popen.wait(timeout=max(1.0, deadline - time.monotonic()))
 
-        assert plant.returncode == 0, f"plant exited with {plant.returncode}"
-        for name in ("controller", "observer"):
-            assert procs[name].popen.returncode == 0, f"{name} exited with {procs[name].popen.returncode} on SIGINT"
-        ps = parse_plant_summary(procs["plant"].output())
-        cs = parse_controller_summary(procs["controller"].output())
-        assert int(ps["samples"]) == EXPECTED_SAMPLES
-        assert cs["samples"] == EXPECTED_SAMPLES
-        triggers = cs["triggers"]
+        assert plant.returncode == 0, f'plant exited with {plant.returncode}'
+        for name in ('controller', 'observer'):
+            assert procs[name].popen.returncode == 0, (
+                f'{name} exited with {procs[name].popen.returncode} on SIGINT'
+            )
+        ps = parse_plant_summary(procs['plant'].output())
+        cs = parse_controller_summary(procs['controller'].output())
+        assert int(ps['samples']) == EXPECTED_SAMPLES
+        assert cs['samples'] == EXPECTED_SAMPLES
+        triggers = cs['triggers']
         assert triggers > 0
-        assert int(ps["commands_received"]) == int(ps["controller_triggers"]) == triggers == counter.count, (
-            f"plant {ps}, controller {cs}, independent counter {counter.count}")
+        assert (
+            int(ps['commands_received'])
+            == int(ps['controller_triggers'])
+            == triggers
+            == counter.count
+        ), f'plant {ps}, controller {cs}, independent counter {counter.count}'
     finally:
         for proc in procs.values():
             proc.kill()
         counter.close()
         for name, proc in procs.items():
-            print(f"----- {name} (exit {proc.popen.returncode}) -----\n{proc.output()}")
+            print(f'----- {name} (exit {proc.popen.returncode}) -----\n{proc.output()}')

@@ -1,32 +1,48 @@
-"""A stand-in plant written here from the README's topic contract alone (no project code for
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
+
+"""
+A stand-in plant written here from the README's topic contract alone (no project code for
 the plant side) replaces the project's plant node, and the loop still closes.  This is the
-proof that a hardware bridge can take the plant's place."""
+proof that a hardware bridge can take the plant's place.
+"""
+
 import math
 import time
-
-from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, UInt64MultiArray
 
 from nt_event_control.nodes.common import make_executor
 from nt_event_control.nodes.controller_node import ControllerNode
 from nt_event_control.nodes.observer_node import ObserverNode
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy
+from rclpy.qos import HistoryPolicy
+from rclpy.qos import QoSProfile
+from rclpy.qos import ReliabilityPolicy
 from ros_helpers import RosContext
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import UInt64MultiArray
+
 
 # README contract: reliable, volatile, keep-last 1000 on every topic of the loop.
-QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-                 durability=DurabilityPolicy.VOLATILE)
+QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
 FS = 20000.0
 
 
 class StandInMotor(Node):
-    """A PMSM with 10 % more inertia and 5 % more resistance than the controller's model,
+    """
+    A PMSM with 10 % more inertia and 5 % more resistance than the controller's model,
     integrated by forward Euler with 20 substeps; speaks joint_states / u_q_command /
-    lockstep/decided as the README says."""
+    lockstep/decided as the README says.
+    """
 
     def __init__(self, context, n_samples, speed0_rad_s):
-        super().__init__("standin_motor", context=context)
+        super().__init__('standin_motor', context=context)
         self.np_, self.psi, self.ls = 4.0, 0.0064, 2.0e-4
         self.rs, self.j, self.b = 0.36 * 1.05, 7.066e-6 * 1.1, 2.637e-6
         self.w = speed0_rad_s
@@ -41,13 +57,17 @@ class StandInMotor(Node):
         self.speeds = []
         self.started = False
         self.finished = False
-        self.pub = self.create_publisher(JointState, "joint_states", QOS)
-        self.create_subscription(Float64MultiArray, "u_q_command", self._on_cmd, QOS)
-        self.create_subscription(UInt64MultiArray, "lockstep/decided", self._on_decided, QOS)
+        self.pub = self.create_publisher(JointState, 'joint_states', QOS)
+        self.create_subscription(Float64MultiArray, 'u_q_command', self._on_cmd, QOS)
+        self.create_subscription(UInt64MultiArray, 'lockstep/decided', self._on_decided, QOS)
         self.create_timer(0.01, self._start)
 
     def _start(self):
-        if not self.started and self.pub.get_subscription_count() >= 2 and self.count_publishers("lockstep/decided"):
+        if (
+            not self.started
+            and self.pub.get_subscription_count() >= 2
+            and self.count_publishers('lockstep/decided')
+        ):
             self.started = True
             self._publish()
 
@@ -55,7 +75,7 @@ class StandInMotor(Node):
         msg = JointState()
         ns = int(round(self.k * 1e9 / FS))
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 1_000_000_000)
-        msg.name = ["motor", "motor_u_q"]
+        msg.name = ['motor', 'motor_u_q']
         msg.position = [self.theta, math.nan]
         msg.velocity = [self.w, math.nan]
         msg.effort = [self.iq, self.u_applied]
@@ -90,7 +110,11 @@ class StandInMotor(Node):
 
 
 def test_loop_closes_with_a_stand_in_plant():
-    overrides = {"reference_times_s": [0.0, 0.05], "reference_speed_rpm": [500.0, 1000.0], "m": 0.2}
+    overrides = {
+        'reference_times_s': [0.0, 0.05],
+        'reference_speed_rpm': [500.0, 1000.0],
+        'm': 0.2,
+    }
     with RosContext(overrides) as ctx:
         observer = ObserverNode(context=ctx)
         controller = ControllerNode(context=ctx)
@@ -102,13 +126,19 @@ def test_loop_closes_with_a_stand_in_plant():
         while not motor.finished and time.monotonic() < end:
             ex.spin_once(timeout_sec=0.5)
         ex.shutdown()
-        assert motor.finished, f"loop stalled at sample {motor.k}"
+        assert motor.finished, f'loop stalled at sample {motor.k}'
         rpm = [w * 30 / math.pi for w in motor.speeds]
-        print("rpm at 0.2 s, end, max after 60 ms, triggers:", rpm[3999], rpm[-1], max(rpm[1200:]), motor.received)
+        print(
+            'rpm at 0.2 s, end, max after 60 ms, triggers:',
+            rpm[3999],
+            rpm[-1],
+            max(rpm[1200:]),
+            motor.received,
+        )
         # tracked the step to 1000 rpm and rejected the 0.2 N m load applied at 0.2 s
-        assert abs(rpm[3999] - 1000.0) < 40.0      # t = 0.2 s, before the load
-        assert abs(rpm[-1] - 1000.0) < 40.0        # t = 0.4 s, after the load
-        assert max(rpm[1200:]) < 1150.0            # no runaway
+        assert abs(rpm[3999] - 1000.0) < 40.0  # t = 0.2 s, before the load
+        assert abs(rpm[-1] - 1000.0) < 40.0  # t = 0.4 s, after the load
+        assert max(rpm[1200:]) < 1150.0  # no runaway
         assert controller.trigger_count == motor.received > 10
         for n in (observer, controller, motor):
             n.destroy_node()

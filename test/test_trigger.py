@@ -1,9 +1,14 @@
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
+
 """Trigger semantics of eq. (12) and of the baseline's rule (eq. 29)."""
-import numpy as np
-import pytest
 
 from nt_event_control.core.errors import ParameterError
-from nt_event_control.core.trigger import FixedThresholdTrigger, PeriodicTrigger, RelativeAbsoluteTrigger
+from nt_event_control.core.trigger import FixedThresholdTrigger
+from nt_event_control.core.trigger import PeriodicTrigger
+from nt_event_control.core.trigger import RelativeAbsoluteTrigger
+import numpy as np
+import pytest
 
 
 def test_fixed_threshold_fires_iff_deviation_exceeds_m_and_holds_between():
@@ -45,10 +50,10 @@ def test_m_zero_fires_every_sample_even_if_w_is_constant():
 def test_relative_absolute_rule_and_maximum_interval():
     trig = RelativeAbsoluteTrigger(gamma=0.1, sigma=0.5, t_max=1.0)
     assert trig.update(0.0, 10.0) == (True, 10.0)
-    assert trig.update(0.1, 11.4)[0] is False       # |1.4| < 0.1*10 + 0.5
-    assert trig.update(0.2, 11.5)[0] is True        # |1.5| >= 1.5
+    assert trig.update(0.1, 11.4)[0] is False  # |1.4| < 0.1*10 + 0.5
+    assert trig.update(0.2, 11.5)[0] is True  # |1.5| >= 1.5
     assert trig.update(0.3, 11.5)[0] is False
-    assert trig.update(1.2, 11.5)[0] is True        # t - t_k = 1.0 >= t_max
+    assert trig.update(1.2, 11.5)[0] is True  # t - t_k = 1.0 >= t_max
 
 
 def test_reset_makes_next_sample_fire():
@@ -59,11 +64,14 @@ def test_reset_makes_next_sample_fire():
     assert trig.update(0.2, 0.5) == (True, 0.5)
 
 
-@pytest.mark.parametrize("make,name", [
-    (lambda: FixedThresholdTrigger(-0.1), "m"),
-    (lambda: RelativeAbsoluteTrigger(-1, 0.5, 0.5), "baseline_gamma"),
-    (lambda: RelativeAbsoluteTrigger(0.1, 0.5, 0.0), "baseline_t_max_s"),
-])
+@pytest.mark.parametrize(
+    'make,name',
+    [
+        (lambda: FixedThresholdTrigger(-0.1), 'm'),
+        (lambda: RelativeAbsoluteTrigger(-1, 0.5, 0.5), 'baseline_gamma'),
+        (lambda: RelativeAbsoluteTrigger(0.1, 0.5, 0.0), 'baseline_t_max_s'),
+    ],
+)
 def test_bad_trigger_parameters(make, name):
     with pytest.raises(ParameterError, match=f"'{name}'"):
         make()

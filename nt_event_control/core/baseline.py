@@ -1,4 +1,8 @@
-"""Baseline of the paper's comparison (Sec. 5, its ref. [17]): command-filtered
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
+
+"""
+Baseline of the paper's comparison (Sec. 5, its ref. [17]): command-filtered
 backstepping with a relative + absolute + maximum-interval event trigger, and
 no disturbance observer.
 
@@ -21,11 +25,13 @@ compensation states by forward Euler.  The paper's auxiliary control dynamics
 the paper's trigger (eq. 29) is used as printed: update when
 |v - u| >= gamma |u| + sigma or t - t_k >= t_max.
 """
+
 from __future__ import annotations
 
 import math
 
-from .controller import ActuatorStage, Decision
+from .controller import ActuatorStage
+from .controller import Decision
 from .errors import ParameterError
 from .model import StrictFeedbackModel
 from .trigger import EventTrigger
@@ -35,17 +41,28 @@ from .validation import check_finite_vector
 class CommandFilteredBackstepping(ActuatorStage):
     """Baseline controller with the same ``step`` interface as the proposed one."""
 
-    def __init__(self, model: StrictFeedbackModel, gains, filter_bandwidths, trigger: EventTrigger, dt: float,
-                 u_limit: float | None = None):
+    def __init__(
+        self,
+        model: StrictFeedbackModel,
+        gains,
+        filter_bandwidths,
+        trigger: EventTrigger,
+        dt: float,
+        u_limit: float | None = None,
+    ):
         n = model.n
-        self.k = check_finite_vector("baseline_gains", gains, length=n)
+        self.k = check_finite_vector('baseline_gains', gains, length=n)
         if any(k <= 0 for k in self.k):
-            raise ParameterError("baseline_gains", f"must all be > 0, got {self.k}")
-        self.bw = check_finite_vector("baseline_filter_bandwidths", filter_bandwidths, length=n - 1)
+            raise ParameterError('baseline_gains', f'must all be > 0, got {self.k}')
+        self.bw = check_finite_vector(
+            'baseline_filter_bandwidths', filter_bandwidths, length=n - 1
+        )
         if any(w <= 0 for w in self.bw):
-            raise ParameterError("baseline_filter_bandwidths", f"must all be > 0, got {self.bw}")
+            raise ParameterError('baseline_filter_bandwidths', f'must all be > 0, got {self.bw}')
         if any(k * dt >= 2.0 for k in self.k):
-            raise ParameterError("baseline_gains", "k_i * sample period must be < 2 (forward-Euler compensation)")
+            raise ParameterError(
+                'baseline_gains', 'k_i * sample period must be < 2 (forward-Euler compensation)'
+            )
         self.model, self.n, self.dt = model, n, dt
         self._f = model.f_functions()
         self._decay = [1.0 - math.exp(-w * dt) for w in self.bw]

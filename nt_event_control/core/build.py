@@ -1,9 +1,14 @@
-"""Build the core objects from a resolved parameter dict (see :mod:`.params`).
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
+
+"""
+Build the core objects from a resolved parameter dict (see :mod:`.params`).
 
 Every rule is checked here or in the constructors this calls, each failure a
 :class:`~.errors.ParameterError` naming the parameter.  The ROS nodes and the
 offline simulator both build through these functions.
 """
+
 from __future__ import annotations
 
 from .baseline import CommandFilteredBackstepping
@@ -12,19 +17,27 @@ from .controller import EventTriggeredController
 from .errors import ParameterError
 from .model import StrictFeedbackModel
 from .observer import ObserverBank
-from .pmsm import OBSERVER_EXO, PMSMParameters, PMSMPlant, overcurrent_trip_current
-from .reference import ExpressionReference, Schedule, rpm_to_rad_s
-from .robot_arm import StrictFeedbackPlant, robot_arm_model
+from .pmsm import OBSERVER_EXO
+from .pmsm import overcurrent_trip_current
+from .pmsm import PMSMParameters
+from .pmsm import PMSMPlant
+from .reference import ExpressionReference
+from .reference import rpm_to_rad_s
+from .reference import Schedule
+from .robot_arm import robot_arm_model
+from .robot_arm import StrictFeedbackPlant
 from .steady_state import SteadyState
-from .trigger import FixedThresholdTrigger, RelativeAbsoluteTrigger
+from .trigger import FixedThresholdTrigger
+from .trigger import RelativeAbsoluteTrigger
 from .validation import check_positive
+
 
 _PMSM_FIELDS = tuple(PMSMParameters.__dataclass_fields__)
 
 
 def sample_period(params) -> float:
     """1 / sample_rate_hz [s]."""
-    return 1.0 / check_positive("sample_rate_hz", params["sample_rate_hz"])
+    return 1.0 / check_positive('sample_rate_hz', params['sample_rate_hz'])
 
 
 def pmsm_parameters(params) -> PMSMParameters:
@@ -34,61 +47,85 @@ def pmsm_parameters(params) -> PMSMParameters:
 
 def build_model(params) -> StrictFeedbackModel:
     """The plant model named by ``model``."""
-    name = params["model"]
-    if name == "pmsm":
+    name = params['model']
+    if name == 'pmsm':
         return pmsm_parameters(params).model()
-    if name == "robot_arm":
+    if name == 'robot_arm':
         return robot_arm_model()
-    if name == "strict_feedback":
-        f = params["f_expressions"]
+    if name == 'strict_feedback':
+        f = params['f_expressions']
         if not f:
-            raise ParameterError("f_expressions", "needs one expression per channel (n >= 1)")
+            raise ParameterError('f_expressions', 'needs one expression per channel (n >= 1)')
         try:
-            return StrictFeedbackModel(name="strict_feedback", f=list(f), disturbed=list(params["disturbed_channels"]),
-                                       input_gain=params["input_gain"], u_limit=params["u_limit"] or None)
+            return StrictFeedbackModel(
+                name='strict_feedback',
+                f=list(f),
+                disturbed=list(params['disturbed_channels']),
+                input_gain=params['input_gain'],
+                u_limit=params['u_limit'] or None,
+            )
         except (TypeError, SyntaxError) as exc:
-            raise ParameterError("f_expressions", f"cannot parse: {exc}") from None
-    raise ParameterError("model", f"unknown model {name!r}")
+            raise ParameterError('f_expressions', f'cannot parse: {exc}') from None
+    raise ParameterError('model', f'unknown model {name!r}')
 
 
 def observer_exo(params) -> tuple:
     """Exogenous values the observer's f_i use (the PMSM runs in the omega_ref = 0 frame)."""
-    return OBSERVER_EXO if params["model"] == "pmsm" else ()
+    return OBSERVER_EXO if params['model'] == 'pmsm' else ()
 
 
 def build_observer(params, model: StrictFeedbackModel | None = None) -> ObserverBank:
     """The observer bank of eq. (4), ZOH-discretized at the sample period."""
     model = model or build_model(params)
-    gains = {ch: params[f"observer_gains_{ch}"] for ch in model.disturbed_channels}
-    bws = {ch: params[f"observer_bandwidth_{ch}"] for ch in model.disturbed_channels}
+    gains = {ch: params[f'observer_gains_{ch}'] for ch in model.disturbed_channels}
+    bws = {ch: params[f'observer_bandwidth_{ch}'] for ch in model.disturbed_channels}
     return ObserverBank(model, gains, bws, sample_period(params))
 
 
 def build_law(params, model: StrictFeedbackModel) -> NonRecursiveLaw:
     """Control law (11) with trigger units scaled by the model's input gain."""
-    if len(params["gain_K"]) != model.n:
-        raise ParameterError("gain_K", f"needs {model.n} entries (the model's order), got {len(params['gain_K'])}")
-    return NonRecursiveLaw(L=params["high_gain_L"], K=params["gain_K"], P=params["lyapunov_P"] or None,
-                           epsilon=params["epsilon"], m=params["m"], m_bar=params["m_bar"],
-                           input_gain=model.input_gain)
+    if len(params['gain_K']) != model.n:
+        raise ParameterError(
+            'gain_K', f"needs {model.n} entries (the model's order), got {len(params['gain_K'])}"
+        )
+    return NonRecursiveLaw(
+        L=params['high_gain_L'],
+        K=params['gain_K'],
+        P=params['lyapunov_P'] or None,
+        epsilon=params['epsilon'],
+        m=params['m'],
+        m_bar=params['m_bar'],
+        input_gain=model.input_gain,
+    )
 
 
 def build_controller(params, model: StrictFeedbackModel | None = None):
     """The controller named by ``controller_type``; both have ``step(t, x, yr, est, exo)``."""
     model = model or build_model(params)
-    kind = params["controller_type"]
-    if kind == "nonrecursive":
+    kind = params['controller_type']
+    if kind == 'nonrecursive':
         law = build_law(params, model)
-        return EventTriggeredController(SteadyState(model), law, FixedThresholdTrigger(params["m"]), model.u_limit)
-    if kind == "baseline":
-        trig = RelativeAbsoluteTrigger(params["baseline_gamma"], params["baseline_sigma"], params["baseline_t_max_s"])
-        return CommandFilteredBackstepping(model, params["baseline_gains"], params["baseline_filter_bandwidths"],
-                                           trig, sample_period(params), model.u_limit)
-    raise ParameterError("controller_type", f"must be 'nonrecursive' or 'baseline', got {kind!r}")
+        return EventTriggeredController(
+            SteadyState(model), law, FixedThresholdTrigger(params['m']), model.u_limit
+        )
+    if kind == 'baseline':
+        trig = RelativeAbsoluteTrigger(
+            params['baseline_gamma'], params['baseline_sigma'], params['baseline_t_max_s']
+        )
+        return CommandFilteredBackstepping(
+            model,
+            params['baseline_gains'],
+            params['baseline_filter_bandwidths'],
+            trig,
+            sample_period(params),
+            model.u_limit,
+        )
+    raise ParameterError('controller_type', f"must be 'nonrecursive' or 'baseline', got {kind!r}")
 
 
 class Reference:
-    """What the controller tracks: y_r and its derivatives, and the exogenous values at t.
+    """
+    What the controller tracks: y_r and its derivatives, and the exogenous values at t.
 
     PMSM: y_r = 0 (x_1 = omega_ref - omega) and the exogenous omega_ref [rad/s]
     from the speed schedule.  Other models: y_r(t) from ``reference_expression``.
@@ -96,16 +133,20 @@ class Reference:
 
     def __init__(self, params, model: StrictFeedbackModel):
         self.n = model.n
-        if params["model"] == "pmsm":
-            sched = Schedule(params["reference_times_s"], params["reference_speed_rpm"],
-                             "reference_times_s", "reference_speed_rpm")
+        if params['model'] == 'pmsm':
+            sched = Schedule(
+                params['reference_times_s'],
+                params['reference_speed_rpm'],
+                'reference_times_s',
+                'reference_speed_rpm',
+            )
             self.speed_schedule_rpm = sched
             self._zero = [0.0] * (model.n + 1)
             self.derivatives = lambda t: self._zero
             self.exo = lambda t: (rpm_to_rad_s(sched(t)),)
             self.change_times = sched.change_times()
         else:
-            ref = ExpressionReference(params["reference_expression"], model.n)
+            ref = ExpressionReference(params['reference_expression'], model.n)
             self.derivatives = ref.derivatives
             self.exo = lambda t: ()
             self.change_times = []
@@ -114,15 +155,28 @@ class Reference:
 def build_plant(params, model: StrictFeedbackModel | None = None):
     """The simulated plant: :class:`PMSMPlant` or :class:`StrictFeedbackPlant`."""
     dt = sample_period(params)
-    if params["model"] == "pmsm":
-        load = Schedule(params["load_times_s"], params["load_torque_nm"], "load_times_s", "load_torque_nm")
+    if params['model'] == 'pmsm':
+        load = Schedule(
+            params['load_times_s'], params['load_torque_nm'], 'load_times_s', 'load_torque_nm'
+        )
         pm = pmsm_parameters(params)
-        plant = PMSMPlant(pm, dt, rpm_to_rad_s(params["initial_speed_rpm"]), load(0.0),
-                          speed_noise_rad_s=rpm_to_rad_s(params["speed_noise_rpm"]),
-                          current_noise_a=params["current_noise_a"], noise_seed=params["noise_seed"],
-                          load_schedule=load,
-                          trip_current_a=overcurrent_trip_current(pm, params["overcurrent_trip_multiple"]))
+        plant = PMSMPlant(
+            pm,
+            dt,
+            rpm_to_rad_s(params['initial_speed_rpm']),
+            load(0.0),
+            speed_noise_rad_s=rpm_to_rad_s(params['speed_noise_rpm']),
+            current_noise_a=params['current_noise_a'],
+            noise_seed=params['noise_seed'],
+            load_schedule=load,
+            trip_current_a=overcurrent_trip_current(pm, params['overcurrent_trip_multiple']),
+        )
         return plant
     model = model or build_model(params)
-    return StrictFeedbackPlant(model, dt, params["initial_state"], params["disturbance_expressions"],
-                               params["plant_substeps"])
+    return StrictFeedbackPlant(
+        model,
+        dt,
+        params['initial_state'],
+        params['disturbance_expressions'],
+        params['plant_substeps'],
+    )

@@ -1,10 +1,15 @@
-"""The event-triggered non-recursive controller: eqs. (9), (11) and (12) per sample.
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
+
+"""
+The event-triggered non-recursive controller: eqs. (9), (11) and (12) per sample.
 
 One call of :meth:`EventTriggeredController.step` is one sample of the paper's
 controller: steady-state estimates from the observer's estimates (eq. 9), the
 candidate w (eq. 11), saturation to the actuator limit, and the trigger (eq. 12).
 The ROS controller node and the offline simulator both call exactly this.
 """
+
 from __future__ import annotations
 
 from typing import NamedTuple
@@ -15,7 +20,8 @@ from .trigger import EventTrigger
 
 
 class Decision(NamedTuple):
-    """Outcome of one sample.
+    """
+    Outcome of one sample.
 
     fired: True when an actuation message must be sent (a trigger instant).
     u: held actuation after this sample, transmitted units (V for the PMSM).
@@ -62,14 +68,20 @@ class ActuatorStage:
 
 
 class EventTriggeredController(ActuatorStage):
-    """Steady state (9) + law (11) + saturation + trigger (12).
+    """
+    Steady state (9) + law (11) + saturation + trigger (12).
 
     The trigger compares the *saturated* candidate with the held value, so a
     command pinned at the limit does not fire on every sample.
     """
 
-    def __init__(self, steady_state: SteadyState, law: NonRecursiveLaw, trigger: EventTrigger,
-                 u_limit: float | None = None):
+    def __init__(
+        self,
+        steady_state: SteadyState,
+        law: NonRecursiveLaw,
+        trigger: EventTrigger,
+        u_limit: float | None = None,
+    ):
         super().__init__(trigger, u_limit)
         self.steady_state = steady_state
         self.law = law

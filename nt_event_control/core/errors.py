@@ -1,3 +1,6 @@
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
+
 """The one exception type the core raises for bad configuration."""
 
 

@@ -1,7 +1,12 @@
-"""The matrix P of eq. (15): P = P^T > 0 with A^T P + P A <= -I.
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
+
+"""
+The matrix P of eq. (15): P = P^T > 0 with A^T P + P A <= -I.
 
 A is the companion matrix of K (shift matrix with last row -K), B = [0..0, 1]^T.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -42,26 +47,34 @@ class PCheck:
     def report(self) -> str:
         """One line for logs."""
         if self.eq15_holds:
-            return (f"P is symmetric positive definite (min eig {self.min_eigenvalue:.4g}) and satisfies "
-                    f"eq. (15): max eig(A^T P + P A + I) = {self.eq15_max_eigenvalue:.4g} <= 0")
-        return (f"P is symmetric positive definite (min eig {self.min_eigenvalue:.4g}) but does NOT satisfy "
-                f"eq. (15) for this K: max eig(A^T P + P A + I) = {self.eq15_max_eigenvalue:.4g} > 0; "
-                f"the Lyapunov bound of Theorem 1 does not apply")
+            return (
+                f'P is symmetric positive definite (min eig {self.min_eigenvalue:.4g}) and satisfies '
+                f'eq. (15): max eig(A^T P + P A + I) = {self.eq15_max_eigenvalue:.4g} <= 0'
+            )
+        return (
+            f'P is symmetric positive definite (min eig {self.min_eigenvalue:.4g}) but does NOT satisfy '
+            f'eq. (15) for this K: max eig(A^T P + P A + I) = {self.eq15_max_eigenvalue:.4g} > 0; '
+            f'the Lyapunov bound of Theorem 1 does not apply'
+        )
 
 
-def check_p(p: np.ndarray, k: list[float], name: str = "lyapunov_P") -> PCheck:
+def check_p(p: np.ndarray, k: list[float], name: str = 'lyapunov_P') -> PCheck:
     """Validate a user P: raises for non-symmetric or not positive definite, reports eq. (15)."""
     n = len(k)
     if p.shape != (n, n):
-        raise ParameterError(name, f"must be {n}x{n} ({n * n} numbers, row-major) for a K of length {n}")
+        raise ParameterError(
+            name, f'must be {n}x{n} ({n * n} numbers, row-major) for a K of length {n}'
+        )
     if not np.all(np.isfinite(p)):
-        raise ParameterError(name, "must be finite")
+        raise ParameterError(name, 'must be finite')
     scale = max(1.0, float(np.max(np.abs(p))))
     if np.max(np.abs(p - p.T)) > 1e-9 * scale:
-        raise ParameterError(name, f"must be symmetric (P = P^T); got {p.tolist()}")
+        raise ParameterError(name, f'must be symmetric (P = P^T); got {p.tolist()}')
     eig = np.linalg.eigvalsh(p)
     if eig[0] <= 0.0:
-        raise ParameterError(name, f"must be positive definite; smallest eigenvalue is {eig[0]:.4g}")
+        raise ParameterError(
+            name, f'must be positive definite; smallest eigenvalue is {eig[0]:.4g}'
+        )
     a = companion_matrix(k)
     m = a.T @ p + p @ a + np.eye(n)
     top = float(np.max(np.linalg.eigvalsh(0.5 * (m + m.T))))

@@ -1,4 +1,8 @@
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
+
 """Figures of merit of a run: resource use (triggers, inter-event times) and tracking."""
+
 from __future__ import annotations
 
 import math
@@ -14,8 +18,11 @@ def _window_mask(t: np.ndarray, starts, transient_s: float) -> np.ndarray:
     return keep
 
 
-def summarize(trace, transient_s: float = 1.0, recovery_band_rpm: float = 5.0, pre_window_s: float = 0.01) -> dict:
-    """Metrics of a :class:`~.simulator.Trace` as a JSON-ready dict.
+def summarize(
+    trace, transient_s: float = 1.0, recovery_band_rpm: float = 5.0, pre_window_s: float = 0.01
+) -> dict:
+    """
+    Metrics of a :class:`~.simulator.Trace` as a JSON-ready dict.
 
     * ``samples``, ``triggers``, ``updates_saved_share`` (1 - triggers/samples);
     * ``min_inter_event_s``, ``mean_inter_event_s`` (null with fewer than 2 triggers);
@@ -33,50 +40,54 @@ def summarize(trace, transient_s: float = 1.0, recovery_band_rpm: float = 5.0, p
       ``recovery_band_rpm`` of the pre-step speed (null: never).
     """
     t = trace.t
-    dt = trace.meta["dt"]
+    dt = trace.meta['dt']
     e = trace.y - trace.y_ref
     trig_t = t[trace.fired]
     gaps = np.diff(trig_t)
-    keep = _window_mask(t, [0.0] + list(trace.meta.get("reference_changes_s", [])), transient_s)
+    keep = _window_mask(t, [0.0] + list(trace.meta.get('reference_changes_s', [])), transient_s)
     out = {
-        "samples": int(t.size),
-        "triggers": int(trace.fired.sum()),
-        "updates_saved_share": float(1.0 - trace.fired.sum() / t.size),
-        "min_inter_event_s": float(gaps.min()) if gaps.size else None,
-        "mean_inter_event_s": float(gaps.mean()) if gaps.size else None,
-        "iae": float(np.abs(e).sum() * dt),
-        "max_abs_error": float(np.abs(e[keep]).max()) if keep.any() else None,
-        "max_abs_error_window": f"excludes {transient_s} s after t=0 and after each reference change",
-        "final_abs_error": float(abs(e[-1])),
-        "control_energy": float(np.square(trace.u).sum() * dt),
-        "saturated_samples": int(trace.saturated.sum()),
+        'samples': int(t.size),
+        'triggers': int(trace.fired.sum()),
+        'updates_saved_share': float(1.0 - trace.fired.sum() / t.size),
+        'min_inter_event_s': float(gaps.min()) if gaps.size else None,
+        'mean_inter_event_s': float(gaps.mean()) if gaps.size else None,
+        'iae': float(np.abs(e).sum() * dt),
+        'max_abs_error': float(np.abs(e[keep]).max()) if keep.any() else None,
+        'max_abs_error_window': f'excludes {transient_s} s after t=0 and after each reference change',
+        'final_abs_error': float(abs(e[-1])),
+        'control_energy': float(np.square(trace.u).sum() * dt),
+        'saturated_samples': int(trace.saturated.sum()),
     }
-    if not all(math.isfinite(v) for v in (out["iae"], out["final_abs_error"], out["control_energy"])):
-        out["diverged"] = True
+    if not all(
+        math.isfinite(v) for v in (out['iae'], out['final_abs_error'], out['control_energy'])
+    ):
+        out['diverged'] = True
     sig = trace.signals
-    if "speed_rpm" in sig:
-        err_rpm = sig["speed_ref_rpm"] - sig["speed_rpm"]
-        loads = [c for c in trace.meta.get("load_changes_s", []) if c <= t[-1]]
-        out["speed_dip_rpm"] = None
-        out["recovery_time_s"] = None
-        speed = sig["speed_rpm"]
+    if 'speed_rpm' in sig:
+        err_rpm = sig['speed_ref_rpm'] - sig['speed_rpm']
+        loads = [c for c in trace.meta.get('load_changes_s', []) if c <= t[-1]]
+        out['speed_dip_rpm'] = None
+        out['recovery_time_s'] = None
+        speed = sig['speed_rpm']
         if loads:
             t0 = loads[0]
-            later = [c for c in trace.meta.get("reference_changes_s", []) if c > t0]
+            later = [c for c in trace.meta.get('reference_changes_s', []) if c > t0]
             t1 = later[0] if later else t[-1] + dt
             before = (t >= t0 - pre_window_s - 1e-12) & (t < t0 - 1e-12)
             win = (t >= t0 - 1e-12) & (t < t1)
             if before.any() and win.any():
                 pre = float(speed[before].mean())
-                out["speed_before_load_rpm"] = pre
-                out["load_response_dip_rpm"] = float(pre - speed[win].min())
-                out["speed_dip_rpm"] = float((sig["speed_ref_rpm"][win] - speed[win]).max())
+                out['speed_before_load_rpm'] = pre
+                out['load_response_dip_rpm'] = float(pre - speed[win].min())
+                out['speed_dip_rpm'] = float((sig['speed_ref_rpm'][win] - speed[win]).max())
                 outside = np.abs(speed[win] - pre) > recovery_band_rpm
                 tw = t[win]
                 if not outside[-1]:
                     idx = np.nonzero(outside)[0]
-                    out["recovery_time_s"] = float(tw[idx[-1] + 1] - t0) if idx.size else 0.0
-        out["speed_error_rms_rpm"] = float(np.sqrt(np.mean(np.square(err_rpm[keep])))) if keep.any() else None
-        out["max_abs_i_q_a"] = float(np.abs(sig["i_q_a"]).max())
-        out["voltage_clipped_samples"] = int(trace.meta.get("voltage_clipped_samples", 0))
+                    out['recovery_time_s'] = float(tw[idx[-1] + 1] - t0) if idx.size else 0.0
+        out['speed_error_rms_rpm'] = (
+            float(np.sqrt(np.mean(np.square(err_rpm[keep])))) if keep.any() else None
+        )
+        out['max_abs_i_q_a'] = float(np.abs(sig['i_q_a']).max())
+        out['voltage_clipped_samples'] = int(trace.meta.get('voltage_clipped_samples', 0))
     return out

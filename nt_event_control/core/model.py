@@ -1,4 +1,8 @@
-"""The plant class of the paper: strict-feedback form, eq. (1).
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
+
+"""
+The plant class of the paper: strict-feedback form, eq. (1).
 
     dx_i/dt = x_{i+1} + f_i(x_1..x_i) + d_i(t)      i = 1..n-1
     dx_n/dt = u + f_n(x) + d_n(t),                  y = x_1
@@ -13,11 +17,14 @@ disturbance and therefore gets an observer (eq. 4).
 b = -n_p psi_f / (J L_s); for the robot arm b = 1.  Thresholds of the trigger
 are expressed in the units of u_tx (see equations.md, "Units of the trigger").
 """
+
 from __future__ import annotations
 
+from dataclasses import dataclass
+from dataclasses import field
 import math
-from dataclasses import dataclass, field
-from typing import Callable, Sequence
+from typing import Callable
+from typing import Sequence
 
 import sympy as sp
 
@@ -26,12 +33,13 @@ from .errors import ParameterError
 
 def state_symbols(n: int) -> list[sp.Symbol]:
     """The symbols ``x1..xn`` used in f_i expressions."""
-    return list(sp.symbols(" ".join(f"x{i}" for i in range(1, n + 1)), real=True, seq=True))
+    return list(sp.symbols(' '.join(f'x{i}' for i in range(1, n + 1)), real=True, seq=True))
 
 
 @dataclass
 class StrictFeedbackModel:
-    """A plant of the form of eq. (1), with its f_i known symbolically.
+    """
+    A plant of the form of eq. (1), with its f_i known symbolically.
 
     Attributes:
         name: human-readable model name.
@@ -52,22 +60,24 @@ class StrictFeedbackModel:
     input_gain: float = 1.0
     exogenous: list = field(default_factory=list)
     u_limit: float | None = None
-    output_name: str = "y"
-    output_unit: str = ""
-    actuation_name: str = "u"
-    actuation_unit: str = ""
+    output_name: str = 'y'
+    output_unit: str = ''
+    actuation_name: str = 'u'
+    actuation_unit: str = ''
 
     def __post_init__(self):
         n = len(self.f)
         if n < 1:
-            raise ParameterError("f_expressions", "need at least one channel (n >= 1)")
+            raise ParameterError('f_expressions', 'need at least one channel (n >= 1)')
         if len(self.disturbed) != n:
             raise ParameterError(
-                "disturbed_channels", f"needs {n} entries (one per channel), got {len(self.disturbed)}")
+                'disturbed_channels',
+                f'needs {n} entries (one per channel), got {len(self.disturbed)}',
+            )
         if not math.isfinite(self.input_gain) or self.input_gain == 0.0:
-            raise ParameterError("input_gain", "must be a finite non-zero number")
+            raise ParameterError('input_gain', 'must be a finite non-zero number')
         if self.u_limit is not None and not self.u_limit > 0.0:
-            raise ParameterError("u_limit", f"must be > 0, got {self.u_limit}")
+            raise ParameterError('u_limit', f'must be > 0, got {self.u_limit}')
         self.f = [sp.sympify(fi) for fi in self.f]
         self.exogenous_symbols = [sp.Symbol(p, real=True) for p in self.exogenous]
         xs = state_symbols(n)
@@ -80,10 +90,13 @@ class StrictFeedbackModel:
             extra = {s for s in fi.free_symbols if s not in set(xs[: i + 1]) | allowed_exo}
             if extra:
                 raise ParameterError(
-                    "f_expressions",
-                    f"f_{i + 1} may depend only on x1..x{i + 1} and {sorted(self.exogenous)}; "
-                    f"found {sorted(str(s) for s in extra)}")
-        self._f_num = [sp.lambdify(xs + self.exogenous_symbols, fi, modules="math") for fi in self.f]
+                    'f_expressions',
+                    f'f_{i + 1} may depend only on x1..x{i + 1} and {sorted(self.exogenous)}; '
+                    f'found {sorted(str(s) for s in extra)}',
+                )
+        self._f_num = [
+            sp.lambdify(xs + self.exogenous_symbols, fi, modules='math') for fi in self.f
+        ]
 
     @property
     def n(self) -> int:

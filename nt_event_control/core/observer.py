@@ -1,4 +1,8 @@
-"""Disturbance observers of eq. (4), discretized exactly (zero-order hold).
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
+
+"""
+Disturbance observers of eq. (4), discretized exactly (zero-order hold).
 
 For a disturbed channel i of an order-n plant the extended state has
 r = n - i + 2 entries, z_1 = x_i and z_{j+2} = d_i^{(j)} (eq. 3):
@@ -14,6 +18,7 @@ form is ``z^[k+1] = Ad z^[k] + Bd [v_k, x_i,k]`` with
 are unstable for the paper's PMSM gains at 20 kHz (|lambda dt| ~ 3.1); the
 ZOH form is stable for any dt.
 """
+
 from __future__ import annotations
 
 from typing import Sequence
@@ -22,7 +27,9 @@ import numpy as np
 from scipy.linalg import expm
 
 from .errors import ParameterError
-from .validation import check_finite_vector, check_hurwitz_coefficients, check_positive
+from .validation import check_finite_vector
+from .validation import check_hurwitz_coefficients
+from .validation import check_positive
 
 
 def observer_matrices(gains: Sequence[float], bandwidth: float) -> tuple[np.ndarray, np.ndarray]:
@@ -51,7 +58,8 @@ def zoh_discretize(a: np.ndarray, b: np.ndarray, dt: float) -> tuple[np.ndarray,
 
 
 def affine_update(ad: np.ndarray, bd: np.ndarray):
-    """Compile ``z -> Ad z + Bd [v, x]`` into straight-line Python on floats.
+    """
+    Compile ``z -> Ad z + Bd [v, x]`` into straight-line Python on floats.
 
     numpy's per-call overhead (~1 us per small matrix product) dominates at
     r <= 4; the unrolled function is several times faster and is what runs
@@ -60,32 +68,44 @@ def affine_update(ad: np.ndarray, bd: np.ndarray):
     r = ad.shape[0]
     terms = []
     for j in range(r):
-        parts = [f"{float(ad[j, k])!r} * z[{k}]" for k in range(r) if ad[j, k] != 0.0]
-        parts += [f"{float(bd[j, 0])!r} * v", f"{float(bd[j, 1])!r} * x"]
-        terms.append(" + ".join(parts))
-    src = "def _update(z, v, x):\n    return [" + ",\n            ".join(terms) + "]\n"
+        parts = [f'{float(ad[j, k])!r} * z[{k}]' for k in range(r) if ad[j, k] != 0.0]
+        parts += [f'{float(bd[j, 0])!r} * v', f'{float(bd[j, 1])!r} * x']
+        terms.append(' + '.join(parts))
+    src = 'def _update(z, v, x):\n    return [' + ',\n            '.join(terms) + ']\n'
     namespace: dict = {}
-    exec(compile(src, "<observer ZOH update>", "exec"), namespace)  # noqa: S102 - our own numeric source
-    return namespace["_update"]
+    exec(compile(src, '<observer ZOH update>', 'exec'), namespace)  # noqa: S102 - our own numeric source
+    return namespace['_update']
 
 
 class ChannelObserver:
-    """Observer (4) for one disturbed channel ``channel`` (1-based) of an order-n plant.
+    """
+    Observer (4) for one disturbed channel ``channel`` (1-based) of an order-n plant.
 
     ``estimates`` are [d_i, d_i', ..., d_i^{(n-i)}] = z^_{i,2..r}.
     """
 
-    def __init__(self, channel: int, n: int, gains: Sequence[float], bandwidth: float,
-                 dt: float, name: str | None = None):
-        name = name or f"observer_gains_{channel}"
+    def __init__(
+        self,
+        channel: int,
+        n: int,
+        gains: Sequence[float],
+        bandwidth: float,
+        dt: float,
+        name: str | None = None,
+    ):
+        name = name or f'observer_gains_{channel}'
         r = n - channel + 2
         gains = check_finite_vector(name, gains, length=r)
-        check_hurwitz_coefficients(name, gains, what="s^%d + h_1 s^%d + ... + h_%d" % (r, r - 1, r))
-        bw_name = name.replace("gains", "bandwidth")
+        check_hurwitz_coefficients(
+            name, gains, what='s^%d + h_1 s^%d + ... + h_%d' % (r, r - 1, r)
+        )
+        bw_name = name.replace('gains', 'bandwidth')
         check_positive(bw_name, bandwidth)
         if bandwidth < 1.0:
-            raise ParameterError(bw_name, f"the bandwidth scale l must be >= 1 (eq. 4), got {bandwidth}")
-        check_positive("sample_rate_hz", 1.0 / dt if dt > 0 else -1.0)
+            raise ParameterError(
+                bw_name, f'the bandwidth scale l must be >= 1 (eq. 4), got {bandwidth}'
+            )
+        check_positive('sample_rate_hz', 1.0 / dt if dt > 0 else -1.0)
         self.channel = channel
         self.order = r
         self.gains = tuple(gains)
@@ -112,7 +132,8 @@ class ChannelObserver:
 
 
 class ObserverBank:
-    """One :class:`ChannelObserver` per disturbed channel of a model (eq. 4).
+    """
+    One :class:`ChannelObserver` per disturbed channel of a model (eq. 4).
 
     The flat estimate vector (``estimates``) concatenates, channel by channel in
     increasing order, [d_i, d_i', ..., d_i^{(n-i)}]; this is the layout the
@@ -131,9 +152,13 @@ class ObserverBank:
         self.observers = []
         for ch in model.disturbed_channels:
             if ch not in gains:
-                raise ParameterError(f"observer_gains_{ch}", "missing: channel %d is disturbed" % ch)
+                raise ParameterError(
+                    f'observer_gains_{ch}', 'missing: channel %d is disturbed' % ch
+                )
             if ch not in bandwidths:
-                raise ParameterError(f"observer_bandwidth_{ch}", "missing: channel %d is disturbed" % ch)
+                raise ParameterError(
+                    f'observer_bandwidth_{ch}', 'missing: channel %d is disturbed' % ch
+                )
             self.observers.append(ChannelObserver(ch, self.n, gains[ch], bandwidths[ch], dt))
         self._f = model.f_functions()
         self.started = False
@@ -145,7 +170,7 @@ class ObserverBank:
 
     def labels(self) -> list[str]:
         """Names of the flat estimates in the paper's notation, z_<i>_<j> = z^_{i,j}."""
-        return [f"z_{o.channel}_{j}" for o in self.observers for j in range(2, o.order + 1)]
+        return [f'z_{o.channel}_{j}' for o in self.observers for j in range(2, o.order + 1)]
 
     def reset(self, x: Sequence[float]) -> None:
         """Initialize every channel at the measured state with zero disturbance estimates."""

@@ -1,4 +1,8 @@
-"""Surface PMSM speed loop of the paper's Sec. 6 (eqs. 30-31, Table 1).
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
+
+"""
+Surface PMSM speed loop of the paper's Sec. 6 (eqs. 30-31, Table 1).
 
 Physical model (dq frame, mechanical speed omega; the drive's own d-axis loop
 holds i_d = 0, so the cross-coupling terms vanish):
@@ -21,11 +25,12 @@ on x_0 = (-omega, -n_p psi_f i_q / J) with omega_ref = 0 -- and x_0 has no jump
 at a reference step, which x has.  The observer therefore runs in that frame
 (``OBSERVER_EXO``) and needs no reference.
 """
+
 from __future__ import annotations
 
+from dataclasses import dataclass
 import math
 import random
-from dataclasses import dataclass
 
 import numpy as np
 import sympy as sp
@@ -33,7 +38,10 @@ import sympy as sp
 from .errors import ParameterError
 from .model import StrictFeedbackModel
 from .observer import zoh_discretize
-from .validation import check_finite, check_nonnegative, check_positive
+from .validation import check_finite
+from .validation import check_nonnegative
+from .validation import check_positive
+
 
 OBSERVER_EXO = (0.0,)
 
@@ -63,7 +71,7 @@ class PMSMParameters:
 
     @property
     def input_gain(self) -> float:
-        """b in u = b u_q [(rad/s^3) / V]."""
+        """B in u = b u_q [(rad/s^3) / V]."""
         return -self.torque_constant / (self.rotor_inertia_kgm2 * self.stator_inductance_h)
 
     @property
@@ -73,49 +81,70 @@ class PMSMParameters:
 
     def model(self) -> StrictFeedbackModel:
         """Eq. (31) as a :class:`StrictFeedbackModel` with exogenous omega_ref."""
-        x1, x2, w_ref = sp.symbols("x1 x2 omega_ref", real=True)
-        c = self.torque_constant ** 2
-        j, ls, rs, b = (self.rotor_inertia_kgm2, self.stator_inductance_h,
-                        self.stator_resistance_ohm, self.viscous_damping_nms_per_rad)
+        x1, x2, w_ref = sp.symbols('x1 x2 omega_ref', real=True)
+        c = self.torque_constant**2
+        j, ls, rs, b = (
+            self.rotor_inertia_kgm2,
+            self.stator_inductance_h,
+            self.stator_resistance_ohm,
+            self.viscous_damping_nms_per_rad,
+        )
         f1 = -(b / j) * x1
         f2 = (-c * x1 - rs * j * x2 + (c + rs * b) * w_ref) / (j * ls)
         return StrictFeedbackModel(
-            name="pmsm", f=[f1, f2], disturbed=[True, True], input_gain=self.input_gain,
-            exogenous=["omega_ref"], u_limit=self.voltage_limit_v,
-            output_name="speed error omega_ref - omega", output_unit="rad/s",
-            actuation_name="u_q", actuation_unit="V")
+            name='pmsm',
+            f=[f1, f2],
+            disturbed=[True, True],
+            input_gain=self.input_gain,
+            exogenous=['omega_ref'],
+            u_limit=self.voltage_limit_v,
+            output_name='speed error omega_ref - omega',
+            output_unit='rad/s',
+            actuation_name='u_q',
+            actuation_unit='V',
+        )
 
-    def state(self, speed_rad_s: float, i_q_a: float, omega_ref_rad_s: float) -> tuple[float, float]:
-        """x of eq. (31) from measured speed and q-axis current."""
-        return (omega_ref_rad_s - speed_rad_s,
-                (-self.torque_constant * i_q_a + self.viscous_damping_nms_per_rad * omega_ref_rad_s)
-                / self.rotor_inertia_kgm2)
+    def state(
+        self, speed_rad_s: float, i_q_a: float, omega_ref_rad_s: float
+    ) -> tuple[float, float]:
+        """X of eq. (31) from measured speed and q-axis current."""
+        return (
+            omega_ref_rad_s - speed_rad_s,
+            (-self.torque_constant * i_q_a + self.viscous_damping_nms_per_rad * omega_ref_rad_s)
+            / self.rotor_inertia_kgm2,
+        )
 
     def signals(self, x1: float, x2: float, omega_ref_rad_s: float) -> tuple[float, float]:
         """(speed [rad/s], i_q [A]) from x of eq. (31): the inverse of :meth:`state`."""
         speed = omega_ref_rad_s - x1
-        i_q = (self.viscous_damping_nms_per_rad * omega_ref_rad_s - self.rotor_inertia_kgm2 * x2) / self.torque_constant
+        i_q = (
+            self.viscous_damping_nms_per_rad * omega_ref_rad_s - self.rotor_inertia_kgm2 * x2
+        ) / self.torque_constant
         return speed, i_q
 
 
 def overcurrent_trip_current(params: PMSMParameters, multiple) -> float:
-    """The drive's over-current trip level [A]: ``multiple`` x the rated current.
+    """
+    The drive's over-current trip level [A]: ``multiple`` x the rated current.
 
     ``multiple`` is the parameter ``overcurrent_trip_multiple``: a number >= 1
     (below the rating the motor could not carry its rated current), or .inf for
     no trip.
     """
-    name = "overcurrent_trip_multiple"
+    name = 'overcurrent_trip_multiple'
     if multiple == math.inf:
         return math.inf
     m = check_finite(name, multiple)
     if not m >= 1.0:
-        raise ParameterError(name, f"must be >= 1 (a multiple of rated_current_a; .inf: no trip), got {m}")
+        raise ParameterError(
+            name, f'must be >= 1 (a multiple of rated_current_a; .inf: no trip), got {m}'
+        )
     return m * params.rated_current_a
 
 
 class PMSMPlant:
-    """The physical PMSM, integrated exactly (ZOH in u_q and T_L) at the sample period.
+    """
+    The physical PMSM, integrated exactly (ZOH in u_q and T_L) at the sample period.
 
     State: speed omega [rad/s], q-axis current i_q [A], rotor angle theta [rad].
     u_q is clipped to the voltage limit; ``voltage_clipped`` counts clipped samples.
@@ -133,29 +162,43 @@ class PMSMPlant:
     runs are repeatable); the true state stays in ``speed`` and ``i_q``.
     """
 
-    def __init__(self, params: PMSMParameters, dt: float, speed_rad_s: float = 0.0, load_torque_nm: float = 0.0,
-                 speed_noise_rad_s: float = 0.0, current_noise_a: float = 0.0, noise_seed: int = 0,
-                 load_schedule=None, trip_current_a: float = math.inf):
+    def __init__(
+        self,
+        params: PMSMParameters,
+        dt: float,
+        speed_rad_s: float = 0.0,
+        load_torque_nm: float = 0.0,
+        speed_noise_rad_s: float = 0.0,
+        current_noise_a: float = 0.0,
+        noise_seed: int = 0,
+        load_schedule=None,
+        trip_current_a: float = math.inf,
+    ):
         self.params = params
-        self.dt = check_positive("sample period", dt)
+        self.dt = check_positive('sample period', dt)
         p = params
-        kt, j, ls, rs, b = (p.torque_constant, p.rotor_inertia_kgm2, p.stator_inductance_h,
-                            p.stator_resistance_ohm, p.viscous_damping_nms_per_rad)
-        a = np.array([[-b / j, kt / j, 0.0],
-                      [-kt / ls, -rs / ls, 0.0],
-                      [1.0, 0.0, 0.0]])
-        bm = np.array([[0.0, -1.0 / j],
-                       [1.0 / ls, 0.0],
-                       [0.0, 0.0]])
+        kt, j, ls, rs, b = (
+            p.torque_constant,
+            p.rotor_inertia_kgm2,
+            p.stator_inductance_h,
+            p.stator_resistance_ohm,
+            p.viscous_damping_nms_per_rad,
+        )
+        a = np.array([[-b / j, kt / j, 0.0], [-kt / ls, -rs / ls, 0.0], [1.0, 0.0, 0.0]])
+        bm = np.array([[0.0, -1.0 / j], [1.0 / ls, 0.0], [0.0, 0.0]])
         ad, bd = zoh_discretize(a, bm, dt)
         self._rows = tuple(tuple(ad[r]) + tuple(bd[r]) for r in range(3))
         self.voltage_limit = p.voltage_limit_v
         self.voltage_clipped = 0
-        self.speed_noise = check_nonnegative("speed_noise_rpm", speed_noise_rad_s)
-        self.current_noise = check_nonnegative("current_noise_a", current_noise_a)
+        self.speed_noise = check_nonnegative('speed_noise_rpm', speed_noise_rad_s)
+        self.current_noise = check_nonnegative('current_noise_a', current_noise_a)
         self.noise_seed = int(noise_seed)
         self.load_schedule = load_schedule  # T_L(t) [N m] for advance(); None: no load
-        self.trip_current = math.inf if trip_current_a == math.inf else check_positive("trip current", trip_current_a)
+        self.trip_current = (
+            math.inf
+            if trip_current_a == math.inf
+            else check_positive('trip current', trip_current_a)
+        )
         self.tripped = False
         self.trip_i_q_a = None
         self.trip_time_s = None
@@ -165,7 +208,9 @@ class PMSMPlant:
         """Steady state at the given speed and load (i_q balances friction and load)."""
         p = self.params
         self.speed = float(speed_rad_s)
-        self.i_q = (p.viscous_damping_nms_per_rad * self.speed + load_torque_nm) / p.torque_constant
+        self.i_q = (
+            p.viscous_damping_nms_per_rad * self.speed + load_torque_nm
+        ) / p.torque_constant
         self.theta = 0.0
         self._rng = random.Random(self.noise_seed)
 
@@ -177,7 +222,8 @@ class PMSMPlant:
         return self.speed, self.i_q
 
     def advance(self, u_q: float, t: float) -> tuple[float, float]:
-        """Advance over [t, t + dt) with u_q and the load schedule's T_L(t); returns (applied u_q, T_L).
+        """
+        Advance over [t, t + dt) with u_q and the load schedule's T_L(t); returns (applied u_q, T_L).
 
         The one per-sample plant update of both the offline simulator and the plant node.
         """

@@ -1,4 +1,8 @@
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
+
 """Reference signals: y_r(t) with its derivatives (Assumption 2), and piecewise-constant schedules."""
+
 from __future__ import annotations
 
 import bisect
@@ -9,29 +13,33 @@ import sympy as sp
 from .errors import ParameterError
 from .validation import check_finite_vector
 
-_T = sp.Symbol("t", real=True)
+
+_T = sp.Symbol('t', real=True)
 _TIME_TOL = 1e-12
 
 
 class ExpressionReference:
-    """y_r(t) given as a sympy-parsable expression in ``t``; derivatives are symbolic.
+    """
+    y_r(t) given as a sympy-parsable expression in ``t``; derivatives are symbolic.
 
     ``derivatives(t)`` returns [y_r, y_r', ..., y_r^{(order)}].
     """
 
-    def __init__(self, expression: str, order: int, name: str = "reference_expression"):
+    def __init__(self, expression: str, order: int, name: str = 'reference_expression'):
         try:
-            expr = sp.sympify(expression, locals={"t": _T})
+            expr = sp.sympify(expression, locals={'t': _T})
         except (sp.SympifyError, SyntaxError, TypeError) as exc:
-            raise ParameterError(name, f"cannot parse {expression!r} as an expression in t: {exc}") from None
+            raise ParameterError(
+                name, f'cannot parse {expression!r} as an expression in t: {exc}'
+            ) from None
         extra = {s for s in expr.free_symbols if s != _T}
         if extra:
-            raise ParameterError(name, f"may depend on t only, found {sorted(map(str, extra))}")
+            raise ParameterError(name, f'may depend on t only, found {sorted(map(str, extra))}')
         self.expression = expr
         exprs = [expr]
         for _ in range(order):
             exprs.append(sp.diff(exprs[-1], _T))
-        self._fn = sp.lambdify([_T], exprs, modules="math")
+        self._fn = sp.lambdify([_T], exprs, modules='math')
         self.constant = all(e.free_symbols == set() for e in exprs)
         if self.constant:
             self._const = [float(e) for e in exprs]
@@ -50,13 +58,16 @@ class Schedule:
         times = check_finite_vector(times_name, times)
         values = check_finite_vector(values_name, values)
         if len(times) == 0:
-            raise ParameterError(times_name, "needs at least one entry (the value at t = 0)")
+            raise ParameterError(times_name, 'needs at least one entry (the value at t = 0)')
         if times[0] != 0.0:
-            raise ParameterError(times_name, f"must start at 0.0 s, got {times[0]}")
+            raise ParameterError(times_name, f'must start at 0.0 s, got {times[0]}')
         if any(b <= a for a, b in zip(times, times[1:])):
-            raise ParameterError(times_name, f"must be strictly increasing, got {times}")
+            raise ParameterError(times_name, f'must be strictly increasing, got {times}')
         if len(times) != len(values):
-            raise ParameterError(values_name, f"needs as many entries as {times_name} ({len(times)}), got {len(values)}")
+            raise ParameterError(
+                values_name,
+                f'needs as many entries as {times_name} ({len(times)}), got {len(values)}',
+            )
         self.times = times
         self.values = values
 

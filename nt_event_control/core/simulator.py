@@ -1,4 +1,8 @@
-"""Offline closed loop: plant -> observer bank -> controller -> (at triggers) actuation.
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
+
+"""
+Offline closed loop: plant -> observer bank -> controller -> (at triggers) actuation.
 
 Per sample k (t_k = k / sample_rate_hz):
 
@@ -12,14 +16,23 @@ Per sample k (t_k = k / sample_rate_hz):
 The ROS nodes do the same per sample in the same order (the observer node on
 the measurement of sample k, which carries the u applied over [t_{k-1}, t_k)).
 """
+
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from dataclasses import field
 from typing import Callable
 
 import numpy as np
 
-from .build import Reference, build_controller, build_model, build_observer, build_plant, observer_exo, pmsm_parameters, sample_period
+from .build import build_controller
+from .build import build_model
+from .build import build_observer
+from .build import build_plant
+from .build import observer_exo
+from .build import pmsm_parameters
+from .build import Reference
+from .build import sample_period
 from .reference import rad_s_to_rpm
 
 
@@ -28,15 +41,15 @@ class Trace:
     """Per-sample record of a run (arrays of length ``samples``)."""
 
     t: np.ndarray
-    y: np.ndarray            # tracked output x_1 (model units)
-    y_ref: np.ndarray        # y_r
-    x: np.ndarray            # states (samples x n), controller frame
-    xstar: np.ndarray        # steady-state estimates x*_1..x*_n (NaN for the baseline)
-    estimates: np.ndarray    # observer estimates (samples x size)
-    w: np.ndarray            # candidate (transmitted units)
-    u: np.ndarray            # applied (held) actuation (transmitted units)
-    fired: np.ndarray        # bool, trigger instants
-    saturated: np.ndarray    # bool
+    y: np.ndarray  # tracked output x_1 (model units)
+    y_ref: np.ndarray  # y_r
+    x: np.ndarray  # states (samples x n), controller frame
+    xstar: np.ndarray  # steady-state estimates x*_1..x*_n (NaN for the baseline)
+    estimates: np.ndarray  # observer estimates (samples x size)
+    w: np.ndarray  # candidate (transmitted units)
+    u: np.ndarray  # applied (held) actuation (transmitted units)
+    fired: np.ndarray  # bool, trigger instants
+    saturated: np.ndarray  # bool
     signals: dict = field(default_factory=dict)  # model-specific physical signals
     meta: dict = field(default_factory=dict)
 
@@ -56,32 +69,57 @@ class ClosedLoop:
 def build_loop(params) -> ClosedLoop:
     """Build every part of the loop; raises ParameterError naming the first bad parameter."""
     model = build_model(params)
-    return ClosedLoop(params, model, build_plant(params, model), build_observer(params, model),
-                      build_controller(params, model), Reference(params, model))
+    return ClosedLoop(
+        params,
+        model,
+        build_plant(params, model),
+        build_observer(params, model),
+        build_controller(params, model),
+        Reference(params, model),
+    )
 
 
-def simulate(params, duration_s: float | None = None, progress: Callable[[int, int], None] | None = None,
-             loop: ClosedLoop | None = None) -> Trace:
+def simulate(
+    params,
+    duration_s: float | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    loop: ClosedLoop | None = None,
+) -> Trace:
     """Run the closed loop described by a resolved parameter dict (or a prebuilt ``loop``)."""
     loop = loop or build_loop(params)
-    model, plant, bank, ctrl, ref = loop.model, loop.plant, loop.observer, loop.controller, loop.reference
+    model, plant, bank, ctrl, ref = (
+        loop.model,
+        loop.plant,
+        loop.observer,
+        loop.controller,
+        loop.reference,
+    )
     dt = sample_period(params)
-    duration = params["duration_s"] if duration_s is None else duration_s
+    duration = params['duration_s'] if duration_s is None else duration_s
     n_samples = int(round(duration / dt)) + 1
     b = model.input_gain
     obs_exo = observer_exo(params)
     n = model.n
-    is_pmsm = params["model"] == "pmsm"
-    fs = params["sample_rate_hz"]
+    is_pmsm = params['model'] == 'pmsm'
+    fs = params['sample_rate_hz']
 
-    rec_x, rec_e, rec_yr, rec_w, rec_u, rec_fired, rec_sat, rec_xstar = [], [], [], [], [], [], [], []
+    rec_x, rec_e, rec_yr, rec_w, rec_u, rec_fired, rec_sat, rec_xstar = (
+        [],
+        [],
+        [],
+        [],
+        [],
+        [],
+        [],
+        [],
+    )
     rec_speed, rec_iq, rec_load, rec_uapp, rec_wref = [], [], [], [], []
     if is_pmsm:
         pm = pmsm_parameters(params)
         state = pm.state
     exo_at, yr_at = ref.exo, ref.derivatives
     bank_step, ctrl_step = bank.step, ctrl.step
-    has_xstar = hasattr(ctrl, "last_xstar")
+    has_xstar = hasattr(ctrl, 'last_xstar')
 
     x0_prev = None
     u_prev = 0.0
@@ -130,19 +168,34 @@ def simulate(params, duration_s: float | None = None, progress: Callable[[int, i
     t_arr = np.arange(n_samples) / fs
     xs = np.asarray(rec_x, dtype=float).reshape(n_samples, n)
     est = np.asarray(rec_e, dtype=float).reshape(n_samples, bank.size)
-    xstar = (np.asarray(rec_xstar, dtype=float).reshape(n_samples, n) if has_xstar
-             else np.full((n_samples, n), np.nan))
+    xstar = (
+        np.asarray(rec_xstar, dtype=float).reshape(n_samples, n)
+        if has_xstar
+        else np.full((n_samples, n), np.nan)
+    )
     w_arr, u_arr, y_ref = np.asarray(rec_w), np.asarray(rec_u), np.asarray(rec_yr, dtype=float)
     fired, sat = np.asarray(rec_fired, dtype=bool), np.asarray(rec_sat, dtype=bool)
     extra = {}
-    meta = {"model": params["model"], "controller_type": params["controller_type"], "dt": dt,
-            "reference_changes_s": ref.change_times, "trigger_count": ctrl.trigger_count,
-            "estimate_labels": bank.labels(), "actuation_unit": model.actuation_unit,
-            "output_unit": model.output_unit}
+    meta = {
+        'model': params['model'],
+        'controller_type': params['controller_type'],
+        'dt': dt,
+        'reference_changes_s': ref.change_times,
+        'trigger_count': ctrl.trigger_count,
+        'estimate_labels': bank.labels(),
+        'actuation_unit': model.actuation_unit,
+        'output_unit': model.output_unit,
+    }
     if is_pmsm:
-        extra = {"speed_rpm": rad_s_to_rpm(np.asarray(rec_speed)), "speed_ref_rpm": rad_s_to_rpm(np.asarray(rec_wref)),
-                 "i_q_a": np.asarray(rec_iq), "u_q_applied_v": np.asarray(rec_uapp),
-                 "load_torque_nm": np.asarray(rec_load)}
-        meta["load_changes_s"] = plant.load_schedule.change_times()
-        meta["voltage_clipped_samples"] = plant.voltage_clipped
-    return Trace(t_arr, xs[:, 0].copy(), y_ref, xs, xstar, est, w_arr, u_arr, fired, sat, extra, meta)
+        extra = {
+            'speed_rpm': rad_s_to_rpm(np.asarray(rec_speed)),
+            'speed_ref_rpm': rad_s_to_rpm(np.asarray(rec_wref)),
+            'i_q_a': np.asarray(rec_iq),
+            'u_q_applied_v': np.asarray(rec_uapp),
+            'load_torque_nm': np.asarray(rec_load),
+        }
+        meta['load_changes_s'] = plant.load_schedule.change_times()
+        meta['voltage_clipped_samples'] = plant.voltage_clipped
+    return Trace(
+        t_arr, xs[:, 0].copy(), y_ref, xs, xstar, est, w_arr, u_arr, fired, sat, extra, meta
+    )

@@ -1,4 +1,8 @@
-"""Steady-state estimates, eqs. (8)-(9), derived symbolically at start-up.
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
+
+"""
+Steady-state estimates, eqs. (8)-(9), derived symbolically at start-up.
 
     s_1 = y_r
     s_i = d/dt s_{i-1} - f_{i-1}(s_1..s_{i-1}) - d_{i-1}          i = 2..n+1   (8)
@@ -12,25 +16,29 @@ x*_i = s_i with each d_j^{(k)} replaced by its observer estimate z^_{j,k+2}
 The derivation runs once in sympy and is compiled (``lambdify``) to a plain
 Python function of floats.
 """
+
 from __future__ import annotations
 
 from typing import Callable
 
 import sympy as sp
 
-from .model import StrictFeedbackModel, state_symbols
+from .model import state_symbols
+from .model import StrictFeedbackModel
 
 
 def reference_symbols(n: int) -> list[sp.Symbol]:
     """yr_0..yr_n: y_r and its derivatives up to order n."""
-    return [sp.Symbol(f"yr_{k}", real=True) for k in range(n + 1)]
+    return [sp.Symbol(f'yr_{k}', real=True) for k in range(n + 1)]
 
 
 def disturbance_symbols(model: StrictFeedbackModel) -> dict[int, list[sp.Symbol]]:
     """For each disturbed channel i: [d_i, d_i', ..., d_i^{(n-i)}] as symbols d<i>_<k>."""
     n = model.n
-    return {i: [sp.Symbol(f"d{i}_{k}", real=True) for k in range(n - i + 1)]
-            for i in model.disturbed_channels}
+    return {
+        i: [sp.Symbol(f'd{i}_{k}', real=True) for k in range(n - i + 1)]
+        for i in model.disturbed_channels
+    }
 
 
 def derive_steady_state(model: StrictFeedbackModel) -> list[sp.Expr]:
@@ -51,7 +59,9 @@ def derive_steady_state(model: StrictFeedbackModel) -> list[sp.Expr]:
             if s in deriv:
                 out += sp.diff(expr, s) * deriv[s]
             elif s in yr or any(s in ds for ds in dist.values()):
-                raise RuntimeError(f"eq. (8) needs a derivative of {s} beyond the order the paper assumes")
+                raise RuntimeError(
+                    f'eq. (8) needs a derivative of {s} beyond the order the paper assumes'
+                )
         return out
 
     sig = [yr[0]]
@@ -64,7 +74,8 @@ def derive_steady_state(model: StrictFeedbackModel) -> list[sp.Expr]:
 
 
 class SteadyState:
-    """Compiled x*_1..x*_{n+1} = s_i(z^, y_r-bar) of eq. (9).
+    """
+    Compiled x*_1..x*_{n+1} = s_i(z^, y_r-bar) of eq. (9).
 
     Call ``values(yr_derivs, estimates, exo)`` with yr_derivs = [y_r, y_r', ..., y_r^{(n)}],
     estimates in :class:`~.observer.ObserverBank` layout, exo the exogenous values.
@@ -76,21 +87,23 @@ class SteadyState:
         dist = disturbance_symbols(model)
         self.estimate_symbols = [s for i in sorted(dist) for s in dist[i]]
         args = reference_symbols(model.n) + self.estimate_symbols + model.exogenous_symbols
-        self._fn: Callable = sp.lambdify(args, self.expressions, modules="math", cse=True)
+        self._fn: Callable = sp.lambdify(args, self.expressions, modules='math', cse=True)
 
     def values(self, yr_derivs, estimates, exo=()) -> list[float]:
         """[x*_1, ..., x*_{n+1}] as floats."""
         return self._fn(*yr_derivs, *estimates, *exo)
 
     def estimate_labels(self) -> list[str]:
-        """The estimates this takes, in the paper's notation z_<i>_<j> = z^_{i,j} (j = k + 2 for d_i^(k)):
-        the layout of :meth:`ObserverBank.labels` and of the ``disturbance_estimates`` topic."""
+        """
+        The estimates this takes, in the paper's notation z_<i>_<j> = z^_{i,j} (j = k + 2 for d_i^(k)):
+        the layout of :meth:`ObserverBank.labels` and of the ``disturbance_estimates`` topic.
+        """
         out = []
         for s in self.estimate_symbols:
-            i, k = s.name[1:].split("_")
-            out.append(f"z_{i}_{int(k) + 2}")
+            i, k = s.name[1:].split('_')
+            out.append(f'z_{i}_{int(k) + 2}')
         return out
 
     def pretty(self) -> list[str]:
         """The derived expressions with d<i>_<k> standing for z^_{i,k+2}."""
-        return [f"x*_{i + 1} = {sp.sstr(e)}" for i, e in enumerate(self.expressions)]
+        return [f'x*_{i + 1} = {sp.sstr(e)}' for i, e in enumerate(self.expressions)]

@@ -1,4 +1,8 @@
-"""Event-trigger rules.  Each owns the held actuation value (zero-order hold).
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
+
+"""
+Event-trigger rules.  Each owns the held actuation value (zero-order hold).
 
 All rules work in the units of the *transmitted* signal (volts for the PMSM):
 
@@ -12,9 +16,12 @@ Sampled form: the condition is checked once per sample; the first sample always
 fires (t_1 = 0).  ``update`` returns (fired, u) where u is the value held after
 this sample.
 """
+
 from __future__ import annotations
 
-from .validation import check_nonnegative, check_positive
+from .validation import check_nonnegative
+from .validation import check_positive
+
 
 _TIME_TOL = 1e-9
 
@@ -48,7 +55,7 @@ class FixedThresholdTrigger(EventTrigger):
     """Eq. (12) with threshold m (transmitted units); m = 0 fires on every sample."""
 
     def __init__(self, m: float):
-        self.m = check_nonnegative("m", m)
+        self.m = check_nonnegative('m', m)
         super().__init__()
 
     def should_fire(self, t: float, w: float) -> bool:
@@ -66,11 +73,13 @@ class RelativeAbsoluteTrigger(EventTrigger):
     """|w - u| >= gamma |u| + sigma, or t - t_k >= t_max (baseline, eq. 29)."""
 
     def __init__(self, gamma: float, sigma: float, t_max: float):
-        self.gamma = check_nonnegative("baseline_gamma", gamma)
-        self.sigma = check_nonnegative("baseline_sigma", sigma)
-        self.t_max = check_positive("baseline_t_max_s", t_max)
+        self.gamma = check_nonnegative('baseline_gamma', gamma)
+        self.sigma = check_nonnegative('baseline_sigma', sigma)
+        self.t_max = check_positive('baseline_t_max_s', t_max)
         super().__init__()
 
     def should_fire(self, t: float, w: float) -> bool:
-        return (abs(w - self.u) >= self.gamma * abs(self.u) + self.sigma
-                or t - self.t_last >= self.t_max - _TIME_TOL)
+        return (
+            abs(w - self.u) >= self.gamma * abs(self.u) + self.sigma
+            or t - self.t_last >= self.t_max - _TIME_TOL
+        )

@@ -1,4 +1,8 @@
-"""Controller node: steady-state estimates (9), control law (11) and the event trigger (12).
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
+
+"""
+Controller node: steady-state estimates (9), control law (11) and the event trigger (12).
 
 For each sample k it pairs the measurement and the observer's estimates with
 the same stamp, makes one :meth:`EventTriggeredController.step` call (the
@@ -10,34 +14,60 @@ m, m_bar, epsilon, L, K and P can be changed live through the parameter
 services; a new value is checked by building the new law first, and applies
 from the next sample.
 """
+
 from __future__ import annotations
 
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension, UInt64MultiArray
+from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import MultiArrayDimension
+from std_msgs.msg import UInt64MultiArray
 
-from ..core.build import Reference, build_controller, build_law, build_model, pmsm_parameters
+from .common import create_command_publisher
+from .common import declare_core_parameters
+from .common import parameter_values
+from .common import QOS_DECIDED
+from .common import QOS_ESTIMATES
+from .common import QOS_MEASUREMENT
+from .common import run_node
+from .common import sample_index
+from .common import set_parameters_result
+from .common import stamp_to_ns
+from .common import StartupError
+from .common import TOPIC_DECIDED
+from .common import TOPIC_ESTIMATES
+from .common import TOPIC_MEASUREMENT
+from .inputs import CLOCK_RESET
+from .inputs import parse_estimates
+from .inputs import parse_measurement
+from .inputs import Reject
+from .inputs import RejectCounter
+from .inputs import SampleOrder
+from ..core.build import build_controller
+from ..core.build import build_law
+from ..core.build import build_model
+from ..core.build import pmsm_parameters
+from ..core.build import Reference
 from ..core.errors import ParameterError
 from ..core.params import CONTROLLER
 from ..core.validation import check_positive
-from .inputs import CLOCK_RESET, Reject, RejectCounter, SampleOrder, parse_estimates, parse_measurement
-from .common import (QOS_DECIDED, QOS_ESTIMATES, QOS_MEASUREMENT, TOPIC_DECIDED, TOPIC_ESTIMATES,
-                     TOPIC_MEASUREMENT, StartupError, create_command_publisher, declare_core_parameters, parameter_values,
-                     run_node, sample_index, set_parameters_result, stamp_to_ns)
 
-_LOSS_POLICIES = ("zero_feedforward", "hold_command")
-_LAW_PARAMS = {"high_gain_L", "gain_K", "lyapunov_P", "epsilon", "m", "m_bar"}
+
+_LOSS_POLICIES = ('zero_feedforward', 'hold_command')
+_LAW_PARAMS = {'high_gain_L', 'gain_K', 'lyapunov_P', 'epsilon', 'm', 'm_bar'}
 
 
 class ControllerNode(Node):
     """Thin wrapper around :class:`nt_event_control.core.controller.EventTriggeredController`."""
 
     def __init__(self, **kwargs):
-        super().__init__("controller", **kwargs)
+        super().__init__('controller', **kwargs)
         self.params = p = declare_core_parameters(self, CONTROLLER)
-        if p["controller_type"] != "nonrecursive":
-            raise StartupError("parameter 'controller_type': the ROS controller runs 'nonrecursive' "
-                               "(the baseline is offline only)")
+        if p['controller_type'] != 'nonrecursive':
+            raise StartupError(
+                "parameter 'controller_type': the ROS controller runs 'nonrecursive' "
+                '(the baseline is offline only)'
+            )
         try:
             self.model = build_model(p)
             self.ctrl = build_controller(p, self.model)
@@ -45,27 +75,35 @@ class ControllerNode(Node):
             self.pm = pmsm_parameters(p)
         except ParameterError as err:
             raise StartupError(str(err)) from None
-        self.get_logger().info(f"P ({self.ctrl.law.p_source}): {self.ctrl.law.p_check.report()}")
-        self.fs = p["sample_rate_hz"]
+        self.get_logger().info(f'P ({self.ctrl.law.p_source}): {self.ctrl.law.p_check.report()}')
+        self.fs = p['sample_rate_hz']
         self.n_est = len(self.ctrl.steady_state.estimate_symbols)
         self.pub_cmd = create_command_publisher(self)
         self.pub_decided = self.create_publisher(UInt64MultiArray, TOPIC_DECIDED, QOS_DECIDED)
-        self.create_subscription(JointState, TOPIC_MEASUREMENT, self._on_measurement, QOS_MEASUREMENT)
+        self.create_subscription(
+            JointState, TOPIC_MEASUREMENT, self._on_measurement, QOS_MEASUREMENT
+        )
         self.create_subscription(JointState, TOPIC_ESTIMATES, self._on_estimates, QOS_ESTIMATES)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._cmd = Float64MultiArray()
-        self._cmd.layout.dim = [MultiArrayDimension(label="u_q_volts", size=1, stride=1)]
+        self._cmd.layout.dim = [MultiArrayDimension(label='u_q_volts', size=1, stride=1)]
         self._decided = UInt64MultiArray()
-        if p["estimate_loss_policy"] not in _LOSS_POLICIES:
-            raise StartupError(f"parameter 'estimate_loss_policy': must be one of {', '.join(_LOSS_POLICIES)}, "
-                               f"got {p['estimate_loss_policy']!r}")
-        if p["estimate_timeout_samples"] < 1:
-            raise StartupError(f"parameter 'estimate_timeout_samples': must be >= 1, got {p['estimate_timeout_samples']}")
+        if p['estimate_loss_policy'] not in _LOSS_POLICIES:
+            raise StartupError(
+                f"parameter 'estimate_loss_policy': must be one of {', '.join(_LOSS_POLICIES)}, "
+                f'got {p["estimate_loss_policy"]!r}'
+            )
+        if p['estimate_timeout_samples'] < 1:
+            raise StartupError(
+                f"parameter 'estimate_timeout_samples': must be >= 1, got {p['estimate_timeout_samples']}"
+            )
         try:
-            reset_samples = int(round(check_positive("clock_reset_s", p["clock_reset_s"]) * self.fs))
+            reset_samples = int(
+                round(check_positive('clock_reset_s', p['clock_reset_s']) * self.fs)
+            )
         except ParameterError as err:
             raise StartupError(str(err)) from None
-        self.joint = p["joint_name"]
+        self.joint = p['joint_name']
         self.labels = self.ctrl.steady_state.estimate_labels()
         self.meas_order = SampleOrder(reset_samples)
         self.est_order = SampleOrder(reset_samples)
@@ -77,8 +115,8 @@ class ControllerNode(Node):
 
     def _reset_timeline(self) -> None:
         """Forget everything tied to the sample clock (start, or a clock reset)."""
-        self._meas = {}     # sample -> (speed, i_q), waiting for its estimates
-        self._est = {}      # sample -> estimates, waiting for its measurement
+        self._meas = {}  # sample -> (speed, i_q), waiting for its estimates
+        self._est = {}  # sample -> estimates, waiting for its measurement
         self.last_k = -1
         self.first_k = None
         self.last_est_k = None
@@ -102,7 +140,7 @@ class ControllerNode(Node):
             self._decide(k, speed, i_q, self._est.pop(k))
             return
         newest = self.last_est_k if self.last_est_k is not None else self.first_k
-        if k - newest > self.params["estimate_timeout_samples"]:
+        if k - newest > self.params['estimate_timeout_samples']:
             self._decide_without_estimates(k, speed, i_q)
         else:
             self._meas[k] = (speed, i_q)
@@ -130,7 +168,9 @@ class ControllerNode(Node):
         self._reset_timeline()
         self.meas_order.last = self.est_order.last = None
         self.ctrl.reset()
-        self.get_logger().warning("sample clock jumped back: controller state reset, next good sample fires")
+        self.get_logger().warning(
+            'sample clock jumped back: controller state reset, next good sample fires'
+        )
 
     def _decide_without_estimates(self, k: int, speed: float, i_q: float) -> None:
         """Estimates are stale: apply estimate_loss_policy for sample k."""
@@ -138,9 +178,10 @@ class ControllerNode(Node):
         if not self.estimates_stale:
             self.estimates_stale = True
             self.get_logger().error(
-                f"disturbance estimates stale (none within {self.params['estimate_timeout_samples']} samples): "
-                f"policy {self.params['estimate_loss_policy']}")
-        if self.params["estimate_loss_policy"] == "zero_feedforward":
+                f'disturbance estimates stale (none within {self.params["estimate_timeout_samples"]} samples): '
+                f'policy {self.params["estimate_loss_policy"]}'
+            )
+        if self.params['estimate_loss_policy'] == 'zero_feedforward':
             self._decide(k, speed, i_q, self._zero_est, fresh=False)
         else:  # hold_command: no decision, the last command stays in force
             self.last_k = k
@@ -151,7 +192,7 @@ class ControllerNode(Node):
     def _decide(self, k: int, speed: float, i_q: float, est, fresh: bool = True) -> None:
         if fresh and self.estimates_stale:
             self.estimates_stale = False
-            self.get_logger().info(f"disturbance estimates back at sample {k}")
+            self.get_logger().info(f'disturbance estimates back at sample {k}')
         # drop pairs that can no longer complete (older than this sample)
         if self._meas:
             self._meas = {j: v for j, v in self._meas.items() if j > k}
@@ -163,7 +204,9 @@ class ControllerNode(Node):
         dec = self.ctrl.step(t, x, self.ref.derivatives(t), est, exo)
         self.last_k = k
         if dec.saturated:
-            self.get_logger().warning("command saturated at the voltage limit", throttle_duration_sec=1.0)
+            self.get_logger().warning(
+                'command saturated at the voltage limit', throttle_duration_sec=1.0
+            )
         if dec.fired:
             self._cmd.data = [dec.u]
             self.pub_cmd.publish(self._cmd)
@@ -182,7 +225,9 @@ class ControllerNode(Node):
     def _on_set_parameters(self, params):
         changes = parameter_values(params)
         if not set(changes) <= _LAW_PARAMS:
-            return set_parameters_result(False, "only " + ", ".join(sorted(_LAW_PARAMS)) + " can change at run time")
+            return set_parameters_result(
+                False, 'only ' + ', '.join(sorted(_LAW_PARAMS)) + ' can change at run time'
+            )
         new = dict(self.params)
         new.update(changes)
         try:
@@ -190,16 +235,18 @@ class ControllerNode(Node):
         except ParameterError as err:
             return set_parameters_result(False, str(err))
         self.ctrl.law = law
-        self.ctrl.trigger.m = float(new["m"])
+        self.ctrl.trigger.m = float(new['m'])
         self.params = new
-        self.get_logger().info("applied " + ", ".join(f"{k}={v}" for k, v in changes.items()))
+        self.get_logger().info('applied ' + ', '.join(f'{k}={v}' for k, v in changes.items()))
         return set_parameters_result(True)
 
     def on_exit(self) -> int:
-        rejected = ", ".join(f"{c}={n}" for c, n in sorted(self.rejects.counts.items())) or "none"
-        self.get_logger().info(f"controller summary: samples={self.last_k + 1}, triggers={self.trigger_count}, "
-                               f"saturated={self.ctrl.saturation_count}, stale_estimate_samples={self.stale_samples}, "
-                               f"rejected: {rejected}")
+        rejected = ', '.join(f'{c}={n}' for c, n in sorted(self.rejects.counts.items())) or 'none'
+        self.get_logger().info(
+            f'controller summary: samples={self.last_k + 1}, triggers={self.trigger_count}, '
+            f'saturated={self.ctrl.saturation_count}, stale_estimate_samples={self.stale_samples}, '
+            f'rejected: {rejected}'
+        )
         return 0
 
 
@@ -207,5 +254,5 @@ def main(args=None) -> int:
     return run_node(ControllerNode, args)
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     raise SystemExit(main())

@@ -1,4 +1,8 @@
-"""Disturbance observer node: eq. (4) per disturbed channel, on every measurement.
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
+
+"""
+Disturbance observer node: eq. (4) per disturbed channel, on every measurement.
 
 On the measurement of sample k (which carries the u_q applied over
 [t_{k-1}, t_k)) it advances :class:`nt_event_control.core.observer.ObserverBank`
@@ -6,43 +10,62 @@ from k-1 to k and publishes the estimates stamped t_k.  For the PMSM it runs in
 the reference-free frame (omega_ref = 0, see ``core/pmsm.py``), so it needs no
 reference and no jump handling.
 """
+
 from __future__ import annotations
 
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from ..core.build import build_observer, observer_exo, pmsm_parameters
+from .common import declare_core_parameters
+from .common import parameter_values
+from .common import QOS_ESTIMATES
+from .common import QOS_MEASUREMENT
+from .common import run_node
+from .common import sample_index
+from .common import set_parameters_result
+from .common import stamp_to_ns
+from .common import StartupError
+from .common import TOPIC_ESTIMATES
+from .common import TOPIC_MEASUREMENT
+from .inputs import CLOCK_RESET
+from .inputs import parse_measurement
+from .inputs import Reject
+from .inputs import RejectCounter
+from .inputs import SampleOrder
+from ..core.build import build_observer
+from ..core.build import observer_exo
+from ..core.build import pmsm_parameters
 from ..core.errors import ParameterError
 from ..core.params import OBSERVER
 from ..core.validation import check_positive
-from .inputs import CLOCK_RESET, Reject, RejectCounter, SampleOrder, parse_measurement
-from .common import (QOS_ESTIMATES, QOS_MEASUREMENT, TOPIC_ESTIMATES, TOPIC_MEASUREMENT, StartupError,
-                     declare_core_parameters, parameter_values, run_node, sample_index, set_parameters_result,
-                     stamp_to_ns)
 
 
 class ObserverNode(Node):
     """Thin wrapper: JointState in, one ObserverBank step, JointState of estimates out."""
 
     def __init__(self, **kwargs):
-        super().__init__("observer", **kwargs)
+        super().__init__('observer', **kwargs)
         self.params = p = declare_core_parameters(self, OBSERVER)
         try:
             self.bank = build_observer(p)
             self.pm = pmsm_parameters(p)
         except ParameterError as err:
             raise StartupError(str(err)) from None
-        self.fs = p["sample_rate_hz"]
+        self.fs = p['sample_rate_hz']
         self.exo = observer_exo(p)
         self.b = self.bank.model.input_gain
-        self.joint = p["joint_name"]
+        self.joint = p['joint_name']
         self.pub = self.create_publisher(JointState, TOPIC_ESTIMATES, QOS_ESTIMATES)
-        self.create_subscription(JointState, TOPIC_MEASUREMENT, self._on_measurement, QOS_MEASUREMENT)
+        self.create_subscription(
+            JointState, TOPIC_MEASUREMENT, self._on_measurement, QOS_MEASUREMENT
+        )
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._out = JointState()
         self._out.name = self.bank.labels()
         try:
-            self.order = SampleOrder(int(round(check_positive("clock_reset_s", p["clock_reset_s"]) * self.fs)))
+            self.order = SampleOrder(
+                int(round(check_positive('clock_reset_s', p['clock_reset_s']) * self.fs))
+            )
         except ParameterError as err:
             raise StartupError(str(err)) from None
         self.rejects = RejectCounter(self.get_logger())
@@ -97,5 +120,5 @@ def main(args=None) -> int:
     return run_node(ObserverNode, args)
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     raise SystemExit(main())

@@ -1,4 +1,8 @@
-"""Simulated PMSM plant node: the time source of a simulated run.
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
+
+"""
+Simulated PMSM plant node: the time source of a simulated run.
 
 Publishes one ``joint_states`` message per sample and ``/clock``; applies each
 ``u_q_command`` from the sample after it arrives.  Two time modes:
@@ -27,6 +31,7 @@ Faults (``docs/faults_plant.md``):
 * **over-current**: the simulated drive trips above ``overcurrent_trip_multiple``
   x rated current and latches at 0 V (logged once, ``tripped`` in the summary).
 """
+
 from __future__ import annotations
 
 import math
@@ -36,14 +41,27 @@ from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, UInt64MultiArray
+from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import UInt64MultiArray
 
+from .common import COMMAND_LEASE_OFFERED_S
+from .common import CommandLiveliness
+from .common import declare_core_parameters
+from .common import ns_to_stamp
+from .common import qos_command_subscription
+from .common import QOS_DECIDED
+from .common import QOS_MEASUREMENT
+from .common import run_node
+from .common import sample_ns
+from .common import StartupError
+from .common import TOPIC_COMMAND
+from .common import TOPIC_DECIDED
+from .common import TOPIC_ESTIMATES
+from .common import TOPIC_MEASUREMENT
 from ..core.build import build_plant
 from ..core.errors import ParameterError
 from ..core.params import PLANT
-from .common import (COMMAND_LEASE_OFFERED_S, QOS_DECIDED, QOS_MEASUREMENT, TOPIC_COMMAND, TOPIC_DECIDED,
-                     TOPIC_ESTIMATES, TOPIC_MEASUREMENT, CommandLiveliness, StartupError,
-                     declare_core_parameters, ns_to_stamp, qos_command_subscription, run_node, sample_ns)
+
 
 SAFE_U_Q_V = 0.0  # what the plant applies without a live controller, before the first command, and once tripped
 
@@ -52,56 +70,75 @@ class PlantNode(Node):
     """The simulated motor behind the topic contract."""
 
     def __init__(self, **kwargs):
-        super().__init__("plant", **kwargs)
+        super().__init__('plant', **kwargs)
         self.params = p = declare_core_parameters(self, PLANT)
-        if p["time_mode"] not in ("lockstep", "paced"):
-            raise StartupError(f"parameter 'time_mode': must be 'lockstep' or 'paced', got {p['time_mode']!r}")
+        if p['time_mode'] not in ('lockstep', 'paced'):
+            raise StartupError(
+                f"parameter 'time_mode': must be 'lockstep' or 'paced', got {p['time_mode']!r}"
+            )
         try:
             self.plant = build_plant(p)
         except ParameterError as err:
             raise StartupError(str(err)) from None
-        if not p["real_time_factor"] > 0 or not math.isfinite(p["real_time_factor"]):
-            raise StartupError(f"parameter 'real_time_factor': must be > 0, got {p['real_time_factor']}")
-        if p["clock_every_samples"] < 1:
-            raise StartupError(f"parameter 'clock_every_samples': must be >= 1, got {p['clock_every_samples']}")
-        if not p["duration_s"] > 0:
+        if not p['real_time_factor'] > 0 or not math.isfinite(p['real_time_factor']):
+            raise StartupError(
+                f"parameter 'real_time_factor': must be > 0, got {p['real_time_factor']}"
+            )
+        if p['clock_every_samples'] < 1:
+            raise StartupError(
+                f"parameter 'clock_every_samples': must be >= 1, got {p['clock_every_samples']}"
+            )
+        if not p['duration_s'] > 0:
             raise StartupError(f"parameter 'duration_s': must be > 0, got {p['duration_s']}")
-        lease = p["command_lease_s"]
+        lease = p['command_lease_s']
         if not (math.isfinite(lease) and lease >= COMMAND_LEASE_OFFERED_S):
-            raise StartupError(f"parameter 'command_lease_s': must be >= {COMMAND_LEASE_OFFERED_S} s, the liveliness "
-                               f"lease the controller offers on {TOPIC_COMMAND} (a shorter request is incompatible: "
-                               f"no command would arrive), got {lease}")
-        self.fs = p["sample_rate_hz"]
-        self.n_samples = int(round(p["duration_s"] * self.fs)) + 1
-        self.lockstep = p["time_mode"] == "lockstep"
+            raise StartupError(
+                f"parameter 'command_lease_s': must be >= {COMMAND_LEASE_OFFERED_S} s, the liveliness "
+                f'lease the controller offers on {TOPIC_COMMAND} (a shorter request is incompatible: '
+                f'no command would arrive), got {lease}'
+            )
+        self.fs = p['sample_rate_hz']
+        self.n_samples = int(round(p['duration_s'] * self.fs)) + 1
+        self.lockstep = p['time_mode'] == 'lockstep'
 
         self.pub_meas = self.create_publisher(JointState, TOPIC_MEASUREMENT, QOS_MEASUREMENT)
-        self.liveliness = CommandLiveliness(self, self._on_controller_lost,
-                                            "applying commands as they arrive (0 V until the next one)")
-        self.pub_clock = self.create_publisher(Clock, "/clock", 10)
+        self.liveliness = CommandLiveliness(
+            self,
+            self._on_controller_lost,
+            'applying commands as they arrive (0 V until the next one)',
+        )
+        self.pub_clock = self.create_publisher(Clock, '/clock', 10)
         self.sub_cmd = self.create_subscription(
-            Float64MultiArray, TOPIC_COMMAND, self._on_command, qos_command_subscription(lease),
-            event_callbacks=SubscriptionEventCallbacks(liveliness=self.liveliness,
-                                                       incompatible_qos=self._on_command_incompatible,
-                                                       message_lost=self._on_command_lost))
-        self.sub_decided = self.create_subscription(UInt64MultiArray, TOPIC_DECIDED, self._on_decided, QOS_DECIDED)
+            Float64MultiArray,
+            TOPIC_COMMAND,
+            self._on_command,
+            qos_command_subscription(lease),
+            event_callbacks=SubscriptionEventCallbacks(
+                liveliness=self.liveliness,
+                incompatible_qos=self._on_command_incompatible,
+                message_lost=self._on_command_lost,
+            ),
+        )
+        self.sub_decided = self.create_subscription(
+            UInt64MultiArray, TOPIC_DECIDED, self._on_decided, QOS_DECIDED
+        )
 
-        joint = p["joint_name"]
+        joint = p['joint_name']
         self._msg = JointState()
-        self._msg.name = [joint, joint + "_u_q"]
+        self._msg.name = [joint, joint + '_u_q']
         self._clock_msg = Clock()
-        self.k = 0                      # the sample whose measurement was published last
-        self.u_q = SAFE_U_Q_V           # command in force (V); the safe value before the first one arrives
-        self.u_applied = 0.0            # what was applied over [t_{k-1}, t_k)
+        self.k = 0  # the sample whose measurement was published last
+        self.u_q = SAFE_U_Q_V  # command in force (V); the safe value before the first one arrives
+        self.u_applied = 0.0  # what was applied over [t_{k-1}, t_k)
         self.commands_received = 0
         self.decided_k = -1
         self.decided_triggers = 0
         self.finished = False
-        self.record = {"speed": [], "i_q": [], "u_applied": [], "load": []}
-        self.lag_samples = []           # paced: plant sample - controller's last decided sample
-        self.command_log = []           # (sample at which it is applied, u_q)
-        self.safe_log = []              # (sample from which 0 V applies, time.monotonic()) per loss
-        self.commands_lost = 0          # reported by DDS (message_lost); should stay 0
+        self.record = {'speed': [], 'i_q': [], 'u_applied': [], 'load': []}
+        self.lag_samples = []  # paced: plant sample - controller's last decided sample
+        self.command_log = []  # (sample at which it is applied, u_q)
+        self.safe_log = []  # (sample from which 0 V applies, time.monotonic()) per loss
+        self.commands_lost = 0  # reported by DDS (message_lost); should stay 0
         self._trip_logged = False
         self._started = False
         self._t0 = None
@@ -112,11 +149,13 @@ class PlantNode(Node):
     def _loop_ready(self) -> bool:
         # our own endpoints must be matched, not just present in the graph: a volatile first
         # decision or command sent before the match would be lost and lockstep would stall
-        return (self.pub_meas.get_subscription_count() >= self.params["lockstep_peers"]
-                and self.sub_decided.get_publisher_count() >= 1
-                and self.sub_cmd.get_publisher_count() >= 1
-                and self.count_publishers(TOPIC_ESTIMATES) >= 1
-                and self.count_subscribers(TOPIC_ESTIMATES) >= 1)
+        return (
+            self.pub_meas.get_subscription_count() >= self.params['lockstep_peers']
+            and self.sub_decided.get_publisher_count() >= 1
+            and self.sub_cmd.get_publisher_count() >= 1
+            and self.count_publishers(TOPIC_ESTIMATES) >= 1
+            and self.count_subscribers(TOPIC_ESTIMATES) >= 1
+        )
 
     def _try_start(self) -> None:
         if self._started or not self._loop_ready():
@@ -132,7 +171,9 @@ class PlantNode(Node):
     def _on_command(self, msg: Float64MultiArray) -> None:
         self.commands_received += 1
         if len(msg.data) != 1 or not math.isfinite(msg.data[0]):
-            self.get_logger().warning(f"ignoring malformed u_q_command {list(msg.data)!r}", throttle_duration_sec=1.0)
+            self.get_logger().warning(
+                f'ignoring malformed u_q_command {list(msg.data)!r}', throttle_duration_sec=1.0
+            )
             return
         self.u_q = float(msg.data[0])
         self.command_log.append((self.k + 1, self.u_q))
@@ -160,41 +201,49 @@ class PlantNode(Node):
         self.u_q = SAFE_U_Q_V
         self.safe_log.append((self.k + 1, time.monotonic()))
         self.get_logger().error(
-            f"controller lost: no live {TOPIC_COMMAND} publisher (liveliness lease {self.params['command_lease_s']} s "
-            f"expired or publisher gone); applying the safe output u_q = {SAFE_U_Q_V} V from sample {self.k + 1} "
-            f"until a command arrives (loss {self.controller_lost})")
+            f'controller lost: no live {TOPIC_COMMAND} publisher (liveliness lease {self.params["command_lease_s"]} s '
+            f'expired or publisher gone); applying the safe output u_q = {SAFE_U_Q_V} V from sample {self.k + 1} '
+            f'until a command arrives (loss {self.controller_lost})'
+        )
 
     def _on_command_incompatible(self, info) -> None:
         self.get_logger().error(
-            f"a {TOPIC_COMMAND} publisher offers QoS incompatible with this plant (policy "
-            f"{getattr(info.last_policy_kind, 'name', info.last_policy_kind)}); publishers must be reliable with AUTOMATIC liveliness and a lease <= "
-            f"command_lease_s = {self.params['command_lease_s']} s (common.QOS_COMMAND); its commands are not "
-            f"received", throttle_duration_sec=5.0)
+            f'a {TOPIC_COMMAND} publisher offers QoS incompatible with this plant (policy '
+            f'{getattr(info.last_policy_kind, "name", info.last_policy_kind)}); publishers must be reliable with AUTOMATIC liveliness and a lease <= '
+            f'command_lease_s = {self.params["command_lease_s"]} s (common.QOS_COMMAND); its commands are not '
+            f'received',
+            throttle_duration_sec=5.0,
+        )
 
     def _on_command_lost(self, info) -> None:
         self.commands_lost += info.total_count_change
-        self.get_logger().error(f"{info.total_count_change} {TOPIC_COMMAND} message(s) lost in transport",
-                                throttle_duration_sec=1.0)
+        self.get_logger().error(
+            f'{info.total_count_change} {TOPIC_COMMAND} message(s) lost in transport',
+            throttle_duration_sec=1.0,
+        )
 
     # ---- time ---------------------------------------------------------------------------
     def _try_advance(self) -> None:
-        while (not self.finished and self.decided_k == self.k
-               and self.commands_received >= self.decided_triggers):
+        while (
+            not self.finished
+            and self.decided_k == self.k
+            and self.commands_received >= self.decided_triggers
+        ):
             self._advance()
 
     def _advance(self) -> None:
         """Integrate [t_k, t_{k+1}) with the command in force and publish sample k+1."""
         t = self.k / self.fs
         rec = self.record
-        rec["speed"].append(self.plant.speed)
-        rec["i_q"].append(self.plant.i_q)
+        rec['speed'].append(self.plant.speed)
+        rec['i_q'].append(self.plant.i_q)
         # the last interval is integrated too (not published), as the offline simulator does, so the
         # record and the clip and trip counts are the simulator's
         u_applied, tl = self.plant.advance(self.u_q, t)
         if self.plant.tripped and not self._trip_logged:
             self._log_trip()
-        rec["load"].append(tl)
-        rec["u_applied"].append(u_applied)
+        rec['load'].append(tl)
+        rec['u_applied'].append(u_applied)
         if self.k + 1 >= self.n_samples:
             self.finished = True
             return
@@ -210,7 +259,7 @@ class PlantNode(Node):
         msg.position = [self.plant.theta, math.nan]
         msg.velocity = [speed, math.nan]
         msg.effort = [i_q, self.u_applied]
-        if self.k % self.params["clock_every_samples"] == 0:
+        if self.k % self.params['clock_every_samples'] == 0:
             ns_to_stamp(ns, self._clock_msg.clock)
             self.pub_clock.publish(self._clock_msg)
         self.pub_meas.publish(msg)
@@ -221,7 +270,7 @@ class PlantNode(Node):
             self._t0 = now
             self._publish_measurement()
             return
-        target = int((now - self._t0) * self.params["real_time_factor"] * self.fs)
+        target = int((now - self._t0) * self.params['real_time_factor'] * self.fs)
         while self.k < target and not self.finished:
             self._advance()
         self.lag_samples.append(self.k - self.decided_k)
@@ -230,31 +279,38 @@ class PlantNode(Node):
         self._trip_logged = True
         pl = self.plant
         self.get_logger().error(
-            f"over-current trip: |i_q| = {abs(pl.trip_i_q_a):.2f} A > {pl.trip_current:.2f} A "
-            f"({self.params['overcurrent_trip_multiple']:g} x rated) at t = {pl.trip_time_s:.6f} s; "
-            f"the drive is latched off and applies {SAFE_U_Q_V} V from now on")
+            f'over-current trip: |i_q| = {abs(pl.trip_i_q_a):.2f} A > {pl.trip_current:.2f} A '
+            f'({self.params["overcurrent_trip_multiple"]:g} x rated) at t = {pl.trip_time_s:.6f} s; '
+            f'the drive is latched off and applies {SAFE_U_Q_V} V from now on'
+        )
 
     # ---- end ----------------------------------------------------------------------------
     def summary(self) -> dict:
         pl = self.plant
-        out = {"samples": self.k + 1, "commands_received": self.commands_received,
-               "controller_triggers": self.decided_triggers, "voltage_clipped_samples": pl.voltage_clipped,
-               "time_mode": self.params["time_mode"], "tripped": pl.tripped,
-               "overcurrent_trips": int(pl.tripped), "controller_lost": self.controller_lost,
-               "commands_lost": self.commands_lost}
+        out = {
+            'samples': self.k + 1,
+            'commands_received': self.commands_received,
+            'controller_triggers': self.decided_triggers,
+            'voltage_clipped_samples': pl.voltage_clipped,
+            'time_mode': self.params['time_mode'],
+            'tripped': pl.tripped,
+            'overcurrent_trips': int(pl.tripped),
+            'controller_lost': self.controller_lost,
+            'commands_lost': self.commands_lost,
+        }
         if pl.tripped:
-            out["trip_time_s"] = pl.trip_time_s
-            out["trip_i_q_a"] = pl.trip_i_q_a
+            out['trip_time_s'] = pl.trip_time_s
+            out['trip_i_q_a'] = pl.trip_i_q_a
         if self.lag_samples:
             lags = sorted(self.lag_samples)
-            out["controller_lag_samples_median"] = lags[len(lags) // 2]
-            out["controller_lag_samples_max"] = lags[-1]
+            out['controller_lag_samples_median'] = lags[len(lags) // 2]
+            out['controller_lag_samples_max'] = lags[-1]
         return out
 
     def on_exit(self) -> int:
         s = self.summary()
-        self.get_logger().info("plant summary: " + ", ".join(f"{k}={v}" for k, v in s.items()))
-        if self.lockstep and s["commands_received"] != s["controller_triggers"]:
+        self.get_logger().info('plant summary: ' + ', '.join(f'{k}={v}' for k, v in s.items()))
+        if self.lockstep and s['commands_received'] != s['controller_triggers']:
             self.get_logger().error("commands received != controller's trigger count")
             return 1
         return 0
@@ -264,5 +320,5 @@ def main(args=None) -> int:
     return run_node(PlantNode, args)
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     raise SystemExit(main())

@@ -1,4 +1,8 @@
-"""The main job: the Sec. 6 PMSM scenario through the three nodes in one process, lockstep.
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
+
+"""
+The main job: the Sec. 6 PMSM scenario through the three nodes in one process, lockstep.
 
     sim --ros-args --params-file config/pmsm.yaml [-p controller:m:=0.4]   (or)
     python -m nt_event_control.nodes.sim_main --params-file config/pmsm.yaml [--out DIR] [--duration S]
@@ -8,6 +12,7 @@ Creates plant, observer and controller nodes plus an independent counter of
 simulated ``duration_s``, prints a summary (samples, triggers, messages seen,
 share of periodic updates saved, speed dip, recovery time) and writes plots.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -20,10 +25,13 @@ import numpy as np
 import rclpy
 from std_msgs.msg import Float64MultiArray
 
+from .common import make_executor
+from .common import QOS_COMMAND
+from .common import StartupError
+from .common import TOPIC_COMMAND
 from ..core.metrics import summarize
 from ..core.reference import rad_s_to_rpm
 from ..core.simulator import Trace
-from .common import QOS_COMMAND, TOPIC_COMMAND, StartupError, make_executor
 
 
 class CommandCounter:
@@ -36,7 +44,7 @@ class CommandCounter:
 
     def _cb(self, msg):
         self.count += 1
-        self.values.append(msg.data[0] if len(msg.data) else float("nan"))
+        self.values.append(msg.data[0] if len(msg.data) else float('nan'))
 
 
 def build_nodes(ros_args=None, context=None):
@@ -45,11 +53,11 @@ def build_nodes(ros_args=None, context=None):
     from .observer_node import ObserverNode
     from .plant_node import PlantNode
 
-    kw = {"context": context} if context is not None else {}
+    kw = {'context': context} if context is not None else {}
     plant = PlantNode(**kw)
     observer = ObserverNode(**kw)
     controller = ControllerNode(**kw)
-    counter_node = rclpy.create_node("command_counter", **kw)
+    counter_node = rclpy.create_node('command_counter', **kw)
     counter = CommandCounter(counter_node)
     return plant, observer, controller, counter_node, counter
 
@@ -71,7 +79,9 @@ def run_lockstep(plant, nodes, progress=None, timeout_s=None):
                 progress(plant.k - last_report)
                 last_report = plant.k
             if timeout_s is not None and time.perf_counter() - t0 > timeout_s:
-                raise TimeoutError(f"lockstep run did not finish in {timeout_s} s (plant at sample {plant.k})")
+                raise TimeoutError(
+                    f'lockstep run did not finish in {timeout_s} s (plant at sample {plant.k})'
+                )
         t_last = time.perf_counter()
         # let the last messages drain to the counter
         end = time.perf_counter() + 0.5
@@ -87,7 +97,7 @@ def run_lockstep(plant, nodes, progress=None, timeout_s=None):
 def assemble_trace(plant, controller) -> Trace:
     """A :class:`Trace` (as the offline simulator returns) from what the nodes recorded."""
     fs = plant.fs
-    n = len(plant.record["speed"])
+    n = len(plant.record['speed'])
     t = np.arange(n) / fs
     fired = np.zeros(n, dtype=bool)
     u = np.empty(n)
@@ -100,91 +110,136 @@ def assemble_trace(plant, controller) -> Trace:
             fired[k] = True
             nxt = next(it, None)
         u[k] = held
-    speed = np.asarray(plant.record["speed"])
+    speed = np.asarray(plant.record['speed'])
     wref = np.array([controller.ref.exo(tk)[0] for tk in t])
     x1 = wref - speed
-    meta = {"model": "pmsm", "controller_type": "nonrecursive", "dt": 1.0 / fs,
-            "reference_changes_s": controller.ref.change_times, "trigger_count": controller.trigger_count,
-            "estimate_labels": [], "actuation_unit": "V", "output_unit": "rad/s",
-            "load_changes_s": plant.plant.load_schedule.change_times(), "voltage_clipped_samples": plant.plant.voltage_clipped}
-    signals = {"speed_rpm": rad_s_to_rpm(speed), "speed_ref_rpm": rad_s_to_rpm(wref),
-               "i_q_a": np.asarray(plant.record["i_q"]), "u_q_applied_v": np.asarray(plant.record["u_applied"]),
-               "load_torque_nm": np.asarray(plant.record["load"])}
+    meta = {
+        'model': 'pmsm',
+        'controller_type': 'nonrecursive',
+        'dt': 1.0 / fs,
+        'reference_changes_s': controller.ref.change_times,
+        'trigger_count': controller.trigger_count,
+        'estimate_labels': [],
+        'actuation_unit': 'V',
+        'output_unit': 'rad/s',
+        'load_changes_s': plant.plant.load_schedule.change_times(),
+        'voltage_clipped_samples': plant.plant.voltage_clipped,
+    }
+    signals = {
+        'speed_rpm': rad_s_to_rpm(speed),
+        'speed_ref_rpm': rad_s_to_rpm(wref),
+        'i_q_a': np.asarray(plant.record['i_q']),
+        'u_q_applied_v': np.asarray(plant.record['u_applied']),
+        'load_torque_nm': np.asarray(plant.record['load']),
+    }
     nanx = np.full((n, 2), np.nan)
-    return Trace(t, x1, np.zeros(n), np.column_stack([x1, np.full(n, np.nan)]), nanx, np.zeros((n, 0)),
-                 np.full(n, np.nan), u, fired, np.zeros(n, dtype=bool), signals, meta)
+    return Trace(
+        t,
+        x1,
+        np.zeros(n),
+        np.column_stack([x1, np.full(n, np.nan)]),
+        nanx,
+        np.zeros((n, 0)),
+        np.full(n, np.nan),
+        u,
+        fired,
+        np.zeros(n, dtype=bool),
+        signals,
+        meta,
+    )
 
 
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     ros_args = []
-    if "--ros-args" in argv:
-        i = argv.index("--ros-args")
+    if '--ros-args' in argv:
+        i = argv.index('--ros-args')
         argv, ros_args = argv[:i], argv[i:]
-    ap = argparse.ArgumentParser(prog="sim", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--params-file", help="shortcut for --ros-args --params-file FILE")
-    ap.add_argument("--out", default="out/sim", help="directory for plots and summary.json")
-    ap.add_argument("--duration", type=float, help="override duration_s")
-    ap.add_argument("--no-progress", action="store_true")
+    ap = argparse.ArgumentParser(prog='sim', description=__doc__.split('\n\n')[0])
+    ap.add_argument('--params-file', help='shortcut for --ros-args --params-file FILE')
+    ap.add_argument('--out', default='out/sim', help='directory for plots and summary.json')
+    ap.add_argument('--duration', type=float, help='override duration_s')
+    ap.add_argument('--no-progress', action='store_true')
     args = ap.parse_args(argv)
     if args.params_file:
-        ros_args = ["--ros-args", "--params-file", args.params_file] + ros_args[1:]
+        ros_args = ['--ros-args', '--params-file', args.params_file] + ros_args[1:]
     if args.duration is not None:
         if not ros_args:
-            ros_args = ["--ros-args"]
-        ros_args += ["-p", f"duration_s:={args.duration!r}"]
-    rclpy.init(args=["sim"] + ros_args)
+            ros_args = ['--ros-args']
+        ros_args += ['-p', f'duration_s:={args.duration!r}']
+    rclpy.init(args=['sim'] + ros_args)
     try:
         try:
             plant, observer, controller, counter_node, counter = build_nodes()
         except StartupError as err:
-            print(f"error: {err}", file=sys.stderr)
+            print(f'error: {err}', file=sys.stderr)
             return 2
         bar = None
         if not args.no_progress:
             from tqdm import tqdm
-            bar = tqdm(total=plant.n_samples, unit="sample", unit_scale=True, file=sys.stderr, mininterval=0.5,
-                       desc="lockstep")
-        wall = run_lockstep(plant, [plant, observer, controller, counter_node], bar.update if bar else None)
+
+            bar = tqdm(
+                total=plant.n_samples,
+                unit='sample',
+                unit_scale=True,
+                file=sys.stderr,
+                mininterval=0.5,
+                desc='lockstep',
+            )
+        wall = run_lockstep(
+            plant, [plant, observer, controller, counter_node], bar.update if bar else None
+        )
         if bar:
             bar.close()
         trace = assemble_trace(plant, controller)
         p = controller.params
-        m = summarize(trace, p["metrics_transient_s"], p["metrics_recovery_band_rpm"])
+        m = summarize(trace, p['metrics_transient_s'], p['metrics_recovery_band_rpm'])
         summary = {
-            "samples": plant.k + 1,
-            "triggers": controller.trigger_count,
-            "commands_received_by_plant": plant.commands_received,
-            "commands_seen_by_counter": counter.count,
-            "updates_saved_share": 1.0 - controller.trigger_count / (plant.k + 1),
-            "speed_dip_rpm": m["speed_dip_rpm"],
-            "recovery_time_s": m["recovery_time_s"],
-            "speed_error_rms_rpm": m["speed_error_rms_rpm"],
-            "wall_s": wall,
-            "real_time_factor": (plant.k / plant.fs) / wall,
-            "m_v": p["m"], "m_bar_v": p["m_bar"],
+            'samples': plant.k + 1,
+            'triggers': controller.trigger_count,
+            'commands_received_by_plant': plant.commands_received,
+            'commands_seen_by_counter': counter.count,
+            'updates_saved_share': 1.0 - controller.trigger_count / (plant.k + 1),
+            'speed_dip_rpm': m['speed_dip_rpm'],
+            'recovery_time_s': m['recovery_time_s'],
+            'speed_error_rms_rpm': m['speed_error_rms_rpm'],
+            'wall_s': wall,
+            'real_time_factor': (plant.k / plant.fs) / wall,
+            'm_v': p['m'],
+            'm_bar_v': p['m_bar'],
         }
         os.makedirs(args.out, exist_ok=True)
         from ..plots import plot_pmsm_runs
-        paths = plot_pmsm_runs({f"m = {p['m']:g} V (ROS lockstep)": trace}, args.out, prefix="sim")
-        with open(os.path.join(args.out, "summary.json"), "w") as fh:
+
+        paths = plot_pmsm_runs({f'm = {p["m"]:g} V (ROS lockstep)': trace}, args.out, prefix='sim')
+        with open(os.path.join(args.out, 'summary.json'), 'w') as fh:
             json.dump(summary, fh, indent=2)
-        print(f"samples {summary['samples']}, triggers {summary['triggers']} "
-              f"(plant received {summary['commands_received_by_plant']}, counter saw {summary['commands_seen_by_counter']}), "
-              f"periodic updates saved {100 * summary['updates_saved_share']:.2f} %")
-        dip = summary["speed_dip_rpm"]
-        rec = summary["recovery_time_s"]
-        dip_text = "no load step in the run" if dip is None else f"{dip:.1f} rpm"
-        rec_text = "n/a" if dip is None else ("not within band" if rec is None else f"{rec * 1e3:.1f} ms")
-        print(f"speed dip after the load step {dip_text}, recovery {rec_text}; "
-              f"wall {wall:.1f} s, real-time factor {summary['real_time_factor']:.3f}")
-        print("plots: " + ", ".join(paths))
+        print(
+            f'samples {summary["samples"]}, triggers {summary["triggers"]} '
+            f'(plant received {summary["commands_received_by_plant"]}, counter saw {summary["commands_seen_by_counter"]}), '
+            f'periodic updates saved {100 * summary["updates_saved_share"]:.2f} %'
+        )
+        dip = summary['speed_dip_rpm']
+        rec = summary['recovery_time_s']
+        dip_text = 'no load step in the run' if dip is None else f'{dip:.1f} rpm'
+        rec_text = (
+            'n/a' if dip is None else ('not within band' if rec is None else f'{rec * 1e3:.1f} ms')
+        )
+        print(
+            f'speed dip after the load step {dip_text}, recovery {rec_text}; '
+            f'wall {wall:.1f} s, real-time factor {summary["real_time_factor"]:.3f}'
+        )
+        print('plots: ' + ', '.join(paths))
         print(json.dumps(summary))
-        ok = summary["triggers"] == summary["commands_received_by_plant"] == summary["commands_seen_by_counter"]
+        ok = (
+            summary['triggers']
+            == summary['commands_received_by_plant']
+            == summary['commands_seen_by_counter']
+        )
         return 0 if ok else 1
     finally:
         rclpy.try_shutdown()
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     raise SystemExit(main())

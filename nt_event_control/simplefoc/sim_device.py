@@ -1,4 +1,8 @@
-"""A simulated SimpleFOC motor board behind a pseudo-terminal, for testing the bridge without hardware.
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
+
+"""
+A simulated SimpleFOC motor board behind a pseudo-terminal, for testing the bridge without hardware.
 
 What it stands in for: a board running stock SimpleFOC firmware -- ``Commander`` with
 ``commander.add('M', onMotor)`` (eol ``'\\n'``), ``motor.monitor()`` in ``loop()`` -- driving the
@@ -59,9 +63,11 @@ Run it in a thread (:class:`SimulatedSimpleFOC`) or as a process::
 whose stdin takes ``unplug``, ``plug``, ``quit`` (EOF: quit), which answers ``plugged <slave>`` /
 ``unplugged`` on stdout, and which prints its JSON summary as the last line on quit, SIGTERM or SIGINT.
 """
+
 from __future__ import annotations
 
 import argparse
+from collections import deque
 import json
 import math
 import os
@@ -74,25 +80,28 @@ import threading
 import time
 import traceback
 import tty
-from collections import deque
 
 from ..core.build import build_plant
 from ..core.errors import ParameterError
-from ..core.params import PLANT, parse_set, read_params_file, resolve
+from ..core.params import parse_set
+from ..core.params import PLANT
+from ..core.params import read_params_file
+from ..core.params import resolve
 
-MAX_COMMAND_LENGTH = 20          # Commander.h
-EOL = "\n"                       # Commander(Serial) default
+
+MAX_COMMAND_LENGTH = 20  # Commander.h
+EOL = '\n'  # Commander(Serial) default
 NOTHING, ON_REQUEST, USER_FRIENDLY, MACHINE_READABLE = 0, 1, 2, 3
-MOTION_TYPES = ("torque", "vel", "angle", "vel open", "angle open", "angle nocascade", "custom")
-TORQUE_TYPES = ("volt", "dc curr", "foc curr", "est. curr")
-MONITOR_GET = ("target: ", "Vq: ", "Vd: ", "Cq: ", "Cd: ", "vel: ", "angle: ")
+MOTION_TYPES = ('torque', 'vel', 'angle', 'vel open', 'angle open', 'angle nocascade', 'custom')
+TORQUE_TYPES = ('volt', 'dc curr', 'foc curr', 'est. curr')
+MONITOR_GET = ('target: ', 'Vq: ', 'Vd: ', 'Cq: ', 'Cd: ', 'vel: ', 'angle: ')
 BACKLOG_CAP_S = 0.05
 WAKE_PERIOD_S = 0.001
-LPF_RESET_S = 0.3                # LowPassFilter: a longer gap resets the output to the input
-WIRE_LOG_MAX = 100_000           # in-memory wire log entries kept (the log file keeps all)
+LPF_RESET_S = 0.3  # LowPassFilter: a longer gap resets the output to the input
+WIRE_LOG_MAX = 100_000  # in-memory wire log entries kept (the log file keeps all)
 
-_ATOF = re.compile(r"[ \t\n\v\f\r]*([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)")
-_ATOI = re.compile(r"[ \t\n\v\f\r]*([+-]?\d+)")
+_ATOF = re.compile(r'[ \t\n\v\f\r]*([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)')
+_ATOI = re.compile(r'[ \t\n\v\f\r]*([+-]?\d+)')
 
 
 def _atof(s: str) -> float:
@@ -108,29 +117,30 @@ def _atoi(s: str) -> int:
 def _f32(x: float) -> float:
     """The value as the firmware's 32-bit float holds it."""
     try:
-        return struct.unpack("f", struct.pack("f", x))[0]
+        return struct.unpack('f', struct.pack('f', x))[0]
     except OverflowError:
         return math.copysign(math.inf, x)
 
 
 def _uint(x: float, top: int) -> int:
-    """float -> unsigned conversion, saturating (ARM's vcvt)."""
+    """Float -> unsigned conversion, saturating (ARM's vcvt)."""
     return 0 if not x > 0 else top if x >= top else int(x)
 
 
 def _fmt(x: float, digits: int) -> str:
     """Arduino Print::print(float, digits)."""
     if x != x:
-        return "nan"
+        return 'nan'
     if x in (math.inf, -math.inf):
-        return "inf"
+        return 'inf'
     if not -4294967040.0 <= x <= 4294967040.0:
-        return "ovf"
-    return f"{x + 0.0:.{digits}f}"  # + 0.0: Arduino prints -0.0 as 0
+        return 'ovf'
+    return f'{x + 0.0:.{digits}f}'  # + 0.0: Arduino prints -0.0 as 0
 
 
 class SimulatedSimpleFOC:
-    """The simulated board.  ``start()`` plugs it in and runs the loop in a thread; ``stop()`` ends both.
+    """
+    The simulated board.  ``start()`` plugs it in and runs the loop in a thread; ``stop()`` ends both.
 
     ``params_file``: a parameters file (``/**`` and ``/**/plant`` are read); ``overrides``: {name:
     value} as ``--set`` gives them (``sample_rate_hz`` is the loop rate and may not be overridden);
@@ -138,25 +148,50 @@ class SimulatedSimpleFOC:
     (and plug events) as JSON lines.  Bad values raise :class:`ParameterError`.
     """
 
-    def __init__(self, params_file: str, link: str, loop_rate_hz: float = 20000.0, motor_letter: str = "M",
-                 overrides: dict | None = None, log_path: str | None = None):
-        if isinstance(loop_rate_hz, bool) or not isinstance(loop_rate_hz, (int, float)) \
-                or not math.isfinite(loop_rate_hz) or not loop_rate_hz > 0:
-            raise ParameterError("loop_rate_hz", f"must be a finite number > 0 (the firmware's loop rate, Hz), "
-                                                 f"got {loop_rate_hz!r}")
-        if not (isinstance(motor_letter, str) and len(motor_letter) == 1 and motor_letter.isascii()
-                and motor_letter.isalpha()):
-            raise ParameterError("motor_letter", f"must be one letter (the id given to commander.add), "
-                                                 f"got {motor_letter!r}")
+    def __init__(
+        self,
+        params_file: str,
+        link: str,
+        loop_rate_hz: float = 20000.0,
+        motor_letter: str = 'M',
+        overrides: dict | None = None,
+        log_path: str | None = None,
+    ):
+        if (
+            isinstance(loop_rate_hz, bool)
+            or not isinstance(loop_rate_hz, (int, float))
+            or not math.isfinite(loop_rate_hz)
+            or not loop_rate_hz > 0
+        ):
+            raise ParameterError(
+                'loop_rate_hz',
+                f"must be a finite number > 0 (the firmware's loop rate, Hz), "
+                f'got {loop_rate_hz!r}',
+            )
+        if not (
+            isinstance(motor_letter, str)
+            and len(motor_letter) == 1
+            and motor_letter.isascii()
+            and motor_letter.isalpha()
+        ):
+            raise ParameterError(
+                'motor_letter',
+                f'must be one letter (the id given to commander.add), got {motor_letter!r}',
+            )
         overrides = dict(overrides or {})
-        if "sample_rate_hz" in overrides:
-            raise ParameterError("sample_rate_hz", "the device steps at its loop rate: set loop_rate_hz "
-                                                   "(--loop-rate-hz) instead")
-        overrides["sample_rate_hz"] = float(loop_rate_hz)
+        if 'sample_rate_hz' in overrides:
+            raise ParameterError(
+                'sample_rate_hz',
+                'the device steps at its loop rate: set loop_rate_hz (--loop-rate-hz) instead',
+            )
+        overrides['sample_rate_hz'] = float(loop_rate_hz)
         params = resolve(read_params_file(params_file), overrides, only_section=PLANT)
-        if params["model"] != "pmsm":
-            raise ParameterError("model", f"the simulated SimpleFOC device drives a PMSM: must be 'pmsm', "
-                                          f"got {params['model']!r}")
+        if params['model'] != 'pmsm':
+            raise ParameterError(
+                'model',
+                f"the simulated SimpleFOC device drives a PMSM: must be 'pmsm', "
+                f'got {params["model"]!r}',
+            )
         self.plant = build_plant(params)
         self.loop_rate_hz = float(loop_rate_hz)
         self.dt = 1.0 / self.loop_rate_hz
@@ -166,9 +201,9 @@ class SimulatedSimpleFOC:
         self._log = None
         if log_path is not None:
             try:
-                self._log = open(log_path, "a", encoding="utf-8")
+                self._log = open(log_path, 'a', encoding='utf-8')
             except OSError as exc:
-                raise ParameterError("log", f"cannot open {log_path}: {exc.strerror}") from None
+                raise ParameterError('log', f'cannot open {log_path}: {exc.strerror}') from None
 
         # firmware state
         self.verbose = USER_FRIENDLY
@@ -189,12 +224,12 @@ class SimulatedSimpleFOC:
 
         # simulation state
         self.steps = 0
-        self._load_start = None       # step of the first enable command
+        self._load_start = None  # step of the first enable command
         self._u_applied = 0.0
         self._vel_y = self.plant.speed
         self._cur_y = self.plant.i_q
         self._i_meas = self.plant.i_q
-        self._measured_at = -1        # step of the last measure()
+        self._measured_at = -1  # step of the last measure()
         self._cur_lpf_step = None
 
         # port
@@ -202,7 +237,7 @@ class SimulatedSimpleFOC:
         self.slave_path = None
         self._master = None
         self._slave = None
-        self._pending = b""
+        self._pending = b''
 
         # records
         self.lines_received = 0
@@ -232,7 +267,7 @@ class SimulatedSimpleFOC:
         self.plug()
         self._stop.clear()
         self._t_start = time.monotonic()
-        self._thread = threading.Thread(target=self._run, name="simplefoc-sim", daemon=True)
+        self._thread = threading.Thread(target=self._run, name='simplefoc-sim', daemon=True)
         self._thread.start()
 
     def stop(self) -> None:
@@ -264,7 +299,7 @@ class SimulatedSimpleFOC:
                 tty.setraw(slave)
                 os.set_blocking(master, False)
                 path = os.ttyname(slave)
-                tmp = f"{self.link}.{os.getpid()}.{self.session + 1}.tmp"
+                tmp = f'{self.link}.{os.getpid()}.{self.session + 1}.tmp'
                 if os.path.lexists(tmp):
                     os.unlink(tmp)
                 os.symlink(path, tmp)
@@ -272,12 +307,16 @@ class SimulatedSimpleFOC:
             except OSError as exc:
                 os.close(master)
                 os.close(slave)
-                raise ParameterError("link", f"cannot publish the pty at {self.link}: {exc.strerror}") from None
+                raise ParameterError(
+                    'link', f'cannot publish the pty at {self.link}: {exc.strerror}'
+                ) from None
             self._master, self._slave, self.slave_path = master, slave, path
-            self._pending = b""
+            self._pending = b''
             self.session += 1
             self.targets_by_session.setdefault(self.session, 0)
-            self._log_json({"t": time.monotonic(), "session": self.session, "event": "plugged", "slave": path})
+            self._log_json(
+                {'t': time.monotonic(), 'session': self.session, 'event': 'plugged', 'slave': path}
+            )
             return path
 
     def unplug(self) -> None:
@@ -292,8 +331,8 @@ class SimulatedSimpleFOC:
             os.close(self._master)
             os.close(self._slave)
             self._master = self._slave = None
-            self._pending = b""
-            self._log_json({"t": time.monotonic(), "session": self.session, "event": "unplugged"})
+            self._pending = b''
+            self._log_json({'t': time.monotonic(), 'session': self.session, 'event': 'unplugged'})
 
     @property
     def plugged(self) -> bool:
@@ -304,22 +343,46 @@ class SimulatedSimpleFOC:
         with self._lock:
             p = self.plant
             return {
-                "session": self.session, "plugged": self.plugged, "link": self.link, "slave": self.slave_path,
-                "loop_rate_hz": self.loop_rate_hz, "steps": self.steps, "sim_time_s": self.steps * self.dt,
-                "wall_time_s": 0.0 if self._t_start is None else time.monotonic() - self._t_start,
-                "loop_cpu_s": self._cpu_s, "skipped_steps": self.skipped_steps,
-                "lines_received": self.lines_received, "targets_received": self.targets_received,
-                "targets_received_by_session": {str(k): v for k, v in self.targets_by_session.items()},
-                "lines_overrun": self.lines_overrun, "errors_replied": self.errors_replied,
-                "monitor_lines_sent": self.monitor_lines_sent, "tx_bytes": self.tx_bytes,
-                "rx_bytes": self.rx_bytes, "tx_dropped_lines": self.tx_dropped_lines,
-                "verbose": self.verbose, "enabled": self.enabled, "target": self.target,
-                "motion_control": self.controller, "torque_control": self.torque_controller,
-                "monitor_variables": self._flags(), "monitor_downsample": self.monitor_downsample,
-                "velocity_lpf_tf_s": self.vel_tf, "current_lpf_tf_s": self.cur_tf,
-                "load_time_s": None if self._load_start is None else (self.steps - self._load_start) * self.dt,
-                "speed_rad_s": p.speed, "i_q_a": p.i_q, "angle_rad": p.theta, "voltage_q_v": self._u_applied,
-                "voltage_clipped": p.voltage_clipped, "tripped": p.tripped, "error": self.error,
+                'session': self.session,
+                'plugged': self.plugged,
+                'link': self.link,
+                'slave': self.slave_path,
+                'loop_rate_hz': self.loop_rate_hz,
+                'steps': self.steps,
+                'sim_time_s': self.steps * self.dt,
+                'wall_time_s': 0.0 if self._t_start is None else time.monotonic() - self._t_start,
+                'loop_cpu_s': self._cpu_s,
+                'skipped_steps': self.skipped_steps,
+                'lines_received': self.lines_received,
+                'targets_received': self.targets_received,
+                'targets_received_by_session': {
+                    str(k): v for k, v in self.targets_by_session.items()
+                },
+                'lines_overrun': self.lines_overrun,
+                'errors_replied': self.errors_replied,
+                'monitor_lines_sent': self.monitor_lines_sent,
+                'tx_bytes': self.tx_bytes,
+                'rx_bytes': self.rx_bytes,
+                'tx_dropped_lines': self.tx_dropped_lines,
+                'verbose': self.verbose,
+                'enabled': self.enabled,
+                'target': self.target,
+                'motion_control': self.controller,
+                'torque_control': self.torque_controller,
+                'monitor_variables': self._flags(),
+                'monitor_downsample': self.monitor_downsample,
+                'velocity_lpf_tf_s': self.vel_tf,
+                'current_lpf_tf_s': self.cur_tf,
+                'load_time_s': None
+                if self._load_start is None
+                else (self.steps - self._load_start) * self.dt,
+                'speed_rad_s': p.speed,
+                'i_q_a': p.i_q,
+                'angle_rad': p.theta,
+                'voltage_q_v': self._u_applied,
+                'voltage_clipped': p.voltage_clipped,
+                'tripped': p.tripped,
+                'error': self.error,
             }
 
     # ---- the loop -----------------------------------------------------------------------
@@ -363,11 +426,15 @@ class SimulatedSimpleFOC:
                     pass
 
     def _steps(self, n: int) -> None:
-        """n loop iterations: loopFOC/move (the plant step and the velocity filter), then monitor()."""
+        """N loop iterations: loopFOC/move (the plant step and the velocity filter), then monitor()."""
         plant = self.plant
         advance, measure = plant.advance, plant.measure
         dt = self.dt
-        u_cmd = self.target if (self.enabled and self.controller == 0 and self.torque_controller == 0) else 0.0
+        u_cmd = (
+            self.target
+            if (self.enabled and self.controller == 0 and self.torque_controller == 0)
+            else 0.0
+        )
         step = self.steps
         start = self._load_start
         vel_tf = self.vel_tf if self.vel_tf > 0 else 0.0
@@ -439,10 +506,10 @@ class SimulatedSimpleFOC:
         if mv & 0x01:
             vals.append(self.plant.theta)
         if all(-4294967040.0 <= v <= 4294967040.0 for v in vals):  # the usual case, in one format
-            text = "\t".join([f"%.{d}f"] * len(vals)) % tuple(v + 0.0 for v in vals)
+            text = '\t'.join([f'%.{d}f'] * len(vals)) % tuple(v + 0.0 for v in vals)
         else:
-            text = "\t".join(_fmt(v, d) for v in vals)
-        if self._emit((text + "\r\n").encode("ascii")):
+            text = '\t'.join(_fmt(v, d) for v in vals)
+        if self._emit((text + '\r\n').encode('ascii')):
             self.monitor_lines_sent += 1
 
     # ---- output ---------------------------------------------------------------------------
@@ -471,9 +538,9 @@ class SimulatedSimpleFOC:
 
     def _flush(self) -> None:
         if self._out:
-            text = "".join(self._out)
+            text = ''.join(self._out)
             self._out.clear()
-            self._emit(text.encode("latin-1", "replace"))
+            self._emit(text.encode('latin-1', 'replace'))
 
     # Commander::print and friends: into self._out
     def _p(self, s: str) -> None:
@@ -482,7 +549,7 @@ class SimulatedSimpleFOC:
 
     def _pl(self, s: str) -> None:
         if self.verbose != NOTHING:
-            self._out.append(s + "\r\n")
+            self._out.append(s + '\r\n')
 
     def _pv(self, s: str) -> None:
         if self.verbose == USER_FRIENDLY:
@@ -498,7 +565,7 @@ class SimulatedSimpleFOC:
     def _err(self) -> None:
         if self.verbose != NOTHING:
             self.errors_replied += 1
-        self._pl("err")
+        self._pl('err')
 
     # ---- input ----------------------------------------------------------------------------
     def _read_input(self) -> None:
@@ -513,14 +580,14 @@ class SimulatedSimpleFOC:
             if not data:
                 return
             self.rx_bytes += len(data)
-            self._feed(data.decode("latin-1"))
+            self._feed(data.decode('latin-1'))
 
     def _sentinel(self, ch: str) -> bool:
         """Commander::isSentinel, with its warning in user-friendly mode."""
         if ch == EOL:
             return True
-        if ch == "\r":
-            self._pv("Warn: \\r detected! \n")
+        if ch == '\r':
+            self._pv('Warn: \\r detected! \n')
             return True
         return False
 
@@ -529,7 +596,7 @@ class SimulatedSimpleFOC:
         for ch in text:
             buf.append(ch)
             if self._sentinel(ch):
-                line = "".join(buf)
+                line = ''.join(buf)
                 buf.clear()
                 self._execute(line)
             if len(buf) >= MAX_COMMAND_LENGTH:
@@ -539,35 +606,35 @@ class SimulatedSimpleFOC:
 
     def _execute(self, line: str) -> None:
         """Commander::run(char*): ``line`` holds its end-of-line character."""
-        if line[0] in (EOL, "\r"):
+        if line[0] in (EOL, '\r'):
             return  # an empty line: no command has this id
         self.lines_received += 1
         now = time.monotonic()
         text = line[:-1]
         self.wire_log.append((now, self.session, text))
-        self._log_json({"t": now, "session": self.session, "rx": text})
+        self._log_json({'t': now, 'session': self.session, 'rx': text})
         head, rest = line[0], line[1:]
-        if head == "?":
-            self._pm("?")
+        if head == '?':
+            self._pm('?')
             self._p(self.motor_letter)
-            self._p(":")
-            self._pl("")
-        elif head == "@":
+            self._p(':')
+            self._pl('')
+        elif head == '@':
             if not self._sentinel(rest[0]):
                 self.verbose = _atoi(rest) & 0xFF
-            self._pv("Verb:")
-            self._pm("@")
+            self._pv('Verb:')
+            self._pm('@')
             if self.verbose == NOTHING:
-                self._pl("off!")
+                self._pl('off!')
             elif self.verbose in (ON_REQUEST, USER_FRIENDLY):
-                self._pl("on!")
+                self._pl('on!')
             elif self.verbose == MACHINE_READABLE:
-                self._pl("machine")
-        elif head == "#":
+                self._pl('machine')
+        elif head == '#':
             if not self._sentinel(rest[0]):
                 self.decimal_places = _atoi(rest) & 0xFF
-            self._pv("Decimal:")
-            self._pm("#")
+            self._pv('Decimal:')
+            self._pm('#')
             self._pl(str(self.decimal_places))
         elif head == self.motor_letter:
             self._pm(head)
@@ -576,53 +643,53 @@ class SimulatedSimpleFOC:
     def _motor(self, s: str) -> None:
         """Commander::motor (the subset this device models)."""
         c0 = s[0]
-        if "0" <= c0 <= "9" or c0 in "+-" or self._sentinel(c0):
+        if '0' <= c0 <= '9' or c0 in '+-' or self._sentinel(c0):
             self._target(s)
             return
         cmd = c0
-        sub = s[1] if len(s) > 1 else "\0"
-        vi = 2 if ("A" <= sub <= "Z" or sub == "#") else 1
-        get = self._sentinel(s[vi] if len(s) > vi else "\0")
+        sub = s[1] if len(s) > 1 else '\0'
+        vi = 2 if ('A' <= sub <= 'Z' or sub == '#') else 1
+        get = self._sentinel(s[vi] if len(s) > vi else '\0')
         value = _atof(s[vi:])
         self._pm(cmd)
-        if "A" <= sub <= "Z":
+        if 'A' <= sub <= 'Z':
             self._pm(sub)
-        if cmd in "QV":
-            self._pv("PID curr q| " if cmd == "Q" else "PID vel| ")
-            if sub == "F":  # Commander::lpf
-                get = self._sentinel(s[2] if len(s) > 2 else "\0")
-                self._pv("Tf: ")
+        if cmd in 'QV':
+            self._pv('PID curr q| ' if cmd == 'Q' else 'PID vel| ')
+            if sub == 'F':  # Commander::lpf
+                get = self._sentinel(s[2] if len(s) > 2 else '\0')
+                self._pv('Tf: ')
                 if not get:
-                    if cmd == "Q":
+                    if cmd == 'Q':
                         self.cur_tf = _f32(value)
                     else:
                         self.vel_tf = _f32(value)
-                self._plf(self.cur_tf if cmd == "Q" else self.vel_tf)
+                self._plf(self.cur_tf if cmd == 'Q' else self.vel_tf)
             else:
                 self._err()  # PID gains: not modelled
-        elif cmd in "CTE":
+        elif cmd in 'CTE':
             self._motion(s)
-        elif cmd == "M":
-            self._pv("Monitor | ")
+        elif cmd == 'M':
+            self._pv('Monitor | ')
             self._monitor_cmd(s, sub, vi, get, value)
         else:
-            self._pv("unknown cmd ")
+            self._pv('unknown cmd ')
             self._err()
 
     def _motion(self, s: str) -> None:
         """Commander::motion: C (motion control), T (torque control), E (enable)."""
         cmd = s[0]
-        sub = s[1] if len(s) > 1 else "\0"
-        vi = 2 if sub == "D" else 1
-        get = self._sentinel(s[vi] if len(s) > vi else "\0")
-        value = _atof(s[2:] if "A" <= sub <= "Z" else s[1:])
-        if cmd == "C":
-            self._pv("Motion:")
-            if sub == "T":
-                self._pv(" time: ")
+        sub = s[1] if len(s) > 1 else '\0'
+        vi = 2 if sub == 'D' else 1
+        get = self._sentinel(s[vi] if len(s) > vi else '\0')
+        value = _atof(s[2:] if 'A' <= sub <= 'Z' else s[1:])
+        if cmd == 'C':
+            self._pv('Motion:')
+            if sub == 'T':
+                self._pv(' time: ')
                 self._pl(str(int(self.dt * 1e6)))
-            elif sub == "D":
-                self._pv(" downsample: ")
+            elif sub == 'D':
+                self._pv(' downsample: ')
                 if not get:
                     self.motion_downsample = _uint(value, 0xFFFFFFFF)
                 self._pl(str(self.motion_downsample))
@@ -630,10 +697,10 @@ class SimulatedSimpleFOC:
                 if not get and 0 <= value < len(MOTION_TYPES):  # (int)value < 7
                     self.controller = int(value)
                 self._pl(MOTION_TYPES[self.controller])
-        elif cmd == "T":
-            self._pv("Torque: ")
-            if sub == "T":
-                self._pv(" time: ")
+        elif cmd == 'T':
+            self._pv('Torque: ')
+            if sub == 'T':
+                self._pv(' time: ')
                 self._pl(str(int(self.dt * 1e6)))
             else:
                 v = max(-128, min(127, int(value))) if math.isfinite(value) else 0
@@ -641,7 +708,7 @@ class SimulatedSimpleFOC:
                     self.torque_controller = v
                 self._pl(TORQUE_TYPES[self.torque_controller])
         else:
-            self._pv("Status: ")
+            self._pv('Status: ')
             if not get:
                 self.enabled = 1 if value != 0 else 0
                 if self.enabled and self._load_start is None:
@@ -649,42 +716,50 @@ class SimulatedSimpleFOC:
             self._pl(str(self.enabled))
 
     def _monitor_cmd(self, s: str, sub: str, vi: int, get: bool, value: float) -> None:
-        if sub == "G":
+        if sub == 'G':
             i = _uint(value, 255)
             if i > 7:
                 self._err()
                 return
             self._measure_now()
-            now = [self.target, self._u_applied, 0.0, self._current(), 0.0, self._vel_y, self.plant.theta]
+            now = [
+                self.target,
+                self._u_applied,
+                0.0,
+                self._current(),
+                0.0,
+                self._vel_y,
+                self.plant.theta,
+            ]
             if i < 7:
                 self._pv(MONITOR_GET[i])
                 self._plf(now[i])
             else:
-                self._pv("all: ")
-                self._pl(";".join(_fmt(v, self.decimal_places) for v in now))
-        elif sub == "D":
-            self._pv("downsample: ")
+                self._pv('all: ')
+                self._pl(';'.join(_fmt(v, self.decimal_places) for v in now))
+        elif sub == 'D':
+            self._pv('downsample: ')
             if not get:
                 self.monitor_downsample = _uint(value, 0xFFFFFFFF)
             self._pl(str(self.monitor_downsample))
-        elif sub == "C":
+        elif sub == 'C':
             self.monitor_variables = 0
-            self._pl("clear")
-        elif sub == "#":
-            self._pv("decimal: ")
+            self._pl('clear')
+        elif sub == '#':
+            self._pv('decimal: ')
             self.monitor_decimals = _uint(value, 255)
             self._pl(str(self.monitor_decimals))
-        elif sub == "S":
+        elif sub == 'S':
             if not get:
                 mv = 0
                 for i in range(7):
-                    c = s[vi + i] if len(s) > vi + i else "\0"
+                    c = s[vi + i] if len(s) > vi + i else '\0'
                     if self._sentinel(c):
                         break
                     mv |= (ord(c) - 48) << (6 - i)
                 self.monitor_variables = mv & 0xFF
             self._p(self._flags())
-            self._pl("")
+            self._pl('')
         else:
             self._err()
 
@@ -697,17 +772,17 @@ class SimulatedSimpleFOC:
         self.targets_received += 1
         self.targets_by_session[self.session] = self.targets_by_session.get(self.session, 0) + 1
         if self.controller != 6:  # custom: the firmware has no case for it
-            self.target = _f32(_atof(s.lstrip(" ").split(" ", 1)[0]))
-        self._pv("Target: ")
+            self.target = _f32(_atof(s.lstrip(' ').split(' ', 1)[0]))
+        self._pv('Target: ')
         self._plf(self.target)
 
     def _flags(self) -> str:
         mv = self.monitor_variables
-        return "".join(str((mv >> (6 - i)) & 1) for i in range(7))
+        return ''.join(str((mv >> (6 - i)) & 1) for i in range(7))
 
     def _log_json(self, record: dict) -> None:
         if self._log is not None:
-            self._log.write(json.dumps(record) + "\n")
+            self._log.write(json.dumps(record) + '\n')
             self._log.flush()
 
 
@@ -721,43 +796,56 @@ def _on_signal(signum, frame):
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m nt_event_control.simplefoc.sim_device",
-                                 description="A simulated SimpleFOC board on a pseudo-terminal (stdin: plug, "
-                                             "unplug, quit).")
-    ap.add_argument("--params-file", required=True, help="parameters file (/** and /**/plant are read)")
-    ap.add_argument("--link", required=True, help="symlink to create, pointing at the pty slave")
-    ap.add_argument("--loop-rate-hz", default="20000", help="firmware loop rate (default 20000)")
-    ap.add_argument("--motor-letter", default="M", help="the motor's command id (default M)")
-    ap.add_argument("--log", default=None, help="append received lines as JSON lines to this file")
-    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a parameter")
+    ap = argparse.ArgumentParser(
+        prog='python -m nt_event_control.simplefoc.sim_device',
+        description='A simulated SimpleFOC board on a pseudo-terminal (stdin: plug, '
+        'unplug, quit).',
+    )
+    ap.add_argument(
+        '--params-file', required=True, help='parameters file (/** and /**/plant are read)'
+    )
+    ap.add_argument('--link', required=True, help='symlink to create, pointing at the pty slave')
+    ap.add_argument('--loop-rate-hz', default='20000', help='firmware loop rate (default 20000)')
+    ap.add_argument('--motor-letter', default='M', help="the motor's command id (default M)")
+    ap.add_argument('--log', default=None, help='append received lines as JSON lines to this file')
+    ap.add_argument(
+        '--set', action='append', default=[], metavar='NAME=VALUE', help='override a parameter'
+    )
     args = ap.parse_args(argv)
     try:
         try:
             rate = float(args.loop_rate_hz)
         except ValueError:
-            raise ParameterError("loop_rate_hz", f"must be a finite number > 0 (Hz), got {args.loop_rate_hz!r}") \
-                from None
+            raise ParameterError(
+                'loop_rate_hz', f'must be a finite number > 0 (Hz), got {args.loop_rate_hz!r}'
+            ) from None
         overrides = dict(parse_set(a) for a in args.set)
-        dev = SimulatedSimpleFOC(args.params_file, args.link, rate, args.motor_letter, overrides, args.log)
+        dev = SimulatedSimpleFOC(
+            args.params_file, args.link, rate, args.motor_letter, overrides, args.log
+        )
         dev.start()
     except ParameterError as exc:
-        print(f"error: {exc}", file=sys.stderr, flush=True)
+        print(f'error: {exc}', file=sys.stderr, flush=True)
         return 2
     old = {s: signal.signal(s, _on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
     try:
-        print(f"plugged {dev.slave_path}", flush=True)
+        print(f'plugged {dev.slave_path}', flush=True)
         while True:
             line = sys.stdin.readline()
             word = line.strip()
-            if not line or word == "quit":
+            if not line or word == 'quit':
                 break
-            if word == "unplug":
+            if word == 'unplug':
                 dev.unplug()
-                print("unplugged", flush=True)
-            elif word == "plug":
-                print(f"plugged {dev.plug()}", flush=True)
+                print('unplugged', flush=True)
+            elif word == 'plug':
+                print(f'plugged {dev.plug()}', flush=True)
             elif word:
-                print(f"unknown control line {word!r} (plug, unplug, quit)", file=sys.stderr, flush=True)
+                print(
+                    f'unknown control line {word!r} (plug, unplug, quit)',
+                    file=sys.stderr,
+                    flush=True,
+                )
     except _Quit:
         pass
     finally:
@@ -773,5 +861,5 @@ def main(argv=None) -> int:
     return 0
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())
