@@ -2,7 +2,9 @@
 # SPDX-License-Identifier: Apache-2.0
 
 """
-Serial traffic of the SimpleFOC bridge in the real closed loop, periodic vs event-triggered (prints figures).
+Serial traffic of the SimpleFOC bridge in the real closed loop, periodic vs event-triggered.
+
+Prints figures.
 
     python bench/bench_bridge.py [--seconds 4] [--m 0 0.2 0.4]
 
@@ -112,8 +114,8 @@ def run_once(m: float, seconds: float, domain: int, tmp: str) -> dict:
                 'the bridge never enabled the motor:\n' + open(logs['bridge'].name).read()[-2000:]
             )
         time.sleep(seconds)
-        # the controller first, so that every command it decided reaches the bridge; the bridge within
-        # the 0.5 s liveliness lease after it (no safe stop in the counts)
+        # the controller first, so that every command it decided reaches the bridge; the bridge
+        # within the 0.5 s liveliness lease after it (no safe stop in the counts)
         for name in ('controller', 'observer'):
             procs[name].send_signal(signal.SIGINT)
             procs[name].wait(15)
@@ -176,20 +178,22 @@ def main(argv=None) -> int:
         for i, m in enumerate(a.m):
             rows.append(run_once(m, a.seconds, 140 + (os.getpid() + i) % 90, tmp))
     print(
-        '| m [V] | loop [s] | triggers | targets written | host → board [bit/s] | share of 115,200 '
-        '| board → host [bit/s] | share of 115,200 |'
+        '| m [V] | loop [s] | triggers | targets written | host → board [bit/s] '
+        '| share of 115,200 | board → host [bit/s] | share of 115,200 |'
     )
     print('|---|---|---|---|---|---|---|---|')
     for r in rows:
         print(
-            f'| {r["m_v"]:g} | {r["loop_s"]:.2f} | {r["controller_triggers"]} | {r["targets_sent"]} | '
+            f'| {r["m_v"]:g} | {r["loop_s"]:.2f} | {r["controller_triggers"]} | '
+            f'{r["targets_sent"]} | '
             f'{r["host_to_board_bit_s"]:,} | {100 * r["host_to_board_bit_s"] / BAUD:.1f} % | '
             f'{r["board_to_host_bit_s"]:,} | {100 * r["board_to_host_bit_s"] / BAUD:.0f} % |'
         )
     base = rows[0]['bytes_sent'] / rows[0]['loop_s']
     for r in rows[1:]:
         print(
-            f'm = {r["m_v"]:g} V writes {base / (r["bytes_sent"] / r["loop_s"]):.1f}x fewer bytes per second '
+            f'm = {r["m_v"]:g} V writes {base / (r["bytes_sent"] / r["loop_s"]):.1f}x '
+            'fewer bytes per second '
             f'than m = {rows[0]["m_v"]:g} V'
         )
     print(json.dumps({'bench': 'bridge_wire', 'runs': rows}))

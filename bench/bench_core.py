@@ -41,7 +41,8 @@ def main() -> int:
     params = resolve(read_params_file(args.params_file))
     print(f'python {platform.python_version()} on {platform.machine()}, {os.cpu_count()} cores')
     print(
-        f'scenario: {params["duration_s"]} s at {params["sample_rate_hz"]:.0f} Hz, m = {params["m"]} V'
+        f'scenario: {params["duration_s"]} s at {params["sample_rate_hz"]:.0f} Hz, '
+        f'm = {params["m"]} V'
     )
 
     walls = []
@@ -53,8 +54,10 @@ def main() -> int:
     med = statistics.median(walls)
     n = trace.t.size
     print(
-        f'offline simulator: {n} samples, wall median {med:.3f} s (runs: {", ".join(f"{w:.3f}" for w in walls)}), '
-        f'{params["duration_s"] / med:.1f}x real time, {1e6 * med / n:.2f} us/sample (plant + observer + controller + recording)'
+        f'offline simulator: {n} samples, wall median {med:.3f} s '
+        f'(runs: {", ".join(f"{w:.3f}" for w in walls)}), '
+        f'{params["duration_s"] / med:.1f}x real time, {1e6 * med / n:.2f} us/sample '
+        '(plant + observer + controller + recording)'
     )
 
     # per-sample observer + controller cost, replaying the recorded measurements

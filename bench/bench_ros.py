@@ -98,7 +98,7 @@ def in_context(ros_args, body):
 
 
 def executor_name(context) -> str:
-    """The class make_executor() picks (the one run_lockstep spins)."""
+    """Return the class make_executor() picks (the one run_lockstep spins)."""
     executor = make_executor(context=context)
     executor.shutdown()
     return type(executor).__name__
@@ -336,7 +336,8 @@ def main(argv=None) -> int:
         loops.append(run_loop(args.params_file, args.duration))
         bares.append(run_bare(loops[-1]))
         print(
-            f'run {i + 1}/{args.repeats}: loop {loops[-1]["wall"]:.3f} s, bare {bares[-1]["wall"]:.3f} s',
+            f'run {i + 1}/{args.repeats}: loop {loops[-1]["wall"]:.3f} s, '
+            f'bare {bares[-1]["wall"]:.3f} s',
             file=sys.stderr,
             flush=True,
         )
@@ -353,24 +354,29 @@ def main(argv=None) -> int:
         f'{os.cpu_count()} cores'
     )
     print(
-        f'scenario: {args.params_file}, duration_s {args.duration:g} -> {samples} samples at {first["fs"]:.0f} Hz, '
+        f'scenario: {args.params_file}, duration_s {args.duration:g} -> {samples} samples '
+        f'at {first["fs"]:.0f} Hz, '
         f'{first["triggers"]} triggers ({100 * first["triggers"] / samples:.1f} % of samples)'
     )
     print(
-        f'(a) lockstep loop: wall median {wall:.3f} s (runs {runs_text(r["wall"] for r in loops)}), '
+        f'(a) lockstep loop: wall median {wall:.3f} s '
+        f'(runs {runs_text(r["wall"] for r in loops)}), '
         f'simulated {sim_s:.4f} s, real-time factor {rtf:.3f}, {loop_rate:,.0f} samples/s, '
         f'{1e6 / loop_rate:.1f} us/sample'
     )
     print(
         f'(b) bare messages: wall median {statistics.median(r["wall"] for r in bares):.3f} s '
-        f'(runs {runs_text(r["wall"] for r in bares)}), {bare_rate:,.0f} samples/s, {1e6 / bare_rate:.1f} us/sample'
+        f'(runs {runs_text(r["wall"] for r in bares)}), {bare_rate:,.0f} samples/s, '
+        f'{1e6 / bare_rate:.1f} us/sample'
     )
     print(f'loop_rate / bare_rate = {ratio:.3f}')
     print(
-        f'goal real-time factor >= {RTF_GOAL}: {"met" if rtf >= RTF_GOAL else "NOT met"} ({rtf:.3f})'
+        f'goal real-time factor >= {RTF_GOAL}: {"met" if rtf >= RTF_GOAL else "NOT met"} '
+        f'({rtf:.3f})'
     )
     print(
-        f'goal loop rate >= {RATIO_GOAL} x bare rate: {"met" if ratio >= RATIO_GOAL else "NOT met"} ({ratio:.3f})'
+        f'goal loop rate >= {RATIO_GOAL} x bare rate: '
+        f'{"met" if ratio >= RATIO_GOAL else "NOT met"} ({ratio:.3f})'
     )
     return 0
 

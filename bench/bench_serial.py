@@ -1,7 +1,7 @@
 # SPDX-FileCopyrightText: 2026 nt_event_control maintainers
 # SPDX-License-Identifier: Apache-2.0
 
-"""
+r"""
 Serial bandwidth of the SimpleFOC bridge, periodic vs event-triggered (prints figures; not a test).
 
     python bench/bench_serial.py [--params-file config/pmsm.yaml] [--duration-s 12] [--baud 115200]
@@ -13,7 +13,7 @@ from the file.  The bytes are then counted, not estimated, per run:
 * host -> device: at every trigger instant the bridge writes ``cfg.target(u_k)`` (the exact
   command line for the commanded value); the sum of their lengths.
 * device -> host: the firmware's machine-readable echo of each target (the same text ended by
-  ``\\r\\n``: len(target) - len(eol) + 2 bytes) plus one monitoring line per sample, formatted
+  ``\r\n``: len(target) - len(eol) + 2 bytes) plus one monitoring line per sample, formatted
   with ``cfg.monitor_line`` from the run's own per-sample signals (speed [rad/s], i_q [mA],
   applied u_q [V], the held target; the angle and the d axis are not in the trace and are
   printed as 0.0, as the voltage_d / current_d of a drive that holds i_d = 0 would nearly be).
@@ -47,13 +47,17 @@ import numpy as np
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
-from nt_event_control.core.errors import ParameterError  # noqa: E402
+# I100: numpy is imported above the sys.path insert, and flake8-import-order checks this group
+# in one sequence with it (nt_event_control sorts before numpy); numpy stays where it is
+from nt_event_control.core.errors import ParameterError  # noqa: E402, I100
 from nt_event_control.core.params import read_params_file  # noqa: E402
 from nt_event_control.core.params import resolve  # noqa: E402
 from nt_event_control.core.simulator import build_loop  # noqa: E402
 from nt_event_control.core.simulator import simulate  # noqa: E402
 from nt_event_control.simplefoc.config import bridge_parameters  # noqa: E402
-from nt_event_control.simplefoc.config import commander_config as bridge_commander_config  # noqa: E402
+from nt_event_control.simplefoc.config import (  # noqa: E402
+    commander_config as bridge_commander_config,
+)
 from nt_event_control.simplefoc.protocol import bits_per_second  # noqa: E402
 from nt_event_control.simplefoc.protocol import CommanderConfig  # noqa: E402
 
@@ -80,6 +84,8 @@ PEAK_WINDOW_S = 0.1
 
 
 class _Parser(argparse.ArgumentParser):
+    """Argument parser whose error() prints one line and exits with status 2."""
+
     def error(self, message):  # one line, exit 2
         print(f'error: {message}', file=sys.stderr)
         sys.exit(2)
@@ -91,7 +97,11 @@ def fail(message: str) -> int:
 
 
 def commander_config(sections: dict) -> tuple[CommanderConfig, dict]:
-    """CommanderConfig from the file's bridge section (defaults without one), and that section."""
+    """
+    Return the CommanderConfig from the file's bridge section, and that section.
+
+    Defaults without one.
+    """
     bridge = sections.get('bridge')
     if bridge is None:
         return CommanderConfig(), {}
@@ -100,8 +110,9 @@ def commander_config(sections: dict) -> tuple[CommanderConfig, dict]:
 
 def record_plant(plant) -> dict:
     """
-    Wrap the plant instance so that the same simulation also records, per sample, the
-    measured speed and i_q (what the firmware's sensors give) and the shaft angle at t_k.
+    Wrap the plant instance so that the same simulation also records, per sample, the following.
+
+    The measured speed and i_q (what the firmware's sensors give) and the shaft angle at t_k.
     Only reads: the wrapped methods are called unchanged.
     """
     rec = {'speed_m': [], 'iq_m': [], 'theta': []}
@@ -263,7 +274,11 @@ def fmt_baud(b):
 
 
 def table(runs: list[dict], baud: int, key: str | None) -> str:
-    """Markdown table; key None: the trace-based count, else a nested count (e.g. 'as_measured')."""
+    """
+    Return the markdown table.
+
+    key None: the trace-based count, else a nested count (e.g. 'as_measured').
+    """
     cap = f'{baud:,}'
     head = [
         'm [V]',
@@ -315,7 +330,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         '--params-file',
         default=os.path.join(ROOT, 'config', 'pmsm.yaml'),
-        help='ROS-layout YAML (default config/pmsm.yaml); a bridge section supplies the CommanderConfig',
+        help='ROS-layout YAML (default config/pmsm.yaml); '
+        'a bridge section supplies the CommanderConfig',
     )
     ap.add_argument(
         '--duration-s',
@@ -370,14 +386,16 @@ def main(argv: list[str] | None = None) -> int:
     fs = base['sample_rate_hz']
     print(f'python {platform.python_version()} on {platform.machine()}, {os.cpu_count()} cores')
     print(
-        f'params file: {os.path.relpath(args.params_file)}; scenario {base["duration_s"]:g} s at {fs:.0f} Hz '
-        f'({int(round(base["duration_s"] * fs)) + 1} samples), m_bar = {base["m_bar"]:g} V; capacity '
-        f'{args.baud:,} bit/s, 8N1 = {BITS_PER_BYTE} bits/byte'
+        f'params file: {os.path.relpath(args.params_file)}; '
+        f'scenario {base["duration_s"]:g} s at {fs:.0f} Hz '
+        f'({int(round(base["duration_s"] * fs)) + 1} samples), m_bar = {base["m_bar"]:g} V; '
+        f'capacity {args.baud:,} bit/s, 8N1 = {BITS_PER_BYTE} bits/byte'
     )
     src = 'bridge section' if bridge else 'CommanderConfig() defaults'
     print(
         f'commander ({src}): motor letter {cfg.motor_letter!r}, eol {cfg.eol!r}, target decimals '
-        f'{cfg.target_decimals}, monitored {", ".join(cfg.monitor_variables)} (one line per sample), '
+        f'{cfg.target_decimals}, monitored {", ".join(cfg.monitor_variables)} '
+        '(one line per sample), '
         f'e.g. target {cfg.target(2.5)!r}'
     )
 
@@ -407,15 +425,17 @@ def main(argv: list[str] | None = None) -> int:
 
     print()
     print(
-        f'Counted from the trace (monitoring: speed, i_q, applied u_q; angle {runs[0]["angle_source"]}):'
+        'Counted from the trace (monitoring: speed, i_q, applied u_q; '
+        f'angle {runs[0]["angle_source"]}):'
     )
     print()
     print(table(runs, args.baud, None))
     if all(r['as_measured'] is not None for r in runs):
         print()
         print(
-            "As measured (monitoring from the plant's noisy sensor readings and its integrated shaft angle, "
-            f'{runs[-1]["as_measured"]["final_angle_rad"]:.0f} rad at the end; host→dev and echoes as above):'
+            "As measured (monitoring from the plant's noisy sensor readings and its integrated "
+            f'shaft angle, {runs[-1]["as_measured"]["final_angle_rad"]:.0f} rad at the end; '
+            'host→dev and echoes as above):'
         )
         print()
         print(table(runs, args.baud, 'as_measured'))
@@ -425,12 +445,14 @@ def main(argv: list[str] | None = None) -> int:
         am = r['as_measured']
         line = (
             f'm = {r["m_v"]:g} V: peak over {PEAK_WINDOW_S * 1000:.0f} ms windows host→dev '
-            f'{r["h2d_peak_bit_s_100ms"]:,.0f} bit/s, dev→host {r["d2h_peak_bit_s_100ms"]:,.0f} bit/s'
+            f'{r["h2d_peak_bit_s_100ms"]:,.0f} bit/s, '
+            f'dev→host {r["d2h_peak_bit_s_100ms"]:,.0f} bit/s'
             + (f' (as measured {am["d2h_peak_bit_s_100ms"]:,.0f})' if am else '')
         )
         if isinstance(configured, (int, float)) and configured > 0:
             line += (
-                f"; at the file's baud_rate {configured:,}: host→dev {100 * r['h2d_bit_s'] / configured:.1f} %, "
+                f"; at the file's baud_rate {configured:,}: "
+                f'host→dev {100 * r["h2d_bit_s"] / configured:.1f} %, '
                 f'dev→host mean {100 * r["d2h_bit_s"] / configured:.1f} %'
                 + (
                     f' (as measured {100 * am["d2h_bit_s"] / configured:.1f} %, peak '

@@ -89,29 +89,32 @@ def main() -> int:
         lines += [
             f'**{title}** (12 s, 240,001 samples at 20 kHz)',
             '',
-            '| m [V] | triggers | share of samples | speed dip [rpm] | load-response dip [rpm] | recovery [ms] '
-            '| speed error RMS [rpm] | max abs i_q [A] |',
+            '| m [V] | triggers | share of samples | speed dip [rpm] | load-response dip [rpm] '
+            '| recovery [ms] | speed error RMS [rpm] | max abs i_q [A] |',
             '|---|---|---|---|---|---|---|---|',
         ]
         for label, m in out[g].items():
             rec = m['recovery_time_s']
             lines.append(
-                f'| {label.split()[2]} | {m["triggers"]} | {100 * m["triggers"] / m["samples"]:.2f} % '
+                f'| {label.split()[2]} | {m["triggers"]} '
+                f'| {100 * m["triggers"] / m["samples"]:.2f} % '
                 f'| {_fmt(m["speed_dip_rpm"])} | {_fmt(m["load_response_dip_rpm"])} '
-                f'| {"never" if rec is None else f"{1e3 * rec:.1f}"} | {_fmt(m["speed_error_rms_rpm"], 2)} '
+                f'| {"never" if rec is None else f"{1e3 * rec:.1f}"} '
+                f'| {_fmt(m["speed_error_rms_rpm"], 2)} '
                 f'| {_fmt(m["max_abs_i_q_a"])} |'
             )
         lines.append('')
     lines += [
         '**Robot arm** (20 s at 1 kHz, 20,001 samples)',
         '',
-        '| controller | triggers | min / mean inter-event [s] | IAE [rad s] | max error after 2 s [rad] '
-        '| final error [rad] | control energy |',
+        '| controller | triggers | min / mean inter-event [s] | IAE [rad s] '
+        '| max error after 2 s [rad] | final error [rad] | control energy |',
         '|---|---|---|---|---|---|---|',
     ]
     for label, m in out['robot_arm'].items():
         lines.append(
-            f'| {label} | {m["triggers"]} | {m["min_inter_event_s"]:.3f} / {m["mean_inter_event_s"]:.4f} '
+            f'| {label} | {m["triggers"]} '
+            f'| {m["min_inter_event_s"]:.3f} / {m["mean_inter_event_s"]:.4f} '
             f'| {m["iae"]:.3f} | {m["max_abs_error"]:.4f} | {m["final_abs_error"]:.4f} '
             f'| {m["control_energy"]:.1f} |'
         )

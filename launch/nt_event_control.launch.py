@@ -1,11 +1,12 @@
 # SPDX-FileCopyrightText: 2026 nt_event_control maintainers
 # SPDX-License-Identifier: Apache-2.0
 
-"""
+r"""
 Plant, observer and controller of nt_event_control as three processes.
 
     ros2 launch nt_event_control nt_event_control.launch.py
-    ros2 launch nt_event_control nt_event_control.launch.py namespace:=motor1 params_file:=/path/to.yaml
+    ros2 launch nt_event_control nt_event_control.launch.py namespace:=motor1 \
+        params_file:=/path/to.yaml
 
 Every node reads ``params_file`` (default: the installed ``config/pmsm.yaml``), whose
 sections are ``/**/plant``, ``/**/observer``, ``/**/controller`` (any namespace) plus ``/**``.
@@ -50,7 +51,7 @@ def node(executable: str, namespace: str, params_file: str, sim_time: bool) -> N
 
 
 def launch_setup(context):
-    """The three nodes, and a shutdown of the launch once the plant has finished its run."""
+    """Return the three nodes, and a shutdown of the launch once the plant has finished its run."""
     namespace = LaunchConfiguration('namespace').perform(context)
     params_file = LaunchConfiguration('params_file').perform(context)
     plant = node('plant', namespace, params_file, sim_time=False)

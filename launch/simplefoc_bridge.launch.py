@@ -1,11 +1,14 @@
 # SPDX-FileCopyrightText: 2026 nt_event_control maintainers
 # SPDX-License-Identifier: Apache-2.0
 
-"""
-A SimpleFOC board in place of the simulated plant: bridge, observer and controller as three processes.
+r"""
+A SimpleFOC board in place of the simulated plant.
+
+Bridge, observer and controller as three processes.
 
     ros2 launch nt_event_control simplefoc_bridge.launch.py
-    ros2 launch nt_event_control simplefoc_bridge.launch.py port:=/dev/serial/by-id/usb-... params_file:=/path/to.yaml
+    ros2 launch nt_event_control simplefoc_bridge.launch.py port:=/dev/serial/by-id/usb-... \
+        params_file:=/path/to.yaml
 
 Every node reads ``params_file`` (default: the installed ``config/simplefoc.yaml``; sections
 ``/**/bridge``, ``/**/observer``, ``/**/controller`` plus ``/**``).  No simulated time: the

@@ -1,10 +1,10 @@
 # SPDX-FileCopyrightText: 2026 nt_event_control maintainers
 # SPDX-License-Identifier: Apache-2.0
 
-"""
+r"""
 Offline closed-loop simulation (no ROS).
 
-    python -m nt_event_control.offline --params-file config/pmsm.yaml \\
+    python -m nt_event_control.offline --params-file config/pmsm.yaml \
         [--set NAME=VALUE ...] [--duration SECONDS] [--out DIR] [--controller baseline]
 
 Writes ``DIR/run.csv`` (one row per sample) and PNG plots into DIR, shows
@@ -53,7 +53,7 @@ def trace_columns(trace: Trace) -> tuple[list[str], np.ndarray]:
 
 
 def write_csv(trace: Trace, path: str) -> None:
-    """The run as CSV (``%.10g``)."""
+    """Write the run as CSV (``%.10g``)."""
     header, data = trace_columns(trace)
     np.savetxt(path, data, delimiter=',', header=','.join(header), comments='', fmt='%.10g')
 

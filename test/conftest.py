@@ -26,3 +26,14 @@ def pmsm_params():
 @pytest.fixture
 def arm_params():
     return load('robot_arm.yaml')
+
+
+def pytest_configure(config):
+    """Register the ament lint markers (``-m linter`` runs the lint tests alone)."""
+    for name, text in (
+        ('linter', 'a lint test (flake8, pep257, copyright)'),
+        ('flake8', 'ament_flake8 with the stock ROS configuration'),
+        ('pep257', 'ament_pep257 docstring style'),
+        ('copyright', 'LICENSE file and SPDX headers'),
+    ):
+        config.addinivalue_line('markers', f'{name}: {text}')

@@ -2,8 +2,10 @@
 # SPDX-License-Identifier: Apache-2.0
 
 """
-Helpers for the plant-side fault tests: a private DDS domain shared by in-process nodes
-and a controller running as a separate OS process (``python -m ...controller_node``).
+Helpers for the plant-side fault tests.
+
+A private DDS domain shared by in-process nodes and a controller running as a separate OS
+process (``python -m ...controller_node``).
 """
 
 import os
@@ -26,14 +28,16 @@ from std_msgs.msg import Float64MultiArray
 
 
 def private_domain() -> int:
-    """A domain id of its own: ros_helpers uses 1-99, the installed-process test 100-200."""
+    """Return a domain id of its own: ros_helpers uses 1-99, the installed-process test 100-200."""
     return random.randint(201, 232)
 
 
 class Domain:
     """
-    An rclpy Context on ``domain_id`` initialised with --ros-args (``overrides`` as in ros_helpers,
-    plus raw ``extra`` arguments such as ``-p plant:bus_voltage_v:=12.0``), with one executor.
+    An rclpy Context on ``domain_id`` initialised with --ros-args, with one executor.
+
+    The --ros-args: ``overrides`` as in ros_helpers, plus raw ``extra`` arguments such as
+    ``-p plant:bus_voltage_v:=12.0``.
     """
 
     def __init__(self, overrides=None, extra=(), domain_id=None):
@@ -69,8 +73,10 @@ class Domain:
 
 class Witness:
     """
-    Independent observer of the loop in this process: every ``u_q_command`` (value and arrival
-    time) and, per ``joint_states`` sample, the applied voltage (effort of entry 1) and arrival time.
+    Independent observer of the loop in this process.
+
+    It records every ``u_q_command`` (value and arrival time) and, per ``joint_states`` sample,
+    the applied voltage (effort of entry 1) and arrival time.
     """
 
     def __init__(self, domain: Domain, fs: float = 20000.0):
@@ -93,7 +99,11 @@ class Witness:
         self.applied.append((time.monotonic(), int(round(ns * self.fs / 1e9)), msg.effort[1]))
 
     def first_applied_after(self, t0: float, value: float):
-        """(arrival time, sample) of the first sample after t0 whose applied u_q == value, or None."""
+        """
+        Find the first sample after t0 whose applied u_q == value.
+
+        Return (arrival time, sample), or None.
+        """
         for t, k, u in self.applied:
             if t > t0 and u == value:
                 return t, k

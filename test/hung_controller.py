@@ -2,9 +2,11 @@
 # SPDX-License-Identifier: Apache-2.0
 
 """
-The controller node, plus a way to hang it for a test: on SIGUSR1 its main thread sleeps inside
-the executor loop, so no callback or timer runs while the process and its DDS threads stay alive
-(a stuck callback, which AUTOMATIC liveliness would not reveal).
+The controller node, plus a way to hang it for a test.
+
+On SIGUSR1 its main thread sleeps inside the executor loop, so no callback or timer runs while
+the process and its DDS threads stay alive (a stuck callback, which AUTOMATIC liveliness would
+not reveal).
 """
 
 import os

@@ -29,8 +29,10 @@ SHORT = {
 
 def ros_args(overrides=None, params_file=PMSM_YAML):
     """
-    --ros-args with overrides.  A node-specific entry of the params file outranks a global
-    ``-p name:=v``, so parameters of a node's section are overridden as ``-p node:name:=v``.
+    Return --ros-args with overrides.
+
+    A node-specific entry of the params file outranks a global ``-p name:=v``, so parameters of
+    a node's section are overridden as ``-p node:name:=v``.
     """
     specs = specs_for('pmsm')
     args = ['--ros-args', '--params-file', params_file]

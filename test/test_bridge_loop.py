@@ -49,9 +49,9 @@ SIMPLEFOC_YAML = os.path.join(CONFIG, 'simplefoc.yaml')
 RPM = 60.0 / (2.0 * math.pi)
 LOOP_RATE_HZ = 20000.0
 REFERENCE = {'reference_times_s': [0.0, 1.0], 'reference_speed_rpm': [500.0, 1500.0]}
-# The load goes off again before the unplug: while the bridge reconfigures after the replug the motor
-# is disabled, and under load it would be driven backwards; restarting from there at full voltage can
-# exceed the simulated drive's over-current trip (4.5 x 7 A), which latches it at 0 V.
+# The load goes off again before the unplug: while the bridge reconfigures after the replug the
+# motor is disabled, and under load it would be driven backwards; restarting from there at full
+# voltage can exceed the simulated drive's over-current trip (4.5 x 7 A), which latches it at 0 V.
 LOAD_SET = ['--set', 'load_times_s=[0.0, 2.0, 2.9]', '--set', 'load_torque_nm=[0.0, 0.3, 0.0]']
 UNPLUG_AT_S = 3.0
 UNPLUGGED_S = 1.0
@@ -108,7 +108,7 @@ def _mean_speed_rpm(record, t0, t1, session):
 
 @contextlib.contextmanager
 def _board(directory):
-    """The simulated board as a process: (process, link path, wire log path)."""
+    """Run the simulated board as a process: (process, link path, wire log path)."""
     os.makedirs(directory, exist_ok=True)
     link = os.path.join(directory, 'ttyACM0')
     wire_log = os.path.join(directory, 'wire.jsonl')
@@ -173,7 +173,11 @@ def _start_bridge(link, log_path):
 
 
 def _stop_bridge(bridge, log):
-    """SIGINT the bridge (it zeroes, disables and closes), and return its summary line as a dict."""
+    """
+    SIGINT the bridge (it zeroes, disables and closes).
+
+    Return its summary line as a dict.
+    """
     if bridge.poll() is None:
         bridge.send_signal(signal.SIGINT)
     bridge.wait(10)
@@ -199,7 +203,8 @@ def _wire_targets(wire_log):
     for s, lines in sessions.items():
         enabled_at = lines.index('ME1') if 'ME1' in lines else len(lines)
         after = lines[enabled_at:] + ['']
-        # a zero target followed by ME0 is the bridge's safe stop or shutdown, not an actuation message
+        # a zero target followed by ME0 is the bridge's safe stop or shutdown, not an actuation
+        # message
         targets = [ln for ln, nxt in zip(after, after[1:]) if _is_target(ln) and nxt != 'ME0']
         out[s] = {'lines': lines, 'targets': targets}
     return out
@@ -211,7 +216,11 @@ REALTIME_LATENCY_MS = 2.0
 
 
 def _unplug_scenario(directory):
-    """One run of the module docstring's scenario; returns what it measured (asserts only that it ran)."""
+    """
+    Run the module docstring's scenario once.
+
+    Return what it measured (asserts only that it ran).
+    """
     with _board(directory) as (device, link, wire_log):
         bridge, bridge_log = _start_bridge(link, os.path.join(directory, 'bridge.log'))
         record = []  # (connection, t_k [s], speed [rad/s])
@@ -251,7 +260,8 @@ def _unplug_scenario(directory):
                     + open(bridge_log.name).read()[-3000:]
                 )
                 out['triggers_1'] = len(controller.decisions)
-                # loop latency seen in this process: a command's arrival after the sample it was decided on
+                # loop latency seen in this process: a command's arrival after the sample it was
+                # decided on
                 lat = sorted(
                     1e3 * (tc - arrivals[k])
                     for (k, _), tc in zip(controller.decisions, cmd_arrivals)
@@ -263,7 +273,8 @@ def _unplug_scenario(directory):
                     else (math.inf, math.inf)
                 )
                 print(
-                    f'\nsample -> command latency in the test process: median {out["latency_ms"][0]:.2f} ms, '
+                    '\nsample -> command latency in the test process: '
+                    f'median {out["latency_ms"][0]:.2f} ms, '
                     f'p99 {out["latency_ms"][1]:.2f} ms'
                 )
 
@@ -314,8 +325,9 @@ def test_bridge_closes_the_loop_counts_match_and_it_recovers_from_an_unplug(tmp_
         if latency_ms[0] <= REALTIME_LATENCY_MS:
             break
         print(
-            f'\nattempt {attempt}: median latency {latency_ms[0]:.2f} ms > {REALTIME_LATENCY_MS} ms, the host '
-            f'did not run the 2 kHz loop in real time (CPU steal?); '
+            f'\nattempt {attempt}: median latency {latency_ms[0]:.2f} ms '
+            f'> {REALTIME_LATENCY_MS} ms, '
+            f'the host did not run the 2 kHz loop in real time (CPU steal?); '
             + ('running it again' if attempt == 1 else 'judging this run anyway')
         )
     record, summary, dev, wire = r['record'], r['summary'], r['device'], r['wire']
@@ -339,15 +351,18 @@ def test_bridge_closes_the_loop_counts_match_and_it_recovers_from_an_unplug(tmp_
     sent, dropped = int(summary['targets_sent']), int(summary['targets_dropped'])
     received = sum(len(w['targets']) for w in wire.values())
     print(
-        f'\nbridge loop: triggers {triggers} (connection 1: {triggers_1}), targets on the wire {received}, '
-        f'sent {sent}, dropped {dropped} (injected {len(INJECTED)}), bytes sent {summary["bytes_sent"]}, '
-        f'received {summary["bytes_received"]}, reconnect after plug ~{r["reconnect_s"]:.2f} s, arrival lag '
-        f'median {summary.get("arrival_lag_ms_median")} ms max {summary.get("arrival_lag_ms_max")} ms; '
+        f'\nbridge loop: triggers {triggers} (connection 1: {triggers_1}), '
+        f'targets on the wire {received}, sent {sent}, dropped {dropped} '
+        f'(injected {len(INJECTED)}), bytes sent {summary["bytes_sent"]}, '
+        f'received {summary["bytes_received"]}, reconnect after plug ~{r["reconnect_s"]:.2f} s, '
+        f'arrival lag median {summary.get("arrival_lag_ms_median")} ms '
+        f'max {summary.get("arrival_lag_ms_max")} ms; '
         f'device {dev}'
     )
-    # every command was written or dropped; what was written reached the board, except what was still
-    # in the pty's buffer when the board was unplugged (lost like bytes in a UART FIFO; seen: 0, 3, 5:
-    # the last few ms of commands before the close).  Exactly equal where nothing is unplugged:
+    # every command was written or dropped; what was written reached the board, except what was
+    # still in the pty's buffer when the board was unplugged (lost like bytes in a UART FIFO; seen:
+    # 0, 3, 5: the last few ms of commands before the close).  Exactly equal where nothing is
+    # unplugged:
     # test_bridge_zeroes_and_disables_the_motor_when_the_controller_dies
     IN_FLIGHT = 10
     assert 0 <= sent - received <= IN_FLIGHT
@@ -403,8 +418,11 @@ def test_bridge_rejects_bad_parameters_with_one_line(tmp_path):
 
 def test_bridge_zeroes_and_disables_the_motor_when_the_controller_dies(board, tmp_path):
     """
-    The controller is its own process and is SIGKILLed mid-run: its DDS liveliness on u_q_command
-    expires and the bridge writes a zero target and ME0 within the lease (command_lease_s = 0.5 s).
+    Check that the bridge zeroes and disables the motor when the controller dies.
+
+    The controller is its own process and is SIGKILLed mid-run: its DDS liveliness on
+    u_q_command expires and the bridge writes a zero target and ME0 within the lease
+    (command_lease_s = 0.5 s).
     """
     device, link, wire_log = board
     bridge, bridge_log = _start_bridge(link, str(tmp_path / 'bridge.log'))
@@ -472,11 +490,13 @@ def test_bridge_zeroes_and_disables_the_motor_when_the_controller_dies(board, tm
     )
     delay_s = after[stop][0] - t_kill
     print(
-        f'\ncontroller SIGKILL -> zero target + ME0 on the wire after {delay_s:.3f} s (lease 0.5 s)'
+        f'\ncontroller SIGKILL -> zero target + ME0 on the wire after {delay_s:.3f} s '
+        '(lease 0.5 s)'
     )
     assert 0.0 < delay_s < 0.5 + 0.2
     # the targets before the stop are the dead controller's last ones in flight; after it, none
-    assert [ln for _, ln in after[stop + 2 :] if _is_target(ln)] == ['M0.000']  # shutdown
+    past_stop = stop + 2  # the lines after the stop's zero target and ME0
+    assert [ln for _, ln in after[past_stop:] if _is_target(ln)] == ['M0.000']  # shutdown
     assert int(summary['controller_lost']) == 1 and int(summary['safe_stops']) == 1
     # nothing was unplugged: every target the bridge wrote reached the board
     assert sum(len(w['targets']) for w in _wire_targets(wire_log).values()) == int(

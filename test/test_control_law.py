@@ -75,7 +75,7 @@ def test_law_value_matches_eq11_written_out():
 
 
 def test_thresholds_are_in_transmitted_units():
-    """With b = -1.8e7 (PMSM), m_bar in volts: the compensation moves w/b by at most m_bar volts."""
+    """With b = -1.8e7 (PMSM), m_bar in volts: compensation moves w/b by at most m_bar volts."""
     law = NonRecursiveLaw(3.0, [2.5, 3.0], None, 0.3, 0.2, 0.3, -1.8e7)
     law0 = NonRecursiveLaw(3.0, [2.5, 3.0], None, 0.3, 0.0, 0.0, -1.8e7)
     x, xs = [50.0, 1e4], [0.0, 0.0, 0.0]

@@ -2,8 +2,9 @@
 # SPDX-License-Identifier: Apache-2.0
 
 """
-Bad measurements and estimates never produce an actuation; the nodes count them by cause,
-and resume cleanly when good data returns.
+Bad measurements and estimates never produce an actuation.
+
+The nodes count them by cause, and resume cleanly when good data returns.
 """
 
 import math
@@ -30,7 +31,11 @@ W0 = 500 * math.pi / 30  # rad/s, the file's initial reference
 
 
 class Rig:
-    """Controller (and optionally observer) with a test node that plays the plant and the observer."""
+    """
+    Controller (and optionally observer) with a test node.
+
+    The test node plays the plant and the observer.
+    """
 
     def __init__(self, ctx, with_observer=False):
         self.ctrl = ControllerNode(context=ctx)

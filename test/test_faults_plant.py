@@ -2,8 +2,10 @@
 # SPDX-License-Identifier: Apache-2.0
 
 """
-Plant-side faults: a dead or frozen controller (DDS liveliness on u_q_command), a late-joining
-plant, the over-current trip, the voltage limit, and no lost actuation in command bursts.
+Plant-side faults.
+
+A dead or frozen controller (DDS liveliness on u_q_command), a late-joining plant, the
+over-current trip, the voltage limit, and no lost actuation in command bursts.
 
 The liveliness and burst tests run the controller as a separate OS process
 (``python -m nt_event_control.nodes.controller_node``) on a private DDS domain; the plant,
@@ -47,7 +49,7 @@ FS = 20000.0
 LEASE_MARGIN_S = 0.25  # executor granularity and scheduling on a loaded machine
 
 
-# ---- over-current trip (core) --------------------------------------------------------------------
+# ---- over-current trip (core) -------------------------------------------------------------------
 
 
 def test_trip_level_is_a_multiple_of_rated_current_and_is_checked(pmsm_params):
@@ -115,7 +117,7 @@ def test_shipped_scenario_does_not_trip_and_is_bit_identical_without_a_trip_leve
     assert np.array_equal(short.fired, untripped.fired)
 
 
-# ---- plant node: parameters, trip and voltage limit in lockstep ------------------------------------
+# ---- plant node: parameters, trip and voltage limit in lockstep ---------------------------------
 
 
 @pytest.mark.parametrize(
@@ -184,11 +186,15 @@ def test_drive_with_a_lower_bus_voltage_clips_and_counts_it():
     assert s['tripped'] is False
 
 
-# ---- late-joining plant --------------------------------------------------------------------------
+# ---- late-joining plant -------------------------------------------------------------------------
 
 
 class StandInController:
-    """Publishes u_q_command with the contract's QoS and supplies the endpoints the plant waits for."""
+    """
+    Publishes u_q_command with the contract's QoS.
+
+    It also supplies the endpoints the plant waits for.
+    """
 
     def __init__(self, dom):
         from sensor_msgs.msg import JointState
@@ -242,7 +248,7 @@ def test_late_joining_plant_gets_no_old_command_applies_zero_then_the_next_comma
         dom.close()
 
 
-# ---- dead or frozen controller: liveliness, safe output, resume ----------------------------------
+# ---- dead or frozen controller: liveliness, safe output, resume ---------------------------------
 
 QUIET = {
     'duration_s': 3.0,
@@ -348,7 +354,8 @@ def test_dead_or_frozen_controller_gets_the_safe_output_within_the_lease(tmp_pat
         assert s['controller_lost'] == 2 and s['commands_lost'] == 0 and s['tripped'] is False
         for what, (t_plant, t_wire) in results.items():
             print(
-                f'{what}: safe output {t_plant:.3f} s after the fault (plant), on the wire {t_wire:.3f} s '
+                f'{what}: safe output {t_plant:.3f} s after the fault (plant), '
+                f'on the wire {t_wire:.3f} s '
                 f'(lease {lease} s)'
             )
             assert 0.0 < t_plant <= t_wire <= lease + LEASE_MARGIN_S
@@ -363,6 +370,8 @@ def test_dead_or_frozen_controller_gets_the_safe_output_within_the_lease(tmp_pat
 
 def test_hung_controller_gets_the_safe_output_within_the_lease(tmp_path):
     """
+    Check that a hung controller gets the safe output within the lease.
+
     A controller whose callbacks are stuck (process and DDS threads alive) stops asserting its
     MANUAL_BY_TOPIC liveliness; the plant goes to 0 V within the lease.
     """
@@ -384,7 +393,8 @@ def test_hung_controller_gets_the_safe_output_within_the_lease(tmp_path):
         os.kill(proc.pid, signal.SIGUSR1)
         t_plant, t_wire = _time_to_safe(dom, plant, witness, t0, 1, lease)
         print(
-            f'hung callback: safe output {t_plant:.3f} s after the hang (plant), on the wire {t_wire:.3f} s'
+            f'hung callback: safe output {t_plant:.3f} s after the hang (plant), '
+            f'on the wire {t_wire:.3f} s'
         )
         assert 0.0 < t_plant <= t_wire <= lease + LEASE_MARGIN_S
     finally:
@@ -397,8 +407,8 @@ def test_hung_controller_gets_the_safe_output_within_the_lease(tmp_path):
 
 
 def test_no_lost_actuation_in_a_burst_across_processes_paced(tmp_path):
-    # m = 0: every sample fires (with the shipped m = 0.2 a step fires at most ~10 samples in a row);
-    # the reference step makes the values swing across the voltage range
+    # m = 0: every sample fires (with the shipped m = 0.2 a step fires at most ~10 samples in a
+    # row); the reference step makes the values swing across the voltage range
     overrides = {
         'duration_s': 0.1,
         'time_mode': 'paced',
@@ -430,8 +440,10 @@ def test_no_lost_actuation_in_a_burst_across_processes_paced(tmp_path):
         print([line for line in proc.output().splitlines() if 'summary' in line])
         s = plant.summary()
         print(
-            f'burst: {triggers} triggers over {s["samples"]} samples, plant received {s["commands_received"]}, '
-            f'witness saw {len(witness.commands)}, lag median/max {s.get("controller_lag_samples_median")}/'
+            f'burst: {triggers} triggers over {s["samples"]} samples, '
+            f'plant received {s["commands_received"]}, '
+            f'witness saw {len(witness.commands)}, '
+            f'lag median/max {s.get("controller_lag_samples_median")}/'
             f'{s.get("controller_lag_samples_max")} samples'
         )
         assert (

@@ -54,7 +54,7 @@ DRAIN_S = 0.5  # let the counter take the last commands after the plant exits
 
 
 def install_prefix() -> str:
-    """The colcon install base from NT_INSTALL_PREFIX, or skip."""
+    """Return the colcon install base from NT_INSTALL_PREFIX, or skip."""
     prefix = os.environ.get('NT_INSTALL_PREFIX')
     if not prefix:
         pytest.skip(
@@ -64,7 +64,11 @@ def install_prefix() -> str:
 
 
 def installed_paths(prefix: str) -> tuple[dict, str, str]:
-    """({name: executable}, params file, site-packages) of the install; fails if anything is missing."""
+    """
+    Return ({name: executable}, params file, site-packages) of the install.
+
+    Fails if anything is missing.
+    """
     pkg_prefix = os.path.join(prefix, PKG)
     exes = {name: os.path.join(pkg_prefix, 'lib', PKG, name) for name in EXECUTABLES}
     missing = [path for path in exes.values() if not os.access(path, os.X_OK)]
@@ -81,7 +85,9 @@ def installed_paths(prefix: str) -> tuple[dict, str, str]:
 
 def child_env(domain_id: int, site_packages: str, pkg_prefix: str, log_dir: str) -> dict:
     """
-    Environment of the node processes: private domain, loopback discovery, the install on the paths.
+    Environment of the node processes.
+
+    Private domain, loopback discovery, the install on the paths.
 
     The console scripts' shebang is the venv python; its ros_wheels_bootstrapper re-execs it
     once with LD_LIBRARY_PATH set to *that* venv's ROS libraries unless the guard variable is
@@ -208,7 +214,8 @@ def test_installed_nodes_as_three_processes_close_the_loop(tmp_path, monkeypatch
     counter = CommandCounter(domain_id)
     procs = {}
     try:
-        # a reference step at 50 ms fires a burst of consecutive triggers across the process boundary
+        # a reference step at 50 ms fires a burst of consecutive triggers across the process
+        # boundary
         burst = [
             '-p',
             'controller:reference_times_s:=[0.0,0.05]',

@@ -1,7 +1,11 @@
 # SPDX-FileCopyrightText: 2026 nt_event_control maintainers
 # SPDX-License-Identifier: Apache-2.0
 
-"""Observer (eq. 4): ZOH form matches a fine-step reference and converges on a known disturbance."""
+"""
+Observer (eq. 4).
+
+ZOH form matches a fine-step reference and converges on a known disturbance.
+"""
 
 import math
 
@@ -43,6 +47,8 @@ def test_forward_euler_would_be_unstable_but_zoh_is_stable_at_20khz():
 
 def test_observer_converges_on_known_disturbance_pmsm_channel_1():
     """
+    Check that the observer converges on a known disturbance (PMSM, channel 1).
+
     x1' = x2 - (B/J) x1 + d1 with d1 = T_L/J constant, at a steady state the loop holds
     (x2 = -d1 + (B/J) x1, so x1 is constant and the held-input assumption is exact):
     z_1_2 -> d1 and z_1_3 -> 0 from a zero initial estimate.
@@ -63,6 +69,8 @@ def test_observer_converges_on_known_disturbance_pmsm_channel_1():
 
 def test_observer_estimate_stays_close_while_the_state_ramps():
     """
+    Check that the observer estimate stays close while the state ramps.
+
     Open loop, x1 ramping at ~7e4 rad/s^2 (held-input assumption violated within a
     sample): the estimate of d1 stays within 3 % -- the ZOH lag, documented.
     """

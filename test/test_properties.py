@@ -90,7 +90,7 @@ def monic_poly(draw, order, unstable=False):
 
 @st.composite
 def negative_coefficient_poly(draw, order):
-    """A monic polynomial with one coefficient < 0: never Hurwitz (all must be > 0)."""
+    """Draw a monic polynomial with one coefficient < 0: never Hurwitz (all must be > 0)."""
     c = draw(monic_poly(order))
     c[draw(st.integers(0, order - 1))] = -draw(st.floats(0.1, 10.0))
     return c
@@ -101,7 +101,11 @@ def non_hurwitz_poly(order):
 
 
 def k_from_poly(c):
-    """NonRecursiveLaw's K = [k_1..k_n] for s^n + k_n s^(n-1) + ... + k_1 = [c_1..c_n] high to low."""
+    """
+    Return NonRecursiveLaw's K = [k_1..k_n] for s^n + k_n s^(n-1) + ... + k_1.
+
+    The polynomial is given as [c_1..c_n], high to low.
+    """
     return c[::-1]
 
 
@@ -138,7 +142,11 @@ NOT_A_NUMBER = st.one_of(
 
 
 def f_options(i):
-    """Known f_i of eq. (1) in x1..xi: zero, linear and bilinear terms (cheap to derive for n <= 4)."""
+    """
+    Known f_i of eq. (1) in x1..xi: zero, linear and bilinear terms.
+
+    They are cheap to derive for n <= 4.
+    """
     opts = ['0', f'x{i}', f'-0.5*x{i}', '2*x1**2', '-x1**2']
     if i > 1:
         opts += [f'x{i - 1}', f'0.5*x1*x{i}', f'-x1*x{i}']
@@ -189,12 +197,20 @@ def valid_setups(draw):
 
 @functools.lru_cache(maxsize=None)
 def steady_state(f, disturbed):
-    """The sympy derivation of eq. (8) is the slow part; it depends on f and the disturbed flags only."""
+    """
+    Derive the steady state of eq. (8) for f and the disturbed flags (cached).
+
+    The sympy derivation of eq. (8) is the slow part; it depends on f and the disturbed flags only.
+    """
     return SteadyState(StrictFeedbackModel(name='prop', f=list(f), disturbed=list(disturbed)))
 
 
 def eq11(law, x, xstar):
-    """W / b of eq. (11) evaluated directly from eta, and the size of its terms (for a tolerance)."""
+    """
+    W / b of eq. (11) evaluated directly from eta, and the size of its terms.
+
+    The size is for a tolerance.
+    """
     n, L, K, P, b = law.n, law.L, np.asarray(law.K), law.P, law.b
     eta = np.array([(x[i] - xstar[i]) / L**i for i in range(n)])
     arg = float(eta @ P[:, n - 1]) / (law.epsilon * L ** (n - 1))
@@ -210,7 +226,11 @@ def eq11(law, x, xstar):
 
 
 def expect_parameter_error(fn, name, *keywords):
-    """fn() raises exactly ParameterError, one line, 'parameter '<name>': ...' (with one of keywords)."""
+    """
+    Check that fn() raises exactly ParameterError, one line, 'parameter '<name>': ...'.
+
+    With one of keywords.
+    """
     try:
         fn()
     except Exception as exc:  # noqa: BLE001 - any other type is what this checks against
@@ -525,7 +545,7 @@ def test_invalid_observer_parameters_give_one_parameter_error_naming_them(rule, 
     expect_parameter_error(lambda: ChannelObserver(**kw), name, *keywords)
 
 
-# ---------------------------------------------------------------- invalid parameters through the files
+# ------------------------------------------------------------ invalid parameters through the files
 
 
 def _build_from_pmsm(overrides=None, extra=None):
@@ -548,13 +568,18 @@ def _place(draw, name, value):
     return {'extra': {section: {name: value}}}
 
 
+def _with_bad_element(t):
+    i = t[2]  # insert t[1] into the list t[0] at index i
+    return t[0][:i] + [t[1]] + t[0][i:]
+
+
 _TEXT = st.text(max_size=12)
 _SCALAR_NOT_NUMBER = st.one_of(_TEXT, st.booleans(), st.none())
 _BAD_ELEMENT_LIST = st.tuples(
     st.lists(st.floats(-1e3, 1e3), max_size=3),
     st.one_of(_SCALAR_NOT_NUMBER, st.lists(st.floats(-1.0, 1.0), max_size=2)),
     st.integers(0, 3),
-).map(lambda t: t[0][: t[2]] + [t[1]] + t[0][t[2] :])
+).map(_with_bad_element)
 WRONG_TYPE = {
     FLOAT: st.one_of(
         _SCALAR_NOT_NUMBER,
@@ -662,7 +687,7 @@ def test_law_and_observer_rules_through_pmsm_yaml_name_the_parameter(kind, rule,
     expect_parameter_error(lambda: _build_from_pmsm(overrides=overrides), name, *keywords)
 
 
-# ---------------------------------------------------------------- core bugs the properties found (now fixed)
+# ------------------------------------------------------ core bugs the properties found (now fixed)
 
 
 def _law(**kw):

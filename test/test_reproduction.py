@@ -72,6 +72,8 @@ def test_pmsm_performance_worsens_as_m_grows(pmsm_sweep):
 
 def test_pmsm_literal_paper_settings_chatter():
     """
+    Check that the paper's literal PMSM settings chatter (a documented negative result).
+
     Documented negative result: the printed P and epsilon fire on a large share of samples
     whatever m is (the tanh acts as a relay of amplitude m_bar > m).
     """

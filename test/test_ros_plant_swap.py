@@ -2,9 +2,10 @@
 # SPDX-License-Identifier: Apache-2.0
 
 """
-A stand-in plant written here from the README's topic contract alone (no project code for
-the plant side) replaces the project's plant node, and the loop still closes.  This is the
-proof that a hardware bridge can take the plant's place.
+A stand-in plant replaces the project's plant node, and the loop still closes.
+
+The stand-in plant is written here from the README's topic contract alone (no project code for
+the plant side).  This is the proof that a hardware bridge can take the plant's place.
 """
 
 import math
@@ -36,8 +37,9 @@ FS = 20000.0
 
 class StandInMotor(Node):
     """
-    A PMSM with 10 % more inertia and 5 % more resistance than the controller's model,
-    integrated by forward Euler with 20 substeps; speaks joint_states / u_q_command /
+    A PMSM with 10 % more inertia and 5 % more resistance than the controller's model.
+
+    It is integrated by forward Euler with 20 substeps; speaks joint_states / u_q_command /
     lockstep/decided as the README says.
     """
 

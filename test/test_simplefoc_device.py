@@ -2,10 +2,10 @@
 # SPDX-License-Identifier: Apache-2.0
 
 """
-The simulated SimpleFOC board (nt_event_control.simplefoc.sim_device) through a real pty and pyserial.
+The simulated SimpleFOC board through a real pty and pyserial.
 
-No ROS.  Each test plugs a device in at a tmp_path link and talks to it as the bridge would talk
-to /dev/ttyACM0.
+The board is nt_event_control.simplefoc.sim_device.  No ROS.  Each test plugs a device in at
+a tmp_path link and talks to it as the bridge would talk to /dev/ttyACM0.
 """
 
 import json
@@ -39,7 +39,7 @@ def steady_speed(u_q):
 
 @pytest.fixture
 def device(tmp_path):
-    """A device at rest (initial_speed_rpm 0), its wire log in tmp_path/wire.jsonl."""
+    """Yield a device at rest (initial_speed_rpm 0), its wire log in tmp_path/wire.jsonl."""
     dev = SimulatedSimpleFOC(
         PARAMS,
         str(tmp_path / 'ttySFOC'),
@@ -62,7 +62,7 @@ def open_port(link):
 
 
 class Lines:
-    """Complete lines from a port (without '\r\n'); monitoring lines and replies told apart."""
+    r"""Complete lines from a port (without '\r\n'); monitoring lines and replies told apart."""
 
     def __init__(self, ser):
         self.ser = ser
@@ -83,31 +83,36 @@ class Lines:
         return out
 
     def reply(self, command, timeout=1.0):
-        """Send one command, return the first line that is not a monitoring line (None: none came)."""
+        """
+        Send one command, return the first line that is not a monitoring line.
+
+        None: none came.
+        """
         self.pending = [ln for ln in self.pending if is_monitor(ln)]
         self.ser.write(command if isinstance(command, bytes) else (command + '\n').encode('ascii'))
         end = time.monotonic() + timeout
         while time.monotonic() < end:
             for i, ln in enumerate(self.pending):
                 if not is_monitor(ln):
-                    self.pending = self.pending[i + 1 :]  # what came after the reply stays
+                    after = i + 1
+                    self.pending = self.pending[after:]  # what came after the reply stays
                     return ln
             self.pending = []
             self._fill()
         return None
 
     def monitor(self, seconds):
-        """Parsed monitoring samples (MMS0101011 assumed) arriving for this long."""
+        """Return the parsed monitoring samples (MMS0101011 assumed) arriving for this long."""
         return [CFG.parse_monitor(ln) for ln in self.collect(seconds) if is_monitor(ln)]
 
 
 def is_monitor(line):
-    """Monitoring lines of two or more variables: numbers separated by tabs."""
+    """Match monitoring lines of two or more variables: numbers separated by tabs."""
     return '\t' in line
 
 
 def configure(lines):
-    """The bridge's setup sequence (motor disabled, torque/voltage mode, MMS0101011, MMD10)."""
+    """Run the bridge's setup sequence (motor disabled, torque/voltage mode, MMS0101011, MMD10)."""
     for cmd, expected in CFG.setup_sequence():
         got = lines.reply(cmd)
         assert got is not None and re.fullmatch(expected, got), (cmd, expected, got)
@@ -279,7 +284,8 @@ def test_targets_received_and_wire_log(device, tmp_path):
     assert texts[: len(CFG.setup_sequence())] == [
         c.decode().strip() for c, _ in CFG.setup_sequence()
     ]
-    assert [t for t in texts if t not in ('M',)][-len(targets) :] == targets
+    n_targets = len(targets)
+    assert [t for t in texts if t not in ('M',)][-n_targets:] == targets
     assert s['lines_received'] == len(texts) == len(CFG.setup_sequence()) + 2 * len(targets)
     with open(tmp_path / 'wire.jsonl', encoding='utf-8') as fh:
         records = [json.loads(r) for r in fh]

@@ -2,8 +2,10 @@
 # SPDX-License-Identifier: Apache-2.0
 
 """
-The bridge's serial side without ROS: Commander encoding, monitoring-line parsing, and the
-connection state machine of CommanderLink against a scripted fake port (no pty, no timing).
+The bridge's serial side without ROS.
+
+Commander encoding, monitoring-line parsing, and the connection state machine of CommanderLink
+against a scripted fake port (no pty, no timing).
 """
 
 import math
@@ -103,8 +105,9 @@ def test_bad_monitoring_lines_are_dropped_with_a_cause(text, cause):
 # ---- the link against a scripted port -----------------------------------------------------
 class FakeBoard:
     """
-    A port that answers the setup sequence like the firmware in machine-readable mode and
-    streams scripted monitoring bytes once enabled.  ``fail_reads`` makes reads raise.
+    A port that answers the setup sequence like the firmware in machine-readable mode.
+
+    It streams scripted monitoring bytes once enabled.  ``fail_reads`` makes reads raise.
     """
 
     def __init__(self, cfg, stream=b'', rate_lines=200):
@@ -232,7 +235,8 @@ def test_link_configures_then_streams_and_drops_bad_lines_without_publishing_the
         s.velocity_rad_s == 50.0 and s.current_q_a == 0.1 for _, s in samples
     )
     ks = [k for k, _ in samples]
-    # the three dropped lines came first: they were still samples of the board, so the indices skip them
+    # the three dropped lines came first: they were still samples of the board, so the indices
+    # skip them
     assert ks == list(range(3, 3 + len(samples)))
 
 
@@ -348,8 +352,11 @@ def test_link_parameters_are_checked():
 
 def test_a_board_that_stops_echoing_targets_is_configured_again():
     """
+    Check that a board that stops echoing targets is configured again.
+
     A board that reset in place comes back with its power-up settings (other monitoring columns,
-    user-friendly replies); the missing machine-readable echo of a target is how the link notices.
+    user-friendly replies); the missing machine-readable echo of a target is how the link
+    notices.
     """
     board = FakeBoard(CommanderConfig())
     link = CommanderLink(

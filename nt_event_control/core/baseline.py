@@ -2,9 +2,10 @@
 # SPDX-License-Identifier: Apache-2.0
 
 """
-Baseline of the paper's comparison (Sec. 5, its ref. [17]): command-filtered
-backstepping with a relative + absolute + maximum-interval event trigger, and
-no disturbance observer.
+Baseline of the paper's comparison (Sec. 5, its ref. [17]).
+
+Command-filtered backstepping with a relative + absolute + maximum-interval
+event trigger, and no disturbance observer.
 
 The paper's eq. (28) is too garbled to recover verbatim, so this is the
 standard command-filtered backstepping design with error compensation

@@ -46,7 +46,7 @@ def pmsm_parameters(params) -> PMSMParameters:
 
 
 def build_model(params) -> StrictFeedbackModel:
-    """The plant model named by ``model``."""
+    """Return the plant model named by ``model``."""
     name = params['model']
     if name == 'pmsm':
         return pmsm_parameters(params).model()
@@ -75,7 +75,7 @@ def observer_exo(params) -> tuple:
 
 
 def build_observer(params, model: StrictFeedbackModel | None = None) -> ObserverBank:
-    """The observer bank of eq. (4), ZOH-discretized at the sample period."""
+    """Return the observer bank of eq. (4), ZOH-discretized at the sample period."""
     model = model or build_model(params)
     gains = {ch: params[f'observer_gains_{ch}'] for ch in model.disturbed_channels}
     bws = {ch: params[f'observer_bandwidth_{ch}'] for ch in model.disturbed_channels}
@@ -100,7 +100,11 @@ def build_law(params, model: StrictFeedbackModel) -> NonRecursiveLaw:
 
 
 def build_controller(params, model: StrictFeedbackModel | None = None):
-    """The controller named by ``controller_type``; both have ``step(t, x, yr, est, exo)``."""
+    """
+    Return the controller named by ``controller_type``.
+
+    Both have ``step(t, x, yr, est, exo)``.
+    """
     model = model or build_model(params)
     kind = params['controller_type']
     if kind == 'nonrecursive':
@@ -153,7 +157,7 @@ class Reference:
 
 
 def build_plant(params, model: StrictFeedbackModel | None = None):
-    """The simulated plant: :class:`PMSMPlant` or :class:`StrictFeedbackPlant`."""
+    """Return the simulated plant: :class:`PMSMPlant` or :class:`StrictFeedbackPlant`."""
     dt = sample_period(params)
     if params['model'] == 'pmsm':
         load = Schedule(

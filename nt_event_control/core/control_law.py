@@ -34,7 +34,7 @@ class NonRecursiveLaw:
     """
     w(t) of eq. (11), returning the transmitted value w / b.
 
-    Args:
+    Constructor arguments:
         L: high gain, >= 1.
         K: [k_1..k_n]; s^n + k_n s^{n-1} + ... + k_1 must be Hurwitz.
         P: n x n matrix or None (None: the Lyapunov solution of eq. 15).
@@ -94,7 +94,11 @@ class NonRecursiveLaw:
         self._inv_b = 1.0 / self.b
 
     def w(self, x, xstar) -> float:
-        """Transmitted candidate w/b at state x with steady states xstar = [x*_1..x*_{n+1}]."""
+        """
+        Return the transmitted candidate w/b at state x with steady states xstar.
+
+        xstar = [x*_1..x*_{n+1}].
+        """
         fb = self._fb
         pb = self._pb
         acc = xstar[self.n]

@@ -47,7 +47,11 @@ def saturate(w: float, limit: float | None) -> tuple[float, bool]:
 
 
 class ActuatorStage:
-    """Saturation then trigger: the last stage of every controller here (counts clipped samples)."""
+    """
+    Saturation then trigger: the last stage of every controller here.
+
+    It counts clipped samples.
+    """
 
     def __init__(self, trigger: EventTrigger, u_limit: float | None):
         self.trigger = trigger
@@ -63,7 +67,7 @@ class ActuatorStage:
 
     @property
     def trigger_count(self) -> int:
-        """Number of trigger instants (actuation messages) so far."""
+        """Return the number of trigger instants (actuation messages) so far."""
         return self.trigger.count
 
 

@@ -18,7 +18,7 @@ from .errors import ParameterError
 
 
 def companion_matrix(k: list[float]) -> np.ndarray:
-    """A of eq. (14): ones on the superdiagonal, last row -[k_1..k_n]."""
+    """Return A of eq. (14): ones on the superdiagonal, last row -[k_1..k_n]."""
     n = len(k)
     a = np.zeros((n, n))
     for i in range(n - 1):
@@ -28,7 +28,7 @@ def companion_matrix(k: list[float]) -> np.ndarray:
 
 
 def lyapunov_p(k: list[float]) -> np.ndarray:
-    """The P with A^T P + P A = -I exactly (eq. 15 with equality)."""
+    """Return the P with A^T P + P A = -I exactly (eq. 15 with equality)."""
     a = companion_matrix(k)
     p = solve_continuous_lyapunov(a.T, -np.eye(len(k)))
     return 0.5 * (p + p.T)
@@ -48,12 +48,14 @@ class PCheck:
         """One line for logs."""
         if self.eq15_holds:
             return (
-                f'P is symmetric positive definite (min eig {self.min_eigenvalue:.4g}) and satisfies '
-                f'eq. (15): max eig(A^T P + P A + I) = {self.eq15_max_eigenvalue:.4g} <= 0'
+                f'P is symmetric positive definite (min eig {self.min_eigenvalue:.4g}) '
+                f'and satisfies eq. (15): max eig(A^T P + P A + I) = '
+                f'{self.eq15_max_eigenvalue:.4g} <= 0'
             )
         return (
-            f'P is symmetric positive definite (min eig {self.min_eigenvalue:.4g}) but does NOT satisfy '
-            f'eq. (15) for this K: max eig(A^T P + P A + I) = {self.eq15_max_eigenvalue:.4g} > 0; '
+            f'P is symmetric positive definite (min eig {self.min_eigenvalue:.4g}) '
+            f'but does NOT satisfy eq. (15) for this K: '
+            f'max eig(A^T P + P A + I) = {self.eq15_max_eigenvalue:.4g} > 0; '
             f'the Lyapunov bound of Theorem 1 does not apply'
         )
 

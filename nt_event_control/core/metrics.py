@@ -11,7 +11,7 @@ import numpy as np
 
 
 def _window_mask(t: np.ndarray, starts, transient_s: float) -> np.ndarray:
-    """True where t is not within transient_s after any of ``starts``."""
+    """Return True where t is not within transient_s after any of ``starts``."""
     keep = np.ones(t.shape, dtype=bool)
     for s in starts:
         keep &= ~((t >= s - 1e-12) & (t < s + transient_s - 1e-12))
@@ -30,7 +30,8 @@ def summarize(
     * ``max_abs_error``: max |y - y_r| outside the first ``transient_s`` after start and
       after each reference change (load steps are inside the window);
     * ``final_abs_error``: |y - y_r| at the last sample;
-    * ``control_energy``: integral of u^2 dt of the applied (transmitted) actuation [V^2 s for the PMSM];
+    * ``control_energy``: integral of u^2 dt of the applied (transmitted) actuation
+      [V^2 s for the PMSM];
     * PMSM (true, noise-free speed), in the window from the first load step to the next
       reference change or the end: ``speed_dip_rpm`` = largest shortfall below the
       reference; ``load_response_dip_rpm`` = mean speed over ``pre_window_s`` before the
@@ -53,7 +54,9 @@ def summarize(
         'mean_inter_event_s': float(gaps.mean()) if gaps.size else None,
         'iae': float(np.abs(e).sum() * dt),
         'max_abs_error': float(np.abs(e[keep]).max()) if keep.any() else None,
-        'max_abs_error_window': f'excludes {transient_s} s after t=0 and after each reference change',
+        'max_abs_error_window': (
+            f'excludes {transient_s} s after t=0 and after each reference change'
+        ),
         'final_abs_error': float(abs(e[-1])),
         'control_energy': float(np.square(trace.u).sum() * dt),
         'saturated_samples': int(trace.saturated.sum()),

@@ -32,7 +32,7 @@ from .errors import ParameterError
 
 
 def state_symbols(n: int) -> list[sp.Symbol]:
-    """The symbols ``x1..xn`` used in f_i expressions."""
+    """Return the symbols ``x1..xn`` used in f_i expressions."""
     return list(sp.symbols(' '.join(f'x{i}' for i in range(1, n + 1)), real=True, seq=True))
 
 
@@ -41,7 +41,7 @@ class StrictFeedbackModel:
     """
     A plant of the form of eq. (1), with its f_i known symbolically.
 
-    Attributes:
+    Fields:
         name: human-readable model name.
         f: list of n sympy expressions; f[i] may depend on x1..x_{i+1} and on
             ``exogenous`` symbols only (strict-feedback structure is checked).

@@ -73,7 +73,9 @@ def affine_update(ad: np.ndarray, bd: np.ndarray):
         terms.append(' + '.join(parts))
     src = 'def _update(z, v, x):\n    return [' + ',\n            '.join(terms) + ']\n'
     namespace: dict = {}
-    exec(compile(src, '<observer ZOH update>', 'exec'), namespace)  # noqa: S102 - our own numeric source
+    exec(  # noqa: S102 - our own numeric source
+        compile(src, '<observer ZOH update>', 'exec'), namespace
+    )
     return namespace['_update']
 
 
@@ -127,7 +129,7 @@ class ChannelObserver:
 
     @property
     def estimates(self) -> list[float]:
-        """[d_i, d_i^(1), ..., d_i^(n-i)] estimates (z^_{i,2..r})."""
+        """Return the [d_i, d_i^(1), ..., d_i^(n-i)] estimates, i.e. z^_{i,2..r}."""
         return self.z[1:]
 
 

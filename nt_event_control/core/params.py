@@ -6,8 +6,9 @@ The parameter schema shared by the offline simulator and the ROS nodes.
 
 A parameters file is in the ROS ``ros__parameters`` layout with one section per
 node (``/**/plant``, ``/**/observer``, ``/**/controller``: any namespace) plus
-``/**`` for what every node reads (model, sample rate, motor data).  Parameter names are unique across
-sections, so ``--set NAME=VALUE`` needs no section.  The same file drives
+``/**`` for what every node reads (model, sample rate, motor data).  Parameter
+names are unique across sections, so ``--set NAME=VALUE`` needs no section.
+The same file drives
 ``ros2 run nt_event_control controller --ros-args --params-file pmsm.yaml``.
 
 This module only knows names, types, defaults, units and descriptions; the
@@ -302,8 +303,8 @@ _PMSM_PLANT = [
         PLANT,
         FLOAT,
         4.5,
-        'the simulated drive trips when |i_q| exceeds this multiple of rated_current_a, and latches: '
-        '0 V from then on (>= 1; .inf: no trip)',
+        'the simulated drive trips when |i_q| exceeds this multiple of rated_current_a, '
+        'and latches: 0 V from then on (>= 1; .inf: no trip)',
         'x rated current',
     ),
     ParamSpec(
@@ -311,8 +312,9 @@ _PMSM_PLANT = [
         PLANT,
         FLOAT,
         0.5,
-        'liveliness lease the plant requests on u_q_command; a controller silent at the DDS level this '
-        'long is dead and the plant applies 0 V (>= the 0.25 s the controller offers)',
+        'liveliness lease the plant requests on u_q_command; a controller silent at the DDS '
+        'level this long is dead and the plant applies 0 V (>= the 0.25 s the controller '
+        'offers)',
         's',
     ),
 ]
@@ -335,7 +337,8 @@ _NODES = [
         SHARED,
         STR,
         'lockstep',
-        'lockstep: the plant advances only after the controller decided; paced: at real_time_factor',
+        'lockstep: the plant advances only after the controller decided; '
+        'paced: at real_time_factor',
     ),
     ParamSpec(
         'joint_name',
@@ -471,8 +474,8 @@ _BRIDGE = [
         BRIDGE,
         INT,
         2,
-        'enable the motor (and start the timeline) once this many subscribers listen to joint_states '
-        '(observer + controller) and a u_q_command publisher exists',
+        'enable the motor (and start the timeline) once this many subscribers listen to '
+        'joint_states (observer + controller) and a u_q_command publisher exists',
     ),
     ParamSpec(
         'link_capacity_check',

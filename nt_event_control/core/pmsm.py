@@ -125,7 +125,7 @@ class PMSMParameters:
 
 def overcurrent_trip_current(params: PMSMParameters, multiple) -> float:
     """
-    The drive's over-current trip level [A]: ``multiple`` x the rated current.
+    Return the drive's over-current trip level [A]: ``multiple`` x the rated current.
 
     ``multiple`` is the parameter ``overcurrent_trip_multiple``: a number >= 1
     (below the rating the motor could not carry its rated current), or .inf for
@@ -223,9 +223,10 @@ class PMSMPlant:
 
     def advance(self, u_q: float, t: float) -> tuple[float, float]:
         """
-        Advance over [t, t + dt) with u_q and the load schedule's T_L(t); returns (applied u_q, T_L).
+        Advance over [t, t + dt) with u_q and the load schedule's T_L(t).
 
-        The one per-sample plant update of both the offline simulator and the plant node.
+        Returns (applied u_q, T_L).  The one per-sample plant update of both the
+        offline simulator and the plant node.
         """
         tl = self.load_schedule(t) if self.load_schedule is not None else 0.0
         u_q = self.step(u_q, tl)
@@ -234,7 +235,11 @@ class PMSMPlant:
         return u_q, tl
 
     def step(self, u_q: float, load_torque_nm: float) -> float:
-        """Advance one sample with u_q [V] and T_L [N m] held; returns the applied u_q (clipped, 0 if tripped)."""
+        """
+        Advance one sample with u_q [V] and T_L [N m] held.
+
+        Returns the applied u_q (clipped, 0 if tripped).
+        """
         lim = self.voltage_limit
         if self.tripped:
             u_q = 0.0

@@ -1,7 +1,11 @@
 # SPDX-FileCopyrightText: 2026 nt_event_control maintainers
 # SPDX-License-Identifier: Apache-2.0
 
-"""Reference signals: y_r(t) with its derivatives (Assumption 2), and piecewise-constant schedules."""
+"""
+Reference signals.
+
+y_r(t) with its derivatives (Assumption 2), and piecewise-constant schedules.
+"""
 
 from __future__ import annotations
 
@@ -75,7 +79,7 @@ class Schedule:
         return self.values[bisect.bisect_right(self.times, t + _TIME_TOL) - 1]
 
     def change_times(self) -> list[float]:
-        """Times (after 0) where the value changes."""
+        """Return the times (after 0) where the value changes."""
         return [t for t, a, b in zip(self.times[1:], self.values, self.values[1:]) if a != b]
 
 

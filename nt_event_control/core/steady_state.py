@@ -95,8 +95,10 @@ class SteadyState:
 
     def estimate_labels(self) -> list[str]:
         """
-        The estimates this takes, in the paper's notation z_<i>_<j> = z^_{i,j} (j = k + 2 for d_i^(k)):
-        the layout of :meth:`ObserverBank.labels` and of the ``disturbance_estimates`` topic.
+        Return the estimates this takes, in the paper's notation.
+
+        The notation is z_<i>_<j> = z^_{i,j} (j = k + 2 for d_i^(k)): the layout of
+        :meth:`ObserverBank.labels` and of the ``disturbance_estimates`` topic.
         """
         out = []
         for s in self.estimate_symbols:
@@ -105,5 +107,5 @@ class SteadyState:
         return out
 
     def pretty(self) -> list[str]:
-        """The derived expressions with d<i>_<k> standing for z^_{i,k+2}."""
+        """Return the derived expressions with d<i>_<k> standing for z^_{i,k+2}."""
         return [f'x*_{i + 1} = {sp.sstr(e)}' for i, e in enumerate(self.expressions)]

@@ -14,7 +14,7 @@ from .errors import ParameterError
 
 
 def check_finite(name: str, value) -> float:
-    """A finite real number."""
+    """Return a finite real number."""
     if isinstance(value, bool):
         raise ParameterError(name, f'must be a number, got a boolean ({value})')
     try:
@@ -27,7 +27,7 @@ def check_finite(name: str, value) -> float:
 
 
 def check_positive(name: str, value) -> float:
-    """A finite number > 0."""
+    """Return a finite number > 0."""
     v = check_finite(name, value)
     if not v > 0.0:
         raise ParameterError(name, f'must be > 0, got {v}')
@@ -35,7 +35,7 @@ def check_positive(name: str, value) -> float:
 
 
 def check_nonnegative(name: str, value) -> float:
-    """A finite number >= 0."""
+    """Return a finite number >= 0."""
     v = check_finite(name, value)
     if v < 0.0:
         raise ParameterError(name, f'must be >= 0, got {v}')
@@ -43,7 +43,7 @@ def check_nonnegative(name: str, value) -> float:
 
 
 def check_finite_vector(name: str, values, length: int | None = None) -> list[float]:
-    """A list of finite numbers, optionally of an exact length."""
+    """Return a list of finite numbers, optionally of an exact length."""
     if isinstance(values, (str, bytes)) or not hasattr(values, '__len__'):
         raise ParameterError(name, f'must be a list of numbers, got {values!r}')
     if length is not None and len(values) != length:

@@ -89,8 +89,8 @@ class BridgeNode(Node):
         lease = p['command_lease_s']
         if not (math.isfinite(lease) and lease >= COMMAND_LEASE_OFFERED_S):
             raise StartupError(
-                f"parameter 'command_lease_s': must be >= {COMMAND_LEASE_OFFERED_S} s, the liveliness "
-                f'lease the controller offers on {TOPIC_COMMAND}, got {lease}'
+                f"parameter 'command_lease_s': must be >= {COMMAND_LEASE_OFFERED_S} s, "
+                f'the liveliness lease the controller offers on {TOPIC_COMMAND}, got {lease}'
             )
         self.monitor_bits_per_s = self._monitor_bits_per_second()
         if (
@@ -98,10 +98,11 @@ class BridgeNode(Node):
             and self.monitor_bits_per_s > LINK_CAPACITY_SHARE * p['baud_rate']
         ):
             raise StartupError(
-                f"parameter 'baud_rate': {p['baud_rate']} bit/s cannot carry the monitoring stream "
-                f'({len(cfg.monitor_variables)} variables at sample_rate_hz {p["sample_rate_hz"]:g} Hz needs about '
-                f'{self.monitor_bits_per_s:.0f} bit/s, limit {LINK_CAPACITY_SHARE:.0%} of the baud rate): raise '
-                f'baud_rate, monitor fewer variables or lower sample_rate_hz (link_capacity_check: false for a '
+                f"parameter 'baud_rate': {p['baud_rate']} bit/s cannot carry the monitoring "
+                f'stream ({len(cfg.monitor_variables)} variables at sample_rate_hz '
+                f'{p["sample_rate_hz"]:g} Hz needs about {self.monitor_bits_per_s:.0f} bit/s, '
+                f'limit {LINK_CAPACITY_SHARE:.0%} of the baud rate): raise baud_rate, monitor '
+                f'fewer variables or lower sample_rate_hz (link_capacity_check: false for a '
                 f'native-USB board, whose baud rate is nominal)'
             )
         if p['wait_for_subscribers'] < 0:
@@ -132,14 +133,20 @@ class BridgeNode(Node):
             target=self.link.run, args=(self._stop,), name='simplefoc-link', daemon=True
         )
         self.get_logger().info(
-            f"SimpleFOC bridge on {p['port']} at {p['baud_rate']} baud, motor '{cfg.motor_letter}', monitoring "
-            f'{",".join(cfg.monitor_variables)} (MMS{cfg.monitor_flags}, downsample {cfg.monitor_downsample}) '
+            f'SimpleFOC bridge on {p["port"]} at {p["baud_rate"]} baud, '
+            f"motor '{cfg.motor_letter}', monitoring "
+            f'{",".join(cfg.monitor_variables)} (MMS{cfg.monitor_flags}, '
+            f'downsample {cfg.monitor_downsample}) '
             f'~{self.monitor_bits_per_s:.0f} bit/s at {self.fs:g} Hz'
         )
         self._reader.start()
 
     def _loop_ready(self) -> bool:
-        """Observer and controller are matched (called from the link's thread before it enables)."""
+        """
+        Return whether observer and controller are matched.
+
+        Called from the link's thread before it enables.
+        """
         return (
             self.pub_meas.get_subscription_count() >= self.params['wait_for_subscribers']
             and self.sub_cmd.get_publisher_count() >= 1
@@ -147,8 +154,9 @@ class BridgeNode(Node):
 
     def _monitor_bits_per_second(self) -> float:
         """
-        The monitoring stream's line rate with values of a plausible size (rated speed and current,
-        the voltage limit, an angle of four digits).
+        Return the monitoring stream's line rate with values of a plausible size.
+
+        The values are: rated speed and current, the voltage limit, an angle of four digits.
         """
         p, cfg = self.params, self.cfg
         typical = {
@@ -209,7 +217,8 @@ class BridgeNode(Node):
     def _on_command_incompatible(self, info) -> None:
         self.get_logger().error(
             f'a {TOPIC_COMMAND} publisher offers QoS incompatible with this bridge (policy '
-            f'{getattr(info.last_policy_kind, "name", info.last_policy_kind)}); its commands are not received',
+            f'{getattr(info.last_policy_kind, "name", info.last_policy_kind)}); '
+            f'its commands are not received',
             throttle_duration_sec=5.0,
         )
 
@@ -224,7 +233,11 @@ class BridgeNode(Node):
         return out
 
     def stop_link(self) -> bool:
-        """Stop the reader thread; zero target, disable and close.  True if the board acknowledged."""
+        """
+        Stop the reader thread; zero target, disable and close.
+
+        True if the board acknowledged.
+        """
         self._stop.set()
         self._reader.join(timeout=2.0)
         return self.link.shutdown()

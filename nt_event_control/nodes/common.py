@@ -90,7 +90,7 @@ QOS_COMMAND = QoSProfile(
 
 def create_command_publisher(node):
     """
-    The u_q_command publisher with its liveliness asserted every lease/3 of wall time.
+    Create the u_q_command publisher with its liveliness asserted every lease/3 of wall time.
 
     Every publisher of u_q_command must be made here (or assert liveliness the same way): with
     MANUAL_BY_TOPIC, a silent publisher that does not assert looks dead after 0.25 s.
@@ -114,10 +114,11 @@ QOS_DECIDED = QOS_MEASUREMENT
 
 def qos_command_subscription(lease_s: float) -> QoSProfile:
     """
-    The plant's side of QOS_COMMAND: a liveliness lease of ``lease_s`` (>= COMMAND_LEASE_OFFERED_S).
+    Return the plant's side of QOS_COMMAND: a liveliness lease of ``lease_s``.
 
-    It requests the weakest kind, AUTOMATIC, so that publishers offering AUTOMATIC, MANUAL_BY_PARTICIPANT
-    or MANUAL_BY_TOPIC (with a lease <= ``lease_s``) are all compatible.
+    The lease is >= COMMAND_LEASE_OFFERED_S.  It requests the weakest kind, AUTOMATIC, so that
+    publishers offering AUTOMATIC, MANUAL_BY_PARTICIPANT or MANUAL_BY_TOPIC (with a lease <=
+    ``lease_s``) are all compatible.
     """
     return QoSProfile(
         history=QOS_COMMAND.history,
@@ -131,14 +132,17 @@ def qos_command_subscription(lease_s: float) -> QoSProfile:
 
 def command_publisher_in_this_process(node) -> bool:
     """
-    Is some u_q_command publisher in ``node``'s DDS participant (same GUID prefix, the first
-    12 bytes of the endpoint gid)?  False when that cannot be told.
+    Return whether some u_q_command publisher is in ``node``'s DDS participant.
+
+    That is, one with the same GUID prefix (the first 12 bytes of the endpoint gid).  False when
+    that cannot be told.
 
     Fast DDS asserts liveliness to a reader in the *same* participant only when a message is
     written, so a silent controller in the same process as the plant or bridge looks dead after one
     lease; it cannot die without them, so its silence is not a fault.
     """
-    # the node's own participant, found through its joint_states publisher (plant and bridge have one)
+    # the node's own participant, found through its joint_states publisher (plant and bridge
+    # have one)
     prefixes = {
         bytes(e.endpoint_gid)[:12]
         for e in node.get_publishers_info_by_topic(TOPIC_MEASUREMENT)
@@ -181,8 +185,8 @@ class CommandLiveliness:
             if not self._in_process_noted:
                 self._in_process_noted = True
                 log.info(
-                    f'the {TOPIC_COMMAND} publisher runs in this process: its silence is not a lost '
-                    f'controller (DDS does not assert its liveliness in-process)'
+                    f'the {TOPIC_COMMAND} publisher runs in this process: its silence is not '
+                    f'a lost controller (DDS does not assert its liveliness in-process)'
                 )
             return
         self.alive = False
@@ -223,7 +227,7 @@ def ns_to_stamp(ns: int, stamp) -> None:
 
 
 def sample_ns(k: int, fs: float) -> int:
-    """The stamp of sample k in integer nanoseconds."""
+    """Return the stamp of sample k in integer nanoseconds."""
     return int(round(k * 1e9 / fs))
 
 
@@ -259,8 +263,9 @@ _INT_RANGES = {'clock_every_samples': (1, 1_000_000)}
 
 def declare_core_parameters(node, section: str, extra: list[ParamSpec] = ()) -> dict:
     """
-    Declare ``model`` (the nodes drive the PMSM only), then every spec of ``section`` and
-    ``/**``, then ``extra``.
+    Declare ``model``, then every spec of ``section`` and ``/**``, then ``extra``.
+
+    ``model`` is declared first (the nodes drive the PMSM only).
 
     Returns the values as a plain dict.  Type errors (a string where a number is
     expected) surface here as StartupError naming the parameter.
@@ -318,7 +323,11 @@ def unused_overrides(node) -> list:
 
 
 def _warn_unused_overrides(node) -> None:
-    """Say once per name that a given value is ignored, so that nothing given is dropped without a word."""
+    """
+    Say once per name that a given value is ignored.
+
+    That way nothing given is dropped without a word.
+    """
     for name in unused_overrides(node):
         node.get_logger().warning(
             f"parameter '{name}' is not a parameter of node '{node.get_name()}': its "
@@ -350,7 +359,7 @@ def _plain(value):
 
 
 def run_node(factory, args=None) -> int:
-    """Standard main: init, build (StartupError -> one line, exit 2), spin, shutdown."""
+    """Run the standard main: init, build (StartupError -> one line, exit 2), spin, shutdown."""
     import signal
 
     import rclpy
@@ -364,7 +373,8 @@ def run_node(factory, args=None) -> int:
 
     def _interrupt(signum, frame):
         # while spinning only a flag: raising here would land inside whatever callback runs (the
-        # executor then logs it as a failed callback); the loop below checks it every 0.1 s at most.
+        # executor then logs it as a failed callback); the loop below checks it every 0.1 s at
+        # most.
         # A second signal raises anyway (a callback that never returns).
         if not state['spinning'] or state['stop']:
             raise KeyboardInterrupt
@@ -398,7 +408,7 @@ def run_node(factory, args=None) -> int:
 
 
 def make_executor(context=None):
-    """EventsExecutor where it works (Jazzy), else SingleThreadedExecutor."""
+    """Return an EventsExecutor where it works (Jazzy), else a SingleThreadedExecutor."""
     try:
         from rclpy.experimental import EventsExecutor
 

@@ -95,7 +95,8 @@ class ControllerNode(Node):
             )
         if p['estimate_timeout_samples'] < 1:
             raise StartupError(
-                f"parameter 'estimate_timeout_samples': must be >= 1, got {p['estimate_timeout_samples']}"
+                f"parameter 'estimate_timeout_samples': must be >= 1, "
+                f'got {p["estimate_timeout_samples"]}'
             )
         try:
             reset_samples = int(
@@ -164,7 +165,7 @@ class ControllerNode(Node):
             self._est[k] = est
 
     def _clock_reset(self) -> None:
-        """The sample clock jumped back (a restarted simulation): start over like a fresh node."""
+        """Start over like a fresh node: the sample clock jumped back (a restarted simulation)."""
         self._reset_timeline()
         self.meas_order.last = self.est_order.last = None
         self.ctrl.reset()
@@ -178,7 +179,8 @@ class ControllerNode(Node):
         if not self.estimates_stale:
             self.estimates_stale = True
             self.get_logger().error(
-                f'disturbance estimates stale (none within {self.params["estimate_timeout_samples"]} samples): '
+                f'disturbance estimates stale (none within '
+                f'{self.params["estimate_timeout_samples"]} samples): '
                 f'policy {self.params["estimate_loss_policy"]}'
             )
         if self.params['estimate_loss_policy'] == 'zero_feedforward':
@@ -244,8 +246,8 @@ class ControllerNode(Node):
         rejected = ', '.join(f'{c}={n}' for c, n in sorted(self.rejects.counts.items())) or 'none'
         self.get_logger().info(
             f'controller summary: samples={self.last_k + 1}, triggers={self.trigger_count}, '
-            f'saturated={self.ctrl.saturation_count}, stale_estimate_samples={self.stale_samples}, '
-            f'rejected: {rejected}'
+            f'saturated={self.ctrl.saturation_count}, '
+            f'stale_estimate_samples={self.stale_samples}, rejected: {rejected}'
         )
         return 0
 

@@ -63,7 +63,11 @@ def parse_measurement(msg, joint: str, with_voltage: bool) -> tuple[float, float
 
 
 def parse_estimates(msg, labels: list[str]) -> list[float]:
-    """The estimate values of a ``disturbance_estimates`` message, checked against ``labels``."""
+    """
+    Return the estimate values of a ``disturbance_estimates`` message.
+
+    The values are checked against ``labels``.
+    """
     values = list(msg.position)
     if len(values) != len(labels) or (len(msg.name) and list(msg.name) != labels):
         raise Reject(

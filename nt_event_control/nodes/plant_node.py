@@ -63,7 +63,8 @@ from ..core.errors import ParameterError
 from ..core.params import PLANT
 
 
-SAFE_U_Q_V = 0.0  # what the plant applies without a live controller, before the first command, and once tripped
+# what the plant applies without a live controller, before the first command, and once tripped
+SAFE_U_Q_V = 0.0
 
 
 class PlantNode(Node):
@@ -93,9 +94,9 @@ class PlantNode(Node):
         lease = p['command_lease_s']
         if not (math.isfinite(lease) and lease >= COMMAND_LEASE_OFFERED_S):
             raise StartupError(
-                f"parameter 'command_lease_s': must be >= {COMMAND_LEASE_OFFERED_S} s, the liveliness "
-                f'lease the controller offers on {TOPIC_COMMAND} (a shorter request is incompatible: '
-                f'no command would arrive), got {lease}'
+                f"parameter 'command_lease_s': must be >= {COMMAND_LEASE_OFFERED_S} s, "
+                f'the liveliness lease the controller offers on {TOPIC_COMMAND} '
+                f'(a shorter request is incompatible: no command would arrive), got {lease}'
             )
         self.fs = p['sample_rate_hz']
         self.n_samples = int(round(p['duration_s'] * self.fs)) + 1
@@ -189,28 +190,30 @@ class PlantNode(Node):
 
     @property
     def controller_alive(self) -> bool:
-        """Some u_q_command publisher is alive (DDS liveliness)."""
+        """Return whether some u_q_command publisher is alive (DDS liveliness)."""
         return self.liveliness.alive
 
     @property
     def controller_lost(self) -> int:
-        """Times the alive count dropped to 0 after having been alive."""
+        """Return the number of times the alive count dropped to 0 after having been alive."""
         return self.liveliness.lost
 
     def _on_controller_lost(self) -> None:
         self.u_q = SAFE_U_Q_V
         self.safe_log.append((self.k + 1, time.monotonic()))
         self.get_logger().error(
-            f'controller lost: no live {TOPIC_COMMAND} publisher (liveliness lease {self.params["command_lease_s"]} s '
-            f'expired or publisher gone); applying the safe output u_q = {SAFE_U_Q_V} V from sample {self.k + 1} '
-            f'until a command arrives (loss {self.controller_lost})'
+            f'controller lost: no live {TOPIC_COMMAND} publisher (liveliness lease '
+            f'{self.params["command_lease_s"]} s expired or publisher gone); applying the safe '
+            f'output u_q = {SAFE_U_Q_V} V from sample {self.k + 1} until a command arrives '
+            f'(loss {self.controller_lost})'
         )
 
     def _on_command_incompatible(self, info) -> None:
         self.get_logger().error(
             f'a {TOPIC_COMMAND} publisher offers QoS incompatible with this plant (policy '
-            f'{getattr(info.last_policy_kind, "name", info.last_policy_kind)}); publishers must be reliable with AUTOMATIC liveliness and a lease <= '
-            f'command_lease_s = {self.params["command_lease_s"]} s (common.QOS_COMMAND); its commands are not '
+            f'{getattr(info.last_policy_kind, "name", info.last_policy_kind)}); publishers must '
+            f'be reliable with AUTOMATIC liveliness and a lease <= command_lease_s = '
+            f'{self.params["command_lease_s"]} s (common.QOS_COMMAND); its commands are not '
             f'received',
             throttle_duration_sec=5.0,
         )
@@ -237,8 +240,8 @@ class PlantNode(Node):
         rec = self.record
         rec['speed'].append(self.plant.speed)
         rec['i_q'].append(self.plant.i_q)
-        # the last interval is integrated too (not published), as the offline simulator does, so the
-        # record and the clip and trip counts are the simulator's
+        # the last interval is integrated too (not published), as the offline simulator does, so
+        # the record and the clip and trip counts are the simulator's
         u_applied, tl = self.plant.advance(self.u_q, t)
         if self.plant.tripped and not self._trip_logged:
             self._log_trip()
@@ -280,7 +283,8 @@ class PlantNode(Node):
         pl = self.plant
         self.get_logger().error(
             f'over-current trip: |i_q| = {abs(pl.trip_i_q_a):.2f} A > {pl.trip_current:.2f} A '
-            f'({self.params["overcurrent_trip_multiple"]:g} x rated) at t = {pl.trip_time_s:.6f} s; '
+            f'({self.params["overcurrent_trip_multiple"]:g} x rated) '
+            f'at t = {pl.trip_time_s:.6f} s; '
             f'the drive is latched off and applies {SAFE_U_Q_V} V from now on'
         )
 

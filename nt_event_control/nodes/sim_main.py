@@ -1,11 +1,12 @@
 # SPDX-FileCopyrightText: 2026 nt_event_control maintainers
 # SPDX-License-Identifier: Apache-2.0
 
-"""
+r"""
 The main job: the Sec. 6 PMSM scenario through the three nodes in one process, lockstep.
 
     sim --ros-args --params-file config/pmsm.yaml [-p controller:m:=0.4]   (or)
-    python -m nt_event_control.nodes.sim_main --params-file config/pmsm.yaml [--out DIR] [--duration S]
+    python -m nt_event_control.nodes.sim_main --params-file config/pmsm.yaml \
+        [--out DIR] [--duration S]
 
 Creates plant, observer and controller nodes plus an independent counter of
 ``u_q_command`` messages, spins them with one EventsExecutor until the plant has
@@ -95,7 +96,7 @@ def run_lockstep(plant, nodes, progress=None, timeout_s=None):
 
 
 def assemble_trace(plant, controller) -> Trace:
-    """A :class:`Trace` (as the offline simulator returns) from what the nodes recorded."""
+    """Return a :class:`Trace` (as the offline simulator returns) from what the nodes recorded."""
     fs = plant.fs
     n = len(plant.record['speed'])
     t = np.arange(n) / fs
@@ -216,7 +217,8 @@ def main(argv=None) -> int:
             json.dump(summary, fh, indent=2)
         print(
             f'samples {summary["samples"]}, triggers {summary["triggers"]} '
-            f'(plant received {summary["commands_received_by_plant"]}, counter saw {summary["commands_seen_by_counter"]}), '
+            f'(plant received {summary["commands_received_by_plant"]}, '
+            f'counter saw {summary["commands_seen_by_counter"]}), '
             f'periodic updates saved {100 * summary["updates_saved_share"]:.2f} %'
         )
         dip = summary['speed_dip_rpm']

@@ -19,7 +19,11 @@ from ..core.reference import rpm_to_rad_s
 
 
 def commander_config(p: dict) -> CommanderConfig:
-    """CommanderConfig from bridge parameters by their names (see core.params, bridge section)."""
+    """
+    Return a CommanderConfig from bridge parameters by their names.
+
+    See core.params, bridge section.
+    """
     return CommanderConfig(
         motor_letter=p['motor_letter'],
         eol=p['line_ending'],
@@ -36,8 +40,10 @@ def commander_config(p: dict) -> CommanderConfig:
 
 def bridge_parameters(sections: dict) -> dict:
     """
-    The bridge's view of a params file (``read_params_file`` sections): defaults, ``/**``, then
-    the bridge section, each value checked against its spec.  Unknown bridge names are errors.
+    Return the bridge's view of a params file (``read_params_file`` sections).
+
+    Defaults, ``/**``, then the bridge section, each value checked against its spec.  Unknown
+    bridge names are errors.
     """
     wanted = [
         s for s in specs_for('pmsm').values() if s.section == SHARED or s.name == 'command_lease_s'

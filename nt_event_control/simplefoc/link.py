@@ -169,7 +169,11 @@ class CommanderLink:
 
     # ---- writes (any thread) ------------------------------------------------------------
     def send_target(self, u_q_volts: float) -> bool:
-        """Write the target at once if running (re-enabling after a safe stop); else drop and count."""
+        """
+        Write the target at once if running (re-enabling after a safe stop).
+
+        Else drop and count.
+        """
         with self._lock:
             if self.state != RUNNING:
                 self.targets_dropped += 1
@@ -216,7 +220,7 @@ class CommanderLink:
         return True
 
     def _fault_locked(self, text: str) -> None:
-        """A serial error: best-effort zero target + disable, then disconnected."""
+        """Handle a serial error: best-effort zero target + disable, then disconnected."""
         if self.state == DISCONNECTED:
             return
         self.serial_errors += 1
@@ -309,8 +313,8 @@ class CommanderLink:
             if time.monotonic() > deadline or stop.is_set():
                 raise LinkError(
                     f'no answer to {first_line!r} from {self.port} within boot_timeout_s = '
-                    f'{self.boot_timeout_s} s: is a SimpleFOC Commander listening at {self.baud_rate} '
-                    f'baud with eol {cfg.eol!r}?'
+                    f'{self.boot_timeout_s} s: is a SimpleFOC Commander listening at '
+                    f'{self.baud_rate} baud with eol {cfg.eol!r}?'
                 )
         for line, reply in seq[1:]:
             self._write_config(line)
@@ -323,7 +327,8 @@ class CommanderLink:
         if abs(rate / self.fs - 1.0) > self.rate_tolerance:
             raise LinkError(
                 f'monitoring arrives at {rate:.1f} lines/s but sample_rate_hz is {self.fs:g} Hz '
-                f"(tolerance {self.rate_tolerance:.0%}): set sample_rate_hz to the firmware's loop rate / "
+                f'(tolerance {self.rate_tolerance:.0%}): '
+                f"set sample_rate_hz to the firmware's loop rate / "
                 f'monitor_downsample (motor not enabled)'
             )
         self._await_ready(stop)
@@ -350,7 +355,11 @@ class CommanderLink:
             self._echo_wait_since = None
 
     def _await_ready(self, stop) -> None:
-        """Motor disabled, monitoring drained, until ``ready()`` (observer and controller listening)."""
+        """
+        Wait, motor disabled and monitoring drained, until ``ready()``.
+
+        ``ready()`` means observer and controller listening.
+        """
         if self.ready():
             return
         self.on_event(
@@ -368,7 +377,11 @@ class CommanderLink:
             self.commands_sent += 1
 
     def _lines(self) -> list:
-        """Complete lines read so far (bytes, without the end of line); raises on a serial error."""
+        """
+        Return the complete lines read so far (bytes, without the end of line).
+
+        Raises on a serial error.
+        """
         ser = self._ser
         chunk = ser.read(max(1, ser.in_waiting))
         if chunk:
@@ -384,8 +397,9 @@ class CommanderLink:
 
     def _await_reply(self, pattern: str, timeout_s: float, stop, what, strict: bool = False):
         """
-        Wait for a reply line matching ``pattern`` in full; other lines are skipped.  With ``strict``
-        an ``err`` reply fails at once.
+        Wait for a reply line matching ``pattern`` in full; other lines are skipped.
+
+        With ``strict`` an ``err`` reply fails at once.
         """
         deadline = time.monotonic() + timeout_s
         rx = re.compile(pattern)
@@ -401,7 +415,11 @@ class CommanderLink:
         return None
 
     def _measure_rate(self, stop) -> float:
-        """Monitoring lines per second over rate_check_s (after the first line, to skip a partial one)."""
+        """
+        Return the monitoring lines per second over rate_check_s.
+
+        Counted after the first line, to skip a partial one.
+        """
         t_first = None
         count = 0
         deadline = time.monotonic() + self.rate_check_s + 0.5
@@ -556,5 +574,10 @@ def _close_quietly(ser) -> None:
 
 
 def _looks_numeric(raw: bytes) -> bool:
-    """A monitoring line starts with a digit, a sign or a point; every reply starts with a letter or '@'."""
+    """
+    Return whether ``raw`` looks like a monitoring line.
+
+    A monitoring line starts with a digit, a sign or a point; every reply starts with a letter
+    or '@'.
+    """
     return bool(raw) and raw[:1] in b'0123456789+-.'

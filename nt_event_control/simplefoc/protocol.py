@@ -1,7 +1,7 @@
 # SPDX-FileCopyrightText: 2026 nt_event_control maintainers
 # SPDX-License-Identifier: Apache-2.0
 
-"""
+r"""
 The SimpleFOC Commander protocol as the bridge speaks it: encoding and parsing, no I/O.
 
 SimpleFOC's ``Commander`` (docs.simplefoc.com: commander_interface, commander_motor,
@@ -26,12 +26,12 @@ line sent               meaning                                    machine-reada
 firmware.)
 
 Monitoring: ``motor.monitor()`` prints, every ``monitor_downsample`` loop calls, one line
-of the selected variables in this fixed order, separated by ``\\t`` and ended by ``\\r\\n``:
+of the selected variables in this fixed order, separated by ``\t`` and ended by ``\r\n``:
 target, voltage.q [V], voltage.d [V], current.q [mA], current.d [mA], shaft velocity
 [rad/s], shaft angle [rad].  A monitoring line holds numbers only, so it starts with a digit,
 a sign or a point; a reply in machine-readable mode starts with the motor letter or ``@``
 (an error reply ends in ``err``, e.g. ``MQFerr``), and anything else (``SimpleFOCDebug``
-text, ``Warn: \\r detected!``) starts with a letter too: the two never mix up.
+text, ``Warn: \r detected!``) starts with a letter too: the two never mix up.
 Commander lines are limited to 20 bytes (MAX_COMMAND_LENGTH); the longest the bridge sends
 is ``MVF0.000000`` (11).
 """
@@ -149,7 +149,7 @@ class CommanderConfig:
         return (body + self.eol).encode('ascii')
 
     def target(self, u_q_volts: float) -> bytes:
-        """The target command for a q-axis voltage, e.g. ``b"M2.500\\n"``."""
+        r"""Return the target command for a q-axis voltage, e.g. ``b"M2.500\n"``."""
         if not math.isfinite(u_q_volts):
             raise ValueError(f'target must be finite, got {u_q_volts!r}')
         return self.line(
@@ -157,7 +157,7 @@ class CommanderConfig:
         )
 
     def sent_value(self, u_q_volts: float) -> float:
-        """The value the firmware receives: u_q rounded to ``target_decimals``."""
+        """Return the value the firmware receives: u_q rounded to ``target_decimals``."""
         v = round(float(u_q_volts), self.target_decimals)
         return 0.0 if v == 0 else v  # no "-0.000" on the wire
 
@@ -204,14 +204,18 @@ class CommanderConfig:
         return seq
 
     def is_target_reply(self, text: str) -> bool:
-        """A machine-readable echo of a target command (``M2.500``)."""
+        """Return whether ``text`` is a machine-readable echo of a target command (``M2.500``)."""
         return (
             len(text) > 1 and text[0] == self.motor_letter and _NUMBER.match(text[1:]) is not None
         )
 
     # ---- lines the firmware sends -----------------------------------------------------
     def parse_monitor(self, text: str):
-        """A monitoring line -> :class:`MonitorSample`, or raise :class:`DroppedLine` with its cause."""
+        """
+        Parse a monitoring line -> :class:`MonitorSample`, or raise :class:`DroppedLine`.
+
+        The raised :class:`DroppedLine` carries its cause.
+        """
         fields = text.split('\t')
         if len(fields) != len(self.monitor_variables):
             raise DroppedLine(
@@ -251,8 +255,10 @@ class CommanderConfig:
 
     def monitor_line(self, values: dict, decimals: int = 4) -> bytes:
         """
-        A monitoring line as the firmware prints it (used by the simulated device and the
-        bandwidth figures).  ``values`` in firmware units (current in mA).
+        Return a monitoring line as the firmware prints it.
+
+        Used by the simulated device and the bandwidth figures.  ``values`` in firmware units
+        (current in mA).
         """
         return (
             '\t'.join(f'{values[v]:.{decimals}f}' for v in self.monitor_variables) + '\r\n'

@@ -1,11 +1,11 @@
 # SPDX-FileCopyrightText: 2026 nt_event_control maintainers
 # SPDX-License-Identifier: Apache-2.0
 
-"""
-A simulated SimpleFOC motor board behind a pseudo-terminal, for testing the bridge without hardware.
+r"""
+A simulated SimpleFOC motor board behind a pseudo-terminal, to test the bridge without hardware.
 
 What it stands in for: a board running stock SimpleFOC firmware -- ``Commander`` with
-``commander.add('M', onMotor)`` (eol ``'\\n'``), ``motor.monitor()`` in ``loop()`` -- driving the
+``commander.add('M', onMotor)`` (eol ``'\n'``), ``motor.monitor()`` in ``loop()`` -- driving the
 PMSM of :class:`~nt_event_control.core.pmsm.PMSMPlant` (the params file's ``/**`` and ``/**/plant``
 sections).  A client opens the pty's slave (published through the symlink ``link``) with pyserial
 exactly as it would open ``/dev/ttyACM0``.
@@ -13,20 +13,20 @@ exactly as it would open ``/dev/ttyACM0``.
 Faithful to the firmware (Commander.cpp, FOCMotor::monitor):
 
 * Line assembly: bytes go into a 20-byte buffer (MAX_COMMAND_LENGTH) that ends at the eol or
-  ``'\\r'`` (isSentinel); a buffer that fills up without one is thrown away and assembly starts
+  ``'\r'`` (isSentinel); a buffer that fills up without one is thrown away and assembly starts
   again from the next byte (so a body of 20+ characters is lost and its tail, if any, runs as a
   command of its own).  An empty line and an id nobody registered get no reply at all.  The
   buffer survives an unplug: the board does not reset.
 * Commands ``@<n>`` ``#<n>`` ``?`` and, after the motor letter, the target (``M2.5``), ``E`` ``C``
-  (also ``CD``, ``CT``) ``T`` ``VF`` ``QF`` ``MS`` ``MD`` ``MC`` ``MG`` ``M#``; values are parsed as
-  C ``atof``/``atoi`` do and stored as 32-bit floats; replies follow Commander::print: nothing in
-  verbose 0, the value in 1, a human text in 2 (the power-up default, which also prints
-  ``Warn: \\r detected!`` for a ``'\\r'``), the value prefixed by the command letters in 3; floats
-  with ``#`` decimals (3), Arduino ``println`` ends (``\\r\\n``).
+  (also ``CD``, ``CT``) ``T`` ``VF`` ``QF`` ``MS`` ``MD`` ``MC`` ``MG`` ``M#``; values are parsed
+  as C ``atof``/``atoi`` do and stored as 32-bit floats; replies follow Commander::print: nothing
+  in verbose 0, the value in 1, a human text in 2 (the power-up default, which also prints
+  ``Warn: \r detected!`` for a ``'\r'``), the value prefixed by the command letters in 3;
+  floats with ``#`` decimals (3), Arduino ``println`` ends (``\r\n``).
 * Power-up state: verbose 2, motor enabled with target 0, motion control 1 (velocity), torque
   control 0 (voltage), monitor variables 0b1100011 (target, voltage_q, velocity, angle), monitor
   downsample 100, 4 monitor decimals, both low-pass Tf 0.005 s.
-* Monitoring every ``monitor_downsample`` loop steps, variables in firmware order, ``'\\t'``
+* Monitoring every ``monitor_downsample`` loop steps, variables in firmware order, ``'\t'``
   separated: target, voltage_q [V], voltage_d [V], current_q [mA], current_d [mA], velocity
   [rad/s], angle [rad].  The velocity low-pass runs every loop step, the current low-pass only when
   a current is monitored (as the firmware does in voltage mode), both ``y = a y + (1-a) x`` with
@@ -57,11 +57,13 @@ value (0 before that).
 
 Run it in a thread (:class:`SimulatedSimpleFOC`) or as a process::
 
-    python -m nt_event_control.simplefoc.sim_device --params-file config/simplefoc.yaml \\
-        --link /tmp/simplefoc [--loop-rate-hz 20000] [--motor-letter M] [--log FILE] [--set NAME=VALUE ...]
+    python -m nt_event_control.simplefoc.sim_device --params-file config/simplefoc.yaml \
+        --link /tmp/simplefoc [--loop-rate-hz 20000] [--motor-letter M] [--log FILE] \
+        [--set NAME=VALUE ...]
 
 whose stdin takes ``unplug``, ``plug``, ``quit`` (EOF: quit), which answers ``plugged <slave>`` /
-``unplugged`` on stdout, and which prints its JSON summary as the last line on quit, SIGTERM or SIGINT.
+``unplugged`` on stdout, and which prints its JSON summary as the last line on quit, SIGTERM or
+SIGINT.
 """
 
 from __future__ import annotations
@@ -115,7 +117,7 @@ def _atoi(s: str) -> int:
 
 
 def _f32(x: float) -> float:
-    """The value as the firmware's 32-bit float holds it."""
+    """Return the value as the firmware's 32-bit float holds it."""
     try:
         return struct.unpack('f', struct.pack('f', x))[0]
     except OverflowError:
@@ -140,7 +142,9 @@ def _fmt(x: float, digits: int) -> str:
 
 class SimulatedSimpleFOC:
     """
-    The simulated board.  ``start()`` plugs it in and runs the loop in a thread; ``stop()`` ends both.
+    The simulated board.
+
+    ``start()`` plugs it in and runs the loop in a thread; ``stop()`` ends both.
 
     ``params_file``: a parameters file (``/**`` and ``/**/plant`` are read); ``overrides``: {name:
     value} as ``--set`` gives them (``sample_rate_hz`` is the loop rate and may not be overridden);
@@ -290,7 +294,7 @@ class SimulatedSimpleFOC:
         self.stop()
 
     def plug(self) -> str:
-        """A fresh pty, published at ``link``; a new session.  Returns the slave path."""
+        """Plug in a fresh pty, published at ``link``; a new session.  Returns the slave path."""
         with self._lock:
             if self._master is not None:
                 return self.slave_path
@@ -426,7 +430,11 @@ class SimulatedSimpleFOC:
                     pass
 
     def _steps(self, n: int) -> None:
-        """N loop iterations: loopFOC/move (the plant step and the velocity filter), then monitor()."""
+        """
+        Run N loop iterations: loopFOC/move, then monitor().
+
+        loopFOC/move is the plant step and the velocity filter.
+        """
         plant = self.plant
         advance, measure = plant.advance, plant.measure
         dt = self.dt
@@ -764,7 +772,11 @@ class SimulatedSimpleFOC:
             self._err()
 
     def _target(self, s: str) -> None:
-        """Commander::target: the first space-separated value is the target in every mode but custom."""
+        """
+        Commander::target.
+
+        The first space-separated value is the target in every mode but custom.
+        """
         if self._sentinel(s[0]):
             if self.verbose == MACHINE_READABLE:
                 self._plf(self.target)
