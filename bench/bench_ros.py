@@ -37,19 +37,19 @@ sys.path.insert(0, ROOT)
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 os.environ.setdefault('ROS_DOMAIN_ID', str(random.randint(100, 200)))
 
-from nt_event_control.nodes.common import create_command_publisher  # noqa: E402
-from nt_event_control.nodes.common import make_executor  # noqa: E402
-from nt_event_control.nodes.common import ns_to_stamp  # noqa: E402
-from nt_event_control.nodes.common import QOS_COMMAND  # noqa: E402
-from nt_event_control.nodes.common import QOS_DECIDED  # noqa: E402
-from nt_event_control.nodes.common import QOS_ESTIMATES  # noqa: E402
-from nt_event_control.nodes.common import QOS_MEASUREMENT  # noqa: E402
-from nt_event_control.nodes.common import sample_ns  # noqa: E402
-from nt_event_control.nodes.common import stamp_to_ns  # noqa: E402
-from nt_event_control.nodes.common import TOPIC_COMMAND  # noqa: E402
-from nt_event_control.nodes.common import TOPIC_DECIDED  # noqa: E402
-from nt_event_control.nodes.common import TOPIC_ESTIMATES  # noqa: E402
-from nt_event_control.nodes.common import TOPIC_MEASUREMENT  # noqa: E402
+from nt_event_control.nodes.contract import create_command_publisher  # noqa: E402
+from nt_event_control.nodes.contract import ns_to_stamp  # noqa: E402
+from nt_event_control.nodes.contract import QOS_COMMAND  # noqa: E402
+from nt_event_control.nodes.contract import QOS_DECIDED  # noqa: E402
+from nt_event_control.nodes.contract import QOS_ESTIMATES  # noqa: E402
+from nt_event_control.nodes.contract import QOS_MEASUREMENT  # noqa: E402
+from nt_event_control.nodes.contract import sample_ns  # noqa: E402
+from nt_event_control.nodes.contract import stamp_to_ns  # noqa: E402
+from nt_event_control.nodes.contract import TOPIC_COMMAND  # noqa: E402
+from nt_event_control.nodes.contract import TOPIC_DECIDED  # noqa: E402
+from nt_event_control.nodes.contract import TOPIC_ESTIMATES  # noqa: E402
+from nt_event_control.nodes.contract import TOPIC_MEASUREMENT  # noqa: E402
+from nt_event_control.nodes.runner import make_executor  # noqa: E402
 from nt_event_control.nodes.sim_main import build_nodes  # noqa: E402
 from nt_event_control.nodes.sim_main import run_lockstep  # noqa: E402
 import rclpy  # noqa: E402

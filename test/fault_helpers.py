@@ -16,11 +16,11 @@ import sys
 import time
 
 from conftest import ROOT
-from nt_event_control.nodes.common import make_executor
-from nt_event_control.nodes.common import QOS_COMMAND
-from nt_event_control.nodes.common import QOS_MEASUREMENT
-from nt_event_control.nodes.common import TOPIC_COMMAND
-from nt_event_control.nodes.common import TOPIC_MEASUREMENT
+from nt_event_control.nodes.contract import QOS_COMMAND
+from nt_event_control.nodes.contract import QOS_MEASUREMENT
+from nt_event_control.nodes.contract import TOPIC_COMMAND
+from nt_event_control.nodes.contract import TOPIC_MEASUREMENT
+from nt_event_control.nodes.runner import make_executor
 import rclpy
 from ros_helpers import ros_args
 from sensor_msgs.msg import JointState

@@ -31,12 +31,12 @@ import sys
 import time
 
 from conftest import CONFIG
-from nt_event_control.nodes.common import create_command_publisher
-from nt_event_control.nodes.common import make_executor
-from nt_event_control.nodes.common import QOS_COMMAND
-from nt_event_control.nodes.common import QOS_MEASUREMENT
+from nt_event_control.nodes.contract import create_command_publisher
+from nt_event_control.nodes.contract import QOS_COMMAND
+from nt_event_control.nodes.contract import QOS_MEASUREMENT
 from nt_event_control.nodes.controller_node import ControllerNode
 from nt_event_control.nodes.observer_node import ObserverNode
+from nt_event_control.nodes.runner import make_executor
 from nt_event_control.simplefoc.protocol import CommanderConfig
 import pytest
 import rclpy

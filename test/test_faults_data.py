@@ -10,14 +10,14 @@ The nodes count them by cause, and resume cleanly when good data returns.
 import math
 import time
 
-from nt_event_control.nodes.common import make_executor
-from nt_event_control.nodes.common import QOS_COMMAND
-from nt_event_control.nodes.common import QOS_DECIDED
-from nt_event_control.nodes.common import QOS_ESTIMATES
-from nt_event_control.nodes.common import QOS_MEASUREMENT
-from nt_event_control.nodes.common import sample_ns
+from nt_event_control.nodes.contract import QOS_COMMAND
+from nt_event_control.nodes.contract import QOS_DECIDED
+from nt_event_control.nodes.contract import QOS_ESTIMATES
+from nt_event_control.nodes.contract import QOS_MEASUREMENT
+from nt_event_control.nodes.contract import sample_ns
 from nt_event_control.nodes.controller_node import ControllerNode
 from nt_event_control.nodes.observer_node import ObserverNode
+from nt_event_control.nodes.runner import make_executor
 import pytest
 import rclpy
 from ros_helpers import RosContext

@@ -200,9 +200,9 @@ def parse_controller_summary(text: str) -> dict:
 def test_installed_nodes_as_three_processes_close_the_loop(tmp_path, monkeypatch):
     prefix = install_prefix()
     exes, params, site = installed_paths(prefix)
-    from nt_event_control.nodes import common
+    from nt_event_control.nodes import contract
 
-    assert QOS_COMMAND == common.QOS_COMMAND and TOPIC_COMMAND == common.TOPIC_COMMAND
+    assert QOS_COMMAND == contract.QOS_COMMAND and TOPIC_COMMAND == contract.TOPIC_COMMAND
 
     domain_id = random.randint(100, 200)
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')  # read by rcl at init

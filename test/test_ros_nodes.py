@@ -5,12 +5,12 @@
 
 from conftest import load
 from nt_event_control.core.simulator import simulate
-from nt_event_control.nodes.common import make_executor
-from nt_event_control.nodes.common import StartupError
-from nt_event_control.nodes.common import unused_overrides
 from nt_event_control.nodes.controller_node import ControllerNode
 from nt_event_control.nodes.observer_node import ObserverNode
+from nt_event_control.nodes.parameters import StartupError
+from nt_event_control.nodes.parameters import unused_overrides
 from nt_event_control.nodes.plant_node import PlantNode
+from nt_event_control.nodes.runner import make_executor
 from nt_event_control.nodes.sim_main import assemble_trace
 from nt_event_control.nodes.sim_main import build_nodes
 from nt_event_control.nodes.sim_main import run_lockstep

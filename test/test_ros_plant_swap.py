@@ -11,9 +11,9 @@ the plant side).  This is the proof that a hardware bridge can take the plant's 
 import math
 import time
 
-from nt_event_control.nodes.common import make_executor
 from nt_event_control.nodes.controller_node import ControllerNode
 from nt_event_control.nodes.observer_node import ObserverNode
+from nt_event_control.nodes.runner import make_executor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy
 from rclpy.qos import HistoryPolicy

@@ -44,20 +44,20 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_msgs.msg import UInt64MultiArray
 
-from .common import COMMAND_LEASE_OFFERED_S
-from .common import CommandLiveliness
-from .common import declare_core_parameters
-from .common import ns_to_stamp
-from .common import qos_command_subscription
-from .common import QOS_DECIDED
-from .common import QOS_MEASUREMENT
-from .common import run_node
-from .common import sample_ns
-from .common import StartupError
-from .common import TOPIC_COMMAND
-from .common import TOPIC_DECIDED
-from .common import TOPIC_ESTIMATES
-from .common import TOPIC_MEASUREMENT
+from .contract import COMMAND_LEASE_OFFERED_S
+from .contract import CommandLiveliness
+from .contract import ns_to_stamp
+from .contract import qos_command_subscription
+from .contract import QOS_DECIDED
+from .contract import QOS_MEASUREMENT
+from .contract import sample_ns
+from .contract import TOPIC_COMMAND
+from .contract import TOPIC_DECIDED
+from .contract import TOPIC_ESTIMATES
+from .contract import TOPIC_MEASUREMENT
+from .parameters import declare_core_parameters
+from .parameters import StartupError
+from .runner import run_node
 from ..core.build import build_plant
 from ..core.errors import ParameterError
 from ..core.params import PLANT
@@ -213,7 +213,7 @@ class PlantNode(Node):
             f'a {TOPIC_COMMAND} publisher offers QoS incompatible with this plant (policy '
             f'{getattr(info.last_policy_kind, "name", info.last_policy_kind)}); publishers must '
             f'be reliable with AUTOMATIC liveliness and a lease <= command_lease_s = '
-            f'{self.params["command_lease_s"]} s (common.QOS_COMMAND); its commands are not '
+            f'{self.params["command_lease_s"]} s (contract.QOS_COMMAND); its commands are not '
             f'received',
             throttle_duration_sec=5.0,
         )

@@ -26,10 +26,10 @@ import numpy as np
 import rclpy
 from std_msgs.msg import Float64MultiArray
 
-from .common import make_executor
-from .common import QOS_COMMAND
-from .common import StartupError
-from .common import TOPIC_COMMAND
+from .contract import QOS_COMMAND
+from .contract import TOPIC_COMMAND
+from .parameters import StartupError
+from .runner import make_executor
 from ..core.metrics import summarize
 from ..core.reference import rad_s_to_rpm
 from ..core.simulator import Trace

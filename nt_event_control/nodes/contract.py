@@ -1,0 +1,193 @@
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
+
+"""
+The topic contract of the loop: topic names, QoS, command liveliness, stamps.
+
+Topic contract (README, "Topic contract", is the normative text):
+
+* ``joint_states`` (sensor_msgs/JointState), plant or bridge -> observer, controller;
+  one message per sample, ``header.stamp`` = the sample instant t_k.
+  ``name = [J, J + "_u_q"]`` with J = ``joint_name`` (default ``motor``):
+  entry 0: position = rotor angle [rad], velocity = mechanical speed [rad/s],
+  effort = q-axis current i_q [A]; entry 1: effort = the q-axis voltage u_q [V]
+  that was applied over [t_{k-1}, t_k) (NaN position/velocity, as ros2_control's
+  joint_state_broadcaster marks absent interfaces).
+* ``disturbance_estimates`` (sensor_msgs/JointState), observer -> controller;
+  ``header.stamp`` = the t_k of the measurement it was computed from,
+  ``name`` = z_<i>_<j> (the paper's z^_{i,j}), ``position`` = the values.
+* ``u_q_command`` (std_msgs/Float64MultiArray), controller -> plant or bridge;
+  ``data = [u_q]`` in volts, published **only at trigger instants**.
+* ``lockstep/decided`` (std_msgs/UInt64MultiArray), controller -> plant;
+  ``data = [k, triggers]`` after the controller decided on sample k; the plant
+  uses it to advance in lockstep (only after receiving ``triggers`` commands)
+  and, when paced, to measure how late the controller is.
+* ``/clock`` (rosgraph_msgs/Clock) from the simulated plant.
+"""
+
+from __future__ import annotations
+
+from rclpy.duration import Duration
+from rclpy.qos import DurabilityPolicy
+from rclpy.qos import HistoryPolicy
+from rclpy.qos import LivelinessPolicy
+from rclpy.qos import QoSProfile
+from rclpy.qos import ReliabilityPolicy
+
+
+TOPIC_MEASUREMENT = 'joint_states'
+TOPIC_ESTIMATES = 'disturbance_estimates'
+TOPIC_COMMAND = 'u_q_command'
+TOPIC_DECIDED = 'lockstep/decided'
+
+
+# Reliable everywhere: a lost measurement or command is a lost sample or a lost actuation.
+QOS_MEASUREMENT = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+QOS_ESTIMATES = QOS_MEASUREMENT
+QOS_DECIDED = QOS_MEASUREMENT
+
+
+# u_q_command also carries DDS liveliness, so that a plant or bridge can tell a dead or hung
+# controller from event-triggered silence (which is normal and may last seconds).  MANUAL_BY_TOPIC
+# with a 0.25 s lease: the publisher asserts it from a wall-clock timer of its own executor
+# (create_command_publisher), so a controller whose callbacks are stuck loses liveliness too, which
+# AUTOMATIC (asserted by the DDS layer) would not show.  A subscriber requests its own lease (the
+# plant: command_lease_s), compatible only if it is >= the offered one.  Volatile on purpose:
+# a late-joining plant gets no replay of old commands (it applies 0 V until the next trigger).
+COMMAND_LEASE_OFFERED_S = 0.25
+QOS_COMMAND = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+    liveliness=LivelinessPolicy.MANUAL_BY_TOPIC,
+    liveliness_lease_duration=Duration(seconds=COMMAND_LEASE_OFFERED_S),
+)
+
+
+def create_command_publisher(node):
+    """
+    Create the u_q_command publisher with its liveliness asserted every lease/3 of wall time.
+
+    Every publisher of u_q_command must be made here (or assert liveliness the same way): with
+    MANUAL_BY_TOPIC, a silent publisher that does not assert looks dead after 0.25 s.
+    """
+    from rclpy.clock import Clock
+    from rclpy.clock import ClockType
+    from std_msgs.msg import Float64MultiArray
+
+    pub = node.create_publisher(Float64MultiArray, TOPIC_COMMAND, QOS_COMMAND)
+    pub.assert_liveliness()
+    node.create_timer(
+        COMMAND_LEASE_OFFERED_S / 3.0,
+        pub.assert_liveliness,
+        clock=Clock(clock_type=ClockType.STEADY_TIME),
+    )
+    return pub
+
+
+def qos_command_subscription(lease_s: float) -> QoSProfile:
+    """
+    Return the plant's side of QOS_COMMAND: a liveliness lease of ``lease_s``.
+
+    The lease is >= COMMAND_LEASE_OFFERED_S.  It requests the weakest kind, AUTOMATIC, so that
+    publishers offering AUTOMATIC, MANUAL_BY_PARTICIPANT or MANUAL_BY_TOPIC (with a lease <=
+    ``lease_s``) are all compatible.
+    """
+    return QoSProfile(
+        history=QOS_COMMAND.history,
+        depth=QOS_COMMAND.depth,
+        reliability=QOS_COMMAND.reliability,
+        durability=QOS_COMMAND.durability,
+        liveliness=LivelinessPolicy.AUTOMATIC,
+        liveliness_lease_duration=Duration(nanoseconds=int(round(lease_s * 1e9))),
+    )
+
+
+def command_publisher_in_this_process(node) -> bool:
+    """
+    Return whether some u_q_command publisher is in ``node``'s DDS participant.
+
+    That is, one with the same GUID prefix (the first 12 bytes of the endpoint gid).  False when
+    that cannot be told.
+
+    Fast DDS asserts liveliness to a reader in the *same* participant only when a message is
+    written, so a silent controller in the same process as the plant or bridge looks dead after one
+    lease; it cannot die without them, so its silence is not a fault.
+    """
+    # the node's own participant, found through its joint_states publisher (plant and bridge
+    # have one)
+    prefixes = {
+        bytes(e.endpoint_gid)[:12]
+        for e in node.get_publishers_info_by_topic(TOPIC_MEASUREMENT)
+        if e.node_name == node.get_name() and e.node_namespace == node.get_namespace()
+    }
+    if not prefixes:
+        return False
+    return any(
+        bytes(e.endpoint_gid)[:12] in prefixes
+        for e in node.get_publishers_info_by_topic(TOPIC_COMMAND)
+    )
+
+
+class CommandLiveliness:
+    """
+    The liveliness of the u_q_command publishers as a plant or bridge sees it.
+
+    Pass the instance as the subscription's ``liveliness`` event callback.  ``on_lost()`` runs once
+    each time the last live publisher goes (lease expired, process gone), except for a publisher in
+    this process (see :func:`command_publisher_in_this_process`).  ``alive`` and ``lost`` (a count)
+    are the state; ``back_text`` ends the log line when a publisher is alive again.
+    """
+
+    def __init__(self, node, on_lost, back_text: str):
+        self.node, self.on_lost, self.back_text = node, on_lost, back_text
+        self.alive = False
+        self.lost = 0
+        self._in_process_noted = False
+
+    def __call__(self, info) -> None:
+        log = self.node.get_logger()
+        if info.alive_count > 0:
+            if not self.alive and self.lost:
+                log.info(f'{TOPIC_COMMAND} publisher alive again; {self.back_text}')
+            self.alive = True
+            return
+        if not self.alive:
+            return
+        if command_publisher_in_this_process(self.node):
+            if not self._in_process_noted:
+                self._in_process_noted = True
+                log.info(
+                    f'the {TOPIC_COMMAND} publisher runs in this process: its silence is not '
+                    f'a lost controller (DDS does not assert its liveliness in-process)'
+                )
+            return
+        self.alive = False
+        self.lost += 1
+        self.on_lost()
+
+
+def stamp_to_ns(stamp) -> int:
+    """Return a builtin_interfaces/Time as integer nanoseconds."""
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def ns_to_stamp(ns: int, stamp) -> None:
+    """Write integer nanoseconds into a builtin_interfaces/Time in place."""
+    stamp.sec, stamp.nanosec = divmod(int(ns), 1_000_000_000)
+
+
+def sample_ns(k: int, fs: float) -> int:
+    """Return the stamp of sample k in integer nanoseconds."""
+    return int(round(k * 1e9 / fs))
+
+
+def sample_index(ns: int, fs: float) -> int:
+    """Inverse of :func:`sample_ns`."""
+    return int(round(ns * fs / 1e9))
