@@ -25,13 +25,23 @@ compensation states by forward Euler.  The paper's auxiliary control dynamics
 (its k_v and filter bandwidth 15) could not be recovered and are not modelled;
 the paper's trigger (eq. 29) is used as printed: update when
 |v - u| >= gamma |u| + sigma or t - t_k >= t_max.
+
+By default a sample is one compiled call (``baseline_step`` of :mod:`.codegen`, with
+:func:`.kernels.baseline_candidate`); ``compiled=False`` runs the reference Python below.  A
+non-finite candidate resets the filters and compensation states (see :mod:`.controller`).
 """
 
 from __future__ import annotations
 
 import math
 
+import numpy as np
+
+from . import codegen
+from . import jit
+from .controller import _new_decision
 from .controller import ActuatorStage
+from .controller import COMPILED_TRIGGERS
 from .controller import Decision
 from .errors import ParameterError
 from .model import StrictFeedbackModel
@@ -50,6 +60,7 @@ class CommandFilteredBackstepping(ActuatorStage):
         trigger: EventTrigger,
         dt: float,
         u_limit: float | None = None,
+        compiled=None,
     ):
         n = model.n
         self.k = check_finite_vector('baseline_gains', gains, length=n)
@@ -69,15 +80,75 @@ class CommandFilteredBackstepping(ActuatorStage):
         self._decay = [1.0 - math.exp(-w * dt) for w in self.bw]
         super().__init__(trigger, u_limit)
         self._inv_b = 1.0 / model.input_gain
+        m = max(n - 1, 0)
+        # the same numbers for the compiled step: see kernels.baseline_candidate
+        self.coefficients = np.array(
+            [float(n), float(dt), self._inv_b] + list(self.k) + list(self.bw) + self._decay
+        )
+        self.state = np.zeros(1 + 3 * m)
+        self._fv = np.zeros(n)
+        self._kernel = None
         self.reset()
+        if jit.wanted(compiled) and type(trigger) in COMPILED_TRIGGERS:
+            jit.attempt(self._compile, compiled, 'baseline controller')
+        elif compiled:
+            raise jit.JitUnavailable(f'baseline: no compiled rule for {type(trigger).__name__}')
+
+    def _compile(self) -> None:
+        gen = codegen.observer_kernels(self.model)
+        self._mc = gen.consts
+        step = gen.module.baseline_step
+        n = self.n
+        exo = (0.0,) * len(self.model.exogenous)
+        step(
+            self._mc,
+            self.coefficients,
+            self.state.copy(),
+            self._fv,
+            self.stage.copy(),
+            self.trigger.state.copy(),
+            0.0,
+            (0.0,) * n,
+            (0.0,) * (n + 1),
+            exo,
+        )
+        self._kernel = step
+
+    @property
+    def compiled(self) -> bool:
+        """Return whether the compiled step runs (else the reference Python)."""
+        return self._kernel is not None
 
     def reset(self) -> None:
         self.trigger.reset()
+        self.reset_state()
+
+    def reset_state(self) -> None:
+        """Forget the command filters and compensation states (the trigger keeps its hold)."""
         self.xc = None  # x_{2,c} .. x_{n,c}
         self.xi = [0.0] * max(self.n - 1, 0)
+        self.state[:] = 0.0
+        self.state[0] = 1.0
 
     def step(self, t, x, yr_derivs, estimates=(), exo=()) -> Decision:
         """One sample; ``estimates`` are ignored (the baseline has no observer)."""
+        kern = self._kernel
+        if kern is not None:
+            return _new_decision(
+                Decision,
+                kern(
+                    self._mc,
+                    self.coefficients,
+                    self.state,
+                    self._fv,
+                    self.stage,
+                    self.trigger.state,
+                    t,
+                    x if type(x) is tuple else tuple(x),
+                    yr_derivs if type(yr_derivs) is tuple else tuple(yr_derivs),
+                    exo if type(exo) is tuple else tuple(exo),
+                ),
+            )
         n, k = self.n, self.k
         args = list(x) + list(exo)
         f = [fn(*args) for fn in self._f]
@@ -105,4 +176,7 @@ class CommandFilteredBackstepping(ActuatorStage):
             self.xc[i] = old + self._decay[i] * (alphas[i] - old)
             nxt = self.xi[i + 1] if i + 1 < n - 1 else 0.0
             self.xi[i] += self.dt * (-k[i] * self.xi[i] + nxt + (old - alphas[i]))
-        return self.actuate(t, u_paper * self._inv_b)
+        dec = self.actuate(t, u_paper * self._inv_b)
+        if dec.non_finite:
+            self.reset_state()
+        return dec

@@ -74,12 +74,19 @@ def observer_exo(params) -> tuple:
     return OBSERVER_EXO if params['model'] == 'pmsm' else ()
 
 
-def build_observer(params, model: StrictFeedbackModel | None = None) -> ObserverBank:
-    """Return the observer bank of eq. (4), ZOH-discretized at the sample period."""
+def build_observer(
+    params, model: StrictFeedbackModel | None = None, compiled=None
+) -> ObserverBank:
+    """
+    Return the observer bank of eq. (4), ZOH-discretized at the sample period.
+
+    ``compiled`` (here and in the other build functions): None -- the compiled per-sample
+    path when numba is available, False -- the reference Python, True -- compiled or an error.
+    """
     model = model or build_model(params)
     gains = {ch: params[f'observer_gains_{ch}'] for ch in model.disturbed_channels}
     bws = {ch: params[f'observer_bandwidth_{ch}'] for ch in model.disturbed_channels}
-    return ObserverBank(model, gains, bws, sample_period(params))
+    return ObserverBank(model, gains, bws, sample_period(params), compiled=compiled)
 
 
 def build_law(params, model: StrictFeedbackModel) -> NonRecursiveLaw:
@@ -99,7 +106,7 @@ def build_law(params, model: StrictFeedbackModel) -> NonRecursiveLaw:
     )
 
 
-def build_controller(params, model: StrictFeedbackModel | None = None):
+def build_controller(params, model: StrictFeedbackModel | None = None, compiled=None):
     """
     Return the controller named by ``controller_type``.
 
@@ -110,7 +117,11 @@ def build_controller(params, model: StrictFeedbackModel | None = None):
     if kind == 'nonrecursive':
         law = build_law(params, model)
         return EventTriggeredController(
-            SteadyState(model), law, FixedThresholdTrigger(params['m']), model.u_limit
+            SteadyState(model),
+            law,
+            FixedThresholdTrigger(params['m']),
+            model.u_limit,
+            compiled=compiled,
         )
     if kind == 'baseline':
         trig = RelativeAbsoluteTrigger(
@@ -123,6 +134,7 @@ def build_controller(params, model: StrictFeedbackModel | None = None):
             trig,
             sample_period(params),
             model.u_limit,
+            compiled=compiled,
         )
     raise ParameterError('controller_type', f"must be 'nonrecursive' or 'baseline', got {kind!r}")
 
@@ -145,19 +157,26 @@ class Reference:
                 'reference_speed_rpm',
             )
             self.speed_schedule_rpm = sched
-            self._zero = [0.0] * (model.n + 1)
+            self.expression = None
+            self._zero = (0.0,) * (model.n + 1)
             self.derivatives = lambda t: self._zero
             self.exo = lambda t: (rpm_to_rad_s(sched(t)),)
             self.change_times = sched.change_times()
         else:
             ref = ExpressionReference(params['reference_expression'], model.n)
+            self.expression = ref
             self.derivatives = ref.derivatives
             self.exo = lambda t: ()
             self.change_times = []
 
 
-def build_plant(params, model: StrictFeedbackModel | None = None):
-    """Return the simulated plant: :class:`PMSMPlant` or :class:`StrictFeedbackPlant`."""
+def build_plant(params, model: StrictFeedbackModel | None = None, compiled=None):
+    """
+    Return the simulated plant: :class:`PMSMPlant` or :class:`StrictFeedbackPlant`.
+
+    (A strict-feedback plant has no per-sample compiled step of its own: it runs compiled
+    inside the offline loop only, :mod:`.loops`.)
+    """
     dt = sample_period(params)
     if params['model'] == 'pmsm':
         load = Schedule(
@@ -174,6 +193,7 @@ def build_plant(params, model: StrictFeedbackModel | None = None):
             noise_seed=params['noise_seed'],
             load_schedule=load,
             trip_current_a=overcurrent_trip_current(pm, params['overcurrent_trip_multiple']),
+            compiled=compiled,
         )
         return plant
     model = model or build_model(params)

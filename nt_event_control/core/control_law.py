@@ -92,6 +92,10 @@ class NonRecursiveLaw:
         self._pb = tuple(p[j, n - 1] / (L**j * epsilon * L ** (n - 1)) for j in range(n))
         self._mbar_u = abs(self.b) * m_bar
         self._inv_b = 1.0 / self.b
+        # the same numbers for the compiled step (codegen.control_kernels: law_w)
+        self.coefficients = np.array(
+            [float(n), self._mbar_u, self._inv_b] + [float(v) for v in self._fb + self._pb]
+        )
 
     def w(self, x, xstar) -> float:
         """

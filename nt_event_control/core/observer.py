@@ -17,6 +17,10 @@ form is ``z^[k+1] = Ad z^[k] + Bd [v_k, x_i,k]`` with
 ``[[Ad, Bd], [0, I]] = expm([[A, B], [0, 0]] * dt)``.  Forward Euler and RK4
 are unstable for the paper's PMSM gains at 20 kHz (|lambda dt| ~ 3.1); the
 ZOH form is stable for any dt.
+
+Two paths compute the same doubles: the reference Python (:func:`affine_update`, straight-line
+code per channel) and the compiled bank step that :mod:`.codegen` generates for the model
+(default when numba is available; ``compiled=False`` selects the reference).
 """
 
 from __future__ import annotations
@@ -26,6 +30,8 @@ from typing import Sequence
 import numpy as np
 from scipy.linalg import expm
 
+from . import codegen
+from . import jit
 from .errors import ParameterError
 from .validation import check_finite_vector
 from .validation import check_hurwitz_coefficients
@@ -117,7 +123,25 @@ class ChannelObserver:
         ad, bd = zoh_discretize(self.a, self.b, dt)
         self.ad, self.bd = ad, bd
         self._step = affine_update(ad, bd)
-        self.z = [0.0] * r
+        self._z = [0.0] * r
+        self._bank = None  # (bank, offset) once a compiled bank holds the state
+
+    @property
+    def z(self) -> list[float]:
+        """Observer state [z^_1, ..., z^_r] (eq. 4)."""
+        if self._bank is None:
+            return self._z
+        bank, off = self._bank
+        return bank._z[off : off + self.order].tolist()
+
+    @z.setter
+    def z(self, value) -> None:
+        if self._bank is None:
+            self._z = list(value)
+            return
+        bank, off = self._bank
+        bank._z[off : off + self.order] = value
+        bank._refresh_estimates()
 
     def reset(self, x_i: float) -> None:
         """Start at z^_1 = x_i with zero disturbance estimates."""
@@ -126,6 +150,10 @@ class ChannelObserver:
     def step(self, v: float, x_i: float) -> None:
         """Advance one sample with v = x_{i+1} + f_i and x_i held over it."""
         self.z = self._step(self.z, v, x_i)
+
+    def coefficients(self) -> list[float]:
+        """Rows of [Ad | Bd], row-major: the layout of :func:`.kernels.zoh_channel_step`."""
+        return [float(v) for v in np.hstack([self.ad, self.bd]).ravel()]
 
     @property
     def estimates(self) -> list[float]:
@@ -148,7 +176,7 @@ class ObserverBank:
     see :mod:`pmsm`.
     """
 
-    def __init__(self, model, gains: dict, bandwidths: dict, dt: float):
+    def __init__(self, model, gains: dict, bandwidths: dict, dt: float, compiled=None):
         self.model = model
         self.n = model.n
         self.observers = []
@@ -164,6 +192,41 @@ class ObserverBank:
             self.observers.append(ChannelObserver(ch, self.n, gains[ch], bandwidths[ch], dt))
         self._f = model.f_functions()
         self.started = False
+        self._kernel = None
+        if jit.wanted(compiled):
+            jit.attempt(self._compile, compiled, 'observer bank')
+
+    def _compile(self) -> None:
+        gen = codegen.observer_kernels(self.model)
+        orders = [o.order for o in self.observers]
+        self._z = np.zeros(max(1, sum(orders)))
+        self._est = np.zeros(self.size)
+        self._tmp = np.zeros(max(orders, default=1))
+        self._oc = np.array([c for o in self.observers for c in o.coefficients()] or [0.0])
+        self._mc = gen.consts
+        step = gen.module.bank_step
+        # compile (or load from the cache) now, for the argument types of the nodes' calls
+        x = (0.0,) * self.n
+        exo = (0.0,) * len(self.model.exogenous)
+        step(self._mc, self._oc, self._z.copy(), self._est.copy(), self._tmp, x, 0.0, exo)
+        off = 0
+        for o in self.observers:
+            o._bank = (self, off)
+            off += o.order
+        self._kernel = step
+
+    @property
+    def compiled(self) -> bool:
+        """Return whether the compiled bank step runs (else the reference Python)."""
+        return self._kernel is not None
+
+    def _refresh_estimates(self) -> None:
+        off = e = 0
+        for o in self.observers:
+            r = o.order
+            self._est[e : e + r - 1] = self._z[off + 1 : off + r]
+            off += r
+            e += r - 1
 
     @property
     def size(self) -> int:
@@ -182,6 +245,14 @@ class ObserverBank:
 
     def step(self, x: Sequence[float], u: float, exo: Sequence[float] = ()) -> None:
         """Advance every channel one sample, with state x and paper-unit input u held over it."""
+        k = self._kernel
+        if k is not None:
+            if type(x) is not tuple:
+                x = tuple(x)
+            if type(exo) is not tuple:
+                exo = tuple(exo)
+            k(self._mc, self._oc, self._z, self._est, self._tmp, x, u, exo)
+            return
         n = self.n
         f = self._f
         for o in self.observers:
@@ -192,6 +263,8 @@ class ObserverBank:
     @property
     def estimates(self) -> list[float]:
         """Flat estimate vector (see class docstring)."""
+        if self._kernel is not None:
+            return self._est.tolist()
         out = []
         for o in self.observers:
             out.extend(o.z[1:])

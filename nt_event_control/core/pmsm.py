@@ -35,6 +35,8 @@ import random
 import numpy as np
 import sympy as sp
 
+from . import jit
+from . import kernels as K
 from .errors import ParameterError
 from .model import StrictFeedbackModel
 from .observer import zoh_discretize
@@ -159,7 +161,14 @@ class PMSMPlant:
 
     :meth:`measure` adds white Gaussian sensor noise (standard deviations
     ``speed_noise_rad_s`` and ``current_noise_a``, from a seeded generator so
-    runs are repeatable); the true state stays in ``speed`` and ``i_q``.
+    runs are repeatable); the true state stays in ``speed`` and ``i_q``.  The generator is
+    CPython's ``random.Random(noise_seed)``; the compiled path runs the same Mersenne Twister
+    and ``gauss`` (:mod:`.kernels`), started from that generator's state, so both paths draw
+    the same numbers.
+
+    The state lives in ``state`` and the coefficients in ``coefficients`` (float64 arrays,
+    layout in :mod:`.kernels`).  By default :meth:`measure` and :meth:`advance` are compiled
+    calls (one per sample, the plant node's); ``compiled=False`` runs the reference Python.
     """
 
     def __init__(
@@ -173,6 +182,7 @@ class PMSMPlant:
         noise_seed: int = 0,
         load_schedule=None,
         trip_current_a: float = math.inf,
+        compiled=None,
     ):
         self.params = params
         self.dt = check_positive('sample period', dt)
@@ -187,9 +197,8 @@ class PMSMPlant:
         a = np.array([[-b / j, kt / j, 0.0], [-kt / ls, -rs / ls, 0.0], [1.0, 0.0, 0.0]])
         bm = np.array([[0.0, -1.0 / j], [1.0 / ls, 0.0], [0.0, 0.0]])
         ad, bd = zoh_discretize(a, bm, dt)
-        self._rows = tuple(tuple(ad[r]) + tuple(bd[r]) for r in range(3))
+        self._rows = tuple(tuple(float(v) for v in ad[r]) + tuple(float(v) for v in bd[r]) for r in range(3))
         self.voltage_limit = p.voltage_limit_v
-        self.voltage_clipped = 0
         self.speed_noise = check_nonnegative('speed_noise_rpm', speed_noise_rad_s)
         self.current_noise = check_nonnegative('current_noise_a', current_noise_a)
         self.noise_seed = int(noise_seed)
@@ -199,23 +208,98 @@ class PMSMPlant:
             if trip_current_a == math.inf
             else check_positive('trip current', trip_current_a)
         )
-        self.tripped = False
-        self.trip_i_q_a = None
-        self.trip_time_s = None
+        co = np.zeros(K.PC_SIZE)
+        co[:15] = [v for row in self._rows for v in row]
+        co[K.PC_LIMIT] = self.voltage_limit
+        co[K.PC_TRIP] = self.trip_current
+        co[K.PC_KT] = kt
+        co[K.PC_B] = b
+        co[K.PC_J] = j
+        co[K.PC_SPEED_NOISE] = self.speed_noise
+        co[K.PC_CURRENT_NOISE] = self.current_noise
+        self.coefficients = co
+        self.state = np.zeros(K.PL_SIZE)
+        self.state[K.PL_TRIP_TIME] = math.nan
+        self.rng_words = np.zeros(K.MT_N, dtype=np.int64)
+        self.rng_state = np.zeros(3)
+        self._k_measure = self._k_step = None
         self.reset(speed_rad_s, load_torque_nm)
+        if jit.wanted(compiled):
+            jit.attempt(self._compile, compiled, 'PMSM plant')
+
+    def _compile(self) -> None:
+        mod = jit.generic_kernels()
+        pl = self.state.copy()
+        mod.pmsm_measure(pl, self.coefficients, self.rng_words.copy(), self.rng_state.copy())
+        mod.pmsm_plant_step(pl, self.coefficients, 0.0, 0.0)
+        self._k_measure, self._k_step = mod.pmsm_measure, mod.pmsm_plant_step
+
+    @property
+    def compiled(self) -> bool:
+        """Return whether the compiled steps run (else the reference Python)."""
+        return self._k_step is not None
+
+    # the state, as attributes (views of ``state``)
+    speed = property(
+        lambda self: float(self.state[K.PL_SPEED]),
+        lambda self, v: self.state.__setitem__(K.PL_SPEED, v),
+        doc='True speed omega [rad/s].',
+    )
+    i_q = property(
+        lambda self: float(self.state[K.PL_IQ]),
+        lambda self, v: self.state.__setitem__(K.PL_IQ, v),
+        doc='True q-axis current [A].',
+    )
+    theta = property(
+        lambda self: float(self.state[K.PL_THETA]),
+        lambda self, v: self.state.__setitem__(K.PL_THETA, v),
+        doc='Rotor angle [rad].',
+    )
+
+    @property
+    def voltage_clipped(self) -> int:
+        """Samples whose u_q was clipped to the voltage limit."""
+        return int(self.state[K.PL_CLIPPED])
+
+    @property
+    def tripped(self) -> bool:
+        """The over-current latch."""
+        return bool(self.state[K.PL_TRIPPED])
+
+    @property
+    def trip_i_q_a(self) -> float | None:
+        """The current that tripped the drive [A] (None: not tripped)."""
+        return float(self.state[K.PL_TRIP_IQ]) if self.tripped else None
+
+    @property
+    def trip_time_s(self) -> float | None:
+        """Sample instant at which the trip was seen [s] (None: not yet)."""
+        v = float(self.state[K.PL_TRIP_TIME])
+        return None if math.isnan(v) else v
 
     def reset(self, speed_rad_s: float, load_torque_nm: float = 0.0) -> None:
-        """Steady state at the given speed and load (i_q balances friction and load)."""
+        """
+        Steady state at the given speed and load (i_q balances friction and load).
+
+        The angle restarts at 0 and the noise generator at its seed; the trip latch and the
+        clip count are for the life of the object.
+        """
         p = self.params
-        self.speed = float(speed_rad_s)
-        self.i_q = (
-            p.viscous_damping_nms_per_rad * self.speed + load_torque_nm
-        ) / p.torque_constant
-        self.theta = 0.0
+        st = self.state
+        speed = float(speed_rad_s)
+        st[K.PL_THETA] = 0.0
+        st[K.PL_SPEED] = speed
+        st[K.PL_IQ] = (p.viscous_damping_nms_per_rad * speed + load_torque_nm) / p.torque_constant
         self._rng = random.Random(self.noise_seed)
+        _, words, gauss_next = self._rng.getstate()
+        self.rng_words[:] = words[: K.MT_N]
+        self.rng_state[:] = (words[K.MT_N], gauss_next is not None, gauss_next or 0.0)
 
     def measure(self) -> tuple[float, float]:
         """(speed [rad/s], i_q [A]) as a sensor sees them: true values plus noise."""
+        k = self._k_measure
+        if k is not None:
+            return k(self.state, self.coefficients, self.rng_words, self.rng_state)
         if self.speed_noise or self.current_noise:
             g = self._rng.gauss
             return self.speed + g(0.0, self.speed_noise), self.i_q + g(0.0, self.current_noise)
@@ -230,8 +314,9 @@ class PMSMPlant:
         """
         tl = self.load_schedule(t) if self.load_schedule is not None else 0.0
         u_q = self.step(u_q, tl)
-        if self.tripped and self.trip_time_s is None:
-            self.trip_time_s = t + self.dt
+        st = self.state
+        if st[K.PL_TRIPPED] and math.isnan(st[K.PL_TRIP_TIME]):
+            st[K.PL_TRIP_TIME] = t + self.dt
         return u_q, tl
 
     def step(self, u_q: float, load_torque_nm: float) -> float:
@@ -240,22 +325,26 @@ class PMSMPlant:
 
         Returns the applied u_q (clipped, 0 if tripped).
         """
+        k = self._k_step
+        if k is not None:
+            return k(self.state, self.coefficients, u_q, load_torque_nm)
+        st = self.state
         lim = self.voltage_limit
-        if self.tripped:
+        if st[K.PL_TRIPPED]:
             u_q = 0.0
         elif u_q > lim:
             u_q = lim
-            self.voltage_clipped += 1
+            st[K.PL_CLIPPED] += 1
         elif u_q < -lim:
             u_q = -lim
-            self.voltage_clipped += 1
+            st[K.PL_CLIPPED] += 1
         w, i, th = self.speed, self.i_q, self.theta
         r0, r1, r2 = self._rows
         self.speed = r0[0] * w + r0[1] * i + r0[3] * u_q + r0[4] * load_torque_nm
         self.i_q = r1[0] * w + r1[1] * i + r1[3] * u_q + r1[4] * load_torque_nm
         self.theta = th + r2[0] * w + r2[1] * i + r2[3] * u_q + r2[4] * load_torque_nm
         i = self.i_q
-        if (i > self.trip_current or i < -self.trip_current) and not self.tripped:
-            self.tripped = True
-            self.trip_i_q_a = i
+        if (i > self.trip_current or i < -self.trip_current) and not st[K.PL_TRIPPED]:
+            st[K.PL_TRIPPED] = 1.0
+            st[K.PL_TRIP_IQ] = i
         return u_q

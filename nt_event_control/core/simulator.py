@@ -19,12 +19,19 @@ the measurement of sample k, which carries the u applied over [t_{k-1}, t_k)).
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
 from dataclasses import field
+import functools
+import gc
+import time
 from typing import Callable
 
 import numpy as np
 
+from . import jit
+from . import loops
+from .baseline import CommandFilteredBackstepping
 from .build import build_controller
 from .build import build_model
 from .build import build_observer
@@ -66,17 +73,25 @@ class ClosedLoop:
     reference: Reference
 
 
-def build_loop(params) -> ClosedLoop:
-    """Build every part of the loop; raises ParameterError naming the first bad parameter."""
+def build_loop(params, compiled=None) -> ClosedLoop:
+    """
+    Build every part of the loop; raises ParameterError naming the first bad parameter.
+
+    ``compiled``: see :func:`.build.build_observer` (None: compiled when numba is available).
+    """
     model = build_model(params)
     return ClosedLoop(
         params,
         model,
-        build_plant(params, model),
-        build_observer(params, model),
-        build_controller(params, model),
+        build_plant(params, model, compiled),
+        build_observer(params, model, compiled),
+        build_controller(params, model, compiled),
         Reference(params, model),
     )
+
+
+RECORD_FULL = 'full'
+RECORD_METRICS = 'metrics'
 
 
 def simulate(
@@ -84,9 +99,50 @@ def simulate(
     duration_s: float | None = None,
     progress: Callable[[int, int], None] | None = None,
     loop: ClosedLoop | None = None,
+    compiled=None,
+    record: str = RECORD_FULL,
 ) -> Trace:
-    """Run the closed loop described by a resolved parameter dict (or a prebuilt ``loop``)."""
-    loop = loop or build_loop(params)
+    """
+    Run the closed loop described by a resolved parameter dict (or a prebuilt ``loop``).
+
+    With compiled objects (the default when numba is available) the whole run is one compiled
+    call (:mod:`.loops`, in chunks when ``progress`` is given); otherwise the loop below calls
+    the objects once per sample, as the nodes do.  ``record``: ``'full'`` (every column of
+    :class:`Trace`) or ``'metrics'`` (what :func:`.metrics.summarize` reads: ``x``,
+    ``xstar`` and ``estimates`` are then empty, shape (samples, 0)).
+    """
+    if record not in (RECORD_FULL, RECORD_METRICS):
+        raise ValueError(f'record must be {RECORD_FULL!r} or {RECORD_METRICS!r}, got {record!r}')
+    loop = loop or build_loop(params, compiled)
+    dt = sample_period(params)
+    duration = params['duration_s'] if duration_s is None else duration_s
+    n_samples = int(round(duration / dt)) + 1
+    runner = _compiled_runner(loop) if compiled is not False else None
+    with gc_paused():
+        if runner is not None:
+            return runner(params, n_samples, progress, record == RECORD_FULL)
+        return _simulate_objects(loop, params, n_samples, progress, record == RECORD_FULL)
+
+
+@contextlib.contextmanager
+def gc_paused():
+    """
+    Pause Python's cyclic garbage collector for a run (restored afterwards).
+
+    A run allocates many small objects and frees none in cycles; collections found nothing
+    and cost ~45 % of the Python-level loop.  Reference counting still frees everything.
+    """
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
+
+
+def _simulate_objects(loop: ClosedLoop, params, n_samples: int, progress, full: bool) -> Trace:
+    """The per-sample loop through the objects' own step methods (the nodes' path)."""
     model, plant, bank, ctrl, ref = (
         loop.model,
         loop.plant,
@@ -95,8 +151,6 @@ def simulate(
         loop.reference,
     )
     dt = sample_period(params)
-    duration = params['duration_s'] if duration_s is None else duration_s
-    n_samples = int(round(duration / dt)) + 1
     b = model.input_gain
     obs_exo = observer_exo(params)
     n = model.n
@@ -150,7 +204,7 @@ def simulate(
         rec_fired.append(dec.fired)
         rec_sat.append(dec.saturated)
         if has_xstar:
-            rec_xstar.append(ctrl.last_xstar[:n])
+            rec_xstar.append(list(ctrl.last_xstar[:n]))
         if is_pmsm:
             rec_speed.append(speed)
             rec_iq.append(iq)
@@ -165,7 +219,6 @@ def simulate(
         if progress is not None and (k % step_every == 0 or k == n_samples - 1):
             progress(k + 1, n_samples)
 
-    t_arr = np.arange(n_samples) / fs
     xs = np.asarray(rec_x, dtype=float).reshape(n_samples, n)
     est = np.asarray(rec_e, dtype=float).reshape(n_samples, bank.size)
     xstar = (
@@ -173,29 +226,205 @@ def simulate(
         if has_xstar
         else np.full((n_samples, n), np.nan)
     )
-    w_arr, u_arr, y_ref = np.asarray(rec_w), np.asarray(rec_u), np.asarray(rec_yr, dtype=float)
-    fired, sat = np.asarray(rec_fired, dtype=bool), np.asarray(rec_sat, dtype=bool)
-    extra = {}
+    signals = {}
+    if is_pmsm:
+        signals = {
+            'speed': np.asarray(rec_speed, dtype=float),
+            'w_ref': np.asarray(rec_wref, dtype=float),
+            'i_q_a': np.asarray(rec_iq, dtype=float),
+            'u_q_applied_v': np.asarray(rec_uapp, dtype=float),
+            'load_torque_nm': np.asarray(rec_load, dtype=float),
+        }
+    return _trace(
+        loop,
+        params,
+        xs[:, 0].copy(),
+        np.asarray(rec_yr, dtype=float),
+        xs if full else xs[:, :0],
+        xstar if full else xstar[:, :0],
+        est if full else est[:, :0],
+        np.asarray(rec_w, dtype=float),
+        np.asarray(rec_u, dtype=float),
+        np.asarray(rec_fired, dtype=bool),
+        np.asarray(rec_sat, dtype=bool),
+        signals,
+        {'compiled': False},
+    )
+
+
+def _trace(loop, params, y, y_ref, xs, xstar, est, w, u, fired, sat, pm, meta_extra) -> Trace:
+    """Assemble a :class:`Trace` (both loops)."""
+    model, plant, bank, ctrl, ref = (
+        loop.model,
+        loop.plant,
+        loop.observer,
+        loop.controller,
+        loop.reference,
+    )
+    fs = params['sample_rate_hz']
+    t_arr = np.arange(y.size) / fs
     meta = {
         'model': params['model'],
         'controller_type': params['controller_type'],
-        'dt': dt,
+        'dt': sample_period(params),
         'reference_changes_s': ref.change_times,
         'trigger_count': ctrl.trigger_count,
+        'non_finite_candidates': ctrl.non_finite_count,
         'estimate_labels': bank.labels(),
         'actuation_unit': model.actuation_unit,
         'output_unit': model.output_unit,
     }
-    if is_pmsm:
+    meta.update(meta_extra)
+    extra = {}
+    if pm:
         extra = {
-            'speed_rpm': rad_s_to_rpm(np.asarray(rec_speed)),
-            'speed_ref_rpm': rad_s_to_rpm(np.asarray(rec_wref)),
-            'i_q_a': np.asarray(rec_iq),
-            'u_q_applied_v': np.asarray(rec_uapp),
-            'load_torque_nm': np.asarray(rec_load),
+            'speed_rpm': rad_s_to_rpm(pm['speed']),
+            'speed_ref_rpm': rad_s_to_rpm(pm['w_ref']),
+            'i_q_a': pm['i_q_a'],
+            'u_q_applied_v': pm['u_q_applied_v'],
+            'load_torque_nm': pm['load_torque_nm'],
         }
         meta['load_changes_s'] = plant.load_schedule.change_times()
         meta['voltage_clipped_samples'] = plant.voltage_clipped
-    return Trace(
-        t_arr, xs[:, 0].copy(), y_ref, xs, xstar, est, w_arr, u_arr, fired, sat, extra, meta
+    return Trace(t_arr, y, y_ref, xs, xstar, est, w, u, fired, sat, extra, meta)
+
+
+def _compiled_runner(loop: ClosedLoop):
+    """A function running the whole loop compiled, or None when a part has no compiled step."""
+    plant, bank, ctrl = loop.plant, loop.observer, loop.controller
+    if not getattr(bank, 'compiled', False) or not getattr(ctrl, 'compiled', False):
+        return None
+    is_pmsm = loop.params['model'] == 'pmsm'
+    if is_pmsm and not getattr(plant, 'compiled', False):
+        return None
+    if any(name in vars(plant) for name in ('measure', 'advance', 'step')):
+        return None  # someone hooked the plant's methods (e.g. bench_serial records through them)
+    try:
+        from . import codegen  # noqa: PLC0415
+
+        gen_f = codegen.observer_kernels(loop.model)
+        steady = getattr(ctrl, 'steady_state', None)
+        gen_c = codegen.control_kernels(steady) if steady is not None else None
+        scen = codegen.scenario_kernels(
+            gen_f,
+            gen_c,
+            reference=loop.reference.expression,
+            plant=None if is_pmsm else plant,
+        )
+    except jit.JitUnavailable:
+        return None
+    return functools.partial(_run_compiled, loop, gen_f, gen_c, scen)
+
+
+def _run_compiled(loop, gen_f, gen_c, scen, params, n_samples, progress, full) -> Trace:
+    model, plant, bank, ctrl = loop.model, loop.plant, loop.observer, loop.controller
+    n = model.n
+    fs = float(params['sample_rate_hz'])
+    b = float(model.input_gain)
+    is_pmsm = params['model'] == 'pmsm'
+    baseline = isinstance(ctrl, CommandFilteredBackstepping)
+    rows = n_samples if full else 0
+    rec = np.empty((n_samples, loops.REC_SIZE))
+    rec_x = np.empty((rows, n))
+    rec_xs = np.empty((rows, 0 if baseline else n))
+    rec_e = np.empty((rows, bank.size))
+    rec_fired = np.empty(n_samples, dtype=np.bool_)
+    rec_sat = np.empty(n_samples, dtype=np.bool_)
+    lp = np.zeros(loops.LP_X0 + n)
+    dummy = np.zeros(1)
+    if baseline:
+        kind = loops.BASELINE
+        cc, lc, xs = dummy, dummy, np.zeros(n + 1)
+        bc, bs, fv = ctrl.coefficients, ctrl.state, ctrl._fv
+    else:
+        kind = loops.NONRECURSIVE
+        cc, lc, xs = ctrl._cc, ctrl._lc, ctrl.last_xstar
+        bc, bs, fv = dummy, dummy, np.zeros(n)
+    common = (
+        fs,
+        b,
+        lp,
+        kind,
+        gen_f.consts,
+        bank._oc,
+        bank._z,
+        bank._est,
+        bank._tmp,
+        cc,
+        lc,
+        bc,
+        bs,
+        fv,
+        ctrl.stage,
+        ctrl.trigger.state,
+        xs,
+    )
+    records = (rec, full, rec_x, rec_e, rec_xs, rec_fired, rec_sat)
+    if is_pmsm:
+        sched = loop.reference.speed_schedule_rpm
+        load = plant.load_schedule
+        scenario = (
+            loop.reference._zero,
+            plant.state,
+            plant.coefficients,
+            plant.rng_words,
+            plant.rng_state,
+            np.array(sched.times, dtype=float),
+            np.array(sched.values, dtype=float),
+            np.array(load.times if load is not None else [0.0], dtype=float),
+            np.array(load.values if load is not None else [0.0], dtype=float),
+        )
+        kernel = scen.module.loop_pmsm
+    else:
+        ps = np.array([plant.t] + list(plant.x), dtype=float)
+        scenario = (
+            scen.consts,
+            np.zeros(n + 1),
+            scen.consts,
+            ps,
+            float(plant.dt),
+            int(plant.substeps),
+            np.zeros((8, n)),
+        )
+        kernel = scen.module.loop_sf
+    t0 = time.perf_counter()
+    kernel(0, 0, *common, *scenario, *records)  # compile or load from the disk cache
+    load_s = time.perf_counter() - t0
+    chunks = 100 if progress is not None else 1
+    edges = np.linspace(0, n_samples, chunks + 1).astype(int)
+    for k0, k1 in zip(edges[:-1], edges[1:]):
+        if k1 > k0:
+            kernel(int(k0), int(k1), *common, *scenario, *records)
+            if progress is not None:
+                progress(int(k1), n_samples)
+    if not is_pmsm:
+        plant.t = float(ps[0])
+        plant.x = ps[1:].tolist()
+    pm = {}
+    if is_pmsm:
+        pm = {
+            'speed': rec[:, loops.REC_SPEED].copy(),
+            'w_ref': rec[:, loops.REC_W_REF].copy(),
+            'i_q_a': rec[:, loops.REC_I_Q].copy(),
+            'u_q_applied_v': rec[:, loops.REC_U_APPLIED].copy(),
+            'load_torque_nm': rec[:, loops.REC_LOAD].copy(),
+        }
+    if baseline:
+        rec_xs = np.full((rows, n), np.nan)
+    elif not full:
+        rec_xs = np.empty((0, n))
+    return _trace(
+        loop,
+        params,
+        rec[:, loops.REC_Y].copy(),
+        rec[:, loops.REC_Y_REF].copy(),
+        rec_x if full else np.empty((n_samples, 0)),
+        rec_xs if full else np.empty((n_samples, 0)),
+        rec_e if full else np.empty((n_samples, 0)),
+        rec[:, loops.REC_W].copy(),
+        rec[:, loops.REC_U].copy(),
+        rec_fired,
+        rec_sat,
+        pm,
+        {'compiled': True, 'kernel_load_s': load_s, **jit.stats(scen.module)},
     )

@@ -15,38 +15,73 @@ All rules work in the units of the *transmitted* signal (volts for the PMSM):
 Sampled form: the condition is checked once per sample; the first sample always
 fires (t_1 = 0).  ``update`` returns (fired, u) where u is the value held after
 this sample.
+
+The state (kind, parameters, held u, t_k, count) lives in one float64 array, ``state``
+(layout in :mod:`.kernels`), which the compiled controller step reads and writes directly;
+the attributes below are views of it.  ``update`` here is the reference Python of
+:func:`.kernels.trigger_update`.
 """
 
 from __future__ import annotations
 
+import numpy as np
+
+from . import kernels as K
 from .validation import check_nonnegative
 from .validation import check_positive
 
 
-_TIME_TOL = 1e-9
+_TIME_TOL = K.TIME_TOL_S
 
 
 class EventTrigger:
     """Base: holds u between triggers, counts triggers, remembers t_k."""
 
+    kind = K.KIND_PERIODIC
+
     def __init__(self):
+        self.state = np.zeros(K.TR_SIZE)
+        self.state[K.TR_KIND] = self.kind
+        self._set_parameters()
         self.reset()
+
+    def _set_parameters(self) -> None:
+        """Write the rule's parameters into ``state`` (subclasses)."""
 
     def reset(self) -> None:
         """Forget the held value: the next sample fires."""
-        self.u = 0.0
-        self.t_last = None
-        self.count = 0
+        st = self.state
+        st[K.TR_U] = 0.0
+        st[K.TR_STARTED] = 0.0
+        st[K.TR_T_LAST] = 0.0
+        st[K.TR_COUNT] = 0.0
 
-    def should_fire(self, t: float, w: float) -> bool:  # pragma: no cover - abstract
-        raise NotImplementedError
+    @property
+    def u(self) -> float:
+        """Held value (transmitted units)."""
+        return float(self.state[K.TR_U])
+
+    @property
+    def t_last(self) -> float | None:
+        """t_k of the last trigger instant [s] (None before the first)."""
+        return float(self.state[K.TR_T_LAST]) if self.state[K.TR_STARTED] else None
+
+    @property
+    def count(self) -> int:
+        """Trigger instants so far."""
+        return int(self.state[K.TR_COUNT])
+
+    def should_fire(self, t: float, w: float) -> bool:
+        return True
 
     def update(self, t: float, w: float) -> tuple[bool, float]:
         """Decide on sample at time t with candidate w; returns (fired, held u)."""
-        if self.t_last is None or self.should_fire(t, w):
-            self.u = w
-            self.t_last = t
-            self.count += 1
+        st = self.state
+        if not st[K.TR_STARTED] or self.should_fire(t, w):
+            st[K.TR_U] = w
+            st[K.TR_STARTED] = 1.0
+            st[K.TR_T_LAST] = t
+            st[K.TR_COUNT] += 1.0
             return True, w
         return False, self.u
 
@@ -54,23 +89,40 @@ class EventTrigger:
 class FixedThresholdTrigger(EventTrigger):
     """Eq. (12) with threshold m (transmitted units); m = 0 fires on every sample."""
 
+    kind = K.KIND_FIXED
+
     def __init__(self, m: float):
-        self.m = check_nonnegative('m', m)
+        self._m = check_nonnegative('m', m)
         super().__init__()
 
+    def _set_parameters(self) -> None:
+        self.state[K.TR_P1] = self._m
+
+    @property
+    def m(self) -> float:
+        """Threshold of eq. (12) (transmitted units); may change between samples."""
+        return self._m
+
+    @m.setter
+    def m(self, value: float) -> None:
+        self._m = check_nonnegative('m', value)
+        self._set_parameters()
+
     def should_fire(self, t: float, w: float) -> bool:
-        return self.m == 0.0 or abs(w - self.u) > self.m
+        m = self._m
+        return m == 0.0 or abs(w - self.u) > m
 
 
 class PeriodicTrigger(EventTrigger):
     """Fires on every sample."""
 
-    def should_fire(self, t: float, w: float) -> bool:
-        return True
+    kind = K.KIND_PERIODIC
 
 
 class RelativeAbsoluteTrigger(EventTrigger):
     """|w - u| >= gamma |u| + sigma, or t - t_k >= t_max (baseline, eq. 29)."""
+
+    kind = K.KIND_RELATIVE_ABSOLUTE
 
     def __init__(self, gamma: float, sigma: float, t_max: float):
         self.gamma = check_nonnegative('baseline_gamma', gamma)
@@ -78,8 +130,13 @@ class RelativeAbsoluteTrigger(EventTrigger):
         self.t_max = check_positive('baseline_t_max_s', t_max)
         super().__init__()
 
+    def _set_parameters(self) -> None:
+        self.state[K.TR_P1] = self.gamma
+        self.state[K.TR_P2] = self.sigma
+        self.state[K.TR_P3] = self.t_max
+
     def should_fire(self, t: float, w: float) -> bool:
-        return (
-            abs(w - self.u) >= self.gamma * abs(self.u) + self.sigma
-            or t - self.t_last >= self.t_max - _TIME_TOL
+        u = self.u
+        return abs(w - u) >= self.gamma * abs(u) + self.sigma or t - self.t_last >= (
+            self.t_max - _TIME_TOL
         )

@@ -1,0 +1,246 @@
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
+
+"""
+Compile the per-sample kernels with numba, with the compiled code cached on disk.
+
+Source text -- :mod:`.kernels` as it is, and the model-specific functions that :mod:`.codegen`
+generates from the sympy expressions -- is written once to a file named by its hash in the
+cache directory and imported from there; every function in it is compiled with
+``numba.njit(cache=True)``, so numba keeps the machine code beside that file and the next
+process loads it instead of compiling (seconds cold, a fraction of a second cached).
+
+**Where the cache goes.**  Not beside the installed package: a colcon install prefix (or a
+system site-packages) may not be writable.  It goes to ``$NT_EVENT_CONTROL_CACHE_DIR`` when
+set, else ``$XDG_CACHE_HOME/nt_event_control`` (``~/.cache/nt_event_control``), in a
+sub-directory per Python and numba version.  When that is not writable a private temporary
+directory is used for this process (compiled again next time) and a warning says so.
+
+**Without numba** (not installed, or ``NT_EVENT_CONTROL_JIT=0``) the core runs its reference
+Python path, which ``test/test_core_equality.py`` proves equal to the compiled one.
+"""
+
+from __future__ import annotations
+
+import atexit
+import hashlib
+import importlib.util
+import os
+import shutil
+import sys
+import tempfile
+import threading
+import warnings
+
+
+ENV_DISABLE = 'NT_EVENT_CONTROL_JIT'
+ENV_CACHE_DIR = 'NT_EVENT_CONTROL_CACHE_DIR'
+
+_lock = threading.RLock()
+_state: dict = {}
+
+
+class JitUnavailable(RuntimeError):
+    """The compiled path cannot be used here (the reason is the message)."""
+
+
+def _numba():
+    """The numba module, or None when it is missing or disabled."""
+    if 'numba' not in _state:
+        mod = None
+        if os.environ.get(ENV_DISABLE, '1').strip().lower() not in ('0', 'false', 'no', 'off'):
+            try:
+                import numba as mod  # noqa: PLC0415 - optional, heavy
+            except ImportError as exc:  # pragma: no cover - numba is a pinned dependency
+                _warn_once(f'numba is not importable ({exc}); running the reference Python path')
+                mod = None
+        _state['numba'] = mod
+    return _state['numba']
+
+
+def enabled() -> bool:
+    """Return whether the compiled path is available (numba importable, not disabled)."""
+    return _numba() is not None
+
+
+def wanted(compiled) -> bool:
+    """
+    Return whether an object should try the compiled path.
+
+    ``compiled``: None (default) -- when numba is available; True -- required (errors if not);
+    False -- the reference Python.
+    """
+    if compiled is False:
+        return False
+    if compiled and not enabled():
+        raise JitUnavailable(
+            f'compiled path requested but numba is not available (or {ENV_DISABLE}=0)'
+        )
+    return enabled()
+
+
+def attempt(build, compiled, what: str) -> bool:
+    """
+    Run ``build()`` (generate, compile, warm up); on failure fall back to the reference path.
+
+    Falling back warns once with the reason; with ``compiled=True`` it raises instead.
+    """
+    errors = (JitUnavailable, SyntaxError)
+    nb = _numba()
+    if nb is not None:
+        errors = errors + (nb.core.errors.NumbaError,)
+    try:
+        build()
+        return True
+    except errors as exc:
+        reason = ' '.join(f'{type(exc).__name__}: {exc}'.split())[:400]
+    if compiled:
+        raise JitUnavailable(f'{what}: {reason}')
+    _warn_once(f'{what}: compiled path unavailable, running the reference Python ({reason})')
+    return False
+
+
+def _warn_once(message: str) -> None:
+    seen = _state.setdefault('warned', set())
+    if message not in seen:
+        seen.add(message)
+        warnings.warn(message, RuntimeWarning, stacklevel=3)
+
+
+def _writable(path: str) -> bool:
+    try:
+        os.makedirs(path, exist_ok=True)
+        probe = tempfile.NamedTemporaryFile(dir=path, prefix='.probe-', delete=True)
+        probe.close()
+        return True
+    except OSError:
+        return False
+
+
+def cache_dir() -> str:
+    """Directory of the generated sources and numba's cache (see the module docstring)."""
+    with _lock:
+        if 'cache_dir' in _state:
+            return _state['cache_dir']
+        nb = _numba()
+        version = f'py{sys.version_info[0]}{sys.version_info[1]}-numba{nb.__version__ if nb else 0}'
+        base = os.environ.get(ENV_CACHE_DIR)
+        if not base:
+            xdg = os.environ.get('XDG_CACHE_HOME') or os.path.join(
+                os.path.expanduser('~'), '.cache'
+            )
+            base = os.path.join(xdg, 'nt_event_control')
+        path = os.path.join(base, version)
+        if not _writable(path):
+            tmp = tempfile.mkdtemp(prefix='nt_event_control-jit-')
+            atexit.register(shutil.rmtree, tmp, True)
+            _warn_once(
+                f'compiled-kernel cache {path} is not writable; using {tmp} for this process '
+                f'(kernels are compiled again next time; set {ENV_CACHE_DIR} to a writable '
+                'directory to keep them)'
+            )
+            path = tmp
+        _state['cache_dir'] = path
+        return path
+
+
+def _write_once(path: str, text: str) -> None:
+    """Create ``path`` with ``text`` atomically, unless it exists (concurrent processes agree)."""
+    if os.path.exists(path):
+        return
+    fd, tmp = tempfile.mkstemp(dir=os.path.dirname(path), prefix='.gen-', suffix='.py')
+    try:
+        with os.fdopen(fd, 'w', encoding='utf-8') as fh:
+            fh.write(text)
+        try:
+            os.link(tmp, path)  # fails if another process won the race: its file is the same
+        except FileExistsError:
+            pass
+        except OSError:  # no hard links here
+            if not os.path.exists(path):
+                os.replace(tmp, path)
+                tmp = None
+    finally:
+        if tmp is not None and os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def module_name(kind: str, source: str) -> str:
+    """Importable name of a generated module: its kind and the hash of its source."""
+    nb = _numba()
+    digest = hashlib.sha256(
+        f'{sys.version}\0{nb.__version__ if nb else ""}\0{source}'.encode()
+    ).hexdigest()[:20]
+    return f'ntec_{kind}_{digest}'
+
+
+HEADER = (
+    '# Generated by nt_event_control.core (jit.py, codegen.py) from the project source: do not\n'
+    '# edit. Named by the hash of its text; numba caches its machine code in __pycache__/.\n'
+)
+FOOTER = (
+    '\n\nimport numba as _numba\n'
+    'for _name in _JIT_FUNCTIONS:\n'
+    '    globals()[_name] = _numba.njit(cache=True, nogil=True, error_model="numpy")('
+    'globals()[_name])\n'
+)
+
+
+def load(kind: str, body: str, functions: list[str]):
+    """
+    Import the generated module whose text is ``body`` with ``functions`` compiled by numba.
+
+    Functions compile lazily (on first call) or are loaded from the disk cache.  Raises
+    :class:`JitUnavailable` without numba.
+    """
+    if not enabled():
+        raise JitUnavailable('numba is not available')
+    text = HEADER + body + f'\n\n_JIT_FUNCTIONS = {sorted(set(functions))!r}\n' + FOOTER
+    name = module_name(kind, text)
+    with _lock:
+        mod = sys.modules.get(name)
+        if mod is not None:
+            return mod
+        path = os.path.join(cache_dir(), name + '.py')
+        _write_once(path, text)
+        spec = importlib.util.spec_from_file_location(name, path)
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules[name] = mod
+        try:
+            spec.loader.exec_module(mod)
+        except BaseException:
+            del sys.modules[name]
+            raise
+        return mod
+
+
+def kernel_source(module) -> str:
+    """Source text of a kernel module of this package (its .py file must be installed)."""
+    path = getattr(module, '__file__', None)
+    if not path or not path.endswith('.py') or not os.path.exists(path):
+        raise JitUnavailable(f'the source of {module.__name__} is not installed')
+    with open(path, encoding='utf-8') as fh:
+        return fh.read()
+
+
+def generic_kernels():
+    """The compiled :mod:`.kernels` (one module for every model)."""
+    from . import kernels  # noqa: PLC0415
+
+    with _lock:
+        if 'generic' not in _state:
+            src = kernel_source(kernels)
+            names = [n for n, v in vars(kernels).items() if callable(v) and not n.startswith('_')]
+            _state['generic'] = load('kernels', src, names)
+        return _state['generic']
+
+
+def stats(module) -> dict:
+    """Numba cache hits and misses (compilations) of a generated module's functions so far."""
+    hits = misses = 0
+    for name in getattr(module, '_JIT_FUNCTIONS', ()):
+        st = getattr(getattr(module, name), 'stats', None)
+        if st is not None:
+            hits += sum(st.cache_hits.values())
+            misses += sum(st.cache_misses.values())
+    return {'kernels_from_cache': hits, 'kernels_compiled': misses}

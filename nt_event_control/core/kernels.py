@@ -1,0 +1,280 @@
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
+
+"""
+Per-sample kernels of the closed loop that do not depend on the model: compiled once by numba.
+
+Plain Python on float64 arrays, floats and tuples, in the subset numba compiles.  :mod:`.jit`
+compiles this file's source (cached on disk) and :mod:`.codegen` adds the model-specific kernels
+(f_i, steady states, observer bank, law, baseline) generated from the model's sympy expressions.
+The classes of the core call these functions once per sample -- in the offline simulator's loop,
+in the sweep and in the ROS nodes' callbacks alike -- and keep their state in the arrays laid out
+below, so a call allocates nothing.
+
+Each kernel repeats, operation for operation and in the same order, the reference Python of the
+class it serves (``trigger.py``, ``controller.py``, ``pmsm.py``, ``observer.py``), so both give
+the same doubles; ``test/test_core_equality.py`` checks that on every shipped configuration.
+"""
+
+import math
+
+
+# ---- trigger (trigger.py), eq. (12) and the baseline's eq. (29) ------------------------------
+# one float64 array per trigger:
+TR_KIND = 0  # KIND_FIXED, KIND_PERIODIC or KIND_RELATIVE_ABSOLUTE
+TR_P1 = 1  # m (fixed) or gamma (relative + absolute)
+TR_P2 = 2  # sigma (relative + absolute)
+TR_P3 = 3  # t_max [s] (relative + absolute)
+TR_U = 4  # held value u(t) = w(t_k), transmitted units
+TR_STARTED = 5  # 1.0 once the first sample fired
+TR_T_LAST = 6  # t_k [s]
+TR_COUNT = 7  # trigger instants so far
+TR_SIZE = 8
+KIND_FIXED = 0.0
+KIND_PERIODIC = 1.0
+KIND_RELATIVE_ABSOLUTE = 2.0
+TIME_TOL_S = 1e-9
+
+# ---- actuator stage (controller.py): saturation, non-finite guard --------------------------
+ST_LIMIT = 0  # |u| limit in transmitted units (inf: none)
+ST_SATURATED = 1  # clipped samples
+ST_NON_FINITE = 2  # samples whose candidate was NaN or infinite (never held, never sent)
+ST_SIZE = 3
+
+# ---- simulated PMSM (pmsm.py) ---------------------------------------------------------------
+PL_SPEED = 0  # omega [rad/s]
+PL_IQ = 1  # i_q [A]
+PL_THETA = 2  # rotor angle [rad]
+PL_TRIPPED = 3  # 1.0 once the over-current trip latched
+PL_TRIP_IQ = 4  # i_q that tripped it [A]
+PL_CLIPPED = 5  # samples whose u_q was clipped to the voltage limit
+PL_TRIP_TIME = 6  # sample instant at which the trip was seen [s] (NaN: not tripped)
+PL_SIZE = 7
+# coefficients: the 3 x 5 rows of [Ad | Bd] (inputs u_q, T_L), then:
+PC_LIMIT = 15  # V_dc / sqrt(3) [V]
+PC_TRIP = 16  # trip current [A] (inf: none)
+PC_KT = 17  # n_p psi_f [N m / A]
+PC_B = 18  # viscous damping [N m s / rad]
+PC_J = 19  # rotor inertia [kg m^2]
+PC_SPEED_NOISE = 20  # std of the speed sensor noise [rad/s]
+PC_CURRENT_NOISE = 21  # std of the current sensor noise [A]
+PC_SIZE = 22
+
+# ---- sensor noise: CPython's random.Random (Mersenne Twister MT19937) and its gauss() ------
+# state: int64[624] words + float64[3] = [index, 1.0 if a second normal is cached, that normal]
+MT_N = 624
+MT_M = 397
+MT_MATRIX_A = 0x9908B0DF
+MT_UPPER = 0x80000000
+MT_LOWER = 0x7FFFFFFF
+TWOPI = 2.0 * math.pi
+
+
+def trigger_should_fire(tr, t, w):
+    """Rule of the trigger kind in ``tr`` for candidate w at time t (the trigger has fired once)."""
+    kind = tr[TR_KIND]
+    if kind == KIND_FIXED:
+        m = tr[TR_P1]
+        return m == 0.0 or abs(w - tr[TR_U]) > m
+    if kind == KIND_PERIODIC:
+        return True
+    u = tr[TR_U]
+    return abs(w - u) >= tr[TR_P1] * abs(u) + tr[TR_P2] or t - tr[TR_T_LAST] >= (
+        tr[TR_P3] - TIME_TOL_S
+    )
+
+
+def trigger_update(tr, t, w):
+    """Decide on the sample at t with candidate w (eq. 12); True at a trigger instant."""
+    if tr[TR_STARTED] == 0.0 or trigger_should_fire(tr, t, w):
+        tr[TR_U] = w
+        tr[TR_STARTED] = 1.0
+        tr[TR_T_LAST] = t
+        tr[TR_COUNT] += 1.0
+        return True
+    return False
+
+
+def actuate(st, tr, t, w):
+    """
+    Saturate the candidate w, then trigger: (fired, held u, saturated w, clipped, non_finite).
+
+    A NaN or infinite candidate is a fault: it is counted, never held and never sent; the last
+    good command stays in force (before the first one: 0, and the next good sample fires).
+    """
+    if not math.isfinite(w):
+        st[ST_NON_FINITE] += 1.0
+        return False, tr[TR_U], w, False, True
+    lim = st[ST_LIMIT]
+    clipped = False
+    if w > lim:
+        w = lim
+        clipped = True
+    elif w < -lim:
+        w = -lim
+        clipped = True
+    if clipped:
+        st[ST_SATURATED] += 1.0
+    fired = trigger_update(tr, t, w)
+    return fired, tr[TR_U], w, clipped, False
+
+
+def zoh_channel_step(z, off, r, co, co_off, v, x, tmp):
+    """
+    One exact ZOH step of one channel's observer (eq. 4): z <- Ad z + Bd [v, x].
+
+    z[off:off+r] is the channel's state; row j of [Ad | Bd] is co[co_off + j (r + 2) + 0..r+1].
+    """
+    for j in range(r):
+        base = co_off + j * (r + 2)
+        acc = co[base] * z[off]
+        for k in range(1, r):
+            acc += co[base + k] * z[off + k]
+        tmp[j] = acc + co[base + r] * v + co[base + r + 1] * x
+    for j in range(r):
+        z[off + j] = tmp[j]
+
+
+def pmsm_state(pc, speed, i_q, omega_ref):
+    """X of eq. (31) from speed [rad/s] and i_q [A] at reference omega_ref [rad/s]."""
+    return omega_ref - speed, (-pc[PC_KT] * i_q + pc[PC_B] * omega_ref) / pc[PC_J]
+
+
+def pmsm_plant_step(pl, pc, u_q, load_torque_nm):
+    """Advance the PMSM one sample with u_q [V] and T_L [N m] held; returns the applied u_q."""
+    lim = pc[PC_LIMIT]
+    if pl[PL_TRIPPED] != 0.0:
+        u_q = 0.0
+    elif u_q > lim:
+        u_q = lim
+        pl[PL_CLIPPED] += 1.0
+    elif u_q < -lim:
+        u_q = -lim
+        pl[PL_CLIPPED] += 1.0
+    w = pl[PL_SPEED]
+    i = pl[PL_IQ]
+    th = pl[PL_THETA]
+    pl[PL_SPEED] = pc[0] * w + pc[1] * i + pc[3] * u_q + pc[4] * load_torque_nm
+    pl[PL_IQ] = pc[5] * w + pc[6] * i + pc[8] * u_q + pc[9] * load_torque_nm
+    pl[PL_THETA] = th + pc[10] * w + pc[11] * i + pc[13] * u_q + pc[14] * load_torque_nm
+    i = pl[PL_IQ]
+    trip = pc[PC_TRIP]
+    if (i > trip or i < -trip) and pl[PL_TRIPPED] == 0.0:
+        pl[PL_TRIPPED] = 1.0
+        pl[PL_TRIP_IQ] = i
+    return u_q
+
+
+def mt_next(mt, rs):
+    """Next 32-bit output of MT19937 (CPython's genrand_uint32)."""
+    i = int(rs[0])
+    if i >= MT_N:
+        for kk in range(MT_N - MT_M):
+            y = (mt[kk] & MT_UPPER) | (mt[kk + 1] & MT_LOWER)
+            mt[kk] = mt[kk + MT_M] ^ (y >> 1) ^ (MT_MATRIX_A if y & 1 else 0)
+        for kk in range(MT_N - MT_M, MT_N - 1):
+            y = (mt[kk] & MT_UPPER) | (mt[kk + 1] & MT_LOWER)
+            mt[kk] = mt[kk + MT_M - MT_N] ^ (y >> 1) ^ (MT_MATRIX_A if y & 1 else 0)
+        y = (mt[MT_N - 1] & MT_UPPER) | (mt[0] & MT_LOWER)
+        mt[MT_N - 1] = mt[MT_M - 1] ^ (y >> 1) ^ (MT_MATRIX_A if y & 1 else 0)
+        i = 0
+    y = mt[i]
+    rs[0] = i + 1
+    y ^= y >> 11
+    y ^= (y << 7) & 0x9D2C5680
+    y ^= (y << 15) & 0xEFC60000
+    y ^= y >> 18
+    return y
+
+
+def rng_random(mt, rs):
+    """random.Random.random(): a double in [0, 1) from two 32-bit outputs."""
+    a = mt_next(mt, rs) >> 5
+    b = mt_next(mt, rs) >> 6
+    return (a * 67108864.0 + b) * (1.0 / 9007199254740992.0)
+
+
+def rng_gauss(mt, rs, mu, sigma):
+    """random.Random.gauss(mu, sigma), with its cached second normal."""
+    if rs[1] != 0.0:
+        z = rs[2]
+        rs[1] = 0.0
+    else:
+        x2pi = rng_random(mt, rs) * TWOPI
+        g2rad = math.sqrt(-2.0 * math.log(1.0 - rng_random(mt, rs)))
+        z = math.cos(x2pi) * g2rad
+        rs[2] = math.sin(x2pi) * g2rad
+        rs[1] = 1.0
+    return mu + z * sigma
+
+
+def pmsm_measure(pl, pc, mt, rs):
+    """(speed [rad/s], i_q [A]) as the sensors see them: true values plus seeded noise."""
+    sn = pc[PC_SPEED_NOISE]
+    cn = pc[PC_CURRENT_NOISE]
+    if sn != 0.0 or cn != 0.0:
+        speed = pl[PL_SPEED] + rng_gauss(mt, rs, 0.0, sn)
+        i_q = pl[PL_IQ] + rng_gauss(mt, rs, 0.0, cn)
+        return speed, i_q
+    return pl[PL_SPEED], pl[PL_IQ]
+
+
+def schedule_index(times, idx, t):
+    """Index of the piece of a schedule in force at t, from the index at an earlier time."""
+    while idx + 1 < times.shape[0] and times[idx + 1] <= t + 1e-12:
+        idx += 1
+    return idx
+
+
+# ---- baseline (baseline.py): command-filtered backstepping, ref. [17] -----------------------
+# coefficients bc = [n, dt, 1/b, k_1..k_n, w_1..w_(n-1), 1 - exp(-w_i dt) for i < n]
+# state bs = [1.0 before the first sample, x_(2,c)..x_(n,c), xi_1..xi_(n-1), alpha_1..alpha_(n-1)]
+
+
+def baseline_candidate(bc, bs, fv, x, yr0, yr1):
+    """
+    The baseline's u / b for state x, f values fv and y_r, y_r'; advances filters and xi.
+
+    Operation for operation :meth:`.baseline.CommandFilteredBackstepping.step`.
+    """
+    n = int(bc[0])
+    m = n - 1
+    dt = bc[1]
+    k_at = 3
+    bw_at = 3 + n
+    dec_at = 3 + n + m
+    xc_at = 1
+    xi_at = 1 + m
+    al_at = 1 + 2 * m
+    first = bs[0] != 0.0
+    bs[0] = 0.0
+    xc = yr0
+    xcd = yr1
+    v_prev = 0.0
+    u_paper = 0.0
+    for i in range(n):
+        z = x[i] - xc
+        a = -bc[k_at + i] * z + xcd - fv[i] - v_prev
+        if i == n - 1:
+            u_paper = a
+            break
+        bs[al_at + i] = a
+        v_prev = z - bs[xi_at + i]
+        if first:
+            bs[xc_at + i] = a
+        xc = bs[xc_at + i]
+        xcd = bc[bw_at + i] * (a - xc)
+    for i in range(m):
+        old = bs[xc_at + i]
+        al = bs[al_at + i]
+        bs[xc_at + i] = old + bc[dec_at + i] * (al - old)
+        nxt = bs[xi_at + i + 1] if i + 1 < m else 0.0
+        bs[xi_at + i] += dt * (-bc[k_at + i] * bs[xi_at + i] + nxt + (old - al))
+    return u_paper * bc[2]
+
+
+def baseline_reset(bc, bs):
+    """Forget the filters and the compensation states (the next sample starts them afresh)."""
+    bs[0] = 1.0
+    for i in range(1, bs.shape[0]):
+        bs[i] = 0.0
