@@ -132,9 +132,10 @@ class Generated:
         self.consts = np.array(consts, dtype=float) if consts else np.zeros(1)
 
 
-def _compile(kind: str, parts: list[str], functions: list[str], imports: list) -> object:
+def _compile(kind: str, parts: list[str], functions: list[str], imports: list, entry_points):
     head = _PRELUDE + ''.join(f'from {m.__name__} import *\n' for m in imports)
-    return jit.load(kind, head + '\n\n' + '\n\n\n'.join(parts) + '\n', functions)
+    body = head + '\n\n' + '\n\n\n'.join(parts) + '\n'
+    return jit.load(kind, body, functions, entry_points)
 
 
 # ---------------------------------------------------------------- f and the observer bank
@@ -165,7 +166,9 @@ def _observer_kernels(model) -> Generated:
         if argnames != xs + exo:
             raise CodegenError(f'f_{i + 1}: unexpected arguments {argnames}')
         parts.append(
-            _function(f'f_{i + 1}', ['_mc', '_x', '_exo'], _unpack(argnames, sources), fn, consts, '_mc')
+            _function(
+                f'f_{i + 1}', ['_mc', '_x', '_exo'], _unpack(argnames, sources), fn, consts, '_mc'
+            )
         )
         funcs.append(f'f_{i + 1}')
     parts.append(
@@ -204,7 +207,8 @@ def _observer_kernels(model) -> Generated:
         '    return res'
     )
     funcs += ['f_values', 'bank_reset', 'bank_step', 'baseline_step']
-    return Generated(_compile('f', parts, funcs, [jit.generic_kernels()]), consts)
+    entry = ('bank_step', 'baseline_step')
+    return Generated(_compile('f', parts, funcs, [jit.generic_kernels()], entry), consts)
 
 
 # ---------------------------------------------------------------- steady states, law, controller
@@ -249,7 +253,11 @@ def _control_kernels(steady_state) -> Generated:
             f'    acc += _lc[{3 + j}] * e',
             f'    s += _lc[{3 + n + j}] * e',
         ]
-    law += ['    if _lc[1] != 0.0:', '        acc -= _lc[1] * math.tanh(s)', '    return acc * _lc[2]']
+    law += [
+        '    if _lc[1] != 0.0:',
+        '        acc -= _lc[1] * math.tanh(s)',
+        '    return acc * _lc[2]',
+    ]
     parts.append('\n'.join(law))
     parts.append(
         'def controller_step(_mc, _lc, _st, _tr, _xs, _t, _x, _yr, _est, _exo):\n'
@@ -257,7 +265,8 @@ def _control_kernels(steady_state) -> Generated:
         '    return actuate(_st, _tr, _t, law_w(_lc, _x, _xs))'
     )
     funcs = ['steady_state', 'law_w', 'controller_step']
-    return Generated(_compile('control', parts, funcs, [jit.generic_kernels()]), consts)
+    entry = ('controller_step',)
+    return Generated(_compile('control', parts, funcs, [jit.generic_kernels()], entry), consts)
 
 
 # ---------------------------------------------------------------- scenario: reference, plant, loops
@@ -306,7 +315,8 @@ def scenario_kernels(f_kernels: Generated, control, reference=None, plant=None):
     funcs = ['reference_derivs', 'disturbance'] + list(loops.FUNCTIONS)
     if control is None:
         funcs.append('controller_step')
-    return Generated(_compile('scenario', parts, funcs, imports), consts)
+    entry = loops.ENTRY_POINTS
+    return Generated(_compile('scenario', parts, funcs, imports, entry), consts)
 
 
 def loops_source() -> str:
@@ -319,7 +329,8 @@ def loops_source() -> str:
         if isinstance(node, ast.FunctionDef) and node.name in loops.GENERATED:
             continue
         if isinstance(node, ast.Assign) and any(
-            isinstance(t, ast.Name) and t.id in ('FUNCTIONS', 'GENERATED') for t in node.targets
+            isinstance(t, ast.Name) and t.id in ('FUNCTIONS', 'GENERATED', 'ENTRY_POINTS')
+            for t in node.targets
         ):
             continue
         if isinstance(node, ast.Expr) and isinstance(node.value, ast.Constant):

@@ -19,6 +19,9 @@ the same doubles; ``test/test_core_equality.py`` checks that on every shipped co
 import math
 
 
+# called from Python once per sample (the others are inlined into their compiled callers)
+ENTRY_POINTS = ('pmsm_measure', 'pmsm_plant_step')
+
 # ---- trigger (trigger.py), eq. (12) and the baseline's eq. (29) ------------------------------
 # one float64 array per trigger:
 TR_KIND = 0  # KIND_FIXED, KIND_PERIODIC or KIND_RELATIVE_ABSOLUTE

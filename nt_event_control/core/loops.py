@@ -27,6 +27,8 @@ from .kernels import schedule_index
 
 # compiled by codegen.scenario_kernels
 FUNCTIONS = ('decide', 'record', 'sf_rhs', 'sf_plant_step', 'loop_pmsm', 'loop_sf')
+# called from Python (not inlined)
+ENTRY_POINTS = ('loop_pmsm', 'loop_sf')
 # provided by the generated modules (stand-ins here name them for the reader and the linter)
 GENERATED = (
     'bank_reset',
@@ -38,7 +40,7 @@ GENERATED = (
     'disturbance',
 )
 
-# per-sample record: one row per sample of these columns (the rest of the Trace is optional)
+# per-sample record: rec[column, sample] for these columns (the rest of the Trace is optional)
 REC_Y = 0  # x_1
 REC_Y_REF = 1  # y_r
 REC_W = 2  # candidate after saturation (transmitted units)
@@ -95,10 +97,10 @@ def decide(kind, mc, cc, lc, bc, bs, fv, st, tr, xs, t, x, yr, est, exo):
 
 def record(k, rec, full, rec_x, rec_e, rec_xs, rec_fired, rec_sat, x, est, xs, yr0, dec):
     fired, u, w, clipped, non_finite = dec
-    rec[k, REC_Y] = x[0]
-    rec[k, REC_Y_REF] = yr0
-    rec[k, REC_W] = w
-    rec[k, REC_U] = u
+    rec[REC_Y, k] = x[0]
+    rec[REC_Y_REF, k] = yr0
+    rec[REC_W, k] = w
+    rec[REC_U, k] = u
     rec_fired[k] = fired
     rec_sat[k] = clipped
     if full:
@@ -140,16 +142,16 @@ def loop_pmsm(
             bank_step(mc, oc, z, est, otmp, x0p, b * u_prev, obs_exo)
         dec = decide(kind, mc, cc, lc, bc, bs, fv, st, tr, xs, t, x, yr, est, exo)
         record(k, rec, full, rec_x, rec_e, rec_xs, rec_fired, rec_sat, x, est, xs, yr[0], dec)
-        rec[k, REC_SPEED] = speed
-        rec[k, REC_I_Q] = i_q
-        rec[k, REC_W_REF] = w_ref
+        rec[REC_SPEED, k] = speed
+        rec[REC_I_Q, k] = i_q
+        rec[REC_W_REF, k] = w_ref
         li = schedule_index(load_t, li, t)
         tl = load_v[li]
         u_prev = pmsm_plant_step(pl, pc, dec[1], tl)
         if pl[PL_TRIPPED] != 0.0 and math.isnan(pl[PL_TRIP_TIME]):
             pl[PL_TRIP_TIME] = t + dt
-        rec[k, REC_LOAD] = tl
-        rec[k, REC_U_APPLIED] = u_prev
+        rec[REC_LOAD, k] = tl
+        rec[REC_U_APPLIED, k] = u_prev
         x0p = x0
     lp[LP_REF] = ri
     lp[LP_LOAD] = li
@@ -212,7 +214,7 @@ def loop_sf(
     """Samples k0..k1-1 of a strict-feedback loop (eq. 1) with a simulated plant."""
     n = ps.shape[0] - 1
     u_prev = lp[LP_U_PREV]
-    x0p = lp[LP_X0:LP_X0 + n]
+    x0p = lp[LP_X0 : LP_X0 + n]
     x = ps[1:]
     for k in range(k0, k1):
         t = k / fs

@@ -197,7 +197,9 @@ class PMSMPlant:
         a = np.array([[-b / j, kt / j, 0.0], [-kt / ls, -rs / ls, 0.0], [1.0, 0.0, 0.0]])
         bm = np.array([[0.0, -1.0 / j], [1.0 / ls, 0.0], [0.0, 0.0]])
         ad, bd = zoh_discretize(a, bm, dt)
-        self._rows = tuple(tuple(float(v) for v in ad[r]) + tuple(float(v) for v in bd[r]) for r in range(3))
+        self._rows = tuple(
+            tuple(float(v) for v in ad[r]) + tuple(float(v) for v in bd[r]) for r in range(3)
+        )
         self.voltage_limit = p.voltage_limit_v
         self.speed_noise = check_nonnegative('speed_noise_rpm', speed_noise_rad_s)
         self.current_noise = check_nonnegative('current_noise_a', current_noise_a)

@@ -324,7 +324,7 @@ def _run_compiled(loop, gen_f, gen_c, scen, params, n_samples, progress, full) -
     is_pmsm = params['model'] == 'pmsm'
     baseline = isinstance(ctrl, CommandFilteredBackstepping)
     rows = n_samples if full else 0
-    rec = np.empty((n_samples, loops.REC_SIZE))
+    rec = np.empty((loops.REC_SIZE, n_samples))
     rec_x = np.empty((rows, n))
     rec_xs = np.empty((rows, 0 if baseline else n))
     rec_e = np.empty((rows, bank.size))
@@ -403,11 +403,11 @@ def _run_compiled(loop, gen_f, gen_c, scen, params, n_samples, progress, full) -
     pm = {}
     if is_pmsm:
         pm = {
-            'speed': rec[:, loops.REC_SPEED].copy(),
-            'w_ref': rec[:, loops.REC_W_REF].copy(),
-            'i_q_a': rec[:, loops.REC_I_Q].copy(),
-            'u_q_applied_v': rec[:, loops.REC_U_APPLIED].copy(),
-            'load_torque_nm': rec[:, loops.REC_LOAD].copy(),
+            'speed': rec[loops.REC_SPEED],
+            'w_ref': rec[loops.REC_W_REF],
+            'i_q_a': rec[loops.REC_I_Q],
+            'u_q_applied_v': rec[loops.REC_U_APPLIED],
+            'load_torque_nm': rec[loops.REC_LOAD],
         }
     if baseline:
         rec_xs = np.full((rows, n), np.nan)
@@ -416,13 +416,13 @@ def _run_compiled(loop, gen_f, gen_c, scen, params, n_samples, progress, full) -
     return _trace(
         loop,
         params,
-        rec[:, loops.REC_Y].copy(),
-        rec[:, loops.REC_Y_REF].copy(),
+        rec[loops.REC_Y],
+        rec[loops.REC_Y_REF],
         rec_x if full else np.empty((n_samples, 0)),
         rec_xs if full else np.empty((n_samples, 0)),
         rec_e if full else np.empty((n_samples, 0)),
-        rec[:, loops.REC_W].copy(),
-        rec[:, loops.REC_U].copy(),
+        rec[loops.REC_W],
+        rec[loops.REC_U],
         rec_fired,
         rec_sat,
         pm,
