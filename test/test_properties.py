@@ -26,6 +26,7 @@ from hypothesis import given
 from hypothesis import HealthCheck
 from hypothesis import settings
 from hypothesis import strategies as st
+from nt_event_control.core import jit
 from nt_event_control.core.control_law import NonRecursiveLaw
 from nt_event_control.core.controller import EventTriggeredController
 from nt_event_control.core.errors import ParameterError
@@ -276,7 +277,11 @@ def test_valid_parameters_give_finite_w_and_the_trigger_semantics_of_eq12(s):
     resid = np.abs(a.T @ law.P + law.P @ a + np.eye(n)).max()
     assert resid <= 1e-8 * (1.0 + np.abs(a).max() * np.abs(law.P).max()), resid
     ctrl = EventTriggeredController(
-        steady_state(s['f'], s['disturbed']), law, FixedThresholdTrigger(s['m']), model.u_limit
+        steady_state(s['f'], s['disturbed']),
+        law,
+        FixedThresholdTrigger(s['m']),
+        model.u_limit,
+        compiled=False,  # every example is a new model; the compiled path: the test below
     )
     limit = model.u_limit
     u_prev, fired, clipped = None, 0, 0
@@ -314,6 +319,58 @@ def test_valid_parameters_give_finite_w_and_the_trigger_semantics_of_eq12(s):
         clipped += dec.saturated
         assert ctrl.trigger_count == fired and ctrl.saturation_count == clipped
         u_prev = dec.u
+
+
+@pytest.mark.skipif(not jit.enabled(), reason='numba not available')
+@settings(max_examples=6, derandomize=True, **PROPS)
+@given(valid_setups())
+def test_compiled_controller_equals_reference_on_random_models(s):
+    """
+    Random models, laws and samples: the compiled step decides as the reference does.
+
+    Few examples, the same ones every run: each is a new model, so a new compilation
+    (seconds), which the disk cache then keeps.  Values agree within
+    1e-9 of their size; a decision is compared unless the candidate sits within that
+    tolerance of the threshold (a last-bit difference may then legitimately decide otherwise).
+    """
+    model = StrictFeedbackModel(
+        name='prop', f=list(s['f']), disturbed=list(s['disturbed']), input_gain=s['b'],
+        u_limit=s['u_limit'],
+    )  # fmt: skip
+    ctrls = []
+    for compiled in (False, True):
+        law = NonRecursiveLaw(s['L'], s['K'], None, s['epsilon'], s['m'], s['m_bar'], s['b'])
+        ss = SteadyState(
+            StrictFeedbackModel(name='prop', f=list(s['f']), disturbed=list(s['disturbed']))
+        )
+        ctrls.append(
+            EventTriggeredController(
+                ss, law, FixedThresholdTrigger(s['m']), model.u_limit, compiled=compiled
+            )
+        )
+    ref, comp = ctrls
+    assert comp.compiled and not ref.compiled
+    x = yr = est = None
+    for k, sample in enumerate(s['samples']):
+        if sample[0] == 'new':
+            _, x, yr, est = sample
+        elif sample[0] == 'nudge':
+            x = [xi + d for xi, d in zip(x, sample[1])]
+        elif sample[0] == 'reset':
+            ref.reset()
+            comp.reset()
+        held = ref.trigger.u if ref.trigger.t_last is not None else None
+        a = ref.step(1e-3 * k, x, yr, est)
+        b = comp.step(1e-3 * k, x, yr, est)
+        size = 1e-9 * max(1.0, abs(a.w))
+        assert abs(a.w - b.w) <= size, (a, b)
+        assert np.allclose(ref.last_xstar, comp.last_xstar, rtol=1e-9, atol=1e-9)
+        if held is not None and abs(abs(a.w - held) - s['m']) <= 2 * size:
+            return  # knife-edge: the paths may part here
+        assert (a.fired, a.saturated) == (b.fired, b.saturated)
+        assert abs(a.u - b.u) <= size
+        assert ref.trigger_count == comp.trigger_count
+        assert ref.saturation_count == comp.saturation_count
 
 
 @settings(max_examples=150, **PROPS)

@@ -101,6 +101,7 @@ def simulate(
     loop: ClosedLoop | None = None,
     compiled=None,
     record: str = RECORD_FULL,
+    stepwise: bool = False,
 ) -> Trace:
     """
     Run the closed loop described by a resolved parameter dict (or a prebuilt ``loop``).
@@ -109,7 +110,8 @@ def simulate(
     call (:mod:`.loops`, in chunks when ``progress`` is given); otherwise the loop below calls
     the objects once per sample, as the nodes do.  ``record``: ``'full'`` (every column of
     :class:`Trace`) or ``'metrics'`` (what :func:`.metrics.summarize` reads: ``x``,
-    ``xstar`` and ``estimates`` are then empty, shape (samples, 0)).
+    ``xstar`` and ``estimates`` are then empty, shape (samples, 0)).  ``stepwise``: call the
+    objects once per sample even when they are compiled (the nodes' path; slower).
     """
     if record not in (RECORD_FULL, RECORD_METRICS):
         raise ValueError(f'record must be {RECORD_FULL!r} or {RECORD_METRICS!r}, got {record!r}')
@@ -117,7 +119,7 @@ def simulate(
     dt = sample_period(params)
     duration = params['duration_s'] if duration_s is None else duration_s
     n_samples = int(round(duration / dt)) + 1
-    runner = _compiled_runner(loop) if compiled is not False else None
+    runner = _compiled_runner(loop) if compiled is not False and not stepwise else None
     with gc_paused():
         if runner is not None:
             return runner(params, n_samples, progress, record == RECORD_FULL)

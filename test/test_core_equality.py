@@ -1,0 +1,287 @@
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
+
+"""
+The compiled per-sample path equals the reference Python path.
+
+On every shipped configuration (and the baseline) the whole compiled run, and the per-sample
+compiled calls the nodes make, give the reference's trigger instants exactly and its values
+within 1e-9 (relative to the value's size; in practice they are the same doubles).
+"""
+
+import math
+import os
+import random
+import subprocess
+import sys
+
+from conftest import load
+from conftest import ROOT
+from nt_event_control.core import jit
+from nt_event_control.core import kernels
+from nt_event_control.core.build import build_controller
+from nt_event_control.core.build import build_model
+from nt_event_control.core.build import build_observer
+from nt_event_control.core.build import build_plant
+from nt_event_control.core.simulator import build_loop
+from nt_event_control.core.simulator import simulate
+import numpy as np
+import pytest
+
+
+pytestmark = pytest.mark.skipif(not jit.enabled(), reason='numba not available')
+
+CASES = {
+    'pmsm': ('pmsm.yaml', {}),
+    'pmsm_paper_literal': ('pmsm_paper_literal.yaml', {}),
+    'robot_arm': ('robot_arm.yaml', {}),
+    'robot_arm_baseline': ('robot_arm.yaml', {'controller_type': 'baseline'}),
+}
+FIELDS = ('y', 'y_ref', 'x', 'xstar', 'estimates', 'w', 'u')
+
+
+def assert_traces_equal(ref, got):
+    """Trigger instants identical; every value within 1e-9 of the reference (relative)."""
+    assert np.array_equal(ref.fired, got.fired)
+    assert np.array_equal(ref.saturated, got.saturated)
+    assert ref.meta['trigger_count'] == got.meta['trigger_count'] == int(ref.fired.sum())
+    pairs = [(f, getattr(ref, f), getattr(got, f)) for f in FIELDS]
+    pairs += [(k, v, got.signals[k]) for k, v in ref.signals.items()]
+    assert set(ref.signals) == set(got.signals)
+    for name, a, b in pairs:
+        assert a.shape == b.shape, name
+        both_nan = np.isnan(a) & np.isnan(b)
+        err = np.abs(np.where(both_nan, 0.0, a) - np.where(both_nan, 0.0, b))
+        size = np.maximum(1.0, np.abs(np.where(both_nan, 0.0, a)))
+        assert np.all(err <= 1e-9 * size), (name, float(err.max()))
+
+
+@pytest.fixture(scope='module')
+def runs():
+    out = {}
+    for name, (cfg, ov) in CASES.items():
+        p = load(cfg, **ov)
+        out[name] = (p, simulate(p, compiled=False), simulate(p))
+    return out
+
+
+@pytest.mark.parametrize('case', list(CASES))
+def test_compiled_run_equals_reference_run(runs, case):
+    p, ref, got = runs[case]
+    assert ref.meta['compiled'] is False and got.meta['compiled'] is True
+    assert_traces_equal(ref, got)
+
+
+def test_shipped_numbers_are_unchanged(runs):
+    """The main job's figures (README): 85,748 triggers and a 341.8 rpm dip on pmsm.yaml."""
+    from nt_event_control.core.metrics import summarize
+
+    p, _, got = runs['pmsm']
+    m = summarize(got, p['metrics_transient_s'], p['metrics_recovery_band_rpm'])
+    assert m['triggers'] == 85748
+    assert round(m['speed_dip_rpm'], 1) == 341.8
+    assert [runs[c][2].meta['trigger_count'] for c in ('robot_arm', 'robot_arm_baseline')] == [
+        187,
+        216,
+    ]
+
+
+@pytest.mark.parametrize('case', ['pmsm', 'robot_arm', 'robot_arm_baseline'])
+def test_per_sample_compiled_objects_equal_reference_objects(case):
+    """The nodes' path: one compiled call per part per sample, driven from Python."""
+    cfg, ov = CASES[case]
+    p = load(cfg, duration_s=0.5 if cfg == 'pmsm.yaml' else 5.0, **ov)
+    ref = simulate(p, compiled=False)
+    loop = build_loop(p)
+    assert loop.observer.compiled and loop.controller.compiled
+    got = simulate(p, loop=loop, stepwise=True)
+    assert got.meta['compiled'] is False  # the per-sample loop ran, with compiled objects
+    assert_traces_equal(ref, got)
+
+
+def test_live_retuning_applies_the_same_in_both_paths():
+    """The controller node swaps the law and trigger.m between samples; both paths follow."""
+    p = load('pmsm.yaml', duration_s=0.2)
+    traces = []
+    for compiled in (False, True):
+        loop = build_loop(p, compiled=compiled)
+        model, plant, bank, ctrl, ref = (
+            loop.model,
+            loop.plant,
+            loop.observer,
+            loop.controller,
+            loop.reference,
+        )
+        from nt_event_control.core.build import build_law
+        from nt_event_control.core.build import pmsm_parameters
+
+        state = pmsm_parameters(p).state
+        us, fired, est = [], [], []
+        x0p = None
+        u_prev = 0.0
+        for k in range(4001):
+            if k == 2000:
+                ctrl.law = build_law(dict(p, m=0.4, epsilon=100.0), model)
+                ctrl.trigger.m = 0.4
+            if k == 3000:
+                bank.observers[0].z = [bank.observers[0].z[0], 5.0, 7.0]
+                assert bank.estimates[:2] == [5.0, 7.0]  # what the node carries over
+            t = k / p['sample_rate_hz']
+            exo = ref.exo(t)
+            s, i = plant.measure()
+            x, x0 = state(s, i, exo[0]), state(s, i, 0.0)
+            if x0p is None:
+                bank.reset(x0)
+            else:
+                bank.step(x0p, model.input_gain * u_prev, (0.0,))
+            e = bank.estimates
+            dec = ctrl.step(t, x, ref.derivatives(t), e, exo)
+            u_prev, _ = plant.advance(dec.u, t)
+            x0p = x0
+            us.append(dec.u)
+            fired.append(dec.fired)
+            est.append(e)
+        traces.append((np.array(us), np.array(fired), np.array(est)))
+    (u0, f0, e0), (u1, f1, e1) = traces
+    assert np.array_equal(f0, f1) and f0[2000:3000].sum() < f0[1000:2000].sum()
+    assert np.allclose(u0, u1, rtol=1e-9, atol=1e-9)
+    assert np.allclose(e0, e1, rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize('seed', [0, 1, 12345, 2**40 + 3, -7])
+def test_compiled_noise_is_cpythons_random_gauss(seed):
+    """The plant's sensor noise: the kernel's MT19937 + gauss draw random.Random's numbers."""
+    p = load('pmsm.yaml', noise_seed=seed)
+    plant = build_plant(p)
+    assert plant.compiled
+    mod = jit.generic_kernels()
+    words, rs = plant.rng_words.copy(), plant.rng_state.copy()
+    rng = random.Random(seed)
+    for k in range(5000):
+        sigma = 1.0 + k % 3
+        assert mod.rng_gauss(words, rs, 0.0, sigma) == rng.gauss(0.0, sigma)
+    ref = build_plant(p, compiled=False)
+    for _ in range(2000):
+        assert plant.measure() == ref.measure()
+
+
+def _pmsm_controller(compiled, **ov):
+    p = load('pmsm.yaml', **ov)
+    return build_controller(p, build_model(p), compiled=compiled)
+
+
+@pytest.mark.parametrize('bad', [1e308, -1e308, math.nan, math.inf])
+@pytest.mark.parametrize('compiled', [False, True])
+def test_non_finite_candidate_is_a_fault_never_held_or_sent(compiled, bad):
+    """Estimates of +-1e308, NaN or inf: no trigger, last good command kept, counted."""
+    ctrl = _pmsm_controller(compiled)
+    assert ctrl.compiled is compiled
+    x, yr, exo = (5.0, -200.0), (0.0, 0.0, 0.0), (52.36,)
+    first = ctrl.step(0.0, x, yr, [0.0, 0.0, 0.0], exo)
+    assert first.fired and math.isfinite(first.u)
+    for k in range(1, 4):
+        dec = ctrl.step(k * 5e-5, x, yr, [bad, -bad, bad], exo)
+        assert dec.non_finite and not dec.fired and not dec.saturated
+        assert dec.u == first.u  # the last good command stays in force
+        assert ctrl.non_finite_count == k and ctrl.trigger_count == 1
+        assert ctrl.trigger.u == first.u
+    ok = ctrl.step(4 * 5e-5, (50.0, -2.0e5), yr, [0.0, 0.0, 0.0], exo)
+    assert not ok.non_finite and math.isfinite(ok.u)
+    assert ok.fired and abs(ok.w - first.u) > 0.2  # eq. (12) as before the fault
+    assert ctrl.non_finite_count == 3 and ctrl.trigger_count == 2
+
+
+@pytest.mark.parametrize('compiled', [False, True])
+def test_non_finite_first_candidate_holds_zero_and_the_next_good_sample_fires(compiled):
+    ctrl = _pmsm_controller(compiled)
+    dec = ctrl.step(0.0, (math.nan, 0.0), (0.0, 0.0, 0.0), [0.0] * 3, (0.0,))
+    assert dec.non_finite and not dec.fired and dec.u == 0.0 and ctrl.trigger_count == 0
+    dec = ctrl.step(5e-5, (1.0, 0.0), (0.0, 0.0, 0.0), [0.0] * 3, (0.0,))
+    assert dec.fired and math.isfinite(dec.u) and ctrl.trigger_count == 1
+
+
+@pytest.mark.parametrize('compiled', [False, True])
+def test_non_finite_baseline_candidate_resets_its_filters(compiled):
+    p = load('robot_arm.yaml', controller_type='baseline')
+    ctrl = build_controller(p, build_model(p), compiled=compiled)
+    fresh = build_controller(p, build_model(p), compiled=compiled)
+    yr = (0.5, 0.1, 0.0, 0.0)
+    for k in range(5):
+        ctrl.step(k * 1e-3, (1.0, 0.5, 0.2), yr)
+    held = ctrl.trigger.u
+    dec = ctrl.step(5e-3, (math.nan, 0.5, 0.2), yr)
+    assert dec.non_finite and not dec.fired and dec.u == held and ctrl.non_finite_count == 1
+    # the filters restarted: the next sample computes what a fresh controller computes
+    a = ctrl.step(6e-3, (1.0, 0.5, 0.2), yr)
+    b = fresh.step(6e-3, (1.0, 0.5, 0.2), yr)
+    assert a.w == b.w
+
+
+def test_observer_bank_state_is_shared_with_its_channel_observers():
+    p = load('pmsm.yaml')
+    bank = build_observer(p)
+    assert bank.compiled
+    bank.reset((1.0, 2.0))
+    assert bank.estimates == [0.0, 0.0, 0.0] and bank.observers[1].z == [2.0, 0.0]
+    bank.observers[0].z = [1.0, 5.0, 7.0]
+    assert bank.estimates == [5.0, 7.0, 0.0]
+    ref = build_observer(p, compiled=False)
+    ref.reset((1.0, 2.0))
+    ref.observers[0].z = [1.0, 5.0, 7.0]
+    for k in range(50):
+        x = (1.0 + 0.01 * k, 2.0 - 0.02 * k)
+        bank.step(x, 3.0e5, (0.0,))
+        ref.step(list(x), 3.0e5, [0.0])
+    assert bank.estimates == ref.estimates
+
+
+def _env(**extra):
+    env = dict(os.environ, PYTHONPATH=ROOT + os.pathsep + os.environ.get('PYTHONPATH', ''))
+    env.update(extra)
+    return env
+
+
+SHORT_RUN = (
+    'from nt_event_control.core.params import read_params_file, resolve\n'
+    'from nt_event_control.core.simulator import simulate\n'
+    'import sys\n'
+    "p = resolve(read_params_file(sys.argv[1]), {'duration_s': 0.05})\n"
+    'tr = simulate(p)\n'
+    "print(tr.meta['compiled'], int(tr.fired.sum()), repr(float(tr.u[-1])))\n"
+)
+
+
+def test_without_numba_the_reference_path_runs_and_gives_the_same_run():
+    cfg = os.path.join(ROOT, 'config', 'pmsm.yaml')
+    on = subprocess.run(
+        [sys.executable, '-c', SHORT_RUN, cfg], env=_env(), capture_output=True, text=True
+    )
+    off = subprocess.run(
+        [sys.executable, '-c', SHORT_RUN, cfg],
+        env=_env(NT_EVENT_CONTROL_JIT='0'),
+        capture_output=True,
+        text=True,
+    )
+    assert on.returncode == 0 and off.returncode == 0, (on.stderr, off.stderr)
+    c_on, n_on, u_on = on.stdout.split()
+    c_off, n_off, u_off = off.stdout.split()
+    assert (c_on, c_off) == ('True', 'False')
+    assert n_on == n_off and u_on == u_off
+
+
+def test_unwritable_cache_directory_falls_back_to_a_private_one_with_a_warning():
+    cfg = os.path.join(ROOT, 'config', 'pmsm.yaml')
+    res = subprocess.run(
+        [sys.executable, '-W', 'always', '-c', SHORT_RUN, cfg],
+        env=_env(NT_EVENT_CONTROL_CACHE_DIR='/proc/nt_event_control_cache'),
+        capture_output=True,
+        text=True,
+    )
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.split()[0] == 'True'
+    assert 'is not writable' in res.stderr and 'NT_EVENT_CONTROL_CACHE_DIR' in res.stderr
+
+
+def test_kernel_layout_constants_are_consistent():
+    assert kernels.TR_SIZE == 8 and kernels.ST_SIZE == 3
+    assert kernels.PC_SIZE == kernels.PC_CURRENT_NOISE + 1 and kernels.PL_SIZE == 7
