@@ -5,12 +5,15 @@ r"""
 Offline closed-loop simulation (no ROS).
 
     python -m nt_event_control.offline --params-file config/pmsm.yaml \
-        [--set NAME=VALUE ...] [--duration SECONDS] [--out DIR] [--controller baseline]
+        [--set NAME=VALUE ...] [--duration SECONDS] [--out DIR] [--controller baseline] \
+        [--csv] [--plots] [--no-record]
 
-Writes ``DIR/run.csv`` (one row per sample) and PNG plots into DIR, shows
-progress on stderr, and prints one JSON object of metrics as the last stdout
-line.  Every parameter is checked before anything runs or is written; a bad one
-ends the program with exit status 2 and one line naming it.
+Writes the per-sample record ``DIR/run.npz`` (one array per column, numpy's .npz) and
+``DIR/metrics.json``; ``--csv`` adds ``DIR/run.csv`` and ``--plots`` the PNG figures.  Shows
+progress on stderr, reports the timing there (kernel load/compile separately), and prints
+one JSON object of metrics as the last stdout line.  Every parameter is checked before
+anything runs or is written; a bad one ends the program with exit status 2 and one line
+naming it.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ import argparse
 import json
 import os
 import sys
+import time
 
 import numpy as np
 
@@ -34,28 +38,46 @@ from .core.validation import check_positive
 
 
 def trace_columns(trace: Trace) -> tuple[list[str], np.ndarray]:
-    """Header and data matrix of a run, one row per sample."""
-    n = trace.x.shape[1]
-    cols = [('t_s', trace.t), ('y', trace.y), ('y_ref', trace.y_ref)]
-    cols += [(f'x{j + 1}', trace.x[:, j]) for j in range(n)]
-    cols += [(f'xstar{j + 1}', trace.xstar[:, j]) for j in range(n)]
-    cols += [(lab, trace.estimates[:, j]) for j, lab in enumerate(trace.meta['estimate_labels'])]
-    unit = trace.meta.get('actuation_unit') or ''
-    suffix = f'_{unit.lower()}' if unit else ''
-    cols += [
-        (f'w{suffix}', trace.w),
-        (f'u{suffix}', trace.u),
-        ('fired', trace.fired.astype(float)),
-        ('saturated', trace.saturated.astype(float)),
-    ]
-    cols += [(k, v) for k, v in trace.signals.items()]
-    return [c[0] for c in cols], np.column_stack([c[1] for c in cols])
+    """Header and data matrix of a run, one row per sample (booleans as 0/1)."""
+    header, cols = _columns(trace)
+    return header, np.column_stack([np.asarray(c[1], dtype=float) for c in cols])
 
 
 def write_csv(trace: Trace, path: str) -> None:
     """Write the run as CSV (``%.10g``)."""
     header, data = trace_columns(trace)
     np.savetxt(path, data, delimiter=',', header=','.join(header), comments='', fmt='%.10g')
+
+
+def write_npz(trace: Trace, path: str) -> None:
+    """
+    Write the run as ``.npz``: one array per column (full precision), as in the CSV header.
+
+    ``fired`` and ``saturated`` are booleans; ``np.load(path)['speed_rpm']`` reads a column.
+    """
+    _, cols = _columns(trace)
+    np.savez(path, **dict(cols))
+
+
+def _columns(trace: Trace) -> tuple[list[str], list]:
+    n = trace.x.shape[1]
+    cols = [('t_s', trace.t), ('y', trace.y), ('y_ref', trace.y_ref)]
+    cols += [(f'x{j + 1}', trace.x[:, j]) for j in range(n)]
+    cols += [(f'xstar{j + 1}', trace.xstar[:, j]) for j in range(trace.xstar.shape[1])]
+    labels = trace.meta['estimate_labels']
+    cols += [
+        (lab, trace.estimates[:, j]) for j, lab in enumerate(labels[: trace.estimates.shape[1]])
+    ]
+    unit = trace.meta.get('actuation_unit') or ''
+    suffix = f'_{unit.lower()}' if unit else ''
+    cols += [
+        (f'w{suffix}', trace.w),
+        (f'u{suffix}', trace.u),
+        ('fired', trace.fired),
+        ('saturated', trace.saturated),
+    ]
+    cols += [(k, v) for k, v in trace.signals.items()]
+    return [c[0] for c in cols], cols
 
 
 class _Progress:
@@ -111,7 +133,7 @@ def main(argv: list[str] | None = None) -> int:
         '--duration', type=float, default=None, metavar='SECONDS', help='override duration_s'
     )
     ap.add_argument(
-        '--out', default='out', metavar='DIR', help='directory for run.csv and PNG plots'
+        '--out', default='out', metavar='DIR', help='directory for run.npz, metrics.json, ...'
     )
     ap.add_argument(
         '--controller',
@@ -119,16 +141,24 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         help='override controller_type',
     )
-    ap.add_argument('--no-plots', action='store_true', help='skip the PNG plots')
-    ap.add_argument('--no-csv', action='store_true', help='skip run.csv')
+    ap.add_argument('--csv', action='store_true', help='also write run.csv (one row per sample)')
+    ap.add_argument('--plots', action='store_true', help='also write the PNG figures')
+    ap.add_argument(
+        '--no-record', action='store_true', help='write no per-sample record (run.npz)'
+    )
+    # before the record became .npz, CSV and plots were written unless these were given
+    ap.add_argument('--no-plots', action='store_true', help=argparse.SUPPRESS)
+    ap.add_argument('--no-csv', action='store_true', help=argparse.SUPPRESS)
     ap.add_argument('--progress', choices=['auto', 'on', 'off'], default='auto')
     args = ap.parse_args(argv)
+    t_start = time.perf_counter()
     try:
         params = resolve_cli(args.params_file, args.set, args.controller, args.duration)
         loop = build_loop(params)  # validates everything before anything runs
     except ParameterError as err:
         print(f'error: {err}', file=sys.stderr)
         return 2
+    t_built = time.perf_counter()
     law = getattr(loop.controller, 'law', None)
     if law is not None:
         print(f'P ({law.p_source}): {law.p_check.report()}', file=sys.stderr)
@@ -136,7 +166,9 @@ def main(argv: list[str] | None = None) -> int:
     enabled = args.progress == 'on' or (args.progress == 'auto' and sys.stderr.isatty())
     bar = _Progress(n_samples, enabled)
     try:
-        trace = simulate(params, progress=bar, loop=loop)
+        t0 = time.perf_counter()
+        trace = simulate(params, progress=bar if enabled else None, loop=loop)
+        t_sim = time.perf_counter() - t0
     finally:
         bar.close()
     metrics = summarize(
@@ -145,9 +177,24 @@ def main(argv: list[str] | None = None) -> int:
     metrics['controller_type'] = params['controller_type']
     metrics['model'] = params['model']
     os.makedirs(args.out, exist_ok=True)
-    if not args.no_csv:
+    t0 = time.perf_counter()
+    if not args.no_record:
+        write_npz(trace, os.path.join(args.out, 'run.npz'))
+    with open(os.path.join(args.out, 'metrics.json'), 'w', encoding='utf-8') as fh:
+        json.dump(metrics, fh, indent=1)
+    if args.csv and not args.no_csv:
         write_csv(trace, os.path.join(args.out, 'run.csv'))
-    if not args.no_plots:
+    t_write = time.perf_counter() - t0
+    load_s = trace.meta.get('kernel_load_s', 0.0)
+    run_s = t_sim - load_s
+    path = 'compiled' if trace.meta.get('compiled') else 'reference Python'
+    print(
+        f'simulated {params["duration_s"]:g} s ({n_samples:,} samples, {path}) in '
+        f'{run_s:.3f} s = {params["duration_s"] / max(run_s, 1e-9):.0f}x real time; build and '
+        f'kernel load {t_built - t_start + load_s:.2f} s; outputs {t_write:.2f} s',
+        file=sys.stderr,
+    )
+    if args.plots and not args.no_plots:
         from .plots import plot_runs
 
         label = (

@@ -61,6 +61,7 @@ class CommandFilteredBackstepping(ActuatorStage):
         dt: float,
         u_limit: float | None = None,
         compiled=None,
+        warm_up=True,
     ):
         n = model.n
         self.k = check_finite_vector('baseline_gains', gains, length=n)
@@ -90,34 +91,39 @@ class CommandFilteredBackstepping(ActuatorStage):
         self._kernel = None
         self.reset()
         if jit.wanted(compiled) and type(trigger) in COMPILED_TRIGGERS:
-            jit.attempt(self._compile, compiled, 'baseline controller')
+            jit.attempt(lambda: self._compile(warm_up), compiled, 'baseline controller')
         elif compiled:
             raise jit.JitUnavailable(f'baseline: no compiled rule for {type(trigger).__name__}')
 
-    def _compile(self) -> None:
+    def _compile(self, warm_up: bool) -> None:
         gen = codegen.observer_kernels(self.model)
         self._mc = gen.consts
         step = gen.module.baseline_step
         n = self.n
-        exo = (0.0,) * len(self.model.exogenous)
-        step(
-            self._mc,
-            self.coefficients,
-            self.state.copy(),
-            self._fv,
-            self.stage.copy(),
-            self.trigger.state.copy(),
-            0.0,
-            (0.0,) * n,
-            (0.0,) * (n + 1),
-            exo,
-        )
+        if warm_up:  # compile (or load from the cache) now
+            exo = (0.0,) * len(self.model.exogenous)
+            step(
+                self._mc,
+                self.coefficients,
+                self.state.copy(),
+                self._fv,
+                self.stage.copy(),
+                self.trigger.state.copy(),
+                0.0,
+                (0.0,) * n,
+                (0.0,) * (n + 1),
+                exo,
+            )
         self._kernel = step
 
     @property
     def compiled(self) -> bool:
         """Return whether the compiled step runs (else the reference Python)."""
         return self._kernel is not None
+
+    def use_reference(self) -> None:
+        """Run the reference Python from now on (before the first sample only)."""
+        self._kernel = None
 
     def reset(self) -> None:
         self.trigger.reset()

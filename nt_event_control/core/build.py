@@ -75,18 +75,21 @@ def observer_exo(params) -> tuple:
 
 
 def build_observer(
-    params, model: StrictFeedbackModel | None = None, compiled=None
+    params, model: StrictFeedbackModel | None = None, compiled=None, warm_up=True
 ) -> ObserverBank:
     """
     Return the observer bank of eq. (4), ZOH-discretized at the sample period.
 
     ``compiled`` (here and in the other build functions): None -- the compiled per-sample
     path when numba is available, False -- the reference Python, True -- compiled or an error.
+    ``warm_up``: compile (or load) the per-sample step now, not at the first sample.
     """
     model = model or build_model(params)
     gains = {ch: params[f'observer_gains_{ch}'] for ch in model.disturbed_channels}
     bws = {ch: params[f'observer_bandwidth_{ch}'] for ch in model.disturbed_channels}
-    return ObserverBank(model, gains, bws, sample_period(params), compiled=compiled)
+    return ObserverBank(
+        model, gains, bws, sample_period(params), compiled=compiled, warm_up=warm_up
+    )
 
 
 def build_law(params, model: StrictFeedbackModel) -> NonRecursiveLaw:
@@ -106,7 +109,9 @@ def build_law(params, model: StrictFeedbackModel) -> NonRecursiveLaw:
     )
 
 
-def build_controller(params, model: StrictFeedbackModel | None = None, compiled=None):
+def build_controller(
+    params, model: StrictFeedbackModel | None = None, compiled=None, warm_up=True
+):
     """
     Return the controller named by ``controller_type``.
 
@@ -122,6 +127,7 @@ def build_controller(params, model: StrictFeedbackModel | None = None, compiled=
             FixedThresholdTrigger(params['m']),
             model.u_limit,
             compiled=compiled,
+            warm_up=warm_up,
         )
     if kind == 'baseline':
         trig = RelativeAbsoluteTrigger(
@@ -135,6 +141,7 @@ def build_controller(params, model: StrictFeedbackModel | None = None, compiled=
             sample_period(params),
             model.u_limit,
             compiled=compiled,
+            warm_up=warm_up,
         )
     raise ParameterError('controller_type', f"must be 'nonrecursive' or 'baseline', got {kind!r}")
 
@@ -170,7 +177,7 @@ class Reference:
             self.change_times = []
 
 
-def build_plant(params, model: StrictFeedbackModel | None = None, compiled=None):
+def build_plant(params, model: StrictFeedbackModel | None = None, compiled=None, warm_up=True):
     """
     Return the simulated plant: :class:`PMSMPlant` or :class:`StrictFeedbackPlant`.
 
@@ -194,6 +201,7 @@ def build_plant(params, model: StrictFeedbackModel | None = None, compiled=None)
             load_schedule=load,
             trip_current_a=overcurrent_trip_current(pm, params['overcurrent_trip_multiple']),
             compiled=compiled,
+            warm_up=warm_up,
         )
         return plant
     model = model or build_model(params)

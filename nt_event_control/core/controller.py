@@ -143,6 +143,7 @@ class EventTriggeredController(ActuatorStage):
         trigger: EventTrigger,
         u_limit: float | None = None,
         compiled=None,
+        warm_up=True,
     ):
         super().__init__(trigger, u_limit)
         self.steady_state = steady_state
@@ -150,31 +151,31 @@ class EventTriggeredController(ActuatorStage):
         self.last_xstar = None
         self._kernel = None
         if jit.wanted(compiled) and type(trigger) in COMPILED_TRIGGERS:
-            jit.attempt(self._compile, compiled, 'controller')
+            jit.attempt(lambda: self._compile(warm_up), compiled, 'controller')
         elif compiled:
             raise jit.JitUnavailable(f'controller: no compiled rule for {type(trigger).__name__}')
 
-    def _compile(self) -> None:
+    def _compile(self, warm_up: bool) -> None:
         gen = codegen.control_kernels(self.steady_state)
         n = self.law.n
         self._cc = gen.consts
         xstar = np.zeros(n + 1)
         step = gen.module.controller_step
-        # compile (or load from the cache) now, for the argument types of the nodes' calls
-        est = (0.0,) * len(self.steady_state.estimate_symbols)
-        exo = (0.0,) * len(self.steady_state.model.exogenous)
-        step(
-            self._cc,
-            self._lc,
-            self.stage.copy(),
-            self.trigger.state.copy(),
-            xstar.copy(),
-            0.0,
-            (0.0,) * n,
-            (0.0,) * (n + 1),
-            est,
-            exo,
-        )
+        if warm_up:  # compile (or load from the cache) now, for the types of the nodes' calls
+            est = (0.0,) * len(self.steady_state.estimate_symbols)
+            exo = (0.0,) * len(self.steady_state.model.exogenous)
+            step(
+                self._cc,
+                self._lc,
+                self.stage.copy(),
+                self.trigger.state.copy(),
+                xstar.copy(),
+                0.0,
+                (0.0,) * n,
+                (0.0,) * (n + 1),
+                est,
+                exo,
+            )
         self.last_xstar = xstar
         self._kernel = step
 
@@ -182,6 +183,12 @@ class EventTriggeredController(ActuatorStage):
     def compiled(self) -> bool:
         """Return whether the compiled step runs (else the reference Python)."""
         return self._kernel is not None
+
+    def use_reference(self) -> None:
+        """Run the reference Python from now on (same state; e.g. when compiling failed)."""
+        self._kernel = None
+        if self.last_xstar is not None:
+            self.last_xstar = list(self.last_xstar)
 
     @property
     def law(self) -> NonRecursiveLaw:

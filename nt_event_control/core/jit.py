@@ -52,7 +52,7 @@ def _numba():
             try:
                 import numba as mod  # noqa: PLC0415 - optional, heavy
             except ImportError as exc:  # pragma: no cover - numba is a pinned dependency
-                _warn_once(f'numba is not importable ({exc}); running the reference Python path')
+                warn_once(f'numba is not importable ({exc}); running the reference Python path')
                 mod = None
         _state['numba'] = mod
     return _state['numba']
@@ -79,28 +79,33 @@ def wanted(compiled) -> bool:
     return enabled()
 
 
+def compile_errors() -> tuple:
+    """Exception types that mean "this code does not compile" (numba's, and bad source)."""
+    errors = (JitUnavailable, SyntaxError)
+    nb = _numba()
+    if nb is not None:
+        errors = errors + (nb.core.errors.NumbaError,)
+    return errors
+
+
 def attempt(build, compiled, what: str) -> bool:
     """
     Run ``build()`` (generate, compile, warm up); on failure fall back to the reference path.
 
     Falling back warns once with the reason; with ``compiled=True`` it raises instead.
     """
-    errors = (JitUnavailable, SyntaxError)
-    nb = _numba()
-    if nb is not None:
-        errors = errors + (nb.core.errors.NumbaError,)
     try:
         build()
         return True
-    except errors as exc:
+    except compile_errors() as exc:
         reason = ' '.join(f'{type(exc).__name__}: {exc}'.split())[:400]
     if compiled:
         raise JitUnavailable(f'{what}: {reason}')
-    _warn_once(f'{what}: compiled path unavailable, running the reference Python ({reason})')
+    warn_once(f'{what}: compiled path unavailable, running the reference Python ({reason})')
     return False
 
 
-def _warn_once(message: str) -> None:
+def warn_once(message: str) -> None:
     seen = _state.setdefault('warned', set())
     if message not in seen:
         seen.add(message)
@@ -136,7 +141,7 @@ def cache_dir() -> str:
         if not _writable(path):
             tmp = tempfile.mkdtemp(prefix='nt_event_control-jit-')
             atexit.register(shutil.rmtree, tmp, True)
-            _warn_once(
+            warn_once(
                 f'compiled-kernel cache {path} is not writable; using {tmp} for this process '
                 f'(kernels are compiled again next time; set {ENV_CACHE_DIR} to a writable '
                 'directory to keep them)'
@@ -217,15 +222,38 @@ def load(kind: str, body: str, functions: list[str], entry_points=()):
             return mod
         path = os.path.join(cache_dir(), name + '.py')
         _write_once(path, text)
-        spec = importlib.util.spec_from_file_location(name, path)
-        mod = importlib.util.module_from_spec(spec)
-        sys.modules[name] = mod
-        try:
-            spec.loader.exec_module(mod)
-        except BaseException:
-            del sys.modules[name]
-            raise
-        return mod
+        return _import(name, path)
+
+
+def load_named(name: str, text: str):
+    """Import a generated module by its name and full text (as another process wrote it)."""
+    with _lock:
+        mod = sys.modules.get(name)
+        if mod is not None:
+            return mod
+        if not enabled():
+            raise JitUnavailable('numba is not available')
+        path = os.path.join(cache_dir(), name + '.py')
+        _write_once(path, text)
+        return _import(name, path)
+
+
+def module_text(module) -> str:
+    """Full text of a generated module (what :func:`load_named` needs elsewhere)."""
+    with open(module.__file__, encoding='utf-8') as fh:
+        return fh.read()
+
+
+def _import(name: str, path: str):
+    spec = importlib.util.spec_from_file_location(name, path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
+    try:
+        spec.loader.exec_module(mod)
+    except BaseException:
+        del sys.modules[name]
+        raise
+    return mod
 
 
 def kernel_source(module) -> str:

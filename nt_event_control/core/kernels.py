@@ -20,7 +20,7 @@ import math
 
 
 # called from Python once per sample (the others are inlined into their compiled callers)
-ENTRY_POINTS = ('pmsm_measure', 'pmsm_plant_step')
+ENTRY_POINTS = ('pmsm_measure', 'pmsm_plant_step', 'metrics_over_trace')
 
 # ---- trigger (trigger.py), eq. (12) and the baseline's eq. (29) ------------------------------
 # one float64 array per trigger:
@@ -281,3 +281,183 @@ def baseline_reset(bc, bs):
     bs[0] = 1.0
     for i in range(1, bs.shape[0]):
         bs[i] = 0.0
+
+
+# ---- figures of merit (metrics.py), accumulated sample by sample ----------------------------
+# The same update runs inside a compiled run (the sweep: nothing recorded) and over a recorded
+# trace (metrics.summarize), so both give the same numbers.
+# spec ms = [dt, transient_s, recovery_band_rpm, pmsm (1/0), t0 (first load step in the run,
+#            NaN: none), t1 (end of its window), pre_window_s, n_starts, start_1..start_n]
+MS_DT = 0
+MS_TRANSIENT = 1
+MS_BAND = 2
+MS_PMSM = 3
+MS_T0 = 4
+MS_T1 = 5
+MS_PRE = 6
+MS_N_STARTS = 7
+MS_STARTS = 8
+# accumulators
+MA_SAMPLES = 0
+MA_TRIGGERS = 1
+MA_SATURATED = 2
+MA_IAE = 3  # sum |e|
+MA_MAX_ERR = 4  # max |e| outside the transient windows
+MA_KEPT = 5  # samples outside them
+MA_FINAL_ERR = 6
+MA_ENERGY = 7  # sum u^2
+MA_T_FIRST = 8  # first trigger instant
+MA_T_LAST = 9  # last trigger instant
+MA_MIN_GAP = 10
+MA_SQ_ERR_RPM = 11  # sum of squared speed error (kept samples)
+MA_MAX_IQ = 12
+MA_PRE_SUM = 13  # speed before the load step
+MA_PRE_N = 14
+MA_WIN_N = 15  # samples in the load window
+MA_PRE = 16  # mean speed before the step (set at the first window sample)
+MA_WIN_MIN = 17  # lowest speed in the window
+MA_WIN_DIP = 18  # largest shortfall below the reference in the window
+MA_OUT_ANY = 19  # some window sample outside the recovery band
+MA_OUT_LAST = 20  # the latest window sample was outside it
+MA_T_BACK = 21  # time of the sample after the latest outside one
+MA_SIZE = 22
+
+
+def metrics_reset(acc):
+    """Start the accumulators of a run."""
+    for i in range(MA_SIZE):
+        acc[i] = 0.0
+    acc[MA_MAX_ERR] = -math.inf
+    acc[MA_T_FIRST] = math.nan
+    acc[MA_T_LAST] = math.nan
+    acc[MA_MIN_GAP] = math.inf
+    acc[MA_MAX_IQ] = -math.inf
+    acc[MA_WIN_MIN] = math.inf
+    acc[MA_WIN_DIP] = -math.inf
+
+
+def metrics_update(acc, ms, t, e, u, fired, saturated, speed_rpm, speed_ref_rpm, i_q):
+    """Add one sample (t [s], error e = y - y_r, held u, ...; PMSM speeds in rpm, i_q [A])."""
+    acc[MA_SAMPLES] += 1.0
+    if fired:
+        acc[MA_TRIGGERS] += 1.0
+        if math.isnan(acc[MA_T_FIRST]):
+            acc[MA_T_FIRST] = t
+        else:
+            gap = t - acc[MA_T_LAST]
+            if gap < acc[MA_MIN_GAP]:
+                acc[MA_MIN_GAP] = gap
+        acc[MA_T_LAST] = t
+    if saturated:
+        acc[MA_SATURATED] += 1.0
+    ae = abs(e)
+    acc[MA_IAE] += ae
+    acc[MA_FINAL_ERR] = ae
+    acc[MA_ENERGY] += u * u
+    keep = True
+    for j in range(int(ms[MS_N_STARTS])):
+        s = ms[MS_STARTS + j]
+        if t >= s - 1e-12 and t < s + ms[MS_TRANSIENT] - 1e-12:
+            keep = False
+    if keep:
+        acc[MA_KEPT] += 1.0
+        if not math.isnan(acc[MA_MAX_ERR]) and not ae <= acc[MA_MAX_ERR]:
+            acc[MA_MAX_ERR] = ae  # a NaN stays, as in numpy's max
+    if ms[MS_PMSM] == 0.0:
+        return
+    if keep:
+        d = speed_ref_rpm - speed_rpm
+        acc[MA_SQ_ERR_RPM] += d * d
+    ai = abs(i_q)
+    if not math.isnan(acc[MA_MAX_IQ]) and not ai <= acc[MA_MAX_IQ]:
+        acc[MA_MAX_IQ] = ai
+    t0 = ms[MS_T0]
+    if math.isnan(t0):
+        return
+    if t >= t0 - ms[MS_PRE] - 1e-12 and t < t0 - 1e-12:
+        acc[MA_PRE_SUM] += speed_rpm
+        acc[MA_PRE_N] += 1.0
+    if t >= t0 - 1e-12 and t < ms[MS_T1]:
+        if acc[MA_WIN_N] == 0.0 and acc[MA_PRE_N] > 0.0:
+            acc[MA_PRE] = acc[MA_PRE_SUM] / acc[MA_PRE_N]
+        acc[MA_WIN_N] += 1.0
+        if speed_rpm < acc[MA_WIN_MIN]:
+            acc[MA_WIN_MIN] = speed_rpm
+        d = speed_ref_rpm - speed_rpm
+        if d > acc[MA_WIN_DIP]:
+            acc[MA_WIN_DIP] = d
+        outside = abs(speed_rpm - acc[MA_PRE]) > ms[MS_BAND]
+        if outside:
+            acc[MA_OUT_ANY] = 1.0
+        elif acc[MA_OUT_LAST] != 0.0:
+            acc[MA_T_BACK] = t
+        acc[MA_OUT_LAST] = 1.0 if outside else 0.0
+
+
+def metrics_over_trace(acc, ms, t, y, y_ref, u, fired, saturated, speed_rpm, speed_ref_rpm, i_q):
+    """:func:`metrics_update` over a recorded run (speed arrays may be empty: not a PMSM)."""
+    metrics_reset(acc)
+    pmsm = speed_rpm.shape[0] > 0
+    for k in range(t.shape[0]):
+        if pmsm:
+            metrics_update(
+                acc, ms, t[k], y[k] - y_ref[k], u[k], fired[k], saturated[k],
+                speed_rpm[k], speed_ref_rpm[k], i_q[k],
+            )  # fmt: skip
+        else:
+            metrics_update(
+                acc, ms, t[k], y[k] - y_ref[k], u[k], fired[k], saturated[k], 0.0, 0.0, 0.0
+            )
+
+
+# ---- actuation link load: bytes of the SimpleFOC target line of each trigger ---------------
+# wt = [base bytes, window samples W, n_pos, n_neg, pos_1..pos_n, neg_1..neg_m]: a line is
+# base + #{pos_i <= u} bytes for u >= 0 and base + #{neg_j >= u} for u < 0 (sign and integer
+# digits; the thresholds come from the protocol's own formatter, see sweep.py).
+# wacc = [total bytes, bytes in the last W samples, most bytes in any W samples, ring of W]
+WT_BASE = 0
+WT_WINDOW = 1
+WT_N_POS = 2
+WT_N_NEG = 3
+WT_THRESHOLDS = 4
+WA_TOTAL = 0
+WA_WINDOW = 1
+WA_PEAK = 2
+WA_RING = 3
+
+
+def wire_bytes(wt, u):
+    """Length of the target line for u (transmitted units) [bytes]."""
+    n = wt[WT_BASE]
+    n_pos = int(wt[WT_N_POS])
+    if u >= 0.0:
+        for i in range(n_pos):
+            if u >= wt[WT_THRESHOLDS + i]:
+                n += 1.0
+    else:
+        for j in range(int(wt[WT_N_NEG])):
+            if u <= wt[WT_THRESHOLDS + n_pos + j]:
+                n += 1.0
+    return n
+
+
+def wire_update(wt, wacc, k, nbytes):
+    """Account sample k's bytes; the peak over any window of W consecutive samples."""
+    w = int(wt[WT_WINDOW])
+    slot = WA_RING + k % w
+    wacc[WA_TOTAL] += nbytes
+    wacc[WA_WINDOW] += nbytes - wacc[slot]
+    wacc[slot] = nbytes
+    if k >= w - 1 and wacc[WA_WINDOW] > wacc[WA_PEAK]:
+        wacc[WA_PEAK] = wacc[WA_WINDOW]
+
+
+def account(k, t, y, y_ref, dec, speed, i_q, w_ref, acc, ms, wt, wacc):
+    """The sweep's per-sample bookkeeping: metrics and link bytes (nothing recorded)."""
+    fired = dec[0]
+    u = dec[1]
+    if acc.shape[0] > 0:
+        rpm = 60.0 / (2.0 * math.pi)
+        metrics_update(acc, ms, t, y - y_ref, u, fired, dec[3], speed * rpm, w_ref * rpm, i_q)
+    if wt.shape[0] > 0:
+        wire_update(wt, wacc, k, wire_bytes(wt, u) if fired else 0.0)

@@ -15,6 +15,7 @@ the objects hold the final state afterwards.
 
 import math
 
+from .kernels import account
 from .kernels import PL_IQ
 from .kernels import PL_SPEED
 from .kernels import PL_TRIP_TIME
@@ -96,6 +97,8 @@ def decide(kind, mc, cc, lc, bc, bs, fv, st, tr, xs, t, x, yr, est, exo):
 
 
 def record(k, rec, full, rec_x, rec_e, rec_xs, rec_fired, rec_sat, x, est, xs, yr0, dec):
+    if rec.shape[1] == 0:
+        return
     fired, u, w, clipped, non_finite = dec
     rec[REC_Y, k] = x[0]
     rec[REC_Y_REF, k] = yr0
@@ -117,9 +120,10 @@ def loop_pmsm(
     mc, oc, z, est, otmp,
     cc, lc, bc, bs, fv, st, tr, xs, yr,
     pl, pc, mt, rs, ref_t, ref_rpm, load_t, load_v,
-    rec, full, rec_x, rec_e, rec_xs, rec_fired, rec_sat,
+    rec, full, rec_x, rec_e, rec_xs, rec_fired, rec_sat, acc, ms, wt, wacc,
 ):  # fmt: skip
     """Samples k0..k1-1 of the PMSM loop (eq. 31): sensors, observer, controller, plant."""
+    recording = rec.shape[1] > 0
     dt = 1.0 / fs
     ri = int(lp[LP_REF])
     li = int(lp[LP_LOAD])
@@ -142,16 +146,18 @@ def loop_pmsm(
             bank_step(mc, oc, z, est, otmp, x0p, b * u_prev, obs_exo)
         dec = decide(kind, mc, cc, lc, bc, bs, fv, st, tr, xs, t, x, yr, est, exo)
         record(k, rec, full, rec_x, rec_e, rec_xs, rec_fired, rec_sat, x, est, xs, yr[0], dec)
-        rec[REC_SPEED, k] = speed
-        rec[REC_I_Q, k] = i_q
-        rec[REC_W_REF, k] = w_ref
+        account(k, t, x[0], yr[0], dec, speed, i_q, w_ref, acc, ms, wt, wacc)
         li = schedule_index(load_t, li, t)
         tl = load_v[li]
         u_prev = pmsm_plant_step(pl, pc, dec[1], tl)
         if pl[PL_TRIPPED] != 0.0 and math.isnan(pl[PL_TRIP_TIME]):
             pl[PL_TRIP_TIME] = t + dt
-        rec[REC_LOAD, k] = tl
-        rec[REC_U_APPLIED, k] = u_prev
+        if recording:
+            rec[REC_SPEED, k] = speed
+            rec[REC_I_Q, k] = i_q
+            rec[REC_W_REF, k] = w_ref
+            rec[REC_LOAD, k] = tl
+            rec[REC_U_APPLIED, k] = u_prev
         x0p = x0
     lp[LP_REF] = ri
     lp[LP_LOAD] = li
@@ -209,7 +215,7 @@ def loop_sf(
     mc, oc, z, est, otmp,
     cc, lc, bc, bs, fv, st, tr, xs,
     rc, yrb, dc, ps, dt, substeps, work,
-    rec, full, rec_x, rec_e, rec_xs, rec_fired, rec_sat,
+    rec, full, rec_x, rec_e, rec_xs, rec_fired, rec_sat, acc, ms, wt, wacc,
 ):  # fmt: skip
     """Samples k0..k1-1 of a strict-feedback loop (eq. 1) with a simulated plant."""
     n = ps.shape[0] - 1
@@ -225,6 +231,7 @@ def loop_sf(
         reference_derivs(rc, t, yrb)
         dec = decide(kind, mc, cc, lc, bc, bs, fv, st, tr, xs, t, x, yrb, est, ())
         record(k, rec, full, rec_x, rec_e, rec_xs, rec_fired, rec_sat, x, est, xs, yrb[0], dec)
+        account(k, t, x[0], yrb[0], dec, 0.0, 0.0, 0.0, acc, ms, wt, wacc)
         for j in range(n):
             x0p[j] = x[j]
         sf_plant_step(mc, dc, ps, dt, substeps, b * dec[1], work)

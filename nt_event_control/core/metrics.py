@@ -1,13 +1,24 @@
 # SPDX-FileCopyrightText: 2026 nt_event_control maintainers
 # SPDX-License-Identifier: Apache-2.0
 
-"""Figures of merit of a run: resource use (triggers, inter-event times) and tracking."""
+"""
+Figures of merit of a run: resource use (triggers, inter-event times) and tracking.
+
+:func:`summarize` accumulates them sample by sample with the compiled
+:func:`.kernels.metrics_update` -- the very function a compiled run (the sweep) calls in its
+loop, so a sweep's rows and single runs agree to the last bit.  :func:`summarize_reference` is
+the numpy formulation of the same definitions (the reference path, and the fallback without
+numba); they agree to rounding (summation order), ``test_core_metrics.py``.
+"""
 
 from __future__ import annotations
 
 import math
 
 import numpy as np
+
+from . import jit
+from . import kernels as K
 
 
 def _window_mask(t: np.ndarray, starts, transient_s: float) -> np.ndarray:
@@ -18,11 +29,110 @@ def _window_mask(t: np.ndarray, starts, transient_s: float) -> np.ndarray:
     return keep
 
 
+def metrics_spec(
+    meta: dict,
+    n_samples: int,
+    transient_s: float = 1.0,
+    recovery_band_rpm: float = 5.0,
+    pre_window_s: float = 0.01,
+) -> np.ndarray:
+    """The spec array of :func:`.kernels.metrics_update` for a run of ``n_samples``."""
+    dt = meta['dt']
+    t_end = (n_samples - 1) * dt
+    starts = [0.0] + [float(c) for c in meta.get('reference_changes_s', [])]
+    pmsm = 'load_changes_s' in meta
+    t0 = t1 = math.nan
+    loads = [c for c in meta.get('load_changes_s', []) if c <= t_end]
+    if pmsm and loads:
+        t0 = loads[0]
+        later = [c for c in meta.get('reference_changes_s', []) if c > t0]
+        t1 = later[0] if later else t_end + dt
+    head = [dt, transient_s, recovery_band_rpm, 1.0 if pmsm else 0.0, t0, t1, pre_window_s]
+    return np.array(head + [float(len(starts))] + starts, dtype=float)
+
+
+def metrics_from_accumulators(acc: np.ndarray, ms: np.ndarray) -> dict:
+    """The dict of :func:`summarize` from the accumulators of a run."""
+    a = acc
+    n = int(a[K.MA_SAMPLES])
+    dt = float(ms[K.MS_DT])
+    trig = int(a[K.MA_TRIGGERS])
+    out = {
+        'samples': n,
+        'triggers': trig,
+        'updates_saved_share': float(1.0 - trig / n),
+        'min_inter_event_s': float(a[K.MA_MIN_GAP]) if trig >= 2 else None,
+        'mean_inter_event_s': (
+            float((a[K.MA_T_LAST] - a[K.MA_T_FIRST]) / (trig - 1)) if trig >= 2 else None
+        ),
+        'iae': float(a[K.MA_IAE] * dt),
+        'max_abs_error': float(a[K.MA_MAX_ERR]) if a[K.MA_KEPT] > 0 else None,
+        'max_abs_error_window': (
+            f'excludes {float(ms[K.MS_TRANSIENT])} s after t=0 and after each reference change'
+        ),
+        'final_abs_error': float(a[K.MA_FINAL_ERR]),
+        'control_energy': float(a[K.MA_ENERGY] * dt),
+        'saturated_samples': int(a[K.MA_SATURATED]),
+    }
+    if not all(
+        math.isfinite(v) for v in (out['iae'], out['final_abs_error'], out['control_energy'])
+    ):
+        out['diverged'] = True
+    if ms[K.MS_PMSM] == 0.0:
+        return out
+    out['speed_dip_rpm'] = None
+    out['recovery_time_s'] = None
+    if a[K.MA_PRE_N] > 0 and a[K.MA_WIN_N] > 0:
+        out['speed_before_load_rpm'] = float(a[K.MA_PRE])
+        out['load_response_dip_rpm'] = float(a[K.MA_PRE] - a[K.MA_WIN_MIN])
+        out['speed_dip_rpm'] = float(a[K.MA_WIN_DIP])
+        if not a[K.MA_OUT_LAST]:
+            back = float(a[K.MA_T_BACK] - ms[K.MS_T0]) if a[K.MA_OUT_ANY] else 0.0
+            out['recovery_time_s'] = back
+    kept = a[K.MA_KEPT]
+    out['speed_error_rms_rpm'] = float(math.sqrt(a[K.MA_SQ_ERR_RPM] / kept)) if kept else None
+    out['max_abs_i_q_a'] = float(a[K.MA_MAX_IQ])
+    return out
+
+
 def summarize(
     trace, transient_s: float = 1.0, recovery_band_rpm: float = 5.0, pre_window_s: float = 0.01
 ) -> dict:
     """
-    Metrics of a :class:`~.simulator.Trace` as a JSON-ready dict.
+    Metrics of a :class:`~.simulator.Trace` as a JSON-ready dict (definitions: below).
+
+    Compiled accumulation when numba is available, else :func:`summarize_reference`.
+    """
+    if not jit.enabled():
+        return summarize_reference(trace, transient_s, recovery_band_rpm, pre_window_s)
+    ms = metrics_spec(trace.meta, trace.t.size, transient_s, recovery_band_rpm, pre_window_s)
+    acc = np.zeros(K.MA_SIZE)
+    sig = trace.signals
+    empty = np.zeros(0)
+    jit.generic_kernels().metrics_over_trace(
+        acc,
+        ms,
+        np.ascontiguousarray(trace.t, dtype=float),
+        np.ascontiguousarray(trace.y, dtype=float),
+        np.ascontiguousarray(trace.y_ref, dtype=float),
+        np.ascontiguousarray(trace.u, dtype=float),
+        np.ascontiguousarray(trace.fired, dtype=np.bool_),
+        np.ascontiguousarray(trace.saturated, dtype=np.bool_),
+        np.ascontiguousarray(sig['speed_rpm'], dtype=float) if 'speed_rpm' in sig else empty,
+        np.ascontiguousarray(sig['speed_ref_rpm'], dtype=float) if 'speed_rpm' in sig else empty,
+        np.ascontiguousarray(sig['i_q_a'], dtype=float) if 'speed_rpm' in sig else empty,
+    )
+    out = metrics_from_accumulators(acc, ms)
+    if 'speed_rpm' in sig:
+        out['voltage_clipped_samples'] = int(trace.meta.get('voltage_clipped_samples', 0))
+    return out
+
+
+def summarize_reference(
+    trace, transient_s: float = 1.0, recovery_band_rpm: float = 5.0, pre_window_s: float = 0.01
+) -> dict:
+    """
+    Metrics of a :class:`~.simulator.Trace` as a JSON-ready dict (numpy; the reference).
 
     * ``samples``, ``triggers``, ``updates_saved_share`` (1 - triggers/samples);
     * ``min_inter_event_s``, ``mean_inter_event_s`` (null with fewer than 2 triggers);

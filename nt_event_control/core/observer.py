@@ -176,7 +176,9 @@ class ObserverBank:
     see :mod:`pmsm`.
     """
 
-    def __init__(self, model, gains: dict, bandwidths: dict, dt: float, compiled=None):
+    def __init__(
+        self, model, gains: dict, bandwidths: dict, dt: float, compiled=None, warm_up=True
+    ):
         self.model = model
         self.n = model.n
         self.observers = []
@@ -194,9 +196,9 @@ class ObserverBank:
         self.started = False
         self._kernel = None
         if jit.wanted(compiled):
-            jit.attempt(self._compile, compiled, 'observer bank')
+            jit.attempt(lambda: self._compile(warm_up), compiled, 'observer bank')
 
-    def _compile(self) -> None:
+    def _compile(self, warm_up: bool) -> None:
         gen = codegen.observer_kernels(self.model)
         orders = [o.order for o in self.observers]
         self._z = np.zeros(max(1, sum(orders)))
@@ -205,10 +207,10 @@ class ObserverBank:
         self._oc = np.array([c for o in self.observers for c in o.coefficients()] or [0.0])
         self._mc = gen.consts
         step = gen.module.bank_step
-        # compile (or load from the cache) now, for the argument types of the nodes' calls
-        x = (0.0,) * self.n
-        exo = (0.0,) * len(self.model.exogenous)
-        step(self._mc, self._oc, self._z.copy(), self._est.copy(), self._tmp, x, 0.0, exo)
+        if warm_up:  # compile (or load from the cache) now, for the types of the nodes' calls
+            x = (0.0,) * self.n
+            exo = (0.0,) * len(self.model.exogenous)
+            step(self._mc, self._oc, self._z.copy(), self._est.copy(), self._tmp, x, 0.0, exo)
         off = 0
         for o in self.observers:
             o._bank = (self, off)
@@ -219,6 +221,10 @@ class ObserverBank:
     def compiled(self) -> bool:
         """Return whether the compiled bank step runs (else the reference Python)."""
         return self._kernel is not None
+
+    def use_reference(self) -> None:
+        """Run the reference Python from now on (same state; e.g. when compiling failed)."""
+        self._kernel = None
 
     def _refresh_estimates(self) -> None:
         off = e = 0

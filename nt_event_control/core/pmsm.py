@@ -183,6 +183,7 @@ class PMSMPlant:
         load_schedule=None,
         trip_current_a: float = math.inf,
         compiled=None,
+        warm_up=True,
     ):
         self.params = params
         self.dt = check_positive('sample period', dt)
@@ -227,19 +228,24 @@ class PMSMPlant:
         self._k_measure = self._k_step = None
         self.reset(speed_rad_s, load_torque_nm)
         if jit.wanted(compiled):
-            jit.attempt(self._compile, compiled, 'PMSM plant')
+            jit.attempt(lambda: self._compile(warm_up), compiled, 'PMSM plant')
 
-    def _compile(self) -> None:
+    def _compile(self, warm_up: bool) -> None:
         mod = jit.generic_kernels()
-        pl = self.state.copy()
-        mod.pmsm_measure(pl, self.coefficients, self.rng_words.copy(), self.rng_state.copy())
-        mod.pmsm_plant_step(pl, self.coefficients, 0.0, 0.0)
+        if warm_up:  # compile (or load from the cache) now
+            pl = self.state.copy()
+            mod.pmsm_measure(pl, self.coefficients, self.rng_words.copy(), self.rng_state.copy())
+            mod.pmsm_plant_step(pl, self.coefficients, 0.0, 0.0)
         self._k_measure, self._k_step = mod.pmsm_measure, mod.pmsm_plant_step
 
     @property
     def compiled(self) -> bool:
         """Return whether the compiled steps run (else the reference Python)."""
         return self._k_step is not None
+
+    def use_reference(self) -> None:
+        """Run the reference Python from now on (before the first sample only: the noise)."""
+        self._k_measure = self._k_step = None
 
     # the state, as attributes (views of ``state``)
     speed = property(

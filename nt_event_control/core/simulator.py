@@ -22,16 +22,13 @@ from __future__ import annotations
 import contextlib
 from dataclasses import dataclass
 from dataclasses import field
-import functools
 import gc
-import time
 from typing import Callable
 
 import numpy as np
 
+from . import compiled_run
 from . import jit
-from . import loops
-from .baseline import CommandFilteredBackstepping
 from .build import build_controller
 from .build import build_model
 from .build import build_observer
@@ -73,19 +70,21 @@ class ClosedLoop:
     reference: Reference
 
 
-def build_loop(params, compiled=None) -> ClosedLoop:
+def build_loop(params, compiled=None, warm_up=False) -> ClosedLoop:
     """
     Build every part of the loop; raises ParameterError naming the first bad parameter.
 
-    ``compiled``: see :func:`.build.build_observer` (None: compiled when numba is available).
+    ``compiled``, ``warm_up``: see :func:`.build.build_observer` (None: compiled when numba is
+    available; the per-sample steps compile at their first call: a whole run compiles the
+    loop instead).
     """
     model = build_model(params)
     return ClosedLoop(
         params,
         model,
-        build_plant(params, model, compiled),
-        build_observer(params, model, compiled),
-        build_controller(params, model, compiled),
+        build_plant(params, model, compiled, warm_up),
+        build_observer(params, model, compiled, warm_up),
+        build_controller(params, model, compiled, warm_up),
         Reference(params, model),
     )
 
@@ -119,10 +118,24 @@ def simulate(
     dt = sample_period(params)
     duration = params['duration_s'] if duration_s is None else duration_s
     n_samples = int(round(duration / dt)) + 1
-    runner = _compiled_runner(loop) if compiled is not False and not stepwise else None
+    run = None
+    if compiled is not False and not stepwise:
+        run = compiled_run.prepare(loop, n_samples)
     with gc_paused():
-        if runner is not None:
-            return runner(params, n_samples, progress, record == RECORD_FULL)
+        if run is not None:
+            try:
+                trace, _, _ = run.run(progress, record)
+                compiled_run.write_back(loop, run)
+                return trace
+            except compiled_run.CompileFailed as exc:
+                if compiled:
+                    raise jit.JitUnavailable(f'closed loop: {exc}') from None
+                jit.warn_once(
+                    f'closed loop: compiling failed, running the reference Python ({exc})'
+                )
+                for part in (loop.plant, loop.observer, loop.controller):
+                    if hasattr(part, 'use_reference'):
+                        part.use_reference()
         return _simulate_objects(loop, params, n_samples, progress, record == RECORD_FULL)
 
 
@@ -289,144 +302,3 @@ def _trace(loop, params, y, y_ref, xs, xstar, est, w, u, fired, sat, pm, meta_ex
         meta['load_changes_s'] = plant.load_schedule.change_times()
         meta['voltage_clipped_samples'] = plant.voltage_clipped
     return Trace(t_arr, y, y_ref, xs, xstar, est, w, u, fired, sat, extra, meta)
-
-
-def _compiled_runner(loop: ClosedLoop):
-    """A function running the whole loop compiled, or None when a part has no compiled step."""
-    plant, bank, ctrl = loop.plant, loop.observer, loop.controller
-    if not getattr(bank, 'compiled', False) or not getattr(ctrl, 'compiled', False):
-        return None
-    is_pmsm = loop.params['model'] == 'pmsm'
-    if is_pmsm and not getattr(plant, 'compiled', False):
-        return None
-    if any(name in vars(plant) for name in ('measure', 'advance', 'step')):
-        return None  # someone hooked the plant's methods (e.g. bench_serial records through them)
-    try:
-        from . import codegen  # noqa: PLC0415
-
-        gen_f = codegen.observer_kernels(loop.model)
-        steady = getattr(ctrl, 'steady_state', None)
-        gen_c = codegen.control_kernels(steady) if steady is not None else None
-        scen = codegen.scenario_kernels(
-            gen_f,
-            gen_c,
-            reference=loop.reference.expression,
-            plant=None if is_pmsm else plant,
-        )
-    except jit.JitUnavailable:
-        return None
-    return functools.partial(_run_compiled, loop, gen_f, gen_c, scen)
-
-
-def _run_compiled(loop, gen_f, gen_c, scen, params, n_samples, progress, full) -> Trace:
-    model, plant, bank, ctrl = loop.model, loop.plant, loop.observer, loop.controller
-    n = model.n
-    fs = float(params['sample_rate_hz'])
-    b = float(model.input_gain)
-    is_pmsm = params['model'] == 'pmsm'
-    baseline = isinstance(ctrl, CommandFilteredBackstepping)
-    rows = n_samples if full else 0
-    rec = np.empty((loops.REC_SIZE, n_samples))
-    rec_x = np.empty((rows, n))
-    rec_xs = np.empty((rows, 0 if baseline else n))
-    rec_e = np.empty((rows, bank.size))
-    rec_fired = np.empty(n_samples, dtype=np.bool_)
-    rec_sat = np.empty(n_samples, dtype=np.bool_)
-    lp = np.zeros(loops.LP_X0 + n)
-    dummy = np.zeros(1)
-    if baseline:
-        kind = loops.BASELINE
-        cc, lc, xs = dummy, dummy, np.zeros(n + 1)
-        bc, bs, fv = ctrl.coefficients, ctrl.state, ctrl._fv
-    else:
-        kind = loops.NONRECURSIVE
-        cc, lc, xs = ctrl._cc, ctrl._lc, ctrl.last_xstar
-        bc, bs, fv = dummy, dummy, np.zeros(n)
-    common = (
-        fs,
-        b,
-        lp,
-        kind,
-        gen_f.consts,
-        bank._oc,
-        bank._z,
-        bank._est,
-        bank._tmp,
-        cc,
-        lc,
-        bc,
-        bs,
-        fv,
-        ctrl.stage,
-        ctrl.trigger.state,
-        xs,
-    )
-    records = (rec, full, rec_x, rec_e, rec_xs, rec_fired, rec_sat)
-    if is_pmsm:
-        sched = loop.reference.speed_schedule_rpm
-        load = plant.load_schedule
-        scenario = (
-            loop.reference._zero,
-            plant.state,
-            plant.coefficients,
-            plant.rng_words,
-            plant.rng_state,
-            np.array(sched.times, dtype=float),
-            np.array(sched.values, dtype=float),
-            np.array(load.times if load is not None else [0.0], dtype=float),
-            np.array(load.values if load is not None else [0.0], dtype=float),
-        )
-        kernel = scen.module.loop_pmsm
-    else:
-        ps = np.array([plant.t] + list(plant.x), dtype=float)
-        scenario = (
-            scen.consts,
-            np.zeros(n + 1),
-            scen.consts,
-            ps,
-            float(plant.dt),
-            int(plant.substeps),
-            np.zeros((8, n)),
-        )
-        kernel = scen.module.loop_sf
-    t0 = time.perf_counter()
-    kernel(0, 0, *common, *scenario, *records)  # compile or load from the disk cache
-    load_s = time.perf_counter() - t0
-    chunks = 100 if progress is not None else 1
-    edges = np.linspace(0, n_samples, chunks + 1).astype(int)
-    for k0, k1 in zip(edges[:-1], edges[1:]):
-        if k1 > k0:
-            kernel(int(k0), int(k1), *common, *scenario, *records)
-            if progress is not None:
-                progress(int(k1), n_samples)
-    if not is_pmsm:
-        plant.t = float(ps[0])
-        plant.x = ps[1:].tolist()
-    pm = {}
-    if is_pmsm:
-        pm = {
-            'speed': rec[loops.REC_SPEED],
-            'w_ref': rec[loops.REC_W_REF],
-            'i_q_a': rec[loops.REC_I_Q],
-            'u_q_applied_v': rec[loops.REC_U_APPLIED],
-            'load_torque_nm': rec[loops.REC_LOAD],
-        }
-    if baseline:
-        rec_xs = np.full((rows, n), np.nan)
-    elif not full:
-        rec_xs = np.empty((0, n))
-    return _trace(
-        loop,
-        params,
-        rec[loops.REC_Y],
-        rec[loops.REC_Y_REF],
-        rec_x if full else np.empty((n_samples, 0)),
-        rec_xs if full else np.empty((n_samples, 0)),
-        rec_e if full else np.empty((n_samples, 0)),
-        rec[loops.REC_W],
-        rec[loops.REC_U],
-        rec_fired,
-        rec_sat,
-        pm,
-        {'compiled': True, 'kernel_load_s': load_s, **jit.stats(scen.module)},
-    )

@@ -1,0 +1,277 @@
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
+
+"""
+A whole closed-loop run as one compiled call, packed so that any process can run it.
+
+:func:`prepare` takes a built :class:`~.simulator.ClosedLoop` and returns a :class:`CompiledRun`:
+the source text of the compiled modules (:mod:`.jit`, :mod:`.codegen`) and the objects' own
+state and coefficient arrays.  :meth:`CompiledRun.run` runs :mod:`.loops` on them -- in this
+process, where the arrays are the objects' (so they hold the final state afterwards, as after
+stepping them), or pickled to a worker of the sweep (local pool or a Dask cluster), which needs
+numba and this package but neither sympy nor the parameter files.  A run can record every
+sample (:class:`~.simulator.Trace`) or only accumulate the metrics and the link bytes (the
+sweep: :func:`.kernels.account`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+import time
+
+import numpy as np
+
+from . import jit
+from . import kernels as K
+from . import loops
+
+
+class CompileFailed(Exception):
+    """The whole-run kernel did not compile (numba's message)."""
+
+
+@dataclass
+class CompiledRun:
+    """Sources, arrays and static facts of one run (picklable)."""
+
+    modules: list  # [(name, text)] in import order
+    kernel: str  # 'loop_pmsm' or 'loop_sf'
+    n_samples: int
+    n: int  # model order
+    n_estimates: int
+    baseline: bool
+    common: tuple  # arguments of the loop shared by both kernels
+    scenario: tuple  # the kernel's own arguments
+    meta: dict  # static facts of the Trace (units, labels, change times, ...)
+    fs: float
+
+    @property
+    def pmsm(self) -> bool:
+        return self.kernel == 'loop_pmsm'
+
+    def _kernel(self):
+        mod = None
+        for name, text in self.modules:
+            mod = jit.load_named(name, text)
+        return getattr(mod, self.kernel)
+
+    def run(self, progress=None, record: str = 'full', metrics=None, wire=None):
+        """
+        Run all samples; returns (Trace or None, metric accumulators, link accumulators).
+
+        ``record``: 'full', 'metrics' (the Trace columns summarize reads) or 'none'.
+        ``metrics``: spec array of :func:`.kernels.metrics_update` to accumulate in the loop;
+        ``wire``: thresholds of :func:`.kernels.wire_bytes` to count the link's bytes.
+        """
+        from .simulator import Trace  # noqa: PLC0415 - simulator imports this module
+
+        kernel = self._kernel()
+        n, ns = self.n, self.n_samples
+        cols = ns if record != 'none' else 0
+        rows = ns if record == 'full' else 0
+        rec = np.empty((loops.REC_SIZE, cols))
+        rec_x = np.empty((rows, n))
+        rec_xs = np.empty((rows, 0 if self.baseline else n))
+        rec_e = np.empty((rows, self.n_estimates))
+        rec_fired = np.empty(cols, dtype=np.bool_)
+        rec_sat = np.empty(cols, dtype=np.bool_)
+        acc = np.zeros(K.MA_SIZE if metrics is not None else 0)
+        ms = np.asarray(metrics if metrics is not None else np.zeros(1), dtype=float)
+        if metrics is not None:
+            K.metrics_reset(acc)
+        wt = np.asarray(wire if wire is not None else np.zeros(0), dtype=float)
+        wacc = np.zeros(K.WA_RING + int(wt[K.WT_WINDOW]) if wire is not None else 1)
+        records = (
+            rec,
+            record == 'full',
+            rec_x,
+            rec_e,
+            rec_xs,
+            rec_fired,
+            rec_sat,
+            acc,
+            ms,
+            wt,
+            wacc,
+        )
+        t0 = time.perf_counter()
+        try:
+            kernel(0, 0, *self.common, *self.scenario, *records)  # compile or load the cache
+        except jit.compile_errors() as exc:
+            raise CompileFailed(' '.join(str(exc).split())[:400]) from None
+        load_s = time.perf_counter() - t0
+        chunks = 100 if progress is not None else 1
+        edges = np.linspace(0, ns, chunks + 1).astype(int)
+        for k0, k1 in zip(edges[:-1], edges[1:]):
+            if k1 > k0:
+                kernel(int(k0), int(k1), *self.common, *self.scenario, *records)
+                if progress is not None:
+                    progress(int(k1), ns)
+        if record == 'none':
+            return None, acc, wacc
+        meta = dict(self.meta)
+        meta.update(self.counts())
+        meta.update({'compiled': True, 'kernel_load_s': load_s})
+        signals = {}
+        if self.pmsm:
+            rpm = 60.0 / (2.0 * math.pi)
+            signals = {
+                'speed_rpm': rec[loops.REC_SPEED] * rpm,
+                'speed_ref_rpm': rec[loops.REC_W_REF] * rpm,
+                'i_q_a': rec[loops.REC_I_Q],
+                'u_q_applied_v': rec[loops.REC_U_APPLIED],
+                'load_torque_nm': rec[loops.REC_LOAD],
+            }
+        if self.baseline and rows:
+            rec_xs = np.full((rows, n), np.nan)
+        empty = np.empty((ns, 0))
+        trace = Trace(
+            np.arange(ns) / self.fs,
+            rec[loops.REC_Y],
+            rec[loops.REC_Y_REF],
+            rec_x if rows else empty,
+            rec_xs if rows else empty,
+            rec_e if rows else empty,
+            rec[loops.REC_W],
+            rec[loops.REC_U],
+            rec_fired,
+            rec_sat,
+            signals,
+            meta,
+        )
+        return trace, acc, wacc
+
+    def counts(self) -> dict:
+        """Counters after the run: triggers, non-finite candidates, clipped plant inputs."""
+        st, tr = self.common[14], self.common[15]
+        out = {
+            'trigger_count': int(tr[K.TR_COUNT]),
+            'non_finite_candidates': int(st[K.ST_NON_FINITE]),
+        }
+        if self.pmsm:
+            out['voltage_clipped_samples'] = int(self.scenario[1][K.PL_CLIPPED])
+        return out
+
+
+def prepare(loop, n_samples: int) -> CompiledRun | None:
+    """
+    Pack ``loop`` for a compiled run, or None when a part has no compiled step.
+
+    The arrays are the objects' own: a run here advances them.
+    """
+    from . import codegen  # noqa: PLC0415
+    from .baseline import CommandFilteredBackstepping  # noqa: PLC0415
+
+    params, model, plant, bank, ctrl = (
+        loop.params,
+        loop.model,
+        loop.plant,
+        loop.observer,
+        loop.controller,
+    )
+    if not getattr(bank, 'compiled', False) or not getattr(ctrl, 'compiled', False):
+        return None
+    is_pmsm = params['model'] == 'pmsm'
+    if is_pmsm and not getattr(plant, 'compiled', False):
+        return None
+    if any(name in vars(plant) for name in ('measure', 'advance', 'step')):
+        return None  # someone hooked the plant's methods (bench_serial records through them)
+    try:
+        gen_f = codegen.observer_kernels(model)
+        steady = getattr(ctrl, 'steady_state', None)
+        gen_c = codegen.control_kernels(steady) if steady is not None else None
+        scen = codegen.scenario_kernels(
+            gen_f, gen_c, reference=loop.reference.expression, plant=None if is_pmsm else plant
+        )
+    except jit.JitUnavailable:
+        return None
+    n = model.n
+    baseline = isinstance(ctrl, CommandFilteredBackstepping)
+    dummy = np.zeros(1)
+    if baseline:
+        kind = loops.BASELINE
+        cc, lc, xs = dummy, dummy, np.zeros(n + 1)
+        bc, bs, fv = ctrl.coefficients, ctrl.state, ctrl._fv
+    else:
+        kind = loops.NONRECURSIVE
+        cc, lc, xs = ctrl._cc, ctrl._lc, ctrl.last_xstar
+        bc, bs, fv = dummy, dummy, np.zeros(n)
+    common = (
+        float(params['sample_rate_hz']),
+        float(model.input_gain),
+        np.zeros(loops.LP_X0 + n),
+        kind,
+        gen_f.consts,
+        bank._oc,
+        bank._z,
+        bank._est,
+        bank._tmp,
+        cc,
+        lc,
+        bc,
+        bs,
+        fv,
+        ctrl.stage,
+        ctrl.trigger.state,
+        xs,
+    )
+    ref = loop.reference
+    meta = {
+        'model': params['model'],
+        'controller_type': params['controller_type'],
+        'dt': 1.0 / float(params['sample_rate_hz']),
+        'reference_changes_s': ref.change_times,
+        'estimate_labels': bank.labels(),
+        'actuation_unit': model.actuation_unit,
+        'output_unit': model.output_unit,
+    }
+    if is_pmsm:
+        sched = ref.speed_schedule_rpm
+        load = plant.load_schedule
+        scenario = (
+            ref._zero,
+            plant.state,
+            plant.coefficients,
+            plant.rng_words,
+            plant.rng_state,
+            np.array(sched.times, dtype=float),
+            np.array(sched.values, dtype=float),
+            np.array(load.times if load is not None else [0.0], dtype=float),
+            np.array(load.values if load is not None else [0.0], dtype=float),
+        )
+        meta['load_changes_s'] = load.change_times() if load is not None else []
+        kernel = 'loop_pmsm'
+    else:
+        scenario = (
+            scen.consts,
+            np.zeros(n + 1),
+            scen.consts,
+            np.array([plant.t] + list(plant.x), dtype=float),
+            float(plant.dt),
+            int(plant.substeps),
+            np.zeros((8, n)),
+        )
+        kernel = 'loop_sf'
+    mods = [jit.generic_kernels(), gen_f.module] + ([gen_c.module] if gen_c else [])
+    mods.append(scen.module)
+    return CompiledRun(
+        modules=[(m.__name__, jit.module_text(m)) for m in mods],
+        kernel=kernel,
+        n_samples=n_samples,
+        n=n,
+        n_estimates=bank.size,
+        baseline=baseline,
+        common=common,
+        scenario=scenario,
+        meta=meta,
+        fs=float(params['sample_rate_hz']),
+    )
+
+
+def write_back(loop, run: CompiledRun) -> None:
+    """Copy what is not shared by reference back into the objects (the strict-feedback plant)."""
+    if not run.pmsm:
+        ps = run.scenario[3]
+        loop.plant.t = float(ps[0])
+        loop.plant.x = ps[1:].tolist()
