@@ -154,3 +154,74 @@ def plot_runs(model: str, runs: dict, out_dir: str, prefix: str | None = None) -
     if model == 'pmsm':
         return plot_pmsm_runs(runs, out_dir, prefix or 'pmsm')
     return plot_strict_feedback_runs(runs, out_dir, prefix or model)
+
+
+def plot_tradeoff(
+    rows: list, swept: list, objective: str, model: str, recommendations: list, path: str
+):
+    """
+    The sweep's trade-off figure: link load against tracking, the Pareto front marked.
+
+    x: host->drive bits per second of the SimpleFOC target lines, peak over 100 ms; left:
+    ``objective`` (speed-error RMS for the PMSM), right: the load dip (PMSM) or the largest
+    error.  Points are grouped (colour) by the swept parameters after the first, labelled by
+    the first; budgets are vertical lines, recommendations circled.
+    """
+    first, rest = (swept[0] if swept else None), swept[1:]
+    second = 'speed_dip_rpm' if model == 'pmsm' else 'max_abs_error'
+    groups: dict = {}
+    for r in rows:
+        groups.setdefault(tuple(r[k] for k in rest), []).append(r)
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.6))
+    x_key = 'h2d_peak_bit_s_100ms'
+    for ax, y_key in zip(axes, (objective, second)):
+        for (gkey, grp), color in zip(
+            groups.items(), plt.rcParams['axes.prop_cycle'].by_key()['color'] * 9
+        ):
+            pts = [(r[x_key], r[y_key], r) for r in grp if r.get(y_key) is not None]
+            if not pts:
+                continue
+            label = ', '.join(f'{k} = {v}' for k, v in zip(rest, gkey)) or 'configurations'
+            ax.plot([p[0] for p in pts], [p[1] for p in pts], 'o', ms=4, color=color, label=label)
+            if first is not None:
+                step = max(1, len(pts) // 6)
+                for x, y, r in pts[::step]:
+                    ax.annotate(f'{r[first]:g}' if isinstance(r[first], float) else str(r[first]),
+                                (x, y), fontsize=7, xytext=(3, 3), textcoords='offset points',
+                                color=color)  # fmt: skip
+        front = sorted(
+            (r[x_key], r[y_key])
+            for r in rows
+            if r.get(f'pareto_{y_key}') and r.get(y_key) is not None
+        )
+        if front:
+            ax.step([p[0] for p in front], [p[1] for p in front], where='post', color='k',
+                    lw=1.0, alpha=0.7, label='Pareto front')  # fmt: skip
+        for rec in recommendations:
+            if rec['on'].startswith('h2d'):
+                ax.axvline(rec['budget'], ls='--', lw=0.8, color='gray')
+                ax.annotate(f'{rec["budget"]:,.0f} bit/s', (rec['budget'], ax.get_ylim()[1]),
+                            fontsize=7, rotation=90, va='top', ha='right', color='gray')  # fmt: skip
+            r = rec['row']
+            if rec['met'] and r.get(y_key) is not None:
+                ax.plot(r[x_key], r[y_key], 'o', ms=12, mfc='none', mec='red', mew=1.5)
+        ax.set_xscale('log')
+        ax.set_xlabel('host -> drive [bit/s], peak over 100 ms (SimpleFOC target lines, 8N1)')
+        ax.set_ylabel(_AXIS.get(y_key, y_key))
+        ax.grid(alpha=0.3, which='both')
+    axes[0].legend(fontsize=8, loc='upper right')
+    title = f'{len(rows)} configurations' + (f'; labels: {first}' if first else '')
+    fig.suptitle(title + '; red circles: recommendation for each budget', fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110, format='png')
+    plt.close(fig)
+    return path
+
+
+_AXIS = {
+    'speed_error_rms_rpm': 'speed error RMS [rpm]',
+    'speed_dip_rpm': 'speed dip after the load step [rpm]',
+    'load_response_dip_rpm': 'load-response dip [rpm]',
+    'iae': 'IAE',
+    'max_abs_error': 'max |error| after the transient',
+}

@@ -32,7 +32,7 @@ from .trigger import RelativeAbsoluteTrigger
 from .validation import check_positive
 
 
-_PMSM_FIELDS = tuple(PMSMParameters.__dataclass_fields__)
+PMSM_FIELDS = tuple(PMSMParameters.__dataclass_fields__)
 
 
 def sample_period(params) -> float:
@@ -42,7 +42,7 @@ def sample_period(params) -> float:
 
 def pmsm_parameters(params) -> PMSMParameters:
     """Table 1 values from the parameter dict."""
-    return PMSMParameters(**{k: params[k] for k in _PMSM_FIELDS})
+    return PMSMParameters(**{k: params[k] for k in PMSM_FIELDS})
 
 
 def build_model(params) -> StrictFeedbackModel:
@@ -110,19 +110,24 @@ def build_law(params, model: StrictFeedbackModel) -> NonRecursiveLaw:
 
 
 def build_controller(
-    params, model: StrictFeedbackModel | None = None, compiled=None, warm_up=True
+    params,
+    model: StrictFeedbackModel | None = None,
+    compiled=None,
+    warm_up=True,
+    steady_state: SteadyState | None = None,
 ):
     """
     Return the controller named by ``controller_type``.
 
-    Both have ``step(t, x, yr, est, exo)``.
+    Both have ``step(t, x, yr, est, exo)``.  ``steady_state``: the model's, derived before
+    (the sympy derivation of eq. 8 is the slow part of building).
     """
     model = model or build_model(params)
     kind = params['controller_type']
     if kind == 'nonrecursive':
         law = build_law(params, model)
         return EventTriggeredController(
-            SteadyState(model),
+            steady_state if steady_state is not None else SteadyState(model),
             law,
             FixedThresholdTrigger(params['m']),
             model.u_limit,

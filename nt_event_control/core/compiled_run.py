@@ -81,7 +81,7 @@ class CompiledRun:
         if metrics is not None:
             K.metrics_reset(acc)
         wt = np.asarray(wire if wire is not None else np.zeros(0), dtype=float)
-        wacc = np.zeros(K.WA_RING + int(wt[K.WT_WINDOW]) if wire is not None else 1)
+        wacc = np.zeros(K.WA_RING + 2 * int(wt[K.WT_WINDOW]) if wire is not None else 1)
         records = (
             rec,
             record == 'full',
@@ -141,6 +141,23 @@ class CompiledRun:
             meta,
         )
         return trace, acc, wacc
+
+    def compile(self) -> float:
+        """Compile the run's kernel (or load it from the disk cache) without running; seconds."""
+        t0 = time.perf_counter()
+        self.run_samples(0, 0)
+        return time.perf_counter() - t0
+
+    def run_samples(self, k0: int, k1: int) -> None:
+        """Samples k0..k1-1 with nothing recorded or accumulated (used to compile)."""
+        rec = np.empty((loops.REC_SIZE, 0))
+        e2 = np.empty((0, self.n))
+        records = (rec, False, e2, np.empty((0, self.n_estimates)), e2, np.empty(0, np.bool_))
+        records += (np.empty(0, np.bool_), np.zeros(0), np.zeros(1), np.zeros(0), np.zeros(1))
+        try:
+            self._kernel()(k0, k1, *self.common, *self.scenario, *records)
+        except jit.compile_errors() as exc:
+            raise CompileFailed(' '.join(str(exc).split())[:400]) from None
 
     def counts(self) -> dict:
         """Counters after the run: triggers, non-finite candidates, clipped plant inputs."""

@@ -19,8 +19,9 @@ the same doubles; ``test/test_core_equality.py`` checks that on every shipped co
 import math
 
 
-# called from Python once per sample (the others are inlined into their compiled callers)
-ENTRY_POINTS = ('pmsm_measure', 'pmsm_plant_step', 'metrics_over_trace')
+# not inlined: called from Python once per sample, or big enough that a call costs nothing
+# (the others are inlined into their compiled callers)
+ENTRY_POINTS = ('pmsm_measure', 'pmsm_plant_step', 'metrics_over_trace', 'account')
 
 # ---- trigger (trigger.py), eq. (12) and the baseline's eq. (29) ------------------------------
 # one float64 array per trigger:
@@ -414,7 +415,8 @@ def metrics_over_trace(acc, ms, t, y, y_ref, u, fired, saturated, speed_rpm, spe
 # wt = [base bytes, window samples W, n_pos, n_neg, pos_1..pos_n, neg_1..neg_m]: a line is
 # base + #{pos_i <= u} bytes for u >= 0 and base + #{neg_j >= u} for u < 0 (sign and integer
 # digits; the thresholds come from the protocol's own formatter, see sweep.py).
-# wacc = [total bytes, bytes in the last W samples, most bytes in any W samples, ring of W]
+# wacc = [total bytes, bytes in the last W samples, most bytes in any W samples, triggers in
+#         the last W samples, most triggers in any W samples, ring of W bytes, ring of W fired]
 WT_BASE = 0
 WT_WINDOW = 1
 WT_N_POS = 2
@@ -423,7 +425,9 @@ WT_THRESHOLDS = 4
 WA_TOTAL = 0
 WA_WINDOW = 1
 WA_PEAK = 2
-WA_RING = 3
+WA_T_WINDOW = 3
+WA_T_PEAK = 4
+WA_RING = 5
 
 
 def wire_bytes(wt, u):
@@ -442,14 +446,20 @@ def wire_bytes(wt, u):
 
 
 def wire_update(wt, wacc, k, nbytes):
-    """Account sample k's bytes; the peak over any window of W consecutive samples."""
+    """Account sample k's bytes (0: no trigger); the peaks over any W consecutive samples."""
     w = int(wt[WT_WINDOW])
     slot = WA_RING + k % w
+    fired = 1.0 if nbytes > 0.0 else 0.0
     wacc[WA_TOTAL] += nbytes
     wacc[WA_WINDOW] += nbytes - wacc[slot]
+    wacc[WA_T_WINDOW] += fired - wacc[slot + w]
     wacc[slot] = nbytes
-    if k >= w - 1 and wacc[WA_WINDOW] > wacc[WA_PEAK]:
-        wacc[WA_PEAK] = wacc[WA_WINDOW]
+    wacc[slot + w] = fired
+    if k >= w - 1:
+        if wacc[WA_WINDOW] > wacc[WA_PEAK]:
+            wacc[WA_PEAK] = wacc[WA_WINDOW]
+        if wacc[WA_T_WINDOW] > wacc[WA_T_PEAK]:
+            wacc[WA_T_PEAK] = wacc[WA_T_WINDOW]
 
 
 def account(k, t, y, y_ref, dec, speed, i_q, w_ref, acc, ms, wt, wacc):

@@ -124,6 +124,7 @@ def loop_pmsm(
 ):  # fmt: skip
     """Samples k0..k1-1 of the PMSM loop (eq. 31): sensors, observer, controller, plant."""
     recording = rec.shape[1] > 0
+    accounting = acc.shape[0] > 0 or wt.shape[0] > 0
     dt = 1.0 / fs
     ri = int(lp[LP_REF])
     li = int(lp[LP_LOAD])
@@ -146,7 +147,8 @@ def loop_pmsm(
             bank_step(mc, oc, z, est, otmp, x0p, b * u_prev, obs_exo)
         dec = decide(kind, mc, cc, lc, bc, bs, fv, st, tr, xs, t, x, yr, est, exo)
         record(k, rec, full, rec_x, rec_e, rec_xs, rec_fired, rec_sat, x, est, xs, yr[0], dec)
-        account(k, t, x[0], yr[0], dec, speed, i_q, w_ref, acc, ms, wt, wacc)
+        if accounting:
+            account(k, t, x[0], yr[0], dec, speed, i_q, w_ref, acc, ms, wt, wacc)
         li = schedule_index(load_t, li, t)
         tl = load_v[li]
         u_prev = pmsm_plant_step(pl, pc, dec[1], tl)
@@ -218,6 +220,7 @@ def loop_sf(
     rec, full, rec_x, rec_e, rec_xs, rec_fired, rec_sat, acc, ms, wt, wacc,
 ):  # fmt: skip
     """Samples k0..k1-1 of a strict-feedback loop (eq. 1) with a simulated plant."""
+    accounting = acc.shape[0] > 0 or wt.shape[0] > 0
     n = ps.shape[0] - 1
     u_prev = lp[LP_U_PREV]
     x0p = lp[LP_X0 : LP_X0 + n]
@@ -231,7 +234,8 @@ def loop_sf(
         reference_derivs(rc, t, yrb)
         dec = decide(kind, mc, cc, lc, bc, bs, fv, st, tr, xs, t, x, yrb, est, ())
         record(k, rec, full, rec_x, rec_e, rec_xs, rec_fired, rec_sat, x, est, xs, yrb[0], dec)
-        account(k, t, x[0], yrb[0], dec, 0.0, 0.0, 0.0, acc, ms, wt, wacc)
+        if accounting:
+            account(k, t, x[0], yrb[0], dec, 0.0, 0.0, 0.0, acc, ms, wt, wacc)
         for j in range(n):
             x0p[j] = x[j]
         sf_plant_step(mc, dc, ps, dt, substeps, b * dec[1], work)

@@ -122,9 +122,16 @@ class ChannelObserver:
         self.a, self.b = observer_matrices(gains, bandwidth)
         ad, bd = zoh_discretize(self.a, self.b, dt)
         self.ad, self.bd = ad, bd
-        self._step = affine_update(ad, bd)
+        self._step_fn = None  # the reference update, written on first use
         self._z = [0.0] * r
         self._bank = None  # (bank, offset) once a compiled bank holds the state
+
+    @property
+    def _step(self):
+        """Return the reference Python update of this channel (:func:`affine_update`)."""
+        if self._step_fn is None:
+            self._step_fn = affine_update(self.ad, self.bd)
+        return self._step_fn
 
     @property
     def z(self) -> list[float]:

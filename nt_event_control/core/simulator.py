@@ -35,9 +35,11 @@ from .build import build_observer
 from .build import build_plant
 from .build import observer_exo
 from .build import pmsm_parameters
+from .build import PMSM_FIELDS
 from .build import Reference
 from .build import sample_period
 from .reference import rad_s_to_rpm
+from .steady_state import SteadyState
 
 
 @dataclass
@@ -70,22 +72,48 @@ class ClosedLoop:
     reference: Reference
 
 
-def build_loop(params, compiled=None, warm_up=False) -> ClosedLoop:
+def build_loop(params, compiled=None, warm_up=False, cache: dict | None = None) -> ClosedLoop:
     """
     Build every part of the loop; raises ParameterError naming the first bad parameter.
 
     ``compiled``, ``warm_up``: see :func:`.build.build_observer` (None: compiled when numba is
     available; the per-sample steps compile at their first call: a whole run compiles the
-    loop instead).
+    loop instead).  ``cache``: a dict kept between calls (a sweep) to reuse the model and its
+    steady states (sympy) for parameter sets that define the same model; every rule is still
+    checked for every set.
     """
-    model = build_model(params)
+    key = model_key(params)
+    hit = cache.get(key) if cache is not None else None
+    if hit is None:
+        model = build_model(params)
+        hit = (model, SteadyState(model) if params['controller_type'] == 'nonrecursive' else None)
+        if cache is not None:
+            cache[key] = hit
+    model, steady = hit
+    if steady is None and params['controller_type'] == 'nonrecursive':
+        steady = SteadyState(model)
+        if cache is not None:
+            cache[key] = (model, steady)
     return ClosedLoop(
         params,
         model,
         build_plant(params, model, compiled, warm_up),
         build_observer(params, model, compiled, warm_up),
-        build_controller(params, model, compiled, warm_up),
+        build_controller(params, model, compiled, warm_up, steady_state=steady),
         Reference(params, model),
+    )
+
+
+def model_key(params) -> tuple:
+    """What defines the model of a parameter set (the rest only feeds the objects built on it)."""
+    if params['model'] == 'pmsm':
+        return ('pmsm',) + tuple(params[k] for k in PMSM_FIELDS)
+    return (
+        params['model'],
+        tuple(params['f_expressions']),
+        tuple(params['disturbed_channels']),
+        params['input_gain'],
+        params['u_limit'],
     )
 
 
