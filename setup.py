@@ -34,6 +34,8 @@ setup(
     'controller, sim) around a ROS-free numerical core.',
     license='Apache-2.0',
     tests_require=['pytest'],
+    # the sweep on a Dask cluster (--scheduler); not needed otherwise
+    extras_require={'distributed': ['dask==2026.8.0', 'distributed==2026.8.0']},
     entry_points={
         'console_scripts': [
             'plant = nt_event_control.nodes.plant_node:main',
@@ -41,6 +43,7 @@ setup(
             'controller = nt_event_control.nodes.controller_node:main',
             'sim = nt_event_control.nodes.sim_main:main',
             'offline = nt_event_control.offline:main',
+            'sweep = nt_event_control.sweep:main',
             'bridge = nt_event_control.nodes.bridge_node:main',
             'simplefoc_sim = nt_event_control.simplefoc.sim_device:main',
         ],

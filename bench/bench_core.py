@@ -2,104 +2,241 @@
 # SPDX-License-Identifier: Apache-2.0
 
 """
-Benchmark of the ROS-free core (prints figures; not a test).
+Benchmark of the ROS-free core, reference Python path against the compiled path (not a test).
 
-    python bench/bench_core.py [--repeats 3] [--params-file config/pmsm.yaml]
+    python bench/bench_core.py [--repeats 3] [--params-file config/pmsm.yaml] [--quick]
 
-1. Offline simulator throughput on the 12 s PMSM scenario at 20 kHz (240,001
-   samples): wall time per run (median of --repeats), real-time factor.
-2. Cost of one observer + controller sample (what the ROS nodes run per
-   sample), in microseconds: median over blocks of 10,000 samples replayed
-   from a recorded run.
+Prints, from one run, on the 12 s PMSM scenario at 20 kHz (240,001 samples):
+
+1. one observer + controller sample called from Python, as the ROS nodes call it, reference
+   and compiled (median over blocks of 10,000 samples replayed from a recorded run) [us];
+2. one whole run, reference and compiled: wall time, x real time (median of --repeats);
+3. the whole offline CLI with its outputs (run.npz + metrics.json; and with --csv --plots),
+   as a subprocess: wall time, x real time (median of --repeats);
+4. first-call compile time of the kernels, cold (an empty cache directory) and cached, for
+   the offline run and for the nodes' per-sample steps (subprocesses);
+5. the sweep: configurations per second at 1, 100 and 1,000 configurations (--quick: 1, 20).
+
+The machine's load average is printed before and after: this machine is shared.  The last
+line is one JSON object with every figure.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import math
 import os
 import platform
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, ROOT)
 
+from nt_event_control import sweep  # noqa: E402
 from nt_event_control.core.build import observer_exo  # noqa: E402
+from nt_event_control.core.build import pmsm_parameters  # noqa: E402
 from nt_event_control.core.params import read_params_file  # noqa: E402
 from nt_event_control.core.params import resolve  # noqa: E402
 from nt_event_control.core.simulator import build_loop  # noqa: E402
 from nt_event_control.core.simulator import simulate  # noqa: E402
 
 
-def main() -> int:
-    ap = argparse.ArgumentParser()
-    here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    ap.add_argument('--params-file', default=os.path.join(here, 'config', 'pmsm.yaml'))
-    ap.add_argument('--repeats', type=int, default=3)
-    args = ap.parse_args()
-    params = resolve(read_params_file(args.params_file))
-    print(f'python {platform.python_version()} on {platform.machine()}, {os.cpu_count()} cores')
-    print(
-        f'scenario: {params["duration_s"]} s at {params["sample_rate_hz"]:.0f} Hz, '
-        f'm = {params["m"]} V'
-    )
+COMPILE_PROBE = r"""
+import sys, time, json
+t0 = time.perf_counter()
+from nt_event_control.core.params import read_params_file, resolve
+from nt_event_control.core.simulator import build_loop
+from nt_event_control.core import compiled_run
+from nt_event_control.core.build import build_model, build_observer, build_controller, build_plant
+p = resolve(read_params_file(sys.argv[1]))
+t1 = time.perf_counter()
+loop = build_loop(p)
+run = compiled_run.prepare(loop, 240001)
+load_run = run.compile()
+t2 = time.perf_counter()
+m = build_model(p)
+build_plant(p, m); build_observer(p, m); build_controller(p, m)  # warm_up=True: node steps
+t3 = time.perf_counter()
+print(json.dumps({'imports_s': t1 - t0, 'offline_run_s': t2 - t1, 'kernel_s': load_run,
+                  'node_steps_s': t3 - t2}))
+"""
 
-    walls = []
-    trace = None
-    for _ in range(args.repeats):
-        t0 = time.perf_counter()
-        trace = simulate(params)
-        walls.append(time.perf_counter() - t0)
-    med = statistics.median(walls)
-    n = trace.t.size
-    print(
-        f'offline simulator: {n} samples, wall median {med:.3f} s '
-        f'(runs: {", ".join(f"{w:.3f}" for w in walls)}), '
-        f'{params["duration_s"] / med:.1f}x real time, {1e6 * med / n:.2f} us/sample '
-        '(plant + observer + controller + recording)'
-    )
 
-    # per-sample observer + controller cost, replaying the recorded measurements
-    loop = build_loop(params)
+def load() -> str:
+    return ', '.join(f'{v:.1f}' for v in os.getloadavg())
+
+
+def per_sample_us(params, trace, compiled: bool, block: int = 10000) -> list[float]:
+    """Observer + controller cost per sample from Python, replaying recorded measurements."""
+    loop = build_loop(params, compiled=compiled, warm_up=True)
     bank, ctrl, ref = loop.observer, loop.controller, loop.reference
     b = loop.model.input_gain
     obs_exo = observer_exo(params)
-    pm_state = None
-    if params['model'] == 'pmsm':
-        from nt_event_control.core.build import pmsm_parameters
-
-        pm_state = pmsm_parameters(params).state
+    state = pmsm_parameters(params).state
     fs = params['sample_rate_hz']
-    speed = trace.signals['speed_rpm'] * (3.141592653589793 / 30.0) if pm_state else None
-    iq = trace.signals['i_q_a'] if pm_state else None
-    u_app = trace.signals['u_q_applied_v'] if pm_state else trace.u
-    block = 10000
+    speed = (trace.signals['speed_rpm'] * (math.pi / 30.0)).tolist()
+    iq = trace.signals['i_q_a'].tolist()
+    u_app = trace.signals['u_q_applied_v'].tolist()
     costs = []
     x0_prev = None
-    for start in range(0, min(n, 200000) - block, block):
+    n = min(trace.t.size, 200001)
+    for start in range(0, n - block, block):
         t0 = time.perf_counter()
         for k in range(start, start + block):
             t = k / fs
             exo = ref.exo(t)
-            if pm_state:
-                s, i = float(speed[k]), float(iq[k])
-                x = pm_state(s, i, exo[0])
-                x0 = pm_state(s, i, 0.0)
-            else:
-                x = x0 = trace.x[k].tolist()
+            s, i = speed[k], iq[k]
+            x = state(s, i, exo[0])
+            x0 = state(s, i, 0.0)
             if x0_prev is None:
                 bank.reset(x0)
             else:
-                bank.step(x0_prev, b * float(u_app[k - 1]), obs_exo)
+                bank.step(x0_prev, b * u_app[k - 1], obs_exo)
             ctrl.step(t, x, ref.derivatives(t), bank.estimates, exo)
             x0_prev = x0
         costs.append((time.perf_counter() - t0) / block * 1e6)
+    return costs
+
+
+def time_runs(params, repeats: int, compiled) -> list[float]:
+    out = []
+    for _ in range(repeats):
+        loop = build_loop(params, compiled=compiled)
+        t0 = time.perf_counter()
+        simulate(params, loop=loop)
+        out.append(time.perf_counter() - t0)
+    return out
+
+
+def time_cli(params_file: str, repeats: int, extra: list[str]) -> list[float]:
+    out = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            subprocess.run(
+                [sys.executable, '-m', 'nt_event_control.offline', '--params-file', params_file,
+                 '--out', tmp, *extra],
+                cwd=ROOT, check=True, capture_output=True,
+            )  # fmt: skip
+            out.append(time.perf_counter() - t0)
+    return out
+
+
+def compile_times(params_file: str) -> dict:
+    out = {}
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NT_EVENT_CONTROL_CACHE_DIR=cache, PYTHONPATH=ROOT)
+        for label in ('cold', 'cached'):
+            r = subprocess.run(
+                [sys.executable, '-c', COMPILE_PROBE, params_file],
+                cwd=ROOT, env=env, check=True, capture_output=True, text=True,
+            )  # fmt: skip
+            out[label] = json.loads(r.stdout.strip().splitlines()[-1])
+    return out
+
+
+def time_sweep(params_file: str, n: int) -> dict:
+    sections = read_params_file(params_file)
+    step = 1.0 / max(n, 1)
+    grid = [('m', [round(i * step * 1.0, 9) for i in range(n)])]
+    configs = sweep.configurations(grid, None)
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        _, summary = sweep.sweep(
+            sections, {'m_bar': 1.2}, configs, tmp, os.cpu_count() or 1, None, [], None,
+            False, True, log=lambda *a, **k: None,
+        )  # fmt: skip
+        wall = time.perf_counter() - t0
+    return {
+        'configurations': n,
+        'wall_s': wall,
+        'build_s': summary['wall_s']['build'],
+        'run_s': summary['wall_s']['run'],
+        'configurations_per_s': n / wall,
+    }
+
+
+def med(xs):
+    return statistics.median(xs)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument('--params-file', default=os.path.join(ROOT, 'config', 'pmsm.yaml'))
+    ap.add_argument('--repeats', type=int, default=3)
+    ap.add_argument('--quick', action='store_true', help='sweep of 1 and 20 configurations')
+    args = ap.parse_args()
+    params = resolve(read_params_file(args.params_file))
+    dur = params['duration_s']
+    print(f'python {platform.python_version()} on {platform.machine()}, {os.cpu_count()} cores')
+    print(f'load average at start: {load()}')
+    print(f'scenario: {dur:g} s at {params["sample_rate_hz"]:.0f} Hz, m = {params["m"]} V')
+    fig = {'load_start': os.getloadavg()}
+
+    simulate(params)  # compile (or load) first, so that no timed run pays for it
+    ref_runs = time_runs(params, args.repeats, False)
+    comp_runs = time_runs(params, args.repeats, None)
+    trace = simulate(params)
+    n = trace.t.size
     print(
-        f'observer + controller per sample: median {statistics.median(costs):.2f} us '
-        f'(min {min(costs):.2f}, max {max(costs):.2f}, {len(costs)} blocks of {block}); '
-        f'budget at {fs:.0f} Hz: {1e6 / fs:.0f} us'
+        f'1. one run, reference Python: median {med(ref_runs):.3f} s = '
+        f'{dur / med(ref_runs):.1f}x real time ({1e6 * med(ref_runs) / n:.2f} us/sample); '
+        f'compiled: median {med(comp_runs):.4f} s = {dur / med(comp_runs):.0f}x real time '
+        f'({1e9 * med(comp_runs) / n:.0f} ns/sample); runs: '
+        f'{", ".join(f"{w:.3f}" for w in ref_runs)} / {", ".join(f"{w:.4f}" for w in comp_runs)}'
     )
+    fig['run_reference_s'] = ref_runs
+    fig['run_compiled_s'] = comp_runs
+
+    ref_us = per_sample_us(params, trace, False)
+    comp_us = per_sample_us(params, trace, None)
+    print(
+        f"2. observer + controller sample from Python (the nodes' call): reference median "
+        f'{med(ref_us):.2f} us, compiled median {med(comp_us):.2f} us ({len(ref_us)} blocks of '
+        f'10,000; budget at 20 kHz: 50 us)'
+    )
+    fig['sample_reference_us'] = med(ref_us)
+    fig['sample_compiled_us'] = med(comp_us)
+
+    cli = time_cli(args.params_file, args.repeats, [])
+    cli_csv = time_cli(args.params_file, args.repeats, ['--csv', '--plots'])
+    print(
+        f'3. offline CLI, whole process with run.npz + metrics.json: median {med(cli):.2f} s = '
+        f'{dur / med(cli):.1f}x real time (runs {", ".join(f"{w:.2f}" for w in cli)}); '
+        f'with --csv --plots: median {med(cli_csv):.2f} s = {dur / med(cli_csv):.1f}x'
+    )
+    fig['cli_s'] = cli
+    fig['cli_csv_plots_s'] = cli_csv
+
+    ct = compile_times(args.params_file)
+    for label in ('cold', 'cached'):
+        c = ct[label]
+        print(
+            f'4. kernels {label}: offline run build + kernel {c["offline_run_s"]:.2f} s '
+            f"(of which the loop kernel {c['kernel_s']:.2f} s), nodes' per-sample steps "
+            f'{c["node_steps_s"]:.2f} s (imports {c["imports_s"]:.2f} s)'
+        )
+    fig['compile'] = ct
+
+    sizes = (1, 20) if args.quick else (1, 100, 1000)
+    fig['sweep'] = []
+    for size in sizes:
+        s = time_sweep(args.params_file, size)
+        fig['sweep'].append(s)
+        print(
+            f'5. sweep of {size:>4} configurations ({dur:g} s each): {s["wall_s"]:.2f} s = '
+            f'{s["configurations_per_s"]:.1f} configurations/s (build {s["build_s"]:.2f} s, '
+            f'run {s["run_s"]:.2f} s, {os.cpu_count()} processes)'
+        )
+    print(f'load average at end: {load()}')
+    fig['load_end'] = os.getloadavg()
+    print(json.dumps(fig))
     return 0
 
 

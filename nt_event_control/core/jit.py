@@ -192,8 +192,26 @@ FOOTER = (
     '    globals()[_name] = _numba.njit(\n'
     '        cache=True, nogil=True, error_model="numpy",\n'
     '        inline="never" if _name in _JIT_ENTRY_POINTS else "always",\n'
+    '        **_JIT_OPTIONS,\n'
     '    )(globals()[_name])\n'
 )
+
+
+def jit_options() -> dict:
+    """
+    Extra numba options: without its runtime's reference counting, when numba offers that.
+
+    The kernels allocate nothing (every array comes from Python), and counting references to
+    the array arguments of each per-sample call (atomic operations) took about two thirds of a
+    whole run's time (430 -> 150 ns per sample).  ``_nrt`` is numba's own (private) target
+    option; numba is pinned, and without the option the kernels run the same, slower.
+    """
+    nb = _numba()
+    try:
+        from numba.core.cpu import CPUTargetOptions  # noqa: PLC0415
+    except ImportError:  # pragma: no cover - a numba without it
+        return {}
+    return {'_nrt': False} if nb is not None and hasattr(CPUTargetOptions, '_nrt') else {}
 
 
 def load(kind: str, body: str, functions: list[str], entry_points=()):
@@ -213,6 +231,7 @@ def load(kind: str, body: str, functions: list[str], entry_points=()):
         + body
         + f'\n\n_JIT_FUNCTIONS = {sorted(set(functions))!r}\n'
         + f'_JIT_ENTRY_POINTS = {sorted(set(entry_points))!r}\n'
+        + f'_JIT_OPTIONS = {jit_options()!r}\n'
         + FOOTER
     )
     name = module_name(kind, text)
