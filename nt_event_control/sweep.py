@@ -430,6 +430,7 @@ def sweep(
             f'--objective {objective!r}: not a metric of this model; one of {", ".join(allowed)}'
         )
     cfg = commander(sections)
+    thresholds: dict = {}
     for item in items:
         index, run, params, n_samples = item
         ms = metrics_spec(
@@ -439,7 +440,9 @@ def sweep(
             params.get('metrics_recovery_band_rpm', 5.0),
         )
         window = max(1, min(n_samples, int(round(PEAK_WINDOW_S * params['sample_rate_hz']))))
-        item[2:] = [ms, wire_thresholds(cfg, window)]
+        if window not in thresholds:
+            thresholds[window] = wire_thresholds(cfg, window)
+        item[2:] = [ms, thresholds[window]]
     client = connect(scheduler, scheduler_timeout_s) if scheduler else None  # before any run
     if client is None and jobs > 1:
         items[0][1].compile()  # once here: the worker processes inherit it

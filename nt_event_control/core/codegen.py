@@ -25,6 +25,7 @@ doubles.  The generic kernels come from :mod:`.kernels`; see :mod:`.jit` for cac
 from __future__ import annotations
 
 import ast
+import functools
 import inspect
 import textwrap
 
@@ -319,6 +320,7 @@ def scenario_kernels(f_kernels: Generated, control, reference=None, plant=None):
     return Generated(_compile('scenario', parts, funcs, imports, entry), consts)
 
 
+@functools.lru_cache(maxsize=None)
 def loops_source() -> str:
     """:mod:`.loops` without its imports and its stand-ins for the generated functions."""
     tree = ast.parse(jit.kernel_source(loops))

@@ -259,8 +259,11 @@ def load_named(name: str, text: str):
 
 def module_text(module) -> str:
     """Full text of a generated module (what :func:`load_named` needs elsewhere)."""
-    with open(module.__file__, encoding='utf-8') as fh:
-        return fh.read()
+    texts = _state.setdefault('texts', {})
+    if module.__name__ not in texts:
+        with open(module.__file__, encoding='utf-8') as fh:
+            texts[module.__name__] = fh.read()
+    return texts[module.__name__]
 
 
 def _import(name: str, path: str):

@@ -25,6 +25,7 @@ code per channel) and the compiled bank step that :mod:`.codegen` generates for 
 
 from __future__ import annotations
 
+import functools
 from typing import Sequence
 
 import numpy as np
@@ -54,7 +55,22 @@ def observer_matrices(gains: Sequence[float], bandwidth: float) -> tuple[np.ndar
 
 
 def zoh_discretize(a: np.ndarray, b: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Exact zero-order-hold discretization of dz/dt = A z + B w with w held over dt."""
+    """
+    Exact zero-order-hold discretization of dz/dt = A z + B w with w held over dt.
+
+    Remembered for the same (A, B, dt): a sweep builds the same observers and plant again and
+    again, and ``expm`` of these stiff matrices takes milliseconds.
+    """
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    ad, bd = _zoh(a.tobytes(), a.shape, b.tobytes(), b.shape, float(dt))
+    return ad.copy(), bd.copy()
+
+
+@functools.lru_cache(maxsize=256)
+def _zoh(a_bytes, a_shape, b_bytes, b_shape, dt):
+    a = np.frombuffer(a_bytes).reshape(a_shape)
+    b = np.frombuffer(b_bytes).reshape(b_shape)
     r, m = b.shape
     aug = np.zeros((r + m, r + m))
     aug[:r, :r] = a
