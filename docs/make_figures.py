@@ -4,9 +4,11 @@
 """
 Regenerate every figure and results table of the README (offline core only, no ROS).
 
-    python docs/make_figures.py            # ~1 min on 2 cores
+    python docs/make_figures.py            # ~15 s on 2 cores (compiled kernels cached)
 
-Writes docs/figures/*.png, docs/results.json and docs/results.md.
+Writes docs/figures/*.png, docs/results.json and docs/results.md: the reproduction runs, and
+the trade-off sweep of the PMSM scenario over m in [0, 1] V (0.05 V steps) and two m_bar,
+with the recommendation for a 115,200-baud and a 921,600-baud SimpleFOC link.
 """
 
 from __future__ import annotations
@@ -14,13 +16,16 @@ from __future__ import annotations
 import json
 from multiprocessing import Pool
 import os
+import shutil
 import sys
+import tempfile
 
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 sys.path.insert(0, ROOT)
 
+from nt_event_control import sweep  # noqa: E402
 from nt_event_control.core.metrics import summarize  # noqa: E402
 from nt_event_control.core.params import read_params_file  # noqa: E402
 from nt_event_control.core.params import resolve  # noqa: E402
@@ -28,6 +33,12 @@ from nt_event_control.core.simulator import simulate  # noqa: E402
 
 
 SWEEP_M = (0.0, 0.2, 0.4, 0.8)
+TRADEOFF_GRID = [('m', [round(0.05 * i, 2) for i in range(21)]), ('m_bar', [1.2, 2.0])]
+LINKS_BPS = (115200, 921600)
+SPDX = (
+    '<!-- SPDX-FileCopyrightText: 2026 nt_event_control maintainers -->\n'
+    '<!-- SPDX-License-Identifier: Apache-2.0 -->\n\n'
+)
 RUNS = (
     [('pmsm', f'm = {m:g} V', 'pmsm.yaml', {'m': m}) for m in SWEEP_M]
     + [('pmsm_literal', f'm = {m:g} V', 'pmsm_paper_literal.yaml', {'m': m}) for m in SWEEP_M]
@@ -118,10 +129,102 @@ def main() -> int:
             f'| {m["iae"]:.3f} | {m["max_abs_error"]:.4f} | {m["final_abs_error"]:.4f} '
             f'| {m["control_energy"]:.1f} |'
         )
+    tradeoff = tradeoff_sweep(fig_dir)
+    out['tradeoff'] = tradeoff
+    with open(os.path.join(HERE, 'results.json'), 'w') as fh:
+        json.dump(out, fh, indent=1)
+    lines += [''] + tradeoff_lines(tradeoff)
     with open(os.path.join(HERE, 'results.md'), 'w') as fh:
-        fh.write('\n'.join(lines) + '\n')
+        fh.write(SPDX + '\n'.join(lines) + '\n')
     print('\n'.join(lines))
     return 0
+
+
+def tradeoff_sweep(fig_dir: str) -> dict:
+    """The PMSM scenario over m in [0, 1] V and two m_bar: table, figure, recommendations."""
+    sections = read_params_file(os.path.join(ROOT, 'config', 'pmsm.yaml'))
+    configs = sweep.configurations(TRADEOFF_GRID, None)
+    budgets = [('bps', float(b)) for b in LINKS_BPS]
+    with tempfile.TemporaryDirectory() as tmp:
+        _, summary = sweep.sweep(
+            sections, {}, configs, tmp, os.cpu_count() or 1, None, budgets, None, False, True,
+            log=lambda *a, **k: None,
+        )  # fmt: skip
+        shutil.copy(os.path.join(tmp, 'tradeoff.png'), os.path.join(fig_dir, 'pmsm_tradeoff.png'))
+        with open(os.path.join(tmp, 'sweep.json')) as fh:
+            doc = json.load(fh)
+    keep = (
+        'm', 'm_bar', 'triggers', 'updates_per_s', 'updates_per_s_peak_100ms', 'h2d_bit_s',
+        'h2d_peak_bit_s_100ms', 'speed_error_rms_rpm', 'speed_dip_rpm', 'load_response_dip_rpm',
+        'recovery_time_s', 'pareto_speed_error_rms_rpm', 'pareto_speed_dip_rpm',
+    )  # fmt: skip
+    # how much of a recommendation is the noise's luck: the same configuration, other seeds
+    robust = []
+    for rec in summary['recommendations']:
+        c = rec['configuration']
+        seeds = [{'noise_seed': s, **c} for s in range(1, 5)]
+        with tempfile.TemporaryDirectory() as tmp:
+            sweep.sweep(
+                sections, {}, seeds, tmp, os.cpu_count() or 1, None, [], None, False, False,
+                log=lambda *a, **k: None,
+            )  # fmt: skip
+            with open(os.path.join(tmp, 'sweep.json')) as fh:
+                got = json.load(fh)['rows']
+        robust.append(
+            {
+                'configuration': c,
+                'seeds': [1, 2, 3, 4],
+                'speed_error_rms_rpm': [r['speed_error_rms_rpm'] for r in got],
+                'h2d_peak_bit_s_100ms': [r['h2d_peak_bit_s_100ms'] for r in got],
+            }
+        )
+    return {
+        'rows': [{k: r[k] for k in keep} for r in doc['rows']],
+        'recommendations': summary['recommendations'],
+        'objective': summary['objective'],
+        'other_seeds': robust,
+    }
+
+
+def tradeoff_lines(t: dict) -> list[str]:
+    lines = [
+        '**Trade-off sweep, PMSM shipped settings** (m = 0 ... 1 V in 0.05 V steps, '
+        'm_bar = 1.2 and 2.0 V; host->drive = SimpleFOC target lines, 8N1; peak = busiest 100 ms)',
+        '',
+        '| m [V] | m_bar [V] | updates/s (mean / peak) | host->drive [bit/s] (mean / peak) '
+        '| speed error RMS [rpm] | speed dip [rpm] | Pareto (RMS / dip) |',
+        '|---|---|---|---|---|---|---|',
+    ]
+    for r in t['rows']:
+        lines.append(
+            f'| {r["m"]:g} | {r["m_bar"]:g} | {r["updates_per_s"]:,.0f} / '
+            f'{r["updates_per_s_peak_100ms"]:,.0f} | {r["h2d_bit_s"]:,.0f} / '
+            f'{r["h2d_peak_bit_s_100ms"]:,.0f} | {r["speed_error_rms_rpm"]:.2f} '
+            f'| {_fmt(r["speed_dip_rpm"])} '
+            f'| {"yes" if r["pareto_speed_error_rms_rpm"] else "-"} / '
+            f'{"yes" if r["pareto_speed_dip_rpm"] else "-"} |'
+        )
+    lines += ['', '| SimpleFOC link | recommended (best speed error RMS with the peak within the link) |',
+              '|---|---|']  # fmt: skip
+    for rec in t['recommendations']:
+        c = rec['configuration']
+        what = (
+            f'm = {c["m"]:g} V, m_bar = {c["m_bar"]:g} V: speed error RMS '
+            f'{rec[t["objective"]]:.2f} rpm, peak {rec["h2d_peak_bit_s_100ms"]:,.0f} bit/s'
+            if rec['met']
+            else f'none fits; closest m = {c["m"]:g} V, m_bar = {c["m_bar"]:g} V'
+        )
+        lines.append(f'| {rec["budget"]:,.0f} baud | {what} |')
+    lines += ['', '| recommended configuration, noise seeds 1-4 | speed error RMS [rpm] '
+              '| peak host->drive [bit/s] |', '|---|---|---|']  # fmt: skip
+    for rob in t['other_seeds']:
+        c = rob['configuration']
+        rms, peak = rob['speed_error_rms_rpm'], rob['h2d_peak_bit_s_100ms']
+        lines.append(
+            f'| m = {c["m"]:g} V, m_bar = {c["m_bar"]:g} V | {min(rms):.2f} ... {max(rms):.2f} '
+            f'| {min(peak):,.0f} ... {max(peak):,.0f} |'
+        )
+    return lines
 
 
 if __name__ == '__main__':

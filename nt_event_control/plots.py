@@ -196,7 +196,9 @@ def plot_tradeoff(
         )
         if front:
             ax.step([p[0] for p in front], [p[1] for p in front], where='post', color='k',
-                    lw=1.0, alpha=0.7, label='Pareto front')  # fmt: skip
+                    lw=1.0, alpha=0.7)  # fmt: skip
+            ax.plot([p[0] for p in front], [p[1] for p in front], 's', ms=7, mfc='none',
+                    mec='k', label='Pareto front')  # fmt: skip
         for rec in recommendations:
             if rec['on'].startswith('h2d'):
                 ax.axvline(rec['budget'], ls='--', lw=0.8, color='gray')
