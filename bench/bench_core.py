@@ -17,7 +17,9 @@ Prints, from one run, on the 12 s PMSM scenario at 20 kHz (240,001 samples):
    the offline run and for the nodes' per-sample steps (subprocesses);
 5. the sweep: configurations per second at 1, 100 and 1,000 configurations (--quick: 1, 20).
 
-The machine's load average is printed before and after: this machine is shared.  The last
+The machine's load average is printed before and after: this machine is shared, so every
+figure is given as wall time and as CPU time of the processes doing the work (CPU time is
+what an idle machine's wall time would be; on a loaded one wall time is the larger).  The last
 line is one JSON object with every figure.
 """
 
@@ -28,6 +30,7 @@ import json
 import math
 import os
 import platform
+import resource
 import statistics
 import subprocess
 import sys
@@ -58,7 +61,7 @@ p = resolve(read_params_file(sys.argv[1]))
 t1 = time.perf_counter()
 loop = build_loop(p)
 run = compiled_run.prepare(loop, 240001)
-load_run = run.compile()
+load_run = run.compile_kernel()
 t2 = time.perf_counter()
 m = build_model(p)
 build_plant(p, m); build_observer(p, m); build_controller(p, m)  # warm_up=True: node steps
@@ -87,7 +90,7 @@ def per_sample_us(params, trace, compiled: bool, block: int = 10000) -> list[flo
     x0_prev = None
     n = min(trace.t.size, 200001)
     for start in range(0, n - block, block):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         for k in range(start, start + block):
             t = k / fs
             exo = ref.exo(t)
@@ -100,32 +103,40 @@ def per_sample_us(params, trace, compiled: bool, block: int = 10000) -> list[flo
                 bank.step(x0_prev, b * u_app[k - 1], obs_exo)
             ctrl.step(t, x, ref.derivatives(t), bank.estimates, exo)
             x0_prev = x0
-        costs.append((time.perf_counter() - t0) / block * 1e6)
+        costs.append((time.process_time() - t0) / block * 1e6)
     return costs
 
 
-def time_runs(params, repeats: int, compiled) -> list[float]:
-    out = []
+def time_runs(params, repeats: int, compiled) -> tuple[list[float], list[float]]:
+    """Wall and CPU seconds of simulate() (the loop and the Trace; not building the loop)."""
+    wall, cpu = [], []
     for _ in range(repeats):
         loop = build_loop(params, compiled=compiled)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         simulate(params, loop=loop)
-        out.append(time.perf_counter() - t0)
-    return out
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return wall, cpu
 
 
-def time_cli(params_file: str, repeats: int, extra: list[str]) -> list[float]:
-    out = []
+def children_cpu() -> float:
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+def time_cli(params_file: str, repeats: int, extra: list[str]) -> tuple[list, list]:
+    wall, cpu = [], []
     with tempfile.TemporaryDirectory() as tmp:
         for _ in range(repeats):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), children_cpu()
             subprocess.run(
                 [sys.executable, '-m', 'nt_event_control.offline', '--params-file', params_file,
                  '--out', tmp, *extra],
                 cwd=ROOT, check=True, capture_output=True,
             )  # fmt: skip
-            out.append(time.perf_counter() - t0)
-    return out
+            wall.append(time.perf_counter() - t0)
+            cpu.append(children_cpu() - c0)
+    return wall, cpu
 
 
 def compile_times(params_file: str) -> dict:
@@ -147,15 +158,18 @@ def time_sweep(params_file: str, n: int) -> dict:
     grid = [('m', [round(i * step * 1.0, 9) for i in range(n)])]
     configs = sweep.configurations(grid, None)
     with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.perf_counter()
+        t0, c0, k0 = time.perf_counter(), time.process_time(), children_cpu()
         _, summary = sweep.sweep(
             sections, {'m_bar': 1.2}, configs, tmp, os.cpu_count() or 1, None, [], None,
             False, True, log=lambda *a, **k: None,
         )  # fmt: skip
         wall = time.perf_counter() - t0
+        cpu_parent, cpu_workers = time.process_time() - c0, children_cpu() - k0
     return {
         'configurations': n,
         'wall_s': wall,
+        'cpu_parent_s': cpu_parent,
+        'cpu_workers_s': cpu_workers,
         'build_s': summary['wall_s']['build'],
         'run_s': summary['wall_s']['run'],
         'configurations_per_s': n / wall,
@@ -180,39 +194,40 @@ def main() -> int:
     fig = {'load_start': os.getloadavg()}
 
     simulate(params)  # compile (or load) first, so that no timed run pays for it
-    ref_runs = time_runs(params, args.repeats, False)
-    comp_runs = time_runs(params, args.repeats, None)
+    ref_runs, ref_cpu = time_runs(params, args.repeats, False)
+    comp_runs, comp_cpu = time_runs(params, args.repeats, None)
     trace = simulate(params)
     n = trace.t.size
-    print(
-        f'1. one run, reference Python: median {med(ref_runs):.3f} s = '
-        f'{dur / med(ref_runs):.1f}x real time ({1e6 * med(ref_runs) / n:.2f} us/sample); '
-        f'compiled: median {med(comp_runs):.4f} s = {dur / med(comp_runs):.0f}x real time '
-        f'({1e9 * med(comp_runs) / n:.0f} ns/sample); runs: '
-        f'{", ".join(f"{w:.3f}" for w in ref_runs)} / {", ".join(f"{w:.4f}" for w in comp_runs)}'
-    )
-    fig['run_reference_s'] = ref_runs
-    fig['run_compiled_s'] = comp_runs
+    runs = (('reference Python', ref_runs, ref_cpu), ('compiled', comp_runs, comp_cpu))
+    for label, wall, cpu in runs:
+        print(
+            f'1. one run, {label}: median wall {med(wall):.4f} s = {dur / med(wall):.1f}x real '
+            f'time, CPU {med(cpu):.4f} s = {dur / med(cpu):.1f}x ({1e9 * med(cpu) / n:.0f} '
+            f'ns/sample); runs (wall) {", ".join(f"{w:.4f}" for w in wall)}'
+        )
+    fig['run_reference_s'] = {'wall': ref_runs, 'cpu': ref_cpu}
+    fig['run_compiled_s'] = {'wall': comp_runs, 'cpu': comp_cpu}
 
     ref_us = per_sample_us(params, trace, False)
     comp_us = per_sample_us(params, trace, None)
     print(
-        f"2. observer + controller sample from Python (the nodes' call): reference median "
+        f"2. observer + controller sample from Python (the nodes' call), CPU: reference median "
         f'{med(ref_us):.2f} us, compiled median {med(comp_us):.2f} us ({len(ref_us)} blocks of '
         f'10,000; budget at 20 kHz: 50 us)'
     )
     fig['sample_reference_us'] = med(ref_us)
     fig['sample_compiled_us'] = med(comp_us)
 
-    cli = time_cli(args.params_file, args.repeats, [])
-    cli_csv = time_cli(args.params_file, args.repeats, ['--csv', '--plots'])
+    cli, cli_cpu = time_cli(args.params_file, args.repeats, [])
+    csv_w, csv_cpu = time_cli(args.params_file, args.repeats, ['--csv', '--plots'])
     print(
-        f'3. offline CLI, whole process with run.npz + metrics.json: median {med(cli):.2f} s = '
-        f'{dur / med(cli):.1f}x real time (runs {", ".join(f"{w:.2f}" for w in cli)}); '
-        f'with --csv --plots: median {med(cli_csv):.2f} s = {dur / med(cli_csv):.1f}x'
+        f'3. offline CLI, whole process with run.npz + metrics.json: median wall {med(cli):.2f} s '
+        f'= {dur / med(cli):.1f}x real time, CPU {med(cli_cpu):.2f} s = '
+        f'{dur / med(cli_cpu):.1f}x (wall runs {", ".join(f"{w:.2f}" for w in cli)}); with --csv '
+        f'--plots: wall {med(csv_w):.2f} s = {dur / med(csv_w):.1f}x, CPU {med(csv_cpu):.2f} s'
     )
-    fig['cli_s'] = cli
-    fig['cli_csv_plots_s'] = cli_csv
+    fig['cli_s'] = {'wall': cli, 'cpu': cli_cpu}
+    fig['cli_csv_plots_s'] = {'wall': csv_w, 'cpu': csv_cpu}
 
     ct = compile_times(args.params_file)
     for label in ('cold', 'cached'):
@@ -230,9 +245,10 @@ def main() -> int:
         s = time_sweep(args.params_file, size)
         fig['sweep'].append(s)
         print(
-            f'5. sweep of {size:>4} configurations ({dur:g} s each): {s["wall_s"]:.2f} s = '
+            f'5. sweep of {size:>4} configurations ({dur:g} s each): wall {s["wall_s"]:.2f} s = '
             f'{s["configurations_per_s"]:.1f} configurations/s (build {s["build_s"]:.2f} s, '
-            f'run {s["run_s"]:.2f} s, {os.cpu_count()} processes)'
+            f'run {s["run_s"]:.2f} s, {os.cpu_count()} processes); CPU: parent '
+            f'{s["cpu_parent_s"]:.2f} s, workers {s["cpu_workers_s"]:.2f} s'
         )
     print(f'load average at end: {load()}')
     fig['load_end'] = os.getloadavg()

@@ -35,9 +35,10 @@ from nt_event_control.core.simulator import simulate  # noqa: E402
 SWEEP_M = (0.0, 0.2, 0.4, 0.8)
 TRADEOFF_GRID = [('m', [round(0.05 * i, 2) for i in range(21)]), ('m_bar', [1.2, 2.0])]
 LINKS_BPS = (115200, 921600)
+_TAG = 'SPDX-'  # split, so that REUSE does not read these lines as this file's own header
 SPDX = (
-    '<!-- SPDX-FileCopyrightText: 2026 nt_event_control maintainers -->\n'
-    '<!-- SPDX-License-Identifier: Apache-2.0 -->\n\n'
+    f'<!-- {_TAG}FileCopyrightText: 2026 nt_event_control maintainers -->\n'
+    f'<!-- {_TAG}License-Identifier: Apache-2.0 -->\n\n'
 )
 RUNS = (
     [('pmsm', f'm = {m:g} V', 'pmsm.yaml', {'m': m}) for m in SWEEP_M]
@@ -141,7 +142,7 @@ def main() -> int:
 
 
 def tradeoff_sweep(fig_dir: str) -> dict:
-    """The PMSM scenario over m in [0, 1] V and two m_bar: table, figure, recommendations."""
+    """Sweep the PMSM scenario over m in [0, 1] V and two m_bar: table, figure, advice."""
     sections = read_params_file(os.path.join(ROOT, 'config', 'pmsm.yaml'))
     configs = sweep.configurations(TRADEOFF_GRID, None)
     budgets = [('bps', float(b)) for b in LINKS_BPS]
@@ -204,7 +205,7 @@ def tradeoff_lines(t: dict) -> list[str]:
             f'| {"yes" if r["pareto_speed_error_rms_rpm"] else "-"} / '
             f'{"yes" if r["pareto_speed_dip_rpm"] else "-"} |'
         )
-    lines += ['', '| SimpleFOC link | recommended (best speed error RMS with the peak within the link) |',
+    lines += ['', '| SimpleFOC link | recommended (best speed error RMS, peak within the link) |',
               '|---|---|']  # fmt: skip
     for rec in t['recommendations']:
         c = rec['configuration']

@@ -160,7 +160,7 @@ def plot_tradeoff(
     rows: list, swept: list, objective: str, model: str, recommendations: list, path: str
 ):
     """
-    The sweep's trade-off figure: link load against tracking, the Pareto front marked.
+    Plot the sweep's trade-off: link load against tracking, the Pareto front marked.
 
     x: host->drive bits per second of the SimpleFOC target lines, peak over 100 ms; left:
     ``objective`` (speed-error RMS for the PMSM), right: the load dip (PMSM) or the largest
@@ -203,7 +203,8 @@ def plot_tradeoff(
             if rec['on'].startswith('h2d'):
                 ax.axvline(rec['budget'], ls='--', lw=0.8, color='gray')
                 ax.annotate(f'{rec["budget"]:,.0f} bit/s', (rec['budget'], ax.get_ylim()[1]),
-                            fontsize=7, rotation=90, va='top', ha='right', color='gray')  # fmt: skip
+                            fontsize=7, rotation=90, va='top', ha='right',
+                            color='gray')  # fmt: skip
             r = rec['row']
             if rec['met'] and r.get(y_key) is not None:
                 ax.plot(r[x_key], r[y_key], 'o', ms=12, mfc='none', mec='red', mew=1.5)

@@ -129,7 +129,7 @@ def parse_grid(spec: str) -> tuple[str, list]:
 
 
 def read_list(path: str) -> list[dict]:
-    """A YAML/JSON list of {name: value} maps (one configuration each)."""
+    """Read a YAML/JSON list of {name: value} maps (one configuration each)."""
     try:
         with open(path, encoding='utf-8') as fh:
             doc = yaml.safe_load(fh)
@@ -145,7 +145,7 @@ def read_list(path: str) -> list[dict]:
 
 
 def configurations(grids: list[tuple[str, list]], listed: list[dict] | None) -> list[dict]:
-    """The product of the grids (first varying slowest), times the list entries."""
+    """Return the product of the grids (first varying slowest), times the list entries."""
     names = [g[0] for g in grids]
     if len(set(names)) != len(names):
         dup = next(n for n in names if names.count(n) > 1)
@@ -218,7 +218,7 @@ def link_figures(triggers: int, wacc: np.ndarray, span_s: float, window_s: float
 
 
 def commander(sections: dict):
-    """The bridge's CommanderConfig from the file's bridge section, or the defaults."""
+    """Return the bridge's CommanderConfig from the file's bridge section, or the defaults."""
     from .simplefoc.config import bridge_parameters  # noqa: PLC0415
     from .simplefoc.config import commander_config  # noqa: PLC0415
     from .simplefoc.protocol import CommanderConfig  # noqa: PLC0415
@@ -252,7 +252,8 @@ def _payloads(items: list) -> list:
     """Chunks of (index, run, spec, thresholds), each with the module texts once."""
     out = []
     for i in range(0, len(items), CHUNK):
-        chunk = items[i : i + CHUNK]
+        end = i + CHUNK
+        chunk = items[i:end]
         modules = {}
         light = []
         for index, run, ms, wt in chunk:
@@ -277,7 +278,7 @@ def _local(payloads, jobs: int, on_done):
 
 
 def connect(address: str, timeout_s: float = 10.0):
-    """A Dask client for ``address``; SweepError when Dask is missing or nobody answers."""
+    """Return a Dask client for address; SweepError when Dask is missing or nobody answers."""
     try:
         from distributed import Client  # noqa: PLC0415
     except ImportError:
@@ -329,7 +330,7 @@ def pareto(cost: list[float], value: list[float]) -> list[bool]:
 
 
 def recommend(rows: list[dict], objective: str, key: str, budget: float) -> dict:
-    """The best row (``objective``) whose ``key`` is within ``budget``, or the closest one."""
+    """Return the best row (objective) whose key is within the budget, or the closest one."""
     usable = [r for r in rows if r.get(objective) is not None and math.isfinite(r[objective])]
     fits = [r for r in usable if r[key] <= budget]
     if fits:
@@ -445,7 +446,7 @@ def sweep(
         item[2:] = [ms, thresholds[window]]
     client = connect(scheduler, scheduler_timeout_s) if scheduler else None  # before any run
     if client is None and jobs > 1:
-        items[0][1].compile()  # once here: the worker processes inherit it
+        items[0][1].compile_kernel()  # once here: the worker processes inherit it
     t_built = time.perf_counter()
     payloads = _payloads([tuple(i) for i in items])
     results: dict = {}
@@ -526,15 +527,13 @@ def sweep(
         },
         'workers': 'dask ' + scheduler if scheduler else f'{max(1, jobs)} local processes',
     }
-    fig = None
-    if figure:
 
-        def fig(tmp):
-            from .plots import plot_tradeoff  # noqa: PLC0415
+    def draw(tmp):
+        from .plots import plot_tradeoff  # noqa: PLC0415
 
-            plot_tradeoff(rows, swept, objective, model, recs, tmp)
+        plot_tradeoff(rows, swept, objective, model, recs, tmp)
 
-    write_outputs(out_dir, rows, columns, summary, fig)
+    write_outputs(out_dir, rows, columns, summary, draw if figure else None)
     status = 0
     for r in recs:
         row = r['row']
@@ -571,6 +570,8 @@ def _budget(text: str, name: str) -> float:
 
 
 class _Parser(argparse.ArgumentParser):
+    """Argument parser whose error() prints one line and exits with status 2."""
+
     def error(self, message):  # one line, exit 2
         print(f'error: {message}', file=sys.stderr)
         sys.exit(2)

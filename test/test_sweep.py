@@ -64,7 +64,9 @@ def test_wire_thresholds_count_exactly_the_protocols_target_lines():
 
     for cfg in (CommanderConfig(), CommanderConfig(motor_letter='A', eol='\r', target_decimals=1)):
         wt = sweep.wire_thresholds(cfg, 10)
-        edges = [x for th in wt[kernels.WT_THRESHOLDS :] for x in (th, np.nextafter(th, 0.0))]
+        first = kernels.WT_THRESHOLDS
+        thresholds = wt[first:]
+        edges = [x for th in thresholds for x in (th, np.nextafter(th, 0.0))]
         vals = list(np.random.default_rng(1).uniform(-120.0, 120.0, 5000)) + edges + [0.0, -0.0]
         for v in vals:
             assert kernels.wire_bytes(wt, float(v)) == len(cfg.target(float(v))), v

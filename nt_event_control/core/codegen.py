@@ -270,7 +270,7 @@ def _control_kernels(steady_state) -> Generated:
     return Generated(_compile('control', parts, funcs, [jit.generic_kernels()], entry), consts)
 
 
-# ---------------------------------------------------------------- scenario: reference, plant, loops
+# ---------------------------------------------------------------- scenario: y_r, plant, loops
 
 
 def _expressions_function(name: str, fn, const_values, consts: list) -> str:
@@ -288,7 +288,7 @@ def _expressions_function(name: str, fn, const_values, consts: list) -> str:
 
 def scenario_kernels(f_kernels: Generated, control, reference=None, plant=None):
     """
-    The loops of :mod:`.loops` bound to these kernels, plus y_r(t) and d(t) when given.
+    Compile the loops of :mod:`.loops` bound to these kernels, with y_r(t) and d(t) if given.
 
     ``reference``: an :class:`~.reference.ExpressionReference` (strict-feedback models);
     ``plant``: a :class:`~.robot_arm.StrictFeedbackPlant` (its disturbance expressions).

@@ -142,14 +142,14 @@ class CompiledRun:
         )
         return trace, acc, wacc
 
-    def compile(self) -> float:
+    def compile_kernel(self) -> float:
         """Compile the run's kernel (or load it from the disk cache) without running; seconds."""
         t0 = time.perf_counter()
         self.run_samples(0, 0)
         return time.perf_counter() - t0
 
     def run_samples(self, k0: int, k1: int) -> None:
-        """Samples k0..k1-1 with nothing recorded or accumulated (used to compile)."""
+        """Run samples k0..k1-1, recording and accumulating nothing (k0 = k1: compile only)."""
         rec = np.empty((loops.REC_SIZE, 0))
         e2 = np.empty((0, self.n))
         records = (rec, False, e2, np.empty((0, self.n_estimates)), e2, np.empty(0, np.bool_))

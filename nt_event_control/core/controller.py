@@ -93,7 +93,7 @@ class ActuatorStage:
 
     @property
     def saturation_count(self) -> int:
-        """Samples whose candidate was clipped to the actuator limit."""
+        """Return how many samples had their candidate clipped to the actuator limit."""
         return int(self.stage[K.ST_SATURATED])
 
     @saturation_count.setter
@@ -102,11 +102,11 @@ class ActuatorStage:
 
     @property
     def non_finite_count(self) -> int:
-        """Samples whose candidate was NaN or infinite (never held, never sent)."""
+        """Return how many candidates were NaN or infinite (never held, never sent)."""
         return int(self.stage[K.ST_NON_FINITE])
 
     def actuate(self, t: float, w_unsaturated: float) -> Decision:
-        """Reference Python of :func:`.kernels.actuate`."""
+        """Guard, saturate and trigger: the reference Python of :func:`.kernels.actuate`."""
         if not math.isfinite(w_unsaturated):
             self.stage[K.ST_NON_FINITE] += 1.0
             return Decision(False, self.trigger.u, w_unsaturated, False, True)
@@ -192,7 +192,7 @@ class EventTriggeredController(ActuatorStage):
 
     @property
     def law(self) -> NonRecursiveLaw:
-        """The control law of eq. (11); assigning a new one applies from the next sample."""
+        """Return the control law of eq. (11); a new one assigned applies from the next sample."""
         return self._law
 
     @law.setter

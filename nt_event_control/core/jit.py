@@ -45,7 +45,7 @@ class JitUnavailable(RuntimeError):
 
 
 def _numba():
-    """The numba module, or None when it is missing or disabled."""
+    """Return the numba module, or None when it is missing or disabled."""
     if 'numba' not in _state:
         mod = None
         if os.environ.get(ENV_DISABLE, '1').strip().lower() not in ('0', 'false', 'no', 'off'):
@@ -174,7 +174,7 @@ def _write_once(path: str, text: str) -> None:
 
 
 def module_name(kind: str, source: str) -> str:
-    """Importable name of a generated module: its kind and the hash of its source."""
+    """Return the importable name of a generated module: its kind and its source's hash."""
     nb = _numba()
     digest = hashlib.sha256(
         f'{sys.version}\0{nb.__version__ if nb else ""}\0{source}'.encode()
@@ -288,7 +288,7 @@ def kernel_source(module) -> str:
 
 
 def generic_kernels():
-    """The compiled :mod:`.kernels` (one module for every model)."""
+    """Return the compiled :mod:`.kernels` (one module for every model)."""
     from . import kernels  # noqa: PLC0415
 
     with _lock:

@@ -75,7 +75,7 @@ TWOPI = 2.0 * math.pi
 
 
 def trigger_should_fire(tr, t, w):
-    """Rule of the trigger kind in ``tr`` for candidate w at time t (the trigger has fired once)."""
+    """Apply the rule of the trigger in ``tr`` to candidate w at time t (after its first fire)."""
     kind = tr[TR_KIND]
     if kind == KIND_FIXED:
         m = tr[TR_P1]
@@ -237,7 +237,7 @@ def schedule_index(times, idx, t):
 
 def baseline_candidate(bc, bs, fv, x, yr0, yr1):
     """
-    The baseline's u / b for state x, f values fv and y_r, y_r'; advances filters and xi.
+    Return the baseline's u / b for x, f values fv and y_r, y_r'; advance filters and xi.
 
     Operation for operation :meth:`.baseline.CommandFilteredBackstepping.step`.
     """
@@ -463,7 +463,7 @@ def wire_update(wt, wacc, k, nbytes):
 
 
 def account(k, t, y, y_ref, dec, speed, i_q, w_ref, acc, ms, wt, wacc):
-    """The sweep's per-sample bookkeeping: metrics and link bytes (nothing recorded)."""
+    """Account one sample for the sweep: metrics and link bytes (nothing recorded)."""
     fired = dec[0]
     u = dec[1]
     if acc.shape[0] > 0:

@@ -122,7 +122,7 @@ def loop_pmsm(
     pl, pc, mt, rs, ref_t, ref_rpm, load_t, load_v,
     rec, full, rec_x, rec_e, rec_xs, rec_fired, rec_sat, acc, ms, wt, wacc,
 ):  # fmt: skip
-    """Samples k0..k1-1 of the PMSM loop (eq. 31): sensors, observer, controller, plant."""
+    """Run samples k0..k1-1 of the PMSM loop (eq. 31): sensors, observer, controller, plant."""
     recording = rec.shape[1] > 0
     accounting = acc.shape[0] > 0 or wt.shape[0] > 0
     dt = 1.0 / fs
@@ -219,11 +219,12 @@ def loop_sf(
     rc, yrb, dc, ps, dt, substeps, work,
     rec, full, rec_x, rec_e, rec_xs, rec_fired, rec_sat, acc, ms, wt, wacc,
 ):  # fmt: skip
-    """Samples k0..k1-1 of a strict-feedback loop (eq. 1) with a simulated plant."""
+    """Run samples k0..k1-1 of a strict-feedback loop (eq. 1) with a simulated plant."""
     accounting = acc.shape[0] > 0 or wt.shape[0] > 0
     n = ps.shape[0] - 1
     u_prev = lp[LP_U_PREV]
-    x0p = lp[LP_X0 : LP_X0 + n]
+    end = LP_X0 + n
+    x0p = lp[LP_X0:end]
     x = ps[1:]
     for k in range(k0, k1):
         t = k / fs

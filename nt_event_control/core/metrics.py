@@ -36,7 +36,7 @@ def metrics_spec(
     recovery_band_rpm: float = 5.0,
     pre_window_s: float = 0.01,
 ) -> np.ndarray:
-    """The spec array of :func:`.kernels.metrics_update` for a run of ``n_samples``."""
+    """Return the spec array of :func:`.kernels.metrics_update` for a run of n_samples."""
     dt = meta['dt']
     t_end = (n_samples - 1) * dt
     starts = [0.0] + [float(c) for c in meta.get('reference_changes_s', [])]
@@ -52,7 +52,7 @@ def metrics_spec(
 
 
 def metrics_from_accumulators(acc: np.ndarray, ms: np.ndarray) -> dict:
-    """The dict of :func:`summarize` from the accumulators of a run."""
+    """Return the dict of :func:`summarize` from the accumulators of a run."""
     a = acc
     n = int(a[K.MA_SAMPLES])
     dt = float(ms[K.MS_DT])

@@ -155,7 +155,8 @@ class ChannelObserver:
         if self._bank is None:
             return self._z
         bank, off = self._bank
-        return bank._z[off : off + self.order].tolist()
+        end = off + self.order
+        return bank._z[off:end].tolist()
 
     @z.setter
     def z(self, value) -> None:
@@ -163,7 +164,8 @@ class ChannelObserver:
             self._z = list(value)
             return
         bank, off = self._bank
-        bank._z[off : off + self.order] = value
+        end = off + self.order
+        bank._z[off:end] = value
         bank._refresh_estimates()
 
     def reset(self, x_i: float) -> None:
@@ -253,7 +255,8 @@ class ObserverBank:
         off = e = 0
         for o in self.observers:
             r = o.order
-            self._est[e : e + r - 1] = self._z[off + 1 : off + r]
+            first, end, e_end = off + 1, off + r, e + r - 1
+            self._est[e:e_end] = self._z[first:end]
             off += r
             e += r - 1
 

@@ -266,22 +266,22 @@ class PMSMPlant:
 
     @property
     def voltage_clipped(self) -> int:
-        """Samples whose u_q was clipped to the voltage limit."""
+        """Return how many samples had u_q clipped to the voltage limit."""
         return int(self.state[K.PL_CLIPPED])
 
     @property
     def tripped(self) -> bool:
-        """The over-current latch."""
+        """Return the over-current latch."""
         return bool(self.state[K.PL_TRIPPED])
 
     @property
     def trip_i_q_a(self) -> float | None:
-        """The current that tripped the drive [A] (None: not tripped)."""
+        """Return the current that tripped the drive [A] (None: not tripped)."""
         return float(self.state[K.PL_TRIP_IQ]) if self.tripped else None
 
     @property
     def trip_time_s(self) -> float | None:
-        """Sample instant at which the trip was seen [s] (None: not yet)."""
+        """Return the sample instant at which the trip was seen [s] (None: not yet)."""
         v = float(self.state[K.PL_TRIP_TIME])
         return None if math.isnan(v) else v
 

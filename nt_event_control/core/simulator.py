@@ -34,8 +34,8 @@ from .build import build_model
 from .build import build_observer
 from .build import build_plant
 from .build import observer_exo
-from .build import pmsm_parameters
 from .build import PMSM_FIELDS
+from .build import pmsm_parameters
 from .build import Reference
 from .build import sample_period
 from .reference import rad_s_to_rpm
@@ -105,7 +105,7 @@ def build_loop(params, compiled=None, warm_up=False, cache: dict | None = None) 
 
 
 def model_key(params) -> tuple:
-    """What defines the model of a parameter set (the rest only feeds the objects built on it)."""
+    """Return what defines the model of a parameter set (the rest feeds objects built on it)."""
     if params['model'] == 'pmsm':
         return ('pmsm',) + tuple(params[k] for k in PMSM_FIELDS)
     return (
@@ -185,7 +185,7 @@ def gc_paused():
 
 
 def _simulate_objects(loop: ClosedLoop, params, n_samples: int, progress, full: bool) -> Trace:
-    """The per-sample loop through the objects' own step methods (the nodes' path)."""
+    """Run the per-sample loop through the objects' own step methods (the nodes' path)."""
     model, plant, bank, ctrl, ref = (
         loop.model,
         loop.plant,
@@ -193,7 +193,6 @@ def _simulate_objects(loop: ClosedLoop, params, n_samples: int, progress, full: 
         loop.controller,
         loop.reference,
     )
-    dt = sample_period(params)
     b = model.input_gain
     obs_exo = observer_exo(params)
     n = model.n
