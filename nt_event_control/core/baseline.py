@@ -116,15 +116,6 @@ class CommandFilteredBackstepping(ActuatorStage):
             )
         self._kernel = step
 
-    @property
-    def compiled(self) -> bool:
-        """Return whether the compiled step runs (else the reference Python)."""
-        return self._kernel is not None
-
-    def use_reference(self) -> None:
-        """Run the reference Python from now on (before the first sample only)."""
-        self._kernel = None
-
     def reset(self) -> None:
         self.trigger.reset()
         self.reset_state()

@@ -77,7 +77,7 @@ def saturate(w: float, limit: float | None) -> tuple[float, bool]:
     return w, False
 
 
-class ActuatorStage:
+class ActuatorStage(jit.CompiledStep):
     """
     Non-finite guard, saturation, then trigger: the last stage of every controller here.
 
@@ -178,11 +178,6 @@ class EventTriggeredController(ActuatorStage):
             )
         self.last_xstar = xstar
         self._kernel = step
-
-    @property
-    def compiled(self) -> bool:
-        """Return whether the compiled step runs (else the reference Python)."""
-        return self._kernel is not None
 
     def use_reference(self) -> None:
         """Run the reference Python from now on (same state; e.g. when compiling failed)."""

@@ -44,6 +44,21 @@ class JitUnavailable(RuntimeError):
     """The compiled path cannot be used here (the reason is the message)."""
 
 
+class CompiledStep:
+    """An object of the core whose per-sample step is a compiled kernel (``_kernel``) or not."""
+
+    _kernel = None
+
+    @property
+    def compiled(self) -> bool:
+        """Return whether the compiled step runs (else the reference Python)."""
+        return self._kernel is not None
+
+    def use_reference(self) -> None:
+        """Run the reference Python from now on (before the first sample: same state)."""
+        self._kernel = None
+
+
 def _numba():
     """Return the numba module, or None when it is missing or disabled."""
     if 'numba' not in _state:

@@ -186,7 +186,7 @@ class ChannelObserver:
         return self.z[1:]
 
 
-class ObserverBank:
+class ObserverBank(jit.CompiledStep):
     """
     One :class:`ChannelObserver` per disturbed channel of a model (eq. 4).
 
@@ -241,15 +241,6 @@ class ObserverBank:
             o._bank = (self, off)
             off += o.order
         self._kernel = step
-
-    @property
-    def compiled(self) -> bool:
-        """Return whether the compiled bank step runs (else the reference Python)."""
-        return self._kernel is not None
-
-    def use_reference(self) -> None:
-        """Run the reference Python from now on (same state; e.g. when compiling failed)."""
-        self._kernel = None
 
     def _refresh_estimates(self) -> None:
         off = e = 0

@@ -295,24 +295,18 @@ def _simulate_objects(loop: ClosedLoop, params, n_samples: int, progress, full: 
 
 
 def _trace(loop, params, y, y_ref, xs, xstar, est, w, u, fired, sat, pm, meta_extra) -> Trace:
-    """Assemble a :class:`Trace` (both loops)."""
-    model, plant, bank, ctrl, ref = (
-        loop.model,
-        loop.plant,
-        loop.observer,
-        loop.controller,
-        loop.reference,
-    )
+    """Assemble the :class:`Trace` of the per-sample loop."""
+    model, plant, ctrl = loop.model, loop.plant, loop.controller
     fs = params['sample_rate_hz']
     t_arr = np.arange(y.size) / fs
     meta = {
         'model': params['model'],
         'controller_type': params['controller_type'],
         'dt': sample_period(params),
-        'reference_changes_s': ref.change_times,
+        'reference_changes_s': loop.reference.change_times,
         'trigger_count': ctrl.trigger_count,
         'non_finite_candidates': ctrl.non_finite_count,
-        'estimate_labels': bank.labels(),
+        'estimate_labels': loop.observer.labels(),
         'actuation_unit': model.actuation_unit,
         'output_unit': model.output_unit,
     }
