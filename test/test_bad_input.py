@@ -113,6 +113,8 @@ def test_cli_short_run_writes_csv_plots_and_json_last_line(tmp_path):
         '2',
         '--out',
         str(out),
+        '--csv',
+        '--plots',
     )
     assert r.returncode == 0, r.stderr
     metrics = json.loads(r.stdout.strip().splitlines()[-1])
