@@ -43,6 +43,7 @@ setup(
             'offline = nt_event_control.offline:main',
             'bridge = nt_event_control.nodes.bridge_node:main',
             'simplefoc_sim = nt_event_control.simplefoc.sim_device:main',
+            'recorder = nt_event_control.nodes.recorder:main',
         ],
     },
 )

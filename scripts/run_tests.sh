@@ -60,7 +60,7 @@ if [[ "${NT_SKIP_COLCON:-0}" != "1" ]]; then
     fi
 
     missing=()
-    for exe in plant observer controller sim offline bridge simplefoc_sim; do
+    for exe in plant observer controller sim offline bridge simplefoc_sim recorder; do
         [[ -x "$PREFIX/lib/$PKG/$exe" ]] || missing+=("lib/$PKG/$exe (executable)")
     done
     [[ -f "$PREFIX/share/$PKG/package.xml" ]] || missing+=("share/$PKG/package.xml")

@@ -6,12 +6,13 @@ The main job: the Sec. 6 PMSM scenario through the three nodes in one process, l
 
     sim --ros-args --params-file config/pmsm.yaml [-p controller:m:=0.4]   (or)
     python -m nt_event_control.nodes.sim_main --params-file config/pmsm.yaml \
-        [--out DIR] [--duration S]
+        [--out DIR] [--duration S] [--record BAG]
 
 Creates plant, observer and controller nodes plus an independent counter of
 ``u_q_command`` messages, spins them with one EventsExecutor until the plant has
 simulated ``duration_s``, prints a summary (samples, triggers, messages seen,
 share of periodic updates saved, speed dip, recovery time) and writes plots.
+``--record BAG`` also writes the run as a rosbag2 folder with MCAP, as the ``recorder`` does.
 """
 
 from __future__ import annotations
@@ -161,7 +162,21 @@ def main(argv=None) -> int:
     ap.add_argument('--out', default='out/sim', help='directory for plots and summary.json')
     ap.add_argument('--duration', type=float, help='override duration_s')
     ap.add_argument('--no-progress', action='store_true')
+    ap.add_argument(
+        '--record',
+        metavar='BAG',
+        help='also record the run as a rosbag2 folder with MCAP (the folder must not exist)',
+    )
     args = ap.parse_args(argv)
+    if args.record is not None:
+        from ..recording import check_new_bag_path
+        from ..recording import RecordingError
+
+        try:
+            check_new_bag_path(args.record)  # before anything is built or written
+        except RecordingError as err:
+            print(f'error: {err}', file=sys.stderr)
+            return 2
     if args.params_file:
         ros_args = ['--ros-args', '--params-file', args.params_file] + ros_args[1:]
     if args.duration is not None:
@@ -172,6 +187,11 @@ def main(argv=None) -> int:
     try:
         try:
             plant, observer, controller, counter_node, counter = build_nodes()
+            recorder = None
+            if args.record is not None:
+                from .recorder import RecorderNode
+
+                recorder = RecorderNode(path=args.record)
         except StartupError as err:
             print(f'error: {err}', file=sys.stderr)
             return 2
@@ -187,9 +207,11 @@ def main(argv=None) -> int:
                 mininterval=0.5,
                 desc='lockstep',
             )
-        wall = run_lockstep(
-            plant, [plant, observer, controller, counter_node], bar.update if bar else None
-        )
+        nodes = [plant, observer, controller, counter_node] + ([recorder] if recorder else [])
+        try:
+            wall = run_lockstep(plant, nodes, bar.update if bar else None)
+        finally:
+            recording = recorder.close() if recorder else None
         if bar:
             bar.close()
         trace = assemble_trace(plant, controller)
@@ -209,6 +231,11 @@ def main(argv=None) -> int:
             'm_v': p['m'],
             'm_bar_v': p['m_bar'],
         }
+        if recording is not None:
+            summary['recording'] = recording
+            summary['commands_in_recording'] = recording['messages_per_topic'][
+                recorder.resolve_topic_name(TOPIC_COMMAND)
+            ]
         os.makedirs(args.out, exist_ok=True)
         from ..plots import plot_pmsm_runs
 
@@ -232,11 +259,17 @@ def main(argv=None) -> int:
             f'wall {wall:.1f} s, real-time factor {summary["real_time_factor"]:.3f}'
         )
         print('plots: ' + ', '.join(paths))
+        if recording is not None:
+            print(
+                f'recording {recording["path"]}: {recording["size_mb"]:.1f} MB, messages '
+                + ', '.join(f'{t} {n}' for t, n in recording['messages_per_topic'].items())
+            )
         print(json.dumps(summary))
         ok = (
             summary['triggers']
             == summary['commands_received_by_plant']
             == summary['commands_seen_by_counter']
+            == summary.get('commands_in_recording', summary['triggers'])
         )
         return 0 if ok else 1
     finally:
