@@ -1,0 +1,395 @@
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
+
+"""
+Recordings: the main job's ``--record`` and the ``recorder`` executable.
+
+Every bag is read back with Foxglove's ``mcap-ros2-support`` (an independent reader) and
+``rosbags``; the counts are compared with what the controller and the plant reported.
+"""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+from conftest import ROOT
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from nt_event_control.nodes.contract import sample_ns
+from nt_event_control.nodes.contract import stamp_to_ns
+from nt_event_control.nodes.runner import make_executor
+from nt_event_control.nodes.sim_main import build_nodes
+from nt_event_control.recording import BagWriter
+from nt_event_control.recording import check_new_bag_path
+from nt_event_control.recording import RecordingError
+import pytest
+import rclpy
+from ros_helpers import ros_args
+from ros_helpers import RosContext
+from ros_helpers import SHORT
+from rosbags.rosbag2 import Reader
+import yaml
+
+
+LOOP_TOPICS = (
+    '/joint_states',
+    '/disturbance_estimates',
+    '/u_q_command',
+    '/lockstep/decided',
+    '/clock',
+    '/diagnostics',
+)
+
+
+def read_bag(path):
+    """Return {topic: [(log_time_ns, publish_time_ns, decoded message)]} via mcap-ros2-support."""
+    mcaps = [f for f in os.listdir(path) if f.endswith('.mcap')]
+    assert len(mcaps) == 1, os.listdir(path)
+    out = {}
+    with open(os.path.join(path, mcaps[0]), 'rb') as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        assert reader.get_header().profile == 'ros2'
+        for _schema, channel, message, ros_msg in reader.iter_decoded_messages(
+            log_time_order=False  # file order = the order the recorder received them
+        ):
+            out.setdefault(channel.topic, []).append(
+                (message.log_time, message.publish_time, ros_msg)
+            )
+    return out
+
+
+def metadata(path):
+    with open(os.path.join(path, 'metadata.yaml')) as fh:
+        return yaml.safe_load(fh)['rosbag2_bagfile_information']
+
+
+def check_bag_is_complete(path, decoded):
+    """metadata.yaml agrees with the MCAP file and rosbags opens it too."""
+    info = metadata(path)
+    assert info['version'] == 9
+    assert info['storage_identifier'] == 'mcap'
+    assert [os.path.isfile(os.path.join(path, f)) for f in info['relative_file_paths']] == [True]
+    counts = {
+        t['topic_metadata']['name']: t['message_count'] for t in info['topics_with_message_count']
+    }
+    assert counts == {topic: len(decoded.get(topic, [])) for topic in counts}
+    assert info['message_count'] == sum(counts.values())
+    with Reader(path) as bag:
+        assert bag.message_count == info['message_count']
+    return counts
+
+
+def assert_stamps_once_and_in_order(messages, n_samples, fs=20000.0):
+    stamps = [stamp_to_ns(m.header.stamp) for _, _, m in messages]
+    assert stamps == [sample_ns(k, fs) for k in range(n_samples)]
+
+
+@pytest.fixture(scope='module')
+def recorded_main_job(tmp_path_factory):
+    """The main job on the short Sec. 6 scenario with --record, in its own process."""
+    tmp = tmp_path_factory.mktemp('sim_record')
+    bag = tmp / 'run'
+    argv = [
+        sys.executable,
+        '-m',
+        'nt_event_control.nodes.sim_main',
+        '--out',
+        str(tmp / 'out'),
+        '--no-progress',
+        '--record',
+        str(bag),
+    ] + ros_args(SHORT)
+    t0 = time.time_ns()
+    proc = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    t1 = time.time_ns()
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    summary = json.loads(proc.stdout.strip().splitlines()[-1])
+    return {'bag': str(bag), 'summary': summary, 'decoded': read_bag(str(bag)), 'window': (t0, t1)}
+
+
+def test_main_job_recording_counts_equal_triggers_and_commands_received(recorded_main_job):
+    s, decoded = recorded_main_job['summary'], recorded_main_job['decoded']
+    assert s['samples'] == 6001
+    assert s['triggers'] > 100
+    commands = decoded['/u_q_command']
+    assert len(commands) == s['triggers'] == s['commands_received_by_plant']
+    assert s['commands_in_recording'] == s['triggers']
+    # the decided topic reports the running trigger count; it ends at the same number
+    decided = [tuple(m.data) for _, _, m in decoded['/lockstep/decided']]
+    assert [k for k, _ in decided] == list(range(s['samples']))
+    assert decided[-1][1] == s['triggers']
+    assert all(len(m.data) == 1 and abs(m.data[0]) <= 13.9 for _, _, m in commands)
+
+
+def test_main_job_recording_has_every_measurement_stamp_once_in_order(recorded_main_job):
+    s, decoded = recorded_main_job['summary'], recorded_main_job['decoded']
+    assert_stamps_once_and_in_order(decoded['/joint_states'], s['samples'])
+    assert_stamps_once_and_in_order(decoded['/disturbance_estimates'], s['samples'])
+    clock = [stamp_to_ns(m.clock) for _, _, m in decoded['/clock']]
+    assert clock == sorted(set(clock)) and clock[0] == 0
+
+
+def test_main_job_recording_is_a_complete_rosbag2_folder(recorded_main_job):
+    bag, decoded = recorded_main_job['bag'], recorded_main_job['decoded']
+    counts = check_bag_is_complete(bag, decoded)
+    assert set(counts) == set(LOOP_TOPICS)
+    assert counts == recorded_main_job['summary']['recording']['messages_per_topic']
+    topics = {
+        t['topic_metadata']['name']: t['topic_metadata']
+        for t in metadata(bag)['topics_with_message_count']
+    }
+    assert topics['/joint_states']['type'] == 'sensor_msgs/msg/JointState'
+    assert topics['/u_q_command']['type'] == 'std_msgs/msg/Float64MultiArray'
+    # the offered QoS is kept for playback, liveliness of the command topic included
+    qos = topics['/u_q_command']['offered_qos_profiles'][0]
+    assert (qos['reliability'], qos['liveliness']) == ('reliable', 'manual_by_topic')
+    assert qos['liveliness_lease_duration'] == {'sec': 0, 'nsec': 250_000_000}
+
+
+def test_receive_times_are_the_system_clock_during_the_run(recorded_main_job):
+    t0, t1 = recorded_main_job['window']
+    for topic, messages in recorded_main_job['decoded'].items():
+        log_times = [log for log, _, _ in messages]
+        assert all(t0 <= t <= t1 for t in log_times), topic
+        assert log_times == sorted(log_times), topic  # one thread receives them in turn
+        assert all(pub == log for log, pub, _ in messages), topic  # no source timestamp here
+
+
+def run_cli(module, args, timeout=120):
+    return subprocess.run(
+        [sys.executable, '-m', module] + args,
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+
+
+@pytest.fixture(params=['exists', 'parent_is_a_file'])
+def bad_bag_path(request, tmp_path):
+    if request.param == 'exists':
+        path = tmp_path / 'old_run'
+        path.mkdir()
+        (path / 'keep.txt').write_text('an earlier recording')
+        return path, 'exists already'
+    blocker = tmp_path / 'file.txt'
+    blocker.write_text('not a folder')
+    return blocker / 'run', 'is not a folder'
+
+
+def tree(path):
+    return sorted(str(p.relative_to(path)) for p in path.rglob('*'))
+
+
+def test_main_job_refuses_a_bad_recording_path_before_the_run(bad_bag_path, tmp_path):
+    path, reason = bad_bag_path
+    before = tree(tmp_path)
+    out = tmp_path / 'out'
+    proc = run_cli(
+        'nt_event_control.nodes.sim_main',
+        ['--out', str(out), '--no-progress', '--record', str(path)] + ros_args(SHORT),
+    )
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith('error: recording path') and reason in lines[0]
+    assert proc.stdout == ''  # nothing ran
+    assert tree(tmp_path) == before  # nothing written, the old folder untouched
+
+
+def test_recorder_refuses_a_bad_recording_path(bad_bag_path, tmp_path):
+    path, reason = bad_bag_path
+    before = tree(tmp_path)
+    proc = run_cli('nt_event_control.nodes.recorder', ['--ros-args', '-p', f'path:={path}'])
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert f"error: recording path '{path}'" in proc.stderr and reason in proc.stderr
+    assert tree(tmp_path) == before
+
+
+@pytest.mark.parametrize(
+    'override, name',
+    [
+        ('topics:=["speed_ref:std_msgs/msg/NoSuchType"]', 'topics'),
+        ('topics:=["speed_ref:notapackage"]', 'topics'),
+        ('compression:=lz4', 'compression'),
+        ('queue_depth:=0', 'queue_depth'),
+        ('diagnostics_period_s:=0.0', 'diagnostics_period_s'),
+    ],
+)
+def test_recorder_bad_parameter_is_named_and_nothing_is_written(override, name, tmp_path):
+    bag = tmp_path / 'run'
+    proc = run_cli(
+        'nt_event_control.nodes.recorder', ['--ros-args', '-p', f'path:={bag}', '-p', override]
+    )
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert f"error: parameter '{name}'" in proc.stderr
+    assert not bag.exists()
+
+
+def test_writer_checks_the_path_and_leaves_nothing_when_it_cannot_create(tmp_path):
+    with pytest.raises(RecordingError, match='exists already'):
+        check_new_bag_path(tmp_path)
+    with pytest.raises(RecordingError, match='empty'):
+        check_new_bag_path('  ')
+    with pytest.raises(RecordingError, match='compression'):
+        BagWriter(tmp_path / 'x', compression='lz4')
+    # a nested new path is created with its parents, and closes into a valid empty bag
+    bag = tmp_path / 'a' / 'b' / 'run'
+    writer = BagWriter(bag).create()
+    writer.add_topic('/u_q_command', 'std_msgs/msg/Float64MultiArray')
+    with pytest.raises(RecordingError, match='not in the Jazzy typestore'):
+        writer.add_topic('/x', 'no_pkg/msg/Nothing')
+    summary = writer.close()
+    assert summary['messages'] == 0 and writer.close() == summary  # idempotent
+    assert metadata(bag)['message_count'] == 0
+
+
+# ---- the recorder executable against a live loop in this process --------------------------
+class RecorderProcess:
+    """``python -m nt_event_control.nodes.recorder`` on this test's DDS domain."""
+
+    def __init__(self, workdir, bag, *params):
+        self.err_path = os.path.join(str(workdir), 'recorder.err')
+        args = ['--ros-args', '-p', f'path:={bag}']
+        for p in params:
+            args += ['-p', p]
+        env = dict(os.environ, PYTHONUNBUFFERED='1', ROS_LOG_DIR=str(workdir / 'ros_log'))
+        with open(self.err_path, 'wb') as err:
+            self.popen = subprocess.Popen(
+                [sys.executable, '-m', 'nt_event_control.nodes.recorder'] + args,
+                cwd=ROOT,
+                env=env,
+                stdout=err,
+                stderr=subprocess.STDOUT,
+                stdin=subprocess.DEVNULL,
+            )
+
+    def output(self):
+        with open(self.err_path, errors='replace') as fh:
+            return fh.read()
+
+    def stop(self, sig, timeout=30.0):
+        self.popen.send_signal(sig)
+        try:
+            return self.popen.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.popen.kill()
+            self.popen.wait(timeout=10)
+            raise
+
+
+def wait_for(cond, what, timeout_s=30.0):
+    end = time.monotonic() + timeout_s
+    while not cond():
+        if time.monotonic() > end:
+            pytest.fail(f'timed out waiting for {what}')
+        time.sleep(0.05)
+
+
+def spin(ex, seconds):
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        ex.spin_once(timeout_sec=0.05)
+
+
+def recorder_matched(plant, observer, controller):
+    """The recorder's readers are matched by every loop publisher (one more than the loop's)."""
+    return (
+        plant.pub_meas.get_subscription_count() >= 3  # observer, controller, recorder
+        and observer.pub.get_subscription_count() >= 2  # controller, recorder
+        and controller.pub_decided.get_subscription_count() >= 2  # plant, recorder
+        and controller.pub_cmd.get_subscription_count() >= 3  # plant, counter, recorder
+    )
+
+
+def run_loop_with_recorder(tmp_path, stop_at_sample, sig, extra_publishers=None):
+    """Start the recorder first, then the loop in this process; stop both; return the results."""
+    bag = tmp_path / 'live'
+    recorder = RecorderProcess(tmp_path, bag, 'topics:=["speed_ref:std_msgs/msg/Float64", "note"]')
+    try:
+        wait_for(lambda: bag.is_dir() or recorder.popen.poll() is not None, 'the recorder')
+        assert recorder.popen.poll() is None, recorder.output()
+        with RosContext(SHORT) as ctx:
+            plant, observer, controller, counter_node, counter = build_nodes(context=ctx)
+            nodes = [plant, observer, controller, counter_node]
+            if extra_publishers:
+                nodes.append(extra_publishers(ctx))
+            wait_for(lambda: recorder_matched(plant, observer, controller), 'the recorder match')
+            ex = make_executor(context=ctx)
+            for n in nodes:
+                ex.add_node(n)
+            end = time.monotonic() + 240
+            while not plant.finished and plant.k < stop_at_sample and time.monotonic() < end:
+                ex.spin_once(timeout_sec=0.5)
+            if plant.finished:
+                spin(ex, 1.0)  # the last estimates, decisions and commands are taken
+            # else stop here: the plant has just published sample k, and every command
+            # decided before it has reached it (lockstep), so triggers == received now
+            time.sleep(1.0)  # DDS delivers what is in flight to the recorder; then the loop goes
+            result = {
+                'samples': plant.k + 1,
+                'triggers': controller.trigger_count,
+                'received': plant.commands_received,
+                'finished': plant.finished,
+            }
+            ex.shutdown()
+            for n in nodes:
+                n.destroy_node()
+        time.sleep(0.5)  # the recorder sees the loop go
+        rc = recorder.stop(sig)
+    finally:
+        if recorder.popen.poll() is None:
+            recorder.popen.kill()
+    result.update(rc=rc, output=recorder.output(), bag=str(bag))
+    return result
+
+
+def extra_topic_publishers(ctx):
+    """Publish on the two extra topics: one given with its type, one to be discovered."""
+    from std_msgs.msg import Float64
+    from std_msgs.msg import String
+
+    node = rclpy.create_node('extras', context=ctx)
+    speed = node.create_publisher(Float64, 'speed_ref', 10)
+    note = node.create_publisher(String, 'note', 10)
+    state = {'n': 0}
+
+    def tick():
+        state['n'] += 1
+        speed.publish(Float64(data=1500.0))
+        note.publish(String(data=f'note {state["n"]}'))
+
+    node.create_timer(0.2, tick)
+    return node
+
+
+def test_recorder_started_before_the_loop_records_all_of_it_and_closes_on_sigint(tmp_path):
+    r = run_loop_with_recorder(
+        tmp_path, stop_at_sample=10**9, sig=signal.SIGINT, extra_publishers=extra_topic_publishers
+    )
+    assert r['finished'] and r['samples'] == 6001
+    assert r['rc'] == 0, r['output']
+    assert 'recorder summary:' in r['output'] and 'Traceback' not in r['output']
+    decoded = read_bag(r['bag'])
+    counts = check_bag_is_complete(r['bag'], decoded)
+    assert len(decoded['/u_q_command']) == r['triggers'] == r['received']
+    assert_stamps_once_and_in_order(decoded['/joint_states'], r['samples'])
+    assert_stamps_once_and_in_order(decoded['/disturbance_estimates'], r['samples'])
+    # the typed extra topic from the start, the untyped one once it was seen in the graph
+    assert counts['/speed_ref'] >= 1 and all(m.data == 1500.0 for _, _, m in decoded['/speed_ref'])
+    assert counts['/note'] >= 1 and decoded['/note'][0][2].data.startswith('note ')
+    # the recorder's own status is in /diagnostics (and so in the bag)
+    names = {s.name for _, _, m in decoded['/diagnostics'] for s in m.status}
+    assert 'recorder: recording' in names
+
+
+def test_loop_stopping_mid_run_leaves_a_valid_bag_closed_on_sigterm(tmp_path):
+    r = run_loop_with_recorder(tmp_path, stop_at_sample=2500, sig=signal.SIGTERM)
+    assert not r['finished'] and 2500 <= r['samples'] < 6001
+    assert r['rc'] == 0, r['output']
+    decoded = read_bag(r['bag'])
+    check_bag_is_complete(r['bag'], decoded)
+    assert len(decoded['/u_q_command']) == r['triggers'] == r['received']
+    assert_stamps_once_and_in_order(decoded['/joint_states'], r['samples'])
