@@ -89,7 +89,7 @@ def assert_stamps_once_and_in_order(messages, n_samples, fs=20000.0):
 
 @pytest.fixture(scope='module')
 def recorded_main_job(tmp_path_factory):
-    """The main job on the short Sec. 6 scenario with --record, in its own process."""
+    """Run the main job on the short Sec. 6 scenario with --record, in its own process."""
     tmp = tmp_path_factory.mktemp('sim_record')
     bag = tmp / 'run'
     argv = [
@@ -295,7 +295,7 @@ def spin(ex, seconds):
 
 
 def recorder_matched(plant, observer, controller):
-    """The recorder's readers are matched by every loop publisher (one more than the loop's)."""
+    """Tell whether every loop publisher has matched the recorder (one reader more each)."""
     return (
         plant.pub_meas.get_subscription_count() >= 3  # observer, controller, recorder
         and observer.pub.get_subscription_count() >= 2  # controller, recorder
