@@ -393,3 +393,71 @@ def test_loop_stopping_mid_run_leaves_a_valid_bag_closed_on_sigterm(tmp_path):
     check_bag_is_complete(r['bag'], decoded)
     assert len(decoded['/u_q_command']) == r['triggers'] == r['received']
     assert_stamps_once_and_in_order(decoded['/joint_states'], r['samples'])
+
+
+# ---- a figure from a recording ----------------------------------------------------------------
+def test_figures_from_a_recording_by_the_documented_command(recorded_main_job, tmp_path):
+    s = recorded_main_job['summary']
+    out = tmp_path / 'fig'
+    proc = run_cli('nt_event_control.plot_bag', [recorded_main_job['bag'], '--out', str(out)])
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert result['samples'] == s['samples']
+    assert result['triggers'] == result['commands'] == s['triggers']
+    names = sorted(os.path.basename(p) for p in result['figures'])
+    assert names == ['bag_iq.png', 'bag_speed.png', 'bag_triggers.png', 'bag_uq.png']
+    for p in result['figures']:
+        with open(p, 'rb') as fh:
+            assert fh.read(8) == b'\x89PNG\r\n\x1a\n'
+
+
+def test_trace_from_a_recording_holds_what_the_loop_did(recorded_main_job):
+    from nt_event_control.plot_bag import load_trace
+
+    trace, _ = load_trace(recorded_main_job['bag'])
+    decoded = recorded_main_job['decoded']
+    speeds = [m.velocity[0] for _, _, m in decoded['/joint_states']]
+    assert list(trace.signals['speed_rpm']) == pytest.approx(
+        [v * 30 / 3.141592653589793 for v in speeds]
+    )
+    commands = [m.data[0] for _, _, m in decoded['/u_q_command']]
+    assert list(trace.u[trace.fired]) == commands  # the held u_q changes exactly at triggers
+    assert trace.t[1] == pytest.approx(1 / 20000.0)
+
+
+def test_plot_bag_names_what_is_wrong(tmp_path):
+    proc = run_cli('nt_event_control.plot_bag', [str(tmp_path / 'nothing')])
+    assert proc.returncode == 2
+    assert proc.stderr.startswith('error: ') and 'not a readable rosbag2 folder' in proc.stderr
+    empty = tmp_path / 'empty'
+    BagWriter(empty).create().close()
+    proc = run_cli('nt_event_control.plot_bag', [str(empty)])
+    assert proc.returncode == 2 and 'has no joint_states topic' in proc.stderr
+
+
+def test_writer_keeps_a_bounded_buffer_not_the_messages(tmp_path):
+    import tracemalloc
+
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+
+    msg = JointState(name=['motor', 'motor_u_q'], position=[0.0, 0.0], velocity=[1.0, 0.0])
+    msg.effort = [2.0, 3.0]
+    data = serialize_message(msg)
+    writer = BagWriter(tmp_path / 'run').create()
+    handle = writer.add_topic('/joint_states', 'sensor_msgs/msg/JointState')
+    t = 1_700_000_000_000_000_000
+    for k in range(20_000):  # past the first chunks
+        writer.write(handle, t + k, data)
+    tracemalloc.start()
+    try:
+        before = tracemalloc.take_snapshot()
+        for k in range(20_000, 220_000):  # 200,000 messages more, about 25 MB of them
+            writer.write(handle, t + k, data)
+        after = tracemalloc.take_snapshot()
+    finally:
+        tracemalloc.stop()
+    growth = sum(s.size_diff for s in after.compare_to(before, 'filename'))
+    assert len(data) * 200_000 > 20e6
+    assert growth < 4 * 2**20, f'{growth} bytes more after 200,000 messages'
+    assert writer.close()['messages_per_topic'] == {'/joint_states': 220_000}
