@@ -3,7 +3,8 @@
 # SPDX-License-Identifier: Apache-2.0
 # The main job: set up (idempotent) and run the paper's Sec. 6 PMSM scenario through the
 # three ROS nodes in one process (lockstep), print a summary and write plots to out/sim/.
-#   scripts/run_sim.sh [extra sim arguments, e.g. --duration 2 or --ros-args -p controller:m:=0.4]
+#   scripts/run_sim.sh [extra sim arguments, e.g. --duration 2, --record out/run1 (a rosbag2 + MCAP
+#   recording of the run) or --ros-args -p controller:m:=0.4]
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
