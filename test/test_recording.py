@@ -461,3 +461,60 @@ def test_writer_keeps_a_bounded_buffer_not_the_messages(tmp_path):
     assert len(data) * 200_000 > 20e6
     assert growth < 4 * 2**20, f'{growth} bytes more after 200,000 messages'
     assert writer.close()['messages_per_topic'] == {'/joint_states': 220_000}
+
+
+def test_recorder_status_goes_stale_ok_error_with_its_counts(tmp_path, monkeypatch):
+    from nt_event_control.nodes.diagnostics import Level
+    from nt_event_control.nodes.recorder import RecorderNode
+    from sensor_msgs.msg import JointState
+
+    def status_of(recorder):
+        s = recorder.diagnostics.publish()
+        return Level(s.level[0]), s.message, {kv.key: kv.value for kv in s.values}
+
+    def spin_until(ex, cond):
+        end = time.monotonic() + 10
+        while not cond() and time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.05)
+        assert cond()
+
+    ctx = rclpy.Context()
+    rclpy.init(args=['test'], context=ctx)
+    try:
+        recorder = RecorderNode(path=tmp_path / 'run', context=ctx)
+        node = rclpy.create_node('source', context=ctx)
+        pub = node.create_publisher(JointState, 'joint_states', 1000)
+        ex = make_executor(context=ctx)
+        ex.add_node(recorder)
+        ex.add_node(node)
+        level, message, values = status_of(recorder)
+        assert level == Level.STALE and message.startswith('no message yet')
+        wait_for(lambda: pub.get_subscription_count() >= 1, 'the recorder match')
+        pub.publish(JointState(name=['motor']))
+        spin_until(ex, lambda: recorder.bag.message_counts()['/joint_states'] == 1)
+        level, message, values = status_of(recorder)
+        assert level == Level.OK and values['messages on /joint_states'] == '1'
+        assert values['path'] == str(tmp_path / 'run')
+
+        def disk_full(*args):
+            raise OSError(28, 'No space left on device')
+
+        monkeypatch.setattr(recorder.bag._writer, 'write', disk_full)
+        for _ in range(3):
+            pub.publish(JointState(name=['motor']))
+        spin_until(ex, lambda: recorder.dropped == 3)
+        level, message, values = status_of(recorder)
+        assert level == Level.ERROR and 'No space left on device' in message
+        assert values['dropped after a write error'] == '3'
+        assert recorder.on_exit() == 1  # the bag is closed as it stands, the exit says it failed
+        info = metadata(str(tmp_path / 'run'))
+        counts = {
+            t['topic_metadata']['name']: t['message_count']
+            for t in info['topics_with_message_count']
+        }
+        assert counts['/joint_states'] == 1  # what was written before the failure is in the bag
+        ex.shutdown()
+        recorder.destroy_node()
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=ctx)

@@ -362,7 +362,7 @@ class RecorderNode(Node):
         values += [(f'waiting for the type of {topic}', True) for topic in self._waiting]
         if self.failed is not None:
             return Report(Level.ERROR, f'writing failed: {self.failed}', values)
-        if total == 0:
+        if total == counts.get(TOPIC_DIAGNOSTICS, 0):  # its own status does not count
             return Report(Level.STALE, f'no message yet; recording to {self.bag.path}', values)
         return Report(Level.OK, f'recording to {self.bag.path}', values)
 
