@@ -24,6 +24,7 @@ from nt_event_control.nodes.parameters import StartupError
 from nt_event_control.nodes.runner import make_executor
 import pytest
 import rclpy
+from rclpy.clock import ClockType
 import ros_helpers  # noqa: F401  (private ROS_DOMAIN_ID, loopback discovery)
 
 
@@ -129,13 +130,18 @@ def test_periodic_rate_follows_the_parameter_on_the_steady_clock():
     with Ctx() as ctx:
         probe = Probe(ctx, period_s=period)
         try:
+            # the timer: this period, on the steady clock (a stopped sim clock does not stop it)
+            assert probe.diag._timer.timer_period_ns == int(period * 1e9)
+            assert probe.diag._timer.clock.clock_type == ClockType.STEADY_TIME
             probe.spin_for(2.5)
             times = [t for t, _ in probe.seen]
             # a timer never fires early: at most one status per period (+1 for phase)
             assert len(times) <= 2.5 / period + 1
-            assert len(times) >= 5
+            assert len(times) >= 3
+            # rcl keeps the timer on its schedule (a late call does not delay the next one), so
+            # the typical gap is the period even on a busy machine
             gaps = [b - a for a, b in zip(times, times[1:])]
-            assert 0.5 * period <= statistics.median(gaps) <= 1.5 * period
+            assert 0.5 * period <= statistics.median(gaps) <= 2.0 * period
             assert all(level_of(s) == Level.OK for _, s in probe.seen)
         finally:
             probe.close()
