@@ -307,7 +307,12 @@ def recorder_matched(plant, observer, controller):
 def run_loop_with_recorder(tmp_path, stop_at_sample, sig, extra_publishers=None):
     """Start the recorder first, then the loop in this process; stop both; return the results."""
     bag = tmp_path / 'live'
-    recorder = RecorderProcess(tmp_path, bag, 'topics:=["speed_ref:std_msgs/msg/Float64", "note"]')
+    recorder = RecorderProcess(
+        tmp_path,
+        bag,
+        'topics:=["speed_ref:std_msgs/msg/Float64", "note"]',
+        'diagnostics_period_s:=0.2',
+    )
     try:
         wait_for(lambda: bag.is_dir() or recorder.popen.poll() is not None, 'the recorder')
         assert recorder.popen.poll() is None, recorder.output()
@@ -317,6 +322,7 @@ def run_loop_with_recorder(tmp_path, stop_at_sample, sig, extra_publishers=None)
             if extra_publishers:
                 nodes.append(extra_publishers(ctx))
             wait_for(lambda: recorder_matched(plant, observer, controller), 'the recorder match')
+            status = RecorderStatus(ctx)
             ex = make_executor(context=ctx)
             for n in nodes:
                 ex.add_node(n)
@@ -326,8 +332,13 @@ def run_loop_with_recorder(tmp_path, stop_at_sample, sig, extra_publishers=None)
             if plant.finished:
                 spin(ex, 1.0)  # the last estimates, decisions and commands are taken
             # else stop here: the plant has just published sample k, and every command
-            # decided before it has reached it (lockstep), so triggers == received now
-            time.sleep(1.0)  # DDS delivers what is in flight to the recorder; then the loop goes
+            # decided before it has reached it (lockstep), so triggers == received now.
+            # The loop's publishers stay until the recorder reports that it has what they sent
+            # (on a busy machine it lags behind; nothing may be lost meanwhile).
+            status.wait_for_counts(
+                {'/joint_states': plant.k + 1, '/u_q_command': controller.trigger_count}
+            )
+            status.node.destroy_node()
             result = {
                 'samples': plant.k + 1,
                 'triggers': controller.trigger_count,
@@ -337,13 +348,41 @@ def run_loop_with_recorder(tmp_path, stop_at_sample, sig, extra_publishers=None)
             ex.shutdown()
             for n in nodes:
                 n.destroy_node()
-        time.sleep(0.5)  # the recorder sees the loop go
         rc = recorder.stop(sig)
     finally:
         if recorder.popen.poll() is None:
             recorder.popen.kill()
     result.update(rc=rc, output=recorder.output(), bag=str(bag))
     return result
+
+
+class RecorderStatus:
+    """The recorder's /diagnostics status, seen from this process on its own executor."""
+
+    def __init__(self, ctx):
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        self.node = rclpy.create_node('status_listener', context=ctx)
+        self.values = {}
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_array, 10)
+        self.ex = make_executor(context=ctx)
+        self.ex.add_node(self.node)
+
+    def _on_array(self, msg):
+        for s in msg.status:
+            if s.name == 'recorder: recording':
+                self.values = {kv.key: kv.value for kv in s.values}
+
+    def wait_for_counts(self, expected, timeout_s=180.0):
+        def done():
+            return all(self.values.get(f'messages on {t}') == str(n) for t, n in expected.items())
+
+        end = time.monotonic() + timeout_s
+        while not done() and time.monotonic() < end:
+            self.ex.spin_once(timeout_sec=0.1)
+        self.ex.shutdown()
+        seen = {t: self.values.get(f'messages on {t}') for t in expected}
+        assert done(), f'the recorder reports {seen}, the loop sent {expected}'
 
 
 def extra_topic_publishers(ctx):

@@ -84,7 +84,10 @@ LOOP_TOPICS = (
     (TOPIC_DIAGNOSTICS, DiagnosticArray, QOS_DIAGNOSTICS),
 )
 
-DEFAULT_QUEUE_DEPTH = 1000  # the loop topics' own depth
+# Messages the middleware holds per topic until the recorder's callback takes them: 5 s of the
+# 20 kHz loop, so a recorder that falls behind (a busy machine) catches up instead of losing the
+# oldest.  Allocated only as it fills: 100,000 x 124 bytes = 12 MB of JointState payload.
+DEFAULT_QUEUE_DEPTH = 100_000
 DISCOVERY_PERIOD_S = 0.5  # how often topics given without a type are looked up in the graph
 
 
@@ -175,6 +178,13 @@ class RecorderNode(Node):
             self.bag = BagWriter(p['path'] or default_bag_path(), p['compression']).create()
         except RecordingError as err:
             raise StartupError(str(err)) from None
+        try:
+            self._start(extra)
+        except BaseException:  # Ctrl-C during start-up, or a failure: leave a complete bag
+            self.bag.close()
+            raise
+
+    def _start(self, extra) -> None:
         if self.get_parameter('use_sim_time').value:
             self._now_ns = lambda: self.get_clock().now().nanoseconds
         else:
