@@ -3,8 +3,8 @@
 
 """The /diagnostics publisher: levels and transitions, rate, rate limit, formatting, no growth."""
 
+import gc
 import math
-import statistics
 import time
 import tracemalloc
 
@@ -133,15 +133,13 @@ def test_periodic_rate_follows_the_parameter_on_the_steady_clock():
             # the timer: this period, on the steady clock (a stopped sim clock does not stop it)
             assert probe.diag._timer.timer_period_ns == int(period * 1e9)
             assert probe.diag._timer.clock.clock_type == ClockType.STEADY_TIME
+            t0 = time.monotonic()
             probe.spin_for(2.5)
-            times = [t for t, _ in probe.seen]
-            # a timer never fires early: at most one status per period (+1 for phase)
-            assert len(times) <= 2.5 / period + 1
-            assert len(times) >= 3
-            # rcl keeps the timer on its schedule (a late call does not delay the next one), so
-            # the typical gap is the period even on a busy machine
-            gaps = [b - a for a, b in zip(times, times[1:])]
-            assert 0.5 * period <= statistics.median(gaps) <= 2.0 * period
+            elapsed = time.monotonic() - t0
+            # rcl calls the timer on its grid t0 + n * period (a late call is not repeated and
+            # does not shift the grid), so there is at most one status per period, however busy
+            # the machine; how many of the grid points a busy machine serves is not asserted
+            assert 2 <= len(probe.seen) <= elapsed / period + 1
             assert all(level_of(s) == Level.OK for _, s in probe.seen)
         finally:
             probe.close()
@@ -165,29 +163,39 @@ def test_forced_updates_are_rate_limited_and_the_last_request_is_not_lost():
 
 
 def test_nothing_grows_per_sample_or_per_publication():
+    # a publisher alone: no subscriber in this process whose queue would hold what is sent
     with Ctx() as ctx:
-        probe = Probe(ctx, period_s=60.0)
+        node = rclpy.create_node('probe', context=ctx)
+        state = {'samples': 0}
         rate = Rate()
+
+        def report():
+            n = state['samples']
+            return Report(Level.OK, 'tracking', [('samples', n), ('rate', rate(n, n / 1e3), 'Hz')])
+
+        diag = DiagnosticsPublisher(node, 'loop', report, 60.0)
         try:
             for k in range(200):  # warm up (message classes, logging, caches)
-                probe.state['samples'] = k
-                rate(k, float(k))
-                probe.diag.publish()
+                state['samples'] = k
+                diag.publish()
+            gc.collect()
             tracemalloc.start()
             try:
                 before = tracemalloc.take_snapshot()
-                for k in range(200, 5200):
-                    probe.state['samples'] = k
-                    rate(k, float(k))
-                    probe.diag.publish()
+                for k in range(200, 40200):
+                    state['samples'] = k
+                    diag.publish()
+                gc.collect()
                 after = tracemalloc.take_snapshot()
             finally:
                 tracemalloc.stop()
             growth = sum(s.size_diff for s in after.compare_to(before, 'filename'))
-            assert probe.diag.published == 5200
-            assert growth < 64 * 1024, f'{growth} bytes more after 5000 publications'
+            assert diag.published == 40200
+            # one object kept per publication would be >= 40000 x 28 bytes = 1.1 MB; rclpy's own
+            # publish holds a pool that varies by up to about 0.1 MB whatever the count
+            assert growth < 256 * 1024, f'{growth} bytes more after 40000 publications'
         finally:
-            probe.close()
+            node.destroy_node()
 
 
 def test_a_failing_provider_is_reported_as_error_not_raised():

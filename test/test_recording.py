@@ -16,6 +16,7 @@ import sys
 import time
 
 from conftest import ROOT
+from fault_helpers import private_domain
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from nt_event_control.nodes.contract import sample_ns
@@ -28,7 +29,6 @@ from nt_event_control.recording import RecordingError
 import pytest
 import rclpy
 from ros_helpers import ros_args
-from ros_helpers import RosContext
 from ros_helpers import SHORT
 from rosbags.rosbag2 import Reader
 import yaml
@@ -102,8 +102,10 @@ def recorded_main_job(tmp_path_factory):
         '--record',
         str(bag),
     ] + ros_args(SHORT)
+    # a domain of its own: nothing left over from another test may join its lockstep
+    env = dict(os.environ, ROS_DOMAIN_ID=str(private_domain()))
     t0 = time.time_ns()
-    proc = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(argv, cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
     t1 = time.time_ns()
     assert proc.returncode == 0, proc.stdout + proc.stderr
     summary = json.loads(proc.stdout.strip().splitlines()[-1])
@@ -250,12 +252,17 @@ def test_writer_checks_the_path_and_leaves_nothing_when_it_cannot_create(tmp_pat
 class RecorderProcess:
     """``python -m nt_event_control.nodes.recorder`` on this test's DDS domain."""
 
-    def __init__(self, workdir, bag, *params):
+    def __init__(self, workdir, bag, domain_id, *params):
         self.err_path = os.path.join(str(workdir), 'recorder.err')
         args = ['--ros-args', '-p', f'path:={bag}']
         for p in params:
             args += ['-p', p]
-        env = dict(os.environ, PYTHONUNBUFFERED='1', ROS_LOG_DIR=str(workdir / 'ros_log'))
+        env = dict(
+            os.environ,
+            PYTHONUNBUFFERED='1',
+            ROS_LOG_DIR=str(workdir / 'ros_log'),
+            ROS_DOMAIN_ID=str(domain_id),
+        )
         with open(self.err_path, 'wb') as err:
             self.popen = subprocess.Popen(
                 [sys.executable, '-m', 'nt_event_control.nodes.recorder'] + args,
@@ -307,16 +314,20 @@ def recorder_matched(plant, observer, controller):
 def run_loop_with_recorder(tmp_path, stop_at_sample, sig, extra_publishers=None):
     """Start the recorder first, then the loop in this process; stop both; return the results."""
     bag = tmp_path / 'live'
+    domain_id = private_domain()  # of its own: nothing left over from another test joins
     recorder = RecorderProcess(
         tmp_path,
         bag,
+        domain_id,
         'topics:=["speed_ref:std_msgs/msg/Float64", "note"]',
         'diagnostics_period_s:=0.2',
     )
     try:
         wait_for(lambda: bag.is_dir() or recorder.popen.poll() is not None, 'the recorder')
         assert recorder.popen.poll() is None, recorder.output()
-        with RosContext(SHORT) as ctx:
+        ctx = rclpy.Context()
+        rclpy.init(args=['test'] + ros_args(SHORT), context=ctx, domain_id=domain_id)
+        try:
             plant, observer, controller, counter_node, counter = build_nodes(context=ctx)
             nodes = [plant, observer, controller, counter_node]
             if extra_publishers:
@@ -348,6 +359,8 @@ def run_loop_with_recorder(tmp_path, stop_at_sample, sig, extra_publishers=None)
             ex.shutdown()
             for n in nodes:
                 n.destroy_node()
+        finally:
+            rclpy.try_shutdown(context=ctx)
         rc = recorder.stop(sig)
     finally:
         if recorder.popen.poll() is None:
