@@ -46,6 +46,7 @@ setup(
             'sweep = nt_event_control.sweep:main',
             'bridge = nt_event_control.nodes.bridge_node:main',
             'simplefoc_sim = nt_event_control.simplefoc.sim_device:main',
+            'recorder = nt_event_control.nodes.recorder:main',
         ],
     },
 )
