@@ -1,0 +1,126 @@
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
+
+"""
+The simulated board's serial transport: a pseudo-terminal published at a symlink.
+
+A client opens the pty's slave through the symlink with pyserial exactly as it would open
+``/dev/ttyACM0``.  :meth:`PtyPort.plug` publishes a fresh pty (a new session), :meth:`unplug`
+removes the link and closes the pty, so a client's open port hangs up (EOF/EIO) as it would when
+the cable is pulled.
+
+Not a serial line: no baud rate, no USB frames, no modem lines.  Output that finds the pty buffer
+full (nobody reading) or the port unplugged is dropped and counted (``tx_dropped_lines``); lines
+written while no client has the port open stay in the pty's buffer until it is full (a client
+should ``reset_input_buffer()`` after opening, as it would with a real board).
+"""
+
+from __future__ import annotations
+
+import os
+import tty
+
+from ...core.errors import ParameterError
+
+
+class PtyPort:
+    """One end of the serial cable: the board's side of a pty."""
+
+    def __init__(self, link: str):
+        self.link = os.path.abspath(link)
+        self.session = 0
+        self.slave_path = None
+        self._master = None
+        self._slave = None
+        self._pending = b''  # the unwritten rest of a line (pty buffer full)
+        self.tx_bytes = 0
+        self.rx_bytes = 0
+        self.tx_dropped_lines = 0
+
+    @property
+    def plugged(self) -> bool:
+        return self._master is not None
+
+    @property
+    def fd(self):
+        """The master's file descriptor to wait on, or None while unplugged."""
+        return self._master
+
+    def plug(self) -> str:
+        """Publish a fresh pty at ``link``; a new session.  Returns the slave path."""
+        if self._master is not None:
+            return self.slave_path
+        master, slave = os.openpty()
+        try:
+            tty.setraw(slave)
+            os.set_blocking(master, False)
+            path = os.ttyname(slave)
+            tmp = f'{self.link}.{os.getpid()}.{self.session + 1}.tmp'
+            if os.path.lexists(tmp):
+                os.unlink(tmp)
+            os.symlink(path, tmp)
+            os.replace(tmp, self.link)
+        except OSError as exc:
+            os.close(master)
+            os.close(slave)
+            raise ParameterError(
+                'link', f'cannot publish the pty at {self.link}: {exc.strerror}'
+            ) from None
+        self._master, self._slave, self.slave_path = master, slave, path
+        self._pending = b''
+        self.session += 1
+        return path
+
+    def unplug(self) -> bool:
+        """Remove the link and close the pty; False if it was not plugged."""
+        if self._master is None:
+            return False
+        try:
+            os.unlink(self.link)
+        except FileNotFoundError:
+            pass
+        os.close(self._master)
+        os.close(self._slave)
+        self._master = self._slave = None
+        self._pending = b''
+        return True
+
+    def emit(self, data: bytes) -> bool:
+        """Write one line without blocking; False (and counted) if it had to be dropped."""
+        fd = self._master
+        if fd is not None and self._pending:  # finish a partly written line first
+            try:
+                n = os.write(fd, self._pending)
+            except OSError:
+                n = 0
+            self.tx_bytes += n
+            self._pending = self._pending[n:]
+        if fd is None or self._pending:
+            self.tx_dropped_lines += 1
+            return False
+        try:
+            n = os.write(fd, data)
+        except OSError:
+            self.tx_dropped_lines += 1
+            return False
+        self.tx_bytes += n
+        if n < len(data):
+            self._pending = data[n:]
+        return True
+
+    def read(self) -> bytes:
+        """Return what the client wrote since the last call (b'' if nothing or unplugged)."""
+        fd = self._master
+        chunks = []
+        while fd is not None:
+            try:
+                data = os.read(fd, 4096)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:
+                break
+            if not data:
+                break
+            self.rx_bytes += len(data)
+            chunks.append(data)
+        return b''.join(chunks)
