@@ -43,7 +43,7 @@ class PtyPort:
 
     @property
     def fd(self):
-        """The master's file descriptor to wait on, or None while unplugged."""
+        """Return the master's file descriptor to wait on, or None while unplugged."""
         return self._master
 
     def plug(self) -> str:
