@@ -7,11 +7,14 @@
 # The motor data are Table 1's; put your motor's here.  The loop runs at 2 kHz, not the paper's
 # 20 kHz: one monitoring line per sample has to cross the serial link (see README, "Serial
 # bandwidth"), and the shipped gains are stable down to about 2 kHz (at 1 kHz they are not).
+# The scenario stays within the motor's ratings (7 A): a speed step 500 -> 1200 rpm and a
+# 0.09 N m load step peak at 5.1 A and 6.5 A offline.  The paper's 0.5 N m needs 19.5 A (30.5 A
+# peak): it stays in config/pmsm.yaml, which reproduces the paper in simulation.
 /**:
   ros__parameters:
     model: pmsm
-    # Hz; = the firmware's loop rate / monitor_downsample.  The bridge measures the line rate
-    # at every (re)connection and refuses to enable the motor if it is off by > rate_tolerance.
+    # Hz; = the firmware's paced loop rate / monitor_downsample.  The bridge measures the line
+    # rate at every (re)connection and refuses to enable the motor if it is off by > 2 %.
     sample_rate_hz: 2000.0
     duration_s: 12.0             # s; the simulated device's run (the bridge itself runs until stopped)
     pole_pairs: 4.0
@@ -32,11 +35,12 @@
     baud_rate: 921600             # bit/s; 115200 cannot carry a 2 kHz monitoring stream
     line_ending: "\n"             # the Commander's eol
     motor_letter: M               # commander.add('M', onMotor, ...)
-    monitor_variables: [voltage_q, current_q, velocity, angle]
+    monitor_variables: [voltage_q, current_q, velocity]   # no angle: it grows without bound
     monitor_downsample: 10        # loop calls per monitoring line (20 kHz loop -> 2 kHz)
+    monitor_decimals: 3           # worst-case line 30 bytes (+ a 10-byte echo): 800 kbit/s
     target_decimals: 3            # V; 1 mV steps, far below the trigger threshold m
-    velocity_lpf_tf_s: 0.0        # s; the observer wants unfiltered speed (< 0: keep firmware's)
-    current_lpf_tf_s: 0.0         # s; likewise for i_q
+    velocity_lpf_tf_s: 1.0e-6     # s; no filtering at a 50 us loop (0 can make it NaN for good)
+    current_lpf_tf_s: 1.0e-6      # s; likewise for i_q
     command_lease_s: 0.5          # s; controller liveliness lease: zero target + disable when lost
 
 /**/plant:
@@ -44,7 +48,7 @@
     # the simulated SimpleFOC device (python -m nt_event_control.simplefoc.sim_device) reads these
     initial_speed_rpm: 500.0
     load_times_s: [0.0, 10.0]
-    load_torque_nm: [0.0, 0.5]
+    load_torque_nm: [0.0, 0.09]   # N m; 3.5 A steady, 6.5 A peak (rated 7 A)
     speed_noise_rpm: 3.0
     current_noise_a: 0.05
     noise_seed: 0
@@ -60,7 +64,7 @@
   ros__parameters:
     controller_type: nonrecursive
     reference_times_s: [0.0, 8.0]
-    reference_speed_rpm: [500.0, 1500.0]
+    reference_speed_rpm: [500.0, 1200.0]
     high_gain_L: 3.0
     gain_K: [2.5, 3.0]
     epsilon: 300.0

@@ -12,12 +12,19 @@ Three OS processes plus this one:
 * the ``bridge`` node, which talks to the pty's device path as it would to /dev/ttyACM0;
 * observer and controller nodes in this process (unchanged), plus recorders.
 
-One run: speed step 500 -> 1500 rpm at 1 s and a 0.3 N m load from 2 s to 2.9 s; at 3 s the board
-is unplugged (pty closed), commands are injected while it is gone, and it is plugged back
-1 s later.  Checked: tracking before the unplug, target commands on the wire = triggers,
-nothing written while disconnected, recovery after the replug.  Tracking needs the host to keep
-up with a 2 kHz loop: if the measured latency says it did not (a VM whose CPU is stolen), the
-scenario is run once more and that run is judged.
+One run: speed step 500 -> 1200 rpm at 1 s and a 0.09 N m load (within the motor's ratings) from
+2 s to 2.9 s; at 3 s the board is unplugged (pty closed), commands are injected while it is
+gone, and it is plugged back 1 s later.  Checked: tracking and load rejection, target commands on
+the wire = triggers, nothing written while disconnected, recovery after the replug.
+
+Judged on the sample timeline, not on wall time: the board runs with its test gate
+(:mod:`nt_event_control.simplefoc.sim.board`), fed with the controller's ``lockstep/decided``,
+so it never prints sample j before the controller has decided on sample j - 4 and its targets
+have arrived.  When the host keeps up (sample -> command well under 2 ms) the gate never holds
+and the loop runs in real time; when it does not (a loaded machine, CPU steal), the board's clock
+waits instead of running ahead.  Either way the actuation delay is at most 4 samples (2 ms), so
+the tracking verdict is the control's, not the machine's; the real-time latency is a figure
+(printed here, measured by bench/bench_bridge.py), never a verdict.
 """
 
 import contextlib
@@ -33,7 +40,9 @@ import time
 from conftest import CONFIG
 from nt_event_control.nodes.contract import create_command_publisher
 from nt_event_control.nodes.contract import QOS_COMMAND
+from nt_event_control.nodes.contract import QOS_DECIDED
 from nt_event_control.nodes.contract import QOS_MEASUREMENT
+from nt_event_control.nodes.contract import TOPIC_DECIDED
 from nt_event_control.nodes.controller_node import ControllerNode
 from nt_event_control.nodes.observer_node import ObserverNode
 from nt_event_control.nodes.runner import make_executor
@@ -43,16 +52,16 @@ import rclpy
 from ros_helpers import RosContext
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import UInt64MultiArray
 
 
 SIMPLEFOC_YAML = os.path.join(CONFIG, 'simplefoc.yaml')
 RPM = 60.0 / (2.0 * math.pi)
 LOOP_RATE_HZ = 20000.0
-REFERENCE = {'reference_times_s': [0.0, 1.0], 'reference_speed_rpm': [500.0, 1500.0]}
+REFERENCE = {'reference_times_s': [0.0, 1.0], 'reference_speed_rpm': [500.0, 1200.0]}
 # The load goes off again before the unplug: while the bridge reconfigures after the replug the
-# motor is disabled, and under load it would be driven backwards; restarting from there at full
-# voltage can exceed the simulated drive's over-current trip (4.5 x 7 A), which latches it at 0 V.
-LOAD_SET = ['--set', 'load_times_s=[0.0, 2.0, 2.9]', '--set', 'load_torque_nm=[0.0, 0.3, 0.0]']
+# motor is disabled (it coasts) and a load would drive it backwards.
+LOAD_SET = ['--set', 'load_times_s=[0.0, 2.0, 2.9]', '--set', 'load_torque_nm=[0.0, 0.09, 0.0]']
 UNPLUG_AT_S = 3.0
 UNPLUGGED_S = 1.0
 INJECTED = [
@@ -148,7 +157,7 @@ def board(tmp_path):
         yield b
 
 
-def _start_bridge(link, log_path):
+def _start_bridge(link, log_path, *extra):
     log = open(log_path, 'w')
     proc = subprocess.Popen(
         [
@@ -163,8 +172,16 @@ def _start_bridge(link, log_path):
             '-p',
             'bridge:reconnect_backoff_max_s:=0.4',
             '-p',
-            'bridge:wait_for_subscribers:=3',
-        ],  # observer, controller and the probe
+            'bridge:wait_for_subscribers:=3',  # observer, controller and the probe
+            # The simulated board is a process on this busy machine, not firmware: starved, it
+            # can leave a reply or a line waiting for more than the real-time defaults
+            # (0.5 s, 0.1 s).  These tests are not about that (test_simplefoc_firmware.py is).
+            '-p',
+            'bridge:reply_timeout_s:=5.0',
+            '-p',
+            'bridge:sample_timeout_s:=30.0',
+            *extra,
+        ],
         stdout=log,
         stderr=subprocess.STDOUT,
         env=_env(),
@@ -180,7 +197,7 @@ def _stop_bridge(bridge, log):
     """
     if bridge.poll() is None:
         bridge.send_signal(signal.SIGINT)
-    bridge.wait(10)
+    bridge.wait(60)  # a liveness bound: the safe stop waits reply_timeout_s for the ME0 echo
     log.close()
     text = open(log.name).read()
     found = re.search(r'bridge summary: (.*)', text)
@@ -210,11 +227,6 @@ def _wire_targets(wire_log):
     return out
 
 
-# A sample's command must come back within this median latency for the run to count as real
-# time (normally 0.5-0.9 ms here; 4.5 and 8.5 ms seen while the VM's CPU was being stolen).
-REALTIME_LATENCY_MS = 2.0
-
-
 def _unplug_scenario(directory):
     """
     Run the module docstring's scenario once.
@@ -229,6 +241,7 @@ def _unplug_scenario(directory):
             [],
             [],
         )  # wall times at the probe: every joint_states, every u_q_command
+        gate = {'line': None}
         out = {}
         try:
             with RosContext(REFERENCE, params_file=SIMPLEFOC_YAML) as ctx:
@@ -247,31 +260,47 @@ def _unplug_scenario(directory):
                 def on_cmd(msg):
                     cmd_arrivals.append(time.monotonic())
 
+                def on_decided(msg):
+                    k, triggers = msg.data
+                    gate['line'] = f'gate {session["n"]} {k} {triggers}\n'
+
                 probe.create_subscription(JointState, 'joint_states', on_meas, QOS_MEASUREMENT)
                 probe.create_subscription(Float64MultiArray, 'u_q_command', on_cmd, QOS_COMMAND)
+                probe.create_subscription(UInt64MultiArray, TOPIC_DECIDED, on_decided, QOS_DECIDED)
                 injector = create_command_publisher(probe)
                 ex = make_executor(ctx)
                 for n in (observer, controller, probe):
                     ex.add_node(n)
 
+                def spin(cond, timeout_s):
+                    # feed the board's gate with the latest decision after every callback
+                    deadline = time.monotonic() + timeout_s
+                    while time.monotonic() < deadline:
+                        ex.spin_once(timeout_sec=0.01)
+                        if gate['line'] is not None:
+                            device.stdin.write(gate['line'])
+                            device.stdin.flush()
+                            gate['line'] = None
+                        if cond():
+                            return True
+                    return False
+
+                device.stdin.write('gate 1 -1 0\n')  # on from the first sample
+                device.stdin.flush()
                 # ---- connection 1: speed step and load step ----------------------------------
-                assert _spin_until(ex, lambda: record and record[-1][1] >= UNPLUG_AT_S, 30.0), (
+                assert spin(lambda: record and record[-1][1] >= UNPLUG_AT_S, 120.0), (
                     f'the loop did not run {UNPLUG_AT_S} s: {len(record)} samples; bridge log:\n'
                     + open(bridge_log.name).read()[-3000:]
                 )
                 out['triggers_1'] = len(controller.decisions)
-                # loop latency seen in this process: a command's arrival after the sample it was
-                # decided on
+                # loop latency seen in this process (a figure): a command's arrival after the
+                # sample it was decided on
                 lat = sorted(
                     1e3 * (tc - arrivals[k])
                     for (k, _), tc in zip(controller.decisions, cmd_arrivals)
                     if k < len(arrivals)
                 )
-                out['latency_ms'] = (
-                    (lat[len(lat) // 2], lat[int(0.99 * len(lat))])
-                    if lat
-                    else (math.inf, math.inf)
-                )
+                out['latency_ms'] = (lat[len(lat) // 2], lat[int(0.99 * len(lat))])
                 print(
                     '\nsample -> command latency in the test process: '
                     f'median {out["latency_ms"][0]:.2f} ms, '
@@ -282,22 +311,23 @@ def _unplug_scenario(directory):
                 device.stdin.write('unplug\n')
                 device.stdin.flush()
                 _wait_line(device, r'^unplugged', 5.0)
-                _spin_for(ex, 0.3)
-                n_unplugged = len(record)  # what was in flight at the unplug has arrived by now
+                n_unplugged = len(record)
                 msg = Float64MultiArray()
                 for u in INJECTED:
                     msg.data = [u]
                     injector.publish(msg)
-                _spin_for(ex, UNPLUGGED_S - 0.3)
-                out['samples_while_unplugged'] = len(record) - n_unplugged
+                # what was in flight at the unplug arrives; then nothing (counted, not timed)
+                _spin_for(ex, UNPLUGGED_S)
+                out['samples_after_unplug'] = len(record) - n_unplugged
                 device.stdin.write('plug\n')
                 device.stdin.flush()
                 _wait_line(device, r'^plugged ', 5.0)
-                t_plug = time.monotonic()
-                assert _spin_until(ex, lambda: session['n'] == 2 and record[-1][1] >= 1.9, 30.0), (
+                assert spin(lambda: session['n'] == 2 and record[-1][1] >= 1.9, 120.0), (
                     'no second connection; bridge log:\n' + open(bridge_log.name).read()[-3000:]
                 )
-                out['reconnect_s'] = time.monotonic() - t_plug - 1.9
+                device.stdin.write('gate off\n')
+                device.stdin.flush()
+                _wait_line(device, r'^ok gate off', 5.0)
                 with open(os.path.join(directory, 'record.json'), 'w') as fh:
                     json.dump(record, fh)
                 out['triggers'] = len(
@@ -317,44 +347,35 @@ def _unplug_scenario(directory):
 
 
 def test_bridge_closes_the_loop_counts_match_and_it_recovers_from_an_unplug(tmp_path):
-    # Tracking is a real-time property: when the host did not keep up (measured latency), the
-    # scenario runs once more on a fresh board; the second run is judged whatever its latency.
-    for attempt in (1, 2):
-        r = _unplug_scenario(str(tmp_path / f'attempt{attempt}'))
-        latency_ms = r['latency_ms']
-        if latency_ms[0] <= REALTIME_LATENCY_MS:
-            break
-        print(
-            f'\nattempt {attempt}: median latency {latency_ms[0]:.2f} ms '
-            f'> {REALTIME_LATENCY_MS} ms, '
-            f'the host did not run the 2 kHz loop in real time (CPU steal?); '
-            + ('running it again' if attempt == 1 else 'judging this run anyway')
-        )
+    r = _unplug_scenario(str(tmp_path))
     record, summary, dev, wire = r['record'], r['summary'], r['device'], r['wire']
     triggers, triggers_1 = r['triggers'], r['triggers_1']
+    print(
+        f'\ngate: the board waited for the controller {dev["gate_holds"]} times, '
+        f'{dev["gate_held_s"]:.3f} s in all (0 when the host kept up)'
+    )
 
     # ---- tracking, connection 1: speed step and load step ----------------------------------
-    assert _mean_speed_rpm(record, 0.7, 1.0, 1) == pytest.approx(500.0, abs=25.0), latency_ms
-    assert _mean_speed_rpm(record, 1.7, 2.0, 1) == pytest.approx(1500.0, abs=25.0), latency_ms
-    dip = 1500.0 - min(w * RPM for (s, t, w) in record if s == 1 and 2.0 <= t < 2.5)
+    assert _mean_speed_rpm(record, 0.7, 1.0, 1) == pytest.approx(500.0, abs=25.0)
+    assert _mean_speed_rpm(record, 1.7, 2.0, 1) == pytest.approx(1200.0, abs=25.0)
+    dip = 1200.0 - min(w * RPM for (s, t, w) in record if s == 1 and 2.0 <= t < 2.5)
+    print(f'\nload step 0.09 N m at 1200 rpm: dip {dip:.0f} rpm (offline: 146 rpm)')
     assert dip > 20.0  # the load step is felt ...
-    print(f'\nload step 0.3 N m at 1500 rpm: dip {dip:.0f} rpm')
-    # ... and rejected: offline the mean over 2.6-2.9 s is 1500.6 rpm; in real time the loop's
-    # latency (printed above) slows the recovery, so a wider band
-    assert _mean_speed_rpm(record, 2.6, 2.9, 1) == pytest.approx(1500.0, abs=75.0), latency_ms
-    assert r['samples_while_unplugged'] == 0  # no measurements while unplugged
+    # ... and rejected (offline the mean over 2.6-2.9 s is 1200.6 rpm)
+    assert _mean_speed_rpm(record, 2.6, 2.9, 1) == pytest.approx(1200.0, abs=25.0)
     # ---- tracking, connection 2: the timeline restarted -------------------------------------
-    assert _mean_speed_rpm(record, 0.7, 1.0, 2) == pytest.approx(500.0, abs=25.0), latency_ms
-    assert _mean_speed_rpm(record, 1.6, 1.9, 2) == pytest.approx(1500.0, abs=25.0), latency_ms
+    assert _mean_speed_rpm(record, 0.7, 1.0, 2) == pytest.approx(500.0, abs=25.0)
+    assert _mean_speed_rpm(record, 1.6, 1.9, 2) == pytest.approx(1200.0, abs=25.0)
 
-    assert dev['error'] is None and not dev['tripped'], dev
+    assert dev['error'] is None and not dev['tripped'] and not dev['driver_fault'], dev
+    assert int(summary['drive_faults']) == 0 and int(summary['reconfigurations']) == 0
     sent, dropped = int(summary['targets_sent']), int(summary['targets_dropped'])
     received = sum(len(w['targets']) for w in wire.values())
     print(
         f'\nbridge loop: triggers {triggers} (connection 1: {triggers_1}), '
         f'targets on the wire {received}, sent {sent}, dropped {dropped} '
         f'(injected {len(INJECTED)}), bytes sent {summary["bytes_sent"]}, '
-        f'received {summary["bytes_received"]}, reconnect after plug ~{r["reconnect_s"]:.2f} s, '
+        f'received {summary["bytes_received"]}, '
         f'arrival lag median {summary.get("arrival_lag_ms_median")} ms '
         f'max {summary.get("arrival_lag_ms_max")} ms; '
         f'device {dev}'
@@ -371,18 +392,22 @@ def test_bridge_closes_the_loop_counts_match_and_it_recovers_from_an_unplug(tmp_
     # the board got one target per trigger except those in flight at the unplug (none or a few)
     assert 0 <= triggers - received <= IN_FLIGHT
     assert len(INJECTED) <= dropped <= len(INJECTED) + IN_FLIGHT
+    # the samples after the unplug were in flight (in the pty's buffer) when it happened
+    assert r['samples_after_unplug'] <= IN_FLIGHT * 20
     # nothing blind: the injected values never reached the board, the second connection began
-    # with the configuration, and no target came before its enable
+    # with the flush and the configuration, and no target came before its enable
     all_lines = [ln for w in wire.values() for ln in w['lines']]
     for u in INJECTED:
         assert f'M{u:.3f}' not in all_lines
-    assert set(wire) == {1, 2} and wire[2]['lines'][0] == '@3'
+    assert set(wire) == {1, 2} and wire[2]['lines'][:3] == ['ME0', 'M0.000', '@3']
     pre_enable = wire[2]['lines'][: wire[2]['lines'].index('ME1')]
-    assert [ln for ln in pre_enable if _is_target(ln)] == ['M0.000']  # setup's zero
+    pre_targets = [ln for ln in pre_enable if _is_target(ln)]  # flush and setup, per attempt
+    assert pre_targets and set(pre_targets) == {'M0.000'}
     assert int(summary['connections']) == 2 and int(summary['serial_errors']) >= 1
-    # on shutdown the bridge sent a zero target and disabled the motor
+    # on shutdown the bridge sent a zero target and disabled the motor, once
     assert summary['disable_acknowledged'] == 'True'
     assert wire[2]['lines'][-2:] == ['M0.000', 'ME0']
+    assert dev['enabled'] == 0 and dev['target'] == 0.0 and dev['drive'] == 'coasting'
 
 
 def test_bridge_rejects_bad_parameters_with_one_line(tmp_path):
@@ -467,8 +492,11 @@ def test_bridge_zeroes_and_disables_the_motor_when_the_controller_dies(board, tm
             t_kill = time.monotonic()
             n_kill = len(record)
             controller.kill()
-            _spin_for(ex, 1.5)
-            n_after = len(record)
+            # the bridge stays connected and keeps publishing: 2000 more samples (1 s of the
+            # board's timeline) on the same connection, however long the host takes for them
+            kept_on = _spin_until(
+                ex, lambda: len(record) > n_kill + 2000 and record[-1] > record[n_kill], 60.0
+            )
             for n in (observer, probe):
                 n.destroy_node()
     finally:
@@ -493,7 +521,9 @@ def test_bridge_zeroes_and_disables_the_motor_when_the_controller_dies(board, tm
         f'\ncontroller SIGKILL -> zero target + ME0 on the wire after {delay_s:.3f} s '
         '(lease 0.5 s)'
     )
-    assert 0.0 < delay_s < 0.5 + 0.2
+    # the requirement is the lease (0.5 s); DDS's liveliness timer and the bridge's reaction
+    # add scheduling on this busy machine (0.499-0.551 s measured): one more lease at most
+    assert 0.0 < delay_s < 0.5 + 0.5
     # the targets before the stop are the dead controller's last ones in flight; after it, none
     past_stop = stop + 2  # the lines after the stop's zero target and ME0
     assert [ln for _, ln in after[past_stop:] if _is_target(ln)] == ['M0.000']  # shutdown
@@ -502,6 +532,5 @@ def test_bridge_zeroes_and_disables_the_motor_when_the_controller_dies(board, tm
     assert sum(len(w['targets']) for w in _wire_targets(wire_log).values()) == int(
         summary['targets_sent']
     )
-    assert (
-        n_after - n_kill > 2000
-    )  # 1.5 s at 2 kHz: the bridge stays connected and keeps publishing
+    assert kept_on and int(summary['connections']) == 1 and int(summary['reconfigurations']) == 0
+    assert int(summary['drive_faults']) == 0

@@ -17,6 +17,7 @@ from nt_event_control.core.errors import ParameterError
 from nt_event_control.simplefoc.link import CommanderLink
 from nt_event_control.simplefoc.link import DISCONNECTED
 from nt_event_control.simplefoc.link import RUNNING
+from nt_event_control.simplefoc.protocol import bits_per_second
 from nt_event_control.simplefoc.protocol import CommanderConfig
 from nt_event_control.simplefoc.protocol import DroppedLine
 from nt_event_control.simplefoc.protocol import MALFORMED
@@ -39,9 +40,14 @@ def test_target_lines_are_the_commander_syntax():
 
 def test_setup_sequence_disables_first_and_sets_torque_voltage_mode_and_monitoring():
     cfg = CommanderConfig(monitor_variables=('velocity', 'current_q'), monitor_downsample=7)
+    assert cfg.flush_preamble() == b'\nME0\nM0.000\n'  # before anything: flush, disable, zero
     lines = [line.decode().strip() for line, _ in cfg.setup_sequence()]
     assert lines[:4] == ['@3', 'ME0', 'MC0', 'MT0']
-    assert 'MMS0001010' in lines and 'MMD7' in lines
+    assert 'MMS0001010' in lines and 'MMD7' in lines and 'MWT1' in lines
+    assert 'MLU' not in lines  # no voltage limit to check unless given
+    assert 'MLU' in [
+        ln.decode().strip() for ln, _ in CommanderConfig(voltage_limit_v=12.0).setup_sequence()
+    ]
     assert cfg.monitor_variables == ('current_q', 'velocity')  # the firmware's print order
     for line, reply in cfg.setup_sequence():
         assert re.compile(reply)  # every expected reply is a valid pattern
@@ -58,6 +64,11 @@ def test_setup_sequence_disables_first_and_sets_torque_voltage_mode_and_monitori
         ({'monitor_downsample': 0}, 'monitor_downsample'),
         ({'target_decimals': 9}, 'target_decimals'),
         ({'velocity_lpf_tf_s': math.inf}, 'velocity_lpf_tf_s'),
+        ({'velocity_lpf_tf_s': 0.0}, 'velocity_lpf_tf_s'),  # lowpass_filter.cpp: 0 / 0
+        ({'current_lpf_tf_s': 1e-7}, 'current_lpf_tf_s'),
+        ({'current_lpf_tf_s': 1.5e-6}, 'current_lpf_tf_s'),  # not whole microseconds
+        ({'monitor_decimals': 7}, 'monitor_decimals'),
+        ({'voltage_limit_v': -1.0}, 'voltage_limit_v'),
         ({'max_abs_current_a': 0.0}, 'max_abs_current_a'),
     ],
 )
@@ -68,7 +79,7 @@ def test_bad_commander_settings_name_the_parameter(kwargs, name):
 
 
 def test_monitoring_lines_parse_to_si_units():
-    cfg = CommanderConfig()  # voltage_q, current_q [mA], velocity [rad/s], angle [rad]
+    cfg = CommanderConfig(monitor_variables=('voltage_q', 'current_q', 'velocity', 'angle'))
     s = cfg.parse_monitor('11.6400\t2500.0000\t157.0796\t12.5000')
     assert (s.voltage_q_v, s.current_q_a, s.velocity_rad_s, s.angle_rad) == (
         11.64,
@@ -79,7 +90,7 @@ def test_monitoring_lines_parse_to_si_units():
     line = cfg.monitor_line(
         {'voltage_q': 1.0, 'current_q': -1234.5, 'velocity': 52.36, 'angle': 0.5}
     )
-    assert line == b'1.0000\t-1234.5000\t52.3600\t0.5000\r\n'
+    assert line == b'1.000\t-1234.500\t52.360\t0.500\r\n'  # monitor_decimals 3
     assert cfg.parse_monitor(line.decode().strip()).current_q_a == pytest.approx(-1.2345)
 
 
@@ -97,9 +108,24 @@ def test_monitoring_lines_parse_to_si_units():
     ],
 )
 def test_bad_monitoring_lines_are_dropped_with_a_cause(text, cause):
+    cfg = CommanderConfig(monitor_variables=('voltage_q', 'current_q', 'velocity', 'angle'))
     with pytest.raises(DroppedLine) as err:
-        CommanderConfig().parse_monitor(text)
+        cfg.parse_monitor(text)
     assert err.value.cause == cause
+
+
+def test_the_worst_case_line_bounds_the_serial_stream():
+    """Each field at its plausibility limit: 30 bytes + a 10-byte echo at 2 kHz = 800 kbit/s."""
+    cfg = CommanderConfig(max_abs_voltage_v=24.0, max_abs_current_a=50.0)
+    assert cfg.worst_case_line_bytes() == len(b'-24.000\t-50000.000\t-1500.000\r\n') == 30
+    assert cfg.worst_case_echo_bytes() == len(b'M-24.000\r\n') == 10
+    line = cfg.monitor_line({'voltage_q': -24.0, 'current_q': -50000.0, 'velocity': -1500.0})
+    assert len(line) == cfg.worst_case_line_bytes()
+    with_angle = CommanderConfig(
+        monitor_variables=('voltage_q', 'current_q', 'velocity', 'angle'), max_abs_voltage_v=24.0
+    )
+    assert with_angle.worst_case_line_bytes() == 30 + len('\t-4294967040.000')
+    assert bits_per_second(40 * 2000) == 800_000 < 0.9 * 921_600
 
 
 # ---- the link against a scripted port -----------------------------------------------------
@@ -107,8 +133,12 @@ class FakeBoard:
     """
     A port that answers the setup sequence like the firmware in machine-readable mode.
 
-    It streams scripted monitoring bytes once enabled.  ``fail_reads`` makes reads raise.
+    It streams scripted monitoring bytes once enabled.  ``fail_reads`` makes reads raise;
+    ``silent`` makes it stop answering (verbose 0); ``friendly`` makes it answer as a
+    Commander at power-up does.  ``opened`` records the keyword arguments of every open.
     """
+
+    LINE = b'1.0000\t100.0000\t50.0000\r\n'  # voltage_q, current_q [mA], velocity
 
     def __init__(self, cfg, stream=b'', rate_lines=200):
         self.cfg, self.stream, self.rate_lines = cfg, stream, rate_lines
@@ -117,13 +147,16 @@ class FakeBoard:
         self.enabled = False
         self.closed = False
         self.fail_reads = False
-        self.echo_targets = True
+        self.silent = False
+        self.friendly = False
+        self.opened = []
         self.t_open = time.monotonic()
         self._ticks = 0
 
     def __call__(self, port, baud, **kwargs):  # used as serial_factory
         if port == '/dev/missing':
             raise OSError(2, 'No such file or directory')
+        self.opened.append(kwargs)
         return self
 
     # pyserial's surface used by the link
@@ -139,25 +172,33 @@ class FakeBoard:
             raise OSError(5, 'Input/output error')
         self.written.append(data)
         for line in data.decode().split(self.cfg.eol)[:-1]:
-            self.rx += (self._reply(line) + '\r\n').encode()
+            reply = self._reply(line)
+            if reply is not None and not self.silent:
+                self.rx += (reply + '\r\n').encode()
         return len(data)
 
     def _reply(self, line):
         m = self.cfg.motor_letter
-        if line == '@3':
-            return '@machine'
+        if not line:
+            return None
         if line == f'{m}E1':
             self.enabled = True
-        for pattern, reply in (('C0', 'Ctorque'), ('T0', 'Tvolt')):
+        if line == f'{m}E0':
+            self.enabled = False
+        if self.friendly:
+            if line.startswith(m + 'E'):
+                return f'Status: {int(self.enabled)}'
+            return 'Target: ' + line[1:]
+        if line == '@3':
+            return '@machine'
+        if line == f'{m}E':
+            return f'{m}E{int(self.enabled)}'
+        for pattern, reply in (('C0', 'Ctorque'), ('T0', 'Tvolt'), ('WT1', 'WTSVPWM')):
             if line == m + pattern:
                 return m + reply
-        if line.startswith(m + 'VF') or line.startswith(m + 'QF'):
-            return line[:3] + '0.000'
-        if not self.echo_targets and re.fullmatch(m + r'[+-]?[\d.]+', line):
-            return (
-                'Target: ' + line[1:]
-            )  # a board back at its power-up verbose mode (user friendly)
-        return line  # ME0/ME1, MMS..., MMD..., targets echo as sent
+        if line == f'{m}M#3':
+            return f'{m}M3'
+        return line  # ME0/ME1, #6, MVF0.000001, MMS..., MMD..., targets echo as sent
 
     def read(self, n):
         if self.fail_reads or self.closed:
@@ -170,12 +211,24 @@ class FakeBoard:
             if self.enabled and self.stream:
                 self.rx += self.stream
                 self.stream = b''
-            self.rx += b'1.0000\t100.0000\t50.0000\t0.1000\r\n'
+            self.rx += self.LINE
         out, self.rx = self.rx[:n], self.rx[n:]
         return out
 
     def close(self):
         self.closed = True
+
+
+WAIT_S = 30.0  # a liveness bound: what must happen happens long before (never the verdict)
+
+
+def wait_for(cond, timeout_s=WAIT_S):
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if cond():
+            return True
+        time.sleep(0.01)
+    return False
 
 
 def run_link(board, fs=200.0, port='/dev/fake', seconds=None, until=None, **kwargs):
@@ -188,18 +241,18 @@ def run_link(board, fs=200.0, port='/dev/fake', seconds=None, until=None, **kwar
         fs,
         serial_factory=board,
         rate_check_s=0.2,
-        on_sample=lambda k, s, t: samples.append((k, s)),
+        on_sample=lambda k, s, t, u: samples.append((k, s)),
         on_event=lambda level, text: events.append((level, text)),
         **kwargs,
     )
     stop = threading.Event()
     thread = threading.Thread(target=link.run, args=(stop,), daemon=True)
     thread.start()
-    deadline = time.monotonic() + (seconds or 5.0)
+    deadline = time.monotonic() + (seconds or WAIT_S)
     while time.monotonic() < deadline and not (until and until(link, samples)):
         time.sleep(0.01)
     stop.set()
-    thread.join(2.0)
+    thread.join(WAIT_S)
     return link, samples, events
 
 
@@ -208,25 +261,35 @@ def start_running(link):
     stop = threading.Event()
     thread = threading.Thread(target=link.run, args=(stop,), daemon=True)
     thread.start()
-    for _ in range(300):
-        if link.state == RUNNING:
-            break
-        time.sleep(0.01)
+    assert wait_for(lambda: link.state == RUNNING)
     return stop, thread
+
+
+def fake_link(board, **kwargs):
+    kwargs.setdefault('rate_check_s', 0.2)
+    kwargs.setdefault('sample_timeout_s', 2.0)  # a fake board's lines come per read call
+    return CommanderLink(
+        CommanderConfig(), '/dev/fake', 115200, 200.0, serial_factory=board, **kwargs
+    )
 
 
 def test_link_configures_then_streams_and_drops_bad_lines_without_publishing_them():
     bad = (
-        b'1.0\t100.0\t50.0\r\n'  # partial (3 of 4 fields)
-        b'1.0\t1x0.0\t50.0\t0.1\r\n'  # malformed
-        b'1.0\t100.0\t50000.0\t0.1\r\n'  # out of range (speed)
-        b'MOT: debug text\r\n'
+        b'1.0\t100.0\r\n'  # partial (2 of 3 fields)
+        b'1.0\t1x0.0\t50.0\r\n'  # malformed
+        b'1.0\t100.0\t50000.0\r\n'  # out of range (speed)
+        b'MOT debug text\r\n'
     )  # neither sample nor reply
     board = FakeBoard(CommanderConfig(), stream=bad)
-    link, samples, events = run_link(board, until=lambda link, s: len(s) >= 40)
+    link, samples, events = run_link(
+        board, until=lambda link, s: len(s) >= 40, sample_timeout_s=2.0
+    )
     sent = b''.join(board.written).decode().split('\n')
-    assert sent[:4] == ['@3', 'ME0', 'MC0', 'MT0'] and 'ME1' in sent
+    assert sent[:7] == ['', 'ME0', 'M0.000', '@3', 'ME0', 'MC0', 'MT0'] and 'ME1' in sent
     assert sent.index('ME1') > sent.index('MMD10')  # enabled only after the configuration
+    assert board.opened == [
+        {'timeout': 0.02, 'write_timeout': 0.5, 'exclusive': True, 'dtr': True, 'rts': True}
+    ]
     assert link.connections == 1 and link.measured_rate_hz == pytest.approx(200.0, rel=0.1)
     c = link.counters()
     assert (c['dropped_partial'], c['dropped_malformed'], c['dropped_out_of_range']) == (1, 1, 1)
@@ -242,47 +305,34 @@ def test_link_configures_then_streams_and_drops_bad_lines_without_publishing_the
 
 def test_targets_are_written_only_while_running_and_counted():
     board = FakeBoard(CommanderConfig())
-    link = CommanderLink(
-        CommanderConfig(), '/dev/fake', 115200, 200.0, serial_factory=board, rate_check_s=0.2
-    )
+    link = fake_link(board)
     assert link.send_target(1.0) is False and link.targets_dropped == 1 and board.written == []
     stop, thread = start_running(link)
-    assert link.state == RUNNING
     n_before = len(board.written)
     assert link.send_target(2.25) and link.send_target(-3.5)
-    assert board.written[n_before:] == [b'M2.250\n', b'M-3.500\n']
-    time.sleep(0.05)
-    assert link.targets_sent == 2 and link.target_acks >= 2 - 0  # echoes of both targets
+    targets = [w for w in board.written[n_before:] if w != b'ME\n']  # status polls between
+    assert targets == [b'M2.250\n', b'M-3.500\n']
+    assert wait_for(lambda: link.target_acks >= 2)  # the echoes of both targets
+    assert link.targets_sent == 2
     # a lost controller: zero target and disable; the next target re-enables first
     link.safe_stop('test')
     assert board.written[-1] == b'M0.000\nME0\n' and not link.motor_enabled
     assert link.send_target(1.5)
     assert board.written[-2:] == [b'ME1\n', b'M1.500\n']
     stop.set()
-    thread.join(2.0)
+    thread.join(WAIT_S)
     assert link.shutdown() is True  # board acknowledged ME0
     assert board.written[-1] == b'M0.000\nME0\n' and board.closed
+    assert link.shutdown() is True and board.written.count(b'M0.000\nME0\n') == 2  # once only
 
 
 def test_a_read_error_disconnects_and_no_target_is_written_until_reconfigured():
     board = FakeBoard(CommanderConfig())
-    link = CommanderLink(
-        CommanderConfig(),
-        '/dev/fake',
-        115200,
-        200.0,
-        serial_factory=board,
-        rate_check_s=0.2,
-        backoff_initial_s=0.05,
-        backoff_max_s=0.2,
-    )
+    link = fake_link(board, backoff_initial_s=0.05, backoff_max_s=0.2)
     stop, thread = start_running(link)
     board.fail_reads = True
-    for _ in range(100):
-        if link.state == DISCONNECTED:
-            break
-        time.sleep(0.01)
-    assert link.state == DISCONNECTED and link.serial_errors == 1
+    assert wait_for(lambda: link.state == DISCONNECTED)
+    assert link.serial_errors == 1
     board.closed = True
     n_written = len(board.written)
     assert link.send_target(4.0) is False and link.targets_dropped == 1
@@ -290,64 +340,73 @@ def test_a_read_error_disconnects_and_no_target_is_written_until_reconfigured():
     # plug back in: a fresh board object answers the setup again
     board2 = FakeBoard(CommanderConfig())
     link._serial_factory = board2
-    for _ in range(300):
-        if link.state == RUNNING and link.connections == 2:
-            break
-        time.sleep(0.01)
+    assert wait_for(lambda: link.state == RUNNING and link.connections == 2)
     stop.set()
-    thread.join(2.0)
-    assert link.connections == 2
-    assert (
-        board2.written[0] == b'@3\n'
-    )  # a reconnection starts with the configuration, never a target
+    thread.join(WAIT_S)
+    # a reconnection starts with the flush and the configuration, never a target
+    assert board2.written[:2] == [b'\nME0\nM0.000\n', b'@3\n']
 
 
 def test_a_missing_port_backs_off_exponentially():
-    board = FakeBoard(CommanderConfig())
-    link, _, events = run_link(
-        board, port='/dev/missing', seconds=1.0, backoff_initial_s=0.05, backoff_max_s=0.4
+    """Each retry waits at least twice as long as the one before, up to the maximum."""
+    attempts = []
+
+    def factory(port, baud, **kwargs):
+        attempts.append(time.monotonic())
+        raise OSError(2, 'No such file or directory')
+
+    link = CommanderLink(
+        CommanderConfig(),
+        '/dev/missing',
+        115200,
+        200.0,
+        serial_factory=factory,
+        backoff_initial_s=0.05,
+        backoff_max_s=0.4,
+        on_event=lambda level, text: events.append(level),
     )
-    # 0.05 + 0.1 + 0.2 + 0.4 + 0.4 ... within 1 s: 5 or 6 attempts, not hundreds
-    assert 3 <= link.connect_failures <= 7 and link.connections == 0
-    assert (
-        sum(1 for level, _ in events if level == 'warning') == 1
-    )  # the same failure is warned once
+    events = []
+    stop = threading.Event()
+    thread = threading.Thread(target=link.run, args=(stop,), daemon=True)
+    thread.start()
+    assert wait_for(lambda: len(attempts) >= 6)
+    stop.set()
+    thread.join(WAIT_S)
+    gaps = [b - a for a, b in zip(attempts, attempts[1:])][:5]
+    for gap, least in zip(gaps, (0.05, 0.1, 0.2, 0.4, 0.4)):
+        assert gap >= least - 0.005, gaps  # never sooner (a busy host only makes them longer)
+    assert link.connections == 0 and link.connect_failures >= 6
+    assert events.count('warning') == 1  # the same failure is warned once
 
 
 def test_a_wrong_monitoring_rate_does_not_enable_the_motor():
-    board = FakeBoard(
-        CommanderConfig(), rate_lines=100
-    )  # board streams 100 lines/s, nodes expect 200 Hz
-    link, samples, events = run_link(board, seconds=1.5, backoff_initial_s=0.5, backoff_max_s=0.5)
-    assert link.connections == 0 and samples == []
+    board = FakeBoard(CommanderConfig(), rate_lines=100)  # 100 lines/s, the nodes expect 200 Hz
+    link, samples, events = run_link(
+        board,
+        until=lambda link, s: link.connect_failures >= 2,
+        backoff_initial_s=0.1,
+        backoff_max_s=0.1,
+    )
+    assert link.connect_failures >= 2 and link.connections == 0 and samples == []
     assert b'ME1\n' not in board.written
     assert any('lines/s but sample_rate_hz is 200' in text for _, text in events)
+    assert len(board.opened) == 1  # retried on the open port: no reopen, no auto-reset
 
 
 def test_link_parameters_are_checked():
-    with pytest.raises(ParameterError, match='baud_rate'):
-        CommanderLink(
-            CommanderConfig(), '/dev/x', 0, 200.0, serial_factory=FakeBoard(CommanderConfig())
-        )
-    with pytest.raises(ParameterError, match='reconnect_backoff_max_s'):
-        CommanderLink(
-            CommanderConfig(),
-            '/dev/x',
-            115200,
-            200.0,
-            backoff_initial_s=1.0,
-            backoff_max_s=0.5,
-            serial_factory=FakeBoard(CommanderConfig()),
-        )
-    with pytest.raises(ParameterError, match='rate_tolerance'):
-        CommanderLink(
-            CommanderConfig(),
-            '/dev/x',
-            115200,
-            200.0,
-            rate_tolerance=1.5,
-            serial_factory=FakeBoard(CommanderConfig()),
-        )
+    board = FakeBoard(CommanderConfig())
+    for kwargs, name in (
+        ({'baud_rate': 0}, 'baud_rate'),
+        ({'backoff_initial_s': 1.0, 'backoff_max_s': 0.5}, 'reconnect_backoff_max_s'),
+        ({'rate_tolerance': 1.5}, 'rate_tolerance'),
+        ({'sample_timeout_s': 0.001}, 'sample_timeout_s'),  # < 5 sample periods
+        ({'status_poll_s': 0.0}, 'status_poll_s'),
+        ({'dtr': 'yes'}, 'serial_dtr'),
+    ):
+        args = {'baud_rate': 115200, **kwargs}
+        baud = args.pop('baud_rate')
+        with pytest.raises(ParameterError, match=name):
+            CommanderLink(CommanderConfig(), '/dev/x', baud, 200.0, serial_factory=board, **args)
 
 
 def test_a_board_that_stops_echoing_targets_is_configured_again():
@@ -356,29 +415,42 @@ def test_a_board_that_stops_echoing_targets_is_configured_again():
 
     A board that reset in place comes back with its power-up settings (other monitoring columns,
     user-friendly replies); the missing machine-readable echo of a target is how the link
-    notices.
+    notices when nothing else does.  It is configured again on the open port.
     """
     board = FakeBoard(CommanderConfig())
-    link = CommanderLink(
-        CommanderConfig(),
-        '/dev/fake',
-        115200,
-        200.0,
-        serial_factory=board,
-        rate_check_s=0.2,
-        reply_timeout_s=0.2,
-        backoff_initial_s=0.05,
-    )
+    link = fake_link(board, reply_timeout_s=0.2, backoff_initial_s=0.05, status_poll_s=100.0)
     stop, thread = start_running(link)
     assert link.send_target(1.0)
-    time.sleep(0.1)
+    assert wait_for(lambda: link.target_acks >= 1)
     assert link.counters()['echo_timeouts'] == 0
-    board.echo_targets = False
+    board.silent = True
     assert link.send_target(2.0)
-    for _ in range(100):
-        if link.echo_timeouts:
-            break
-        time.sleep(0.01)
+    assert wait_for(lambda: link.echo_timeouts)
+    board.silent = False
+    assert wait_for(lambda: link.connections == 2)
     stop.set()
-    thread.join(2.0)
-    assert link.echo_timeouts == 1 and link.serial_errors == 1
+    thread.join(WAIT_S)
+    assert link.echo_timeouts == 1 and link.reconfigurations == 1 and link.serial_errors == 0
+    assert len(board.opened) == 1  # the port stayed open
+
+
+def test_a_user_friendly_reply_means_the_board_reset():
+    board = FakeBoard(CommanderConfig())
+    link = fake_link(board, backoff_initial_s=0.05)
+    stop, thread = start_running(link)
+    board.friendly = True  # the poll's ME is answered 'Status: 1'
+    assert wait_for(lambda: link.reconfigurations == 1)
+    board.friendly = False
+    assert wait_for(lambda: link.connections == 2)
+    stop.set()
+    thread.join(WAIT_S)
+    assert link.echo_timeouts == 0 and link.status_polls >= 1
+
+
+def test_dtr_and_rts_are_passed_to_the_port():
+    board = FakeBoard(CommanderConfig())
+    link = fake_link(board, dtr=False, rts=False)
+    stop, thread = start_running(link)
+    stop.set()
+    thread.join(WAIT_S)
+    assert board.opened[0]['dtr'] is False and board.opened[0]['rts'] is False

@@ -396,28 +396,33 @@ _BRIDGE = [
         'monitor_variables',
         BRIDGE,
         STRS,
-        ['voltage_q', 'current_q', 'velocity', 'angle'],
+        ['voltage_q', 'current_q', 'velocity'],
         'monitored variables (must include current_q and velocity): target, voltage_q, voltage_d, '
-        'current_q, current_d, velocity, angle',
+        'current_q, current_d, velocity, angle (angle grows without bound: off by default)',
     ),
     ParamSpec(
         'monitor_downsample', BRIDGE, INT, 10, 'firmware loop calls per monitoring line (MMD)'
+    ),
+    ParamSpec(
+        'monitor_decimals', BRIDGE, INT, 3, 'decimals of each monitored value on the wire (MM#)'
     ),
     ParamSpec('target_decimals', BRIDGE, INT, 3, 'decimals of the voltage target on the wire'),
     ParamSpec(
         'velocity_lpf_tf_s',
         BRIDGE,
         FLOAT,
-        0.0,
-        "firmware velocity low-pass time constant to set (MVF); < 0 keeps the firmware's",
+        1.0e-6,
+        "firmware velocity low-pass time constant to set (MVF, >= 1e-6: 0 can make the firmware's "
+        "filter NaN for good); < 0 keeps the firmware's",
         's',
     ),
     ParamSpec(
         'current_lpf_tf_s',
         BRIDGE,
         FLOAT,
-        0.0,
-        "firmware q-current low-pass time constant to set (MQF); < 0 keeps the firmware's",
+        1.0e-6,
+        'firmware q-current low-pass time constant to set (MQF, >= 1e-6); < 0 keeps the '
+        "firmware's",
         's',
     ),
     ParamSpec(
@@ -441,9 +446,20 @@ _BRIDGE = [
         'boot_timeout_s',
         BRIDGE,
         FLOAT,
-        3.0,
-        'wait for a board that resets when the port opens',
+        10.0,
+        'wait for a board that is booting (SimpleFOC init + alignment take 4-8 s)',
         's',
+    ),
+    ParamSpec(
+        'serial_dtr',
+        BRIDGE,
+        BOOL,
+        True,
+        'DTR asserted after the port opens (as the OS and pyserial leave it; false only for a '
+        'board that needs it low -- changing it can itself reset a board)',
+    ),
+    ParamSpec(
+        'serial_rts', BRIDGE, BOOL, True, 'RTS asserted after the port opens (see serial_dtr)'
     ),
     ParamSpec(
         'reconnect_backoff_initial_s',
@@ -466,8 +482,47 @@ _BRIDGE = [
         'rate_tolerance',
         BRIDGE,
         FLOAT,
-        0.1,
+        0.02,
         'the measured line rate must be within this fraction of sample_rate_hz, else no enable',
+    ),
+    ParamSpec(
+        'sample_timeout_s',
+        BRIDGE,
+        FLOAT,
+        0.1,
+        'no monitoring line for this long while running: the board reset or stopped '
+        '(configured again)',
+        's',
+    ),
+    ParamSpec(
+        'status_poll_s',
+        BRIDGE,
+        FLOAT,
+        0.1,
+        "ask the board's enable state (ME) this often while running",
+        's',
+    ),
+    ParamSpec(
+        'follow_check_tolerance_v',
+        BRIDGE,
+        FLOAT,
+        2.0,
+        'drive check: residual of the q-axis voltage equation allowed beyond the relative part',
+        'V',
+    ),
+    ParamSpec(
+        'follow_check_relative',
+        BRIDGE,
+        FLOAT,
+        0.3,
+        'drive check: allowed residual as a fraction of |R i| + |L di/dt| + |n_p psi_f omega|',
+    ),
+    ParamSpec(
+        'follow_check_samples',
+        BRIDGE,
+        INT,
+        20,
+        'drive check: this many consecutive samples over the bound are a drive fault (0: off)',
     ),
     ParamSpec(
         'wait_for_subscribers',

@@ -8,9 +8,10 @@ It speaks the same topics as :mod:`.plant_node`, so ``observer`` and ``controlle
 unchanged (README, "Topic contract" and "SimpleFOC hardware bridge"):
 
 * each monitoring line of the board becomes one ``joint_states`` message
-  ``[J, J + "_u_q"]``: angle [rad], speed [rad/s], i_q [A] (the board prints mA), and the
-  applied u_q [V] (the board's voltage.q if monitored, else the last target sent).  The
-  stamp is the line's sample instant on the bridge's timeline (see :mod:`..simplefoc.link`),
+  ``[J, J + "_u_q"]``: angle [rad] (NaN unless monitored), speed [rad/s], i_q [A] (the board
+  prints mA), and the applied u_q [V]: the board's voltage.q (else its last target echo) while
+  the board is enabled, 0 while it is disabled (the firmware keeps printing a stale voltage.q).
+  The stamp is the line's sample instant on the bridge's timeline (see :mod:`..simplefoc.link`),
   which restarts at 0 with each connection, so observer and controller start afresh
   (their clock-reset rule) and the reference schedule runs from the enable;
 * each ``u_q_command`` message is written at once as one target line, and only then:
@@ -19,15 +20,23 @@ unchanged (README, "Topic contract" and "SimpleFOC hardware bridge"):
 
 Faults: controller liveliness lost (lease ``command_lease_s``) -> zero target and motor
 disabled until the next command; serial error or port gone -> best-effort zero target and
-disable, reconnect with back-off; shutdown (SIGINT/SIGTERM) -> zero target, disable,
-close.  The serial work is :class:`..simplefoc.link.CommanderLink` (no ROS), run in a
-reader thread of this node.
+disable, reconnect with back-off; board reset -> zero target, disable, configure again; drive
+not following -> zero target, disable, latched fault.  The serial work is
+:class:`..simplefoc.link.CommanderLink` (no ROS), run in a reader thread of this node.
+
+Shutdown runs the safe stop (zero target, ``ME0``, wait for its echo, close) exactly once on
+every exit path -- SIGINT/SIGTERM (first or repeated), an exception, ``destroy_node``, the
+interpreter exiting: the reader thread does it as its last act, so a signal in the main thread
+cannot cut it short; :meth:`BridgeNode.stop_link` waits for it, and further SIGINT/SIGTERM
+during that wait are counted, not raised.
 """
 
 from __future__ import annotations
 
 import math
+import signal
 import threading
+import time
 
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
@@ -49,9 +58,8 @@ from ..core.errors import ParameterError
 from ..core.params import BRIDGE
 from ..core.params import BRIDGE_SPECS
 from ..core.params import specs_for
-from ..core.reference import rpm_to_rad_s
 from ..simplefoc.config import commander_config
-from ..simplefoc.link import CommanderLink
+from ..simplefoc.config import make_link
 from ..simplefoc.protocol import bits_per_second
 
 
@@ -69,20 +77,8 @@ class BridgeNode(Node):
         )
         try:
             self.cfg = cfg = commander_config(p)
-            self.link = CommanderLink(
-                cfg,
-                p['port'],
-                p['baud_rate'],
-                p['sample_rate_hz'],
-                on_sample=self._on_sample,
-                on_event=self._on_link_event,
-                reply_timeout_s=p['reply_timeout_s'],
-                boot_timeout_s=p['boot_timeout_s'],
-                backoff_initial_s=p['reconnect_backoff_initial_s'],
-                backoff_max_s=p['reconnect_backoff_max_s'],
-                rate_check_s=p['rate_check_s'],
-                rate_tolerance=p['rate_tolerance'],
-                ready=self._loop_ready,
+            self.link = make_link(
+                p, on_sample=self._on_sample, on_event=self._on_link_event, ready=self._loop_ready
             )
         except ParameterError as err:
             raise StartupError(str(err)) from None
@@ -92,18 +88,22 @@ class BridgeNode(Node):
                 f"parameter 'command_lease_s': must be >= {COMMAND_LEASE_OFFERED_S} s, "
                 f'the liveliness lease the controller offers on {TOPIC_COMMAND}, got {lease}'
             )
-        self.monitor_bits_per_s = self._monitor_bits_per_second()
+        # worst case: every field at its plausibility limit, and a target echo every sample
+        worst_bytes = cfg.worst_case_line_bytes() + cfg.worst_case_echo_bytes()
+        self.monitor_bits_per_s = bits_per_second(worst_bytes * p['sample_rate_hz'])
         if (
             p['link_capacity_check']
             and self.monitor_bits_per_s > LINK_CAPACITY_SHARE * p['baud_rate']
         ):
             raise StartupError(
-                f"parameter 'baud_rate': {p['baud_rate']} bit/s cannot carry the monitoring "
-                f'stream ({len(cfg.monitor_variables)} variables at sample_rate_hz '
-                f'{p["sample_rate_hz"]:g} Hz needs about {self.monitor_bits_per_s:.0f} bit/s, '
-                f'limit {LINK_CAPACITY_SHARE:.0%} of the baud rate): raise baud_rate, monitor '
-                f'fewer variables or lower sample_rate_hz (link_capacity_check: false for a '
-                f'native-USB board, whose baud rate is nominal)'
+                f"parameter 'baud_rate': {p['baud_rate']} bit/s cannot carry the board's stream "
+                f'in the worst case ({cfg.worst_case_line_bytes()}-byte lines of '
+                f'{",".join(cfg.monitor_variables)} with {cfg.monitor_decimals} decimals and a '
+                f'{cfg.worst_case_echo_bytes()}-byte target echo at sample_rate_hz '
+                f'{p["sample_rate_hz"]:g} Hz need {self.monitor_bits_per_s:.0f} bit/s, limit '
+                f'{LINK_CAPACITY_SHARE:.0%} of the baud rate): raise baud_rate, monitor fewer '
+                f'variables (angle is the widest) or decimals, or lower sample_rate_hz '
+                f'(link_capacity_check: false for a native-USB board, whose baud rate is nominal)'
             )
         if p['wait_for_subscribers'] < 0:
             raise StartupError(
@@ -128,16 +128,25 @@ class BridgeNode(Node):
         self._msg.name = [joint, joint + '_u_q']
         self.commands_received = 0
         self.commands_rejected = 0
+        self.signals_during_stop = 0
         self._stop = threading.Event()
+        self._stopped = None  # the board's acknowledgement of the safe stop, once it ran
+        # Not a daemon: the interpreter waits for the reader's safe stop, whatever ends the main
+        # thread; the atexit hook (run before non-daemon threads are joined) makes it stop.
         self._reader = threading.Thread(
-            target=self.link.run, args=(self._stop,), name='simplefoc-link', daemon=True
+            target=self.link.run, args=(self._stop,), name='simplefoc-link', daemon=False
         )
+        register = getattr(threading, '_register_atexit', None)
+        if register is None:  # pragma: no cover - Python < 3.9
+            self._reader.daemon = True
+        else:
+            register(self._stop.set)
         self.get_logger().info(
             f'SimpleFOC bridge on {p["port"]} at {p["baud_rate"]} baud, '
             f"motor '{cfg.motor_letter}', monitoring "
             f'{",".join(cfg.monitor_variables)} (MMS{cfg.monitor_flags}, '
             f'downsample {cfg.monitor_downsample}) '
-            f'~{self.monitor_bits_per_s:.0f} bit/s at {self.fs:g} Hz'
+            f'<= {self.monitor_bits_per_s:.0f} bit/s at {self.fs:g} Hz'
         )
         self._reader.start()
 
@@ -152,29 +161,10 @@ class BridgeNode(Node):
             and self.sub_cmd.get_publisher_count() >= 1
         )
 
-    def _monitor_bits_per_second(self) -> float:
-        """
-        Return the monitoring stream's line rate with values of a plausible size.
-
-        The values are: rated speed and current, the voltage limit, an angle of four digits.
-        """
-        p, cfg = self.params, self.cfg
-        typical = {
-            'target': -p['bus_voltage_v'],
-            'voltage_q': -p['bus_voltage_v'],
-            'voltage_d': -1.0,
-            'current_q': -1000.0 * p['rated_current_a'],
-            'current_d': -1000.0,
-            'velocity': -rpm_to_rad_s(p['rated_speed_rpm']),
-            'angle': 1000.0,
-        }
-        return bits_per_second(len(cfg.monitor_line(typical)) * p['sample_rate_hz'])
-
     # ---- board -> ROS (reader thread) ------------------------------------------------------
-    def _on_sample(self, k: int, sample, arrival_ns: int) -> None:
+    def _on_sample(self, k: int, sample, arrival_ns: int, u_q: float) -> None:
         msg = self._msg
         ns_to_stamp(sample_ns(k, self.fs), msg.header.stamp)
-        u_q = sample.voltage_q_v if sample.voltage_q_v is not None else self.link.last_sent_u
         msg.position = [sample.angle_rad if sample.angle_rad is not None else math.nan, math.nan]
         msg.velocity = [sample.velocity_rad_s, math.nan]
         msg.effort = [sample.current_q_a, u_q]
@@ -202,9 +192,13 @@ class BridgeNode(Node):
             )
             return
         if not self.link.send_target(float(msg.data[0])):
+            why = (
+                f'a latched drive fault ({self.link.fault_reason}); restart the bridge'
+                if self.link.fault_reason
+                else 'nothing is sent until it is connected and configured'
+            )
             self.get_logger().warning(
-                f'u_q_command dropped: the board is {self.link.state} (nothing is sent until '
-                f'it is connected and configured)',
+                f'u_q_command dropped: the board is {self.link.state} ({why})',
                 throttle_duration_sec=1.0,
             )
 
@@ -234,24 +228,45 @@ class BridgeNode(Node):
 
     def stop_link(self) -> bool:
         """
-        Stop the reader thread; zero target, disable and close.
+        Stop the reader thread, which then writes zero target and ME0 and closes; wait for it.
 
-        True if the board acknowledged.
+        Idempotent.  A KeyboardInterrupt (a repeated SIGINT/SIGTERM) during the wait is counted,
+        not raised: the safe stop is never cut short.  True if the board acknowledged ME0.
         """
+        if self._stopped is not None:
+            return self._stopped
         self._stop.set()
-        self._reader.join(timeout=2.0)
-        return self.link.shutdown()
+        deadline = time.monotonic() + 3.0 * self.params['reply_timeout_s'] + 2.0
+        while True:
+            try:
+                while self._reader.is_alive() and time.monotonic() < deadline:
+                    self._reader.join(0.05)
+                acked = self.link.shutdown(timeout_s=max(0.0, deadline - time.monotonic()))
+                break
+            except KeyboardInterrupt:
+                self.signals_during_stop += 1
+        self._stopped = acked
+        return acked
+
+    def _count_signal(self, signum, frame) -> None:
+        self.signals_during_stop += 1
 
     def on_exit(self) -> int:
+        # from here on SIGINT/SIGTERM only count: the safe stop and the summary must complete
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            try:
+                signal.signal(sig, self._count_signal)
+            except ValueError:  # not the main thread
+                pass
         acked = self.stop_link()
         s = self.summary()
         s['disable_acknowledged'] = acked
+        s['signals_during_stop'] = self.signals_during_stop
         self.get_logger().info('bridge summary: ' + ', '.join(f'{k}={v}' for k, v in s.items()))
         return 0
 
     def destroy_node(self):
-        if not self._stop.is_set():
-            self.stop_link()
+        self.stop_link()
         return super().destroy_node()
 
 

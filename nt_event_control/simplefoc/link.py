@@ -11,31 +11,48 @@ around it.
 Life of a connection (``state``):
 
 ``disconnected``
-    Nothing is written.  The port is (re)opened after a back-off that doubles from
-    ``backoff_initial_s`` to ``backoff_max_s``; a target that arrives now is dropped
-    and counted (``targets_dropped``): no command is ever sent blind.
+    No port.  It is (re)opened after a back-off that doubles from ``backoff_initial_s`` to
+    ``backoff_max_s``, with DTR and RTS as ``dtr``/``rts`` say; a target that arrives now is
+    dropped and counted (``targets_dropped``): no command is ever sent blind.
 ``configuring``
-    Port open.  ``@3`` (machine-readable replies) is repeated until the board answers
-    (it may be booting: ``boot_timeout_s``), then every line of
-    :meth:`CommanderConfig.setup_sequence` is sent with the motor disabled and its
-    reply checked (``reply_timeout_s``).  The monitoring line rate is then measured for
-    ``rate_check_s`` and must be within ``rate_tolerance`` of ``sample_rate_hz`` (the
-    rate the observer and controller were discretised at).  Any failure closes the
-    port and backs off.  Then, motor still disabled, it waits until ``ready()`` says
-    the loop is wired (the node: observer and controller listen, a controller
-    publishes), so the timeline starts with them.  Targets are dropped and counted.
+    Port open.  :meth:`CommanderConfig.flush_preamble` (a bare end of line, ``ME0``, ``M0``)
+    ends any partial line in the board's buffer and disables the motor; ``@3``
+    (machine-readable replies) is then repeated until the board answers (it may be booting:
+    ``boot_timeout_s``), and every line of :meth:`CommanderConfig.setup_sequence` is sent with
+    its reply checked (``reply_timeout_s``): torque/voltage mode, space-vector modulation, the
+    voltage limit read back, the filters read back, the monitoring.  The monitoring line rate
+    is then measured for ``rate_check_s`` on the sample timeline and must be within
+    ``rate_tolerance`` of ``sample_rate_hz``; a current column that is exactly 0 in every line
+    (or the boot message ``No current sense``) means no current sense.  A failure backs off and
+    tries again **with the port left open** (closing and reopening resets boards with an
+    auto-reset circuit).  Then, motor still disabled, it waits until ``ready()`` says the loop
+    is wired (observer and controller listen), so the timeline starts with them.
 ``running``
-    ``ME1`` sent and acknowledged.  Monitoring lines become samples; every target is
-    written at once, and the board's echo of it is counted (``target_acks``).  A target
-    not echoed within ``reply_timeout_s`` means the board reset (back to its power-up
-    settings, which would make the monitoring columns mean something else) or left
-    machine-readable mode: it is a fault like a serial error, and the board is
-    configured again.
+    ``ME1`` sent and acknowledged.  Monitoring lines become samples; every target is written at
+    once, and the board's echo of it is counted (``target_acks``); ``ME`` is polled every
+    ``status_poll_s``.  The board reset or left machine-readable mode when: a target or a poll
+    is not answered within ``reply_timeout_s``, no monitoring line comes for
+    ``sample_timeout_s``, a boot message (``MOT: ...``) or a user-friendly reply
+    (``Status: 1``) arrives.  Then zero target and ``ME0`` are written and the board is
+    configured again, on the open port.
+``fault``
+    The drive stopped following (:mod:`.drive_check`: tripped, shut down, volts that are not
+    volts) or the board disabled or enabled the motor by itself (status poll).  Zero target and
+    ``ME0`` are written, the fault is reported and **latched**: monitoring goes on (u_q
+    published as 0), targets are dropped and counted, the motor is never enabled again until
+    the bridge is restarted.
+``closed``
+    :meth:`shutdown` ran: zero target, ``ME0``, port closed; nothing is written any more.
 
-Faults: a read or write error (port gone, cable pulled) -> best-effort zero target and
-disable, close, back off, reconnect.  :meth:`safe_stop` (a lost controller) writes a
-zero target and disables the motor; the next target re-enables it first.
-:meth:`shutdown` does the same and closes the port.
+A read or write error (port gone, cable pulled) -> best-effort zero target and disable, close,
+back off, reconnect.  :meth:`safe_stop` (a lost controller) writes a zero target and disables
+the motor; the next target re-enables it first.
+
+The u_q published with a sample is what the drive applies: the reported voltage.q while the
+board is enabled, 0 from the board's ``ME0`` echo on (the firmware keeps printing the last
+voltage.q after ``disable()``).  The enable state follows the board's ``E`` replies in the
+order they arrive among the monitoring lines, so the lines printed before the board ran ``ME0``
+keep their voltage.
 
 Sample clock: every complete monitoring line (also one that is dropped) is one sample,
 so the k-th line after the motor was enabled is sample k, at t_k = k / sample_rate_hz
@@ -48,25 +65,50 @@ the sample grid the nodes discretise on.
 from __future__ import annotations
 
 from collections import Counter
+from collections import deque
 import math
 import re
 import threading
 import time
 
+from .protocol import BANNER
+from .protocol import classify_text
 from .protocol import CommanderConfig
 from .protocol import DroppedLine
+from .protocol import ERROR_REPLY
 from .protocol import MALFORMED
 from .protocol import OUT_OF_RANGE
 from .protocol import PARTIAL
+from .protocol import USER_FRIENDLY
 from ..core.errors import ParameterError
 
 
-DISCONNECTED, CONFIGURING, RUNNING = 'disconnected', 'configuring', 'running'
+DISCONNECTED, CONFIGURING, RUNNING, FAULT, CLOSED = (
+    'disconnected',
+    'configuring',
+    'running',
+    'fault',
+    'closed',
+)
 MAX_LINE_BYTES = 256  # longer without an end of line: garbage, dropped as malformed
+BOOT_TEXT_KEPT = 50  # boot messages kept from one configuration (for the log)
+NO_CURRENT_SENSE = 'No current sense'  # FOCMotor::initFOC's boot message
 
 
 class LinkError(RuntimeError):
     """The board did not answer as expected; the message says what and what to check."""
+
+
+def open_serial(port, baud_rate, *, timeout, write_timeout, exclusive, dtr, rts):
+    """Open a pyserial port with DTR and RTS set before the open (pyserial applies them then)."""
+    import serial  # pyserial
+
+    ser = serial.Serial(None, baud_rate, timeout=timeout, write_timeout=write_timeout)
+    ser.exclusive = exclusive
+    ser.dtr, ser.rts = dtr, rts
+    ser.port = port
+    ser.open()
+    return ser
 
 
 class CommanderLink:
@@ -82,11 +124,16 @@ class CommanderLink:
         on_sample=None,
         on_event=None,
         reply_timeout_s: float = 0.5,
-        boot_timeout_s: float = 3.0,
+        boot_timeout_s: float = 10.0,
         backoff_initial_s: float = 0.1,
         backoff_max_s: float = 2.0,
         rate_check_s: float = 0.5,
-        rate_tolerance: float = 0.1,
+        rate_tolerance: float = 0.02,
+        sample_timeout_s: float = 0.1,
+        status_poll_s: float = 0.1,
+        dtr: bool = True,
+        rts: bool = True,
+        drive_check=None,
         serial_factory=None,
         ready=None,
     ):
@@ -97,6 +144,8 @@ class CommanderLink:
             ('reconnect_backoff_max_s', backoff_max_s),
             ('rate_check_s', rate_check_s),
             ('sample_rate_hz', sample_rate_hz),
+            ('sample_timeout_s', sample_timeout_s),
+            ('status_poll_s', status_poll_s),
         ):
             if (
                 isinstance(value, bool)
@@ -120,27 +169,38 @@ class CommanderLink:
             raise ParameterError(
                 'port', f'must be a device path such as /dev/ttyACM0, got {port!r}'
             )
+        if sample_timeout_s * sample_rate_hz < 5:
+            raise ParameterError(
+                'sample_timeout_s',
+                f'must be at least 5 sample periods ({5 / sample_rate_hz:g} s at '
+                f'sample_rate_hz {sample_rate_hz:g}), got {sample_timeout_s!r}',
+            )
+        for name, value in (('serial_dtr', dtr), ('serial_rts', rts)):
+            if not isinstance(value, bool):
+                raise ParameterError(name, f'must be true or false, got {value!r}')
         self.cfg, self.port, self.baud_rate, self.fs = cfg, port, baud_rate, float(sample_rate_hz)
         self.reply_timeout_s, self.boot_timeout_s = reply_timeout_s, boot_timeout_s
         self.backoff_initial_s, self.backoff_max_s = backoff_initial_s, backoff_max_s
         self.rate_check_s, self.rate_tolerance = rate_check_s, rate_tolerance
-        self.on_sample = on_sample or (lambda k, sample, arrival_ns: None)
+        self.sample_timeout_s, self.status_poll_s = sample_timeout_s, status_poll_s
+        self.dtr, self.rts = dtr, rts
+        self.drive_check = drive_check
+        self.on_sample = on_sample or (lambda k, sample, arrival_ns, u_q: None)
         self.on_event = on_event or (lambda level, text: None)
         self.ready = ready or (lambda: True)  # enable only once this says the loop is wired
         self.max_lag_ms = max(
             10.0, 20e3 / self.fs
         )  # |arrival - stamp| beyond this is warned about
-        if serial_factory is None:
-            import serial  # pyserial
-
-            serial_factory = serial.Serial
-        self._serial_factory = serial_factory
+        self._serial_factory = serial_factory or open_serial
         self._ser = None
-        self._lock = threading.Lock()  # state, writes, counters shared with send_target
+        self._lock = threading.RLock()  # state, writes, counters shared with send_target
         self._buf = b''
+        self._pending_lines = deque()  # lines read past a reply that was waited for
         self.state = DISCONNECTED
-        self.motor_enabled = False  # as far as the bridge knows (acknowledged ME1, no ME0 since)
+        self.motor_enabled = False  # as far as the bridge asked (acknowledged ME1, no ME0 since)
+        self.board_enabled = False  # as the board's E replies say, in stream order
         self.last_sent_u = 0.0  # the value the firmware holds (rounded as sent)
+        self.fault_reason = None  # latched drive fault
         # counters
         self.bytes_sent = self.bytes_received = 0
         self.commands_sent = 0  # every line written
@@ -155,17 +215,31 @@ class CommanderLink:
         self.connect_failures = 0
         self.serial_errors = 0
         self.safe_stops = 0
+        self.reconfigurations = 0  # the board reset or left machine mode while running
+        self.sample_timeouts = 0
+        self.status_timeouts = 0
+        self.status_polls = 0
+        self.drive_faults = 0
         self.measured_rate_hz = None
         self.lag_ms = []  # arrival - t_k per sample, this connection (bounded)
         self._k = -1
         self._t0_ns = None
         self._echoes_pending = 0  # target lines written whose echo has not come back yet
         self._echo_wait_since = None
+        self._echoed_u = 0.0  # the last target echoed, in stream order
+        self._enable_expected = deque()  # E replies expected, in order: (value, is a poll)
+        self._poll_sent_at = None
+        self._next_poll = 0.0
+        self._last_line_t = None
         self.echo_timeouts = 0  # the board stopped echoing targets (reset, or lost machine mode)
         self.lag_warnings = 0  # stamps drifted from arrival times (firmware loop rate not steady)
         self._backoff = backoff_initial_s
         self._next_attempt = 0.0
         self._last_fail_text = None
+        self._closed = threading.Event()
+        self._close_started = False
+        self._close_acked = False
+        self._reader = None
 
     # ---- writes (any thread) ------------------------------------------------------------
     def send_target(self, u_q_volts: float) -> bool:
@@ -179,7 +253,7 @@ class CommanderLink:
                 self.targets_dropped += 1
                 return False
             if not self.motor_enabled:
-                if not self._write_locked(self.cfg.enable(True), targets=0):
+                if not self._write_locked(self.cfg.enable(True), targets=0, enable=1):
                     self.targets_dropped += 1
                     return False
                 self.motor_enabled = True
@@ -196,13 +270,24 @@ class CommanderLink:
         with self._lock:
             self.safe_stops += 1
             if self.state == RUNNING:
-                self._write_locked(self.cfg.target(0.0) + self.cfg.enable(False))
+                self._write_stop_locked()
             self.motor_enabled = False
             self.last_sent_u = 0.0
         self.on_event('error', f'{reason}: zero target and motor disabled')
 
-    def _write_locked(self, data: bytes, targets: int = 1) -> bool:
-        """Write ``data`` holding ``targets`` target lines (each will be echoed)."""
+    def _write_stop_locked(self) -> bool:
+        """Write zero target + ME0 (one write; the echo of the zero is expected too)."""
+        ok = self._write_locked(self.cfg.target(0.0) + self.cfg.enable(False), enable=0)
+        self.motor_enabled = False
+        return ok
+
+    def _write_locked(self, data: bytes, targets: int = 1, enable=False) -> bool:
+        """
+        Write ``data`` holding ``targets`` target lines (each will be echoed).
+
+        ``enable``: the data ends in an E command whose reply is expected: the value it sets,
+        or None for a status query (which must then say what the bridge last asked for).
+        """
         ser = self._ser
         if ser is None:
             return False
@@ -213,18 +298,23 @@ class CommanderLink:
             return False
         self.bytes_sent += len(data)
         self.commands_sent += data.count(self.cfg.eol.encode())
-        if targets and self.state == RUNNING:
-            if self._echoes_pending == 0:
-                self._echo_wait_since = time.monotonic()
-            self._echoes_pending += targets
+        if self.state in (RUNNING, FAULT):
+            if targets:
+                if self._echoes_pending == 0:
+                    self._echo_wait_since = time.monotonic()
+                self._echoes_pending += targets
+            if enable is None:
+                self._enable_expected.append((int(self.motor_enabled), True))
+            elif enable is not False:
+                self._enable_expected.append((enable, False))
         return True
 
     def _fault_locked(self, text: str) -> None:
         """Handle a serial error: best-effort zero target + disable, then disconnected."""
-        if self.state == DISCONNECTED:
+        if self.state in (DISCONNECTED, CLOSED):
             return
         self.serial_errors += 1
-        ser = self._detach_locked()
+        ser = self._detach_locked(DISCONNECTED)
         if ser is not None:
             try:
                 ser.write(self.cfg.target(0.0) + self.cfg.enable(False))
@@ -238,55 +328,108 @@ class CommanderLink:
             f'possible; reconnecting with back-off, no command is sent until then',
         )
 
-    def _detach_locked(self):
-        """Disconnected from now on; returns the port object (or None) for the caller to close."""
+    def _detach_locked(self, state: str):
+        """Drop the port (returned for the caller to close) and enter ``state``."""
         ser, self._ser = self._ser, None
-        self.state = DISCONNECTED
-        self.motor_enabled = False
+        self.state = state
+        self.motor_enabled = self.board_enabled = False
         return ser
+
+    def _reconfigure_locked(self, text: str) -> None:
+        """Write zero + ME0, then configure the board again on the open port (it reset)."""
+        if self.state not in (RUNNING, FAULT):
+            return
+        self.reconfigurations += 1
+        self._write_locked(self.cfg.target(0.0) + self.cfg.enable(False), targets=0)
+        if self.state not in (RUNNING, FAULT):
+            return  # the write failed: disconnected
+        self.state = CONFIGURING
+        self.motor_enabled = self.board_enabled = False
+        self.on_event(
+            'error',
+            f'{text}: zero target and ME0 sent; the board is configured again (no command is '
+            f'sent until then)',
+        )
+
+    def _drive_fault_locked(self, text: str) -> None:
+        """Latch a drive fault: zero target + ME0, no enable until the bridge is restarted."""
+        if self.state != RUNNING:
+            return
+        self.drive_faults += 1
+        self.fault_reason = text
+        self._write_stop_locked()
+        self.state = FAULT
+        self.on_event(
+            'error',
+            f'drive fault: {text}. Zero target and ME0 sent; the fault is latched (monitoring '
+            f'goes on, commands are dropped): check the drive, then restart the bridge',
+        )
 
     # ---- the reader thread --------------------------------------------------------------
     def run(self, stop: threading.Event) -> None:
-        """Connect, stream and reconnect until ``stop`` is set."""
-        while not stop.is_set():
-            if self.state == DISCONNECTED:
-                delay = self._next_attempt - time.monotonic()
-                if delay > 0:
-                    stop.wait(min(delay, 0.05))
-                    continue
-                self._connect(stop)
-                continue
-            self._read_running()
+        """Connect, stream and reconnect until ``stop`` is set; then the safe stop, once."""
+        self._reader = threading.current_thread()
+        try:
+            while not stop.is_set() and self.state != CLOSED:
+                if self._ser is None:
+                    delay = self._next_attempt - time.monotonic()
+                    if delay > 0:
+                        stop.wait(min(delay, 0.05))
+                        continue
+                    self._open()
+                elif self.state == CONFIGURING:
+                    delay = self._next_attempt - time.monotonic()
+                    if delay > 0:
+                        stop.wait(min(delay, 0.05))
+                        continue
+                    self._connect(stop)
+                else:
+                    self._read_running()
+        finally:
+            self._close_safely()
 
-    def _connect(self, stop: threading.Event) -> None:
+    def _open(self) -> None:
         try:
             ser = self._serial_factory(
-                self.port, self.baud_rate, timeout=0.02, write_timeout=0.5, exclusive=True
+                self.port,
+                self.baud_rate,
+                timeout=0.02,
+                write_timeout=0.5,
+                exclusive=True,
+                dtr=self.dtr,
+                rts=self.rts,
             )
         except Exception as err:
             self._connect_failed(f'cannot open {self.port}: {err}')
             return
         with self._lock:
+            if self.state == CLOSED:
+                _close_quietly(ser)
+                return
             self._ser, self.state, self._buf = ser, CONFIGURING, b''
+            self._next_attempt = 0.0
+
+    def _connect(self, stop: threading.Event) -> None:
+        """Configure the board on the open port; a failure backs off with the port kept."""
         try:
             self._configure(stop)
-        except (
-            Exception
-        ) as err:  # LinkError, or pyserial's SerialException (an OSError) mid-configuration
-            with self._lock:
-                ser = self._detach_locked()
-            _close_quietly(ser)
+        except LinkError as err:
             self._connect_failed(str(err))
+            return
+        except Exception as err:  # pyserial's SerialException (an OSError) mid-configuration
+            with self._lock:
+                self._fault_locked(f'during configuration: {err}')
             return
         self._backoff = self.backoff_initial_s
         self._last_fail_text = None
-        self.connections += 1
-        self.on_event(
-            'info',
-            f'connected to {self.port} at {self.baud_rate} baud; monitoring at '
-            f'{self.measured_rate_hz:.1f} lines/s (sample_rate_hz {self.fs:g}); motor enabled '
-            f'(connection {self.connections})',
-        )
+        if self.state == RUNNING:
+            self.connections += 1
+            self.on_event(
+                'info',
+                f'connected to {self.port} at {self.baud_rate} baud; monitoring at '
+                f'{self.measured_rate_hz:.1f} lines/s (sample_rate_hz {self.fs:g}); motor '
+                f'enabled (connection {self.connections})',
+            )
 
     def _connect_failed(self, text: str) -> None:
         self.connect_failures += 1
@@ -301,12 +444,18 @@ class CommanderLink:
         seq = cfg.setup_sequence()
         ser = self._ser
         ser.reset_input_buffer()
+        self._buf = b''
+        self._pending_lines.clear()
+        self._write_config(cfg.flush_preamble())
         first_line, first_reply = seq[0]
+        boot_text = []
         deadline = time.monotonic() + self.boot_timeout_s
         while True:  # the board may be booting (many reset on open): repeat @3 until it answers
             self._write_config(first_line)
             if (
-                self._await_reply(first_reply, min(0.25, self.reply_timeout_s), stop, first_line)
+                self._await_reply(
+                    first_reply, min(0.25, self.reply_timeout_s), stop, first_line, boot_text
+                )
                 is not None
             ):
                 break
@@ -316,21 +465,33 @@ class CommanderLink:
                     f'{self.boot_timeout_s} s: is a SimpleFOC Commander listening at '
                     f'{self.baud_rate} baud with eol {cfg.eol!r}?'
                 )
+        if boot_text:
+            self.on_event('info', 'board text before @3 was answered: ' + ' | '.join(boot_text))
+        if any(NO_CURRENT_SENSE in t for t in boot_text):
+            raise LinkError(_no_current_sense('the board said so at boot'))
         for line, reply in seq[1:]:
             self._write_config(line)
-            if self._await_reply(reply, self.reply_timeout_s, stop, line, strict=True) is None:
+            text = self._await_reply(reply, self.reply_timeout_s, stop, line, strict=True)
+            if text is None:
                 raise LinkError(
                     f'no reply matching {reply!r} to {line!r} within reply_timeout_s = '
                     f'{self.reply_timeout_s} s (motor letter {cfg.motor_letter!r}?)'
                 )
+            problem = cfg.check_reply(line, text)
+            if problem:
+                raise LinkError(problem)
         self.measured_rate_hz = rate = self._measure_rate(stop)
         if abs(rate / self.fs - 1.0) > self.rate_tolerance:
             raise LinkError(
                 f'monitoring arrives at {rate:.1f} lines/s but sample_rate_hz is {self.fs:g} Hz '
-                f'(tolerance {self.rate_tolerance:.0%}): '
-                f"set sample_rate_hz to the firmware's loop rate / "
-                f'monitor_downsample (motor not enabled)'
+                f'(off by {rate / self.fs - 1.0:+.1%}, tolerance {self.rate_tolerance:.0%}): '
+                f"the firmware's loop must be paced (README sketch) at sample_rate_hz x "
+                f'monitor_downsample, and Arduino-FOC must be >= 2.3.3 (older releases print '
+                f'every monitor_downsample + 1 calls); motor not enabled'
             )
+        if self.fault_reason is not None:  # latched: configured, never enabled again
+            self._start_timeline(FAULT)
+            return
         self._await_ready(stop)
         self._write_config(cfg.enable(True))
         if (
@@ -344,15 +505,24 @@ class CommanderLink:
             is None
         ):
             raise LinkError(f'no acknowledgement of {cfg.enable(True)!r}')
+        self._start_timeline(RUNNING)
+
+    def _start_timeline(self, state: str) -> None:
         with self._lock:
-            self.state = RUNNING
-            self.motor_enabled = True
-            self.last_sent_u = 0.0
+            self.state = state
+            self.motor_enabled = self.board_enabled = state == RUNNING
+            self.last_sent_u = self._echoed_u = 0.0
             self._k = -1
             self._t0_ns = None
             self.lag_ms = []
             self._echoes_pending = 0
             self._echo_wait_since = None
+            self._enable_expected.clear()
+            self._poll_sent_at = None
+            self._next_poll = time.monotonic() + self.status_poll_s
+            self._last_line_t = time.monotonic()
+            if self.drive_check is not None:
+                self.drive_check.reset()
 
     def _await_ready(self, stop) -> None:
         """
@@ -372,9 +542,11 @@ class CommanderLink:
 
     def _write_config(self, data: bytes) -> None:
         with self._lock:
+            if self._ser is None or self.state == CLOSED:
+                raise LinkError('the link is closing')
             self._ser.write(data)
             self.bytes_sent += len(data)
-            self.commands_sent += 1
+            self.commands_sent += data.count(self.cfg.eol.encode())
 
     def _lines(self) -> list:
         """
@@ -382,6 +554,10 @@ class CommanderLink:
 
         Raises on a serial error.
         """
+        if self._pending_lines:
+            out = list(self._pending_lines)
+            self._pending_lines.clear()
+            return out
         ser = self._ser
         chunk = ser.read(max(1, ser.in_waiting))
         if chunk:
@@ -395,144 +571,300 @@ class CommanderLink:
         *lines, self._buf = self._buf.split(b'\n')
         return [ln[:-1] if ln.endswith(b'\r') else ln for ln in lines]
 
-    def _await_reply(self, pattern: str, timeout_s: float, stop, what, strict: bool = False):
+    def _await_reply(
+        self, pattern: str, timeout_s: float, stop, what, text_seen=None, strict: bool = False
+    ):
         """
         Wait for a reply line matching ``pattern`` in full; other lines are skipped.
 
-        With ``strict`` an ``err`` reply fails at once.
+        With ``strict`` an ``err`` reply fails at once.  Text lines skipped go to ``text_seen``
+        (bounded); the lines after the reply stay for the next read.
         """
         deadline = time.monotonic() + timeout_s
         rx = re.compile(pattern)
         while time.monotonic() < deadline and not stop.is_set():
-            for raw in self._lines():
+            lines = self._lines()
+            for i, raw in enumerate(lines):
                 text = raw.decode('ascii', 'replace').strip()
                 if rx.fullmatch(text):
+                    after = i + 1
+                    self._pending_lines.extend(lines[after:])
                     return text
                 if strict and text.endswith('err'):  # "err", or "MQFerr" in machine-readable mode
                     raise LinkError(
                         f"the board answered 'err' to {what!r}: firmware without this command?"
                     )
+                if (
+                    text_seen is not None
+                    and text
+                    and not _looks_numeric(raw)
+                    and len(text_seen) < BOOT_TEXT_KEPT
+                ):
+                    text_seen.append(text)
         return None
 
     def _measure_rate(self, stop) -> float:
         """
-        Return the monitoring lines per second over rate_check_s.
+        Return the monitoring line rate [lines/s] over rate_check_s, judged on the sample timeline.
 
-        Counted after the first line, to skip a partial one.
+        Line k of the board is printed at t0 + k/f; it arrives later by a delay that is never
+        negative (serial line, USB frames, this thread's scheduling).  In each of the first and
+        the last third of the lines, the line with the least ``arrival - k / sample_rate_hz``
+        is the one that waited least; the rate is measured between those two, so a late batch
+        (the host busy) does not bend it.  Also refuses a current column that is exactly 0 in
+        every line: no current sense.
         """
+        arrivals = []  # (k, arrival)
+        zero_current = 0
+        parsed = 0
         t_first = None
-        count = 0
         deadline = time.monotonic() + self.rate_check_s + 0.5
         while time.monotonic() < deadline and not stop.is_set():
             lines = self._lines()
             now = time.monotonic()
             for raw in lines:
-                if _looks_numeric(raw):
-                    if t_first is None:
-                        t_first = now
-                        continue
-                    count += 1
+                if not _looks_numeric(raw):
+                    continue
+                if t_first is None:  # skip the first line, it may be partial
+                    t_first = now
+                    continue
+                arrivals.append((len(arrivals), now))
+                try:
+                    sample = self.cfg.parse_monitor(raw.decode('ascii', 'replace').strip())
+                except DroppedLine:
+                    continue
+                parsed += 1
+                zero_current += sample.current_q_a == 0.0
             if t_first is not None and now - t_first >= self.rate_check_s:
-                return count / (now - t_first)
-        if t_first is None:
+                break
+        if len(arrivals) < 6:
             raise LinkError(
-                f'no monitoring lines within {self.rate_check_s + 0.5:.1f} s after '
+                f'{len(arrivals)} monitoring lines within {self.rate_check_s + 0.5:.1f} s after '
                 f'{self.cfg.monitor_flags!r}: is motor.monitor() called in loop()?'
             )
-        return count / max(time.monotonic() - t_first, 1e-9)
+        if parsed >= 10 and zero_current == parsed:
+            raise LinkError(_no_current_sense(f'current_q was exactly 0 in all {parsed} lines'))
+        third = len(arrivals) // 3
+        period = 1.0 / self.fs
+
+        def earliest(part):
+            return min(part, key=lambda ka: ka[1] - ka[0] * period)
+
+        k1, a1 = earliest(arrivals[:third])
+        k2, a2 = earliest(arrivals[-third:])
+        return (k2 - k1) / max(a2 - a1, 1e-9)
 
     def _read_running(self) -> None:
         try:
             lines = self._lines()
+            # caught up with all the board sent: only then can a reply be overdue
+            drained = not self._pending_lines and self._ser.in_waiting == 0
         except Exception as err:
             with self._lock:
                 self._fault_locked(f'read failed: {err}')
             return
-        since = self._echo_wait_since
-        if since is not None and time.monotonic() - since > self.reply_timeout_s:
-            with self._lock:
+        if lines:
+            arrival_ns = time.monotonic_ns()
+            for raw in lines:
+                if self.state not in (RUNNING, FAULT):
+                    return  # reconfiguring: the rest is from a board being configured again
+                self._line_running(raw, arrival_ns)
+        if self.state in (RUNNING, FAULT):
+            self._supervise(time.monotonic(), bool(lines), drained)
+
+    def _supervise(self, now: float, got_lines: bool, drained: bool) -> bool:
+        """
+        Echo and poll timeouts, the sample watchdog, the status poll; True if it acted.
+
+        A reply counts as missing only once this thread has read everything the board sent
+        (``drained``): a host that falls behind the stream (replies queued behind monitoring
+        lines in the OS buffer) is not a board that did not answer.
+        """
+        with self._lock:
+            since = self._echo_wait_since
+            if drained and since is not None and now - since > self.reply_timeout_s:
                 self.echo_timeouts += 1
-                self._fault_locked(
-                    f'{self._echoes_pending} target(s) not echoed within reply_timeout_s = '
-                    f'{self.reply_timeout_s} s: the board reset or left machine-readable mode; '
-                    f'it is configured again'
+                self._echoes_pending = 0
+                self._echo_wait_since = None
+                self._reconfigure_locked(
+                    f'target(s) not echoed within reply_timeout_s = {self.reply_timeout_s} s: '
+                    f'the board reset or left machine-readable mode'
                 )
-            return
-        if not lines:
-            return
-        arrival_ns = time.monotonic_ns()
+                return True
+            sent = self._poll_sent_at
+            if drained and sent is not None and now - sent > self.reply_timeout_s:
+                self.status_timeouts += 1
+                self._reconfigure_locked(
+                    f'status poll {self.cfg.status_query()!r} not answered within '
+                    f'reply_timeout_s = {self.reply_timeout_s} s: the board reset or left '
+                    f'machine-readable mode'
+                )
+                return True
+            if not got_lines and now - self._last_line_t > self.sample_timeout_s:
+                self.sample_timeouts += 1
+                self._reconfigure_locked(
+                    f'no monitoring line for {now - self._last_line_t:.3f} s '
+                    f'(sample_timeout_s = {self.sample_timeout_s} s): the board reset '
+                    f'(monitoring off after a reset) or stopped'
+                )
+                return True
+            if sent is None and now >= self._next_poll:
+                self._next_poll = now + self.status_poll_s
+                if self._write_locked(self.cfg.status_query(), targets=0, enable=None):
+                    self._poll_sent_at = now
+                    self.status_polls += 1
+        return False
+
+    def _line_running(self, raw: bytes, arrival_ns: int) -> None:
         cfg = self.cfg
-        for raw in lines:
-            try:
-                text = raw.decode('ascii')
-            except UnicodeDecodeError:
-                self.dropped[MALFORMED] += 1
-                self._k += 1  # a damaged line was still a sample of the board
-                continue
-            text = text.strip(' ')
-            if not text:
-                continue
-            if _looks_numeric(raw):
-                self._k += 1
-                k = self._k
-                if self._t0_ns is None:
-                    self._t0_ns = arrival_ns
-                try:
-                    sample = cfg.parse_monitor(text)
-                except DroppedLine as err:
-                    self.dropped[err.cause] += 1
-                    self.on_event(
-                        'warning', f'dropped monitoring line {text[:60]!r}: {err} ({err.cause})'
-                    )
-                    continue
-                lag_ms = (arrival_ns - self._t0_ns) / 1e6 - 1e3 * k / self.fs
-                if len(self.lag_ms) < 200_000:
-                    self.lag_ms.append(lag_ms)
-                if abs(lag_ms) > self.max_lag_ms:
-                    self.lag_warnings += 1
-                    self.on_event(
-                        'warning',
-                        f"sample {k} arrived {lag_ms:+.1f} ms from its stamp: the board's "
-                        f'line rate is not sample_rate_hz = {self.fs:g} Hz (a loop without a '
-                        f'fixed rate?) or the host falls behind',
-                    )
-                self.samples += 1
-                self.on_sample(k, sample, arrival_ns)
-            elif cfg.is_target_reply(text):
-                self.target_acks += 1
-                with self._lock:
-                    self._echoes_pending = max(0, self._echoes_pending - 1)
-                    self._echo_wait_since = time.monotonic() if self._echoes_pending else None
-            elif text.endswith('err'):
-                self.device_errors += 1
-                self.on_event('warning', "the board answered 'err' to a command")
+        try:
+            text = raw.decode('ascii')
+        except UnicodeDecodeError:
+            self.dropped[MALFORMED] += 1
+            self._k += 1  # a damaged line was still a sample of the board
+            return
+        text = text.strip(' ')
+        if not text:
+            return
+        if _looks_numeric(raw):
+            self._sample(text, arrival_ns)
+            return
+        if cfg.is_target_reply(text):
+            self.target_acks += 1
+            with self._lock:
+                self._echoed_u = float(text[1:])
+                self._echoes_pending = max(0, self._echoes_pending - 1)
+                self._echo_wait_since = time.monotonic() if self._echoes_pending else None
+            return
+        enabled = cfg.enable_reply(text)
+        if enabled is not None:
+            self._enable_reply(enabled)
+            return
+        kind = classify_text(text, cfg.motor_letter)
+        if kind in (BANNER, USER_FRIENDLY):
+            with self._lock:
+                self._reconfigure_locked(
+                    f'the board printed {text[:60]!r} ('
+                    + ('a boot message' if kind == BANNER else 'a power-up, user-friendly reply')
+                    + '): it reset'
+                )
+        elif kind == ERROR_REPLY:
+            self.device_errors += 1
+            self.on_event('warning', "the board answered 'err' to a command")
+        else:
+            self.other_lines += 1
+
+    def _enable_reply(self, enabled: int) -> None:
+        with self._lock:
+            if self._enable_expected:
+                expected, poll = self._enable_expected.popleft()
+            else:  # not asked for (a reply to a line of the configuration, say)
+                expected, poll = enabled, False
+            if poll:
+                self._poll_sent_at = None
+            self.board_enabled = bool(enabled)
+            if enabled != expected and self.state == RUNNING:
+                self._drive_fault_locked(
+                    'the board ' + ('disabled' if expected else 'enabled') + ' the motor by itself'
+                )
+            elif enabled and self.state == FAULT:
+                self._write_locked(self.cfg.enable(False), targets=0, enable=0)
+
+    def _sample(self, text: str, arrival_ns: int) -> None:
+        self._k += 1
+        k = self._k
+        self._last_line_t = time.monotonic()
+        if self._t0_ns is None:
+            self._t0_ns = arrival_ns
+        try:
+            sample = self.cfg.parse_monitor(text)
+        except DroppedLine as err:
+            self.dropped[err.cause] += 1
+            self.on_event('warning', f'dropped monitoring line {text[:60]!r}: {err} ({err.cause})')
+            return
+        lag_ms = (arrival_ns - self._t0_ns) / 1e6 - 1e3 * k / self.fs
+        if len(self.lag_ms) < 200_000:
+            self.lag_ms.append(lag_ms)
+        if abs(lag_ms) > self.max_lag_ms:
+            self.lag_warnings += 1
+            self.on_event(
+                'warning',
+                f"sample {k} arrived {lag_ms:+.1f} ms from its stamp: the board's "
+                f'line rate is not sample_rate_hz = {self.fs:g} Hz (a loop without a '
+                f'fixed rate?) or the host falls behind',
+            )
+        board_u = sample.voltage_q_v if sample.voltage_q_v is not None else self._echoed_u
+        u_q = board_u if self.board_enabled else 0.0
+        check = self.drive_check
+        if check is not None:
+            if self.state == RUNNING and self.board_enabled and self.motor_enabled:
+                reason = check.update(board_u, sample.current_q_a, sample.velocity_rad_s)
+                if reason:
+                    with self._lock:
+                        self._drive_fault_locked(reason)
             else:
-                self.other_lines += 1
+                check.reset()
+        self.samples += 1
+        self.on_sample(k, sample, arrival_ns, u_q)
 
     # ---- end ------------------------------------------------------------------------------
-    def shutdown(self) -> bool:
-        """Zero target and disable the motor, then close.  True if the board acknowledged ME0."""
-        acked = False
+    def shutdown(self, timeout_s: float | None = None) -> bool:
+        """
+        Zero target and disable the motor, then close; exactly once, whoever calls it.
+
+        Called while the reader thread runs, it waits for the reader's own safe stop (the end of
+        :meth:`run`).  True if the board acknowledged ``ME0``.
+        """
+        reader = self._reader
+        if reader is not None and reader.is_alive() and reader is not threading.current_thread():
+            budget = 3.0 * self.reply_timeout_s + 1.0 if timeout_s is None else timeout_s
+            if self._closed.wait(budget):
+                return self._close_acked
+        return self._close_safely()
+
+    def _close_safely(self) -> bool:
+        """Write zero target + ME0, await its acknowledgement, close.  Runs once."""
         with self._lock:
-            running = self.state == RUNNING
-            if running:
-                self._write_locked(self.cfg.target(0.0) + self.cfg.enable(False))
-        if running and self._ser is not None:
-            try:
+            if self._close_started:
+                first = False
+            else:
+                self._close_started = first = True
+                ser = self._ser
+                wrote = False
+                if ser is not None:
+                    data = self.cfg.target(0.0) + self.cfg.enable(False)
+                    try:
+                        ser.write(data)
+                        self.bytes_sent += len(data)
+                        self.commands_sent += 2
+                        wrote = True
+                    except Exception:
+                        wrote = False
+                self.state = CLOSED
+                self.motor_enabled = False
+        if not first:
+            self._closed.wait(3.0 * self.reply_timeout_s + 1.0)
+            return self._close_acked
+        acked = False
+        try:
+            if wrote:
                 acked = (
                     self._await_reply(
-                        re.escape(self.cfg.motor_letter) + 'E0',
+                        rf'{re.escape(self.cfg.motor_letter)}E0|Status: 0',
                         self.reply_timeout_s,
                         threading.Event(),
                         'disable',
                     )
                     is not None
                 )
-            except Exception:
-                acked = False
-        with self._lock:
-            ser = self._detach_locked()
-        _close_quietly(ser)
+        except Exception:
+            acked = False
+        finally:
+            with self._lock:
+                ser = self._detach_locked(CLOSED)
+            _close_quietly(ser)
+            self._close_acked = acked
+            self._closed.set()
         return acked
 
     def counters(self) -> dict:
@@ -542,6 +874,7 @@ class CommanderLink:
             'connections': self.connections,
             'connect_failures': self.connect_failures,
             'serial_errors': self.serial_errors,
+            'reconfigurations': self.reconfigurations,
             'samples': self.samples,
             'targets_sent': self.targets_sent,
             'target_acks': self.target_acks,
@@ -556,13 +889,28 @@ class CommanderLink:
             'device_errors': self.device_errors,
             'safe_stops': self.safe_stops,
             'echo_timeouts': self.echo_timeouts,
+            'sample_timeouts': self.sample_timeouts,
+            'status_polls': self.status_polls,
+            'status_timeouts': self.status_timeouts,
+            'drive_faults': self.drive_faults,
             'lag_warnings': self.lag_warnings,
         }
+        if self.drive_check is not None:
+            out['drive_residual_v_max'] = round(self.drive_check.max_residual_v, 3)
         if lags:
             out['arrival_lag_ms_median'] = round(lags[len(lags) // 2], 3)
             out['arrival_lag_ms_max'] = round(lags[-1], 3)
             out['arrival_lag_ms_min'] = round(lags[0], 3)
         return out
+
+
+def _no_current_sense(evidence: str) -> str:
+    return (
+        f'no current sense on the board ({evidence}): in voltage mode FOCMotor::monitor prints '
+        f"motor.current, which only a linked current sense updates, so i_q (the paper's x2) "
+        f'would be 0 and the observer would run on zeros; link one '
+        f'(motor.linkCurrentSense) -- motor not enabled'
+    )
 
 
 def _close_quietly(ser) -> None:

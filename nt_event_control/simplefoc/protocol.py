@@ -11,12 +11,20 @@ commander_target, monitoring) reads ASCII lines ``<id><rest>`` ended by ``eol``;
 ======================  =========================================  ==============================
 line sent               meaning                                    machine-readable reply (``@3``)
 ======================  =========================================  ==============================
+``\n`` ``ME0`` ``M0``    flush a partial line, disable, zero        (not checked: any mode)
 ``@3``                  verbose mode: machine readable             ``@machine``
 ``ME0`` / ``ME1``       disable / enable the motor                 ``ME0`` / ``ME1``
+``ME``                  enable state (status poll)                 ``ME0`` / ``ME1``
 ``MC0``                 motion control: torque                     ``MCtorque``
 ``MT0``                 torque control: voltage                    ``MTvolt``
-``MVF0`` / ``MQF0``     velocity / q-current low-pass Tf [s]       ``MVF0.000`` / ``MQF0.000``
-``MMS0101011``          monitored variables (7 flags, see below)   ``MMS0101011``
+``M0.000``              zero target                                ``M0.000``
+``MWT1``                modulation: space vector PWM               ``MWTSVPWM``
+``MLU``                 voltage limit [V] (read back)              ``MLU13.856``
+``#6`` / ``#3``         reply decimals (to read Tf back exactly)   ``#6`` / ``#3``
+``MVF0.000001``         velocity low-pass Tf [s]                   ``MVF0.000001``
+``MQF0.000001``         q-current low-pass Tf [s]                  ``MQF0.000001``
+``MM#3``                monitoring decimals                        ``MM3``
+``MMS0101010``          monitored variables (7 flags, see below)   ``MMS0101010``
 ``MMD10``               monitoring downsample                      ``MMD10``
 ``M2.500``              the target: in torque/voltage mode u_q [V] ``M2.500``
 ======================  =========================================  ==============================
@@ -33,7 +41,17 @@ a sign or a point; a reply in machine-readable mode starts with the motor letter
 (an error reply ends in ``err``, e.g. ``MQFerr``), and anything else (``SimpleFOCDebug``
 text, ``Warn: \r detected!``) starts with a letter too: the two never mix up.
 Commander lines are limited to 20 bytes (MAX_COMMAND_LENGTH); the longest the bridge sends
-is ``MVF0.000000`` (11).
+is ``MVF0.000001`` (11).
+
+Firmware text the bridge recognises (:func:`classify_text`): the boot messages of
+``SimpleFOCDebug`` (``MOT: Init``, ``MOT:Ready.``, ``ERR-MOT:No current sense.``...), printed
+only from ``setup()``, and the user-friendly replies of a Commander in its power-up verbose mode
+(``Status: 1``, ``Target: 2.500``): while running, either means the board reset.
+
+A low-pass Tf of exactly 0 is refused: ``alpha = Tf / (Tf + dt)`` is 0 / 0 = NaN when two filter
+calls fall in the same microsecond, and the NaN then stays in the filter for good
+(``lowpass_filter.cpp``); 1 us (:data:`MIN_LPF_TF_S`) filters nothing at a 50 us loop
+(alpha = 0.02) and holds the last value when dt = 0.
 """
 
 from __future__ import annotations
@@ -59,6 +77,11 @@ MONITOR_UNITS = {
 REQUIRED_VARIABLES = ('current_q', 'velocity')  # the paper's states x1 (speed) and x2 (i_q)
 EOLS = {'\n': 'newline', '\r': 'carriage return'}
 
+MIN_LPF_TF_S = 1e-6  # the smallest low-pass Tf the bridge sends (0 can make the filter NaN)
+BANNER_PREFIXES = ('MOT:', 'ERR-MOT:', 'WARN-MOT:')  # SimpleFOCDebug, printed by setup() only
+USER_FRIENDLY_PREFIXES = ('Status: ', 'Target: ', 'Verb:', 'Monitor | ', 'Motion:', 'Torque: ')
+BANNER, USER_FRIENDLY, ERROR_REPLY, OTHER = 'banner', 'user_friendly', 'error', 'other'
+
 # Causes of a dropped input line (counted by the link, never published).
 PARTIAL, MALFORMED, OUT_OF_RANGE = 'partial', 'malformed', 'out_of_range'
 
@@ -71,11 +94,15 @@ class CommanderConfig:
 
     motor_letter: str = 'M'
     eol: str = '\n'
-    monitor_variables: tuple = ('voltage_q', 'current_q', 'velocity', 'angle')
+    monitor_variables: tuple = ('voltage_q', 'current_q', 'velocity')
     monitor_downsample: int = 10
+    monitor_decimals: int = 3
     target_decimals: int = 3
-    velocity_lpf_tf_s: float = 0.0  # < 0: leave the firmware's value
-    current_lpf_tf_s: float = 0.0  # < 0: leave the firmware's value
+    velocity_lpf_tf_s: float = MIN_LPF_TF_S  # < 0: leave the firmware's value
+    current_lpf_tf_s: float = MIN_LPF_TF_S  # < 0: leave the firmware's value
+    # the firmware's motor.voltage_limit must read back as this (MLU); None: not checked
+    voltage_limit_v: float | None = None
+    voltage_limit_tolerance: float = 0.01  # relative
     # plausibility limits of monitored values; a line beyond them is dropped (out_of_range)
     max_abs_velocity_rad_s: float = 1500.0
     max_abs_current_a: float = 60.0
@@ -123,22 +150,26 @@ class CommanderConfig:
                 f'must be an integer in 1..65535 (loop calls per '
                 f'monitoring line), got {self.monitor_downsample!r}',
             )
-        if (
-            isinstance(self.target_decimals, bool)
-            or not isinstance(self.target_decimals, int)
-            or not 0 <= self.target_decimals <= 6
-        ):
-            raise ParameterError(
-                'target_decimals', f'must be an integer in 0..6, got {self.target_decimals!r}'
-            )
+        for name in ('target_decimals', 'monitor_decimals'):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= 6:
+                raise ParameterError(name, f'must be an integer in 0..6, got {v!r}')
         for name in ('velocity_lpf_tf_s', 'current_lpf_tf_s'):
             v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v)):
+            if not (isinstance(v, (int, float)) and math.isfinite(v)) or 0 <= v < MIN_LPF_TF_S:
                 raise ParameterError(
                     name,
-                    f"must be a finite number of seconds (< 0: leave the firmware's "
-                    f'value), got {v!r}',
+                    f"must be >= {MIN_LPF_TF_S:g} s, or < 0 to leave the firmware's value; "
+                    f'got {v!r} (0 can turn the firmware filter into NaN for good: '
+                    f'lowpass_filter.cpp, 0 / 0 when two calls fall in the same microsecond)',
                 )
+            if v >= 0 and round(v, 6) != v:
+                raise ParameterError(
+                    name, f'must be a whole number of microseconds (sent as {v:.6f}), got {v!r}'
+                )
+        v = self.voltage_limit_v
+        if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            raise ParameterError('voltage_limit_v', f'must be > 0 V, got {v!r}')
         for name in ('max_abs_velocity_rad_s', 'max_abs_current_a', 'max_abs_voltage_v'):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
@@ -168,40 +199,78 @@ class CommanderConfig:
     def monitor_flags(self) -> str:
         return ''.join('1' if v in self.monitor_variables else '0' for v in MONITOR_ORDER)
 
+    def flush_preamble(self) -> bytes:
+        """
+        Return the bytes written first on every (re)connection, before ``@3``.
+
+        A bare end of line ends whatever partial line the Commander's buffer holds (a target cut
+        by an unplug, say), so it cannot join the next command; ``ME0`` and ``M0`` follow at once,
+        in the same ``command.run()``, so whatever that line set is never applied.  Replies are
+        not checked (the board may not be in machine-readable mode yet).
+        """
+        return self.eol.encode('ascii') + self.enable(False) + self.target(0.0)
+
     def setup_sequence(self) -> list:
         """
         (line, expected reply) in the order the bridge configures the firmware, motor disabled.
 
-        The reply is a regular expression the machine-readable answer must match in full.
+        The reply is a regular expression the machine-readable answer must match in full;
+        :meth:`check_reply` then checks the values that must be equal.
         """
         m = re.escape(self.motor_letter)
+        ml = self.motor_letter
         num = r'[+-]?\d+(\.\d*)?'
         seq = [
             (self.line('@3'), r'@machine'),
             (self.enable(False), rf'{m}E0'),
-            (self.line(f'{self.motor_letter}C0'), rf'{m}Ctorque'),
-            (self.line(f'{self.motor_letter}T0'), rf'{m}Tvolt'),
+            (self.line(f'{ml}C0'), rf'{m}Ctorque'),
+            (self.line(f'{ml}T0'), rf'{m}Tvolt'),
             (self.target(0.0), rf'{m}{num}'),
+            (self.line(f'{ml}WT1'), rf'{m}WTSVPWM'),
         ]
-        if self.velocity_lpf_tf_s >= 0:
-            seq.append(
-                (self.line(f'{self.motor_letter}VF{self.velocity_lpf_tf_s:.6f}'), rf'{m}VF{num}')
-            )
-        if self.current_lpf_tf_s >= 0:
-            seq.append(
-                (self.line(f'{self.motor_letter}QF{self.current_lpf_tf_s:.6f}'), rf'{m}QF{num}')
-            )
+        if self.voltage_limit_v is not None:
+            seq.append((self.line(f'{ml}LU'), rf'{m}LU{num}'))
+        filters = [
+            (f'{ml}{k}F{tf:.6f}', rf'{m}{k}F{tf:.6f}')
+            for k, tf in (('V', self.velocity_lpf_tf_s), ('Q', self.current_lpf_tf_s))
+            if tf >= 0
+        ]
+        if filters:  # 6 reply decimals to read the Tf back exactly, then the usual 3
+            seq.append((self.line('#6'), r'#6'))
+            seq += [(self.line(body), rx.replace('.', r'\.')) for body, rx in filters]
+            seq.append((self.line('#3'), r'#3'))
         seq += [
-            (
-                self.line(f'{self.motor_letter}MS{self.monitor_flags}'),
-                rf'{m}MS{self.monitor_flags}',
-            ),
-            (
-                self.line(f'{self.motor_letter}MD{self.monitor_downsample}'),
-                rf'{m}MD{self.monitor_downsample}',
-            ),
+            (self.line(f'{ml}M#{self.monitor_decimals}'), rf'{m}M{self.monitor_decimals}'),
+            (self.line(f'{ml}MS{self.monitor_flags}'), rf'{m}MS{self.monitor_flags}'),
+            (self.line(f'{ml}MD{self.monitor_downsample}'), rf'{m}MD{self.monitor_downsample}'),
         ]
         return seq
+
+    def check_reply(self, line: bytes, text: str):
+        """Return why a matching reply is still wrong (the voltage limit), or None."""
+        if self.voltage_limit_v is None or line != self.line(f'{self.motor_letter}LU'):
+            return None
+        got = float(text[3:])
+        want = self.voltage_limit_v
+        if abs(got - want) > self.voltage_limit_tolerance * want:
+            return (
+                f"the firmware's voltage limit (motor.voltage_limit, MLU) is {got:g} V but "
+                f'bus_voltage_v / sqrt(3) = {want:.3f} V is what the controller and its model '
+                f'use: set driver.voltage_power_supply = driver.voltage_limit = bus voltage and '
+                f'motor.voltage_limit = bus / sqrt(3) in the sketch (the defaults are 12 V: on a '
+                f'24 V bus every commanded volt would be applied twice)'
+            )
+        return None
+
+    def status_query(self) -> bytes:
+        """Return ``ME``: the enable state, answered ``ME0`` / ``ME1`` in machine-readable mode."""
+        return self.line(f'{self.motor_letter}E')
+
+    def enable_reply(self, text: str):
+        """Return 0 or 1 for a machine-readable enable reply (``ME0``), else None."""
+        if len(text) == 3 and text[0] == self.motor_letter and text[1] == 'E' and text[2] in '01':
+            return int(text[2])
+        return None
 
     def is_target_reply(self, text: str) -> bool:
         """Return whether ``text`` is a machine-readable echo of a target command (``M2.500``)."""
@@ -253,16 +322,41 @@ class CommanderConfig:
             voltage_q_v=u_q,
         )
 
-    def monitor_line(self, values: dict, decimals: int = 4) -> bytes:
+    def worst_case_line_bytes(self) -> int:
+        """
+        Return the longest monitoring line within the plausibility limits, CR LF included.
+
+        Each field at its limit with a sign (current in mA); the angle grows without bound, so
+        its field is as wide as Arduino's Print writes a float before it says ``ovf``.
+        """
+        d = self.monitor_decimals
+        limits = {
+            'target': self.max_abs_voltage_v,
+            'voltage_q': self.max_abs_voltage_v,
+            'voltage_d': self.max_abs_voltage_v,
+            'current_q': 1000.0 * self.max_abs_current_a,
+            'current_d': 1000.0 * self.max_abs_current_a,
+            'velocity': self.max_abs_velocity_rad_s,
+            'angle': 4294967040.0,
+        }
+        widths = [len(f'{-limits[v]:.{d}f}') for v in self.monitor_variables]
+        return sum(widths) + len(widths) - 1 + 2
+
+    def worst_case_echo_bytes(self) -> int:
+        """Return the longest target echo (``M-13.856`` CR LF) at the voltage limit."""
+        return len(self.target(-self.max_abs_voltage_v)) - len(self.eol) + 2
+
+    def monitor_line(self, values: dict, decimals: int | None = None) -> bytes:
         """
         Return a monitoring line as the firmware prints it.
 
         Used by the simulated device and the bandwidth figures.  ``values`` in firmware units
         (current in mA).
         """
-        return (
-            '\t'.join(f'{values[v]:.{decimals}f}' for v in self.monitor_variables) + '\r\n'
-        ).encode('ascii')
+        d = self.monitor_decimals if decimals is None else decimals
+        return ('\t'.join(f'{values[v]:.{d}f}' for v in self.monitor_variables) + '\r\n').encode(
+            'ascii'
+        )
 
 
 class DroppedLine(ValueError):
@@ -281,6 +375,22 @@ class MonitorSample:
     current_q_a: float
     angle_rad: float | None = None
     voltage_q_v: float | None = None
+
+
+def classify_text(text: str, motor_letter: str = 'M') -> str:
+    """
+    Return what a non-numeric line from the board is: BANNER, USER_FRIENDLY, ERROR_REPLY, OTHER.
+
+    BANNER: a boot message of SimpleFOCDebug (``MOT: Init``); USER_FRIENDLY: a reply of a
+    Commander in its power-up verbose mode (``Status: 1``); ERROR_REPLY: ``err`` or ``MQFerr``.
+    """
+    if text.startswith(BANNER_PREFIXES):
+        return BANNER
+    if text.startswith(USER_FRIENDLY_PREFIXES):
+        return USER_FRIENDLY
+    if text.endswith('err'):
+        return ERROR_REPLY
+    return OTHER
 
 
 def bits_per_second(bytes_per_second: float, bits_per_byte: int = 10) -> float:

@@ -4,25 +4,31 @@
 r"""
 A simulated SimpleFOC motor board behind a pseudo-terminal, to test the bridge without hardware.
 
-What it stands in for: a board running stock SimpleFOC firmware -- ``Commander`` with
-``commander.add('M', onMotor)`` (eol ``'\n'``), ``motor.monitor()`` in ``loop()`` -- driving the
-PMSM of :class:`~nt_event_control.core.pmsm.PMSMPlant` (the params file's ``/**`` and ``/**/plant``
+What it stands in for: a board running SimpleFOC firmware and a sketch (:mod:`.sim.sketch`; by
+default the README's) -- ``Commander`` with ``commander.add('M', onMotor)`` (eol ``'\n'``),
+``motor.monitor()`` in ``loop()`` -- driving the PMSM of
+:class:`~nt_event_control.core.pmsm.PMSMPlant` (the params file's ``/**`` and ``/**/plant``
 sections).  A client opens the pty's slave (published through the symlink ``link``) with pyserial
 exactly as it would open ``/dev/ttyACM0``.
 
 The behaviours live by job in :mod:`.sim`: the firmware's Commander (:mod:`.sim.commander`) and
-motor object (:mod:`.sim.motor`), the board's motor loop (:mod:`.sim.board`), the pty transport
-(:mod:`.sim.pty`); each module says which firmware file it follows and what it does not model.
-The Commander's line buffer survives an unplug: the board does not reset.
+motor object (:mod:`.sim.motor`), its boot (:mod:`.sim.boot`), the board's motor loop and driver
+(:mod:`.sim.board`), the pty transport (:mod:`.sim.pty`); each module says which firmware file it
+follows and what it does not model.  The Commander's line buffer survives an unplug (the board
+does not reset); a reset (:meth:`SimulatedSimpleFOC.reset`, or opening the port with the sketch's
+``reset_on_open``) keeps the port open, as a USB-UART board does, and runs the boot.
 
 Run it in a thread (:class:`SimulatedSimpleFOC`) or as a process::
 
     python -m nt_event_control.simplefoc.sim_device --params-file config/simplefoc.yaml \
         --link /tmp/simplefoc [--loop-rate-hz 20000] [--motor-letter M] [--log FILE] \
-        [--set NAME=VALUE ...]
+        [--set NAME=VALUE ...] [--sketch-preset readme|firmware_defaults] [--sketch NAME=VALUE ...]
 
-whose stdin takes ``unplug``, ``plug``, ``quit`` (EOF: quit), which answers ``plugged <slave>`` /
-``unplugged`` on stdout, and which prints its JSON summary as the last line on quit, SIGTERM or
+whose stdin takes ``unplug``, ``plug``, ``reset`` (the MCU resets, the port stays open),
+``fault`` (the driver shuts its outputs down), ``disable`` (the sketch calls
+``motor.disable()``), ``gate <epoch> <k> <triggers>`` / ``gate off`` (the test gate of
+:mod:`.sim.board`), ``quit`` (EOF: quit), which answers ``plugged <slave>`` / ``unplugged`` /
+``ok <word>`` on stdout, and which prints its JSON summary as the last line on quit, SIGTERM or
 SIGINT.
 """
 
@@ -30,6 +36,7 @@ from __future__ import annotations
 
 import argparse
 from collections import deque
+from dataclasses import asdict
 import json
 import math
 import signal
@@ -39,9 +46,13 @@ import time
 import traceback
 
 from .sim.board import Board
+from .sim.board import COAST
 from .sim.commander import Commander
 from .sim.motor import FOCMotor
 from .sim.pty import PtyPort
+from .sim.sketch import PRESETS
+from .sim.sketch import README_SKETCH
+from .sim.sketch import Sketch
 from ..core.build import build_plant
 from ..core.errors import ParameterError
 from ..core.params import parse_set
@@ -62,7 +73,8 @@ class SimulatedSimpleFOC:
     ``params_file``: a parameters file (``/**`` and ``/**/plant`` are read); ``overrides``: {name:
     value} as ``--set`` gives them (``sample_rate_hz`` is the loop rate and may not be overridden);
     ``link``: where the symlink to the pty slave goes; ``log_path``: append every received line
-    (and plug events) as JSON lines.  Bad values raise :class:`ParameterError`.
+    (and plug events) as JSON lines; ``sketch``: what runs on the board (:mod:`.sim.sketch`).
+    Bad values raise :class:`ParameterError`.
     """
 
     def __init__(
@@ -73,6 +85,7 @@ class SimulatedSimpleFOC:
         motor_letter: str = 'M',
         overrides: dict | None = None,
         log_path: str | None = None,
+        sketch: Sketch = README_SKETCH,
     ):
         if (
             isinstance(loop_rate_hz, bool)
@@ -119,14 +132,20 @@ class SimulatedSimpleFOC:
                 self._log = open(log_path, 'a', encoding='utf-8')
             except OSError as exc:
                 raise ParameterError('log', f'cannot open {log_path}: {exc.strerror}') from None
-        self.motor = FOCMotor()
-        self.board = Board(build_plant(params), self.motor, loop_rate_hz)
+        if not isinstance(sketch, Sketch):
+            raise ParameterError('sketch', f'must be a Sketch, got {sketch!r}')
+        self.sketch = sketch
+        self.motor = FOCMotor(sketch.version)
+        self.board = Board(build_plant(params), self.motor, loop_rate_hz, sketch)
         self.plant = self.board.plant
         self.loop_rate_hz = self.board.loop_rate_hz
         self.dt = self.board.dt
         self.commander = Commander(self.motor, self.board, motor_letter, on_line=self._on_line)
         self.commander.add_target_listener(self._on_target)
+        self.commander.add_target_listener(self.board.on_target)
         self.targets_by_session: dict[int, int] = {}
+        self._rx_ring = b''  # what the UART kept while loop() did not run (boot)
+        self.rx_overflow_bytes = 0
         self.wire_log = deque(maxlen=WIRE_LOG_MAX)  # (monotonic time, session, line text)
         self._lock = threading.RLock()
         self._stop = threading.Event()
@@ -184,6 +203,45 @@ class SimulatedSimpleFOC:
                     {'t': time.monotonic(), 'session': self.session, 'event': 'unplugged'}
                 )
 
+    def run_steps(self, n: int) -> None:
+        """
+        Run the received lines, then N loop periods now, without the wall clock.
+
+        For tests and benchmarks that judge on the board's own timeline (not with start()).
+        """
+        with self._lock:
+            self._read_input()
+            self.board.step(int(n), self._emit)
+
+    def reset(self) -> None:
+        """Reset the MCU with the port open (watchdog, brown-out): power-up state, then boot."""
+        with self._lock:
+            self.board.reset()
+            self.commander.reset()
+            self._rx_ring = b''
+            self._log_json({'t': time.monotonic(), 'session': self.session, 'event': 'reset'})
+
+    def gate(self, epoch: int, k: int, triggers: int) -> None:
+        """Open the test gate up to sample k + 4 of timeline ``epoch`` (see sim/board.py)."""
+        with self._lock:
+            self.board.set_gate(epoch, k, triggers)
+
+    def gate_off(self) -> None:
+        with self._lock:
+            self.board.gate_on = False
+
+    def driver_fault(self) -> None:
+        """Shut the driver's outputs down, as its own protection does (latched until a reset)."""
+        with self._lock:
+            self.board.driver_fault()
+            self._log_json({'t': time.monotonic(), 'session': self.session, 'event': 'fault'})
+
+    def sketch_disable(self) -> None:
+        """Disable the motor from the sketch (``motor.disable()``, its own protection, say)."""
+        with self._lock:
+            self.motor.set_enabled(False)
+            self._log_json({'t': time.monotonic(), 'session': self.session, 'event': 'disable'})
+
     @property
     def plugged(self) -> bool:
         return self.port.plugged
@@ -239,11 +297,38 @@ class SimulatedSimpleFOC:
                 'speed_rad_s': p.speed,
                 'i_q_a': p.i_q,
                 'angle_rad': p.theta,
-                'voltage_q_v': b.u_applied,
+                'voltage_q_v': m.voltage_q,  # the firmware's voltage.q (stale while disabled)
+                'applied_voltage_v': b.u_applied,  # what the plant got over the last step
+                'drive': self._drive_state(),
+                'voltage_limit_v': m.voltage_limit,
+                'modulation': m.foc_modulation,
                 'voltage_clipped': p.voltage_clipped,
                 'tripped': p.tripped,
+                'driver_fault': b.fault,
+                'resets': b.resets,
+                'gate_holds': b.gate_holds,
+                'gate_held_s': b.gate_held_s,
+                'booting': b.booting,
+                'opens': port.opens,
+                'rx_overflow_bytes': self.rx_overflow_bytes,
+                'sketch': asdict(self.sketch),
                 'error': self.error,
             }
+
+    def _drive_state(self) -> str:
+        b = self.board
+        if self.plant.tripped:
+            return 'tripped'
+        u = b._drive()
+        return (
+            'coasting'
+            if u is COAST
+            else 'booting'
+            if b.booting
+            else 'on'
+            if b.motor.enabled
+            else 'shorted'
+        )
 
     # ---- the loop -----------------------------------------------------------------------
     def _run(self) -> None:
@@ -260,14 +345,25 @@ class SimulatedSimpleFOC:
         self.port.emit(text.encode('latin-1', 'replace'))
 
     def _read_input(self) -> None:
+        if self.port.new_opens() and self.sketch.reset_on_open:
+            self.reset()  # DTR asserted by the open: the auto-reset circuit fires
         data = self.port.read()
+        if self.board.booting:  # loop() does not run: the UART's ring keeps what fits
+            room = self.sketch.rx_buffer_bytes - len(self._rx_ring)
+            if self.sketch.rx_buffer_bytes and len(data) > room:
+                self.rx_overflow_bytes += len(data) - max(0, room)
+                data = data[: max(0, room)]
+            self._rx_ring += data
+            return
+        if self._rx_ring:
+            data, self._rx_ring = self._rx_ring + data, b''
         if data:
             self.commander.feed(data.decode('latin-1'), self._flush)
 
     def _on_line(self, text: str) -> None:
         now = time.monotonic()
         self.wire_log.append((now, self.session, text))
-        self._log_json({'t': now, 'session': self.session, 'rx': text})
+        self._log_json({'t': now, 'session': self.session, 'rx': text, 'step': self.board.steps})
 
     def _on_target(self) -> None:
         self.targets_by_session[self.session] = self.targets_by_session.get(self.session, 0) + 1
@@ -287,6 +383,9 @@ def _on_signal(signum, frame):
     raise _Quit()
 
 
+ACTIONS = {'reset': 'reset', 'fault': 'driver_fault', 'disable': 'sketch_disable'}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(
         prog='python -m nt_event_control.simplefoc.sim_device',
@@ -303,6 +402,18 @@ def main(argv=None) -> int:
     ap.add_argument(
         '--set', action='append', default=[], metavar='NAME=VALUE', help='override a parameter'
     )
+    ap.add_argument(
+        '--sketch-preset',
+        default='readme',
+        help=f'what runs on the board: {", ".join(PRESETS)} (default readme)',
+    )
+    ap.add_argument(
+        '--sketch',
+        action='append',
+        default=[],
+        metavar='NAME=VALUE',
+        help='change one sketch setting (see nt_event_control/simplefoc/sim/sketch.py)',
+    )
     args = ap.parse_args(argv)
     try:
         try:
@@ -312,8 +423,13 @@ def main(argv=None) -> int:
                 'loop_rate_hz', f'must be a finite number > 0 (Hz), got {args.loop_rate_hz!r}'
             ) from None
         overrides = dict(parse_set(a) for a in args.set)
+        if args.sketch_preset not in PRESETS:
+            raise ParameterError(
+                'sketch_preset', f'must be one of {", ".join(PRESETS)}, got {args.sketch_preset!r}'
+            )
+        sketch = PRESETS[args.sketch_preset].with_values(**dict(parse_set(a) for a in args.sketch))
         dev = SimulatedSimpleFOC(
-            args.params_file, args.link, rate, args.motor_letter, overrides, args.log
+            args.params_file, args.link, rate, args.motor_letter, overrides, args.log, sketch
         )
         dev.start()
     except ParameterError as exc:
@@ -332,9 +448,20 @@ def main(argv=None) -> int:
                 print('unplugged', flush=True)
             elif word == 'plug':
                 print(f'plugged {dev.plug()}', flush=True)
+            elif word in ACTIONS:
+                getattr(dev, ACTIONS[word])()
+                print(f'ok {word}', flush=True)
+            elif word == 'gate off':
+                dev.gate_off()
+                print('ok gate off', flush=True)
+            elif word.startswith('gate '):  # gate <epoch> <k> <triggers>: no answer (2 kHz)
+                try:
+                    dev.gate(*(int(v) for v in word.split()[1:4]))
+                except (TypeError, ValueError):
+                    print(f'bad gate line {word!r}', file=sys.stderr, flush=True)
             elif word:
                 print(
-                    f'unknown control line {word!r} (plug, unplug, quit)',
+                    f'unknown control line {word!r} (plug, unplug, {", ".join(ACTIONS)}, quit)',
                     file=sys.stderr,
                     flush=True,
                 )

@@ -14,8 +14,13 @@ The firmware's ``Commander`` (``src/communication/Commander.cpp``), one motor re
   in verbose 0, the value in 1, a human text in 2 (the power-up default, which also prints
   ``Warn: \r detected!`` for a ``'\r'``), the value prefixed by the command letters in 3;
   floats with ``#`` decimals (3), Arduino ``println`` ends (``\r\n``).
-* PID, limit, sensor, modulation and FOC-parameter commands (``MVP1``, ``MLU12``, ``MSM0.1``...)
+* Limits ``MLU`` ``MLC`` ``MLV`` (get/set; setting the voltage limit does not clamp it to the
+  driver's, as updateVoltageLimit does not) and PWM modulation ``MWT`` ``MWC`` (the type's name,
+  ``SVPWM`` for 1; a type beyond 3 prints nothing, not even a line end).
+* PID, sensor, motor-parameter and FOC-parameter commands (``MVP1``, ``MSM0.1``, ``MR0.3``...)
   reply ``err``; a real board would answer them.
+* A reset (:meth:`Commander.reset`) empties the line buffer and returns to user-friendly replies
+  with 3 decimals.
 """
 
 from __future__ import annotations
@@ -27,6 +32,7 @@ from .arduino import atoi
 from .arduino import f32
 from .arduino import print_float
 from .arduino import to_uint
+from .motor import MODULATION_NAMES
 from .motor import MOTION_TYPES
 from .motor import TORQUE_TYPES
 
@@ -52,16 +58,22 @@ class Commander:
         self.board = board
         self.motor_letter = motor_letter
         self.on_line = on_line or (lambda text: None)
-        self.verbose = USER_FRIENDLY
-        self.decimal_places = 3
         self._rx_buf: list[str] = []
         self.out: list[str] = []
+        self.reset()
         # records
         self.lines_received = 0
         self.targets_received = 0
         self.lines_overrun = 0
         self.errors_replied = 0
         self._on_target = []
+
+    def reset(self) -> None:
+        """Power-up state: user-friendly replies, 3 decimals, an empty line buffer."""
+        self.verbose = USER_FRIENDLY
+        self.decimal_places = 3
+        self._rx_buf.clear()
+        self.out.clear()
 
     def add_target_listener(self, fn) -> None:
         """Call ``fn()`` for every target command received."""
@@ -129,6 +141,7 @@ class Commander:
             return  # an empty line: no command has this id
         self.lines_received += 1
         self.on_line(line[:-1])
+        self.board.command_ran()
         head, rest = line[0], line[1:]
         if head == '?':
             self._pm('?')
@@ -186,6 +199,10 @@ class Commander:
                 self._err()  # PID gains: not modelled
         elif cmd in 'CTE':
             self._motion(s)
+        elif cmd == 'L':
+            self._limits(sub, get, value)
+        elif cmd == 'W':
+            self._pwm_mod(sub, get, value)
         elif cmd == 'M':
             self._pv('Monitor | ')
             self._monitor_cmd(s, sub, vi, get, value)
@@ -230,6 +247,40 @@ class Commander:
             if not get:
                 motor.set_enabled(value != 0)
             self._pl(str(motor.enabled))
+
+    def _limits(self, sub: str, get: bool, value: float) -> None:
+        """Limits: U (voltage, updateVoltageLimit), C (current), V (velocity)."""
+        motor = self.motor
+        self._pv('Limits| ')
+        names = {'U': ('volt: ', 'voltage_limit'), 'C': ('curr: ', 'current_limit')}
+        names['V'] = ('vel: ', 'velocity_limit')
+        if sub not in names:
+            self._err()
+            return
+        label, attr = names[sub]
+        self._pv(label)
+        if not get:
+            setattr(motor, attr, f32(value))
+        self._plf(getattr(motor, attr))
+
+    def _pwm_mod(self, sub: str, get: bool, value: float) -> None:
+        """PWM modulation: T (type), C (centered)."""
+        motor = self.motor
+        self._pv('PWM Mod | ')
+        if sub == 'T':
+            self._pv('type: ')
+            if not get:
+                motor.foc_modulation = int(value) if math.isfinite(value) else 0
+            name = MODULATION_NAMES.get(motor.foc_modulation)
+            if name is not None:  # the firmware's switch has no default case
+                self._pl(name)
+        elif sub == 'C':
+            self._pv('center: ')
+            if not get:
+                motor.modulation_centered = 1 if value != 0 else 0
+            self._pl(str(motor.modulation_centered))
+        else:
+            self._err()
 
     def _monitor_cmd(self, s: str, sub: str, vi: int, get: bool, value: float) -> None:
         motor = self.motor

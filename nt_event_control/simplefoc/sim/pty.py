@@ -9,18 +9,62 @@ A client opens the pty's slave through the symlink with pyserial exactly as it w
 removes the link and closes the pty, so a client's open port hangs up (EOF/EIO) as it would when
 the cable is pulled.
 
-Not a serial line: no baud rate, no USB frames, no modem lines.  Output that finds the pty buffer
-full (nobody reading) or the port unplugged is dropped and counted (``tx_dropped_lines``); lines
-written while no client has the port open stay in the pty's buffer until it is full (a client
-should ``reset_input_buffer()`` after opening, as it would with a real board).
+Opens of the slave are seen (inotify, :meth:`PtyPort.new_opens`): that is how the board models
+an auto-reset on DTR, which Linux asserts whenever a serial port is opened.  Not a serial line:
+no baud rate, no USB frames, no modem lines (pyserial's DTR/RTS calls fail quietly on a pty).
+Output that finds the pty buffer full (nobody reading) or the port unplugged is dropped and
+counted (``tx_dropped_lines``); lines written while no client has the port open stay in the pty's
+buffer until it is full (a client should ``reset_input_buffer()`` after opening, as it would with
+a real board).
 """
 
 from __future__ import annotations
 
+import ctypes
 import os
+import struct
 import tty
 
 from ...core.errors import ParameterError
+
+
+_IN_OPEN = 0x20
+_EVENT = struct.Struct('iIII')
+
+
+class _OpenWatch:
+    """Count open() calls on one file (Linux inotify, through libc)."""
+
+    def __init__(self, path: str):
+        self.fd = None
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            fd = libc.inotify_init1(os.O_NONBLOCK | os.O_CLOEXEC)
+            if fd >= 0 and libc.inotify_add_watch(fd, os.fsencode(path), _IN_OPEN) >= 0:
+                self.fd = fd
+            elif fd >= 0:
+                os.close(fd)
+        except (OSError, AttributeError):  # no inotify: opens are not seen
+            self.fd = None
+
+    def count(self) -> int:
+        n = 0
+        while self.fd is not None:
+            try:
+                data = os.read(self.fd, 4096)
+            except (BlockingIOError, InterruptedError):
+                break
+            i = 0
+            while i + _EVENT.size <= len(data):
+                _, mask, _, length = _EVENT.unpack_from(data, i)
+                n += bool(mask & _IN_OPEN)
+                i += _EVENT.size + length
+        return n
+
+    def close(self) -> None:
+        if self.fd is not None:
+            os.close(self.fd)
+            self.fd = None
 
 
 class PtyPort:
@@ -33,6 +77,8 @@ class PtyPort:
         self._master = None
         self._slave = None
         self._pending = b''  # the unwritten rest of a line (pty buffer full)
+        self._watch = None
+        self.opens = 0  # times a client opened the port (all sessions)
         self.tx_bytes = 0
         self.rx_bytes = 0
         self.tx_dropped_lines = 0
@@ -68,8 +114,15 @@ class PtyPort:
             ) from None
         self._master, self._slave, self.slave_path = master, slave, path
         self._pending = b''
+        self._watch = _OpenWatch(path)
         self.session += 1
         return path
+
+    def new_opens(self) -> int:
+        """Return how many times a client opened the port since the last call."""
+        n = self._watch.count() if self._watch is not None else 0
+        self.opens += n
+        return n
 
     def unplug(self) -> bool:
         """Remove the link and close the pty; False if it was not plugged."""
@@ -83,6 +136,9 @@ class PtyPort:
         os.close(self._slave)
         self._master = self._slave = None
         self._pending = b''
+        if self._watch is not None:
+            self._watch.close()
+            self._watch = None
         return True
 
     def emit(self, data: bytes) -> bool:
