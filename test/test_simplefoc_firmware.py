@@ -295,7 +295,8 @@ def _assert_latched_fault(r):
     assert r.link.send_target(3.0) is False and r.link.drive_faults == 1
     n = len(r.samples)
     assert wait_for(lambda: len(r.samples) > n + 100)  # monitoring goes on, u_q 0
-    assert all(u == 0.0 for _, _, u in r.samples[n + 50 :])
+    settled = n + 50  # past the lines in flight when the board ran ME0
+    assert all(u == 0.0 for _, _, u in r.samples[settled:])
 
 
 def test_a_driver_that_shuts_its_outputs_down_is_a_latched_drive_fault(tmp_path, rigs):
