@@ -1,0 +1,169 @@
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
+
+"""
+One stop trial of the bridge process: the simulated board driven at 1.5 V, then signals.
+
+Shared by ``test/test_bridge_shutdown.py`` (a few trials) and ``bench/bench_bridge_stop.py`` (many
+trials, counted).  The board (``sim_device``) and the bridge run as processes; this process holds
+a ``u_q_command`` publisher (with its liveliness) and publishes 1.5 V every 10 ms until the board
+has received one; then the signals are sent, ``gap_s`` apart, and the bridge must exit.  What is
+judged: the bridge's exit code, its log (summary, no traceback), and the board's own account --
+its enable state and target at the end, and the lines it received after the last 1.5 V target
+(status polls left out), which must be exactly one zero target and one ``ME0``.
+"""
+
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+
+from nt_event_control.nodes.contract import create_command_publisher
+from nt_event_control.nodes.runner import make_executor
+import rclpy
+from std_msgs.msg import Float64MultiArray
+
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+SIMPLEFOC_YAML = os.path.join(ROOT, 'config', 'simplefoc.yaml')
+WAIT_S = 60.0  # liveness bound
+TARGET = 'M1.500'
+
+
+def _env():
+    env = dict(os.environ)
+    env['PYTHONUNBUFFERED'] = '1'
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    env['PYTHONPATH'] = ROOT + os.pathsep + env.get('PYTHONPATH', '')
+    return env
+
+
+def _received(wire_log):
+    try:
+        with open(wire_log) as fh:
+            return [json.loads(r)['rx'] for r in fh if '"rx"' in r]
+    except (OSError, ValueError):
+        return []
+
+
+def stop_trial(directory, signals, gap_s=0.005) -> dict:
+    """Run one trial; ``signals``: e.g. ``('SIGINT', 'SIGINT')``.  Return what happened."""
+    os.makedirs(directory, exist_ok=True)
+    link = os.path.join(directory, 'ttyACM0')
+    wire_log = os.path.join(directory, 'wire.jsonl')
+    board = subprocess.Popen(
+        [
+            sys.executable,
+            '-m',
+            'nt_event_control.simplefoc.sim_device',
+            '--params-file',
+            SIMPLEFOC_YAML,
+            '--link',
+            link,
+            '--log',
+            wire_log,
+            '--set',
+            'initial_speed_rpm=0.0',
+        ],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+        env=_env(),
+    )
+    bridge = None
+    out = {'signals': list(signals)}
+    try:
+        assert board.stdout.readline().startswith('plugged ')
+        log_path = os.path.join(directory, 'bridge.log')
+        with open(log_path, 'w') as log:
+            bridge = subprocess.Popen(
+                [
+                    sys.executable,
+                    '-m',
+                    'nt_event_control.nodes.bridge_node',
+                    '--ros-args',
+                    '--params-file',
+                    SIMPLEFOC_YAML,
+                    '-p',
+                    f'bridge:port:={link}',
+                    '-p',
+                    'bridge:wait_for_subscribers:=0',
+                    '-p',
+                    'bridge:reply_timeout_s:=2.0',  # a starved simulated board answers late
+                    '-p',
+                    'bridge:sample_timeout_s:=10.0',
+                ],
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                env=_env(),
+            )
+        context = rclpy.Context()
+        rclpy.init(args=[], context=context)
+        try:
+            node = rclpy.create_node('driver', context=context)
+            pub = create_command_publisher(node)
+            ex = make_executor(context)
+            ex.add_node(node)
+            msg = Float64MultiArray()
+            msg.data = [1.5]
+            deadline = time.monotonic() + WAIT_S
+            next_pub = 0.0
+            driven = False
+            while time.monotonic() < deadline and bridge.poll() is None:
+                ex.spin_once(timeout_sec=0.005)
+                if time.monotonic() >= next_pub:
+                    pub.publish(msg)
+                    next_pub = time.monotonic() + 0.01
+                    rx = _received(wire_log)
+                    enabled_at = rx.index('ME1') if 'ME1' in rx else len(rx)
+                    driven = TARGET in rx[enabled_at:]
+                    if driven:
+                        break
+            out['driven'] = driven
+            for i, name in enumerate(signals):
+                if i:
+                    time.sleep(gap_s)
+                if bridge.poll() is None:
+                    bridge.send_signal(getattr(signal, name))
+            # keep the command publisher alive (no liveliness loss) while the bridge stops
+            end = time.monotonic() + WAIT_S
+            while bridge.poll() is None and time.monotonic() < end:
+                ex.spin_once(timeout_sec=0.01)
+            node.destroy_node()
+        finally:
+            rclpy.shutdown(context=context)
+        if bridge.poll() is None:
+            bridge.kill()
+        out['exit_code'] = bridge.wait(WAIT_S)
+        text = open(log_path).read()
+        found = re.search(r'bridge summary: (.*)', text)
+        out['summary'] = (
+            dict(kv.split('=', 1) for kv in found.group(1).split(', ')) if found else {}
+        )
+        out['traceback'] = 'Traceback' in text
+        board.stdin.write('quit\n')
+        board.stdin.flush()
+        stdout, _ = board.communicate(timeout=WAIT_S)
+        out['board'] = json.loads(stdout.strip().splitlines()[-1])
+    finally:
+        for proc in (bridge, board):
+            if proc is not None and proc.poll() is None:
+                proc.kill()
+                proc.wait(WAIT_S)
+    rx = _received(wire_log)
+    last = max((i for i, ln in enumerate(rx) if ln == TARGET), default=-1)
+    after = last + 1
+    out['after_last_target'] = [ln for ln in rx[after:] if ln != 'ME']  # no status polls
+    b = out['board']
+    out['safe'] = bool(
+        out['driven']
+        and b['enabled'] == 0
+        and b['target'] == 0.0
+        and b['drive'] in ('coasting', 'shorted')
+        and out['after_last_target'] == ['M0.000', 'ME0']
+    )
+    return out
