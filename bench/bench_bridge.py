@@ -10,7 +10,8 @@ Prints figures.
 
 For each m: the simulated SimpleFOC board (20 kHz loop, 2 kHz monitoring) on a pseudo-terminal,
 the ``bridge`` node and observer + controller each in its own process, ``config/simplefoc.yaml``
-with a speed step 500 -> 1500 rpm at 1 s and a 0.3 N m load from 2 s.  After ``--seconds`` of
+with a speed step 500 -> 1200 rpm at 1 s and a 0.09 N m load from 2 s (within the motor's
+ratings).  After ``--seconds`` of
 loop time the controller, then the bridge are stopped with SIGINT and the counters are read from
 their summary lines (controller triggers vs targets the bridge wrote); host -> board rates are
 per second the controller ran, board -> host rates per second the bridge was connected,
@@ -70,7 +71,7 @@ def run_once(m: float, seconds: float, domain: int, tmp: str) -> dict:
             '--set',
             'load_times_s=[0.0, 2.0]',
             '--set',
-            'load_torque_nm=[0.0, 0.3]',
+            'load_torque_nm=[0.0, 0.09]',
         ],
         stdin=subprocess.PIPE,
         stdout=subprocess.PIPE,
@@ -87,7 +88,7 @@ def run_once(m: float, seconds: float, domain: int, tmp: str) -> dict:
         '-p',
         'controller:reference_times_s:=[0.0, 1.0]',
         '-p',
-        'controller:reference_speed_rpm:=[500.0, 1500.0]',
+        'controller:reference_speed_rpm:=[500.0, 1200.0]',
         '-p',
         f'controller:m:={m}',
     ]
@@ -98,7 +99,17 @@ def run_once(m: float, seconds: float, domain: int, tmp: str) -> dict:
         ),
         'bridge': _node(
             'nt_event_control.nodes.bridge_node',
-            ['-p', f'bridge:port:={link}'],
+            # the simulated board is a process on a busy machine: its replies and lines can
+            # wait longer than the real-time defaults (0.5 s, 0.1 s); a reconfiguration would
+            # restart the timeline and spoil the counts
+            [
+                '-p',
+                f'bridge:port:={link}',
+                '-p',
+                'bridge:reply_timeout_s:=5.0',
+                '-p',
+                'bridge:sample_timeout_s:=30.0',
+            ],
             env,
             logs['bridge'],
         ),
@@ -152,6 +163,8 @@ def run_once(m: float, seconds: float, domain: int, tmp: str) -> dict:
         'controller_triggers': int(ctl.group(2)),
         'targets_sent': int(s['targets_sent']),
         'target_acks': int(s['target_acks']),
+        'status_polls': int(s['status_polls']),
+        'reconfigurations': int(s['reconfigurations']),
         'bytes_sent': int(s['bytes_sent']),
         'bytes_received': int(s['bytes_received']),
         'dropped': int(s['dropped_partial'])

@@ -8,7 +8,7 @@ Prints figures.
 
     python bench/bench_bridge_stop.py [--trials 20] [--gap-ms 5] [--patterns 2xSIGINT ...]
 
-Each trial (``test/bridge_stop_helpers.py``): the simulated board and the bridge as processes,
+Each trial (``test/bridge_helpers.py``): the simulated board and the bridge as processes,
 the board driven at 1.5 V, then the pattern's signals ``--gap-ms`` apart.  A trial ended safe
 when the board is disabled with a zero target and received exactly one zero target and one
 ``ME0`` after the last command; it also counts the bridge's exit code 0 and tracebacks.  Run it
@@ -30,7 +30,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(ROOT, 'test'))  # the trial is shared with the test
 sys.path.insert(0, ROOT)
 
-from bridge_stop_helpers import stop_trial  # noqa: E402
+from bridge_helpers import stop_trial  # noqa: E402
 
 
 PATTERNS = {

@@ -24,8 +24,8 @@ from the file.  The bytes are then counted, not estimated, per run:
 Rates are per second of run (samples / sample_rate_hz).  UART 8N1: 10 bits per byte
 (:func:`protocol.bits_per_second`).  The capacity is ``--baud`` (115200 bit/s unless told).
 The CommanderConfig is ``CommanderConfig()`` unless the file has a ``bridge`` section, whose
-motor_letter, line_ending, monitor_variables, monitor_downsample, target_decimals,
-velocity_lpf_tf_s and current_lpf_tf_s then supply it.
+motor_letter, line_ending, monitor_variables, monitor_downsample, monitor_decimals,
+target_decimals, velocity_lpf_tf_s and current_lpf_tf_s then supply it.
 
 Prints a markdown table per count and, as the last line, one JSON object with all figures.
 Bad arguments end the program with exit status 2 and one line naming the problem.

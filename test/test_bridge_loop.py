@@ -37,6 +37,8 @@ import subprocess
 import sys
 import time
 
+from bridge_helpers import board_process
+from bridge_helpers import bridge_process
 from conftest import CONFIG
 from nt_event_control.nodes.contract import create_command_publisher
 from nt_event_control.nodes.contract import QOS_COMMAND
@@ -121,29 +123,8 @@ def _board(directory):
     os.makedirs(directory, exist_ok=True)
     link = os.path.join(directory, 'ttyACM0')
     wire_log = os.path.join(directory, 'wire.jsonl')
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            '-m',
-            'nt_event_control.simplefoc.sim_device',
-            '--params-file',
-            SIMPLEFOC_YAML,
-            '--link',
-            link,
-            '--loop-rate-hz',
-            str(LOOP_RATE_HZ),
-            '--log',
-            wire_log,
-        ]
-        + LOAD_SET,
-        stdin=subprocess.PIPE,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        env=_env(),
-    )
+    proc = board_process(link, wire_log, '--loop-rate-hz', str(LOOP_RATE_HZ), *LOAD_SET)
     try:
-        _wait_line(proc, r'^plugged ', 20.0)
         yield proc, link, wire_log
     finally:
         if proc.poll() is None:
@@ -159,32 +140,21 @@ def board(tmp_path):
 
 def _start_bridge(link, log_path, *extra):
     log = open(log_path, 'w')
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            '-m',
-            'nt_event_control.nodes.bridge_node',
-            '--ros-args',
-            '--params-file',
-            SIMPLEFOC_YAML,
-            '-p',
-            f'bridge:port:={link}',
-            '-p',
-            'bridge:reconnect_backoff_max_s:=0.4',
-            '-p',
-            'bridge:wait_for_subscribers:=3',  # observer, controller and the probe
-            # The simulated board is a process on this busy machine, not firmware: starved, it
-            # can leave a reply or a line waiting for more than the real-time defaults
-            # (0.5 s, 0.1 s).  These tests are not about that (test_simplefoc_firmware.py is).
-            '-p',
-            'bridge:reply_timeout_s:=5.0',
-            '-p',
-            'bridge:sample_timeout_s:=30.0',
-            *extra,
-        ],
-        stdout=log,
-        stderr=subprocess.STDOUT,
-        env=_env(),
+    proc = bridge_process(
+        link,
+        log,
+        '-p',
+        'bridge:reconnect_backoff_max_s:=0.4',
+        '-p',
+        'bridge:wait_for_subscribers:=3',  # observer, controller and the probe
+        # The simulated board is a process on this busy machine, not firmware: starved, it
+        # can leave a reply or a line waiting for more than the real-time defaults
+        # (0.5 s, 0.1 s).  These tests are not about that (test_simplefoc_firmware.py is).
+        '-p',
+        'bridge:reply_timeout_s:=5.0',
+        '-p',
+        'bridge:sample_timeout_s:=30.0',
+        *extra,
     )
     return proc, log
 
@@ -416,6 +386,10 @@ def test_bridge_rejects_bad_parameters_with_one_line(tmp_path):
         ('bridge:baud_rate:=115200', 'baud_rate'),
         ('bridge:monitor_variables:=[velocity]', 'monitor_variables'),
         ('bridge:command_lease_s:=0.1', 'command_lease_s'),
+        # item 9: with the angle the worst-case stream does not fit 90 % of 921,600 baud
+        ('bridge:monitor_variables:=[voltage_q,current_q,velocity,angle]', 'baud_rate'),
+        ('bridge:velocity_lpf_tf_s:=0.0', 'velocity_lpf_tf_s'),  # item 7: 0 / 0 in the firmware
+        ('bridge:sample_timeout_s:=0.001', 'sample_timeout_s'),
     ]
     for arg, name in cases:
         r = subprocess.run(

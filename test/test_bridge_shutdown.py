@@ -4,7 +4,7 @@
 """
 The bridge's safe stop runs exactly once on every exit path (issue 16, item 1).
 
-Bridge and simulated board as processes (:mod:`bridge_stop_helpers`): signals in quick
+Bridge and simulated board as processes (:mod:`bridge_helpers`): signals in quick
 succession, and SIGTERM then SIGINT; the board must end disabled with a zero target, having
 received exactly one zero target and one ``ME0`` after the last command, and the bridge must exit
 0 without a traceback.  In this process: ``destroy_node`` without ``on_exit`` (twice), and an
@@ -18,7 +18,7 @@ import subprocess
 import sys
 import time
 
-from bridge_stop_helpers import stop_trial
+from bridge_helpers import stop_trial
 from conftest import CONFIG
 from nt_event_control.nodes.bridge_node import BridgeNode
 from nt_event_control.nodes.contract import create_command_publisher

@@ -19,8 +19,8 @@ import json
 import math
 import os
 import threading
-import time
 
+from bridge_helpers import wait_for
 from nt_event_control.core.metrics import summarize
 from nt_event_control.core.params import read_params_file
 from nt_event_control.core.params import resolve
@@ -87,15 +87,6 @@ class Rig:
     def wire(self):
         with open(self.wire_log) as fh:
             return [json.loads(r) for r in fh if '"rx"' in r]
-
-
-def wait_for(cond, timeout_s=WAIT_S):
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if cond():
-            return True
-        time.sleep(0.01)
-    return False
 
 
 @pytest.fixture

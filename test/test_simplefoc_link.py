@@ -13,6 +13,7 @@ import re
 import threading
 import time
 
+from bridge_helpers import wait_for
 from nt_event_control.core.errors import ParameterError
 from nt_event_control.simplefoc.link import CommanderLink
 from nt_event_control.simplefoc.link import DISCONNECTED
@@ -220,15 +221,6 @@ class FakeBoard:
 
 
 WAIT_S = 30.0  # a liveness bound: what must happen happens long before (never the verdict)
-
-
-def wait_for(cond, timeout_s=WAIT_S):
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if cond():
-            return True
-        time.sleep(0.01)
-    return False
 
 
 def run_link(board, fs=200.0, port='/dev/fake', seconds=None, until=None, **kwargs):

@@ -263,6 +263,13 @@ class BridgeNode(Node):
         s['disable_acknowledged'] = acked
         s['signals_during_stop'] = self.signals_during_stop
         self.get_logger().info('bridge summary: ' + ', '.join(f'{k}={v}' for k, v in s.items()))
+        # the rest is teardown; Python resets its own handlers to the default (terminate) when
+        # the interpreter finalizes, so a late signal would still kill the exit: ignore them
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            try:
+                signal.signal(sig, signal.SIG_IGN)
+            except ValueError:  # not the main thread
+                pass
         return 0
 
     def destroy_node(self):

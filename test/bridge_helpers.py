@@ -2,10 +2,11 @@
 # SPDX-License-Identifier: Apache-2.0
 
 """
-One stop trial of the bridge process: the simulated board driven at 1.5 V, then signals.
+The simulated board and the bridge as processes, and one stop trial of the bridge.
 
-Shared by ``test/test_bridge_shutdown.py`` (a few trials) and ``bench/bench_bridge_stop.py`` (many
-trials, counted).  The board (``sim_device``) and the bridge run as processes; this process holds
+:func:`board_process`, :func:`bridge_process`: shared by the tests that run them.
+:func:`stop_trial`: shared by ``test/test_bridge_shutdown.py`` (a few trials) and
+``bench/bench_bridge_stop.py`` (many trials, counted).  In a trial, this process holds
 a ``u_q_command`` publisher (with its liveliness) and publishes 1.5 V every 10 ms until the board
 has received one; then the signals are sent, ``gap_s`` apart, and the bridge must exit.  What is
 judged: the bridge's exit code, its log (summary, no traceback), and the board's own account --
@@ -20,11 +21,6 @@ import signal
 import subprocess
 import sys
 import time
-
-from nt_event_control.nodes.contract import create_command_publisher
-from nt_event_control.nodes.runner import make_executor
-import rclpy
-from std_msgs.msg import Float64MultiArray
 
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -49,12 +45,19 @@ def _received(wire_log):
         return []
 
 
-def stop_trial(directory, signals, gap_s=0.005) -> dict:
-    """Run one trial; ``signals``: e.g. ``('SIGINT', 'SIGINT')``.  Return what happened."""
-    os.makedirs(directory, exist_ok=True)
-    link = os.path.join(directory, 'ttyACM0')
-    wire_log = os.path.join(directory, 'wire.jsonl')
-    board = subprocess.Popen(
+def wait_for(cond, timeout_s=WAIT_S, poll_s=0.01):
+    """Return whether ``cond()`` came true within ``timeout_s`` (a liveness bound)."""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if cond():
+            return True
+        time.sleep(poll_s)
+    return False
+
+
+def board_process(link, wire_log, *extra) -> subprocess.Popen:
+    """Start ``sim_device`` at ``link`` (stdin/stdout text pipes); return once it is plugged."""
+    proc = subprocess.Popen(
         [
             sys.executable,
             '-m',
@@ -65,8 +68,7 @@ def stop_trial(directory, signals, gap_s=0.005) -> dict:
             link,
             '--log',
             wire_log,
-            '--set',
-            'initial_speed_rpm=0.0',
+            *extra,
         ],
         stdin=subprocess.PIPE,
         stdout=subprocess.PIPE,
@@ -74,32 +76,59 @@ def stop_trial(directory, signals, gap_s=0.005) -> dict:
         text=True,
         env=_env(),
     )
+    first = proc.stdout.readline()
+    if not first.startswith('plugged '):
+        proc.kill()
+        raise AssertionError(f'the simulated board did not start: {first!r}')
+    return proc
+
+
+def bridge_process(link, log, *extra) -> subprocess.Popen:
+    """Start the bridge node on ``link`` with config/simplefoc.yaml; output to the file ``log``."""
+    return subprocess.Popen(
+        [
+            sys.executable,
+            '-m',
+            'nt_event_control.nodes.bridge_node',
+            '--ros-args',
+            '--params-file',
+            SIMPLEFOC_YAML,
+            '-p',
+            f'bridge:port:={link}',
+            *extra,
+        ],
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        env=_env(),
+    )
+
+
+def stop_trial(directory, signals, gap_s=0.005) -> dict:
+    """Run one trial; ``signals``: e.g. ``('SIGINT', 'SIGINT')``.  Return what happened."""
+    # ROS only here: the other helpers serve ROS-free tests too
+    from nt_event_control.nodes.contract import create_command_publisher
+    from nt_event_control.nodes.runner import make_executor
+    import rclpy
+    from std_msgs.msg import Float64MultiArray
+
+    os.makedirs(directory, exist_ok=True)
+    link = os.path.join(directory, 'ttyACM0')
+    wire_log = os.path.join(directory, 'wire.jsonl')
+    board = board_process(link, wire_log, '--set', 'initial_speed_rpm=0.0')
     bridge = None
     out = {'signals': list(signals)}
     try:
-        assert board.stdout.readline().startswith('plugged ')
         log_path = os.path.join(directory, 'bridge.log')
         with open(log_path, 'w') as log:
-            bridge = subprocess.Popen(
-                [
-                    sys.executable,
-                    '-m',
-                    'nt_event_control.nodes.bridge_node',
-                    '--ros-args',
-                    '--params-file',
-                    SIMPLEFOC_YAML,
-                    '-p',
-                    f'bridge:port:={link}',
-                    '-p',
-                    'bridge:wait_for_subscribers:=0',
-                    '-p',
-                    'bridge:reply_timeout_s:=2.0',  # a starved simulated board answers late
-                    '-p',
-                    'bridge:sample_timeout_s:=10.0',
-                ],
-                stdout=log,
-                stderr=subprocess.STDOUT,
-                env=_env(),
+            bridge = bridge_process(
+                link,
+                log,
+                '-p',
+                'bridge:wait_for_subscribers:=0',
+                '-p',
+                'bridge:reply_timeout_s:=2.0',  # a starved simulated board answers late
+                '-p',
+                'bridge:sample_timeout_s:=10.0',
             )
         context = rclpy.Context()
         rclpy.init(args=[], context=context)
