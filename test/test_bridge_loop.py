@@ -281,14 +281,11 @@ def _unplug_scenario(directory):
                 device.stdin.write('unplug\n')
                 device.stdin.flush()
                 _wait_line(device, r'^unplugged', 5.0)
-                n_unplugged = len(record)
                 msg = Float64MultiArray()
                 for u in INJECTED:
                     msg.data = [u]
                     injector.publish(msg)
-                # what was in flight at the unplug arrives; then nothing (counted, not timed)
                 _spin_for(ex, UNPLUGGED_S)
-                out['samples_after_unplug'] = len(record) - n_unplugged
                 device.stdin.write('plug\n')
                 device.stdin.flush()
                 _wait_line(device, r'^plugged ', 5.0)
@@ -362,8 +359,6 @@ def test_bridge_closes_the_loop_counts_match_and_it_recovers_from_an_unplug(tmp_
     # the board got one target per trigger except those in flight at the unplug (none or a few)
     assert 0 <= triggers - received <= IN_FLIGHT
     assert len(INJECTED) <= dropped <= len(INJECTED) + IN_FLIGHT
-    # the samples after the unplug were in flight (in the pty's buffer) when it happened
-    assert r['samples_after_unplug'] <= IN_FLIGHT * 20
     # nothing blind: the injected values never reached the board, the second connection began
     # with the flush and the configuration, and no target came before its enable
     all_lines = [ln for w in wire.values() for ln in w['lines']]

@@ -170,6 +170,7 @@ def test_a_line_rate_9_percent_off_is_refused(tmp_path, rigs, sketch):
 
 
 def test_a_paced_board_is_measured_within_2_percent(tmp_path, rigs):
+    """The control of the 2 % check: the README sketch's paced loop is accepted."""
     r = rigs(tmp_path).start()
     assert wait_for(lambda: r.link.connections == 1)
     assert abs(r.link.measured_rate_hz / 2000.0 - 1.0) <= 0.02

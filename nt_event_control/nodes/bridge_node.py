@@ -27,8 +27,10 @@ not following -> zero target, disable, latched fault.  The serial work is
 Shutdown runs the safe stop (zero target, ``ME0``, wait for its echo, close) exactly once on
 every exit path -- SIGINT/SIGTERM (first or repeated), an exception, ``destroy_node``, the
 interpreter exiting: the reader thread does it as its last act, so a signal in the main thread
-cannot cut it short; :meth:`BridgeNode.stop_link` waits for it, and further SIGINT/SIGTERM
-during that wait are counted, not raised.
+cannot cut it short; :meth:`BridgeNode.stop_link` waits for it.  SIGINT and SIGTERM never raise
+in this node: its own handlers set ``finished`` (the runner's loop ends, then ``on_exit``) and
+count; once the summary is logged they are ignored (Python resets its handlers to terminate when
+the interpreter finalizes).
 """
 
 from __future__ import annotations
@@ -149,6 +151,18 @@ class BridgeNode(Node):
             f'<= {self.monitor_bits_per_s:.0f} bit/s at {self.fs:g} Hz'
         )
         self._reader.start()
+        # SIGINT/SIGTERM only ask the bridge to finish (run_node watches ``finished``) and are
+        # counted; they never raise, so none can land inside a callback or cut the safe stop short
+        self.finished = False
+        self.signals_received = 0
+        self._previous_handlers = {}
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self._previous_handlers[sig] = signal.signal(sig, self._on_signal)
+
+    def _on_signal(self, signum, frame) -> None:
+        self.signals_received += 1
+        self.finished = True
 
     def _loop_ready(self) -> bool:
         """
@@ -261,6 +275,7 @@ class BridgeNode(Node):
         acked = self.stop_link()
         s = self.summary()
         s['disable_acknowledged'] = acked
+        s['signals_received'] = self.signals_received
         s['signals_during_stop'] = self.signals_during_stop
         self.get_logger().info('bridge summary: ' + ', '.join(f'{k}={v}' for k, v in s.items()))
         # the rest is teardown; Python resets its own handlers to the default (terminate) when
@@ -274,6 +289,10 @@ class BridgeNode(Node):
 
     def destroy_node(self):
         self.stop_link()
+        for sig, handler in self._previous_handlers.items():  # in-process users get theirs back
+            if signal.getsignal(sig) == self._on_signal:
+                signal.signal(sig, handler)
+        self._previous_handlers = {}
         return super().destroy_node()
 
 
