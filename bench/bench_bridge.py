@@ -167,12 +167,14 @@ def run_once(m: float, seconds: float, domain: int, tmp: str) -> dict:
         'reconfigurations': int(s['reconfigurations']),
         'bytes_sent': int(s['bytes_sent']),
         'bytes_received': int(s['bytes_received']),
+        'bytes_received_running': int(s['bytes_received_running']),
         'dropped': int(s['dropped_partial'])
         + int(s['dropped_malformed'])
         + int(s['dropped_out_of_range']),
     }
     out['host_to_board_bit_s'] = round(out['bytes_sent'] * BITS_PER_BYTE / ctl_s)
-    out['board_to_host_bit_s'] = round(out['bytes_received'] * BITS_PER_BYTE / run_s)
+    # while the timeline ran: the configuration and the wait for the nodes are not in run_s
+    out['board_to_host_bit_s'] = round(out['bytes_received_running'] * BITS_PER_BYTE / run_s)
     return out
 
 

@@ -203,6 +203,7 @@ class CommanderLink:
         self.fault_reason = None  # latched drive fault
         # counters
         self.bytes_sent = self.bytes_received = 0
+        self.bytes_received_running = 0  # board -> host while the timeline runs (not configuring)
         self.commands_sent = 0  # every line written
         self.targets_sent = 0  # target lines written while running (the actuation messages)
         self.target_acks = 0  # the board's echoes of target lines
@@ -562,6 +563,8 @@ class CommanderLink:
         chunk = ser.read(max(1, ser.in_waiting))
         if chunk:
             self.bytes_received += len(chunk)
+            if self.state in (RUNNING, FAULT):
+                self.bytes_received_running += len(chunk)
             self._buf += chunk
         if b'\n' not in self._buf:
             if len(self._buf) > MAX_LINE_BYTES:
@@ -882,6 +885,7 @@ class CommanderLink:
             'commands_sent': self.commands_sent,
             'bytes_sent': self.bytes_sent,
             'bytes_received': self.bytes_received,
+            'bytes_received_running': self.bytes_received_running,
             'dropped_partial': self.dropped[PARTIAL],
             'dropped_malformed': self.dropped[MALFORMED],
             'dropped_out_of_range': self.dropped[OUT_OF_RANGE],
