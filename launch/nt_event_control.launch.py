@@ -10,69 +10,55 @@ Plant, observer and controller of nt_event_control as three processes.
 
 Every node reads ``params_file`` (default: the installed ``config/pmsm.yaml``), whose
 sections are ``/**/plant``, ``/**/observer``, ``/**/controller`` (any namespace) plus ``/**``.
-The observer and controller run on the plant's ``/clock`` (``use_sim_time``).  When the
-plant has simulated ``duration_s`` it exits, and the launch shuts the others down
-(SIGINT), so each logs its summary.
+A ``params_file`` that does not exist is rejected before any process starts (launch_ros alone
+would warn and start the nodes without it).  The observer and controller run on the plant's
+``/clock`` (``use_sim_time``).
+
+Shutdown: when the plant has simulated ``duration_s`` it exits, and the launch stops the others
+(SIGINT), so each logs its summary; the launch also shuts down when the plant fails or when the
+observer or the controller exits with an error (a bad parameter: status 2), rather than leave a
+loop waiting for a node that is gone.  Ctrl-C stops every node once, however many stop signals
+each receives.
 
 ``namespace`` applies to all three (a section written ``plant:`` would match only ``/plant``,
 which is why the shipped files use ``/**/plant:``).  ``/clock`` stays global: run one
 namespaced loop per ROS domain.
 """
 
-import os
-
-from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
-from launch.actions import EmitEvent
 from launch.actions import OpaqueFunction
-from launch.actions import RegisterEventHandler
-from launch.event_handlers import OnProcessExit
-from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
-from launch_ros.actions import Node
-
-
-PACKAGE = 'nt_event_control'
-
-
-def node(executable: str, namespace: str, params_file: str, sim_time: bool) -> Node:
-    """One node of the loop; its name is its executable's (= its params-file section)."""
-    parameters = [params_file] + ([{'use_sim_time': True}] if sim_time else [])
-    return Node(
-        package=PACKAGE,
-        executable=executable,
-        name=executable,
-        namespace=namespace,
-        parameters=parameters,
-        output='screen',
-        emulate_tty=True,
-    )
+from nt_event_control.launching import existing_params_file
+from nt_event_control.launching import loop_node
+from nt_event_control.launching import shipped_config
+from nt_event_control.launching import shutdown_on_exit
 
 
 def launch_setup(context):
-    """Return the three nodes, and a shutdown of the launch once the plant has finished its run."""
+    """Return the shutdown rules, then the three nodes."""
     namespace = LaunchConfiguration('namespace').perform(context)
-    params_file = LaunchConfiguration('params_file').perform(context)
-    plant = node('plant', namespace, params_file, sim_time=False)
-    observer = node('observer', namespace, params_file, sim_time=True)
-    controller = node('controller', namespace, params_file, sim_time=True)
-    stop = RegisterEventHandler(
-        OnProcessExit(
-            target_action=plant,
-            on_exit=[EmitEvent(event=Shutdown(reason='the plant finished its run'))],
-        )
-    )
-    return [observer, controller, plant, stop]
+    params_file = existing_params_file(LaunchConfiguration('params_file').perform(context))
+    sim_time = [params_file, {'use_sim_time': True}]
+    plant = loop_node('plant', namespace, [params_file])
+    observer = loop_node('observer', namespace, sim_time)
+    controller = loop_node('controller', namespace, sim_time)
+    return [
+        shutdown_on_exit(plant, 'the plant exited', errors_only=False),
+        shutdown_on_exit(observer, 'the observer failed', errors_only=True),
+        shutdown_on_exit(controller, 'the controller failed', errors_only=True),
+        observer,
+        controller,
+        plant,
+    ]
 
 
 def generate_launch_description():
-    default_params = os.path.join(get_package_share_directory(PACKAGE), 'config', 'pmsm.yaml')
     return LaunchDescription(
         [
             DeclareLaunchArgument(
                 'params_file',
-                default_value=default_params,
+                default_value=shipped_config('pmsm.yaml'),
                 description='parameters file with plant/observer/controller sections',
             ),
             DeclareLaunchArgument(

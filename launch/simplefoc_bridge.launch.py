@@ -11,50 +11,48 @@ Bridge, observer and controller as three processes.
         params_file:=/path/to.yaml
 
 Every node reads ``params_file`` (default: the installed ``config/simplefoc.yaml``; sections
-``/**/bridge``, ``/**/observer``, ``/**/controller`` plus ``/**``).  No simulated time: the
-stamps of ``joint_states`` are the bridge's sample instants.  Stop with Ctrl-C: the bridge
-sends a zero target, disables the motor and closes the port before it exits.
+``/**/bridge``, ``/**/observer``, ``/**/controller`` plus ``/**``); one that does not exist
+is rejected before any process starts.  No simulated time: the stamps of ``joint_states`` are
+the bridge's sample instants.  Stop with Ctrl-C: the bridge sends a zero target, disables the
+motor and closes the port before it exits, however many stop signals it receives.  The launch
+shuts down when the bridge exits, or when the observer or the controller exits with an error
+(the bridge then stops the motor as on Ctrl-C).
 """
 
-import os
-
-from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
 from launch.actions import OpaqueFunction
 from launch.substitutions import LaunchConfiguration
-from launch_ros.actions import Node
-
-
-PACKAGE = 'nt_event_control'
+from nt_event_control.launching import existing_params_file
+from nt_event_control.launching import loop_node
+from nt_event_control.launching import shipped_config
+from nt_event_control.launching import shutdown_on_exit
 
 
 def launch_setup(context):
+    """Return the shutdown rules, then observer, controller and bridge."""
     namespace = LaunchConfiguration('namespace').perform(context)
-    params_file = LaunchConfiguration('params_file').perform(context)
+    params_file = existing_params_file(LaunchConfiguration('params_file').perform(context))
     port = LaunchConfiguration('port').perform(context)
-    bridge_params = [params_file] + ([{'port': port}] if port else [])
+    bridge = loop_node('bridge', namespace, [params_file] + ([{'port': port}] if port else []))
+    observer = loop_node('observer', namespace, [params_file])
+    controller = loop_node('controller', namespace, [params_file])
     return [
-        Node(
-            package=PACKAGE,
-            executable=name,
-            name=name,
-            namespace=namespace,
-            output='screen',
-            emulate_tty=True,
-            parameters=bridge_params if name == 'bridge' else [params_file],
-        )
-        for name in ('observer', 'controller', 'bridge')
+        shutdown_on_exit(bridge, 'the bridge exited', errors_only=False),
+        shutdown_on_exit(observer, 'the observer failed', errors_only=True),
+        shutdown_on_exit(controller, 'the controller failed', errors_only=True),
+        observer,
+        controller,
+        bridge,
     ]
 
 
 def generate_launch_description():
-    default_params = os.path.join(get_package_share_directory(PACKAGE), 'config', 'simplefoc.yaml')
     return LaunchDescription(
         [
             DeclareLaunchArgument(
                 'params_file',
-                default_value=default_params,
+                default_value=shipped_config('simplefoc.yaml'),
                 description='parameters file with bridge/observer/controller sections',
             ),
             DeclareLaunchArgument(

@@ -36,6 +36,7 @@ from nt_event_control.nodes.contract import QOS_MEASUREMENT
 from nt_event_control.nodes.observer_node import ObserverNode
 from nt_event_control.nodes.parameters import StartupError
 from nt_event_control.nodes.plant_node import PlantNode
+from nt_event_control.nodes.runner import make_executor
 from nt_event_control.nodes.sim_main import build_nodes
 from nt_event_control.nodes.sim_main import run_lockstep
 import numpy as np
@@ -47,6 +48,13 @@ from ros_helpers import SHORT
 
 FS = 20000.0
 LEASE_MARGIN_S = 0.25  # executor granularity and scheduling on a loaded machine
+HANG_S = 60.0  # a wait for something the system must do; exceeding it is a hang, not slowness
+# Paced loops across processes run at 100 samples/s (real-time factor 0.005 at 20 kHz): a live
+# controller then keeps up even on a loaded machine.  At 1000 samples/s a controller process
+# starved of CPU fell behind its measurements, its liveliness assertions (a timer of the same
+# executor) queued behind them past the lease, and the plant rightly saw a lost controller: an
+# extra loss that made the tests' verdicts depend on the machine's load.
+PACED_RTF = 0.005
 
 
 # ---- over-current trip (core) -------------------------------------------------------------------
@@ -234,10 +242,13 @@ def test_late_joining_plant_gets_no_old_command_applies_zero_then_the_next_comma
         assert plant.commands_received == 0 and plant.u_q == 0.0
         assert plant.record['u_applied'] == [0.0] * len(plant.record['u_applied'])
         ctrl.send(2.5)
-        assert dom.spin_until(lambda: plant.commands_received == 1 and plant.k >= 200, timeout=20)
-        dom.spin_for(0.1)
+        assert dom.spin_until(lambda: plant.commands_received == 1, timeout=HANG_S)
         assert plant.commands_received == 1 and plant.command_log[0][1] == 2.5
         j = plant.command_log[0][0]  # first sample that carries the new command
+        # the witness has seen samples on both sides of j
+        assert dom.spin_until(
+            lambda: any(k > j + 10 for _, k, _ in witness.applied), timeout=HANG_S
+        )
         seen = {k: u for _, k, u in witness.applied}
         assert all(seen[k] == 0.0 for k in seen if k < j) and all(
             seen[k] == 2.5 for k in seen if k >= j
@@ -253,7 +264,7 @@ def test_late_joining_plant_gets_no_old_command_applies_zero_then_the_next_comma
 QUIET = {
     'duration_s': 3.0,
     'time_mode': 'paced',
-    'real_time_factor': 0.05,
+    'real_time_factor': PACED_RTF,
     'speed_noise_rpm': 0.0,
     'current_noise_a': 0.0,
     'reference_times_s': [0.0],
@@ -272,12 +283,18 @@ def test_silent_in_process_controller_is_not_a_lost_controller():
     dom = Domain(quiet)
     try:
         plant, observer, controller, counter_node, counter = build_nodes(context=dom.context)
-        t0 = time.monotonic()
         run_lockstep(plant, [plant, observer, controller, counter_node], timeout_s=120)
-        wall = time.monotonic() - t0
+        # then a silence of several leases with every node alive (the run itself may be shorter)
+        silence = 3 * plant.params['command_lease_s']
+        ex = make_executor(context=dom.context)
+        for n in (plant, observer, controller, counter_node):
+            ex.add_node(n)
+        end = time.monotonic() + silence
+        while time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.01)
+        ex.shutdown()
         u = plant.record['u_applied']
         assert controller.trigger_count == plant.commands_received == counter.count == 1
-        assert wall > 2 * plant.params['command_lease_s']  # a silence of several leases
         assert (
             plant.controller_lost == 0
             and plant.u_q != 0.0
@@ -291,19 +308,54 @@ def test_silent_in_process_controller_is_not_a_lost_controller():
 
 
 def _time_to_safe(dom, plant, witness, t_fault, losses, lease):
-    assert dom.spin_until(lambda: plant.controller_lost == losses, timeout=lease + 3.0), (
-        'no liveliness loss'
+    """
+    Wait for loss number ``losses``; return (plant's time to safe output, time on the wire).
+
+    The waits are hang guards (HANG_S); the time requirement is judged by the caller.
+    """
+    assert dom.spin_until(lambda: plant.controller_lost >= losses, timeout=HANG_S), (
+        f'no liveliness loss {losses} (losses so far: {plant.controller_lost})'
     )
+    assert plant.controller_lost == losses, f'more losses than faults: {plant.safe_log}'
     k_safe, t_safe = plant.safe_log[-1]
     assert dom.spin_until(
-        lambda: witness.first_applied_after(t_fault, 0.0) is not None, timeout=2.0
+        lambda: witness.first_applied_after(t_fault, 0.0) is not None, timeout=HANG_S
     )
     t_wire, k_wire = witness.first_applied_after(t_fault, 0.0)
     assert k_wire == k_safe and plant.u_q == 0.0
     return t_safe - t_fault, t_wire - t_fault
 
 
+def _applies_what_arrives(dom, plant, first: int) -> None:
+    """
+    Check that each command from ``command_log[first:]`` was applied over its sample.
+
+    A command that arrives while the plant is at sample k is logged for sample k + 1 and applies
+    over [t_k, t_{k+1}), which is ``record['u_applied'][k]``; of several for one sample the last
+    one applies.  Waits (hang guard) until the plant has integrated the sample of the newest
+    command logged so far; commands for samples not yet integrated are not judged.
+    """
+    j_newest = plant.command_log[-1][0]
+    assert dom.spin_until(lambda: len(plant.record['u_applied']) >= j_newest, timeout=HANG_S)
+    applied = list(plant.record['u_applied'])
+    last = {j: u for j, u in plant.command_log[first:] if j <= len(applied)}
+    safe = {k for k, _ in plant.safe_log}  # a loss in the same sample applies 0 V instead
+    wrong = {
+        j: (u, applied[j - 1]) for j, u in last.items() if j not in safe and applied[j - 1] != u
+    }
+    assert last and not wrong, f'sample: (command, applied) {wrong}'
+
+
 def test_dead_or_frozen_controller_gets_the_safe_output_within_the_lease(tmp_path):
+    """
+    Check that a frozen, then a dead, controller process gets the safe output within the lease.
+
+    Loss count and order are exact: one loss per fault.  A controller resumed after SIGSTOP works
+    through the measurements of its frozen time first; if that takes longer than the lease, its
+    liveliness lapses again while it catches up, which is right (its decisions are stale) but is
+    no fault of the test's making: such losses are allowed only between SIGCONT and the moment it
+    has decided on the sample at which it was resumed.
+    """
     lease = 0.5
     dom = Domain(dict(QUIET, command_lease_s=lease))
     procs = []
@@ -312,16 +364,18 @@ def test_dead_or_frozen_controller_gets_the_safe_output_within_the_lease(tmp_pat
         plant = dom.add(PlantNode(context=dom.context))
         dom.add(ObserverNode(context=dom.context))
         witness = Witness(dom)
-        assert dom.spin_until(lambda: plant.commands_received >= 1 and plant.k > 50, timeout=60), (
-            'loop did not start:\n' + procs[0].output()
-        )
+        assert dom.spin_until(
+            lambda: plant.commands_received >= 1 and plant.k > 50, timeout=HANG_S
+        ), 'loop did not start:\n' + procs[0].output()
         assert plant.controller_alive and plant.u_q != 0.0
 
-        # event-triggered silence (no noise, constant reference: nothing to send) is not a fault
-        dom.spin_for(4 * lease)
-        times = [t for t, _ in witness.commands]
-        gaps = np.diff([times[0]] + times + [time.monotonic()])
-        assert gaps.max() > 3 * lease and plant.controller_lost == 0 and plant.u_q != 0.0
+        # event-triggered silence (no noise, constant reference: nothing to send) is not a fault:
+        # wait for a silence of 3 leases (the transient after the start may send for a while)
+        def silent_for():
+            return time.monotonic() - witness.commands[-1][0]
+
+        assert dom.spin_until(lambda: silent_for() > 3 * lease, timeout=HANG_S)
+        assert plant.controller_lost == 0 and plant.u_q != 0.0 and plant.controller_alive
 
         results = {}
         # frozen (SIGSTOP: every thread of the process stops, as a hung machine would)
@@ -329,29 +383,38 @@ def test_dead_or_frozen_controller_gets_the_safe_output_within_the_lease(tmp_pat
         os.kill(procs[0].pid, signal.SIGSTOP)
         results['SIGSTOP'] = _time_to_safe(dom, plant, witness, t0, 1, lease)
         n_before = plant.commands_received
+        k_resumed = plant.k
+        t_resumed = time.monotonic()
         os.kill(procs[0].pid, signal.SIGCONT)
         # back: it works through its backlog and sends; the plant applies what arrives
         assert dom.spin_until(
-            lambda: plant.controller_alive and plant.commands_received > n_before, timeout=10
+            lambda: (
+                plant.controller_alive
+                and plant.decided_k >= k_resumed
+                and plant.commands_received > n_before
+            ),
+            timeout=HANG_S,
         )
-        dom.spin_for(0.2)
-        assert plant.u_q == plant.command_log[-1][1] != 0.0
-        assert plant.record['u_applied'][-1] == plant.u_q
+        t_caught_up = time.monotonic()
+        catch_up_losses = [t for _, t in plant.safe_log[1:]]
+        assert all(t_resumed < t <= t_caught_up for t in catch_up_losses), plant.safe_log
+        _applies_what_arrives(dom, plant, first=n_before)
 
         # dead (SIGKILL), then a new controller process
         t0 = time.monotonic()
         procs[0].kill()
-        results['SIGKILL'] = _time_to_safe(dom, plant, witness, t0, 2, lease)
+        losses = 2 + len(catch_up_losses)
+        results['SIGKILL'] = _time_to_safe(dom, plant, witness, t0, losses, lease)
         n_before = plant.commands_received
         procs.append(ControllerProcess(dom, tmp_path, 'controller2', udp_only=True))
         assert dom.spin_until(
-            lambda: plant.controller_alive and plant.commands_received > n_before, timeout=60
+            lambda: plant.controller_alive and plant.commands_received > n_before, timeout=HANG_S
         ), 'restarted controller sent nothing:\n' + procs[1].output()
-        dom.spin_for(0.2)
-        assert plant.u_q == plant.command_log[-1][1] != 0.0
-        assert plant.record['u_applied'][-1] == plant.u_q
+        _applies_what_arrives(dom, plant, first=n_before)
         s = plant.summary()
-        assert s['controller_lost'] == 2 and s['commands_lost'] == 0 and s['tripped'] is False
+        assert s['controller_lost'] == losses and s['commands_lost'] == 0
+        assert s['tripped'] is False
+        print(f'losses while the resumed controller caught up: {len(catch_up_losses)}')
         for what, (t_plant, t_wire) in results.items():
             print(
                 f'{what}: safe output {t_plant:.3f} s after the fault (plant), '
@@ -384,9 +447,9 @@ def test_hung_controller_gets_the_safe_output_within_the_lease(tmp_path):
         plant = dom.add(PlantNode(context=dom.context))
         dom.add(ObserverNode(context=dom.context))
         witness = Witness(dom)
-        assert dom.spin_until(lambda: plant.commands_received >= 1 and plant.k > 50, timeout=60), (
-            'loop did not start:\n' + proc.output()
-        )
+        assert dom.spin_until(
+            lambda: plant.commands_received >= 1 and plant.k > 50, timeout=HANG_S
+        ), 'loop did not start:\n' + proc.output()
         dom.spin_for(2 * lease)
         assert plant.controller_lost == 0 and plant.u_q != 0.0
         t0 = time.monotonic()
@@ -410,9 +473,9 @@ def test_no_lost_actuation_in_a_burst_across_processes_paced(tmp_path):
     # m = 0: every sample fires (with the shipped m = 0.2 a step fires at most ~10 samples in a
     # row); the reference step makes the values swing across the voltage range
     overrides = {
-        'duration_s': 0.1,
+        'duration_s': 0.05,
         'time_mode': 'paced',
-        'real_time_factor': 0.05,
+        'real_time_factor': PACED_RTF * 2,  # 200 samples/s, 5 s
         'm': 0.0,
         'reference_times_s': [0.0, 0.02],
         'reference_speed_rpm': [500.0, 1500.0],

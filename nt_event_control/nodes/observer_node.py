@@ -115,6 +115,14 @@ class ObserverNode(Node):
         self.params = new
         return set_parameters_result(True)
 
+    def on_exit(self) -> int:
+        rejected = ', '.join(f'{c}={n}' for c, n in sorted(self.rejects.counts.items())) or 'none'
+        self.get_logger().info(
+            f'observer summary: samples={self.samples}, missed_samples={self.missed_samples}, '
+            f'rejected: {rejected}'
+        )
+        return 0
+
 
 def main(args=None) -> int:
     return run_node(ObserverNode, args)

@@ -11,6 +11,8 @@ with one line naming it (:class:`StartupError`).
 
 from __future__ import annotations
 
+import os
+
 from rcl_interfaces.msg import FloatingPointRange
 from rcl_interfaces.msg import IntegerRange
 from rcl_interfaces.msg import ParameterDescriptor
@@ -54,8 +56,84 @@ _PY_TYPE = {
 }
 
 
+PACKAGE = 'nt_event_control'
+
+
 class StartupError(RuntimeError):
     """A node cannot start; the message is the one line to print."""
+
+
+def shipped_config_dir() -> str | None:
+    """
+    Return the directory of the shipped parameter files, or None.
+
+    On an installed package it is ``$(ros2 pkg prefix --share nt_event_control)/config``
+    (found through the ament index); run from a source checkout, the checkout's ``config/``.
+    """
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        installed = os.path.join(get_package_share_directory(PACKAGE), 'config')
+        if os.path.isdir(installed):
+            return installed
+    except Exception:  # not installed, or no ament index on this path
+        pass
+    here = os.path.dirname(os.path.abspath(__file__))
+    source = os.path.join(os.path.dirname(os.path.dirname(here)), 'config')
+    return source if os.path.isfile(os.path.join(source, 'pmsm.yaml')) else None
+
+
+def shipped_files_text() -> str:
+    """Say where the shipped parameter files are, for an error message."""
+    where = shipped_config_dir()
+    if where is None:
+        return (
+            'the shipped files are in $(ros2 pkg prefix --share nt_event_control)/config '
+            '(package not found on this path)'
+        )
+    names = ', '.join(sorted(f for f in os.listdir(where) if f.endswith('.yaml')))
+    return f'the shipped files are in {where}: {names}'
+
+
+def params_file_arguments(argv: list, default_name: str) -> tuple[list, str]:
+    """
+    Check the ``--params-file`` arguments of a command line before rcl reads them.
+
+    Every named file must exist: otherwise :class:`StartupError` with one line naming it and
+    where the shipped files are (rcl would print a traceback).  With none named, the shipped
+    ``default_name`` is appended.  Returns ``(argv, note)``; ``note`` is the line that says the
+    default was used ('' otherwise).
+    """
+    named = []
+    in_ros = False
+    for i, arg in enumerate(argv):
+        if arg == '--ros-args':
+            in_ros = True
+        elif arg == '--':
+            in_ros = False
+        elif in_ros and arg == '--params-file':
+            if i + 1 >= len(argv):
+                raise StartupError('--params-file needs a file name; ' + shipped_files_text())
+            named.append(argv[i + 1])
+    for path in named:
+        if not os.path.isfile(path):
+            relative = '' if os.path.isabs(path) else f' (relative to {os.getcwd()})'
+            raise StartupError(
+                f'parameters file {path!r} not found{relative}; {shipped_files_text()}'
+            )
+    if named:
+        return list(argv), ''
+    where = shipped_config_dir()
+    default = os.path.join(where, default_name) if where else None
+    if default is None or not os.path.isfile(default):
+        raise StartupError(
+            f'no --params-file given and the shipped default {default_name} is not found; '
+            + shipped_files_text()
+        )
+    return (
+        list(argv) + ['--ros-args', '--params-file', default],
+        f'no --params-file given: using the shipped default {default}',
+    )
 
 
 def descriptor(spec: ParamSpec) -> ParameterDescriptor:

@@ -314,7 +314,9 @@ class PlantNode(Node):
     def on_exit(self) -> int:
         s = self.summary()
         self.get_logger().info('plant summary: ' + ', '.join(f'{k}={v}' for k, v in s.items()))
-        if self.lockstep and s['commands_received'] != s['controller_triggers']:
+        # only a finished run must balance: a stopped one may end between a command and its
+        # sample's lockstep/decided message
+        if self.lockstep and self.finished and s['commands_received'] != s['controller_triggers']:
             self.get_logger().error("commands received != controller's trigger count")
             return 1
         return 0

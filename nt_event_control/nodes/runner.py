@@ -1,39 +1,83 @@
 # SPDX-FileCopyrightText: 2026 nt_event_control maintainers
 # SPDX-License-Identifier: Apache-2.0
 
-"""The node runner: the one ``main`` of every executable (init, build, spin, exit)."""
+"""
+The node runner: the one ``main`` of every executable (init, build, spin, exit).
+
+Stopping.  SIGINT and SIGTERM only *request* a stop, however many arrive and whenever they
+arrive (while the node is built, inside an executor callback, during ``on_exit`` or
+``destroy_node``): the handler sets a flag and never raises.  The spin loop sees the flag
+within 0.1 s, the node's ``on_exit`` runs once (its summary line, the bridge's safe stop), then
+``destroy_node`` and ``rclpy`` shutdown; the exit status is ``on_exit``'s (0 unless the node
+reports an error).  A second signal therefore cannot abort a callback (which the executor would
+report as a failed callback, and which aborts the process) nor cut a safe stop short, as it did
+when ``ros2 launch`` without a terminal forwarded SIGINT to children that had already received
+it through their process group.  A node whose callback never returns is not stopped by signals
+at all: ``ros2 launch`` escalates to SIGKILL after its timeouts (SIGQUIT or SIGKILL by hand).
+"""
 
 from __future__ import annotations
 
+import signal
 import sys
 
+from .parameters import params_file_arguments
 from .parameters import StartupError
 
 
+DEFAULT_PARAMS_FILE = 'pmsm.yaml'
+
+
+class StopRequest:
+    """
+    SIGINT / SIGTERM as a flag: the handler records the signal and returns.
+
+    ``signals`` lists every signal received, in order (the runner logs how many arrived).
+    """
+
+    def __init__(self):
+        self.signals = []
+
+    def __call__(self, signum, frame) -> None:
+        self.signals.append(signum)
+
+    @property
+    def requested(self) -> bool:
+        return bool(self.signals)
+
+    def install(self) -> None:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, self)
+
+
 def run_node(factory, args=None) -> int:
-    """Run the standard main: init, build (StartupError -> one line, exit 2), spin, shutdown."""
-    import signal
+    """
+    Run the standard main of an executable and return its exit status.
+
+    Init (a missing ``--params-file`` -> one line, exit 2; none given -> the shipped default
+    ``factory.DEFAULT_PARAMS_FILE``, else ``pmsm.yaml``, said on stderr), build (StartupError ->
+    one line, exit 2), spin until the node is ``finished`` or a stop is requested, ``on_exit``,
+    destroy, shutdown.
+    """
+    stop = StopRequest()
+    stop.install()  # before anything slow: a signal from now on is a request, never an exception
 
     import rclpy
     from rclpy.executors import ExternalShutdownException
     from rclpy.signals import SignalHandlerOptions
 
-    # Our own handlers, so that the node can log its summary before the context goes away.
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-
-    state = {'spinning': False, 'stop': False}
-
-    def _interrupt(signum, frame):
-        # while spinning only a flag: raising here would land inside whatever callback runs (the
-        # executor then logs it as a failed callback); the loop below checks it every 0.1 s at
-        # most.
-        # A second signal raises anyway (a callback that never returns).
-        if not state['spinning'] or state['stop']:
-            raise KeyboardInterrupt
-        state['stop'] = True
-
-    signal.signal(signal.SIGINT, _interrupt)
-    signal.signal(signal.SIGTERM, _interrupt)
+    argv = list(sys.argv if args is None else args)
+    try:
+        argv, note = params_file_arguments(
+            argv, getattr(factory, 'DEFAULT_PARAMS_FILE', DEFAULT_PARAMS_FILE)
+        )
+    except StartupError as err:
+        print(f'error: {err}', file=sys.stderr, flush=True)
+        return 2
+    if note:
+        print(note, file=sys.stderr, flush=True)
+    # rclpy's own handlers would raise or shut the context down under the node's feet
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     try:
         try:
@@ -41,22 +85,25 @@ def run_node(factory, args=None) -> int:
         except StartupError as err:
             print(f'error: {err}', file=sys.stderr, flush=True)
             return 2
-        executor = make_executor()
-        executor.add_node(node)
-        state['spinning'] = True
-        try:
-            while rclpy.ok() and not getattr(node, 'finished', False) and not state['stop']:
-                executor.spin_once(timeout_sec=0.1)
-        except (KeyboardInterrupt, ExternalShutdownException):
-            pass
-        state['spinning'] = False
+        if not stop.requested:
+            executor = make_executor()
+            executor.add_node(node)
+            try:
+                while rclpy.ok() and not getattr(node, 'finished', False) and not stop.requested:
+                    executor.spin_once(timeout_sec=0.1)
+            except ExternalShutdownException:
+                pass
+            executor.shutdown()
+        if len(stop.signals) > 1:
+            node.get_logger().info(
+                f'{len(stop.signals)} stop signals received; stopped once (on the first)'
+            )
         on_exit = getattr(node, 'on_exit', None)
         return int(on_exit() or 0) if on_exit else 0
     finally:
         if node is not None:
             node.destroy_node()
-        if rclpy.ok():
-            rclpy.try_shutdown()
+        rclpy.try_shutdown()
 
 
 def make_executor(context=None):

@@ -4,9 +4,11 @@
 r"""
 The main job: the Sec. 6 PMSM scenario through the three nodes in one process, lockstep.
 
-    sim --ros-args --params-file config/pmsm.yaml [-p controller:m:=0.4]   (or)
-    python -m nt_event_control.nodes.sim_main --params-file config/pmsm.yaml \
-        [--out DIR] [--duration S]
+    sim [--params-file FILE] [--out DIR] [--duration S] [--ros-args -p controller:m:=0.4]
+    python -m nt_event_control.nodes.sim_main ...   (the same, from a source checkout)
+
+Without a parameters file it runs the shipped ``config/pmsm.yaml`` (installed:
+``$(ros2 pkg prefix --share nt_event_control)/config/pmsm.yaml``) and says so.
 
 Creates plant, observer and controller nodes plus an independent counter of
 ``u_q_command`` messages, spins them with one EventsExecutor until the plant has
@@ -28,6 +30,7 @@ from std_msgs.msg import Float64MultiArray
 
 from .contract import QOS_COMMAND
 from .contract import TOPIC_COMMAND
+from .parameters import params_file_arguments
 from .parameters import StartupError
 from .runner import make_executor
 from ..core.metrics import summarize
@@ -157,7 +160,10 @@ def main(argv=None) -> int:
         i = argv.index('--ros-args')
         argv, ros_args = argv[:i], argv[i:]
     ap = argparse.ArgumentParser(prog='sim', description=__doc__.split('\n\n')[0])
-    ap.add_argument('--params-file', help='shortcut for --ros-args --params-file FILE')
+    ap.add_argument(
+        '--params-file',
+        help='shortcut for --ros-args --params-file FILE (default: the shipped pmsm.yaml)',
+    )
     ap.add_argument('--out', default='out/sim', help='directory for plots and summary.json')
     ap.add_argument('--duration', type=float, help='override duration_s')
     ap.add_argument('--no-progress', action='store_true')
@@ -168,7 +174,14 @@ def main(argv=None) -> int:
         if not ros_args:
             ros_args = ['--ros-args']
         ros_args += ['-p', f'duration_s:={args.duration!r}']
-    rclpy.init(args=['sim'] + ros_args)
+    try:
+        sim_args, note = params_file_arguments(['sim'] + ros_args, 'pmsm.yaml')
+    except StartupError as err:
+        print(f'error: {err}', file=sys.stderr)
+        return 2
+    if note:
+        print(note, file=sys.stderr)
+    rclpy.init(args=sim_args)
     try:
         try:
             plant, observer, controller, counter_node, counter = build_nodes()

@@ -1,0 +1,64 @@
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
+
+"""
+What the package's launch files share: the params-file check and the shutdown rules.
+
+Imported by ``launch/*.launch.py`` only (it needs ``launch`` and ``launch_ros``, which a ROS 2
+install has and the PyPI wheels used for the tests here do not).
+"""
+
+import os
+
+from ament_index_python.packages import get_package_share_directory
+from launch.actions import EmitEvent
+from launch.actions import RegisterEventHandler
+from launch.event_handlers import OnProcessExit
+from launch.events import Shutdown
+from launch_ros.actions import Node
+
+
+PACKAGE = 'nt_event_control'
+
+
+def shipped_config(name: str) -> str:
+    """Return the installed path of a shipped parameters file."""
+    return os.path.join(get_package_share_directory(PACKAGE), 'config', name)
+
+
+def existing_params_file(path: str) -> str:
+    """
+    Return ``path`` if it is a file, else raise: the launch stops before starting anything.
+
+    launch_ros itself only warns about a missing file and starts the nodes without it.
+    """
+    if not os.path.isfile(path):
+        raise RuntimeError(
+            f'params_file {path!r} not found; the shipped files are in '
+            f'{os.path.dirname(shipped_config("pmsm.yaml"))}'
+        )
+    return path
+
+
+def shutdown_on_exit(action, reason: str, errors_only: bool) -> RegisterEventHandler:
+    """Shut the launch down when ``action`` exits (``errors_only``: with a status other than 0)."""
+
+    def on_exit(event, context):
+        if errors_only and event.returncode == 0:
+            return None
+        return [EmitEvent(event=Shutdown(reason=f'{reason} (exit status {event.returncode})'))]
+
+    return RegisterEventHandler(OnProcessExit(target_action=action, on_exit=on_exit))
+
+
+def loop_node(executable: str, namespace: str, parameters: list) -> Node:
+    """One node of the loop; its name is its executable's (= its params-file section)."""
+    return Node(
+        package=PACKAGE,
+        executable=executable,
+        name=executable,
+        namespace=namespace,
+        parameters=parameters,
+        output='screen',
+        emulate_tty=True,
+    )

@@ -1,0 +1,223 @@
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
+
+"""
+Stop signals: repeated SIGINT / SIGTERM never raise into a node and every node exits 0.
+
+``ros2 launch`` without a terminal forwards SIGINT to each child that may already have received
+it through its process group, so a node can get two (or more) stop signals in quick succession.
+The runner (``nodes/runner.py``) turns each into a stop request; these tests check that
+
+* with a probe node held inside one phase (being built, inside an executor callback, in
+  ``on_exit``, in ``destroy_node``), SIGINT+SIGINT or SIGTERM+SIGINT sent then raise nothing
+  there, every later phase still runs once, and the process exits 0 (in ``on_exit`` and
+  ``destroy_node`` these are the second and third signal: a first SIGINT started the stop);
+* the real observer, controller and plant processes, in a running loop, exit 0 with their
+  one summary line and no traceback on SIGINT+SIGINT (delivered one by one, and back to back),
+  SIGTERM+SIGINT, SIGTERM alone and three SIGINTs (a single SIGINT:
+  ``test_installed_processes.py``).
+
+Each signal is sent only after the previous one was delivered (``/proc/PID/status`` shows no
+pending signal; two identical signals still pending would merge into one), except in the
+``back_to_back`` cases, which send them without waiting, as a process group and a launcher do.
+The verdicts are exit status and output; no duration is judged.
+"""
+
+import os
+import queue
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+from conftest import ROOT
+from fault_helpers import Domain
+from fault_helpers import Witness
+import pytest
+
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+PROBE = os.path.join(HERE, 'stop_probe.py')
+PHASES = ('build', 'callback', 'on_exit', 'destroy')
+WAIT_S = 60.0  # how long a test waits for a process to reach a state before it fails (a hang)
+
+
+def wait_delivered(pid: int, sig: int) -> None:
+    """Wait until ``sig`` is no longer pending for ``pid`` (its handler has been entered)."""
+    bit = 1 << (sig - 1)
+    deadline = time.monotonic() + WAIT_S
+    while time.monotonic() < deadline:
+        try:
+            with open(f'/proc/{pid}/status') as fh:
+                fields = dict(line.split(':', 1) for line in fh if ':' in line)
+        except FileNotFoundError:
+            return  # already gone
+        pending = int(fields['ShdPnd'], 16) | int(fields['SigPnd'], 16)
+        if not pending & bit:
+            return
+        time.sleep(0.005)
+    pytest.fail(f'signal {sig} still pending for pid {pid} after {WAIT_S} s')
+
+
+def send(proc, signals, back_to_back=False) -> None:
+    for sig in signals:
+        proc.send_signal(sig)
+        if not back_to_back:
+            wait_delivered(proc.pid, sig)
+
+
+class Lines:
+    """The probe's stdout, read by a thread, so that waiting for a line can time out."""
+
+    def __init__(self, stream):
+        self.seen = []
+        self._queue = queue.Queue()
+        threading.Thread(target=self._read, args=(stream,), daemon=True).start()
+
+    def _read(self, stream) -> None:
+        for line in stream:
+            self._queue.put(line)
+        self._queue.put(None)
+
+    def until(self, marker: str) -> None:
+        """Wait for the line ``marker``; fail if the probe ends or WAIT_S passes first."""
+        deadline = time.monotonic() + WAIT_S
+        while True:
+            try:
+                line = self._queue.get(timeout=max(0.0, deadline - time.monotonic()))
+            except queue.Empty:
+                pytest.fail(f'no {marker!r} within {WAIT_S} s:\n' + self.text())
+            if line is None:
+                pytest.fail(f'probe ended before {marker!r}:\n' + self.text())
+            self.seen.append(line)
+            if line.strip() == marker:
+                return
+
+    def rest(self) -> str:
+        """Everything up to the end of the stream."""
+        while True:
+            line = self._queue.get(timeout=WAIT_S)
+            if line is None:
+                return self.text()
+            self.seen.append(line)
+
+    def text(self) -> str:
+        return ''.join(self.seen)
+
+
+SEQUENCES = {
+    'SIGINT+SIGINT': (signal.SIGINT, signal.SIGINT),
+    'SIGTERM+SIGINT': (signal.SIGTERM, signal.SIGINT),
+}
+
+
+@pytest.mark.parametrize('where', PHASES)
+@pytest.mark.parametrize('sequence', list(SEQUENCES))
+def test_signals_in_any_phase_raise_nothing_and_every_later_phase_runs_once(where, sequence):
+    env = dict(os.environ, PYTHONUNBUFFERED='1', ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    proc = subprocess.Popen(
+        [sys.executable, PROBE, where],
+        cwd=ROOT,
+        env=env,
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    lines = Lines(proc.stdout)
+    try:
+        if where in ('on_exit', 'destroy'):
+            lines.until('callback: done')  # spinning; a first SIGINT starts the stop
+            send(proc, [signal.SIGINT])
+        lines.until(f'{where}: blocked')
+        send(proc, SEQUENCES[sequence])
+        proc.stdin.write('go\n')
+        proc.stdin.flush()
+        proc.wait(timeout=WAIT_S)
+        text = lines.rest()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, f'exit {proc.returncode}:\n{text}'
+    assert 'interrupted' not in text and 'Traceback' not in text, text
+    assert f'{where}: done' in text
+    # the stop is requested, not forced: every phase after the blocked one runs, once
+    after = PHASES[PHASES.index(where) + 1 :]
+    for name in after:
+        if name == 'callback':
+            continue  # stopped while being built: it never spins, so no callback runs
+        assert text.count(f'{name}: done') == 1, text
+    assert text.count('stop_probe summary:') == 1, text
+    if where == 'build':
+        assert 'ticks=0' in text and 'callback:' not in text
+
+
+# ---- the real nodes in a running loop -----------------------------------------------------------
+
+LOOP = {'duration_s': 100.0}  # never finishes during the test: it is stopped by the signals
+PACED = {'time_mode': 'paced', 'real_time_factor': 0.05}
+# (signals, back to back, time mode): lockstep is the launch default, where a stop can fall
+# between a command and its sample's lockstep/decided message
+NODE_CASES = {
+    'SIGINT+SIGINT back to back': ((signal.SIGINT, signal.SIGINT), True, {}),
+    'SIGINT+SIGINT back to back, paced': ((signal.SIGINT, signal.SIGINT), True, PACED),
+    'SIGINT+SIGINT': ((signal.SIGINT, signal.SIGINT), False, {}),
+    'SIGTERM+SIGINT': ((signal.SIGTERM, signal.SIGINT), False, {}),
+    'SIGTERM': ((signal.SIGTERM,), False, {}),
+    'SIGINT x3': ((signal.SIGINT,) * 3, False, {}),
+}
+
+
+def start_node(name: str, dom: Domain, workdir) -> subprocess.Popen:
+    env = dict(
+        os.environ,
+        ROS_DOMAIN_ID=str(dom.domain_id),
+        ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+        ROS_LOG_DIR=os.path.join(str(workdir), 'ros_log'),
+        PYTHONUNBUFFERED='1',
+    )
+    module = f'nt_event_control.nodes.{name}_node'
+    err = open(os.path.join(str(workdir), f'{name}.log'), 'wb')
+    with err:
+        return subprocess.Popen(
+            [sys.executable, '-m', module] + dom.args,
+            cwd=ROOT,
+            env=env,
+            stdout=err,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+        )
+
+
+@pytest.mark.parametrize('case', list(NODE_CASES))
+def test_loop_nodes_exit_0_with_their_summary_on_repeated_stop_signals(case, tmp_path):
+    signals, back_to_back, mode = NODE_CASES[case]
+    dom = Domain(dict(LOOP, **mode))
+    witness = Witness(dom)
+    procs = {}
+    try:
+        for name in ('observer', 'controller', 'plant'):
+            procs[name] = start_node(name, dom, tmp_path)
+        # running: samples flow and the controller has sent commands (the loop is closed)
+        assert dom.spin_until(
+            lambda: len(witness.applied) > 100 and len(witness.commands) > 0, timeout=WAIT_S
+        ), 'the loop did not start'
+        for proc in procs.values():  # the same sequence to each, as a launcher does
+            send(proc, signals, back_to_back)
+        for proc in procs.values():
+            proc.wait(timeout=WAIT_S)
+    finally:
+        for proc in procs.values():
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+        dom.close()
+    for name, proc in procs.items():
+        with open(tmp_path / f'{name}.log', errors='replace') as fh:
+            text = fh.read()
+        assert proc.returncode == 0, f'{name} exited {proc.returncode} on {case}:\n{text}'
+        assert text.count(f'{name} summary:') == 1, f'{name}: no single summary line:\n{text}'
+        for bad in ('Traceback', 'KeyboardInterrupt', 'Exception', 'FATAL'):
+            assert bad not in text, f'{name} on {case}:\n{text}'
