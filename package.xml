@@ -4,7 +4,7 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>nt_event_control</name>
-  <version>0.1.0</version>
+  <version>0.2.0</version>
   <description>Event-based control: a ROS-free numerical core plus rclpy nodes (plant, observer, controller, simulation driver) and offline tools.</description>
   <maintainer email="maintainers@nt-event-control.invalid">nt_event_control maintainers</maintainer>
   <license>Apache-2.0</license>
@@ -24,9 +24,12 @@
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
+  <exec_depend>ros2launch</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
+  <test_depend>python3-coverage</test_depend>
+  <test_depend>python3-lxml</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -3,16 +3,22 @@
 
 from glob import glob
 import os
+import xml.etree.ElementTree as ET
 
 from setuptools import find_packages
 from setuptools import setup
 
 
 package_name = 'nt_event_control'
+# the one source of the version: package.xml (CHANGELOG.rst's newest entry must match it)
+version = ET.parse(
+    os.path.join(os.path.dirname(os.path.abspath(__file__)), 'package.xml')
+).findtext('version')
+test_requires = ['pytest', 'hypothesis', 'coverage', 'lxml', 'PyYAML']
 
 setup(
     name=package_name,
-    version='0.1.0',
+    version=version,
     packages=find_packages(exclude=['test']),
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
@@ -25,6 +31,10 @@ setup(
             os.path.join('share', package_name, 'launch'),
             sorted(glob(os.path.join('launch', '*.py'))),
         ),
+        (
+            os.path.join('share', package_name, 'security'),
+            sorted(glob(os.path.join('security', '*.xml'))),
+        ),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
@@ -33,7 +43,9 @@ setup(
     description='Event-based control: rclpy nodes (plant, observer, '
     'controller, sim) around a ROS-free numerical core.',
     license='Apache-2.0',
-    tests_require=['pytest'],
+    # tests_require is ignored by setuptools >= 72; colcon test and pip read extras_require
+    tests_require=test_requires,
+    extras_require={'test': test_requires},
     entry_points={
         'console_scripts': [
             'plant = nt_event_control.nodes.plant_node:main',

@@ -52,13 +52,19 @@ def shutdown_on_exit(action, reason: str, errors_only: bool) -> RegisterEventHan
 
 
 def loop_node(executable: str, namespace: str, parameters: list) -> Node:
-    """One node of the loop; its name is its executable's (= its params-file section)."""
+    """
+    One node of the loop; its name is its executable's (= its params-file section).
+
+    Its SROS2 enclave is ``/nt_event_control/<executable>`` (security/nt_event_control.policy.xml);
+    rcl uses it only when ROS_SECURITY_ENABLE=true.
+    """
     return Node(
         package=PACKAGE,
         executable=executable,
         name=executable,
         namespace=namespace,
         parameters=parameters,
+        ros_arguments=['--enclave', f'/{PACKAGE}/{executable}'],
         output='screen',
         emulate_tty=True,
     )

@@ -5,11 +5,15 @@
 #   1. scripts/setup_env.sh            (create/refresh .venv, idempotent)
 #   2. colcon build of this package    into .colcon/{build,install,log}
 #      and a check of what got installed
-#   3. pytest on test/                 (extra arguments are passed to pytest)
+#   3. pytest on test/                 (extra arguments are passed to pytest), with line
+#      coverage of the package measured in every process, subprocesses included
+#   4. the coverage report per module; on a full run (no pytest arguments) the run fails when
+#      the total is below the floor (.coveragerc, fail_under)
 #
 # Usage: scripts/run_tests.sh [pytest args...]
 # Environment:
 #   NT_SKIP_COLCON=1   skip step 2 (quicker local iteration on the tests)
+#   NT_COVERAGE=0      do not measure coverage (steps 3-4 without it)
 set -euo pipefail
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -89,6 +93,15 @@ if [[ "${NT_SKIP_COLCON:-0}" != "1" ]]; then
     export NT_INSTALL_PREFIX="$ROOT/.colcon/install"
 fi
 
+COV_DIR="$ROOT/.coverage_data"
+if [[ "${NT_COVERAGE:-1}" != "0" ]]; then
+    # coverage's .pth hook starts measuring in every venv python that sees these variables
+    rm -rf "$COV_DIR"
+    mkdir -p "$COV_DIR"
+    export COVERAGE_PROCESS_START="$ROOT/.coveragerc"
+    export COVERAGE_FILE="$COV_DIR/.coverage"
+fi
+
 log "pytest test/"
 set +e
 # test/ unless the arguments name test paths themselves (options like -k still default to test/)
@@ -99,6 +112,26 @@ done
 "$VENV/bin/python" -m pytest -q "${targets[@]}" "$@"
 rc=$?
 set -e
+if [[ "${NT_COVERAGE:-1}" != "0" ]]; then
+    unset COVERAGE_PROCESS_START
+    "$VENV/bin/python" -m coverage combine --quiet --keep --data-file="$COV_DIR/.coverage" "$COV_DIR"
+    floor=()
+    if (($# == 0)); then
+        log "line coverage over the whole suite (floor from .coveragerc)"
+    else
+        log "line coverage of this partial run (the floor applies to the full suite only)"
+        floor=(--fail-under=0)
+    fi
+    set +e
+    "$VENV/bin/python" -m coverage report --data-file="$COV_DIR/.coverage" "${floor[@]}"
+    cov_rc=$?
+    set -e
+    if ((rc == 0 && cov_rc == 2)); then
+        die "line coverage is below the floor (fail_under in .coveragerc)"
+    elif ((cov_rc != 0 && cov_rc != 2)); then
+        die "coverage report failed (exit $cov_rc)"
+    fi
+fi
 case "$rc" in
     0) ;;
     5) die "pytest collected no tests (exit 5): CI must not pass without tests" ;;

@@ -27,6 +27,38 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 
+# The liveliness tests judge time (safe output within the lease), so their processes run at a
+# raised priority, as a control loop is deployed: at nice 0 on a machine loaded with busy loops
+# (and other jobs), their DDS and executor threads waited past the 0.5 s lease and a live
+# controller was taken for a lost one.  Root (CI here) may raise it; otherwise it stays as is.
+LOOP_NICE = -10
+
+
+def raise_priority() -> int:
+    """
+    Set this thread's nice value to LOOP_NICE if allowed; return the old value.
+
+    Linux keeps nice per thread: threads created afterwards (DDS, executor) inherit it.
+    """
+    old = os.getpriority(os.PRIO_PROCESS, 0)
+    try:
+        os.setpriority(os.PRIO_PROCESS, 0, LOOP_NICE)
+    except PermissionError:
+        pass
+    return old
+
+
+def restore_priority(old: int) -> None:
+    os.setpriority(os.PRIO_PROCESS, 0, old)
+
+
+def _child_priority() -> None:
+    try:
+        os.nice(LOOP_NICE - os.nice(0))
+    except PermissionError:
+        pass
+
+
 def private_domain() -> int:
     """Return a domain id of its own: ros_helpers uses 1-99, the installed-process test 100-200."""
     return random.randint(201, 232)
@@ -115,10 +147,13 @@ class ControllerProcess:
     ``python -m nt_event_control.nodes.controller_node`` from the repository root, on the domain.
 
     ``udp_only``: Fast DDS without its shared-memory transport, so that a SIGKILL leaves no
-    segments behind in /dev/shm (liveliness works the same over UDP loopback).
+    segments behind in /dev/shm (liveliness works the same over UDP loopback).  ``nice``: run it
+    at LOOP_NICE.
     """
 
-    def __init__(self, domain: Domain, workdir, name='controller', udp_only=False, script=None):
+    def __init__(
+        self, domain: Domain, workdir, name='controller', udp_only=False, script=None, nice=False
+    ):
         env = dict(os.environ)
         env.update(
             {
@@ -141,6 +176,7 @@ class ControllerProcess:
                 stdout=err,
                 stderr=subprocess.STDOUT,
                 stdin=subprocess.DEVNULL,
+                preexec_fn=_child_priority if nice else None,
             )
         self.pid = self.popen.pid
 

@@ -41,6 +41,8 @@ def phase(name: str) -> None:
 
 
 class ProbeNode(Node):
+    """A node whose phases report themselves (see :func:`phase`)."""
+
     def __init__(self):
         super().__init__('stop_probe')
         phase('build')

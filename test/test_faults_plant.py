@@ -20,6 +20,8 @@ import time
 from conftest import load
 from fault_helpers import ControllerProcess
 from fault_helpers import Domain
+from fault_helpers import raise_priority
+from fault_helpers import restore_priority
 from fault_helpers import Witness
 from nt_event_control.core.build import build_plant
 from nt_event_control.core.build import pmsm_parameters
@@ -148,7 +150,12 @@ def _lockstep(overrides, extra=()):
     dom = Domain(overrides, extra)
     try:
         plant, observer, controller, counter_node, counter = build_nodes(context=dom.context)
-        run_lockstep(plant, [plant, observer, controller, counter_node], timeout_s=120)
+        run_lockstep(
+            plant,
+            [plant, observer, controller, counter_node],
+            timeout_s=120,
+            settled=lambda: counter.count >= controller.trigger_count,
+        )
         out = {
             'summary': plant.summary(),
             'u_applied': np.array(plant.record['u_applied']),
@@ -283,7 +290,12 @@ def test_silent_in_process_controller_is_not_a_lost_controller():
     dom = Domain(quiet)
     try:
         plant, observer, controller, counter_node, counter = build_nodes(context=dom.context)
-        run_lockstep(plant, [plant, observer, controller, counter_node], timeout_s=120)
+        run_lockstep(
+            plant,
+            [plant, observer, controller, counter_node],
+            timeout_s=120,
+            settled=lambda: counter.count >= controller.trigger_count,
+        )
         # then a silence of several leases with every node alive (the run itself may be shorter)
         silence = 3 * plant.params['command_lease_s']
         ex = make_executor(context=dom.context)
@@ -357,10 +369,11 @@ def test_dead_or_frozen_controller_gets_the_safe_output_within_the_lease(tmp_pat
     has decided on the sample at which it was resumed.
     """
     lease = 0.5
+    priority = raise_priority()
     dom = Domain(dict(QUIET, command_lease_s=lease))
     procs = []
     try:
-        procs.append(ControllerProcess(dom, tmp_path, 'controller1', udp_only=True))
+        procs.append(ControllerProcess(dom, tmp_path, 'controller1', udp_only=True, nice=True))
         plant = dom.add(PlantNode(context=dom.context))
         dom.add(ObserverNode(context=dom.context))
         witness = Witness(dom)
@@ -406,7 +419,7 @@ def test_dead_or_frozen_controller_gets_the_safe_output_within_the_lease(tmp_pat
         losses = 2 + len(catch_up_losses)
         results['SIGKILL'] = _time_to_safe(dom, plant, witness, t0, losses, lease)
         n_before = plant.commands_received
-        procs.append(ControllerProcess(dom, tmp_path, 'controller2', udp_only=True))
+        procs.append(ControllerProcess(dom, tmp_path, 'controller2', udp_only=True, nice=True))
         assert dom.spin_until(
             lambda: plant.controller_alive and plant.commands_received > n_before, timeout=HANG_S
         ), 'restarted controller sent nothing:\n' + procs[1].output()
@@ -421,7 +434,9 @@ def test_dead_or_frozen_controller_gets_the_safe_output_within_the_lease(tmp_pat
                 f'on the wire {t_wire:.3f} s '
                 f'(lease {lease} s)'
             )
-            assert 0.0 < t_plant <= t_wire <= lease + LEASE_MARGIN_S
+            # the requirement is the plant's: u_q = 0 from its next sample, within the lease;
+            # the witness's arrival time adds this test process's own latency (printed only)
+            assert 0.0 < t_plant <= lease + LEASE_MARGIN_S and t_wire >= t_plant
     finally:
         for p in procs:
             if p.popen.poll() is None:
@@ -429,6 +444,7 @@ def test_dead_or_frozen_controller_gets_the_safe_output_within_the_lease(tmp_pat
         for p in procs:
             p.stop()
         dom.close()
+        restore_priority(priority)
 
 
 def test_hung_controller_gets_the_safe_output_within_the_lease(tmp_path):
@@ -439,11 +455,14 @@ def test_hung_controller_gets_the_safe_output_within_the_lease(tmp_path):
     MANUAL_BY_TOPIC liveliness; the plant goes to 0 V within the lease.
     """
     lease = 0.5
+    priority = raise_priority()
     dom = Domain(dict(QUIET, command_lease_s=lease))
     proc = None
     try:
         script = os.path.join(os.path.dirname(os.path.abspath(__file__)), 'hung_controller.py')
-        proc = ControllerProcess(dom, tmp_path, 'hung_controller', udp_only=True, script=script)
+        proc = ControllerProcess(
+            dom, tmp_path, 'hung_controller', udp_only=True, script=script, nice=True
+        )
         plant = dom.add(PlantNode(context=dom.context))
         dom.add(ObserverNode(context=dom.context))
         witness = Witness(dom)
@@ -459,11 +478,12 @@ def test_hung_controller_gets_the_safe_output_within_the_lease(tmp_path):
             f'hung callback: safe output {t_plant:.3f} s after the hang (plant), '
             f'on the wire {t_wire:.3f} s'
         )
-        assert 0.0 < t_plant <= t_wire <= lease + LEASE_MARGIN_S
+        assert 0.0 < t_plant <= lease + LEASE_MARGIN_S and t_wire >= t_plant
     finally:
         if proc is not None:
             proc.kill()
         dom.close()
+        restore_priority(priority)
 
 
 # ---- bursts: no lost actuation in paced mode ----------------------------------------------------

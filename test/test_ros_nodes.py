@@ -28,7 +28,12 @@ def lockstep_run():
     with RosContext(SHORT) as ctx:
         plant, observer, controller, counter_node, counter = build_nodes(context=ctx)
         assert type(make_executor(context=ctx)).__name__ == 'EventsExecutor'
-        run_lockstep(plant, [plant, observer, controller, counter_node], timeout_s=240)
+        run_lockstep(
+            plant,
+            [plant, observer, controller, counter_node],
+            timeout_s=240,
+            settled=lambda: counter.count >= controller.trigger_count,
+        )
         result = {
             'decisions': list(controller.decisions),
             'triggers': controller.trigger_count,
@@ -163,7 +168,15 @@ def test_wrong_type_in_params_file_names_the_parameter(tmp_path):
 def test_paced_mode_runs_and_reports_lag():
     with RosContext({'duration_s': 0.05, 'time_mode': 'paced', 'real_time_factor': 0.05}) as ctx:
         plant, observer, controller, counter_node, counter = build_nodes(context=ctx)
-        run_lockstep(plant, [plant, observer, controller, counter_node], timeout_s=120)
+        # paced: the controller may still be deciding on the last samples when the plant ends
+        run_lockstep(
+            plant,
+            [plant, observer, controller, counter_node],
+            timeout_s=120,
+            settled=lambda: (
+                controller.last_k >= plant.k and counter.count >= controller.trigger_count
+            ),
+        )
         s = plant.summary()
         assert s['samples'] == 1001 and s['time_mode'] == 'paced'
         assert 'controller_lag_samples_max' in s and s['controller_lag_samples_max'] >= 0

@@ -144,7 +144,7 @@ def test_signals_in_any_phase_raise_nothing_and_every_later_phase_runs_once(wher
     assert 'interrupted' not in text and 'Traceback' not in text, text
     assert f'{where}: done' in text
     # the stop is requested, not forced: every phase after the blocked one runs, once
-    after = PHASES[PHASES.index(where) + 1 :]
+    after = [name for i, name in enumerate(PHASES) if i > PHASES.index(where)]
     for name in after:
         if name == 'callback':
             continue  # stopped while being built: it never spins, so no callback runs

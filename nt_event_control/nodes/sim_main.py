@@ -66,8 +66,14 @@ def build_nodes(ros_args=None, context=None):
     return plant, observer, controller, counter_node, counter
 
 
-def run_lockstep(plant, nodes, progress=None, timeout_s=None):
-    """Spin until the plant finishes; returns wall seconds from the first sample to the last."""
+def run_lockstep(plant, nodes, progress=None, timeout_s=None, settled=None, settle_timeout_s=10.0):
+    """
+    Spin until the plant finishes; returns wall seconds from the first sample to the last.
+
+    ``settled`` (optional): after the last sample, go on spinning until it returns True (at most
+    ``settle_timeout_s``), e.g. until an independent counter has taken the last command, so that
+    counts are compared after the messages have arrived, however long that takes.
+    """
     ex = make_executor(context=plant.context)
     for n in nodes:
         ex.add_node(n)
@@ -87,9 +93,8 @@ def run_lockstep(plant, nodes, progress=None, timeout_s=None):
                     f'lockstep run did not finish in {timeout_s} s (plant at sample {plant.k})'
                 )
         t_last = time.perf_counter()
-        # let the last messages drain to the counter
-        end = time.perf_counter() + 0.5
-        while time.perf_counter() < end:
+        end = t_last + settle_timeout_s
+        while settled is not None and not settled() and time.perf_counter() < end:
             ex.spin_once(timeout_sec=0.05)
     finally:
         ex.shutdown()
@@ -201,7 +206,10 @@ def main(argv=None) -> int:
                 desc='lockstep',
             )
         wall = run_lockstep(
-            plant, [plant, observer, controller, counter_node], bar.update if bar else None
+            plant,
+            [plant, observer, controller, counter_node],
+            bar.update if bar else None,
+            settled=lambda: counter.count >= controller.trigger_count,
         )
         if bar:
             bar.close()

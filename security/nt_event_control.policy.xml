@@ -1,0 +1,274 @@
+<?xml version="1.0" encoding="UTF-8"?>
+<!-- SPDX-FileCopyrightText: 2026 nt_event_control maintainers -->
+<!-- SPDX-License-Identifier: Apache-2.0 -->
+<!--
+  SROS2 access-control policy of nt_event_control (schema: sros2/policy/schemas/policy.xsd,
+  version 0.2.0).  One enclave per process:
+
+    /nt_event_control/plant       simulated PMSM (executable plant)
+    /nt_event_control/observer    disturbance observer
+    /nt_event_control/controller  controller (trigger, control law)
+    /nt_event_control/bridge      SimpleFOC hardware bridge (in place of plant)
+    /nt_event_control/sim         the one-process main job (executable sim)
+    /nt_event_control/operator    a person or tool that sets the speed reference and watches
+
+  Who may publish what: only the controller publishes u_q_command (and lockstep/decided); only
+  plant and bridge publish joint_states (and the plant /clock); only the observer publishes
+  disturbance_estimates.  Every other node only subscribes.  Topic names are relative, as the
+  nodes create them: for a namespaced loop (namespace:=motor1) set ns="/motor1" on each profile.
+
+  Entries marked PROVISIONAL are topics that open issues add (their names may still change
+  there; test/test_security.py does not require a running node to create them):
+    speed_reference     the speed reference input of the controller (std_msgs/Float64, rpm)
+    ~/controller_state  the controller's state (trigger count, last command, ...)
+    /diagnostics        diagnostic_msgs/DiagnosticArray from every node
+  Each node also has the standard node interfaces: it publishes rosout and /parameter_events
+  and serves its parameter services and ~/get_type_description; observer and controller
+  (use_sim_time in the launch file) read /clock.
+
+  The README's "Security (SROS2)" section gives the ros2 security commands that make a keystore,
+  the enclaves and their permissions from this file (installed in share/nt_event_control/security).
+-->
+<policy version="0.2.0">
+  <enclaves>
+    <enclave path="/nt_event_control/plant">
+      <profiles>
+        <profile ns="/" node="plant">
+          <topics publish="ALLOW">
+            <topic>joint_states</topic>
+            <topic>/clock</topic>
+            <topic>rosout</topic>
+            <topic>/diagnostics</topic> <!-- PROVISIONAL -->
+          </topics>
+          <topics subscribe="ALLOW">
+            <topic>u_q_command</topic>
+            <topic>lockstep/decided</topic>
+          </topics>
+          <topics publish="ALLOW">
+            <topic>/parameter_events</topic>
+          </topics>
+          <services reply="ALLOW">
+            <service>~/describe_parameters</service>
+            <service>~/get_parameter_types</service>
+            <service>~/get_parameters</service>
+            <service>~/get_type_description</service>
+            <service>~/list_parameters</service>
+            <service>~/set_parameters</service>
+            <service>~/set_parameters_atomically</service>
+          </services>
+        </profile>
+      </profiles>
+    </enclave>
+    <enclave path="/nt_event_control/observer">
+      <profiles>
+        <profile ns="/" node="observer">
+          <topics publish="ALLOW">
+            <topic>disturbance_estimates</topic>
+            <topic>rosout</topic>
+            <topic>/diagnostics</topic> <!-- PROVISIONAL -->
+          </topics>
+          <topics subscribe="ALLOW">
+            <topic>joint_states</topic>
+            <topic>/clock</topic>
+          </topics>
+          <topics publish="ALLOW">
+            <topic>/parameter_events</topic>
+          </topics>
+          <services reply="ALLOW">
+            <service>~/describe_parameters</service>
+            <service>~/get_parameter_types</service>
+            <service>~/get_parameters</service>
+            <service>~/get_type_description</service>
+            <service>~/list_parameters</service>
+            <service>~/set_parameters</service>
+            <service>~/set_parameters_atomically</service>
+          </services>
+        </profile>
+      </profiles>
+    </enclave>
+    <enclave path="/nt_event_control/controller">
+      <profiles>
+        <profile ns="/" node="controller">
+          <topics publish="ALLOW">
+            <topic>u_q_command</topic>
+            <topic>lockstep/decided</topic>
+            <topic>rosout</topic>
+            <topic>~/controller_state</topic> <!-- PROVISIONAL -->
+            <topic>/diagnostics</topic> <!-- PROVISIONAL -->
+          </topics>
+          <topics subscribe="ALLOW">
+            <topic>joint_states</topic>
+            <topic>disturbance_estimates</topic>
+            <topic>/clock</topic>
+            <topic>speed_reference</topic> <!-- PROVISIONAL -->
+          </topics>
+          <topics publish="ALLOW">
+            <topic>/parameter_events</topic>
+          </topics>
+          <services reply="ALLOW">
+            <service>~/describe_parameters</service>
+            <service>~/get_parameter_types</service>
+            <service>~/get_parameters</service>
+            <service>~/get_type_description</service>
+            <service>~/list_parameters</service>
+            <service>~/set_parameters</service>
+            <service>~/set_parameters_atomically</service>
+          </services>
+        </profile>
+      </profiles>
+    </enclave>
+    <enclave path="/nt_event_control/bridge">
+      <profiles>
+        <profile ns="/" node="bridge">
+          <topics publish="ALLOW">
+            <topic>joint_states</topic>
+            <topic>rosout</topic>
+            <topic>/diagnostics</topic> <!-- PROVISIONAL -->
+          </topics>
+          <topics subscribe="ALLOW">
+            <topic>u_q_command</topic>
+          </topics>
+          <topics publish="ALLOW">
+            <topic>/parameter_events</topic>
+          </topics>
+          <services reply="ALLOW">
+            <service>~/describe_parameters</service>
+            <service>~/get_parameter_types</service>
+            <service>~/get_parameters</service>
+            <service>~/get_type_description</service>
+            <service>~/list_parameters</service>
+            <service>~/set_parameters</service>
+            <service>~/set_parameters_atomically</service>
+          </services>
+        </profile>
+      </profiles>
+    </enclave>
+    <enclave path="/nt_event_control/sim">
+      <!-- one process, one DDS participant: its permissions are the union of these profiles -->
+      <profiles>
+        <profile ns="/" node="plant">
+          <topics publish="ALLOW">
+            <topic>joint_states</topic>
+            <topic>/clock</topic>
+            <topic>rosout</topic>
+          </topics>
+          <topics subscribe="ALLOW">
+            <topic>u_q_command</topic>
+            <topic>lockstep/decided</topic>
+          </topics>
+          <topics publish="ALLOW">
+            <topic>/parameter_events</topic>
+          </topics>
+          <services reply="ALLOW">
+            <service>~/describe_parameters</service>
+            <service>~/get_parameter_types</service>
+            <service>~/get_parameters</service>
+            <service>~/get_type_description</service>
+            <service>~/list_parameters</service>
+            <service>~/set_parameters</service>
+            <service>~/set_parameters_atomically</service>
+          </services>
+        </profile>
+        <profile ns="/" node="observer">
+          <topics publish="ALLOW">
+            <topic>disturbance_estimates</topic>
+            <topic>rosout</topic>
+          </topics>
+          <topics subscribe="ALLOW">
+            <topic>joint_states</topic>
+          </topics>
+          <topics publish="ALLOW">
+            <topic>/parameter_events</topic>
+          </topics>
+          <services reply="ALLOW">
+            <service>~/describe_parameters</service>
+            <service>~/get_parameter_types</service>
+            <service>~/get_parameters</service>
+            <service>~/get_type_description</service>
+            <service>~/list_parameters</service>
+            <service>~/set_parameters</service>
+            <service>~/set_parameters_atomically</service>
+          </services>
+        </profile>
+        <profile ns="/" node="controller">
+          <topics publish="ALLOW">
+            <topic>u_q_command</topic>
+            <topic>lockstep/decided</topic>
+            <topic>rosout</topic>
+            <topic>~/controller_state</topic> <!-- PROVISIONAL -->
+          </topics>
+          <topics subscribe="ALLOW">
+            <topic>joint_states</topic>
+            <topic>disturbance_estimates</topic>
+            <topic>speed_reference</topic> <!-- PROVISIONAL -->
+          </topics>
+          <topics publish="ALLOW">
+            <topic>/parameter_events</topic>
+          </topics>
+          <services reply="ALLOW">
+            <service>~/describe_parameters</service>
+            <service>~/get_parameter_types</service>
+            <service>~/get_parameters</service>
+            <service>~/get_type_description</service>
+            <service>~/list_parameters</service>
+            <service>~/set_parameters</service>
+            <service>~/set_parameters_atomically</service>
+          </services>
+        </profile>
+        <profile ns="/" node="command_counter">
+          <topics publish="ALLOW">
+            <topic>rosout</topic>
+          </topics>
+          <topics subscribe="ALLOW">
+            <topic>u_q_command</topic>
+          </topics>
+          <topics publish="ALLOW">
+            <topic>/parameter_events</topic>
+          </topics>
+          <services reply="ALLOW">
+            <service>~/describe_parameters</service>
+            <service>~/get_parameter_types</service>
+            <service>~/get_parameters</service>
+            <service>~/get_type_description</service>
+            <service>~/list_parameters</service>
+            <service>~/set_parameters</service>
+            <service>~/set_parameters_atomically</service>
+          </services>
+        </profile>
+      </profiles>
+    </enclave>
+    <enclave path="/nt_event_control/operator">
+      <!-- a tool that sets the speed reference and watches the loop: it may not actuate -->
+      <profiles>
+        <profile ns="/" node="operator">
+          <topics publish="ALLOW">
+            <topic>speed_reference</topic> <!-- PROVISIONAL -->
+            <topic>rosout</topic>
+          </topics>
+          <topics subscribe="ALLOW">
+            <topic>joint_states</topic>
+            <topic>disturbance_estimates</topic>
+            <topic>u_q_command</topic>
+            <topic>lockstep/decided</topic>
+            <topic>/clock</topic>
+            <topic>/controller/controller_state</topic> <!-- PROVISIONAL -->
+            <topic>/diagnostics</topic> <!-- PROVISIONAL -->
+          </topics>
+          <topics publish="ALLOW" subscribe="ALLOW">
+            <topic>/parameter_events</topic>
+          </topics>
+          <services request="ALLOW">
+            <service>/controller/describe_parameters</service>
+            <service>/controller/get_parameters</service>
+            <service>/controller/list_parameters</service>
+            <service>/controller/set_parameters</service>
+            <service>/observer/describe_parameters</service>
+            <service>/observer/get_parameters</service>
+            <service>/observer/list_parameters</service>
+            <service>/observer/set_parameters</service>
+          </services>
+        </profile>
+      </profiles>
+    </enclave>
+  </enclaves>
+</policy>
