@@ -14,8 +14,9 @@ run: launch, launch_ros, ros2cli, ros2launch, ros2pkg built from their jazzy bra
   down, instead of leaving the plant waiting;
 * a run that ends (the plant finishes) stops observer and controller, each logs its summary
   and every process exits 0;
-* a stop signal sent to the whole process group *and* to ``ros2 launch`` (each node then gets
-  SIGINT twice: what ``timeout -s INT`` or a service manager does) stops every node cleanly.
+* two stop signals to each node (SIGINT to the whole process group, what ``timeout -s INT``
+  does, or SIGTERM to each node, then SIGINT to ``ros2 launch``, which forwards it) stop every
+  node once, with its summary and exit status 0.
 
 Verdicts are exit statuses and log lines; the timeouts only catch a hang.
 """
@@ -128,8 +129,21 @@ def test_a_finished_run_stops_every_node_with_its_summary(tmp_path):
     assert finished < out.index("sending signal 'SIGINT' to process[observer"), out
 
 
-@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
-def test_a_stop_signal_to_the_process_group_and_to_launch_stops_every_node_once(tmp_path, sig):
+def children(pid: int) -> list:
+    with open(f'/proc/{pid}/task/{pid}/children') as fh:
+        return [int(p) for p in fh.read().split()]
+
+
+@pytest.mark.parametrize('to_nodes', ['SIGINT to the group', 'SIGTERM to each node'])
+def test_a_repeated_stop_signal_stops_every_node_once_with_its_summary(tmp_path, to_nodes):
+    """
+    Stop a running launch with two stop signals to each node.
+
+    SIGINT to the process group (every node and ros2 launch), or SIGTERM to each node (a
+    supervisor), and then SIGINT to ros2 launch, which forwards SIGINT to each node once more.
+    (SIGTERM to ros2 launch itself makes launch exit at once and orphan its nodes, by design of
+    launch, so it is not what a supervisor should send to launch.)
+    """
     long_run = params_copy(tmp_path, {('/**', 'duration_s'): 600.0})
     dom = Domain({})
     try:
@@ -145,8 +159,12 @@ def test_a_stop_signal_to_the_process_group_and_to_launch_stops_every_node_once(
     if not running:
         os.killpg(proc.pid, signal.SIGKILL)
         pytest.fail('the loop did not start:\n' + proc.communicate()[0])
-    os.killpg(proc.pid, sig)  # the group: every node and ros2 launch ...
-    proc.send_signal(signal.SIGINT)  # ... and launch forwards SIGINT to each node once more
+    if to_nodes == 'SIGINT to the group':
+        os.killpg(proc.pid, signal.SIGINT)
+    else:
+        for pid in children(proc.pid):
+            os.kill(pid, signal.SIGTERM)
+    proc.send_signal(signal.SIGINT)
     out = finish(proc)
     assert exits(out) == {'controller': 'cleanly', 'observer': 'cleanly', 'plant': 'cleanly'}, out
     for name in ('plant', 'observer', 'controller'):
