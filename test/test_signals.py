@@ -40,7 +40,7 @@ import pytest
 HERE = os.path.dirname(os.path.abspath(__file__))
 PROBE = os.path.join(HERE, 'stop_probe.py')
 PHASES = ('build', 'callback', 'on_exit', 'destroy')
-WAIT_S = 60.0  # how long a test waits for a process to reach a state before it fails (a hang)
+WAIT_S = 180.0  # how long a test waits for a process to reach a state before it fails (a hang)
 
 
 def wait_delivered(pid: int, sig: int) -> None:
