@@ -50,7 +50,6 @@ QOS_COMMAND = QoSProfile(
 DURATION_S = 0.1
 EXPECTED_SAMPLES = 2001  # round(0.1 s * 20 kHz) + 1
 TIMEOUT_S = 120.0
-DRAIN_S = 0.5  # let the counter take the last commands after the plant exits
 
 
 def install_prefix() -> str:
@@ -241,7 +240,14 @@ def test_installed_nodes_as_three_processes_close_the_loop(tmp_path, monkeypatch
         spin_until(
             counter, lambda: plant.poll() is not None, deadline, 'the plant to finish its run'
         )
-        counter.spin_for(DRAIN_S)
+        # the counter takes the last commands (the plant has received them all before it ends)
+        received = int(parse_plant_summary(procs['plant'].output())['commands_received'])
+        spin_until(
+            counter,
+            lambda: counter.count >= received,
+            deadline,
+            f'the independent counter to see the {received} commands the plant received',
+        )
         for name in ('controller', 'observer'):
             procs[name].popen.send_signal(signal.SIGINT)
         for name in ('controller', 'observer'):

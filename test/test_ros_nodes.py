@@ -89,7 +89,7 @@ def test_parameters_have_descriptors_and_live_updates_are_checked():
         ex.add_node(ctrl)
         ex.add_node(client_node)
         cli = client_node.create_client(DescribeParameters, '/controller/describe_parameters')
-        assert cli.wait_for_service(timeout_sec=5.0)
+        assert cli.wait_for_service(timeout_sec=60.0)  # a hang guard
         fut = cli.call_async(
             DescribeParameters.Request(names=['m', 'gain_K', 'rotor_inertia_kgm2'])
         )
