@@ -33,10 +33,8 @@ def existing_params_file(path: str) -> str:
     launch_ros itself only warns about a missing file and starts the nodes without it.
     """
     if not os.path.isfile(path):
-        raise RuntimeError(
-            f'params_file {path!r} not found; the shipped files are in '
-            f'{os.path.dirname(shipped_config("pmsm.yaml"))}'
-        )
+        shipped = os.path.dirname(shipped_config('pmsm.yaml'))
+        raise RuntimeError(f'params_file {path!r} not found; the shipped files are in {shipped}')
     return path
 
 

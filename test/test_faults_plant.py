@@ -523,11 +523,15 @@ def test_no_lost_actuation_in_a_burst_across_processes_paced(tmp_path):
         print([line for line in proc.output().splitlines() if 'summary' in line])
         s = plant.summary()
         print(
-            f'burst: {triggers} triggers over {s["samples"]} samples, '
-            f'plant received {s["commands_received"]}, '
-            f'witness saw {len(witness.commands)}, '
-            f'lag median/max {s.get("controller_lag_samples_median")}/'
-            f'{s.get("controller_lag_samples_max")} samples'
+            'burst: {} triggers over {} samples, plant received {}, witness saw {}, '
+            'lag median/max {}/{} samples'.format(
+                triggers,
+                s['samples'],
+                s['commands_received'],
+                len(witness.commands),
+                s.get('controller_lag_samples_median'),
+                s.get('controller_lag_samples_max'),
+            )
         )
         assert (
             triggers == s['controller_triggers'] == s['commands_received'] == len(witness.commands)

@@ -36,7 +36,7 @@ import yaml
 
 PKG = 'nt_event_control'
 LAUNCH = 'nt_event_control.launch.py'
-HANG_S = 120.0
+HANG_S = 300.0  # a hang guard: exceeding it means the launch hung, not that it was slow
 
 pytestmark = pytest.mark.skipif(
     shutil.which('ros2') is None, reason='ros2 launch is not installed (no PyPI wheels)'

@@ -201,9 +201,16 @@ def test_loop_nodes_exit_0_with_their_summary_on_repeated_stop_signals(case, tmp
         for name in ('observer', 'controller', 'plant'):
             procs[name] = start_node(name, dom, tmp_path)
         # running: samples flow and the controller has sent commands (the loop is closed)
-        assert dom.spin_until(
+        if not dom.spin_until(
             lambda: len(witness.applied) > 100 and len(witness.commands) > 0, timeout=WAIT_S
-        ), 'the loop did not start'
+        ):
+            logs = {n: (tmp_path / f'{n}.log').read_text(errors='replace') for n in procs}
+            pytest.fail(
+                f'the loop did not start within {WAIT_S} s (samples seen '
+                f'{len(witness.applied)}, commands {len(witness.commands)}, exit codes '
+                f'{ {n: p.poll() for n, p in procs.items()} }):\n'
+                + '\n'.join(f'--- {n}\n{text}' for n, text in logs.items())
+            )
         for proc in procs.values():  # the same sequence to each, as a launcher does
             send(proc, signals, back_to_back)
         for proc in procs.values():

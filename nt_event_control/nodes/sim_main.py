@@ -233,14 +233,15 @@ def main(argv=None) -> int:
         os.makedirs(args.out, exist_ok=True)
         from ..plots import plot_pmsm_runs
 
-        paths = plot_pmsm_runs({f'm = {p["m"]:g} V (ROS lockstep)': trace}, args.out, prefix='sim')
+        label = 'm = {:g} V (ROS lockstep)'.format(p['m'])
+        paths = plot_pmsm_runs({label: trace}, args.out, prefix='sim')
         with open(os.path.join(args.out, 'summary.json'), 'w') as fh:
             json.dump(summary, fh, indent=2)
         print(
-            f'samples {summary["samples"]}, triggers {summary["triggers"]} '
-            f'(plant received {summary["commands_received_by_plant"]}, '
-            f'counter saw {summary["commands_seen_by_counter"]}), '
-            f'periodic updates saved {100 * summary["updates_saved_share"]:.2f} %'
+            'samples {samples}, triggers {triggers} (plant received {commands_received_by_plant}, '
+            'counter saw {commands_seen_by_counter}), periodic updates saved {saved:.2f} %'.format(
+                saved=100 * summary['updates_saved_share'], **summary
+            )
         )
         dip = summary['speed_dip_rpm']
         rec = summary['recovery_time_s']
@@ -250,7 +251,7 @@ def main(argv=None) -> int:
         )
         print(
             f'speed dip after the load step {dip_text}, recovery {rec_text}; '
-            f'wall {wall:.1f} s, real-time factor {summary["real_time_factor"]:.3f}'
+            'wall {:.1f} s, real-time factor {:.3f}'.format(wall, summary['real_time_factor'])
         )
         print('plots: ' + ', '.join(paths))
         print(json.dumps(summary))
