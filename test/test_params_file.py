@@ -34,16 +34,39 @@ def test_an_existing_params_file_is_passed_on_unchanged():
 
 def test_without_a_params_file_the_shipped_default_is_used_and_said():
     argv, note = params_file_arguments(['plant', '--ros-args', '-p', 'm:=0.3'], 'simplefoc.yaml')
-    assert argv[:4] == ['plant', '--ros-args', '-p', 'm:=0.3']
-    assert argv[4:6] == ['--ros-args', '--params-file'] and argv[6].endswith('simplefoc.yaml')
-    assert os.path.isfile(argv[6]) and argv[6] in note and 'no --params-file given' in note
+    assert argv[:3] == ['plant', '--ros-args', '--params-file'] and argv[4:] == ['-p', 'm:=0.3']
+    assert argv[3].endswith('simplefoc.yaml') and os.path.isfile(argv[3])
+    assert argv[3] in note and 'no --params-file given' in note
+
+
+def test_with_the_default_file_the_command_line_values_still_win():
+    from nt_event_control.nodes.plant_node import PlantNode
+    import rclpy
+
+    argv, _ = params_file_arguments(
+        ['plant', '--ros-args', '-p', 'duration_s:=0.01', '-p', 'plant:time_mode:=paced'],
+        'pmsm.yaml',
+    )
+    context = rclpy.Context()
+    rclpy.init(args=argv, context=context)
+    try:
+        plant = PlantNode(context=context)
+        assert plant.n_samples == 201 and not plant.lockstep  # 0.01 s at 20 kHz, + sample 0
+        assert plant.params['rotor_inertia_kgm2'] > 0  # and the file's values are there
+        plant.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
 
 
 def test_params_file_after_a_double_dash_is_not_a_ros_argument():
     with pytest.raises(StartupError, match='needs a file name'):
         params_file_arguments(['plant', '--ros-args', '--params-file'], 'pmsm.yaml')
     argv, note = params_file_arguments(['plant', '--', '--params-file', 'nope'], 'pmsm.yaml')
-    assert note and argv[-1].endswith('pmsm.yaml')
+    assert (
+        note
+        and argv[3].endswith('pmsm.yaml')
+        and argv[4:] == ['--', '--', '--params-file', 'nope']
+    )
 
 
 def installed(name: str) -> tuple[str, dict]:

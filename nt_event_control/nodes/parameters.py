@@ -101,8 +101,8 @@ def params_file_arguments(argv: list, default_name: str) -> tuple[list, str]:
 
     Every named file must exist: otherwise :class:`StartupError` with one line naming it and
     where the shipped files are (rcl would print a traceback).  With none named, the shipped
-    ``default_name`` is appended.  Returns ``(argv, note)``; ``note`` is the line that says the
-    default was used ('' otherwise).
+    ``default_name`` is put first, so that ``-p`` values on the command line still outrank it.
+    Returns ``(argv, note)``; ``note`` is the line that says the default was used ('' otherwise).
     """
     named = []
     in_ros = False
@@ -130,8 +130,14 @@ def params_file_arguments(argv: list, default_name: str) -> tuple[list, str]:
             f'no --params-file given and the shipped default {default_name} is not found; '
             + shipped_files_text()
         )
+    # first, so that the command line's own -p values outrank the file's (rcl: later wins)
+    rest = list(argv[1:])
+    if rest[:1] == ['--ros-args']:
+        rest = rest[1:]
+    elif rest:
+        rest = ['--'] + rest  # ends the ROS arguments before the program's own
     return (
-        list(argv) + ['--ros-args', '--params-file', default],
+        list(argv[:1]) + ['--ros-args', '--params-file', default] + rest,
         f'no --params-file given: using the shipped default {default}',
     )
 
