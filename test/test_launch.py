@@ -144,7 +144,10 @@ def test_a_repeated_stop_signal_stops_every_node_once_with_its_summary(tmp_path,
     (SIGTERM to ros2 launch itself makes launch exit at once and orphan its nodes, by design of
     launch, so it is not what a supervisor should send to launch.)
     """
-    long_run = params_copy(tmp_path, {('/**', 'duration_s'): 600.0})
+    # the witness is a third joint_states subscriber: lockstep waits for all three to match
+    long_run = params_copy(
+        tmp_path, {('/**', 'duration_s'): 600.0, ('/**/plant', 'lockstep_peers'): 3}
+    )
     dom = Domain({})
     try:
         witness = Witness(dom)

@@ -156,7 +156,10 @@ def test_signals_in_any_phase_raise_nothing_and_every_later_phase_runs_once(wher
 
 # ---- the real nodes in a running loop -----------------------------------------------------------
 
-LOOP = {'duration_s': 100.0}  # never finishes during the test: it is stopped by the signals
+# never finishes during the test (it is stopped by the signals); the witness is a third subscriber
+# of joint_states, and lockstep starts only when observer, controller and witness are all matched
+# (with 2 the plant could start before the observer matched, which then missed sample 0: a stall)
+LOOP = {'duration_s': 100.0, 'lockstep_peers': 3}
 PACED = {'time_mode': 'paced', 'real_time_factor': 0.05}
 # (signals, back to back, time mode): lockstep is the launch default, where a stop can fall
 # between a command and its sample's lockstep/decided message
