@@ -113,8 +113,19 @@ targets=(test/)
 for a in "$@"; do
     [[ -e "${a%%::*}" ]] && targets=()
 done
-"$VENV/bin/python" -m pytest -q "${targets[@]}" "$@"
+# Tests marked "realtime" judge a Python loop that must keep a real-time rate (the 2 kHz bridge
+# loop over a pty); coverage's tracer slows such a loop 2-3x and they fail for that alone, so they
+# run in a second pass with coverage off.  An empty pass (exit 5) is fine.
+"$VENV/bin/python" -m pytest -q -m "not realtime" "${targets[@]}" "$@"
 rc=$?
+(
+    unset COVERAGE_PROCESS_START COVERAGE_FILE
+    "$VENV/bin/python" -m pytest -q -m realtime "${targets[@]}" "$@"
+)
+rt_rc=$?
+if ((rt_rc != 0 && rt_rc != 5)) || ((rc == 5 && rt_rc == 0)); then
+    rc=$rt_rc
+fi
 set -e
 if [[ "${NT_COVERAGE:-1}" != "0" ]]; then
     unset COVERAGE_PROCESS_START

@@ -29,11 +29,15 @@ def arm_params():
 
 
 def pytest_configure(config):
-    """Register the ament lint markers (``-m linter`` runs the lint tests alone)."""
+    """Register the markers: ament lint (``-m linter`` runs them alone) and ``realtime``."""
     for name, text in (
         ('linter', 'a lint test (flake8, pep257, copyright)'),
         ('flake8', 'ament_flake8 with the stock ROS configuration'),
         ('pep257', 'ament_pep257 docstring style'),
         ('copyright', 'LICENSE file and SPDX headers'),
+        (
+            'realtime',
+            'judges a loop that must keep a real-time rate: run without the coverage tracer',
+        ),
     ):
         config.addinivalue_line('markers', f'{name}: {text}')
