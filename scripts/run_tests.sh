@@ -5,11 +5,15 @@
 #   1. scripts/setup_env.sh            (create/refresh .venv, idempotent)
 #   2. colcon build of this package    into .colcon/{build,install,log}
 #      and a check of what got installed
-#   3. pytest on test/                 (extra arguments are passed to pytest)
+#   3. pytest on test/                 (extra arguments are passed to pytest), with line
+#      coverage of the package measured in every process, subprocesses included
+#   4. the coverage report per module; on a full run (no pytest arguments) the run fails when
+#      the total is below the floor (.coveragerc, fail_under)
 #
 # Usage: scripts/run_tests.sh [pytest args...]
 # Environment:
 #   NT_SKIP_COLCON=1   skip step 2 (quicker local iteration on the tests)
+#   NT_COVERAGE=0      do not measure coverage (steps 3-4 without it)
 set -euo pipefail
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -64,6 +68,10 @@ if [[ "${NT_SKIP_COLCON:-0}" != "1" ]]; then
         [[ -x "$PREFIX/lib/$PKG/$exe" ]] || missing+=("lib/$PKG/$exe (executable)")
     done
     [[ -f "$PREFIX/share/$PKG/package.xml" ]] || missing+=("share/$PKG/package.xml")
+    for f in config/pmsm.yaml config/simplefoc.yaml launch/nt_event_control.launch.py \
+        launch/simplefoc_bridge.launch.py security/nt_event_control.policy.xml; do
+        [[ -f "$PREFIX/share/$PKG/$f" ]] || missing+=("share/$PKG/$f")
+    done
     [[ -f "$PREFIX/share/ament_index/resource_index/packages/$PKG" ]] \
         || missing+=("share/ament_index/resource_index/packages/$PKG")
     if ((${#missing[@]})); then
@@ -76,7 +84,7 @@ if [[ "${NT_SKIP_COLCON:-0}" != "1" ]]; then
     shebang="$(head -n1 "$PREFIX/lib/$PKG/plant")"
     [[ "$shebang" == "#!$VENV/bin/python"* ]] \
         || die "unexpected shebang in lib/$PKG/plant: '$shebang' (want #!$VENV/bin/python)"
-    log "colcon install OK: lib/$PKG/{plant,observer,controller,sim,offline,bridge,simplefoc_sim}, package.xml, ament index marker"
+    log "colcon install OK: lib/$PKG/{plant,observer,controller,sim,offline,bridge,simplefoc_sim}, share/$PKG/{package.xml,config,launch,security}, ament index marker"
 
     # Expose the install to the tests (PYTHONPATH, AMENT_PREFIX_PATH), as
     # sourcing install/setup.sh would; the source tree still comes first on
@@ -89,6 +97,15 @@ if [[ "${NT_SKIP_COLCON:-0}" != "1" ]]; then
     export NT_INSTALL_PREFIX="$ROOT/.colcon/install"
 fi
 
+COV_DIR="$ROOT/.coverage_data"
+if [[ "${NT_COVERAGE:-1}" != "0" ]]; then
+    # coverage's .pth hook starts measuring in every venv python that sees these variables
+    rm -rf "$COV_DIR"
+    mkdir -p "$COV_DIR"
+    export COVERAGE_PROCESS_START="$ROOT/.coveragerc"
+    export COVERAGE_FILE="$COV_DIR/.coverage"
+fi
+
 log "pytest test/"
 set +e
 # test/ unless the arguments name test paths themselves (options like -k still default to test/)
@@ -96,9 +113,40 @@ targets=(test/)
 for a in "$@"; do
     [[ -e "${a%%::*}" ]] && targets=()
 done
-"$VENV/bin/python" -m pytest -q "${targets[@]}" "$@"
+# Tests marked "realtime" judge a Python loop that must keep a real-time rate (the 2 kHz bridge
+# loop over a pty); coverage's tracer slows such a loop 2-3x and they fail for that alone, so they
+# run in a second pass with coverage off.  An empty pass (exit 5) is fine.
+"$VENV/bin/python" -m pytest -q -m "not realtime" "${targets[@]}" "$@"
 rc=$?
+(
+    unset COVERAGE_PROCESS_START COVERAGE_FILE
+    "$VENV/bin/python" -m pytest -q -m realtime "${targets[@]}" "$@"
+)
+rt_rc=$?
+if ((rt_rc != 0 && rt_rc != 5)) || ((rc == 5 && rt_rc == 0)); then
+    rc=$rt_rc
+fi
 set -e
+if [[ "${NT_COVERAGE:-1}" != "0" ]]; then
+    unset COVERAGE_PROCESS_START
+    "$VENV/bin/python" -m coverage combine --quiet --keep --data-file="$COV_DIR/.coverage" "$COV_DIR"
+    floor=()
+    if (($# == 0)); then
+        log "line coverage over the whole suite (floor from .coveragerc)"
+    else
+        log "line coverage of this partial run (the floor applies to the full suite only)"
+        floor=(--fail-under=0)
+    fi
+    set +e
+    "$VENV/bin/python" -m coverage report --data-file="$COV_DIR/.coverage" "${floor[@]}"
+    cov_rc=$?
+    set -e
+    if ((rc == 0 && cov_rc == 2)); then
+        die "line coverage is below the floor (fail_under in .coveragerc)"
+    elif ((cov_rc != 0 && cov_rc != 2)); then
+        die "coverage report failed (exit $cov_rc)"
+    fi
+fi
 case "$rc" in
     0) ;;
     5) die "pytest collected no tests (exit 5): CI must not pass without tests" ;;

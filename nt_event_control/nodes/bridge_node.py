@@ -71,6 +71,9 @@ LINK_CAPACITY_SHARE = 0.9  # the monitoring stream may use at most this share of
 class BridgeNode(Node):
     """The SimpleFOC board behind the topic contract."""
 
+    # what run_node reads when no --params-file is given (the hardware scenario, not the paper's)
+    DEFAULT_PARAMS_FILE = 'simplefoc.yaml'
+
     def __init__(self, **kwargs):
         super().__init__('bridge', **kwargs)
         lease_spec = specs_for('pmsm')['command_lease_s']

@@ -4,9 +4,11 @@
 r"""
 The main job: the Sec. 6 PMSM scenario through the three nodes in one process, lockstep.
 
-    sim --ros-args --params-file config/pmsm.yaml [-p controller:m:=0.4]   (or)
-    python -m nt_event_control.nodes.sim_main --params-file config/pmsm.yaml \
-        [--out DIR] [--duration S] [--record BAG]
+    sim [--params-file FILE] [--out DIR] [--duration S] [--record BAG] [--ros-args -p controller:m:=0.4]
+    python -m nt_event_control.nodes.sim_main ...   (the same, from a source checkout)
+
+Without a parameters file it runs the shipped ``config/pmsm.yaml`` (installed:
+``$(ros2 pkg prefix --share nt_event_control)/config/pmsm.yaml``) and says so.
 
 Creates plant, observer and controller nodes plus an independent counter of
 ``u_q_command`` messages, spins them with one EventsExecutor until the plant has
@@ -29,6 +31,7 @@ from std_msgs.msg import Float64MultiArray
 
 from .contract import QOS_COMMAND
 from .contract import TOPIC_COMMAND
+from .parameters import params_file_arguments
 from .parameters import StartupError
 from .runner import make_executor
 from ..core.metrics import summarize
@@ -64,8 +67,14 @@ def build_nodes(ros_args=None, context=None):
     return plant, observer, controller, counter_node, counter
 
 
-def run_lockstep(plant, nodes, progress=None, timeout_s=None):
-    """Spin until the plant finishes; returns wall seconds from the first sample to the last."""
+def run_lockstep(plant, nodes, progress=None, timeout_s=None, settled=None, settle_timeout_s=10.0):
+    """
+    Spin until the plant finishes; returns wall seconds from the first sample to the last.
+
+    ``settled`` (optional): after the last sample, go on spinning until it returns True (at most
+    ``settle_timeout_s``), e.g. until an independent counter has taken the last command, so that
+    counts are compared after the messages have arrived, however long that takes.
+    """
     ex = make_executor(context=plant.context)
     for n in nodes:
         ex.add_node(n)
@@ -85,9 +94,8 @@ def run_lockstep(plant, nodes, progress=None, timeout_s=None):
                     f'lockstep run did not finish in {timeout_s} s (plant at sample {plant.k})'
                 )
         t_last = time.perf_counter()
-        # let the last messages drain to the counter
-        end = time.perf_counter() + 0.5
-        while time.perf_counter() < end:
+        end = t_last + settle_timeout_s
+        while settled is not None and not settled() and time.perf_counter() < end:
             ex.spin_once(timeout_sec=0.05)
     finally:
         ex.shutdown()
@@ -158,7 +166,10 @@ def main(argv=None) -> int:
         i = argv.index('--ros-args')
         argv, ros_args = argv[:i], argv[i:]
     ap = argparse.ArgumentParser(prog='sim', description=__doc__.split('\n\n')[0])
-    ap.add_argument('--params-file', help='shortcut for --ros-args --params-file FILE')
+    ap.add_argument(
+        '--params-file',
+        help='shortcut for --ros-args --params-file FILE (default: the shipped pmsm.yaml)',
+    )
     ap.add_argument('--out', default='out/sim', help='directory for plots and summary.json')
     ap.add_argument('--duration', type=float, help='override duration_s')
     ap.add_argument('--no-progress', action='store_true')
@@ -183,7 +194,14 @@ def main(argv=None) -> int:
         if not ros_args:
             ros_args = ['--ros-args']
         ros_args += ['-p', f'duration_s:={args.duration!r}']
-    rclpy.init(args=['sim'] + ros_args)
+    try:
+        sim_args, note = params_file_arguments(['sim'] + ros_args, 'pmsm.yaml')
+    except StartupError as err:
+        print(f'error: {err}', file=sys.stderr)
+        return 2
+    if note:
+        print(note, file=sys.stderr)
+    rclpy.init(args=sim_args)
     try:
         try:
             plant, observer, controller, counter_node, counter = build_nodes()
@@ -209,7 +227,12 @@ def main(argv=None) -> int:
             )
         nodes = [plant, observer, controller, counter_node] + ([recorder] if recorder else [])
         try:
-            wall = run_lockstep(plant, nodes, bar.update if bar else None)
+            wall = run_lockstep(
+                plant,
+                nodes,
+                bar.update if bar else None,
+                settled=lambda: counter.count >= controller.trigger_count,
+            )
         finally:
             recording = recorder.close() if recorder else None
         if bar:
@@ -239,14 +262,15 @@ def main(argv=None) -> int:
         os.makedirs(args.out, exist_ok=True)
         from ..plots import plot_pmsm_runs
 
-        paths = plot_pmsm_runs({f'm = {p["m"]:g} V (ROS lockstep)': trace}, args.out, prefix='sim')
+        label = 'm = {:g} V (ROS lockstep)'.format(p['m'])
+        paths = plot_pmsm_runs({label: trace}, args.out, prefix='sim')
         with open(os.path.join(args.out, 'summary.json'), 'w') as fh:
             json.dump(summary, fh, indent=2)
         print(
-            f'samples {summary["samples"]}, triggers {summary["triggers"]} '
-            f'(plant received {summary["commands_received_by_plant"]}, '
-            f'counter saw {summary["commands_seen_by_counter"]}), '
-            f'periodic updates saved {100 * summary["updates_saved_share"]:.2f} %'
+            'samples {samples}, triggers {triggers} (plant received {commands_received_by_plant}, '
+            'counter saw {commands_seen_by_counter}), periodic updates saved {saved:.2f} %'.format(
+                saved=100 * summary['updates_saved_share'], **summary
+            )
         )
         dip = summary['speed_dip_rpm']
         rec = summary['recovery_time_s']
@@ -256,7 +280,7 @@ def main(argv=None) -> int:
         )
         print(
             f'speed dip after the load step {dip_text}, recovery {rec_text}; '
-            f'wall {wall:.1f} s, real-time factor {summary["real_time_factor"]:.3f}'
+            'wall {:.1f} s, real-time factor {:.3f}'.format(wall, summary['real_time_factor'])
         )
         print('plots: ' + ', '.join(paths))
         if recording is not None:
