@@ -3,6 +3,7 @@
 
 """Packaging: one version (package.xml) seen by setup.py and CHANGELOG.rst, dependencies."""
 
+import ast
 import os
 import re
 import subprocess
@@ -46,8 +47,16 @@ def test_launch_files_dependencies_are_declared():
 
 
 def test_test_dependencies_are_declared_where_setuptools_reads_them():
+    # tests_require alone is ignored by setuptools >= 72: extras_require['test'] is read
     with open(os.path.join(ROOT, 'setup.py'), encoding='utf-8') as fh:
-        text = fh.read()
-    assert "extras_require={'test': test_requires}" in text  # tests_require alone: ignored
+        tree = ast.parse(fh.read())
+    setup_call = next(
+        n
+        for n in ast.walk(tree)
+        if isinstance(n, ast.Call) and getattr(n.func, 'id', None) == 'setup'
+    )
+    extras = next(k.value for k in setup_call.keywords if k.arg == 'extras_require')
+    test_value = next(v for k, v in zip(extras.keys, extras.values) if k.value == 'test')
+    assert isinstance(test_value, ast.Name) and test_value.id == 'test_requires'
     tests = {e.text for e in package_xml().iter('test_depend')}
     assert {'python3-pytest', 'python3-hypothesis', 'python3-coverage', 'python3-lxml'} <= tests

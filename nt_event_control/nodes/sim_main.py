@@ -4,7 +4,8 @@
 r"""
 The main job: the Sec. 6 PMSM scenario through the three nodes in one process, lockstep.
 
-    sim [--params-file FILE] [--out DIR] [--duration S] [--record BAG] [--ros-args -p controller:m:=0.4]
+    sim [--params-file FILE] [--out DIR] [--duration S] [--record BAG]
+        [--ros-args -p controller:m:=0.4]
     python -m nt_event_control.nodes.sim_main ...   (the same, from a source checkout)
 
 Without a parameters file it runs the shipped ``config/pmsm.yaml`` (installed:
@@ -31,6 +32,7 @@ from std_msgs.msg import Float64MultiArray
 
 from .contract import QOS_COMMAND
 from .contract import TOPIC_COMMAND
+from .contract import TOPIC_DECIDED
 from .parameters import params_file_arguments
 from .parameters import StartupError
 from .runner import make_executor
@@ -65,6 +67,14 @@ def build_nodes(ros_args=None, context=None):
     counter_node = rclpy.create_node('command_counter', **kw)
     counter = CommandCounter(counter_node)
     return plant, observer, controller, counter_node, counter
+
+
+def recorder_settled(recorder, plant, controller) -> bool:
+    """Return True once the recorder holds every decided message and every command of the run."""
+    counts = recorder.bag.message_counts()
+    decided = counts.get(recorder.resolve_topic_name(TOPIC_DECIDED), 0)
+    commands = counts.get(recorder.resolve_topic_name(TOPIC_COMMAND), 0)
+    return decided >= plant.k + 1 and commands >= controller.trigger_count
 
 
 def run_lockstep(plant, nodes, progress=None, timeout_s=None, settled=None, settle_timeout_s=10.0):
@@ -231,7 +241,10 @@ def main(argv=None) -> int:
                 plant,
                 nodes,
                 bar.update if bar else None,
-                settled=lambda: counter.count >= controller.trigger_count,
+                settled=lambda: (
+                    counter.count >= controller.trigger_count
+                    and (recorder is None or recorder_settled(recorder, plant, controller))
+                ),
             )
         finally:
             recording = recorder.close() if recorder else None
