@@ -116,11 +116,11 @@ done
 # Tests marked "realtime" judge a Python loop that must keep a real-time rate (the 2 kHz bridge
 # loop over a pty); coverage's tracer slows such a loop 2-3x and they fail for that alone, so they
 # run in a second pass with coverage off.  An empty pass (exit 5) is fine.
-"$VENV/bin/python" -m pytest -q -m "not realtime" "${targets[@]}" "$@"
+"$VENV/bin/python" -m pytest -q --durations=25 -m "not realtime" "${targets[@]}" "$@"
 rc=$?
 (
     unset COVERAGE_PROCESS_START COVERAGE_FILE
-    "$VENV/bin/python" -m pytest -q -m realtime "${targets[@]}" "$@"
+    "$VENV/bin/python" -m pytest -q --durations=10 -m realtime "${targets[@]}" "$@"
 )
 rt_rc=$?
 if ((rt_rc != 0 && rt_rc != 5)) || ((rc == 5 && rt_rc == 0)); then

@@ -4,6 +4,7 @@
 """Shared fixtures: parameter dicts resolved from the shipped configuration files."""
 
 import os
+import time
 
 from nt_event_control.core.params import read_params_file
 from nt_event_control.core.params import resolve
@@ -26,6 +27,46 @@ def pmsm_params():
 @pytest.fixture
 def arm_params():
     return load('robot_arm.yaml')
+
+
+def warm_compiled_kernels() -> str:
+    """
+    Compile (or load from the disk cache) the numba kernels of every shipped configuration.
+
+    Done once per session with the coverage tracer paused: numba's compiler is Python that makes
+    millions of calls, and under the tracer a cold compile took 301 s instead of about 12 s.  The
+    machine code lands in the kernel cache (core/jit.py), so the tests and the node processes
+    they start load it instead of compiling.  What is measured is unchanged: the package's own
+    lines run again in the tests; this only keeps the tracer out of numba.
+    """
+    from nt_event_control.core import jit
+    from nt_event_control.core.simulator import simulate
+
+    if not jit.enabled():
+        return 'compiled kernels off (NT_EVENT_CONTROL_JIT=0)'
+    try:
+        import coverage
+    except ImportError:  # pragma: no cover - coverage is a test dependency
+        coverage = None
+    cov = coverage.Coverage.current() if coverage is not None else None
+    if cov is not None:
+        cov.stop()
+    t0 = time.perf_counter()
+    try:
+        for name in ('pmsm.yaml', 'robot_arm.yaml', 'simplefoc.yaml'):
+            simulate(load(name, duration_s=0.01))
+    finally:
+        if cov is not None:
+            cov.start()
+    return f'compiled kernels ready in {time.perf_counter() - t0:.1f} s ({jit.cache_dir()})'
+
+
+def pytest_sessionstart(session):
+    """Warm the compiled kernels before the first test (see :func:`warm_compiled_kernels`)."""
+    line = warm_compiled_kernels()
+    reporter = session.config.pluginmanager.get_plugin('terminalreporter')
+    if reporter is not None:
+        reporter.write_line(f'[conftest] {line}')
 
 
 def pytest_configure(config):

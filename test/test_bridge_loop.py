@@ -57,6 +57,12 @@ from std_msgs.msg import Float64MultiArray
 from std_msgs.msg import UInt64MultiArray
 
 
+# A simulated board keeps the firmware's 2 kHz loop in a Python thread of this process, and
+# the bridge refuses a board whose line rate is off (as it must on hardware): under the
+# coverage tracer the board fell to 700-850 lines/s. These run in the pass without it.
+pytestmark = pytest.mark.realtime
+
+
 SIMPLEFOC_YAML = os.path.join(CONFIG, 'simplefoc.yaml')
 RPM = 60.0 / (2.0 * math.pi)
 LOOP_RATE_HZ = 20000.0

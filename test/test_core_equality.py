@@ -31,9 +31,13 @@ import pytest
 
 pytestmark = pytest.mark.skipif(not jit.enabled(), reason='numba not available')
 
+# The PMSM scenario compressed to 1 s with its events kept (speed step, load step), so that the
+# pure-Python reference run (about 20,000 samples instead of 240,000) stays short under the
+# coverage tracer; test_shipped_numbers_are_unchanged covers the full 12 s compiled run.
+PMSM_SHORT = {'duration_s': 1.0, 'reference_times_s': [0.0, 0.4], 'load_times_s': [0.0, 0.7]}
 CASES = {
-    'pmsm': ('pmsm.yaml', {}),
-    'pmsm_paper_literal': ('pmsm_paper_literal.yaml', {}),
+    'pmsm': ('pmsm.yaml', PMSM_SHORT),
+    'pmsm_paper_literal': ('pmsm_paper_literal.yaml', PMSM_SHORT),
     'robot_arm': ('robot_arm.yaml', {}),
     'robot_arm_baseline': ('robot_arm.yaml', {'controller_type': 'baseline'}),
 }
@@ -76,7 +80,9 @@ def test_shipped_numbers_are_unchanged(runs):
     """The main job's figures (README): 85,748 triggers and a 341.8 rpm dip on pmsm.yaml."""
     from nt_event_control.core.metrics import summarize
 
-    p, _, got = runs['pmsm']
+    p = load('pmsm.yaml')  # the full 12 s scenario, compiled
+    got = simulate(p)
+    assert got.meta['compiled'] is True
     m = summarize(got, p['metrics_transient_s'], p['metrics_recovery_band_rpm'])
     assert m['triggers'] == 85748
     assert round(m['speed_dip_rpm'], 1) == 341.8
@@ -90,7 +96,7 @@ def test_shipped_numbers_are_unchanged(runs):
 def test_per_sample_compiled_objects_equal_reference_objects(case):
     """The nodes' path: one compiled call per part per sample, driven from Python."""
     cfg, ov = CASES[case]
-    p = load(cfg, duration_s=0.5 if cfg == 'pmsm.yaml' else 5.0, **ov)
+    p = load(cfg, **dict(ov, duration_s=0.5 if cfg == 'pmsm.yaml' else 5.0))
     ref = simulate(p, compiled=False)
     loop = build_loop(p)
     assert loop.observer.compiled and loop.controller.compiled
@@ -273,7 +279,12 @@ def test_unwritable_cache_directory_falls_back_to_a_private_one_with_a_warning()
     cfg = os.path.join(ROOT, 'config', 'pmsm.yaml')
     res = subprocess.run(
         [sys.executable, '-W', 'always', '-c', SHORT_RUN, cfg],
-        env=_env(NT_EVENT_CONTROL_CACHE_DIR='/proc/nt_event_control_cache'),
+        # a cold compile: without the coverage tracer, which slows numba's compiler 8-25x
+        env={
+            k: v
+            for k, v in _env(NT_EVENT_CONTROL_CACHE_DIR='/proc/nt_event_control_cache').items()
+            if k != 'COVERAGE_PROCESS_START'
+        },
         capture_output=True,
         text=True,
     )

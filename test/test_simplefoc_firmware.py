@@ -35,6 +35,12 @@ import pytest
 import serial
 
 
+# A simulated board keeps the firmware's 2 kHz loop in a Python thread of this process, and
+# the bridge refuses a board whose line rate is off (as it must on hardware): under the
+# coverage tracer the board fell to 700-850 lines/s. These run in the pass without it.
+pytestmark = pytest.mark.realtime
+
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PARAMS = os.path.join(ROOT, 'config', 'simplefoc.yaml')
 WAIT_S = 30.0  # liveness bound: what must happen happens long before
