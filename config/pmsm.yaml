@@ -54,3 +54,6 @@
     epsilon: 300.0  # the paper's 0.3 with its P makes the tanh a relay that chatters
     m: 0.2          # V, threshold of eq. (12) on the q-axis voltage
     m_bar: 1.2      # V, > every m of the sweep {0.2, 0.4, 0.8}; the paper gives none
+    # nodes only: with stale estimates send nothing and keep the last command (zero_feedforward
+    # drops the load compensation: 200 samples of it under the 0.5 N m load trip the drive)
+    estimate_loss_policy: hold_command

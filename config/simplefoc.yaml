@@ -70,4 +70,6 @@
     epsilon: 300.0
     m: 0.2
     m_bar: 1.2
-    estimate_loss_policy: zero_feedforward
+    # stale estimates: send nothing, keep the last command (zero_feedforward drops the load
+    # compensation and can trip the drive under load: README, "Faults and bad input")
+    estimate_loss_policy: hold_command

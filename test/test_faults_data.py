@@ -133,14 +133,17 @@ def test_bad_measurements_never_actuate_and_are_counted_by_cause():
         short = rig.measurement(5, speed=1e4)
         short.velocity = []  # wrong array length
         rig.pub_meas.publish(short)
-        rig.send(4, with_estimates=False, speed=1e4)  # duplicate stamp
-        rig.send(3, with_estimates=False, speed=1e4)  # out of order
-        assert rig.spin_until(lambda: rig.ctrl.rejects.total >= 6)
+        rig.send(4, with_estimates=False, speed=800.0)  # duplicate stamp
+        rig.send(3, with_estimates=False, speed=800.0)  # out of order
+        rig.send(5, with_estimates=False, speed=1e308)  # finite, but no motor turns so fast
+        rig.send(5, with_estimates=False, i_q=-120.0)  # more than the voltage limit can drive
+        assert rig.spin_until(lambda: rig.ctrl.rejects.total >= 8)
         rig.settle()
         c = rig.ctrl.rejects.counts
         assert (
             c['non_finite'] == 2 and c['bad_layout'] == 2 and c['duplicate_or_out_of_order'] == 2
         )
+        assert c['implausible'] == 2
         assert (
             rig.ctrl.last_k == 4 and len(rig.ctrl.decisions) == n_cmd and len(rig.decided) == n_dec
         )
@@ -167,13 +170,23 @@ def test_clock_jump_back_resets_and_resumes_cleanly():
         assert rig.spin_until(lambda: rig.ctrl.last_k == 19)
         rig.settle(0.1)
         n_cmd = len(rig.commands)
-        rig.send(2, speed=1e4)  # the clock jumped back: a restarted simulation
-        assert rig.spin_until(lambda: rig.ctrl.rejects.counts['clock_jumped_back'] >= 1)
+        rig.send(2, speed=800.0)  # the clock jumped back: a restarted simulation, or one message
+        rig.send(3, speed=800.0)
+        assert rig.spin_until(lambda: rig.ctrl.rejects.counts['clock_jumped_back'] == 2)
         rig.settle(0.1)
-        assert len(rig.commands) == n_cmd  # the jump itself actuates nothing
-        rig.send(3)  # the new timeline starts: its first sample fires
-        assert rig.spin_until(lambda: rig.ctrl.last_k == 3)
+        assert len(rig.commands) == n_cmd  # neither actuates nor resets anything
+        assert rig.ctrl.last_k == 19 and rig.ctrl.diagnostics()['timeline_restarts'] == 0
+        rig.send(20)  # the old timeline goes on: one message cannot reset the controller
+        assert rig.spin_until(lambda: rig.ctrl.last_k == 20)
+        for k in (2, 3):  # a restart: rejected until 3 consecutive messages confirm it
+            rig.send(k)
+        assert rig.spin_until(lambda: rig.ctrl.rejects.counts['clock_jumped_back'] == 4)
+        rig.send(4)  # the third: the new timeline starts here, and its first sample fires
+        assert rig.spin_until(lambda: rig.ctrl.last_k == 4)
         assert rig.spin_until(lambda: len(rig.commands) == n_cmd + 1)
+        d = rig.ctrl.diagnostics()
+        assert d['timeline_restarts'] == 1 and d['triggers'] == 1
+        assert d['triggers_total'] == d['commands_total'] == len(rig.commands)
         rig.destroy()
 
 

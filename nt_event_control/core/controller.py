@@ -65,10 +65,11 @@ def saturate(w: float, limit: float | None) -> tuple[float, bool]:
     """
     Clip w to [-limit, limit]; returns (value, clipped).
 
-    A NaN passes through unclipped: :class:`ActuatorStage` rejects non-finite candidates
-    before they get here.
+    A NaN is no number to clip: it comes back as it is, never clipped to a limit that would
+    look like a valid command.  :class:`ActuatorStage` rejects non-finite candidates before
+    they get here, and the trigger never holds one (:meth:`.trigger.EventTrigger.update`).
     """
-    if limit is None:
+    if limit is None or w != w:
         return w, False
     if w > limit:
         return limit, True

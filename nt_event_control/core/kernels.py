@@ -89,7 +89,13 @@ def trigger_should_fire(tr, t, w):
 
 
 def trigger_update(tr, t, w):
-    """Decide on the sample at t with candidate w (eq. 12); True at a trigger instant."""
+    """
+    Decide on the sample at t with candidate w (eq. 12); True at a trigger instant.
+
+    A non-finite w never fires and is never held (see :func:`actuate`, which counts it first).
+    """
+    if not math.isfinite(w):
+        return False
     if tr[TR_STARTED] == 0.0 or trigger_should_fire(tr, t, w):
         tr[TR_U] = w
         tr[TR_STARTED] = 1.0

@@ -266,6 +266,19 @@ class ObserverBank(jit.CompiledStep):
             o.reset(x[o.channel - 1])
         self.started = True
 
+    def resync(self, x: Sequence[float]) -> None:
+        """
+        Re-anchor every channel at the measured state x, keeping its disturbance estimates.
+
+        For a break in the sample clock (samples lost): the O(1) alternative to stepping over
+        the gap.  The load has not gone away with the samples, so the estimates stay.
+        """
+        for o in self.observers:
+            z = list(o.z)
+            z[0] = float(x[o.channel - 1])
+            o.z = z
+        self.started = True
+
     def step(self, x: Sequence[float], u: float, exo: Sequence[float] = ()) -> None:
         """Advance every channel one sample, with state x and paper-unit input u held over it."""
         k = self._kernel

@@ -357,6 +357,26 @@ _NODES = [
         's',
     ),
     ParamSpec(
+        'max_gap_samples',
+        SHARED,
+        INT,
+        50,
+        'a joint_states stamp more than this many samples after the last accepted one is ahead '
+        'of the sample clock: rejected, unless 3 consecutive messages confirm the break, which '
+        'is then a resync (O(1); no stepping over the gap); smaller gaps are stepped over',
+        'samples',
+    ),
+    ParamSpec(
+        'input_speed_limit_multiple',
+        SHARED,
+        FLOAT,
+        2.0,
+        'joint_states with |speed| above this multiple of rated_speed_rpm are implausible and '
+        'rejected; |i_q| is bounded by (V_dc/sqrt(3) + n_p psi_f omega_max) / R_s and the '
+        'applied |u_q| by V_dc/sqrt(3) + 1 %',
+        'x rated speed',
+    ),
+    ParamSpec(
         'estimate_timeout_samples',
         CONTROLLER,
         INT,
@@ -367,9 +387,10 @@ _NODES = [
         'estimate_loss_policy',
         CONTROLLER,
         STR,
-        'zero_feedforward',
-        'with stale estimates: zero_feedforward (decide with zero disturbance estimates) or '
-        'hold_command (send nothing, keep the last command)',
+        'hold_command',
+        'with stale estimates: hold_command (send nothing, keep the last command), '
+        'hold_last_estimates (decide with the last estimates received) or zero_feedforward '
+        '(decide with zero disturbance estimates: under load this can trip the drive)',
     ),
     ParamSpec(
         'real_time_factor', PLANT, FLOAT, 1.0, 'paced mode: simulated seconds per wall second'

@@ -13,7 +13,8 @@ All rules work in the units of the *transmitted* signal (volts for the PMSM):
   update when |v - u| >= gamma |u| + sigma, or when t - t_k >= t_max.
 
 Sampled form: the condition is checked once per sample; the first sample always
-fires (t_1 = 0).  ``update`` returns (fired, u) where u is the value held after
+fires (t_1 = 0), unless its candidate is not finite: a NaN or infinite candidate never
+fires and is never held.  ``update`` returns (fired, u) where u is the value held after
 this sample.
 
 The state (kind, parameters, held u, t_k, count) lives in one float64 array, ``state``
@@ -23,6 +24,8 @@ the attributes below are views of it.  ``update`` here is the reference Python o
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -75,8 +78,16 @@ class EventTrigger:
         return True
 
     def update(self, t: float, w: float) -> tuple[bool, float]:
-        """Decide on sample at time t with candidate w; returns (fired, held u)."""
+        """
+        Decide on sample at time t with candidate w; returns (fired, held u).
+
+        A NaN or infinite w never fires and is never held (the last good value stays): the
+        actuator stage counts such candidates before they get here, and this rule keeps any
+        other caller from holding one (``|w - u| > m`` would never be true again).
+        """
         st = self.state
+        if not math.isfinite(w):
+            return False, self.u
         if not st[K.TR_STARTED] or self.should_fire(t, w):
             st[K.TR_U] = w
             st[K.TR_STARTED] = 1.0

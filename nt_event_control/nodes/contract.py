@@ -23,6 +23,24 @@ Topic contract (README, "Topic contract", is the normative text):
   uses it to advance in lockstep (only after receiving ``triggers`` commands)
   and, when paced, to measure how late the controller is.
 * ``/clock`` (rosgraph_msgs/Clock) from the simulated plant.
+
+Stamps and the sample clock (what a subscriber accepts; ``nodes/inputs.py`` implements it):
+
+* a stamp is valid when ``sec >= 0`` and ``0 <= nanosec < 1e9`` (else ``bad_stamp``); sample
+  k = round(stamp * sample_rate_hz);
+* each subscriber keeps the *sample clock* of the measurements it accepted: the last accepted k.
+  The next sample is accepted when 1 <= k - last <= ``max_gap_samples`` (50 by default); a
+  repeat or a step back of at most ``clock_reset_s`` is rejected (``duplicate_or_out_of_order``);
+* a stamp more than ``max_gap_samples`` ahead of the sample clock is rejected and counted as
+  ``ahead_of_sample_clock`` (AHEAD_OF_SAMPLE_CLOCK), and one more than ``clock_reset_s`` behind
+  as ``clock_jumped_back``; neither becomes the new "last" stamp.  Only when
+  TIMELINE_CONFIRM_MESSAGES (3) consecutive consistent messages (each 1..``max_gap_samples``
+  after the one before) agree is the break adopted: a **resync** forward (the observer
+  re-anchors at the measured state, keeping its estimates: O(1), no stepping over the gap), a
+  **restart** backward (a new timeline, as a fresh node);
+* the controller keys ``disturbance_estimates`` by the measurement clock: estimates of sample k
+  are kept until measurement k arrives if k is at most ESTIMATES_AHEAD_SAMPLES (1000) ahead of
+  it (else ``ahead_of_sample_clock``); estimates never reset a node's clock.
 """
 
 from __future__ import annotations
@@ -34,6 +52,11 @@ from rclpy.qos import LivelinessPolicy
 from rclpy.qos import QoSProfile
 from rclpy.qos import ReliabilityPolicy
 
+
+# The sample-clock rules above.
+AHEAD_OF_SAMPLE_CLOCK = 'ahead_of_sample_clock'
+TIMELINE_CONFIRM_MESSAGES = 3
+ESTIMATES_AHEAD_SAMPLES = 1000
 
 TOPIC_MEASUREMENT = 'joint_states'
 TOPIC_ESTIMATES = 'disturbance_estimates'
@@ -171,6 +194,15 @@ class CommandLiveliness:
         self.alive = False
         self.lost += 1
         self.on_lost()
+
+
+def stamp_problem(stamp) -> str:
+    """Return what is wrong with a builtin_interfaces/Time for the contract ('' if nothing)."""
+    if not 0 <= stamp.nanosec < 1_000_000_000:
+        return f'stamp nanosec {stamp.nanosec} not in [0, 1e9)'
+    if stamp.sec < 0:
+        return f'stamp sec {stamp.sec} < 0 (samples start at t = 0)'
+    return ''
 
 
 def stamp_to_ns(stamp) -> int:

@@ -27,17 +27,21 @@ from .contract import create_command_publisher
 from .contract import QOS_DECIDED
 from .contract import QOS_ESTIMATES
 from .contract import QOS_MEASUREMENT
-from .contract import sample_index
-from .contract import stamp_to_ns
 from .contract import TOPIC_DECIDED
 from .contract import TOPIC_ESTIMATES
 from .contract import TOPIC_MEASUREMENT
-from .inputs import CLOCK_RESET
+from .inputs import check_max_gap
+from .inputs import FRESH
+from .inputs import Pairing
 from .inputs import parse_estimates
 from .inputs import parse_measurement
+from .inputs import parse_sample
 from .inputs import Reject
 from .inputs import RejectCounter
-from .inputs import SampleOrder
+from .inputs import SampleClock
+from .inputs import STALE
+from .inputs import START
+from .inputs import ThrottledLog
 from .parameters import declare_core_parameters
 from .parameters import parameter_values
 from .parameters import set_parameters_result
@@ -50,10 +54,12 @@ from ..core.build import pmsm_parameters
 from ..core.build import Reference
 from ..core.errors import ParameterError
 from ..core.params import CONTROLLER
+from ..core.plausibility import estimate_limits
+from ..core.plausibility import measurement_limits
 from ..core.validation import check_positive
 
 
-_LOSS_POLICIES = ('zero_feedforward', 'hold_command')
+_LOSS_POLICIES = ('hold_command', 'hold_last_estimates', 'zero_feedforward')
 _LAW_PARAMS = {'high_gain_L', 'gain_K', 'lyapunov_P', 'epsilon', 'm', 'm_bar'}
 
 
@@ -102,116 +108,122 @@ class ControllerNode(Node):
             reset_samples = int(
                 round(check_positive('clock_reset_s', p['clock_reset_s']) * self.fs)
             )
+            max_gap = check_max_gap(p['max_gap_samples'])
+            self.limits = measurement_limits(self.pm, p['input_speed_limit_multiple'])
         except ParameterError as err:
             raise StartupError(str(err)) from None
         self.joint = p['joint_name']
         self.labels = self.ctrl.steady_state.estimate_labels()
-        self.meas_order = SampleOrder(reset_samples)
-        self.est_order = SampleOrder(reset_samples)
+        self.est_limits = estimate_limits(
+            self.ctrl.steady_state, self.model.input_gain, self.model.u_limit
+        )
+        self.clock = SampleClock(reset_samples, max_gap)  # the measurement clock
+        self.pairing = Pairing(p['estimate_timeout_samples'], max_gap)
         self.rejects = RejectCounter(self.get_logger())
+        self.log_once = ThrottledLog(self.get_logger())
         self._zero_est = [0.0] * self.n_est
-        self._reset_timeline()
+        self._last_est = self._zero_est  # the last estimates decided with (hold_last_estimates)
+        self.estimates_stale = False
         self.decisions = []  # (k, u) at trigger instants
         self.stale_samples = 0  # samples decided (or skipped) under estimate_loss_policy
+        # for the node's life (they survive clock resets; trigger_count is per timeline)
+        self.totals = dict.fromkeys(
+            ('samples', 'triggers', 'commands', 'stale_episodes', 'saturated'), 0
+        )
+        self._saturated_before = 0  # saturation counts of timelines before this one
 
-    def _reset_timeline(self) -> None:
-        """Forget everything tied to the sample clock (start, or a clock reset)."""
-        self._meas = {}  # sample -> (speed, i_q), waiting for its estimates
-        self._est = {}  # sample -> estimates, waiting for its measurement
-        self.last_k = -1
-        self.first_k = None
-        self.last_est_k = None
-        self.estimates_stale = False
+    @property
+    def last_k(self) -> int:
+        """Return the last decided sample of this timeline (-1: none yet)."""
+        return self.pairing.last_k
 
     # ---- inputs -------------------------------------------------------------------------
     def _on_measurement(self, msg: JointState) -> None:
-        k = sample_index(stamp_to_ns(msg.header.stamp), self.fs)
         try:
-            speed, i_q, _ = parse_measurement(msg, self.joint, with_voltage=False)
-            self.meas_order.check(k)
+            k = parse_sample(msg.header.stamp, self.fs)
+            speed, i_q, _ = parse_measurement(msg, self.joint, False, self.limits)
+            verdict, _ = self.clock.admit(k)
         except Reject as err:
-            if err.cause == CLOCK_RESET:
-                self._clock_reset()
             self.rejects(err, TOPIC_MEASUREMENT)
             return
-        self.meas_order.accept(k)
-        if self.first_k is None:
-            self.first_k = k
-        if k in self._est:
-            self._decide(k, speed, i_q, self._est.pop(k))
-            return
-        newest = self.last_est_k if self.last_est_k is not None else self.first_k
-        if k - newest > self.params['estimate_timeout_samples']:
+        if verdict == START and self.clock.starts > 1:
+            self._clock_reset(k)
+        action, est = self.pairing.measurement(k, (speed, i_q))
+        if action == FRESH:
+            self._decide(k, speed, i_q, est)
+        elif action == STALE:
             self._decide_without_estimates(k, speed, i_q)
-        else:
-            self._meas[k] = (speed, i_q)
 
     def _on_estimates(self, msg: JointState) -> None:
-        k = sample_index(stamp_to_ns(msg.header.stamp), self.fs)
         try:
-            est = parse_estimates(msg, self.labels)
-            self.est_order.check(k)
+            k = parse_sample(msg.header.stamp, self.fs)
+            est = parse_estimates(msg, self.labels, self.est_limits)
+            m = self.pairing.estimates(k, est)
         except Reject as err:
-            if err.cause == CLOCK_RESET:
-                self._clock_reset()
             self.rejects(err, TOPIC_ESTIMATES)
             return
-        self.est_order.accept(k)
-        self.last_est_k = k
-        m = self._meas.pop(k, None)
         if m is not None:
             self._decide(k, m[0], m[1], est)
-        elif k > self.last_k:
-            self._est[k] = est
 
-    def _clock_reset(self) -> None:
-        """Start over like a fresh node: the sample clock jumped back (a restarted simulation)."""
-        self._reset_timeline()
-        self.meas_order.last = self.est_order.last = None
+    def _clock_reset(self, k: int) -> None:
+        """Start over like a fresh node: the sample clock restarted (a restarted simulation)."""
+        self._saturated_before += self.ctrl.saturation_count
+        self.pairing.clear()
         self.ctrl.reset()
-        self.get_logger().warning(
-            'sample clock jumped back: controller state reset, next good sample fires'
+        self._last_est = self._zero_est
+        self.estimates_stale = False
+        self.log_once(
+            'warning',
+            'clock_reset',
+            f'sample clock restarted at sample {k} (confirmed by '
+            f'{self.clock.confirm} messages): controller state reset, this sample fires',
         )
 
     def _decide_without_estimates(self, k: int, speed: float, i_q: float) -> None:
         """Estimates are stale: apply estimate_loss_policy for sample k."""
         self.stale_samples += 1
+        policy = self.params['estimate_loss_policy']
         if not self.estimates_stale:
             self.estimates_stale = True
-            self.get_logger().error(
+            self.totals['stale_episodes'] += 1
+            self.log_once(
+                'error',
+                'stale',
                 f'disturbance estimates stale (none within '
-                f'{self.params["estimate_timeout_samples"]} samples): '
-                f'policy {self.params["estimate_loss_policy"]}'
+                f'{self.params["estimate_timeout_samples"]} samples) at sample {k}: policy '
+                f'{policy} (episode {self.totals["stale_episodes"]})',
             )
-        if self.params['estimate_loss_policy'] == 'zero_feedforward':
+        if policy == 'zero_feedforward':
             self._decide(k, speed, i_q, self._zero_est, fresh=False)
+        elif policy == 'hold_last_estimates':
+            self._decide(k, speed, i_q, self._last_est, fresh=False)
         else:  # hold_command: no decision, the last command stays in force
-            self.last_k = k
-            self._meas = {j: v for j, v in self._meas.items() if j > k}
+            self.pairing.decided(k)
+            self.totals['samples'] += 1
             self._publish_decided(k)
 
     # ---- one sample ---------------------------------------------------------------------
     def _decide(self, k: int, speed: float, i_q: float, est, fresh: bool = True) -> None:
-        if fresh and self.estimates_stale:
-            self.estimates_stale = False
-            self.get_logger().info(f'disturbance estimates back at sample {k}')
-        # drop pairs that can no longer complete (older than this sample)
-        if self._meas:
-            self._meas = {j: v for j, v in self._meas.items() if j > k}
-        if self._est:
-            self._est = {j: v for j, v in self._est.items() if j > k}
+        if fresh:
+            self._last_est = est
+            if self.estimates_stale:
+                self.estimates_stale = False
+                self.log_once('info', 'stale_end', f'disturbance estimates back at sample {k}')
+        self.pairing.decided(k)  # drops pairs that can no longer complete
         t = k / self.fs
         exo = self.ref.exo(t)
         x = self.pm.state(speed, i_q, exo[0])
         dec = self.ctrl.step(t, x, self.ref.derivatives(t), est, exo)
-        self.last_k = k
+        self.totals['samples'] += 1
         if dec.saturated:
             self.get_logger().warning(
                 'command saturated at the voltage limit', throttle_duration_sec=1.0
             )
         if dec.fired:
+            self.totals['triggers'] += 1
             self._cmd.data = [dec.u]
             self.pub_cmd.publish(self._cmd)
+            self.totals['commands'] += 1
             self.decisions.append((k, dec.u))
         self._publish_decided(k)
 
@@ -242,12 +254,42 @@ class ControllerNode(Node):
         self.get_logger().info('applied ' + ', '.join(f'{k}={v}' for k, v in changes.items()))
         return set_parameters_result(True)
 
+    def diagnostics(self) -> dict:
+        """
+        Return the node's counters as a plain dict.
+
+        ``triggers`` and ``saturated`` are those of the current timeline (``trigger_count``, what
+        ``lockstep/decided`` reports); the ``*_total`` counts and the rest are for the node's life.
+        """
+        out = {
+            'samples_total': self.totals['samples'],
+            'last_sample': self.last_k,
+            'triggers': self.trigger_count,
+            'triggers_total': self.totals['triggers'],
+            'commands_total': self.totals['commands'],
+            'saturated': self.ctrl.saturation_count,
+            'saturated_total': self._saturated_before + self.ctrl.saturation_count,
+            'non_finite_candidates': self.ctrl.non_finite_count,
+            'timeline_restarts': max(0, self.clock.starts - 1),
+            'resyncs': self.clock.resyncs,
+            'stale_estimate_samples': self.stale_samples,
+            'stale_episodes': self.totals['stale_episodes'],
+            'estimates_stale': self.estimates_stale,
+        }
+        out.update(self.rejects.as_dict())
+        return out
+
     def on_exit(self) -> int:
-        rejected = ', '.join(f'{c}={n}' for c, n in sorted(self.rejects.counts.items())) or 'none'
+        d = self.diagnostics()
         self.get_logger().info(
-            f'controller summary: samples={self.last_k + 1}, triggers={self.trigger_count}, '
-            f'saturated={self.ctrl.saturation_count}, '
-            f'stale_estimate_samples={self.stale_samples}, rejected: {rejected}'
+            f'controller summary: samples={self.last_k + 1}, triggers={self.trigger_count} '
+            f'(this timeline), triggers_total={d["triggers_total"]}, '
+            f'commands_total={d["commands_total"]}, samples_total={d["samples_total"]}, '
+            f'timeline_restarts={d["timeline_restarts"]}, resyncs={d["resyncs"]}, '
+            f'saturated={d["saturated"]}, saturated_total={d["saturated_total"]}, '
+            f'non_finite_candidates={d["non_finite_candidates"]}, '
+            f'stale_estimate_samples={self.stale_samples}, stale_episodes={d["stale_episodes"]}, '
+            f'rejected: {self.rejects.text()}'
         )
         return 0
 

@@ -4,10 +4,25 @@
 """
 Checking what arrives on the loop's topics before any of it reaches the core.
 
-Shared by the observer and controller nodes: parsing of ``joint_states`` by
-joint name, the sample-order rules (duplicates, reordering, a clock that jumps
-back), and per-cause rejection counters with throttled warnings.  Nothing that
-fails a check is ever passed on, so it can never produce an actuation message.
+Shared by the observer and controller nodes, written for a publisher that is broken or hostile:
+
+* **parsing** of ``joint_states`` by joint name and of ``disturbance_estimates`` by label, with
+  stamps checked (``nanosec < 1e9``, ``sec >= 0``) and values checked for finiteness *and*
+  plausibility against the bounds of :mod:`..core.plausibility` (a finite 1e308 is rejected,
+  -0.0 becomes 0.0);
+* **the sample clock** (:class:`SampleClock`): the rules of the topic contract
+  (:mod:`.contract`): duplicates and reordering are rejected; a stamp more than
+  ``max_gap_samples`` ahead of the last accepted sample, or far behind it (a restart), is
+  rejected too, and becomes a timeline break (resync or restart) only when
+  ``TIMELINE_CONFIRM_MESSAGES`` consecutive consistent messages confirm it; so one message can
+  neither reset a node nor lock the real data out, and no message costs more than
+  ``max_gap_samples`` observer steps;
+* **pairing** of measurements and estimates in the controller (:class:`Pairing`), keyed by
+  the measurement clock, in bounded stores;
+* per-cause **rejection counters** with throttled warnings (:class:`RejectCounter`,
+  :class:`ThrottledLog`); anything echoed from a message is cut to ``ECHO_CHARS``.
+
+Nothing that fails a check is ever passed on, so it can never produce an actuation message.
 """
 
 from __future__ import annotations
@@ -16,12 +31,41 @@ from collections import Counter
 import math
 import time
 
+from .contract import AHEAD_OF_SAMPLE_CLOCK
+from .contract import ESTIMATES_AHEAD_SAMPLES
+from .contract import sample_index
+from .contract import stamp_problem
+from .contract import stamp_to_ns
+from .contract import TIMELINE_CONFIRM_MESSAGES
+from ..core.errors import ParameterError
+
 
 # rejection causes (the keys of RejectCounter.counts)
 NON_FINITE = 'non_finite'
+IMPLAUSIBLE = 'implausible'
 BAD_LAYOUT = 'bad_layout'
+BAD_STAMP = 'bad_stamp'
 OUT_OF_ORDER = 'duplicate_or_out_of_order'
 CLOCK_RESET = 'clock_jumped_back'
+AHEAD = AHEAD_OF_SAMPLE_CLOCK
+
+# at most this many characters of anything taken from a message go into a log line
+ECHO_CHARS = 80
+
+
+def echo(value) -> str:
+    """Return ``value`` (repr of a non-string) cut to ECHO_CHARS characters for a log line."""
+    text = value if isinstance(value, str) else repr(value)
+    if len(text) <= ECHO_CHARS:
+        return text
+    return text[: ECHO_CHARS - 3] + '...'
+
+
+def _echo_names(names) -> str:
+    """Return the first names of a message, each cut (never the repr of all of them)."""
+    shown = ', '.join(echo(repr(n[:ECHO_CHARS])) for n in list(names[:3]))
+    more = f', ... {len(names)} names' if len(names) > 3 else ''
+    return echo(f'[{shown}{more}]')
 
 
 class Reject(Exception):
@@ -32,80 +76,287 @@ class Reject(Exception):
         self.cause = cause
 
 
-def parse_measurement(msg, joint: str, with_voltage: bool) -> tuple[float, float, float]:
+def parse_sample(stamp, fs: float) -> int:
+    """Return the sample index of a ``header.stamp``; Reject(BAD_STAMP) for a malformed one."""
+    problem = stamp_problem(stamp)
+    if problem:
+        raise Reject(BAD_STAMP, problem)
+    return sample_index(stamp_to_ns(stamp), fs)
+
+
+def _checked(name: str, value: float, limit: float, unit: str) -> float:
+    if not math.isfinite(value):
+        raise Reject(NON_FINITE, f'non-finite {name} {value}')
+    if abs(value) > limit:
+        raise Reject(
+            IMPLAUSIBLE, f'implausible {name} {value:.6g} {unit} (|{name}| <= {limit:.6g})'
+        )
+    return value + 0.0  # -0.0 -> 0.0
+
+
+def parse_measurement(msg, joint: str, with_voltage: bool, limits) -> tuple[float, float, float]:
     """
     (speed [rad/s], i_q [A], applied u_q [V] or NaN) from a contract ``joint_states`` message.
 
-    Entries are found by name (``joint`` and ``joint + "_u_q"``), not by position.
+    Entries are found by name (``joint`` and ``joint + "_u_q"``), not by position.  The u_q entry
+    is required when ``with_voltage`` (the observer), and checked whenever it is there (the
+    controller does not use it, but a NaN there is a broken publisher all the same).
+    ``limits``: a :class:`..core.plausibility.MeasurementLimits`.
     """
     names = msg.name
+    joint_u = joint + '_u_q'
     try:
-        if len(names) >= 2 and names[0] == joint and names[1] == joint + '_u_q':
+        if len(names) >= 2 and names[0] == joint and names[1] == joint_u:
             i, j = 0, 1
         else:
             i = names.index(joint)
-            j = names.index(joint + '_u_q') if with_voltage else -1
+            j = names.index(joint_u) if with_voltage or joint_u in names else -1
         speed = msg.velocity[i]
         i_q = msg.effort[i]
-        u_q = msg.effort[j] if with_voltage else math.nan
+        u_q = msg.effort[j] if j >= 0 else math.nan
     except (ValueError, IndexError):
         raise Reject(
             BAD_LAYOUT,
-            f"joint_states lacks '{joint}'"
-            + (f"/'{joint}_u_q'" if with_voltage else '')
-            + f' entries with velocity/effort (names {list(names)!r})',
+            f'joint_states lacks {echo(joint)!s}'
+            + (f'/{echo(joint_u)}' if with_voltage else '')
+            + f' entries with velocity/effort (names {_echo_names(names)})',
         ) from None
-    if not (
-        math.isfinite(speed) and math.isfinite(i_q) and (not with_voltage or math.isfinite(u_q))
-    ):
-        raise Reject(NON_FINITE, f'non-finite measurement speed={speed}, i_q={i_q}, u_q={u_q}')
+    speed = _checked('speed', speed, limits.speed_rad_s, 'rad/s')
+    i_q = _checked('i_q', i_q, limits.current_a, 'A')
+    if j >= 0:
+        u_q = _checked('u_q', u_q, limits.voltage_v, 'V')
     return speed, i_q, u_q
 
 
-def parse_estimates(msg, labels: list[str]) -> list[float]:
+def parse_estimates(msg, labels: list[str], limits: list[float]) -> list[float]:
     """
     Return the estimate values of a ``disturbance_estimates`` message.
 
-    The values are checked against ``labels``.
+    The layout is checked against ``labels``, each value against its bound in ``limits``
+    (:func:`..core.plausibility.estimate_limits`).
     """
-    values = list(msg.position)
+    values = msg.position
     if len(values) != len(labels) or (len(msg.name) and list(msg.name) != labels):
         raise Reject(
-            BAD_LAYOUT, f'estimates {list(msg.name)!r} x {len(values)} values, expected {labels!r}'
+            BAD_LAYOUT,
+            f'estimates {_echo_names(msg.name)} x {len(values)} values, expected {labels!r}',
         )
-    if not all(math.isfinite(v) for v in values):
-        raise Reject(NON_FINITE, f'non-finite estimates {values!r}')
-    return values
+    return [_checked(n, v, lim, '') for n, v, lim in zip(labels, values, limits)]
 
 
-class SampleOrder:
+MAX_GAP_LIMIT = 10_000
+
+
+def check_max_gap(value) -> int:
+    """Check ``max_gap_samples``: an integer in 1..MAX_GAP_LIMIT (the work per message)."""
+    if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= MAX_GAP_LIMIT:
+        raise ParameterError(
+            'max_gap_samples',
+            f'must be an integer in 1..{MAX_GAP_LIMIT} (the most observer steps one message may '
+            f'cost), got {value!r}',
+        )
+    return value
+
+
+# verdicts of SampleClock.admit
+NEXT = 'next'  # the next sample of the timeline (possibly after a gap <= max_gap_samples)
+START = 'start'  # the first sample of a timeline: the node's first, or a confirmed restart
+RESYNC = 'resync'  # a confirmed forward break: the timeline goes on from here
+
+
+class SampleClock:
     """
-    Accepts strictly increasing sample indices.
+    The sample clock of one topic: the last accepted sample index and the contract's rules.
 
-    A repeat or a small step back (reordering) is rejected.  A step back of more
-    than ``reset_samples`` is a clock reset (a simulation restarted): that message
-    is rejected too, and the caller is told to forget its state, so the next
-    message starts a new timeline.
+    :meth:`admit` accepts a sample k (returning a verdict and the gap from the last one) or
+    raises Reject:
+
+    * k <= last, and at most ``reset_samples`` back: a duplicate or reordering;
+    * k more than ``max_gap`` ahead (``ahead_of_sample_clock``) or more than ``reset_samples``
+      back (``clock_jumped_back``): a possible timeline break, rejected until ``confirm``
+      consecutive consistent messages (each 1..``max_gap`` samples after the one before)
+      confirm it; the confirming message is accepted as RESYNC (forward) or START (backward,
+      a restarted simulation).  An accepted message ends any chain of candidates.
     """
 
-    def __init__(self, reset_samples: int):
+    def __init__(self, reset_samples: int, max_gap: int, confirm: int = TIMELINE_CONFIRM_MESSAGES):
         self.reset_samples = int(reset_samples)
+        self.max_gap = int(max_gap)
+        self.confirm = int(confirm)
         self.last = None
+        self._chain = None  # [last sample of the candidate chain, messages in it]
+        self.starts = 0  # timelines started (the first, then each confirmed restart)
+        self.resyncs = 0  # confirmed forward breaks
 
-    def check(self, k: int) -> None:
-        """Raise Reject unless k is newer than the last accepted sample."""
-        if self.last is None or k > self.last:
-            return
-        gap = self.last - k
-        if gap > self.reset_samples:
-            self.last = None
+    def admit(self, k: int) -> tuple[str, int]:
+        last = self.last
+        if last is None:
+            self.last, self._chain = k, None
+            self.starts += 1
+            return START, 0
+        gap = k - last
+        if 0 < gap <= self.max_gap:
+            self.last, self._chain = k, None
+            return NEXT, gap
+        if -self.reset_samples <= gap <= 0:
+            raise Reject(OUT_OF_ORDER, f'sample {k} not after {last}')
+        chain = self._chain
+        if chain is not None and 0 < k - chain[0] <= self.max_gap:
+            chain[0] = k
+            chain[1] += 1
+        else:
+            chain = self._chain = [k, 1]
+        if chain[1] >= self.confirm:
+            self.last, self._chain = k, None
+            if gap < 0:
+                self.starts += 1
+                return START, 0
+            self.resyncs += 1
+            return RESYNC, gap
+        if gap > 0:
             raise Reject(
-                CLOCK_RESET, f'sample {k} is {gap} samples before the last one: clock reset'
+                AHEAD,
+                f'sample {k} is {gap} samples ahead of the sample clock (last {last}, '
+                f'max_gap_samples {self.max_gap}); {self.confirm} consecutive messages make it a '
+                f'resync',
             )
-        raise Reject(OUT_OF_ORDER, f'sample {k} not after {self.last}')
+        raise Reject(
+            CLOCK_RESET,
+            f'sample {k} is {-gap} samples before the last one ({last}); {self.confirm} '
+            f'consecutive messages make it a restart',
+        )
 
-    def accept(self, k: int) -> None:
-        self.last = k
+    def restart(self) -> None:
+        """Forget the timeline: the next message starts one."""
+        self.last, self._chain = None, None
+
+
+# actions of Pairing.measurement
+FRESH = 'fresh'  # decide now with the estimates returned
+STALE = 'stale'  # decide now under estimate_loss_policy
+WAIT = 'wait'  # kept until its estimates arrive (or the timeline moves on)
+
+
+class Pairing:
+    """
+    The controller's pairing of each accepted measurement with the estimates of its sample.
+
+    Everything is keyed by the *measurement* clock (``meas_last``, the last accepted
+    measurement):
+
+    * a measurement k is decided with the estimates of sample k when they are there (FRESH),
+      without them when none newer than ``timeout`` samples have arrived (STALE), and waits
+      otherwise; waiting ones are dropped once a later sample is decided (at most timeout + 1);
+    * estimates of a sample not yet measured are kept if they are at most ``ahead`` samples
+      ahead of the measurement clock (else ``ahead_of_sample_clock``; and before the first
+      measurement only while the store has room), in a store of at most ``cap`` entries;
+      estimates of a decided sample only say that the observer is alive (``last_est_k``).
+
+    An estimates message, whatever its stamp, can therefore neither reset the controller nor
+    make it ignore the observer's next estimates.
+    """
+
+    def __init__(self, timeout: int, max_gap: int, ahead: int = ESTIMATES_AHEAD_SAMPLES):
+        self.timeout = int(timeout)
+        self.ahead = int(ahead)
+        self.cap = self.ahead + self.timeout + int(max_gap) + 2
+        self.clear()
+
+    def clear(self) -> None:
+        """Forget everything tied to the sample clock (start, or a clock reset)."""
+        self.meas = {}  # sample -> measurement, waiting for its estimates
+        self.est = {}  # sample -> estimates, waiting for its measurement
+        self.meas_last = None
+        self.first_k = None
+        self.last_k = -1  # last decided sample
+        self.last_est_k = None  # newest estimates not ahead of the measurement clock
+
+    def measurement(self, k: int, value) -> tuple[str, object]:
+        """Take accepted sample k: return (FRESH, estimates), (STALE, None) or (WAIT, None)."""
+        self.meas_last = k
+        if self.first_k is None:
+            self.first_k = k
+            self._purge()
+        est = self.est.pop(k, None)
+        if est is not None:
+            self.last_est_k = k
+            return FRESH, est
+        newest = self.last_est_k if self.last_est_k is not None else self.first_k
+        if k - newest > self.timeout:
+            return STALE, None
+        self.meas[k] = value
+        return WAIT, None
+
+    def estimates(self, k: int, est):
+        """Return the measurement waiting for these estimates (decide now), or None; or Reject."""
+        if k <= self.last_k or (self.meas_last is not None and k <= self.meas_last):
+            value = self.meas.pop(k, None)
+            if value is None and self.last_est_k is not None and k <= self.last_est_k:
+                raise Reject(OUT_OF_ORDER, f'estimates of sample {k} not after {self.last_est_k}')
+            self.last_est_k = k if self.last_est_k is None else max(self.last_est_k, k)
+            return value
+        if self.meas_last is not None and k - self.meas_last > self.ahead:
+            raise Reject(
+                AHEAD,
+                f'estimates of sample {k} are {k - self.meas_last} samples ahead of the '
+                f'measurement clock ({self.meas_last}; at most {self.ahead})',
+            )
+        if k in self.est:
+            raise Reject(OUT_OF_ORDER, f'estimates of sample {k} again')
+        if len(self.est) >= self.cap:
+            self._purge()
+            if len(self.est) >= self.cap:
+                raise Reject(
+                    AHEAD, f'estimates of sample {k}: {self.cap} already wait for a measurement'
+                )
+        self.est[k] = est
+        return None
+
+    def decided(self, k: int) -> None:
+        """Sample k was decided: drop what waits for older samples."""
+        self.last_k = k
+        if self.meas:
+            self.meas = {j: v for j, v in self.meas.items() if j > k}
+        self.est.pop(k, None)
+
+    def _purge(self) -> None:
+        """Drop estimates that can no longer pair (decided samples, beyond the window)."""
+        lo = self.last_k
+        hi = math.inf if self.meas_last is None else self.meas_last + self.ahead
+        lo = max(lo, -1 if self.first_k is None else self.first_k - 1)
+        self.est = {j: v for j, v in self.est.items() if lo < j <= hi}
+
+
+class ThrottledLog:
+    """
+    Log lines at most once per ``period_s`` per cause; the next line says how many were held back.
+
+    For everything a stream of messages can trigger over and over (clock resets, stale
+    estimates), so that no input can flood the log.
+    """
+
+    def __init__(self, logger, period_s: float = 1.0):
+        self.logger = logger
+        self.period_s = period_s
+        self._last: dict = {}
+        self._held: Counter = Counter()
+
+    def __call__(self, level: str, cause: str, text: str) -> None:
+        now = time.monotonic()
+        if now - self._last.get(cause, -math.inf) < self.period_s:
+            self._held[cause] += 1
+            return
+        self._last[cause] = now
+        held = self._held.pop(cause, 0)
+        if held:
+            text += f' ({held} more like this in the last {self.period_s:g} s not logged)'
+        # one call site per severity: rclpy refuses a call site whose severity changes
+        if level == 'error':
+            self.logger.error(text)
+        elif level == 'warning':
+            self.logger.warning(text)
+        else:
+            self.logger.info(text)
 
 
 class RejectCounter:
@@ -123,9 +374,19 @@ class RejectCounter:
         if now - self._last_warned.get(err.cause, -math.inf) >= self.period_s:
             self._last_warned[err.cause] = now
             self.logger.warning(
-                f'rejected {topic}: {err} ({err.cause}, {self.counts[err.cause]} so far)'
+                f'rejected {topic}: {str(err)[: 4 * ECHO_CHARS]} ({err.cause}, '
+                f'{self.counts[err.cause]} so far)'
             )
 
     @property
     def total(self) -> int:
         return sum(self.counts.values())
+
+    def as_dict(self, prefix: str = 'rejected_') -> dict:
+        """Return the counts as ``{prefix + cause: n}`` plus ``prefix + 'total'``."""
+        out = {prefix + c: n for c, n in sorted(self.counts.items())}
+        out[prefix + 'total'] = self.total
+        return out
+
+    def text(self) -> str:
+        return ', '.join(f'{c}={n}' for c, n in sorted(self.counts.items())) or 'none'

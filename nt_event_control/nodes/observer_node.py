@@ -18,15 +18,17 @@ from sensor_msgs.msg import JointState
 
 from .contract import QOS_ESTIMATES
 from .contract import QOS_MEASUREMENT
-from .contract import sample_index
-from .contract import stamp_to_ns
 from .contract import TOPIC_ESTIMATES
 from .contract import TOPIC_MEASUREMENT
-from .inputs import CLOCK_RESET
+from .inputs import check_max_gap
+from .inputs import NEXT
 from .inputs import parse_measurement
+from .inputs import parse_sample
 from .inputs import Reject
 from .inputs import RejectCounter
-from .inputs import SampleOrder
+from .inputs import RESYNC
+from .inputs import SampleClock
+from .inputs import ThrottledLog
 from .parameters import declare_core_parameters
 from .parameters import parameter_values
 from .parameters import set_parameters_result
@@ -37,6 +39,7 @@ from ..core.build import observer_exo
 from ..core.build import pmsm_parameters
 from ..core.errors import ParameterError
 from ..core.params import OBSERVER
+from ..core.plausibility import measurement_limits
 from ..core.validation import check_positive
 
 
@@ -63,37 +66,44 @@ class ObserverNode(Node):
         self._out = JointState()
         self._out.name = self.bank.labels()
         try:
-            self.order = SampleOrder(
-                int(round(check_positive('clock_reset_s', p['clock_reset_s']) * self.fs))
+            self.clock = SampleClock(
+                int(round(check_positive('clock_reset_s', p['clock_reset_s']) * self.fs)),
+                check_max_gap(p['max_gap_samples']),
             )
+            self.limits = measurement_limits(self.pm, p['input_speed_limit_multiple'])
         except ParameterError as err:
             raise StartupError(str(err)) from None
         self.rejects = RejectCounter(self.get_logger())
-        self.prev_k = None
+        self.log_once = ThrottledLog(self.get_logger())
         self.prev_x0 = None
-        self.samples = 0
-        self.missed_samples = 0
+        self.samples = 0  # estimates published (for the node's life)
+        self.missed_samples = 0  # samples stepped over with held inputs (gaps <= max_gap)
+        self.steps = 0  # observer steps (bounded per message: <= max_gap_samples)
 
     def _on_measurement(self, msg: JointState) -> None:
-        k = sample_index(stamp_to_ns(msg.header.stamp), self.fs)
         try:
-            speed, i_q, u_applied = parse_measurement(msg, self.joint, with_voltage=True)
-            self.order.check(k)
+            k = parse_sample(msg.header.stamp, self.fs)
+            speed, i_q, u_applied = parse_measurement(msg, self.joint, True, self.limits)
+            verdict, gap = self.clock.admit(k)
         except Reject as err:
-            if err.cause == CLOCK_RESET:
-                self.prev_k = None  # start again from the next good sample
             self.rejects(err, TOPIC_MEASUREMENT)
             return
-        self.order.accept(k)
         x0 = self.pm.state(speed, i_q, 0.0)
-        if self.prev_k is None:
-            self.bank.reset(x0)
-        else:
-            gap = k - self.prev_k
+        if verdict == NEXT:
             self.missed_samples += gap - 1
             for _ in range(gap):  # a missed sample: hold its inputs (counted in missed_samples)
                 self.bank.step(self.prev_x0, self.b * u_applied, self.exo)
-        self.prev_k, self.prev_x0 = k, x0
+            self.steps += gap
+        elif verdict == RESYNC:  # a confirmed break forward: O(1), estimates kept
+            self.bank.resync(x0)
+            self.log_once(
+                'warning', 'resync', f'sample clock resynced at sample {k} ({gap} ahead)'
+            )
+        else:  # START: the first sample, or a confirmed restart of the clock
+            self.bank.reset(x0)
+            if self.clock.starts > 1:
+                self.log_once('warning', 'restart', f'sample clock restarted at sample {k}')
+        self.prev_x0 = x0
         self.samples += 1
         out = self._out
         out.header.stamp = msg.header.stamp
@@ -115,11 +125,25 @@ class ObserverNode(Node):
         self.params = new
         return set_parameters_result(True)
 
+    def diagnostics(self) -> dict:
+        """Return the node's counters (for its life: they survive clock resets) as a plain dict."""
+        out = {
+            'samples': self.samples,
+            'missed_samples': self.missed_samples,
+            'observer_steps': self.steps,
+            'timeline_restarts': max(0, self.clock.starts - 1),
+            'resyncs': self.clock.resyncs,
+            'last_sample': -1 if self.clock.last is None else self.clock.last,
+        }
+        out.update(self.rejects.as_dict())
+        return out
+
     def on_exit(self) -> int:
-        rejected = ', '.join(f'{c}={n}' for c, n in sorted(self.rejects.counts.items())) or 'none'
+        d = self.diagnostics()
         self.get_logger().info(
             f'observer summary: samples={self.samples}, missed_samples={self.missed_samples}, '
-            f'rejected: {rejected}'
+            f'timeline_restarts={d["timeline_restarts"]}, resyncs={d["resyncs"]}, '
+            f'rejected: {self.rejects.text()}'
         )
         return 0
 
