@@ -33,11 +33,13 @@ Stamps and the sample clock (what a subscriber accepts; ``nodes/inputs.py`` impl
   repeat or a step back of at most ``clock_reset_s`` is rejected (``duplicate_or_out_of_order``);
 * a stamp more than ``max_gap_samples`` ahead of the sample clock is rejected and counted as
   ``ahead_of_sample_clock`` (AHEAD_OF_SAMPLE_CLOCK), and one more than ``clock_reset_s`` behind
-  as ``clock_jumped_back``; neither becomes the new "last" stamp.  Only when
+  as ``clock_jumped_back``; no rejected stamp becomes the new "last" stamp.  Only when
   TIMELINE_CONFIRM_MESSAGES (3) consecutive consistent messages (each 1..``max_gap_samples``
-  after the one before) agree is the break adopted: a **resync** forward (the observer
-  re-anchors at the measured state, keeping its estimates: O(1), no stepping over the gap), a
-  **restart** backward (a new timeline, as a fresh node);
+  after the one before, no accepted message between) agree is the break adopted: a **restart**
+  when it goes back by more than ``clock_reset_s`` (a new timeline, as a fresh node), else a
+  **resync** (the observer re-anchors at the measured state, keeping its estimates: O(1), no
+  stepping over the gap); the same confirmation brings a node back from a timeline that a
+  publisher pushed it onto;
 * the controller keys ``disturbance_estimates`` by the measurement clock: estimates of sample k
   are kept until measurement k arrives if k is at most ESTIMATES_AHEAD_SAMPLES (1000) ahead of
   it (else ``ahead_of_sample_clock``); estimates never reset a node's clock.

@@ -38,6 +38,7 @@ from .inputs import parse_measurement
 from .inputs import parse_sample
 from .inputs import Reject
 from .inputs import RejectCounter
+from .inputs import RESYNC
 from .inputs import SampleClock
 from .inputs import STALE
 from .inputs import START
@@ -131,6 +132,7 @@ class ControllerNode(Node):
             ('samples', 'triggers', 'commands', 'stale_episodes', 'saturated'), 0
         )
         self._saturated_before = 0  # saturation counts of timelines before this one
+        self.received = {TOPIC_MEASUREMENT: 0, TOPIC_ESTIMATES: 0}  # messages, accepted or not
 
     @property
     def last_k(self) -> int:
@@ -139,15 +141,19 @@ class ControllerNode(Node):
 
     # ---- inputs -------------------------------------------------------------------------
     def _on_measurement(self, msg: JointState) -> None:
+        self.received[TOPIC_MEASUREMENT] += 1
         try:
             k = parse_sample(msg.header.stamp, self.fs)
-            speed, i_q, _ = parse_measurement(msg, self.joint, False, self.limits)
+            speed, i_q, _ = parse_measurement(msg, self.joint, self.limits)
             verdict, _ = self.clock.admit(k)
         except Reject as err:
             self.rejects(err, TOPIC_MEASUREMENT)
             return
         if verdict == START and self.clock.starts > 1:
             self._clock_reset(k)
+        elif verdict == RESYNC:  # the timeline goes on from k: what waits for others is void
+            self.pairing.clear()
+            self.log_once('warning', 'resync', f'sample clock resynced at sample {k}')
         action, est = self.pairing.measurement(k, (speed, i_q))
         if action == FRESH:
             self._decide(k, speed, i_q, est)
@@ -155,6 +161,7 @@ class ControllerNode(Node):
             self._decide_without_estimates(k, speed, i_q)
 
     def _on_estimates(self, msg: JointState) -> None:
+        self.received[TOPIC_ESTIMATES] += 1
         try:
             k = parse_sample(msg.header.stamp, self.fs)
             est = parse_estimates(msg, self.labels, self.est_limits)
@@ -275,6 +282,8 @@ class ControllerNode(Node):
             'stale_estimate_samples': self.stale_samples,
             'stale_episodes': self.totals['stale_episodes'],
             'estimates_stale': self.estimates_stale,
+            'received_joint_states': self.received[TOPIC_MEASUREMENT],
+            'received_estimates': self.received[TOPIC_ESTIMATES],
         }
         out.update(self.rejects.as_dict())
         return out

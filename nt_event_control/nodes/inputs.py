@@ -94,14 +94,15 @@ def _checked(name: str, value: float, limit: float, unit: str) -> float:
     return value + 0.0  # -0.0 -> 0.0
 
 
-def parse_measurement(msg, joint: str, with_voltage: bool, limits) -> tuple[float, float, float]:
+def parse_measurement(msg, joint: str, limits) -> tuple[float, float, float]:
     """
-    (speed [rad/s], i_q [A], applied u_q [V] or NaN) from a contract ``joint_states`` message.
+    (speed [rad/s], i_q [A], applied u_q [V]) from a contract ``joint_states`` message.
 
-    Entries are found by name (``joint`` and ``joint + "_u_q"``), not by position.  The u_q entry
-    is required when ``with_voltage`` (the observer), and checked whenever it is there (the
-    controller does not use it, but a NaN there is a broken publisher all the same).
-    ``limits``: a :class:`..core.plausibility.MeasurementLimits`.
+    Entries are found by name (``joint`` and ``joint + "_u_q"``), not by position.  Both nodes
+    require both entries (the controller does not use u_q, but a message without it, or with a
+    NaN there, is a broken publisher all the same, and both nodes must accept the same
+    messages so that their sample clocks agree).  ``limits``: a
+    :class:`..core.plausibility.MeasurementLimits`.
     """
     names = msg.name
     joint_u = joint + '_u_q'
@@ -110,22 +111,21 @@ def parse_measurement(msg, joint: str, with_voltage: bool, limits) -> tuple[floa
             i, j = 0, 1
         else:
             i = names.index(joint)
-            j = names.index(joint_u) if with_voltage or joint_u in names else -1
+            j = names.index(joint_u)
         speed = msg.velocity[i]
         i_q = msg.effort[i]
-        u_q = msg.effort[j] if j >= 0 else math.nan
+        u_q = msg.effort[j]
     except (ValueError, IndexError):
         raise Reject(
             BAD_LAYOUT,
-            f'joint_states lacks {echo(joint)!s}'
-            + (f'/{echo(joint_u)}' if with_voltage else '')
-            + f' entries with velocity/effort (names {_echo_names(names)})',
+            f'joint_states lacks {echo(joint)}/{echo(joint_u)} entries with velocity/effort '
+            f'(names {_echo_names(names)})',
         ) from None
-    speed = _checked('speed', speed, limits.speed_rad_s, 'rad/s')
-    i_q = _checked('i_q', i_q, limits.current_a, 'A')
-    if j >= 0:
-        u_q = _checked('u_q', u_q, limits.voltage_v, 'V')
-    return speed, i_q, u_q
+    return (
+        _checked('speed', speed, limits.speed_rad_s, 'rad/s'),
+        _checked('i_q', i_q, limits.current_a, 'A'),
+        _checked('u_q', u_q, limits.voltage_v, 'V'),
+    )
 
 
 def parse_estimates(msg, labels: list[str], limits: list[float]) -> list[float]:
@@ -161,7 +161,7 @@ def check_max_gap(value) -> int:
 # verdicts of SampleClock.admit
 NEXT = 'next'  # the next sample of the timeline (possibly after a gap <= max_gap_samples)
 START = 'start'  # the first sample of a timeline: the node's first, or a confirmed restart
-RESYNC = 'resync'  # a confirmed forward break: the timeline goes on from here
+RESYNC = 'resync'  # a confirmed break (ahead, or a little back): the timeline goes on from here
 
 
 class SampleClock:
@@ -169,14 +169,20 @@ class SampleClock:
     The sample clock of one topic: the last accepted sample index and the contract's rules.
 
     :meth:`admit` accepts a sample k (returning a verdict and the gap from the last one) or
-    raises Reject:
+    raises Reject.  Accepted at once: 1 <= k - last <= ``max_gap``.  Every other stamp is a
+    possible timeline break, rejected and counted by what it is:
 
-    * k <= last, and at most ``reset_samples`` back: a duplicate or reordering;
-    * k more than ``max_gap`` ahead (``ahead_of_sample_clock``) or more than ``reset_samples``
-      back (``clock_jumped_back``): a possible timeline break, rejected until ``confirm``
-      consecutive consistent messages (each 1..``max_gap`` samples after the one before)
-      confirm it; the confirming message is accepted as RESYNC (forward) or START (backward,
-      a restarted simulation).  An accepted message ends any chain of candidates.
+    * k <= last, at most ``reset_samples`` back: ``duplicate_or_out_of_order``;
+    * more than ``reset_samples`` back: ``clock_jumped_back`` (a restarted simulation?);
+    * more than ``max_gap`` ahead: ``ahead_of_sample_clock``;
+
+    and adopted only when ``confirm`` consecutive consistent messages (each 1..``max_gap``
+    samples after the one before, with no accepted message between) agree: the confirming
+    message is then accepted as START (far back: a new timeline) or RESYNC (ahead, or a little
+    back: the timeline goes on from there).  So a stream that pushed the clock away (a hostile
+    timeline, confirmed or a step ahead within ``max_gap``) loses it again to the real stream
+    after ``confirm`` of its messages, and interleaved streams never take turns: the accepted
+    messages of the one keep ending the chains of the other.
     """
 
     def __init__(self, reset_samples: int, max_gap: int, confirm: int = TIMELINE_CONFIRM_MESSAGES):
@@ -186,9 +192,10 @@ class SampleClock:
         self.last = None
         self._chain = None  # [last sample of the candidate chain, messages in it]
         self.starts = 0  # timelines started (the first, then each confirmed restart)
-        self.resyncs = 0  # confirmed forward breaks
+        self.resyncs = 0  # confirmed breaks that did not restart the timeline
 
     def admit(self, k: int) -> tuple[str, int]:
+        """Return (NEXT, gap), (START, 0) or (RESYNC, gap) for sample k, or raise Reject."""
         last = self.last
         if last is None:
             self.last, self._chain = k, None
@@ -198,8 +205,6 @@ class SampleClock:
         if 0 < gap <= self.max_gap:
             self.last, self._chain = k, None
             return NEXT, gap
-        if -self.reset_samples <= gap <= 0:
-            raise Reject(OUT_OF_ORDER, f'sample {k} not after {last}')
         chain = self._chain
         if chain is not None and 0 < k - chain[0] <= self.max_gap:
             chain[0] = k
@@ -208,7 +213,7 @@ class SampleClock:
             chain = self._chain = [k, 1]
         if chain[1] >= self.confirm:
             self.last, self._chain = k, None
-            if gap < 0:
+            if gap < -self.reset_samples:
                 self.starts += 1
                 return START, 0
             self.resyncs += 1
@@ -220,6 +225,8 @@ class SampleClock:
                 f'max_gap_samples {self.max_gap}); {self.confirm} consecutive messages make it a '
                 f'resync',
             )
+        if gap >= -self.reset_samples:
+            raise Reject(OUT_OF_ORDER, f'sample {k} not after {last}')
         raise Reject(
             CLOCK_RESET,
             f'sample {k} is {-gap} samples before the last one ({last}); {self.confirm} '
@@ -288,7 +295,7 @@ class Pairing:
         return WAIT, None
 
     def estimates(self, k: int, est):
-        """Return the measurement waiting for these estimates (decide now), or None; or Reject."""
+        """Take the estimates of sample k: return the measurement they complete (or None)."""
         if k <= self.last_k or (self.meas_last is not None and k <= self.meas_last):
             value = self.meas.pop(k, None)
             if value is None and self.last_est_k is not None and k <= self.last_est_k:

@@ -79,11 +79,14 @@ class ObserverNode(Node):
         self.samples = 0  # estimates published (for the node's life)
         self.missed_samples = 0  # samples stepped over with held inputs (gaps <= max_gap)
         self.steps = 0  # observer steps (bounded per message: <= max_gap_samples)
+        self.max_steps_per_message = 0
+        self.received = 0  # joint_states messages, accepted or not
 
     def _on_measurement(self, msg: JointState) -> None:
+        self.received += 1
         try:
             k = parse_sample(msg.header.stamp, self.fs)
-            speed, i_q, u_applied = parse_measurement(msg, self.joint, True, self.limits)
+            speed, i_q, u_applied = parse_measurement(msg, self.joint, self.limits)
             verdict, gap = self.clock.admit(k)
         except Reject as err:
             self.rejects(err, TOPIC_MEASUREMENT)
@@ -94,10 +97,11 @@ class ObserverNode(Node):
             for _ in range(gap):  # a missed sample: hold its inputs (counted in missed_samples)
                 self.bank.step(self.prev_x0, self.b * u_applied, self.exo)
             self.steps += gap
-        elif verdict == RESYNC:  # a confirmed break forward: O(1), estimates kept
+            self.max_steps_per_message = max(self.max_steps_per_message, gap)
+        elif verdict == RESYNC:  # a confirmed break: O(1), re-anchored, estimates kept
             self.bank.resync(x0)
             self.log_once(
-                'warning', 'resync', f'sample clock resynced at sample {k} ({gap} ahead)'
+                'warning', 'resync', f'sample clock resynced at sample {k} ({gap:+d} samples)'
             )
         else:  # START: the first sample, or a confirmed restart of the clock
             self.bank.reset(x0)
@@ -130,7 +134,9 @@ class ObserverNode(Node):
         out = {
             'samples': self.samples,
             'missed_samples': self.missed_samples,
+            'received_joint_states': self.received,
             'observer_steps': self.steps,
+            'observer_steps_max_per_message': self.max_steps_per_message,
             'timeline_restarts': max(0, self.clock.starts - 1),
             'resyncs': self.clock.resyncs,
             'last_sample': -1 if self.clock.last is None else self.clock.last,

@@ -1,0 +1,388 @@
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
+
+"""
+A broken or hostile publisher against the observer and the controller, in process (issue 15).
+
+A seeded generator interleaves a valid closed loop (the core's PMSM, driven by the commands the
+controller sends) with bursts of hostile ``joint_states`` and ``disturbance_estimates``: stamps
+an hour or 1,999 samples ahead, near the int32 limit, behind, repeated, nanosec >= 1e9,
+negative; values +-1e308, NaN, inf, -0.0, NaN in the ``_u_q`` entry, plausible-looking ones;
+names of 100 kB, missing entries, short arrays; confirmed hostile timelines (three consistent
+messages), ratchets within the gap tolerance; estimates out of layout, extreme, ahead, behind.
+
+Asserted, from counts and states (never from wall time):
+
+* every command is finite and within the voltage limit, and is one the controller decided on a
+  sample whose message passed every check (traceable);
+* every published estimate is finite and within the controller's bounds;
+* bounded work per message: the observer never steps more than ``max_gap_samples`` for one
+  message, the controller's stores stay within their caps;
+* after every hostile burst the valid samples are decided again, and estimated again, within a
+  bound derived from the rules (confirmation, gap tolerance, estimate timeout);
+* both nodes still answer parameter calls; log lines stay short and throttled.
+
+``NT_FUZZ_SEED`` and ``NT_FUZZ_EPISODES`` run other or longer streams.
+"""
+
+import faulthandler
+import math
+import os
+import random
+import time
+
+from nt_event_control.core.build import build_plant
+from nt_event_control.core.params import read_params_file
+from nt_event_control.core.params import resolve
+from nt_event_control.nodes.contract import QOS_COMMAND
+from nt_event_control.nodes.contract import QOS_DECIDED
+from nt_event_control.nodes.contract import QOS_ESTIMATES
+from nt_event_control.nodes.contract import QOS_MEASUREMENT
+from nt_event_control.nodes.contract import sample_index
+from nt_event_control.nodes.contract import sample_ns
+from nt_event_control.nodes.contract import stamp_to_ns
+from nt_event_control.nodes.contract import TIMELINE_CONFIRM_MESSAGES
+from nt_event_control.nodes.controller_node import ControllerNode
+from nt_event_control.nodes.inputs import ECHO_CHARS
+from nt_event_control.nodes.observer_node import ObserverNode
+from nt_event_control.nodes.runner import make_executor
+from rcl_interfaces.srv import GetParameters
+from rcl_interfaces.srv import SetParameters
+import rclpy
+from rclpy.parameter import Parameter
+from ros_helpers import PMSM_YAML
+from ros_helpers import RosContext
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import UInt64MultiArray
+
+
+FS = 20000.0
+MAX_GAP = 20  # max_gap_samples for this test (the default is 50)
+TIMEOUT = 10  # estimate_timeout_samples
+OVERRIDES = {
+    'max_gap_samples': MAX_GAP,
+    'estimate_timeout_samples': TIMEOUT,
+    'estimate_loss_policy': 'hold_command',
+}
+LABELS = ['z_1_2', 'z_1_3', 'z_2_2']
+SEED = int(os.environ.get('NT_FUZZ_SEED', '15'))
+EPISODES = int(os.environ.get('NT_FUZZ_EPISODES', '100'))
+HANG_S = 60.0  # hang guard of each wait (a hung node fails the test, it does not block it)
+
+
+class RecordingLogger:
+    """Stands in for a node logger in RejectCounter / ThrottledLog: keeps the lines."""
+
+    def __init__(self):
+        self.lines = []
+
+    def warning(self, text, **kw):
+        self.lines.append(text)
+
+    error = info = warning
+
+
+def stamp(msg, ns):
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(ns), 1_000_000_000)
+
+
+def measurement(k=None, speed=0.0, i_q=0.0, u_q=0.0, names=('motor', 'motor_u_q'), ns=None):
+    m = JointState()
+    stamp(m, sample_ns(k, FS) if ns is None else ns)
+    m.name = list(names)
+    m.position = [0.0, math.nan][: len(names)]
+    m.velocity = [speed, math.nan][: len(names)]
+    m.effort = [i_q, u_q][: len(names)]
+    return m
+
+
+def estimates(k, values=(0.0, 0.0, 0.0), names=LABELS, ns=None):
+    e = JointState()
+    stamp(e, sample_ns(k, FS) if ns is None else ns)
+    e.name = list(names)
+    e.position = [float(v) for v in values]
+    return e
+
+
+class Hostile:
+    """The generator of hostile bursts; each item is (topic, message, passes_every_check)."""
+
+    def __init__(self, rng):
+        self.rng = rng
+        self.timelines = 0  # hostile timelines sent (3 consistent messages each)
+        self.ratchets = 0
+
+    def burst(self, k):
+        """Return a burst of hostile messages around the valid sample clock k."""
+        rng = self.rng
+        r = rng.random
+        ok_speed = lambda: rng.uniform(-800.0, 800.0)  # noqa: E731  plausible values
+        ok_iq = lambda: rng.uniform(-90.0, 90.0)  # noqa: E731
+        ok_u = lambda: rng.uniform(-13.8, 13.8)  # noqa: E731
+        classes = [
+            # the issue's class 1: an hour ahead, and near the int32 limit
+            lambda: [('m', measurement(k + 3600 * 20000, ok_speed(), ok_iq(), ok_u()), True)],
+            lambda: [('m', measurement(ns=(2**31 - 1) * 10**9, speed=1.0), True)],
+            # class 2: finite extremes, non-finite, -0.0, NaN in the _u_q entry
+            lambda: [('m', measurement(k + 1, rng.choice([1e308, -1e308, 1e300]), 0.0), False)],
+            lambda: [('m', measurement(k + 1, 0.0, rng.choice([1e308, -1e308]), 1.0), False)],
+            lambda: [('m', measurement(k + 1, 1.0, 1.0, rng.choice([1e308, 1e30])), False)],
+            lambda: [('m', measurement(k + 1, math.nan, 0.0), False)],
+            lambda: [('m', measurement(k + 1, 0.0, -math.inf), False)],
+            lambda: [('m', measurement(k + 1, 0.0, 0.0, math.nan), False)],
+            lambda: [('m', measurement(k + 1, -0.0, -0.0, -0.0), True)],
+            # class 3: a little ahead (1,999 samples) and estimates ahead
+            lambda: [('m', measurement(k + 1999, ok_speed(), ok_iq(), ok_u()), True)],
+            lambda: [('e', estimates(k + 1999, (7e4, 0.0, 0.0)), True)],
+            lambda: [('e', estimates(k + rng.randint(1, 900), (1e6, -1e8, 1e8)), True)],
+            # class 4: clock resets (one message, and three that confirm a hostile timeline)
+            lambda: [('m', measurement(rng.randint(0, max(0, k - 2100)), 1.0, 0.0), True)],
+            lambda: self._timeline(rng.randint(0, max(0, k - 2100))),
+            lambda: self._timeline(k + rng.randint(MAX_GAP + 1, 5000)),
+            # class 5: log flooding (100 kB names)
+            lambda: [('m', measurement(k + 1, names=('x' * 100_000, 'y' * 100_000)), False)],
+            lambda: [('e', estimates(k + 1, names=['z' * 100_000] * 3), False)],
+            # stamps that are no time
+            lambda: [('m', measurement(ns=sample_ns(k + 1, FS) // 10**9 * 10**9), True)],
+            lambda: [('m', self._nanosec(measurement(k + 1)), False)],
+            lambda: [('m', self._negative(measurement(k + 1)), False)],
+            # layouts
+            lambda: [('m', measurement(k + 1, 1.0, 1.0, names=('motor',)), False)],
+            lambda: [('m', self._swapped(measurement(k + 1, ok_speed(), ok_iq(), ok_u())), True)],
+            lambda: [('m', self._short(measurement(k + 1)), False)],
+            lambda: [('e', estimates(k + 1, (0.0, 0.0)), False)],
+            lambda: [('e', estimates(k + 1, names=['a', 'b', 'c']), False)],
+            lambda: [('e', estimates(k + 1, (math.nan, 0.0, 0.0)), False)],
+            lambda: [('e', estimates(k + 1, (1e308, 0.0, 0.0)), False)],
+            # duplicates, behind, a ratchet within the gap tolerance
+            lambda: [('m', measurement(max(0, k - rng.randint(0, 30)), ok_speed()), True)],
+            lambda: [('e', estimates(max(0, k - rng.randint(0, 30))), True)],
+            lambda: self._ratchet(measurement(k - 1 + MAX_GAP, ok_speed(), ok_iq(), ok_u())),
+        ]
+        out = []
+        for _ in range(1 + int(r() * 24)):
+            out += rng.choice(classes)()
+        return out
+
+    def _timeline(self, k0):
+        rng = self.rng
+        self.timelines += 1
+        return [
+            ('m', measurement(k0 + j, rng.uniform(-50, 50), rng.uniform(-2, 2), 0.5), True)
+            for j in range(TIMELINE_CONFIRM_MESSAGES)
+        ]
+
+    def _ratchet(self, m):
+        self.ratchets += 1  # accepted (within the gap tolerance): the valid stream resyncs back
+        return [('m', m, True)]
+
+    @staticmethod
+    def _nanosec(m):
+        m.header.stamp.nanosec = 1_000_000_000 + m.header.stamp.nanosec % 1000
+        return m
+
+    @staticmethod
+    def _negative(m):
+        m.header.stamp.sec = -1
+        return m
+
+    @staticmethod
+    def _swapped(m):
+        m.name = m.name[::-1]  # entries are found by name, not by position
+        m.position, m.velocity, m.effort = m.position[::-1], m.velocity[::-1], m.effort[::-1]
+        return m
+
+    @staticmethod
+    def _short(m):
+        m.effort = [1.0]
+        return m
+
+
+def sample_of(msg) -> int:
+    return sample_index(stamp_to_ns(msg.header.stamp), FS)
+
+
+class Tap:
+    """Stands in for the observer's publisher: records (sample, estimates), then publishes."""
+
+    def __init__(self, pub, out):
+        self.pub, self.out = pub, out
+
+    def publish(self, msg):
+        self.out.append((sample_of(msg), list(msg.position)))
+        self.pub.publish(msg)
+
+
+class Loop:
+    """Observer + controller under test, and the io node that plays plant and attacker."""
+
+    def __init__(self, ctx):
+        self.obs = ObserverNode(context=ctx)
+        self.ctrl = ControllerNode(context=ctx)
+        self.logs = []
+        for node in (self.obs, self.ctrl):
+            rec = RecordingLogger()
+            node.rejects.logger = rec
+            node.log_once.logger = rec
+            self.logs.append(rec)
+        self.io = rclpy.create_node('fuzzer', context=ctx)
+        self.pub_m = self.io.create_publisher(JointState, 'joint_states', QOS_MEASUREMENT)
+        self.pub_e = self.io.create_publisher(JointState, 'disturbance_estimates', QOS_ESTIMATES)
+        self.commands, self.decided, self.published = [], [], []  # published: (k, estimates)
+        self.io.create_subscription(
+            Float64MultiArray,
+            'u_q_command',
+            lambda m: self.commands.append(m.data[0]),
+            QOS_COMMAND,
+        )
+        self.io.create_subscription(
+            UInt64MultiArray,
+            'lockstep/decided',
+            lambda m: self.decided.append(m.data[0]),
+            QOS_DECIDED,
+        )
+        self.ex = make_executor(context=ctx)
+        for n in (self.obs, self.ctrl, self.io):
+            self.ex.add_node(n)
+        self.sent_m = self.sent_e = 0
+        assert self.spin_until(
+            lambda: (
+                self.pub_m.get_subscription_count() >= 2
+                and self.pub_e.get_subscription_count() >= 1
+                and self.obs.pub.get_subscription_count() >= 1
+            )
+        )
+        self.obs.pub = Tap(self.obs.pub, self.published)  # what the observer publishes
+
+    def spin_until(self, cond, timeout=HANG_S):
+        end = time.monotonic() + timeout
+        while not cond() and time.monotonic() < end:
+            self.ex.spin_once(timeout_sec=0.01)
+        return cond()
+
+    def send(self, topic, msg):
+        if topic == 'm':
+            self.pub_m.publish(msg)
+            self.sent_m += 1
+        else:
+            self.pub_e.publish(msg)
+            self.sent_e += 1
+
+    def barrier(self):
+        """Wait until both nodes have taken every message sent so far (a hang guard)."""
+        c = self.ctrl.received
+        assert self.spin_until(
+            lambda: (
+                self.obs.received == self.sent_m
+                and c['joint_states'] == self.sent_m
+                and c['disturbance_estimates'] == self.sent_e + self.obs.samples
+            )
+        ), (self.obs.received, dict(c), self.sent_m, self.sent_e, self.obs.samples)
+
+
+def test_hostile_streams_never_actuate_nan_lock_out_or_hang():
+    faulthandler.dump_traceback_later(600, exit=True)  # a hung callback ends the run, loudly
+    t_start = time.monotonic()
+    rng = random.Random(SEED)
+    hostile = Hostile(rng)
+    params = resolve(read_params_file(PMSM_YAML), {'speed_noise_rpm': 3.0})
+    plant = build_plant(params)
+    v_lim = plant.voltage_limit
+    with RosContext(OVERRIDES) as ctx:
+        loop = Loop(ctx)
+        ctrl, obs = loop.ctrl, loop.obs
+        passes = set()  # stamps (samples) of every message that passes every check
+        k = 5000  # the valid timeline starts at 0.25 s: restarts far back are possible from it
+        u_applied = 0.0
+        recovery = []  # (first valid sample after a burst, last decided, last estimated)
+        n_valid = n_hostile = 0
+        n_outside = 0  # plausible hostile measurements outside the gap tolerance of the clock
+
+        def valid_run(n):
+            nonlocal k, u_applied, n_valid
+            for j in range(n):
+                if j % 8 == 0:
+                    loop.barrier()
+                u = loop.commands[-1] if loop.commands else 0.0
+                speed, i_q = plant.measure()
+                loop.send('m', measurement(k, speed, i_q, u_applied))
+                passes.add(k)
+                u_applied, _ = plant.advance(u, k / FS)
+                k += 1
+                n_valid += 1
+            loop.barrier()
+
+        valid_run(60)
+        assert loop.decided and ctrl.diagnostics()['commands_total'] > 0
+        # valid samples after hostile ones are decided again within this many: a confirmed
+        # break (3 messages), then at worst the estimate timeout (a decision without estimates)
+        bound = 3 + TIMEOUT + 2
+        assert TIMELINE_CONFIRM_MESSAGES == 3
+        for _ in range(EPISODES):
+            for topic, msg, ok in hostile.burst(k):
+                loop.send(topic, msg)
+                n_hostile += 1
+                if ok and topic == 'm':
+                    passes.add(sample_of(msg))
+                    n_outside += not k <= sample_of(msg) <= k - 1 + MAX_GAP
+            loop.barrier()
+            first = k
+            valid_run(bound + 1)  # samples first .. first + bound
+            recovery.append((first, ctrl.last_k, loop.published[-1][0], obs.clock.last))
+            valid_run(rng.randint(0, 30))
+        # -- every command finite, within the limit and traceable to an accepted sample
+        assert loop.spin_until(lambda: len(loop.commands) == ctrl.totals['commands'])
+        assert len(loop.commands) == len(ctrl.decisions) > 0
+        for u, (kd, ud) in zip(loop.commands, ctrl.decisions):
+            assert math.isfinite(u) and abs(u) <= v_lim and u == ud
+            assert kd in passes
+        # -- every estimate the observer published is finite and within the controller's bounds
+        for _, values in loop.published:
+            assert all(
+                math.isfinite(v) and abs(v) <= lim for v, lim in zip(values, ctrl.est_limits)
+            )
+        # -- no single message resets or resyncs a node: each break took 3 consistent messages
+        # (a chain of them, then the valid stream's chain back), or a ratchet within the gap
+        # tolerance (the valid stream's chain back); stray messages chain by chance at most
+        # once per 3
+        confirm = 3  # the contract's rule (not the constant: the test checks the constant)
+        singles = n_outside - confirm * hostile.timelines
+        budget = 2 * (hostile.timelines + singles // confirm) + hostile.ratchets + 1
+        for d in (obs.diagnostics(), ctrl.diagnostics()):
+            assert d['timeline_restarts'] + d['resyncs'] <= budget, (d, budget)
+        # -- after the hostile ones: decided and estimated again within the bound, every time
+        for first, decided, estimated, clock in recovery:
+            assert decided == estimated == clock == first + bound, (first, decided, estimated)
+        # -- bounded work per message
+        d_obs, d_ctrl = obs.diagnostics(), ctrl.diagnostics()
+        assert 0 < d_obs['observer_steps_max_per_message'] <= MAX_GAP
+        assert len(ctrl.pairing.est) <= ctrl.pairing.cap and len(ctrl.pairing.meas) <= TIMEOUT + 1
+        assert d_ctrl['non_finite_candidates'] == 0  # nothing non-finite got past the inputs
+        assert d_ctrl.get('rejected_implausible') and d_obs.get('rejected_ahead_of_sample_clock')
+        assert d_ctrl['triggers_total'] == d_ctrl['commands_total'] == len(loop.commands)
+        # -- log lines: short, and at most one per cause per second (plus one per cause)
+        elapsed = time.monotonic() - t_start
+        for rec, d in zip(loop.logs, (d_obs, d_ctrl)):
+            assert max(len(line) for line in rec.lines) <= 6 * ECHO_CHARS
+            causes = sum(1 for key in d if key.startswith('rejected_')) + 4
+            assert len(rec.lines) <= causes * (math.ceil(elapsed) + 1)
+        # -- both nodes still answer parameter calls
+        set_m = loop.io.create_client(SetParameters, '/controller/set_parameters')
+        get_b = loop.io.create_client(GetParameters, '/observer/get_parameters')
+        assert set_m.wait_for_service(timeout_sec=HANG_S) and get_b.wait_for_service(HANG_S)
+        f1 = set_m.call_async(
+            SetParameters.Request(parameters=[Parameter('m', value=0.3).to_parameter_msg()])
+        )
+        f2 = get_b.call_async(GetParameters.Request(names=['observer_bandwidth_1']))
+        assert loop.spin_until(lambda: f1.done() and f2.done())
+        assert f1.result().results[0].successful and ctrl.ctrl.trigger.m == 0.3
+        assert f2.result().values[0].double_value == 4500.0
+        print(
+            f'fuzz seed {SEED}: {n_valid} valid + {n_hostile} hostile messages, '
+            f'{len(loop.commands)} commands, {time.monotonic() - t_start:.1f} s; '
+            f'observer {d_obs}; controller {d_ctrl}'
+        )
+        for n in (obs, ctrl, loop.io):
+            n.destroy_node()
+    faulthandler.cancel_dump_traceback_later()
