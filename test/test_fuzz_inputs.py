@@ -46,6 +46,7 @@ from nt_event_control.nodes.controller_node import ControllerNode
 from nt_event_control.nodes.inputs import ECHO_CHARS
 from nt_event_control.nodes.observer_node import ObserverNode
 from nt_event_control.nodes.runner import make_executor
+import pytest
 from rcl_interfaces.srv import GetParameters
 from rcl_interfaces.srv import SetParameters
 import rclpy
@@ -386,3 +387,142 @@ def test_hostile_streams_never_actuate_nan_lock_out_or_hang():
         for n in (obs, ctrl, loop.io):
             n.destroy_node()
     faulthandler.cancel_dump_traceback_later()
+
+
+# ---- the rules one by one (no transport) ----------------------------------------------------
+
+
+def test_sample_clock_needs_three_consistent_messages_for_a_break():
+    from nt_event_control.nodes.inputs import Reject
+    from nt_event_control.nodes.inputs import SampleClock
+
+    clock = SampleClock(reset_samples=2000, max_gap=50)
+    assert clock.admit(10_100) == ('start', 0)
+    assert clock.admit(10_150) == ('next', 50)  # a gap within the tolerance is stepped over
+
+    def cause(k):
+        try:
+            clock.admit(k)
+        except Reject as err:
+            return err.cause
+        return None
+
+    assert cause(10_150 + 3600 * 20000) == 'ahead_of_sample_clock'  # an hour ahead: rejected
+    assert clock.admit(10_151) == ('next', 1)  # and the real stream goes on, not locked out
+    assert [cause(k) for k in (12_150, 12_151)] == ['ahead_of_sample_clock'] * 2
+    assert clock.admit(12_152) == ('resync', 2001)  # the third consistent message: a resync
+    assert [cause(k) for k in (10_152, 10_153)] == ['duplicate_or_out_of_order'] * 2
+    assert clock.admit(10_154) == ('resync', -1998)  # the real stream takes the clock back
+    assert [cause(k) for k in (3, 4)] == ['clock_jumped_back'] * 2
+    assert clock.admit(5) == ('start', 0)  # a restart: three messages far back
+    assert clock.starts == 2 and clock.resyncs == 2
+    # interleaved streams never take turns: the accepted messages end the other's chain
+    for j in range(20):
+        assert clock.admit(6 + j) == ('next', 1)
+        assert cause(5000 + j) == 'ahead_of_sample_clock'
+    assert clock.last == 25
+
+
+def test_pairing_keys_estimates_by_the_measurement_clock_in_bounded_stores():
+    from nt_event_control.nodes.inputs import Pairing
+    from nt_event_control.nodes.inputs import Reject
+
+    p = Pairing(timeout=20, max_gap=50, ahead=1000)
+    assert p.measurement(10, 'm10') == ('wait', None)
+    assert p.estimates(10, 'e10') == 'm10'
+    p.decided(10)
+    with pytest.raises(Reject) as err:  # one estimates message stamped ahead ...
+        p.estimates(10 + 1999, 'hostile')
+    assert err.value.cause == 'ahead_of_sample_clock'
+    assert p.estimates(11, 'e11') is None  # ... does not make it ignore the next real ones
+    assert p.measurement(11, 'm11') == ('fresh', 'e11')
+    p.decided(11)
+    for j in range(1, 2000):  # a flood of estimates ahead: kept within the window only
+        try:
+            p.estimates(11 + j, j)
+        except Reject:
+            pass
+    assert len(p.est) <= p.cap == 1000 + 20 + 50 + 2
+    with pytest.raises(Reject):
+        p.estimates(11, 'again')  # a duplicate of a decided sample
+    # no estimates for more than the timeout (the observer silent): stale
+    q = Pairing(timeout=5, max_gap=50)
+    assert q.measurement(0, 'm') == ('wait', None)
+    assert [q.measurement(k, 'm')[0] for k in range(1, 8)] == ['wait'] * 5 + ['stale'] * 2
+    assert len(q.meas) <= 6
+
+
+def test_parse_rejects_implausible_values_bad_stamps_and_cuts_echoes():
+    from nt_event_control.core.build import pmsm_parameters
+    from nt_event_control.core.plausibility import measurement_limits
+    from nt_event_control.nodes.inputs import parse_measurement
+    from nt_event_control.nodes.inputs import parse_sample
+    from nt_event_control.nodes.inputs import Reject
+
+    params = resolve(read_params_file(PMSM_YAML))
+    lim = measurement_limits(pmsm_parameters(params), params['input_speed_limit_multiple'])
+    assert round(lim.speed_rad_s, 1) == 860.2 and round(lim.current_a, 1) == 99.7
+    assert round(lim.voltage_v, 2) == 13.99  # V_dc / sqrt(3) + 1 %
+
+    def cause(msg):
+        try:
+            parse_sample(msg.header.stamp, FS)
+            parse_measurement(msg, 'motor', lim)
+        except Reject as err:
+            assert len(str(err)) <= 4 * ECHO_CHARS
+            return err.cause
+        return None
+
+    assert cause(measurement(1, 1e308)) == 'implausible'
+    assert cause(measurement(1, 0.0, -1e308)) == 'implausible'
+    assert cause(measurement(1, 0.0, 0.0, 20.0)) == 'implausible'
+    assert cause(measurement(1, 0.0, 0.0, math.nan)) == 'non_finite'  # NaN in _u_q
+    assert cause(measurement(1, names=('x' * 100_000, 'y'))) == 'bad_layout'
+    assert cause(measurement(1, names=('motor',))) == 'bad_layout'  # no _u_q entry
+    assert cause(Hostile._nanosec(measurement(1))) == 'bad_stamp'
+    assert cause(Hostile._negative(measurement(1))) == 'bad_stamp'
+    speed, i_q, u_q = parse_measurement(measurement(1, -0.0, -0.0, -0.0), 'motor', lim)
+    assert math.copysign(1.0, speed) == math.copysign(1.0, i_q) == math.copysign(1.0, u_q) == 1.0
+
+
+@pytest.mark.parametrize('compiled', [False, True])
+def test_no_trigger_rule_holds_a_non_finite_candidate(compiled):
+    from nt_event_control.core import jit
+    from nt_event_control.core.trigger import FixedThresholdTrigger
+    from nt_event_control.core.trigger import PeriodicTrigger
+    from nt_event_control.core.trigger import RelativeAbsoluteTrigger
+
+    for trig in (
+        FixedThresholdTrigger(0.2),
+        PeriodicTrigger(),
+        RelativeAbsoluteTrigger(0.03, 0.5, 0.5),
+    ):
+        update = (
+            (lambda t, w: (jit.generic_kernels().trigger_update(trig.state, t, w), trig.u))
+            if compiled
+            else trig.update
+        )
+        assert update(0.0, math.nan) == (False, 0.0)  # not even the first sample fires
+        assert update(1e-4, 2.0) == (True, 2.0)
+        for bad in (math.nan, math.inf, -math.inf):
+            assert update(2e-4, bad) == (False, 2.0) and trig.u == 2.0
+        assert trig.count == 1
+
+
+def test_shipped_observers_cannot_reach_the_controllers_estimate_bounds():
+    from nt_event_control.core.build import build_model
+    from nt_event_control.core.build import build_observer
+    from nt_event_control.core.build import pmsm_parameters
+    from nt_event_control.core.plausibility import estimate_limits
+    from nt_event_control.core.plausibility import measurement_limits
+    from nt_event_control.core.plausibility import observer_reach
+    from nt_event_control.core.steady_state import SteadyState
+
+    for name in ('pmsm.yaml', 'simplefoc.yaml', 'pmsm_paper_literal.yaml'):
+        params = resolve(read_params_file(os.path.join(os.path.dirname(PMSM_YAML), name)))
+        pm = pmsm_parameters(params)
+        model = build_model(params)
+        lim = measurement_limits(pm, params['input_speed_limit_multiple'])
+        reach = observer_reach(build_observer(params, model, compiled=False), pm, lim)
+        bounds = estimate_limits(SteadyState(model), model.input_gain, model.u_limit)
+        assert all(0 < r < b < math.inf for r, b in zip(reach, bounds)), (name, reach, bounds)
