@@ -152,7 +152,7 @@ class ControllerNode(Node):
         if verdict == START and self.clock.starts > 1:
             self._clock_reset(k)
         elif verdict == RESYNC:  # the timeline goes on from k: what waits for others is void
-            self.pairing.clear()
+            self.pairing.resync()
             self.log_once('warning', 'resync', f'sample clock resynced at sample {k}')
         action, est = self.pairing.measurement(k, (speed, i_q))
         if action == FRESH:

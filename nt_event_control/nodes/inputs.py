@@ -278,6 +278,12 @@ class Pairing:
         self.last_k = -1  # last decided sample
         self.last_est_k = None  # newest estimates not ahead of the measurement clock
 
+    def resync(self) -> None:
+        """Start over after a resync of the clock, keeping estimates that may still pair."""
+        est = self.est
+        self.clear()
+        self.est = est  # the next measurement purges those outside its window
+
     def measurement(self, k: int, value) -> tuple[str, object]:
         """Take accepted sample k: return (FRESH, estimates), (STALE, None) or (WAIT, None)."""
         self.meas_last = k
