@@ -54,3 +54,4 @@
     epsilon: 300.0  # the paper's 0.3 with its P makes the tanh a relay that chatters
     m: 0.2          # V, threshold of eq. (12) on the q-axis voltage
     m_bar: 1.2      # V, > every m of the sweep {0.2, 0.4, 0.8}; the paper gives none
+    current_limit_a: 0.0  # A; off: the paper has no current limit (its 0.5 N m step peaks at 27 A)

@@ -8,7 +8,7 @@
 # 20 kHz: one monitoring line per sample has to cross the serial link (see README, "Serial
 # bandwidth"), and the shipped gains are stable down to about 2 kHz (at 1 kHz they are not).
 # The scenario stays within the motor's ratings (7 A): a speed step 500 -> 1200 rpm and a
-# 0.09 N m load step peak at 5.1 A and 6.5 A offline.  The paper's 0.5 N m needs 19.5 A (30.5 A
+# 0.09 N m load step peak at 5.1 A and 5.7 A offline (6.5 A without the current limit).  The paper's 0.5 N m needs 19.5 A (30.5 A
 # peak): it stays in config/pmsm.yaml, which reproduces the paper in simulation.
 /**:
   ros__parameters:
@@ -48,7 +48,7 @@
     # the simulated SimpleFOC device (python -m nt_event_control.simplefoc.sim_device) reads these
     initial_speed_rpm: 500.0
     load_times_s: [0.0, 10.0]
-    load_torque_nm: [0.0, 0.09]   # N m; 3.5 A steady, 6.5 A peak (rated 7 A)
+    load_torque_nm: [0.0, 0.09]   # N m; 3.5 A steady, 5.7 A peak (rated 7 A; 6.5 A unlimited)
     speed_noise_rpm: 3.0
     current_noise_a: 0.05
     noise_seed: 0
@@ -70,4 +70,8 @@
     epsilon: 300.0
     m: 0.2
     m_bar: 1.2
+    # A; the rating (rated_current_a), as SimpleFOC's motor.current_limit: the command is kept
+    # within R_s x 7 A - m = 2.32 V of the back-EMF, so |i_q| <= 7 A (README, "Current limit").
+    # It cuts the periodic (m = 0) speed step's 9.2 A to 6.5 A; at m = 0.2 it acts on 2 samples.
+    current_limit_a: 7.0
     estimate_loss_policy: zero_feedforward

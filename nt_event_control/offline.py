@@ -176,6 +176,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     metrics['controller_type'] = params['controller_type']
     metrics['model'] = params['model']
+    metrics['current_limited_samples'] = trace.meta.get('current_limited_samples', 0)
+    if 'drive_tripped' in trace.meta:
+        metrics['drive_tripped'] = trace.meta['drive_tripped']
     os.makedirs(args.out, exist_ok=True)
     t0 = time.perf_counter()
     if not args.no_record:

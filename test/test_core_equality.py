@@ -31,11 +31,22 @@ import pytest
 
 pytestmark = pytest.mark.skipif(not jit.enabled(), reason='numba not available')
 
+# the paper's 0.5 N m load step on the 2 kHz hardware scenario
+HEAVY_LOAD = {'load_torque_nm': [0.0, 0.5]}
 CASES = {
     'pmsm': ('pmsm.yaml', {}),
     'pmsm_paper_literal': ('pmsm_paper_literal.yaml', {}),
     'robot_arm': ('robot_arm.yaml', {}),
     'robot_arm_baseline': ('robot_arm.yaml', {'controller_type': 'baseline'}),
+    # the current limit acting, periodic and event-triggered (7 A cannot hold 0.5 N m: the load
+    # pulls the motor backwards, past the DC link's speed, where the diodes' current flows)
+    'simplefoc_limit_7A': ('simplefoc.yaml', dict(HEAVY_LOAD, current_limit_a=7.0)),
+    'simplefoc_limit_21A_periodic': (
+        'simplefoc.yaml',
+        dict(HEAVY_LOAD, current_limit_a=21.0, m=0.0, m_bar=0.0),
+    ),
+    # no limit: 32 A trips the drive at 31.5 A; from then on it coasts
+    'simplefoc_tripped': ('simplefoc.yaml', dict(HEAVY_LOAD, current_limit_a=0.0, m=0.0)),
 }
 FIELDS = ('y', 'y_ref', 'x', 'xstar', 'estimates', 'w', 'u')
 
@@ -70,6 +81,18 @@ def test_compiled_run_equals_reference_run(runs, case):
     p, ref, got = runs[case]
     assert ref.meta['compiled'] is False and got.meta['compiled'] is True
     assert_traces_equal(ref, got)
+    for key in ('current_limited_samples', 'drive_tripped'):
+        assert ref.meta.get(key) == got.meta.get(key), key
+
+
+def test_the_limit_and_the_trip_cases_exercise_what_they_are_for(runs):
+    """The cases above do run the current limit and the coasting drive in both paths."""
+    for case in ('simplefoc_limit_7A', 'simplefoc_limit_21A_periodic'):
+        meta = runs[case][2].meta
+        assert meta['current_limited_samples'] > 10 and not meta['drive_tripped'], case
+    meta = runs['simplefoc_tripped'][2].meta
+    assert meta['drive_tripped'] and meta['current_limited_samples'] == 0
+    assert runs['pmsm'][2].meta['current_limited_samples'] == 0
 
 
 def test_shipped_numbers_are_unchanged(runs):
@@ -86,11 +109,14 @@ def test_shipped_numbers_are_unchanged(runs):
     ]
 
 
-@pytest.mark.parametrize('case', ['pmsm', 'robot_arm', 'robot_arm_baseline'])
+@pytest.mark.parametrize(
+    'case', ['pmsm', 'robot_arm', 'robot_arm_baseline', 'simplefoc_limit_7A', 'simplefoc_tripped']
+)
 def test_per_sample_compiled_objects_equal_reference_objects(case):
     """The nodes' path: one compiled call per part per sample, driven from Python."""
     cfg, ov = CASES[case]
-    p = load(cfg, duration_s=0.5 if cfg == 'pmsm.yaml' else 5.0, **ov)
+    duration = {'pmsm.yaml': 0.5, 'simplefoc.yaml': 10.05}.get(cfg, 5.0)  # past the load step
+    p = load(cfg, duration_s=duration, **ov)
     ref = simulate(p, compiled=False)
     loop = build_loop(p)
     assert loop.observer.compiled and loop.controller.compiled
@@ -283,5 +309,6 @@ def test_unwritable_cache_directory_falls_back_to_a_private_one_with_a_warning()
 
 
 def test_kernel_layout_constants_are_consistent():
-    assert kernels.TR_SIZE == 8 and kernels.ST_SIZE == 3
-    assert kernels.PC_SIZE == kernels.PC_CURRENT_NOISE + 1 and kernels.PL_SIZE == 7
+    assert kernels.TR_SIZE == 8 and kernels.ST_SIZE == kernels.ST_T_PREV + 1 == 8
+    assert kernels.PC_SIZE == kernels.PC_COAST_TT + 1 and kernels.PL_SIZE == 8
+    assert kernels.PL_DISABLED == kernels.PL_SIZE - 1

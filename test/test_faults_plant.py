@@ -127,6 +127,126 @@ def test_shipped_scenario_does_not_trip_and_is_bit_identical_without_a_trip_leve
     assert np.array_equal(short.fired, untripped.fired)
 
 
+# ---- the drive off: coasting (core) -------------------------------------------------------------
+
+
+def _tripped_at_speed(compiled, fs, speed, load_nm):
+    """Return a plant at ``speed`` rad/s whose drive tripped at 7 A on a step to -10 A."""
+    pm = pmsm_parameters(load('pmsm.yaml'))
+    plant = PMSMPlant(
+        pm, 1 / fs, speed, load_nm, trip_current_a=7.0, compiled=compiled, warm_up=False
+    )
+    u = pm.torque_constant * speed - pm.stator_resistance_ohm * 10.0  # -10 A (braking)
+    for _ in range(100):
+        plant.step(u, load_nm)
+        if plant.tripped:
+            return pm, plant, u
+    raise AssertionError('no trip')
+
+
+def _coast_solution(pm, w0, load_nm, t):
+    """Omega(t) of J omega' = -B omega - T_L (no current)."""
+    b, j = pm.viscous_damping_nms_per_rad, pm.rotor_inertia_kgm2
+    return (w0 + load_nm / b) * np.exp(-b * t / j) - load_nm / b
+
+
+@pytest.mark.parametrize('fs', [20000.0, 2000.0])
+@pytest.mark.parametrize('compiled', [False, True])
+def test_a_trip_at_speed_lets_the_current_decay_to_zero_and_the_motor_coast(compiled, fs):
+    """
+    Tripped at 431 rad/s: all switches off, i_q decays to exactly 0, no braking current.
+
+    Before, the trip latched 0 V with i_d held at 0 (an active short circuit): i_q went to
+    -kt omega / R_s (-22 A and beyond) and braked the motor to a stop within milliseconds.
+    """
+    pm, plant, u = _tripped_at_speed(compiled, fs, 431.0, 0.0)
+    assert plant.off and plant.enabled  # off by the latch, not by a disable
+    i_trip = plant.i_q
+    assert i_trip < -7.0
+    speeds, currents, applied = [], [], []
+    for _ in range(int(0.2 * fs)):  # 0.2 s, whatever is commanded
+        applied.append(plant.step(u, 0.0))
+        speeds.append(plant.speed)
+        currents.append(plant.i_q)
+    currents = np.array(currents)
+    # the current decays against the DC link: monotonically, to exactly 0 within 0.5 ms
+    k0 = int(np.argmax(currents == 0.0))
+    assert currents[k0] == 0.0 and k0 / fs <= 0.5e-3
+    assert np.all(np.diff(np.abs(currents[: k0 + 1])) < 0.0) and np.all(currents[k0:] == 0.0)
+    assert applied == [0.0] * len(applied)
+    # then it coasts: friction only (J / B = 2.7 s), the exact solution
+    t = np.arange(1, len(speeds) - k0) / fs
+    coast = _coast_solution(pm, speeds[k0], 0.0, t)
+    assert np.allclose(speeds[k0 + 1 :], coast, rtol=1e-9, atol=0.0)
+    assert speeds[k0] > 400.0 and speeds[-1] > 0.92 * speeds[k0]  # exp(-0.2 B / J) = 0.928
+    # the short circuit the trip used to be brakes with -kt omega / R_s
+    short = PMSMPlant(pm, 1 / fs, 431.0, 0.0, compiled=compiled, warm_up=False)
+    short.i_q = i_trip
+    i_short = []
+    for _ in range(int(0.2 * fs)):
+        short.step(0.0, 0.0)
+        i_short.append(short.i_q)
+    assert min(i_short) < -20.0 and short.speed < 0.1 * 431.0
+
+
+@pytest.mark.parametrize('compiled', [False, True])
+def test_a_coasting_motor_follows_the_load_until_the_diodes_conduct(compiled):
+    """
+    0.5 N m (active, constant): the open drive does not brake, the load decelerates the motor.
+
+    i_q stays exactly 0 while the back-EMF is within the DC link; past it (the load spinning
+    the motor backwards beyond V_dc / sqrt(3) / kt = 541 rad/s) the diodes conduct and brake
+    it: it settles where the rectified current carries the load.
+    """
+    fs, load_nm = 20000.0, 0.5
+    pm, plant, u = _tripped_at_speed(compiled, fs, 431.0, load_nm)
+    speeds, currents = [], []
+    for _ in range(int(0.6 * fs)):
+        plant.step(u, load_nm)
+        speeds.append(plant.speed)
+        currents.append(plant.i_q)
+    speeds, currents = np.array(speeds), np.array(currents)
+    kt, lim = pm.torque_constant, pm.voltage_limit_v
+    k0 = int(np.argmax(currents == 0.0))
+    blocked = np.abs(kt * speeds) <= lim
+    k1 = int(np.argmax(~blocked[k0:])) + k0  # the first sample beyond the link
+    assert 0 < k0 < 10 and k1 > k0
+    assert np.all(currents[k0:k1] == 0.0)
+    t = np.arange(1, k1 - k0) / fs
+    assert np.allclose(speeds[k0 + 1 : k1], _coast_solution(pm, speeds[k0], load_nm, t))
+    assert speeds[k1 - 1] < 0.0  # the load, not a braking current, turned it round
+    # kt (-V - kt omega) / R = T_L + B omega: the rectified current carries load and friction
+    r, b = pm.stator_resistance_ohm, pm.viscous_damping_nms_per_rad
+    w_ss = -(load_nm + kt * lim / r) / (kt * kt / r + b)
+    assert w_ss == pytest.approx(-814.7, abs=0.1)
+    assert speeds[-1] == pytest.approx(w_ss, rel=1e-4)
+    assert currents[-1] == pytest.approx((-lim - kt * w_ss) / r, rel=1e-3)
+
+
+@pytest.mark.parametrize('compiled', [False, True])
+def test_a_disabled_drive_coasts_and_is_enabled_again_but_a_trip_stays_latched(compiled):
+    pm = pmsm_parameters(load('pmsm.yaml'))
+    kt, r = pm.torque_constant, pm.stator_resistance_ohm
+    tl = kt * 3.0 - pm.viscous_damping_nms_per_rad * 200.0  # 3 A at 200 rad/s
+    plant = PMSMPlant(pm, 1 / FS, 200.0, tl, trip_current_a=7.0, compiled=compiled)
+    u = kt * 200.0 + r * 3.0
+    for _ in range(200):
+        plant.step(u, tl)
+    assert plant.i_q == pytest.approx(3.0) and not plant.off
+    plant.enabled = False
+    assert plant.off and not plant.tripped
+    out = [plant.step(u, tl) for _ in range(40)]  # 2 ms: the load slows it by 22 rad/s
+    assert out == [0.0] * 40 and plant.i_q == 0.0 and plant.voltage_clipped == 0
+    assert 170.0 < plant.speed < 190.0
+    plant.enabled = True
+    assert [plant.step(u, tl) for _ in range(200)] == [u] * 200 and plant.i_q > 3.0
+    for _ in range(200):
+        plant.step(u + 3.0, tl)  # about 11 A: trips at 7 A
+    assert plant.tripped and plant.off
+    plant.enabled = True  # no effect: latched
+    assert [plant.step(u, tl) for _ in range(50)] == [0.0] * 50 and plant.i_q == 0.0
+
+
 # ---- plant node: parameters, trip and voltage limit in lockstep ---------------------------------
 
 
@@ -334,7 +454,13 @@ def _time_to_safe(dom, plant, witness, t_fault, losses, lease):
         lambda: witness.first_applied_after(t_fault, 0.0) is not None, timeout=HANG_S
     )
     t_wire, k_wire = witness.first_applied_after(t_fault, 0.0)
-    assert k_wire == k_safe and plant.u_q == 0.0
+    assert k_wire == k_safe and plant.u_q == 0.0 and not plant.plant.enabled
+    # the safe state is the drive off: i_q is 0 from the first sample integrated off (no load,
+    # 500 rpm: the small current is nulled within that sample), and the motor coasts
+    assert dom.spin_until(lambda: len(plant.record['i_q']) > k_safe + 5, timeout=HANG_S)
+    later = [j for j, _ in plant.command_log if j > k_safe]  # a new command ends it
+    i_off = plant.record['i_q'][k_safe : min(later, default=None)]
+    assert i_off and i_off == [0.0] * len(i_off)
     return t_safe - t_fault, t_wire - t_fault
 
 

@@ -311,7 +311,7 @@ def test_a_board_that_disables_the_motor_by_itself_is_a_latched_drive_fault(tmp_
 
 
 def test_a_tripped_drive_is_a_latched_drive_fault(tmp_path, rigs):
-    """The simulated plant's over-current trip (here 2 x 7 A) latches 0 V: shorted windings."""
+    """The simulated plant's over-current trip (here 2 x 7 A) latches the drive off: it coasts."""
     r = rigs(tmp_path, plant={'overcurrent_trip_multiple': 2.0}).start()
     assert wait_for(lambda: r.link.connections == 1)
     assert r.link.send_target(13.8)  # 38 A into a motor at rest: over 14 A

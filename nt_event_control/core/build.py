@@ -29,6 +29,7 @@ from .robot_arm import StrictFeedbackPlant
 from .steady_state import SteadyState
 from .trigger import FixedThresholdTrigger
 from .trigger import RelativeAbsoluteTrigger
+from .validation import check_finite
 from .validation import check_positive
 
 
@@ -92,13 +93,55 @@ def build_observer(
     )
 
 
+def current_band(params, model: StrictFeedbackModel) -> float | None:
+    """
+    Return R_s ``current_limit_a`` [V], the current limit's band (None: off), checked.
+
+    ``current_limit_a`` (PMSM only): 0 is off; else > 0 A, and R_s x it must exceed the
+    trigger threshold m, because the band the candidate is clamped to is narrowed by m (see
+    :class:`~.controller.EventTriggeredController`).  Checked here at start and by
+    :func:`build_law`, the gate of every live change of m.
+    """
+    name = 'current_limit_a'
+    limit = params.get(name, 0.0)
+    limit = check_finite(name, limit)
+    if limit == 0.0:
+        return None
+    if not limit > 0.0:
+        raise ParameterError(name, f'must be > 0 A (0: no current limit), got {limit}')
+    if model.back_emf_function() is None:
+        raise ParameterError(name, f'the {model.name} model has no motor current to limit')
+    if params['controller_type'] != 'nonrecursive':
+        raise ParameterError(
+            name,
+            f"applies to controller_type 'nonrecursive' only (the baseline has no current "
+            f'limit), got {params["controller_type"]!r}; set it to 0',
+        )
+    band = model.resistance * limit
+    m = params['m']
+    if not band > m:
+        raise ParameterError(
+            name,
+            f'R_s x current_limit_a = {model.resistance:g} ohm x {limit:g} A = {band:.4g} V must '
+            f'exceed the trigger threshold m = {m:g} V (the command is kept within '
+            f'R_s x current_limit_a - m of the back-EMF, so that the held value, up to m away '
+            f'from it, stays within the limit): current_limit_a > {m / model.resistance:.4g} A',
+        )
+    return band
+
+
 def build_law(params, model: StrictFeedbackModel) -> NonRecursiveLaw:
-    """Control law (11) with trigger units scaled by the model's input gain."""
+    """
+    Control law (11) with trigger units scaled by the model's input gain.
+
+    Also checks m against ``current_limit_a`` (:func:`current_band`): the controller node
+    checks every live change of m, m_bar, epsilon, L, K, P by building the law.
+    """
     if len(params['gain_K']) != model.n:
         raise ParameterError(
             'gain_K', f"needs {model.n} entries (the model's order), got {len(params['gain_K'])}"
         )
-    return NonRecursiveLaw(
+    law = NonRecursiveLaw(
         L=params['high_gain_L'],
         K=params['gain_K'],
         P=params['lyapunov_P'] or None,
@@ -107,6 +150,8 @@ def build_law(params, model: StrictFeedbackModel) -> NonRecursiveLaw:
         m_bar=params['m_bar'],
         input_gain=model.input_gain,
     )
+    current_band(params, model)  # m is valid by now
+    return law
 
 
 def build_controller(
@@ -133,8 +178,11 @@ def build_controller(
             model.u_limit,
             compiled=compiled,
             warm_up=warm_up,
+            current_band=current_band(params, model),
+            sample_period_s=sample_period(params),
         )
     if kind == 'baseline':
+        current_band(params, model)  # refuses a current limit
         trig = RelativeAbsoluteTrigger(
             params['baseline_gamma'], params['baseline_sigma'], params['baseline_t_max_s']
         )

@@ -13,7 +13,8 @@ nothing new) and wraps it in functions with fixed array arguments that numba com
 * ``f`` module (:func:`observer_kernels`): f_1..f_n, the observer bank step of eq. (4) for the
   model's disturbed channels, and the baseline controller step (which needs f);
 * ``control`` module (:func:`control_kernels`): x*_1..x*_{n+1} (eq. 9), the law w of eq. (11),
-  unrolled for the model's n, and the controller step (steady state, law, saturation, trigger);
+  unrolled for the model's n, the back-EMF of a motor model (its current limit) and the
+  controller step (steady state, law, current limit, saturation, trigger);
 * ``scenario`` module (:func:`scenario_kernels`): y_r(t), the simulated disturbances, the
   strict-feedback plant's RK4 step and the closed-loop runs of :mod:`.loops`.
 
@@ -260,12 +261,30 @@ def _control_kernels(steady_state) -> Generated:
         '    return acc * _lc[2]',
     ]
     parts.append('\n'.join(law))
-    parts.append(
-        'def controller_step(_mc, _lc, _st, _tr, _xs, _t, _x, _yr, _est, _exo):\n'
-        '    steady_state(_mc, _yr, _est, _exo, _xs)\n'
-        '    return actuate(_st, _tr, _t, law_w(_lc, _x, _xs))'
-    )
     funcs = ['steady_state', 'law_w', 'controller_step']
+    emf = model.back_emf_function()
+    if emf is None:
+        parts.append(
+            'def controller_step(_mc, _lc, _st, _tr, _xs, _t, _x, _yr, _est, _exo):\n'
+            '    steady_state(_mc, _yr, _est, _exo, _xs)\n'
+            '    return actuate(_st, _tr, _t, law_w(_lc, _x, _xs))'
+        )
+    else:  # a motor: the current limit around its back-EMF (kernels.limit_current)
+        names, _ = _lambdified(emf)
+        xs_exo = [f'x{i + 1}' for i in range(n)] + exo
+        if names != xs_exo:
+            raise CodegenError(f'back_emf: unexpected arguments {names}')
+        src = [f'_x[{j}]' for j in range(n)] + [f'_exo[{k}]' for k in range(len(exo))]
+        parts.append(
+            _function('back_emf', ['_mc', '_x', '_exo'], _unpack(names, src), emf, consts, '_mc')
+        )
+        parts.append(
+            'def controller_step(_mc, _lc, _st, _tr, _xs, _t, _x, _yr, _est, _exo):\n'
+            '    steady_state(_mc, _yr, _est, _exo, _xs)\n'
+            '    w = law_w(_lc, _x, _xs)\n'
+            '    return actuate_limited(_st, _tr, _t, w, back_emf(_mc, _x, _exo))'
+        )
+        funcs.append('back_emf')
     entry = ('controller_step',)
     return Generated(_compile('control', parts, funcs, [jit.generic_kernels()], entry), consts)
 

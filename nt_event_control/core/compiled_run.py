@@ -160,14 +160,16 @@ class CompiledRun:
             raise CompileFailed(' '.join(str(exc).split())[:400]) from None
 
     def counts(self) -> dict:
-        """Counters after the run: triggers, non-finite candidates, clipped plant inputs."""
+        """Counters after the run: triggers, non-finite and current-limited candidates, plant."""
         st, tr = self.common[14], self.common[15]
         out = {
             'trigger_count': int(tr[K.TR_COUNT]),
             'non_finite_candidates': int(st[K.ST_NON_FINITE]),
+            'current_limited_samples': int(st[K.ST_LIMITED]),
         }
         if self.pmsm:
             out['voltage_clipped_samples'] = int(self.scenario[1][K.PL_CLIPPED])
+            out['drive_tripped'] = bool(self.scenario[1][K.PL_TRIPPED])
         return out
 
 

@@ -12,6 +12,8 @@ The ROS controller node and the offline simulator both call exactly this.
 By default the sample runs as one compiled call (:mod:`.codegen`: ``controller_step``);
 ``compiled=False`` runs the reference Python, which computes the same doubles.
 
+A motor model (the PMSM) has a current limit: see :class:`EventTriggeredController`.
+
 **Non-finite candidates are a fault.**  A NaN or infinite w (e.g. from estimates of
 +-1e308) is never held and never sent: the sample does not fire, the last good command
 stays in force (0 before the first one, and then the next good sample fires), and
@@ -79,17 +81,39 @@ def saturate(w: float, limit: float | None) -> tuple[float, bool]:
 
 class ActuatorStage(jit.CompiledStep):
     """
-    Non-finite guard, saturation, then trigger: the last stage of every controller here.
+    Non-finite guard, current limit, saturation, then trigger: the last stage of every controller.
 
-    It counts clipped samples and non-finite candidates.  The counters live in ``stage``
-    (layout in :mod:`.kernels`), which the compiled step updates.
+    It counts clipped samples, current-limited samples and non-finite candidates.  The counters
+    live in ``stage`` (layout in :mod:`.kernels`), which the compiled step updates.
+    ``current_band``: R I_max in transmitted units (None: no current limit; see
+    :class:`EventTriggeredController`).
     """
 
-    def __init__(self, trigger: EventTrigger, u_limit: float | None):
+    def __init__(
+        self,
+        trigger: EventTrigger,
+        u_limit: float | None,
+        current_band: float | None = None,
+        sample_period_s: float = 0.0,
+    ):
         self.trigger = trigger
         self.u_limit = u_limit
         self.stage = np.zeros(K.ST_SIZE)
         self.stage[K.ST_LIMIT] = math.inf if u_limit is None else float(u_limit)
+        self.stage[K.ST_BAND] = math.inf if current_band is None else float(current_band)
+        self.stage[K.ST_LEAD] = 0.5 * float(sample_period_s)
+        self.stage[K.ST_EMF_PREV] = math.nan
+
+    @property
+    def current_band(self) -> float | None:
+        """Return R I_max of the current limit (transmitted units), or None (no limit)."""
+        v = float(self.stage[K.ST_BAND])
+        return None if v == math.inf else v
+
+    @property
+    def current_limited_count(self) -> int:
+        """Return how many samples had their candidate moved by the current limit."""
+        return int(self.stage[K.ST_LIMITED])
 
     @property
     def saturation_count(self) -> int:
@@ -105,11 +129,46 @@ class ActuatorStage(jit.CompiledStep):
         """Return how many candidates were NaN or infinite (never held, never sent)."""
         return int(self.stage[K.ST_NON_FINITE])
 
-    def actuate(self, t: float, w_unsaturated: float) -> Decision:
-        """Guard, saturate and trigger: the reference Python of :func:`.kernels.actuate`."""
+    def limit_current(self, w: float, back_emf: float) -> float:
+        """Clamp w to the current band: the reference Python of :func:`.kernels.limit_current`."""
+        st, tr = self.stage, self.trigger.state
+        h = float(st[K.ST_BAND])
+        if tr[K.TR_KIND] == K.KIND_FIXED:
+            h = h - float(tr[K.TR_P1])
+        if w > back_emf + h:
+            st[K.ST_LIMITED] += 1.0
+            return back_emf + h
+        if w < back_emf - h:
+            st[K.ST_LIMITED] += 1.0
+            return back_emf - h
+        return w
+
+    def back_emf_ahead(self, t: float, e: float) -> float:
+        """Extrapolate e half a sample ahead: the reference of :func:`.kernels.back_emf_ahead`."""
+        st = self.stage
+        ep = float(st[K.ST_EMF_PREV])
+        tp = float(st[K.ST_T_PREV])
+        st[K.ST_EMF_PREV] = e
+        st[K.ST_T_PREV] = t
+        if math.isnan(ep) or not t > tp:
+            return e
+        return e + (e - ep) * (float(st[K.ST_LEAD]) / (t - tp))
+
+    def actuate(self, t: float, w_unsaturated: float, back_emf: float | None = None) -> Decision:
+        """
+        Guard, limit, saturate and trigger: the reference of :func:`.kernels.actuate_limited`.
+
+        ``back_emf``: the motor's at t, for the current limit (None: no limit applied).
+        """
         if not math.isfinite(w_unsaturated):
             self.stage[K.ST_NON_FINITE] += 1.0
             return Decision(False, self.trigger.u, w_unsaturated, False, True)
+        if back_emf is not None:
+            back_emf = self.back_emf_ahead(t, back_emf)
+            w_unsaturated = self.limit_current(w_unsaturated, back_emf)
+            if not math.isfinite(w_unsaturated):  # a non-finite back-EMF (kernels.actuate)
+                self.stage[K.ST_NON_FINITE] += 1.0
+                return Decision(False, self.trigger.u, w_unsaturated, False, True)
         w, clipped = saturate(w_unsaturated, self.u_limit)
         if clipped:
             self.stage[K.ST_SATURATED] += 1.0
@@ -129,11 +188,35 @@ def as_tuple(values) -> tuple:
 
 class EventTriggeredController(ActuatorStage):
     """
-    Steady state (9) + law (11) + saturation + trigger (12).
+    Steady state (9) + law (11) + current limit + saturation + trigger (12).
 
-    The trigger compares the *saturated* candidate with the held value, so a
-    command pinned at the limit does not fire on every sample.  ``law`` and
+    The trigger compares the *limited and saturated* candidate with the held value, so a
+    command pinned at a limit does not fire on every sample.  ``law`` and
     ``trigger.m`` may be replaced between samples (live tuning).
+
+    **Current limit** (a motor model, ``current_band`` = R I_max given; the PMSM: R_s
+    ``current_limit_a``).  The q-axis equation L i' = -R i + (u - e), e = n_p psi_f omega
+    the back-EMF, makes i a first-order lag (L / R = 0.56 ms) of (u - e) / R.  So if
+    |u(t) - e(t)| <= R I_max at every instant and |i| <= I_max at the start, |i| <= I_max
+    for ever: no steady-state approximation, and no L di/dt term is needed (the lag only
+    makes the current approach the limit more slowly).  Per sample the candidate w of
+    eq. (11), after the V_dc/sqrt(3) voltage limit's place in the chain (below), is clamped to
+
+        |w - e_k| <= R I_max - m          (e_k from the measured speed of sample k)
+
+    and the trigger then compares the clamped candidate with the held u.  Between two
+    triggers the held u differs from the clamped candidate by at most m (eq. 12), so
+    |u - e_k| <= R I_max at every sample: the band is narrowed by m so that the held value,
+    not just the candidate, stays within the limit (with the full band R I_max the current
+    could overshoot by m / R).  A trigger fires when the band moves away from the held value
+    by more than m -- when the speed changes by m / (n_p psi_f), 7.8 rad/s at m = 0.2 V.
+    Eq. (11) itself is unchanged: the clamp is an actuator limit, like the voltage limit,
+    and while it acts the loop is open (no tracking guarantee; the speed error grows until
+    the demand falls within the band again).  The clamp comes before the voltage limit:
+    where the two bands meet the result is the same as clipping to the voltage first, and
+    where they do not (|e| > V_dc/sqrt(3) + R I_max - m, above the rated speed) the voltage
+    limit wins.  What it does not cover: the back-EMF moving within a sample (the speed
+    changes by omega' dt), sensor noise on omega, and motor data that are wrong.
     """
 
     def __init__(
@@ -144,8 +227,13 @@ class EventTriggeredController(ActuatorStage):
         u_limit: float | None = None,
         compiled=None,
         warm_up=True,
+        current_band: float | None = None,
+        sample_period_s: float = 0.0,
     ):
-        super().__init__(trigger, u_limit)
+        self._emf = steady_state.model.back_emf_function()
+        if current_band is not None and self._emf is None:
+            raise ValueError(f'{steady_state.model.name}: no back-EMF, no current limit')
+        super().__init__(trigger, u_limit, current_band, sample_period_s)
         self.steady_state = steady_state
         self.law = law
         self.last_xstar = None
@@ -199,6 +287,7 @@ class EventTriggeredController(ActuatorStage):
         """Forget the held command; the next sample fires (saturation count restarts)."""
         self.trigger.reset()
         self.saturation_count = 0
+        self.stage[K.ST_EMF_PREV] = math.nan  # no back-EMF slope across a restart
 
     def step(self, t: float, x, yr_derivs, estimates, exo=()) -> Decision:
         """One sample at time t [s] with state x and the observer's estimates."""
@@ -221,4 +310,8 @@ class EventTriggeredController(ActuatorStage):
             )
         xstar = self.steady_state.values(yr_derivs, estimates, exo)
         self.last_xstar = xstar
-        return self.actuate(t, self._law.w(x, xstar))
+        w = self._law.w(x, xstar)
+        emf = self._emf
+        if emf is None:
+            return self.actuate(t, w)
+        return self.actuate(t, w, emf(*x, *exo))

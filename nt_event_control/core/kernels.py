@@ -39,11 +39,16 @@ KIND_PERIODIC = 1.0
 KIND_RELATIVE_ABSOLUTE = 2.0
 TIME_TOL_S = 1e-9
 
-# ---- actuator stage (controller.py): saturation, non-finite guard --------------------------
+# ---- actuator stage (controller.py): saturation, current limit, non-finite guard -------------
 ST_LIMIT = 0  # |u| limit in transmitted units (inf: none)
 ST_SATURATED = 1  # clipped samples
 ST_NON_FINITE = 2  # samples whose candidate was NaN or infinite (never held, never sent)
-ST_SIZE = 3
+ST_BAND = 3  # current limit: R I_max in transmitted units (inf: none), |u - back-EMF| <= it - m
+ST_LIMITED = 4  # samples whose candidate the current limit moved
+ST_LEAD = 5  # the back-EMF is extrapolated this far ahead: half a sample period [s]
+ST_EMF_PREV = 6  # back-EMF of the last sample decided (NaN: none yet)
+ST_T_PREV = 7  # its time [s]
+ST_SIZE = 8
 
 # ---- simulated PMSM (pmsm.py) ---------------------------------------------------------------
 PL_SPEED = 0  # omega [rad/s]
@@ -53,7 +58,8 @@ PL_TRIPPED = 3  # 1.0 once the over-current trip latched
 PL_TRIP_IQ = 4  # i_q that tripped it [A]
 PL_CLIPPED = 5  # samples whose u_q was clipped to the voltage limit
 PL_TRIP_TIME = 6  # sample instant at which the trip was seen [s] (NaN: not tripped)
-PL_SIZE = 7
+PL_DISABLED = 7  # 1.0 while the drive is disabled (PMSMPlant.enabled False): it coasts
+PL_SIZE = 8
 # coefficients: the 3 x 5 rows of [Ad | Bd] (inputs u_q, T_L), then:
 PC_LIMIT = 15  # V_dc / sqrt(3) [V]
 PC_TRIP = 16  # trip current [A] (inf: none)
@@ -62,7 +68,13 @@ PC_B = 18  # viscous damping [N m s / rad]
 PC_J = 19  # rotor inertia [kg m^2]
 PC_SPEED_NOISE = 20  # std of the speed sensor noise [rad/s]
 PC_CURRENT_NOISE = 21  # std of the current sensor noise [A]
-PC_SIZE = 22
+# the drive off (tripped or disabled), i_q = 0 and the diodes blocked: the exact ZOH of
+# J omega' = -B omega - T_L and theta' = omega
+PC_COAST_WW = 22  # omega <- PC_COAST_WW omega + PC_COAST_WT T_L
+PC_COAST_WT = 23
+PC_COAST_TW = 24  # theta <- theta + PC_COAST_TW omega + PC_COAST_TT T_L
+PC_COAST_TT = 25
+PC_SIZE = 26
 
 # ---- sensor noise: CPython's random.Random (Mersenne Twister MT19937) and its gauss() ------
 # state: int64[624] words + float64[3] = [index, 1.0 if a second normal is cached, that normal]
@@ -123,6 +135,51 @@ def actuate(st, tr, t, w):
     return fired, tr[TR_U], w, clipped, False
 
 
+def limit_current(st, tr, w, c):
+    """
+    Clamp the candidate w to the current band around the back-EMF c: |w - c| <= R I_max - m.
+
+    R I_max is ``st[ST_BAND]`` (inf: no limit); m is the threshold of a fixed-threshold
+    trigger (eq. 12; 0 for other rules), by which the held value may differ from the candidate,
+    so the held u stays within R I_max of the back-EMF too (see controller.py).
+    """
+    h = st[ST_BAND]
+    if tr[TR_KIND] == KIND_FIXED:
+        h = h - tr[TR_P1]
+    if w > c + h:
+        st[ST_LIMITED] += 1.0
+        return c + h
+    if w < c - h:
+        st[ST_LIMITED] += 1.0
+        return c - h
+    return w
+
+
+def back_emf_ahead(st, t, e):
+    """
+    Extrapolate the back-EMF e at t to the middle of the coming sample (ST_LEAD ahead).
+
+    The slope is taken from the last sample decided (any gap); none before the first, after a
+    reset or a step back in time.  The held u then meets the band on average over the sample
+    while the speed changes (omega' dt: 1.1 V per 0.5 ms at -45,000 rad/s^2).
+    """
+    ep = st[ST_EMF_PREV]
+    tp = st[ST_T_PREV]
+    st[ST_EMF_PREV] = e
+    st[ST_T_PREV] = t
+    if math.isnan(ep) or not t > tp:
+        return e
+    return e + (e - ep) * (st[ST_LEAD] / (t - tp))
+
+
+def actuate_limited(st, tr, t, w, c):
+    """:func:`actuate` after the current limit around the back-EMF c (a finite candidate)."""
+    if not math.isfinite(w):
+        st[ST_NON_FINITE] += 1.0
+        return False, tr[TR_U], w, False, True
+    return actuate(st, tr, t, limit_current(st, tr, w, back_emf_ahead(st, t, c)))
+
+
 def zoh_channel_step(z, off, r, co, co_off, v, x, tmp):
     """
     One exact ZOH step of one channel's observer (eq. 4): z <- Ad z + Bd [v, x].
@@ -146,10 +203,10 @@ def pmsm_state(pc, speed, i_q, omega_ref):
 
 def pmsm_plant_step(pl, pc, u_q, load_torque_nm):
     """Advance the PMSM one sample with u_q [V] and T_L [N m] held; returns the applied u_q."""
+    if pl[PL_TRIPPED] != 0.0 or pl[PL_DISABLED] != 0.0:
+        return pmsm_coast_step(pl, pc, load_torque_nm)
     lim = pc[PC_LIMIT]
-    if pl[PL_TRIPPED] != 0.0:
-        u_q = 0.0
-    elif u_q > lim:
+    if u_q > lim:
         u_q = lim
         pl[PL_CLIPPED] += 1.0
     elif u_q < -lim:
@@ -161,12 +218,49 @@ def pmsm_plant_step(pl, pc, u_q, load_torque_nm):
     pl[PL_SPEED] = pc[0] * w + pc[1] * i + pc[3] * u_q + pc[4] * load_torque_nm
     pl[PL_IQ] = pc[5] * w + pc[6] * i + pc[8] * u_q + pc[9] * load_torque_nm
     pl[PL_THETA] = th + pc[10] * w + pc[11] * i + pc[13] * u_q + pc[14] * load_torque_nm
+    pmsm_trip_check(pl, pc)
+    return u_q
+
+
+def pmsm_trip_check(pl, pc):
+    """Latch the over-current trip when |i_q| exceeds the trip level."""
     i = pl[PL_IQ]
     trip = pc[PC_TRIP]
     if (i > trip or i < -trip) and pl[PL_TRIPPED] == 0.0:
         pl[PL_TRIPPED] = 1.0
         pl[PL_TRIP_IQ] = i
-    return u_q
+
+
+def pmsm_coast_step(pl, pc, load_torque_nm):
+    """
+    One sample of the drive off (all switches open): the motor coasts; returns 0.0 (applied).
+
+    No current while i_q = 0 and the back-EMF is within the DC link (diodes blocked); otherwise
+    the winding sees the voltage that brings i_q to 0 at the end of the sample (the plant's own
+    ZOH row of i_q solved for u_q), clamped by the freewheeling diodes to +-V_dc/sqrt(3).
+    """
+    lim = pc[PC_LIMIT]
+    w = pl[PL_SPEED]
+    i = pl[PL_IQ]
+    th = pl[PL_THETA]
+    e = pc[PC_KT] * w
+    if i == 0.0 and -lim <= e <= lim:
+        pl[PL_SPEED] = pc[PC_COAST_WW] * w + pc[PC_COAST_WT] * load_torque_nm
+        pl[PL_THETA] = th + pc[PC_COAST_TW] * w + pc[PC_COAST_TT] * load_torque_nm
+        return 0.0
+    u = -(pc[5] * w + pc[6] * i + pc[9] * load_torque_nm) / pc[8]
+    nulled = True
+    if u > lim:
+        u = lim
+        nulled = False
+    elif u < -lim:
+        u = -lim
+        nulled = False
+    pl[PL_SPEED] = pc[0] * w + pc[1] * i + pc[3] * u + pc[4] * load_torque_nm
+    pl[PL_IQ] = 0.0 if nulled else pc[5] * w + pc[6] * i + pc[8] * u + pc[9] * load_torque_nm
+    pl[PL_THETA] = th + pc[10] * w + pc[11] * i + pc[13] * u + pc[14] * load_torque_nm
+    pmsm_trip_check(pl, pc)
+    return 0.0
 
 
 def mt_next(mt, rs):

@@ -52,6 +52,11 @@ class StrictFeedbackModel:
         u_limit: |u_tx| limit in transmitted units (volts for the PMSM), or None.
         output_name / output_unit: what y = x1 is, for reports.
         actuation_name / actuation_unit: what u_tx is, for reports.
+        back_emf: for a motor, the actuation at which the actuator's current is zero (the
+            back-EMF, transmitted units) as an expression in x1..xn and ``exogenous``;
+            None: the model has no current to limit.
+        resistance: with ``back_emf``: u_tx = resistance * i + back_emf in steady state
+            (transmitted units per ampere).  The PMSM: n_p psi_f omega and R_s.
     """
 
     name: str
@@ -64,6 +69,8 @@ class StrictFeedbackModel:
     output_unit: str = ''
     actuation_name: str = 'u'
     actuation_unit: str = ''
+    back_emf: object = None
+    resistance: float | None = None
 
     def __post_init__(self):
         n = len(self.f)
@@ -97,6 +104,18 @@ class StrictFeedbackModel:
         self._f_num = [
             sp.lambdify(xs + self.exogenous_symbols, fi, modules='math') for fi in self.f
         ]
+        self._back_emf_num = None
+        if self.back_emf is not None:
+            by_name = {s.name: s for s in xs + self.exogenous_symbols}
+            e = sp.sympify(self.back_emf)
+            e = e.subs({s: by_name[s.name] for s in e.free_symbols if s.name in by_name})
+            extra = {s for s in e.free_symbols if s not in set(by_name.values())}
+            if extra:
+                raise ValueError(f'back_emf may depend only on x1..x{n} and the exogenous')
+            if not (self.resistance is not None and self.resistance > 0.0):
+                raise ValueError(f'back_emf needs a resistance > 0, got {self.resistance}')
+            self.back_emf = e
+            self._back_emf_num = sp.lambdify(xs + self.exogenous_symbols, e, modules='math')
 
     @property
     def n(self) -> int:
@@ -112,6 +131,10 @@ class StrictFeedbackModel:
         """Numeric f_1..f_n at state x and exogenous values exo."""
         args = list(x) + list(exo)
         return [float(fn(*args)) for fn in self._f_num]
+
+    def back_emf_function(self) -> Callable[..., float] | None:
+        """Return the compiled back_emf(x1..xn, *exo), or None (no current to limit)."""
+        return self._back_emf_num
 
     def f_functions(self) -> list[Callable[..., float]]:
         """Compiled f_i(x1..xn, *exo) (every f_i takes the full argument list)."""

@@ -268,6 +268,16 @@ _PMSM_CONTROLLER = [
     ParamSpec(
         'reference_speed_rpm', CONTROLLER, FLOATS, [0.0], 'speed reference schedule: values', 'rpm'
     ),
+    ParamSpec(
+        'current_limit_a',
+        CONTROLLER,
+        FLOAT,
+        0.0,
+        'current limit (as SimpleFOC motor.current_limit): the command is kept within '
+        'R_s x current_limit_a - m of the back-EMF n_p psi_f omega, so that |i_q| stays within '
+        'it; 0: off (the paper has none). > m / R_s',
+        'A',
+    ),
 ]
 _GENERIC_CONTROLLER = [
     ParamSpec(

@@ -104,6 +104,8 @@ class PMSMParameters:
             output_unit='rad/s',
             actuation_name='u_q',
             actuation_unit='V',
+            back_emf=self.torque_constant * (w_ref - x1),  # n_p psi_f omega
+            resistance=rs,
         )
 
     def state(
@@ -152,12 +154,39 @@ class PMSMPlant:
     u_q is clipped to the voltage limit; ``voltage_clipped`` counts clipped samples.
 
     **Over-current trip.**  When |i_q| exceeds ``trip_current_a`` at the end of a
-    sample, the drive trips and latches: from the next sample on it applies
-    u_q = 0 V whatever it is commanded, for the life of this object.
-    ``tripped`` is the latch, ``trip_i_q_a`` the current that tripped it and
-    ``trip_time_s`` the sample instant at which it was seen (set by
-    :meth:`advance`).  Without a trip the arithmetic is exactly that of an
+    sample, the drive trips and latches off (below) for the life of this object,
+    whatever it is commanded.  ``tripped`` is the latch, ``trip_i_q_a`` the current
+    that tripped it and ``trip_time_s`` the sample instant at which it was seen (set
+    by :meth:`advance`).  Without a trip the arithmetic is exactly that of an
     untripped plant (the check only reads i_q).
+
+    **The drive off: coasting.**  Tripped, or disabled (``enabled = False``: the plant
+    node's safe state when the controller is lost, the simulated SimpleFOC board's
+    ``ME0`` with an enable pin), the inverter opens all its switches; it applies
+    nothing (:meth:`step` returns 0.0 V) and does not count as clipping.  Modelled per
+    sample:
+
+    * no current flows while i_q = 0 and the back-EMF n_p psi_f omega is within the DC
+      link (|n_p psi_f omega| <= V_dc / sqrt(3), i.e. below 541 rad/s = 5170 rpm with
+      Table 1's motor): the freewheeling diodes are blocked, i_q stays exactly 0 and the
+      motor coasts, J omega' = -B omega - T_L (exact ZOH);
+    * a current still flowing (the sample after the trip) decays through the diodes
+      against the DC link: the winding gets the voltage that brings i_q to 0 at the end
+      of the sample (the ZOH row of i_q solved for u_q), clamped to +-V_dc / sqrt(3);
+      when the clamp binds, the decay takes more samples.  A real inverter's diodes
+      put about the link voltage against the current at once, so the current reaches 0
+      within L |i_q| / (V_dc / sqrt(3) + |e|) (0.1-0.45 ms from the 31.5 A trip level)
+      rather than at the end of a sample: the torque of the decaying current is
+      resolved to one sample (at most n_p psi_f |i_q| dt / 2 of extra impulse);
+    * above the DC link (|n_p psi_f omega| > V_dc / sqrt(3): a load spinning the motor
+      faster than the bus can hold) the same clamp makes the diodes conduct: a braking
+      current (V_dc / sqrt(3) - |e|) / R_s flows, the uncontrolled rectifier.
+
+    Not modelled: the d-axis current and the six-step shape of the diode voltage (its
+    dq magnitude lies between V_dc / sqrt(3), used here, and 2 V_dc / 3), and a positive
+    current above the link decays more slowly than through real diodes.  This is not an
+    active short circuit (0 V with i_d held at 0), which brakes with -n_p psi_f omega /
+    R_s: -22 A after a trip at 431 rad/s.
 
     :meth:`measure` adds white Gaussian sensor noise (standard deviations
     ``speed_noise_rad_s`` and ``current_noise_a``, from a seeded generator so
@@ -220,6 +249,10 @@ class PMSMPlant:
         co[K.PC_J] = j
         co[K.PC_SPEED_NOISE] = self.speed_noise
         co[K.PC_CURRENT_NOISE] = self.current_noise
+        am = np.array([[-b / j, 0.0], [1.0, 0.0]])  # coasting: omega, theta with i_q = 0
+        cd, cb = zoh_discretize(am, np.array([[-1.0 / j], [0.0]]), dt)
+        co[K.PC_COAST_WW], co[K.PC_COAST_WT] = float(cd[0, 0]), float(cb[0, 0])
+        co[K.PC_COAST_TW], co[K.PC_COAST_TT] = float(cd[1, 0]), float(cb[1, 0])
         self.coefficients = co
         self.state = np.zeros(K.PL_SIZE)
         self.state[K.PL_TRIP_TIME] = math.nan
@@ -273,6 +306,25 @@ class PMSMPlant:
     def tripped(self) -> bool:
         """Return the over-current latch."""
         return bool(self.state[K.PL_TRIPPED])
+
+    @property
+    def enabled(self) -> bool:
+        """
+        Return whether the drive is enabled (True from construction).
+
+        False: disabled, it coasts from the next sample on (see the class docstring) until
+        enabled again.  A tripped drive stays off whatever this says (:attr:`off`).
+        """
+        return not self.state[K.PL_DISABLED]
+
+    @enabled.setter
+    def enabled(self, value: bool) -> None:
+        self.state[K.PL_DISABLED] = 0.0 if value else 1.0
+
+    @property
+    def off(self) -> bool:
+        """Return whether the drive applies nothing (tripped or disabled): it coasts."""
+        return bool(self.state[K.PL_TRIPPED] or self.state[K.PL_DISABLED])
 
     @property
     def trip_i_q_a(self) -> float | None:
@@ -331,16 +383,16 @@ class PMSMPlant:
         """
         Advance one sample with u_q [V] and T_L [N m] held.
 
-        Returns the applied u_q (clipped, 0 if tripped).
+        Returns the applied u_q (clipped; 0 while the drive is off: it coasts).
         """
         k = self._k_step
         if k is not None:
             return k(self.state, self.coefficients, u_q, load_torque_nm)
         st = self.state
+        if st[K.PL_TRIPPED] or st[K.PL_DISABLED]:
+            return self._coast(load_torque_nm)
         lim = self.voltage_limit
-        if st[K.PL_TRIPPED]:
-            u_q = 0.0
-        elif u_q > lim:
+        if u_q > lim:
             u_q = lim
             st[K.PL_CLIPPED] += 1
         elif u_q < -lim:
@@ -351,8 +403,39 @@ class PMSMPlant:
         self.speed = r0[0] * w + r0[1] * i + r0[3] * u_q + r0[4] * load_torque_nm
         self.i_q = r1[0] * w + r1[1] * i + r1[3] * u_q + r1[4] * load_torque_nm
         self.theta = th + r2[0] * w + r2[1] * i + r2[3] * u_q + r2[4] * load_torque_nm
+        self._trip_check()
+        return u_q
+
+    def _trip_check(self) -> None:
+        st = self.state
         i = self.i_q
         if (i > self.trip_current or i < -self.trip_current) and not st[K.PL_TRIPPED]:
             st[K.PL_TRIPPED] = 1.0
             st[K.PL_TRIP_IQ] = i
-        return u_q
+
+    def _coast(self, load_torque_nm: float) -> float:
+        """Run one sample with the drive off: the reference of :func:`.kernels.pmsm_coast_step`."""
+        co = self.coefficients
+        lim = self.voltage_limit
+        w, i, th = self.speed, self.i_q, self.theta
+        e = float(co[K.PC_KT]) * w
+        if i == 0.0 and -lim <= e <= lim:  # diodes blocked: no current, the motor coasts
+            ww, wt = float(co[K.PC_COAST_WW]), float(co[K.PC_COAST_WT])
+            tw, tt = float(co[K.PC_COAST_TW]), float(co[K.PC_COAST_TT])
+            self.speed = ww * w + wt * load_torque_nm
+            self.theta = th + tw * w + tt * load_torque_nm
+            return 0.0
+        r0, r1, r2 = self._rows
+        u = -(r1[0] * w + r1[1] * i + r1[4] * load_torque_nm) / r1[3]
+        nulled = True
+        if u > lim:
+            u = lim
+            nulled = False
+        elif u < -lim:
+            u = -lim
+            nulled = False
+        self.speed = r0[0] * w + r0[1] * i + r0[3] * u + r0[4] * load_torque_nm
+        self.i_q = 0.0 if nulled else r1[0] * w + r1[1] * i + r1[3] * u + r1[4] * load_torque_nm
+        self.theta = th + r2[0] * w + r2[1] * i + r2[3] * u + r2[4] * load_torque_nm
+        self._trip_check()
+        return 0.0

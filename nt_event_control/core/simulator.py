@@ -306,6 +306,7 @@ def _trace(loop, params, y, y_ref, xs, xstar, est, w, u, fired, sat, pm, meta_ex
         'reference_changes_s': loop.reference.change_times,
         'trigger_count': ctrl.trigger_count,
         'non_finite_candidates': ctrl.non_finite_count,
+        'current_limited_samples': ctrl.current_limited_count,
         'estimate_labels': loop.observer.labels(),
         'actuation_unit': model.actuation_unit,
         'output_unit': model.output_unit,
@@ -322,4 +323,5 @@ def _trace(loop, params, y, y_ref, xs, xstar, est, w, u, fired, sat, pm, meta_ex
         }
         meta['load_changes_s'] = plant.load_schedule.change_times()
         meta['voltage_clipped_samples'] = plant.voltage_clipped
+        meta['drive_tripped'] = plant.tripped
     return Trace(t_arr, y, y_ref, xs, xstar, est, w, u, fired, sat, extra, meta)

@@ -17,19 +17,26 @@ Publishes one ``joint_states`` message per sample and ``/clock``; applies each
 The physics is :class:`nt_event_control.core.pmsm.PMSMPlant`, the same object
 the offline simulator integrates.
 
-Faults (``docs/faults_plant.md``):
+Faults (``docs/faults_plant.md``).  The safe state is the drive **off**: all inverter
+switches open, the motor coasts (:class:`~nt_event_control.core.pmsm.PMSMPlant`, ``enabled``;
+i_q decays to 0 and stays there while the back-EMF is within the DC link), as SimpleFOC's
+``ME0`` (``motor.disable()``) leaves a driver with an enable pin.  It is not 0 V, which would
+short the windings and brake.
 
 * **dead or frozen controller**: the ``u_q_command`` subscription requests a DDS
   liveliness lease of ``command_lease_s``; when no publisher of the topic is
   alive any more (its alive count drops to 0 after having been > 0) the plant
-  applies the safe output u_q = 0 V from the next sample, logs one error and
-  counts it; it applies commands again as soon as they arrive.  Event-triggered
+  disables the drive from the next sample, logs one error and counts it; the next
+  command that arrives enables it again and applies.  Event-triggered
   silence is *not* a fault: the controller's DDS participant keeps asserting
   liveliness while it sends nothing;
-* **late join / restart**: the topic is volatile, so the plant receives no old
-  command and applies 0 V until the next trigger;
+* **before the first command, late join / restart**: the topic is volatile, so the plant
+  receives no old command; the drive stays disabled until the next trigger (in lockstep the
+  command of sample 0 arrives before sample 0 is integrated, as offline);
 * **over-current**: the simulated drive trips above ``overcurrent_trip_multiple``
-  x rated current and latches at 0 V (logged once, ``tripped`` in the summary).
+  x rated current and latches off (logged once, ``tripped`` in the summary).
+
+While the drive is off the measurement's applied u_q is 0 V (what the inverter applies).
 """
 
 from __future__ import annotations
@@ -63,8 +70,10 @@ from ..core.errors import ParameterError
 from ..core.params import PLANT
 
 
-# what the plant applies without a live controller, before the first command, and once tripped
+# the applied u_q the plant reports while its drive is off (no live controller, before the first
+# command, tripped): the drive is disabled and coasts, it applies nothing
 SAFE_U_Q_V = 0.0
+SAFE_STATE = 'drive disabled (all switches off: it coasts, i_q -> 0)'
 
 
 class PlantNode(Node):
@@ -81,6 +90,7 @@ class PlantNode(Node):
             self.plant = build_plant(p)
         except ParameterError as err:
             raise StartupError(str(err)) from None
+        self.plant.enabled = False  # until the first command arrives
         if not p['real_time_factor'] > 0 or not math.isfinite(p['real_time_factor']):
             raise StartupError(
                 f"parameter 'real_time_factor': must be > 0, got {p['real_time_factor']}"
@@ -106,7 +116,7 @@ class PlantNode(Node):
         self.liveliness = CommandLiveliness(
             self,
             self._on_controller_lost,
-            'applying commands as they arrive (0 V until the next one)',
+            'applying commands as they arrive (the drive stays disabled until the next one)',
         )
         self.pub_clock = self.create_publisher(Clock, '/clock', 10)
         self.sub_cmd = self.create_subscription(
@@ -129,7 +139,7 @@ class PlantNode(Node):
         self._msg.name = [joint, joint + '_u_q']
         self._clock_msg = Clock()
         self.k = 0  # the sample whose measurement was published last
-        self.u_q = SAFE_U_Q_V  # command in force (V); the safe value before the first one arrives
+        self.u_q = SAFE_U_Q_V  # command in force (V); none before the first one: drive disabled
         self.u_applied = 0.0  # what was applied over [t_{k-1}, t_k)
         self.commands_received = 0
         self.decided_k = -1
@@ -177,6 +187,7 @@ class PlantNode(Node):
             )
             return
         self.u_q = float(msg.data[0])
+        self.plant.enabled = True  # a tripped drive stays off (latched)
         self.command_log.append((self.k + 1, self.u_q))
         if self.lockstep:
             self._try_advance()
@@ -200,12 +211,13 @@ class PlantNode(Node):
 
     def _on_controller_lost(self) -> None:
         self.u_q = SAFE_U_Q_V
+        self.plant.enabled = False
         self.safe_log.append((self.k + 1, time.monotonic()))
+        lease = self.params['command_lease_s']
         self.get_logger().error(
-            f'controller lost: no live {TOPIC_COMMAND} publisher (liveliness lease '
-            f'{self.params["command_lease_s"]} s expired or publisher gone); applying the safe '
-            f'output u_q = {SAFE_U_Q_V} V from sample {self.k + 1} until a command arrives '
-            f'(loss {self.controller_lost})'
+            f'controller lost: no live {TOPIC_COMMAND} publisher (liveliness lease {lease} s '
+            f'expired or publisher gone); safe state from sample {self.k + 1} until a command '
+            f'arrives: {SAFE_STATE} (loss {self.controller_lost})'
         )
 
     def _on_command_incompatible(self, info) -> None:
@@ -285,7 +297,7 @@ class PlantNode(Node):
             f'over-current trip: |i_q| = {abs(pl.trip_i_q_a):.2f} A > {pl.trip_current:.2f} A '
             f'({self.params["overcurrent_trip_multiple"]:g} x rated) '
             f'at t = {pl.trip_time_s:.6f} s; '
-            f'the drive is latched off and applies {SAFE_U_Q_V} V from now on'
+            f'the drive is latched off from now on: {SAFE_STATE}'
         )
 
     # ---- end ----------------------------------------------------------------------------

@@ -12,10 +12,10 @@ before the change of variables)::
 with the voltage the board reports (voltage.q, applied over the last sample interval).  A drive
 that stopped following breaks it, whatever the firmware believes:
 
-* its outputs shut down (a driver IC's over-current or under-voltage trip, all switches off):
-  i_q = 0, so the residual is u_q - n_p psi_f omega;
-* its windings shorted (0 V, the simulated plant's latched trip): R i + L di/dt = -n_p psi_f omega,
-  so the residual is the whole u_q;
+* its outputs shut down (a driver IC's over-current or under-voltage trip, all switches off;
+  the simulated plant's latched trip): i_q = 0, so the residual is u_q - n_p psi_f omega;
+* its windings shorted (0 V: a disabled driver without an enable pin):
+  R i + L di/dt = -n_p psi_f omega, so the residual is the whole u_q;
 * volts that are not volts (a wrong ``voltage_power_supply``): the residual is the error.
 
 The residual ``e_k = u_{k-1} - R i_k - L (i_k - i_{k-1}) f_s - n_p psi_f omega_k`` is compared

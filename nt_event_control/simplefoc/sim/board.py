@@ -14,10 +14,11 @@ into the volts the plant gets:
   clips), times bus voltage / ``voltage_power_supply`` (the duty is computed on the supply the
   sketch declares, the bridge's volts land on the real bus); the plant clips at V_dc / sqrt(3);
 * disabled (``ME0``), or the driver's outputs shut down (:meth:`Board.driver_fault`): with an
-  enable pin the phases float and the motor coasts -- modelled as the voltage that holds i_q at 0
-  (the back-EMF, and the current's decay through the diodes), which the plant's clip turns into
-  diode braking above V_dc / sqrt(3); without one the windings are shorted (0 V);
-* the plant's own over-current trip (core) latches 0 V whatever the board asks.
+  enable pin the phases float and the motor coasts -- the plant's own off state
+  (:class:`~nt_event_control.core.pmsm.PMSMPlant`, ``enabled = False``: i_q decays to 0 through
+  the diodes and stays there while the back-EMF is within the DC link, diode braking above
+  it); without one the windings are shorted (0 V);
+* the plant's own over-current trip (core) latches that same off state whatever the board asks.
 
 Pacing (the sketch's ``pacing``): ``paced`` runs one loop iteration per loop period (a
 ``micros()`` deadline); ``free`` lets an iteration that printed a monitoring line or ran a command
@@ -74,10 +75,6 @@ class Board:
             if sketch.voltage_power_supply_v is None
             else float(sketch.voltage_power_supply_v)
         )
-        # coasting: the voltage that takes i_q to 0 in one step (omega held over the step)
-        self._kt, self._r = p.torque_constant, p.stator_resistance_ohm
-        e = math.exp(-self.dt * p.stator_resistance_ohm / p.stator_inductance_h)
-        self._coast_gain = self._r * e / (1.0 - e)
         self.steps = 0
         self.load_start = None  # step of the first enable command
         self.u_applied = 0.0  # what the plant got over the last step [V]
@@ -260,17 +257,18 @@ class Board:
     def _physics_only(self, n: int) -> None:
         advance = self.plant.advance
         start, dt, step = self.load_start, self.dt, self.steps
-        u_cmd = self._drive()
+        u_cmd = self._coast_or(self._drive())
         for _ in range(n):
             t_load = 0.0 if start is None else (step - start) * dt
-            u = advance(self._coast() if u_cmd is COAST else u_cmd, t_load)[0]
+            u = advance(u_cmd, t_load)[0]
             step += 1
         if n:
             self.steps, self.u_applied = step, u
 
-    def _coast(self) -> float:
-        p = self.plant
-        return self._kt * p.speed - self._coast_gain * p.i_q
+    def _coast_or(self, u_cmd) -> float:
+        """Disable the plant's drive for COAST (it coasts), else enable it; the volts to pass."""
+        self.plant.enabled = u_cmd is not COAST
+        return 0.0 if u_cmd is COAST else u_cmd
 
     def _loop_steps(self, n: int, emit) -> int:
         """Run N loop periods of loop(): plant step, velocity filter, monitor count; the count."""
@@ -279,8 +277,7 @@ class Board:
         advance, measure = plant.advance, plant.measure
         dt = self.dt
         motor.loop_foc()
-        u_cmd = self._drive()
-        coast = u_cmd is COAST
+        u_cmd = self._coast_or(self._drive())
         step = self.steps
         start = self.load_start
         tf = motor.vel_tf
@@ -304,7 +301,7 @@ class Board:
                 break  # this iteration would print a line the controller is not ready for
             ran += 1
             t_load = 0.0 if start is None else (step - start) * dt
-            u = advance(self._coast() if coast else u_cmd, t_load)[0]
+            u = advance(u_cmd, t_load)[0]
             step += 1
             if busy:  # this period belongs to the last iteration (free pacing)
                 busy -= 1
