@@ -156,3 +156,45 @@ def test_the_shipped_hardware_scenario_limit_cuts_the_periodic_speed_step():
     assert abs(tr.signals['speed_rpm'][-1] - 1200.0) < 10.0
     shipped = resolve({}, {})  # defaults: off
     assert shipped['current_limit_a'] == 0.0
+
+
+# ---- the controller node ------------------------------------------------------------------------
+
+
+def test_the_controller_node_takes_the_limit_from_its_params_file_and_checks_it():
+    """Declared from the schema (read at start, unit A); bad values and live m are refused."""
+    import os
+
+    from conftest import CONFIG
+    from nt_event_control.core.params import specs_for
+    from nt_event_control.nodes.controller_node import ControllerNode
+    from nt_event_control.nodes.parameters import descriptor
+    from nt_event_control.nodes.parameters import StartupError
+    from rclpy.parameter import Parameter
+    from ros_helpers import RosContext
+
+    d = descriptor(specs_for('pmsm')['current_limit_a'])
+    assert d.read_only and '[A]' in d.description and 'SimpleFOC' in d.description
+    simplefoc = os.path.join(CONFIG, 'simplefoc.yaml')
+    with RosContext(params_file=simplefoc) as ctx:
+        node = ControllerNode(context=ctx)
+        assert node.params['current_limit_a'] == 7.0
+        assert node.ctrl.current_band == pytest.approx(R_S * 7.0)
+        change = [Parameter('m', value=2.6), Parameter('m_bar', value=3.0)]
+        bad = node.set_parameters_atomically(change)
+        assert not bad.successful and "'current_limit_a'" in bad.reason
+        assert node.ctrl.trigger.m == 0.2  # unchanged
+        ok = node.set_parameters([Parameter('m', value=0.4)])[0]
+        assert ok.successful and node.ctrl.trigger.m == 0.4
+        node.destroy_node()
+    for value in (-1.0, 0.5):
+        with RosContext({'current_limit_a': value}, params_file=simplefoc) as ctx:
+            with pytest.raises(StartupError) as ei:
+                ControllerNode(context=ctx)
+        assert str(ei.value).startswith("parameter 'current_limit_a'") and '\n' not in str(
+            ei.value
+        )
+    with RosContext() as ctx:  # pmsm.yaml: off
+        node = ControllerNode(context=ctx)
+        assert node.params['current_limit_a'] == 0.0 and node.ctrl.current_band is None
+        node.destroy_node()

@@ -177,7 +177,8 @@ def test_a_trip_at_speed_lets_the_current_decay_to_zero_and_the_motor_coast(comp
     # then it coasts: friction only (J / B = 2.7 s), the exact solution
     t = np.arange(1, len(speeds) - k0) / fs
     coast = _coast_solution(pm, speeds[k0], 0.0, t)
-    assert np.allclose(speeds[k0 + 1 :], coast, rtol=1e-9, atol=0.0)
+    after = speeds[k0 + 1 :]  # noqa: E203 (ruff format's slice spacing)
+    assert np.allclose(after, coast, rtol=1e-9, atol=0.0)
     assert speeds[k0] > 400.0 and speeds[-1] > 0.92 * speeds[k0]  # exp(-0.2 B / J) = 0.928
     # the short circuit the trip used to be brakes with -kt omega / R_s
     short = PMSMPlant(pm, 1 / fs, 431.0, 0.0, compiled=compiled, warm_up=False)
@@ -213,7 +214,8 @@ def test_a_coasting_motor_follows_the_load_until_the_diodes_conduct(compiled):
     assert 0 < k0 < 10 and k1 > k0
     assert np.all(currents[k0:k1] == 0.0)
     t = np.arange(1, k1 - k0) / fs
-    assert np.allclose(speeds[k0 + 1 : k1], _coast_solution(pm, speeds[k0], load_nm, t))
+    coasting = speeds[k0 + 1 : k1]  # noqa: E203
+    assert np.allclose(coasting, _coast_solution(pm, speeds[k0], load_nm, t))
     assert speeds[k1 - 1] < 0.0  # the load, not a braking current, turned it round
     # kt (-V - kt omega) / R = T_L + B omega: the rectified current carries load and friction
     r, b = pm.stator_resistance_ohm, pm.viscous_damping_nms_per_rad
@@ -459,7 +461,8 @@ def _time_to_safe(dom, plant, witness, t_fault, losses, lease):
     # 500 rpm: the small current is nulled within that sample), and the motor coasts
     assert dom.spin_until(lambda: len(plant.record['i_q']) > k_safe + 5, timeout=HANG_S)
     later = [j for j, _ in plant.command_log if j > k_safe]  # a new command ends it
-    i_off = plant.record['i_q'][k_safe : min(later, default=None)]
+    end = min(later, default=len(plant.record['i_q']))
+    i_off = plant.record['i_q'][k_safe:end]
     assert i_off and i_off == [0.0] * len(i_off)
     return t_safe - t_fault, t_wire - t_fault
 

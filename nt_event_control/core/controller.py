@@ -198,25 +198,31 @@ class EventTriggeredController(ActuatorStage):
     ``current_limit_a``).  The q-axis equation L i' = -R i + (u - e), e = n_p psi_f omega
     the back-EMF, makes i a first-order lag (L / R = 0.56 ms) of (u - e) / R.  So if
     |u(t) - e(t)| <= R I_max at every instant and |i| <= I_max at the start, |i| <= I_max
-    for ever: no steady-state approximation, and no L di/dt term is needed (the lag only
-    makes the current approach the limit more slowly).  Per sample the candidate w of
-    eq. (11), after the V_dc/sqrt(3) voltage limit's place in the chain (below), is clamped to
+    for ever: no steady-state approximation is involved, and no L di/dt term is needed (the
+    lag only makes the current approach the limit more slowly).  Per sample the candidate w
+    of eq. (11) is clamped to
 
-        |w - e_k| <= R I_max - m          (e_k from the measured speed of sample k)
+        |w - e^_k| <= R I_max - m
 
-    and the trigger then compares the clamped candidate with the held u.  Between two
-    triggers the held u differs from the clamped candidate by at most m (eq. 12), so
-    |u - e_k| <= R I_max at every sample: the band is narrowed by m so that the held value,
-    not just the candidate, stays within the limit (with the full band R I_max the current
-    could overshoot by m / R).  A trigger fires when the band moves away from the held value
-    by more than m -- when the speed changes by m / (n_p psi_f), 7.8 rad/s at m = 0.2 V.
-    Eq. (11) itself is unchanged: the clamp is an actuator limit, like the voltage limit,
-    and while it acts the loop is open (no tracking guarantee; the speed error grows until
-    the demand falls within the band again).  The clamp comes before the voltage limit:
-    where the two bands meet the result is the same as clipping to the voltage first, and
-    where they do not (|e| > V_dc/sqrt(3) + R I_max - m, above the rated speed) the voltage
-    limit wins.  What it does not cover: the back-EMF moving within a sample (the speed
-    changes by omega' dt), sensor noise on omega, and motor data that are wrong.
+    where e^_k is the back-EMF of the measured speed extrapolated half a sample ahead (the
+    slope from the previous sample decided; :func:`.kernels.back_emf_ahead`), so that the
+    held u meets the band on average over the coming sample while the speed changes.  The
+    trigger then compares the clamped candidate with the held u.  Between two triggers the
+    held u differs from the clamped candidate by at most m (eq. 12), so |u - e^_k| <= R I_max
+    at every sample: the band is narrowed by m so that the held value, not just the candidate,
+    stays within the limit (with the full band R I_max the current could overshoot by m / R).
+    A trigger fires when the band moves away from the held value by more than m -- when the
+    speed changes by m / (n_p psi_f), 7.8 rad/s at m = 0.2 V.  The price: while the limit
+    acts the held value may sit up to 2 m inside the band edge (narrowed by m, lagging by up
+    to m), so the current available is between I_max - 2 m / R and I_max.
+
+    Eq. (11) itself is unchanged: the clamp is an actuator limit, like the voltage limit, and
+    while it acts the loop is open (no tracking guarantee; the speed error grows until the
+    demand falls within the band again).  The clamp comes before the voltage limit: where the
+    two bands meet the result is the same as clipping to the voltage first, and where they do
+    not (|e| > V_dc/sqrt(3) + R I_max - m, above the rated speed, or a load spinning the motor
+    faster) the voltage limit wins and nothing can hold the current.  Not covered: a change of
+    the speed's slope within a sample (a load step), sensor noise on omega, wrong motor data.
     """
 
     def __init__(

@@ -173,11 +173,10 @@ class PMSMPlant:
     * a current still flowing (the sample after the trip) decays through the diodes
       against the DC link: the winding gets the voltage that brings i_q to 0 at the end
       of the sample (the ZOH row of i_q solved for u_q), clamped to +-V_dc / sqrt(3);
-      when the clamp binds, the decay takes more samples.  A real inverter's diodes
-      put about the link voltage against the current at once, so the current reaches 0
-      within L |i_q| / (V_dc / sqrt(3) + |e|) (0.1-0.45 ms from the 31.5 A trip level)
-      rather than at the end of a sample: the torque of the decaying current is
-      resolved to one sample (at most n_p psi_f |i_q| dt / 2 of extra impulse);
+      when the clamp binds, the decay takes more samples (against the link plus the
+      back-EMF for a motoring current, minus it for a braking one: from +-31.6 A at
+      431 rad/s 0.25 ms and 0.8 ms at 20 kHz).  Real diodes bring the current to 0 in
+      between samples: the torque of the decaying current is resolved to one sample;
     * above the DC link (|n_p psi_f omega| > V_dc / sqrt(3): a load spinning the motor
       faster than the bus can hold) the same clamp makes the diodes conduct: a braking
       current (V_dc / sqrt(3) - |e|) / R_s flows, the uncontrolled rectifier.
@@ -310,7 +309,7 @@ class PMSMPlant:
     @property
     def enabled(self) -> bool:
         """
-        Return whether the drive is enabled (True from construction).
+        Return the drive's enable state: True from construction.
 
         False: disabled, it coasts from the next sample on (see the class docstring) until
         enabled again.  A tripped drive stays off whatever this says (:attr:`off`).
