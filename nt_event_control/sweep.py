@@ -488,6 +488,9 @@ def sweep(
         row = {'index': index, **config, **link_figures(m['triggers'], wacc, span, window_s)}
         row.update(m)
         row['non_finite_candidates'] = counts['non_finite_candidates']
+        row['current_limited_samples'] = counts['current_limited_samples']
+        if run.pmsm:
+            row['drive_tripped'] = counts['drive_tripped']
         rows.append(row)
     cost_key = 'h2d_peak_bit_s_100ms'
     for value_key in (objective, 'speed_dip_rpm' if model == 'pmsm' else 'max_abs_error'):
