@@ -57,3 +57,4 @@
     # nodes only: with stale estimates send nothing and keep the last command (zero_feedforward
     # drops the load compensation: 200 samples of it under the 0.5 N m load trip the drive)
     estimate_loss_policy: hold_command
+    current_limit_a: 0.0  # A; off: the paper has no current limit (its 0.5 N m step peaks at 27 A)
