@@ -30,6 +30,12 @@ from ros_helpers import RosContext
 from std_msgs.msg import Float64MultiArray
 
 
+# A simulated board keeps the firmware's 2 kHz loop in a Python thread of this process, and
+# the bridge refuses a board whose line rate is off (as it must on hardware): under the
+# coverage tracer the board fell to 700-850 lines/s. These run in the pass without it.
+pytestmark = pytest.mark.realtime
+
+
 SIMPLEFOC_YAML = f'{CONFIG}/simplefoc.yaml'
 ROOT = os.path.dirname(CONFIG)
 
@@ -143,12 +149,6 @@ from rclpy.parameter import Parameter
 from nt_event_control.nodes.bridge_node import BridgeNode
 from nt_event_control.nodes.contract import create_command_publisher
 from nt_event_control.simplefoc.sim_device import SimulatedSimpleFOC
-
-
-# A simulated board keeps the firmware's 2 kHz loop in a Python thread of this process, and
-# the bridge refuses a board whose line rate is off (as it must on hardware): under the
-# coverage tracer the board fell to 700-850 lines/s. These run in the pass without it.
-pytestmark = pytest.mark.realtime
 yaml, link, wire = sys.argv[1:4]
 dev = SimulatedSimpleFOC(yaml, link, log_path=wire)
 dev.start()
