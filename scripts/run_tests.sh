@@ -37,6 +37,10 @@ export PATH="$VENV/bin:$PATH"
 # ROS libraries on LD_LIBRARY_PATH; a guard inherited from another venv's
 # python would skip that.
 unset _ROS_WHEELS_BOOTSTRAP_COMPLETE
+# One compiled-kernel cache for the whole run, inside the checkout (always writable here; a home
+# directory may not be, and then every process would compile the kernels anew into a private
+# directory: seconds each, minutes under the coverage tracer).  test/conftest.py fills it once.
+export NT_EVENT_CONTROL_CACHE_DIR="${NT_EVENT_CONTROL_CACHE_DIR:-$ROOT/.jit_cache}"
 # Keep DDS discovery on the loopback interface unless the caller chose otherwise.
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
 
