@@ -9,7 +9,8 @@
     /nt_event_control/observer    disturbance observer
     /nt_event_control/controller  controller (trigger, control law)
     /nt_event_control/bridge      SimpleFOC hardware bridge (in place of plant)
-    /nt_event_control/sim         the one-process main job (executable sim)
+    /nt_event_control/sim         the one-process main job (executable sim; with its record option, the recorder too)
+    /nt_event_control/recorder    the recorder (executable recorder)
     /nt_event_control/operator    a person or tool that sets the speed reference and watches
 
   Who may publish what: only the controller publishes u_q_command (and lockstep/decided); only
@@ -20,8 +21,8 @@
   Entries marked PROVISIONAL are topics that open issues add (their names may still change
   there; test/test_security.py does not require a running node to create them):
     speed_reference     the speed reference input of the controller (std_msgs/Float64, rpm)
-    ~/controller_state  the controller's state (trigger count, last command, ...)
-    /diagnostics        diagnostic_msgs/DiagnosticArray from every node
+  Every node publishes its status on /diagnostics (diagnostic_msgs/DiagnosticArray); the
+  controller publishes ~/controller_state (sensor_msgs/JointState, README "Controller state").
   Each node also has the standard node interfaces: it publishes rosout and /parameter_events
   and serves its parameter services and ~/get_type_description; observer and controller
   (use_sim_time in the launch file) read /clock.
@@ -38,7 +39,7 @@
             <topic>joint_states</topic>
             <topic>/clock</topic>
             <topic>rosout</topic>
-            <topic>/diagnostics</topic> <!-- PROVISIONAL -->
+            <topic>/diagnostics</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>u_q_command</topic>
@@ -65,7 +66,7 @@
           <topics publish="ALLOW">
             <topic>disturbance_estimates</topic>
             <topic>rosout</topic>
-            <topic>/diagnostics</topic> <!-- PROVISIONAL -->
+            <topic>/diagnostics</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>joint_states</topic>
@@ -93,8 +94,8 @@
             <topic>u_q_command</topic>
             <topic>lockstep/decided</topic>
             <topic>rosout</topic>
-            <topic>~/controller_state</topic> <!-- PROVISIONAL -->
-            <topic>/diagnostics</topic> <!-- PROVISIONAL -->
+            <topic>~/controller_state</topic>
+            <topic>/diagnostics</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>joint_states</topic>
@@ -123,7 +124,7 @@
           <topics publish="ALLOW">
             <topic>joint_states</topic>
             <topic>rosout</topic>
-            <topic>/diagnostics</topic> <!-- PROVISIONAL -->
+            <topic>/diagnostics</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>u_q_command</topic>
@@ -151,6 +152,7 @@
             <topic>joint_states</topic>
             <topic>/clock</topic>
             <topic>rosout</topic>
+            <topic>/diagnostics</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>u_q_command</topic>
@@ -173,6 +175,7 @@
           <topics publish="ALLOW">
             <topic>disturbance_estimates</topic>
             <topic>rosout</topic>
+            <topic>/diagnostics</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>joint_states</topic>
@@ -195,12 +198,41 @@
             <topic>u_q_command</topic>
             <topic>lockstep/decided</topic>
             <topic>rosout</topic>
-            <topic>~/controller_state</topic> <!-- PROVISIONAL -->
+            <topic>~/controller_state</topic>
+            <topic>/diagnostics</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>joint_states</topic>
             <topic>disturbance_estimates</topic>
             <topic>speed_reference</topic> <!-- PROVISIONAL -->
+          </topics>
+          <topics publish="ALLOW">
+            <topic>/parameter_events</topic>
+          </topics>
+          <services reply="ALLOW">
+            <service>~/describe_parameters</service>
+            <service>~/get_parameter_types</service>
+            <service>~/get_parameters</service>
+            <service>~/get_type_description</service>
+            <service>~/list_parameters</service>
+            <service>~/set_parameters</service>
+            <service>~/set_parameters_atomically</service>
+          </services>
+        </profile>
+        <!-- the recorder of sim with the record option, in the same process -->
+        <profile ns="/" node="recorder">
+          <topics publish="ALLOW">
+            <topic>rosout</topic>
+            <topic>/diagnostics</topic>
+          </topics>
+          <topics subscribe="ALLOW">
+            <topic>joint_states</topic>
+            <topic>disturbance_estimates</topic>
+            <topic>u_q_command</topic>
+            <topic>lockstep/decided</topic>
+            <topic>/clock</topic>
+            <topic>controller/controller_state</topic>
+            <topic>/diagnostics</topic>
           </topics>
           <topics publish="ALLOW">
             <topic>/parameter_events</topic>
@@ -237,6 +269,38 @@
         </profile>
       </profiles>
     </enclave>
+    <enclave path="/nt_event_control/recorder">
+      <!-- the recorder executable; topics given with its `topics` parameter must be added -->
+      <profiles>
+        <profile ns="/" node="recorder">
+          <topics publish="ALLOW">
+            <topic>rosout</topic>
+            <topic>/diagnostics</topic>
+          </topics>
+          <topics subscribe="ALLOW">
+            <topic>joint_states</topic>
+            <topic>disturbance_estimates</topic>
+            <topic>u_q_command</topic>
+            <topic>lockstep/decided</topic>
+            <topic>/clock</topic>
+            <topic>controller/controller_state</topic>
+            <topic>/diagnostics</topic>
+          </topics>
+          <topics publish="ALLOW">
+            <topic>/parameter_events</topic>
+          </topics>
+          <services reply="ALLOW">
+            <service>~/describe_parameters</service>
+            <service>~/get_parameter_types</service>
+            <service>~/get_parameters</service>
+            <service>~/get_type_description</service>
+            <service>~/list_parameters</service>
+            <service>~/set_parameters</service>
+            <service>~/set_parameters_atomically</service>
+          </services>
+        </profile>
+      </profiles>
+    </enclave>
     <enclave path="/nt_event_control/operator">
       <!-- a tool that sets the speed reference and watches the loop: it may not actuate -->
       <profiles>
@@ -251,8 +315,8 @@
             <topic>u_q_command</topic>
             <topic>lockstep/decided</topic>
             <topic>/clock</topic>
-            <topic>/controller/controller_state</topic> <!-- PROVISIONAL -->
-            <topic>/diagnostics</topic> <!-- PROVISIONAL -->
+            <topic>/controller/controller_state</topic>
+            <topic>/diagnostics</topic>
           </topics>
           <topics publish="ALLOW" subscribe="ALLOW">
             <topic>/parameter_events</topic>

@@ -145,7 +145,7 @@ def test_only_the_owner_of_a_loop_topic_may_publish_it(topic, publishers):
 
 def test_every_enclave_of_the_executables_is_in_the_policy():
     enclaves = {path for path, _ in profiles()}
-    names = ('plant', 'observer', 'controller', 'bridge', 'sim', 'operator')
+    names = ('plant', 'observer', 'controller', 'bridge', 'sim', 'recorder', 'operator')
     assert enclaves == {f'/nt_event_control/{name}' for name in names}
 
 
@@ -216,17 +216,35 @@ def test_plant_observer_controller_create_exactly_what_their_enclaves_allow():
         check_against_policy(f'/nt_event_control/{node}', {node: graph[node]})
 
 
-def test_the_sim_job_creates_exactly_what_its_enclave_allows():
+@pytest.mark.parametrize('record', [False, True], ids=['plain', 'record'])
+def test_the_sim_job_creates_exactly_what_its_enclave_allows(record, tmp_path):
+    from nt_event_control.nodes.recorder import RecorderNode
+
     dom = Domain({})
     try:
         nodes = list(build_nodes(context=dom.context)[:4])
+        if record:  # sim --record: the recorder in the same process
+            nodes.append(RecorderNode(path=str(tmp_path / 'bag'), context=dom.context))
         for node in nodes:
             dom.add(node)
         graph = settled_graph(dom, nodes)
     finally:
         dom.close()
-    assert set(graph) == {'plant', 'observer', 'controller', 'command_counter'}
+    expected = {'plant', 'observer', 'controller', 'command_counter'}
+    assert set(graph) == expected | ({'recorder'} if record else set())
     check_against_policy('/nt_event_control/sim', graph)
+
+
+def test_the_recorder_creates_exactly_what_its_enclave_allows(tmp_path):
+    from nt_event_control.nodes.recorder import RecorderNode
+
+    dom = Domain({})
+    try:
+        recorder = dom.add(RecorderNode(path=str(tmp_path / 'bag'), context=dom.context))
+        graph = settled_graph(dom, [recorder])
+    finally:
+        dom.close()
+    check_against_policy('/nt_event_control/recorder', graph)
 
 
 def test_the_bridge_creates_exactly_what_its_enclave_allows(tmp_path):

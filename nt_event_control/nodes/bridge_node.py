@@ -11,9 +11,11 @@ unchanged (README, "Topic contract" and "SimpleFOC hardware bridge"):
   ``[J, J + "_u_q"]``: angle [rad] (NaN unless monitored), speed [rad/s], i_q [A] (the board
   prints mA), and the applied u_q [V]: the board's voltage.q (else its last target echo) while
   the board is enabled, 0 while it is disabled (the firmware keeps printing a stale voltage.q).
-  The stamp is the line's sample instant on the bridge's timeline (see :mod:`..simplefoc.link`),
-  which restarts at 0 with each connection, so observer and controller start afresh
-  (their clock-reset rule) and the reference schedule runs from the enable;
+  The stamp is the line's sample instant on the node's clock (ROS time): t_enable + j / fs for
+  the j-th line of a connection, t_enable on the sample grid and after the previous connection's
+  last stamp, so stamps only go forward, across reconnects too (:class:`.timeline.BridgeTimeline`);
+  a reconnect is a gap in the stamps, not a restarted simulation, and the controller's reference
+  schedule runs from its first sample (:class:`.timeline.ScheduleClock`);
 * each ``u_q_command`` message is written at once as one target line, and only then:
   bytes on the wire scale with the triggers.  Nothing is written while the port is
   not connected and configured; such commands are dropped and counted.
@@ -50,12 +52,14 @@ from .contract import CommandLiveliness
 from .contract import ns_to_stamp
 from .contract import qos_command_subscription
 from .contract import QOS_MEASUREMENT
-from .contract import sample_ns
 from .contract import TOPIC_COMMAND
 from .contract import TOPIC_MEASUREMENT
+from .diagnostics import declare_period
+from .health import bridge_diagnostics
 from .parameters import declare_core_parameters
 from .parameters import StartupError
 from .runner import run_node
+from .timeline import BridgeTimeline
 from ..core.errors import ParameterError
 from ..core.params import BRIDGE
 from ..core.params import BRIDGE_SPECS
@@ -77,6 +81,8 @@ class BridgeNode(Node):
     def __init__(self, **kwargs):
         super().__init__('bridge', **kwargs)
         lease_spec = specs_for('pmsm')['command_lease_s']
+        # before declare_core_parameters, whose unknown-override warning would name it
+        self.diagnostics_period_s = declare_period(self)
         self.params = p = declare_core_parameters(
             self, BRIDGE, extra=list(BRIDGE_SPECS.values()) + [lease_spec]
         )
@@ -115,6 +121,7 @@ class BridgeNode(Node):
                 f"parameter 'wait_for_subscribers': must be >= 0, got {p['wait_for_subscribers']}"
             )
         self.fs = p['sample_rate_hz']
+        self.timeline = BridgeTimeline(self.fs)  # stamps on the node's clock (reader thread)
         self.pub_meas = self.create_publisher(JointState, TOPIC_MEASUREMENT, QOS_MEASUREMENT)
         self.liveliness = CommandLiveliness(
             self, self._on_controller_lost, 'the next command re-enables the motor'
@@ -153,6 +160,7 @@ class BridgeNode(Node):
             f'downsample {cfg.monitor_downsample}) '
             f'<= {self.monitor_bits_per_s:.0f} bit/s at {self.fs:g} Hz'
         )
+        self.diagnostics = bridge_diagnostics(self)
         self._reader.start()
         # SIGINT/SIGTERM only ask the bridge to finish (run_node watches ``finished``) and are
         # counted; they never raise, so none can land inside a callback or cut the safe stop short
@@ -181,11 +189,14 @@ class BridgeNode(Node):
     # ---- board -> ROS (reader thread) ------------------------------------------------------
     def _on_sample(self, k: int, sample, arrival_ns: int, u_q: float) -> None:
         msg = self._msg
-        ns_to_stamp(sample_ns(k, self.fs), msg.header.stamp)
+        ns_to_stamp(self.timeline.stamp_ns(k, arrival_ns, self._clock_now_ns), msg.header.stamp)
         msg.position = [sample.angle_rad if sample.angle_rad is not None else math.nan, math.nan]
         msg.velocity = [sample.velocity_rad_s, math.nan]
         msg.effort = [sample.current_q_a, u_q]
         self.pub_meas.publish(msg)
+
+    def _clock_now_ns(self) -> int:
+        return self.get_clock().now().nanoseconds
 
     def _on_link_event(self, level: str, text: str) -> None:
         # one call site per severity: rclpy's logger refuses a severity change at the same site

@@ -32,6 +32,10 @@ from .contract import stamp_to_ns
 from .contract import TOPIC_DECIDED
 from .contract import TOPIC_ESTIMATES
 from .contract import TOPIC_MEASUREMENT
+from .controller_state import ControllerState
+from .controller_state import declare_every
+from .diagnostics import declare_period
+from .health import controller_diagnostics
 from .inputs import CLOCK_RESET
 from .inputs import parse_estimates
 from .inputs import parse_measurement
@@ -43,6 +47,7 @@ from .parameters import parameter_values
 from .parameters import set_parameters_result
 from .parameters import StartupError
 from .runner import run_node
+from .timeline import ScheduleClock
 from ..core.build import build_controller
 from ..core.build import build_law
 from ..core.build import build_model
@@ -62,6 +67,9 @@ class ControllerNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__('controller', **kwargs)
+        # before declare_core_parameters, whose unknown-override warning would name them
+        self.diagnostics_period_s = declare_period(self)
+        state_every = declare_every(self)
         self.params = p = declare_core_parameters(self, CONTROLLER)
         if p['controller_type'] != 'nonrecursive':
             raise StartupError(
@@ -113,6 +121,8 @@ class ControllerNode(Node):
         self._reset_timeline()
         self.decisions = []  # (k, u) at trigger instants
         self.stale_samples = 0  # samples decided (or skipped) under estimate_loss_policy
+        self.state = ControllerState(self, state_every) if state_every else None
+        self.diagnostics = controller_diagnostics(self)
 
     def _reset_timeline(self) -> None:
         """Forget everything tied to the sample clock (start, or a clock reset)."""
@@ -122,6 +132,7 @@ class ControllerNode(Node):
         self.first_k = None
         self.last_est_k = None
         self.estimates_stale = False
+        self.schedule = ScheduleClock(self.fs)  # run time of the reference schedule
 
     # ---- inputs -------------------------------------------------------------------------
     def _on_measurement(self, msg: JointState) -> None:
@@ -200,7 +211,7 @@ class ControllerNode(Node):
             self._meas = {j: v for j, v in self._meas.items() if j > k}
         if self._est:
             self._est = {j: v for j, v in self._est.items() if j > k}
-        t = k / self.fs
+        t = self.schedule.time(k)
         exo = self.ref.exo(t)
         x = self.pm.state(speed, i_q, exo[0])
         dec = self.ctrl.step(t, x, self.ref.derivatives(t), est, exo)
@@ -214,6 +225,8 @@ class ControllerNode(Node):
             self.pub_cmd.publish(self._cmd)
             self.decisions.append((k, dec.u))
         self._publish_decided(k)
+        if self.state is not None and k % self.state.every == 0:
+            self.state.publish(k, t, speed, dec)
 
     def _publish_decided(self, k: int) -> None:
         self._decided.data = [k, self.ctrl.trigger_count]

@@ -22,6 +22,8 @@ from .contract import sample_index
 from .contract import stamp_to_ns
 from .contract import TOPIC_ESTIMATES
 from .contract import TOPIC_MEASUREMENT
+from .diagnostics import declare_period
+from .health import observer_diagnostics
 from .inputs import CLOCK_RESET
 from .inputs import parse_measurement
 from .inputs import Reject
@@ -45,6 +47,8 @@ class ObserverNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__('observer', **kwargs)
+        # before declare_core_parameters, whose unknown-override warning would name it
+        self.diagnostics_period_s = declare_period(self)
         self.params = p = declare_core_parameters(self, OBSERVER)
         try:
             self.bank = build_observer(p)
@@ -73,6 +77,7 @@ class ObserverNode(Node):
         self.prev_x0 = None
         self.samples = 0
         self.missed_samples = 0
+        self.diagnostics = observer_diagnostics(self)
 
     def _on_measurement(self, msg: JointState) -> None:
         k = sample_index(stamp_to_ns(msg.header.stamp), self.fs)

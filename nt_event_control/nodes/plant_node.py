@@ -55,6 +55,8 @@ from .contract import TOPIC_COMMAND
 from .contract import TOPIC_DECIDED
 from .contract import TOPIC_ESTIMATES
 from .contract import TOPIC_MEASUREMENT
+from .diagnostics import declare_period
+from .health import plant_diagnostics
 from .parameters import declare_core_parameters
 from .parameters import StartupError
 from .runner import run_node
@@ -72,6 +74,8 @@ class PlantNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__('plant', **kwargs)
+        # before declare_core_parameters, whose unknown-override warning would name it
+        self.diagnostics_period_s = declare_period(self)
         self.params = p = declare_core_parameters(self, PLANT)
         if p['time_mode'] not in ('lockstep', 'paced'):
             raise StartupError(
@@ -143,6 +147,7 @@ class PlantNode(Node):
         self._trip_logged = False
         self._started = False
         self._t0 = None
+        self.diagnostics = plant_diagnostics(self)
         # Start only when the loop is wired: a volatile first measurement sent before the
         # observer and controller subscribe would be lost and lockstep would never start.
         self._start_timer = self.create_timer(0.01, self._try_start)

@@ -7,7 +7,8 @@ The recorder: a live loop's topics into a rosbag2 folder with MCAP (``ros2 bag r
     recorder --ros-args -p path:=runs/motor1 [-p topics:="['speed_ref:std_msgs/msg/Float64']"]
 
 Records the loop topics of the topic contract (``joint_states``, ``disturbance_estimates``,
-``u_q_command``, ``lockstep/decided``, ``/clock``, ``/diagnostics``) and the ``topics`` given,
+``u_q_command``, ``lockstep/decided``, ``/clock``), the controller's state
+(``controller/controller_state``), ``/diagnostics`` and the ``topics`` given,
 with the serialized bytes each message arrived with (raw subscriptions, nothing decoded) and its
 receive time.  Start it before or after the loop; stop it with Ctrl-C / SIGTERM and the bag is
 complete.  The main job records the same way in its own process (``sim --record BAG``).
@@ -49,6 +50,7 @@ from .contract import TOPIC_COMMAND
 from .contract import TOPIC_DECIDED
 from .contract import TOPIC_ESTIMATES
 from .contract import TOPIC_MEASUREMENT
+from .controller_state import QOS_STATE
 from .diagnostics import declare_period
 from .diagnostics import DiagnosticsPublisher
 from .diagnostics import Level
@@ -74,6 +76,9 @@ QOS_CLOCK = QoSProfile(
     durability=DurabilityPolicy.VOLATILE,
 )
 
+# the controller's ~/controller_state, seen from another node of the namespace
+TOPIC_CONTROLLER_STATE = 'controller/controller_state'
+
 # (topic, message class, the QoS its publishers offer); more are added by the `topics` parameter
 LOOP_TOPICS = (
     (TOPIC_MEASUREMENT, JointState, QOS_MEASUREMENT),
@@ -81,6 +86,7 @@ LOOP_TOPICS = (
     (TOPIC_COMMAND, Float64MultiArray, QOS_COMMAND),
     (TOPIC_DECIDED, UInt64MultiArray, QOS_DECIDED),
     ('/clock', ClockMsg, QOS_CLOCK),
+    (TOPIC_CONTROLLER_STATE, JointState, QOS_STATE),
     (TOPIC_DIAGNOSTICS, DiagnosticArray, QOS_DIAGNOSTICS),
 )
 

@@ -15,7 +15,8 @@ Creates plant, observer and controller nodes plus an independent counter of
 ``u_q_command`` messages, spins them with one EventsExecutor until the plant has
 simulated ``duration_s``, prints a summary (samples, triggers, messages seen,
 share of periodic updates saved, speed dip, recovery time) and writes plots.
-``--record BAG`` also writes the run as a rosbag2 folder with MCAP, as the ``recorder`` does.
+``--record BAG`` also writes the run as a rosbag2 folder with MCAP, as the ``recorder`` does
+(the loop topics, ``controller/controller_state`` and ``/diagnostics``).
 """
 
 from __future__ import annotations
@@ -70,11 +71,15 @@ def build_nodes(ros_args=None, context=None):
 
 
 def recorder_settled(recorder, plant, controller) -> bool:
-    """Return True once the recorder holds every decided message and every command of the run."""
+    """Return True once the recorder holds every decided, command and state message of the run."""
+    from .recorder import TOPIC_CONTROLLER_STATE
+
     counts = recorder.bag.message_counts()
     decided = counts.get(recorder.resolve_topic_name(TOPIC_DECIDED), 0)
     commands = counts.get(recorder.resolve_topic_name(TOPIC_COMMAND), 0)
-    return decided >= plant.k + 1 and commands >= controller.trigger_count
+    states = counts.get(recorder.resolve_topic_name(TOPIC_CONTROLLER_STATE), 0)
+    published = controller.state.published if controller.state is not None else 0
+    return decided >= plant.k + 1 and commands >= controller.trigger_count and states >= published
 
 
 def run_lockstep(plant, nodes, progress=None, timeout_s=None, settled=None, settle_timeout_s=10.0):

@@ -1,0 +1,390 @@
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
+
+"""
+What the plant, observer, controller and bridge report on ``/diagnostics``.
+
+One status per node through :class:`.diagnostics.DiagnosticsPublisher` (name ``"<node>: <what>"``,
+period ``diagnostics_period_s`` of steady time).  Each provider here reads the counters the node
+(or the bridge's :class:`..simplefoc.link.CommanderLink`) already keeps -- nothing is counted
+twice, nothing is kept per sample -- and compares them with their values at the previous report
+(:class:`Deltas`), so that a level says what happened *in the last period*: a fault that has
+stopped goes back to OK at the next report, while lifetime totals stay in the values.
+
+Levels (README, "Observing the loop", has the table of messages):
+
+* STALE: no data yet (the loop has not started, the board was never reached);
+* ERROR: the drive is off because of a fault: over-current trip (plant), board disconnected or a
+  latched drive fault (bridge);
+* WARN: the loop runs but something is wrong: rejected inputs, stale estimates, a lost controller
+  (liveliness), clipped or saturated voltage, dropped serial lines, timeouts;
+* OK otherwise.  Several reasons are joined with ``; `` and the level is the worst of them.
+
+Keys carry their unit in brackets and values stay plain numbers (see :mod:`.diagnostics`).
+"""
+
+from __future__ import annotations
+
+import time
+
+from .diagnostics import DiagnosticsPublisher
+from .diagnostics import Level
+from .diagnostics import Rate
+from .diagnostics import Report
+from .inputs import BAD_LAYOUT
+from .inputs import CLOCK_RESET
+from .inputs import NON_FINITE
+from .inputs import OUT_OF_ORDER
+
+
+REJECT_CAUSES = (NON_FINITE, BAD_LAYOUT, OUT_OF_ORDER, CLOCK_RESET)  # always listed, in this order
+PLANT_HARDWARE_ID = 'simulated_pmsm'
+
+
+class Deltas:
+    """
+    Increase of named counters since the previous call (a counter that went down restarted).
+
+    Holds one number per name.
+    """
+
+    def __init__(self):
+        self._last = {}
+
+    def __call__(self, counts: dict) -> dict:
+        out = {}
+        for name, value in counts.items():
+            last = self._last.get(name)
+            out[name] = value if last is None or value < last else value - last
+            self._last[name] = value
+        return out
+
+
+class Verdict:
+    """Collects (level, reason) pairs; the report's level is the worst, its message them all."""
+
+    def __init__(self):
+        self.level = Level.OK
+        self.reasons = []
+
+    def add(self, level: Level, reason: str) -> None:
+        if level > self.level:
+            self.level = level
+        self.reasons.append((level, reason))
+
+    def report(self, ok_text: str, values) -> Report:
+        if not self.reasons:
+            return Report(Level.OK, ok_text, values)
+        worst_first = sorted(self.reasons, key=lambda lr: -lr[0])
+        return Report(self.level, '; '.join(r for _, r in worst_first), values)
+
+
+def reject_values(counts) -> list:
+    """Return ``(rejected <cause>, n)`` for the known causes, then any other cause, sorted."""
+    causes = list(REJECT_CAUSES) + sorted(c for c in counts if c not in REJECT_CAUSES)
+    return [(f'rejected {cause}', counts.get(cause, 0)) for cause in causes]
+
+
+def rejected_text(delta: dict) -> str:
+    parts = ', '.join(f'{c}={n}' for c, n in delta.items() if n)
+    return f'rejected {sum(delta.values())} input message(s) in the last period ({parts})'
+
+
+def _monotonic_s() -> float:
+    return time.monotonic()
+
+
+# ---- controller ---------------------------------------------------------------------------------
+def controller_diagnostics(node) -> DiagnosticsPublisher:
+    """Report ``controller: control``: triggers, updates saved, rejections, stale estimates."""
+    deltas = Deltas()
+
+    def report() -> Report:
+        ctrl = node.ctrl
+        triggers = ctrl.trigger_count
+        first, last = node.first_k, node.last_k
+        samples = last - first + 1 if first is not None and last >= first else 0
+        d = deltas(
+            {
+                'samples': samples,
+                'triggers': triggers,
+                'saturated': ctrl.saturation_count,
+                'non_finite': ctrl.non_finite_count,
+                'stale': node.stale_samples,
+                **{f'rejected {c}': n for c, n in node.rejects.counts.items()},
+            }
+        )
+        rate = None
+        if d['samples']:
+            rate = d['triggers'] / d['samples'] * node.fs
+        values = [
+            ('samples in this timeline', samples),
+            ('triggers', triggers),
+            ('commands sent (since start)', len(node.decisions)),
+            ('trigger rate', rate, 'Hz'),
+            ('updates saved', None if not samples else 100.0 * (1.0 - triggers / samples), '%'),
+            ('held u_q', ctrl.trigger.u, 'V'),
+            ('m', node.params['m'], 'V'),
+            ('saturated samples', ctrl.saturation_count),
+            ('non-finite candidates', ctrl.non_finite_count),
+            ('stale-estimate samples', node.stale_samples),
+            ('estimates stale', node.estimates_stale),
+            ('estimate loss policy', node.params['estimate_loss_policy']),
+            ('schedule on ROS time', node.schedule.on_ros_time),
+        ] + reject_values(node.rejects.counts)
+        if node.state is not None:
+            values.append(('controller_state every', node.state.every, 'samples'))
+        if first is None:
+            return Report(
+                Level.STALE, 'waiting for joint_states and disturbance_estimates', values
+            )
+        v = Verdict()
+        rejected = {k[len('rejected ') :]: n for k, n in d.items() if k.startswith('rejected ')}
+        if any(rejected.values()):
+            v.add(Level.WARN, rejected_text(rejected))
+        if node.estimates_stale:
+            v.add(
+                Level.WARN,
+                f'disturbance estimates stale: policy {node.params["estimate_loss_policy"]}',
+            )
+        elif d['stale']:
+            v.add(Level.WARN, f'{d["stale"]} sample(s) without fresh estimates in the last period')
+        if d['non_finite']:
+            v.add(Level.WARN, f'{d["non_finite"]} non-finite candidate(s): the last command held')
+        if d['saturated']:
+            v.add(
+                Level.WARN, f'command saturated at the voltage limit in {d["saturated"]} samples'
+            )
+        saved = 100.0 * (1.0 - triggers / samples) if samples else 0.0
+        return v.report(f'tracking: {triggers} triggers, {saved:.1f} % of updates saved', values)
+
+    return DiagnosticsPublisher(node, 'control', report, node.diagnostics_period_s)
+
+
+# ---- observer -----------------------------------------------------------------------------------
+def observer_diagnostics(node) -> DiagnosticsPublisher:
+    """Report ``observer: estimates``: samples, missed samples, rejections by cause, rate."""
+    deltas = Deltas()
+    rate = Rate()
+
+    def report() -> Report:
+        d = deltas(
+            {
+                'missed': node.missed_samples,
+                **{f'rejected {c}': n for c, n in node.rejects.counts.items()},
+            }
+        )
+        values = [
+            ('samples', node.samples),
+            ('sample rate', rate(node.samples, _monotonic_s()), 'samples/s'),
+            ('missed samples', node.missed_samples),
+        ] + reject_values(node.rejects.counts)
+        if node.samples == 0 and not node.rejects.total:
+            return Report(Level.STALE, 'waiting for joint_states', values)
+        v = Verdict()
+        rejected = {k[len('rejected ') :]: n for k, n in d.items() if k.startswith('rejected ')}
+        if any(rejected.values()):
+            v.add(Level.WARN, rejected_text(rejected))
+        if d['missed']:
+            v.add(Level.WARN, f'{d["missed"]} sample(s) missed in the last period (held inputs)')
+        return v.report(f'estimating: {node.samples} samples', values)
+
+    return DiagnosticsPublisher(node, 'estimates', report, node.diagnostics_period_s)
+
+
+# ---- plant --------------------------------------------------------------------------------------
+def plant_diagnostics(node) -> DiagnosticsPublisher:
+    """Report ``plant: drive``: liveliness losses, voltage clips, over-current trip, RTF."""
+    deltas = Deltas()
+    rtf = Rate()
+
+    def report() -> Report:
+        pl = node.plant
+        d = deltas(
+            {
+                'clipped': pl.voltage_clipped,
+                'lost': node.controller_lost,
+                'commands_lost': node.commands_lost,
+            }
+        )
+        sim_s = node.k / node.fs
+        values = [
+            ('time mode', node.params['time_mode']),
+            ('sample', node.k),
+            ('simulated time', sim_s, 's'),
+            ('real-time factor', rtf(sim_s, _monotonic_s())),
+            ('commands received', node.commands_received),
+            ('controller triggers', node.decided_triggers),
+            ('controller alive', node.controller_alive),
+            ('liveliness losses', node.controller_lost),
+            ('commands lost', node.commands_lost),
+            ('voltage clipped samples', pl.voltage_clipped),
+            ('over-current trip', pl.tripped),
+            ('trip level', pl.trip_current, 'A'),
+            ('u_q in force', node.u_q, 'V'),
+        ]
+        if pl.tripped:
+            values += [('trip time', pl.trip_time_s, 's'), ('trip i_q', pl.trip_i_q_a, 'A')]
+        if node.lag_samples:
+            values.append(('controller lag', node.lag_samples[-1], 'samples'))
+        v = Verdict()
+        if pl.tripped:
+            v.add(
+                Level.ERROR,
+                f'over-current trip at t = {pl.trip_time_s:.6f} s (|i_q| = '
+                f'{abs(pl.trip_i_q_a):.2f} A > {pl.trip_current:.2f} A): latched at 0 V',
+            )
+        if node.controller_lost and not node.controller_alive:
+            v.add(
+                Level.WARN,
+                f'controller lost (liveliness, {node.controller_lost} loss(es)): '
+                'applying 0 V until a command arrives',
+            )
+        elif d['lost']:
+            v.add(Level.WARN, f'{d["lost"]} liveliness loss(es) in the last period')
+        if d['commands_lost']:
+            v.add(Level.WARN, f'{d["commands_lost"]} command(s) lost in transport')
+        if d['clipped']:
+            v.add(Level.WARN, f'u_q clipped to the drive limit in {d["clipped"]} samples')
+        if not node._started and not v.reasons:
+            return Report(Level.STALE, 'waiting for observer and controller', values)
+        done = 'finished' if node.finished else 'running'
+        return v.report(f'{done}: sample {node.k}, {sim_s:.3f} s simulated', values)
+
+    diag = DiagnosticsPublisher(
+        node, 'drive', report, node.diagnostics_period_s, hardware_id=PLANT_HARDWARE_ID
+    )
+    _force_on_lost(node.liveliness, diag)
+    return diag
+
+
+def _force_on_lost(liveliness, diag) -> None:
+    """Publish the status at once when the controller is lost (the liveliness callback)."""
+    on_lost = liveliness.on_lost
+
+    def on_lost_and_report():
+        on_lost()
+        diag.force_update()
+
+    liveliness.on_lost = on_lost_and_report
+
+
+# ---- bridge -------------------------------------------------------------------------------------
+def bridge_diagnostics(node) -> DiagnosticsPublisher:
+    """Report ``bridge: serial link``: link state, dropped lines, timeouts, line rate, lag."""
+    from ..simplefoc import link as L
+    from ..simplefoc.protocol import MALFORMED
+    from ..simplefoc.protocol import OUT_OF_RANGE
+    from ..simplefoc.protocol import PARTIAL
+
+    link = node.link
+    deltas = Deltas()
+    line_rate = Rate()
+    last_error = {'text': None}
+    on_event = link.on_event
+
+    def on_event_kept(level: str, text: str) -> None:  # the link's thread
+        if level == 'error' or (level == 'warning' and link.state != L.RUNNING):
+            last_error['text'] = text
+        on_event(level, text)
+
+    link.on_event = on_event_kept
+
+    def report() -> Report:
+        dropped = link.dropped
+        d = deltas(
+            {
+                'partial': dropped[PARTIAL],
+                'malformed': dropped[MALFORMED],
+                'out_of_range': dropped[OUT_OF_RANGE],
+                'echo': link.echo_timeouts,
+                'status': link.status_timeouts,
+                'sample': link.sample_timeouts,
+                'targets_dropped': link.targets_dropped,
+                'device_errors': link.device_errors,
+                'lost': node.liveliness.lost,
+                'lag_warnings': link.lag_warnings,
+            }
+        )
+        timeline = node.timeline
+        lag_ms, max_lag_ms = timeline.take_lag_ms()
+        values = [
+            ('link state', link.state),
+            ('port', link.port),
+            ('baud rate', link.baud_rate, 'bit/s'),
+            ('connections', link.connections),
+            ('connect failures', link.connect_failures),
+            ('serial errors', link.serial_errors),
+            ('reconfigurations', link.reconfigurations),
+            ('samples', link.samples),
+            ('line rate', line_rate(link.samples, _monotonic_s()), 'lines/s'),
+            ('line rate at connection', link.measured_rate_hz, 'lines/s'),
+            ('stamp lag', lag_ms, 'ms'),
+            ('stamp lag max in period', max_lag_ms, 'ms'),
+            ('lag warnings', link.lag_warnings),
+            ('dropped partial', dropped[PARTIAL]),
+            ('dropped malformed', dropped[MALFORMED]),
+            ('dropped out_of_range', dropped[OUT_OF_RANGE]),
+            ('echo timeouts', link.echo_timeouts),
+            ('status timeouts', link.status_timeouts),
+            ('sample timeouts', link.sample_timeouts),
+            ('targets sent', link.targets_sent),
+            ('target echoes', link.target_acks),
+            ('targets dropped', link.targets_dropped),
+            ('device errors', link.device_errors),
+            ('safe stops', link.safe_stops),
+            ('drive faults', link.drive_faults),
+            ('motor enabled', link.motor_enabled),
+            ('controller alive', node.liveliness.alive),
+            ('liveliness losses', node.liveliness.lost),
+            ('commands received', node.commands_received),
+            ('commands rejected', node.commands_rejected),
+            ('timeline connection', timeline.connection),
+        ]
+        if link.fault_reason:
+            values.append(('drive fault', link.fault_reason))
+        v = Verdict()
+        state = link.state
+        if state == L.FAULT:
+            v.add(Level.ERROR, f'drive fault latched: {link.fault_reason}; restart the bridge')
+        elif state == L.DISCONNECTED:
+            if link.connections == 0 and link.connect_failures == 0:
+                return Report(Level.STALE, f'opening {link.port}', values)
+            v.add(
+                Level.ERROR,
+                f'board disconnected ({last_error["text"] or "no port"}); reconnecting',
+            )
+        elif state == L.CONFIGURING:
+            v.add(Level.WARN, f'configuring the board (connection {link.connections + 1})')
+        elif state == L.CLOSED:
+            v.add(Level.WARN, 'link closed (the bridge is stopping)')
+        dropped_now = d['partial'] + d['malformed'] + d['out_of_range']
+        if dropped_now:
+            parts = ', '.join(
+                f'{c}={d[c]}' for c in ('partial', 'malformed', 'out_of_range') if d[c]
+            )
+            v.add(Level.WARN, f'{dropped_now} monitoring line(s) dropped ({parts})')
+        timeouts = d['echo'] + d['status'] + d['sample']
+        if timeouts:
+            v.add(
+                Level.WARN,
+                f'timeouts in the last period: echo={d["echo"]}, status={d["status"]}, '
+                f'sample={d["sample"]} (the board was configured again)',
+            )
+        if node.liveliness.lost and not node.liveliness.alive:
+            v.add(Level.WARN, 'controller lost (liveliness): motor disabled until a command')
+        elif d['lost']:
+            v.add(Level.WARN, f'{d["lost"]} liveliness loss(es) in the last period')
+        if d['targets_dropped'] and state == L.RUNNING:
+            v.add(Level.WARN, f'{d["targets_dropped"]} target(s) dropped')
+        if d['device_errors']:
+            v.add(Level.WARN, f"{d['device_errors']} 'err' repl(ies) from the board")
+        if d['lag_warnings']:
+            v.add(Level.WARN, f'{d["lag_warnings"]} sample(s) far from their stamps')
+        return v.report(f'running: connection {link.connections}, {link.samples} samples', values)
+
+    diag = DiagnosticsPublisher(
+        node, 'serial link', report, node.diagnostics_period_s, hardware_id=link.port
+    )
+    _force_on_lost(node.liveliness, diag)
+    return diag
