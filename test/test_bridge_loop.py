@@ -15,7 +15,9 @@ Three OS processes plus this one:
 One run: speed step 500 -> 1200 rpm at 1 s and a 0.09 N m load (within the motor's ratings) from
 2 s to 2.9 s; at 3 s the board is unplugged (pty closed), commands are injected while it is
 gone, and it is plugged back 1 s later.  Checked: tracking and load rejection, target commands on
-the wire = triggers, nothing written while disconnected, recovery after the replug.
+the wire = triggers, nothing written while disconnected, recovery after the replug.  The stamps
+are on ROS time and only go forward: the reconnect is a gap in them (more than 0.1 s), the
+reference schedule goes on (1200 rpm after the replug) and the trigger count does not restart.
 
 Judged on the sample timeline, not on wall time: the board runs with its test gate
 (:mod:`nt_event_control.simplefoc.sim.board`), fed with the controller's ``lockstep/decided``,
@@ -44,6 +46,8 @@ from nt_event_control.nodes.contract import create_command_publisher
 from nt_event_control.nodes.contract import QOS_COMMAND
 from nt_event_control.nodes.contract import QOS_DECIDED
 from nt_event_control.nodes.contract import QOS_MEASUREMENT
+from nt_event_control.nodes.contract import sample_index
+from nt_event_control.nodes.contract import stamp_to_ns
 from nt_event_control.nodes.contract import TOPIC_DECIDED
 from nt_event_control.nodes.controller_node import ControllerNode
 from nt_event_control.nodes.observer_node import ObserverNode
@@ -205,8 +209,11 @@ def _unplug_scenario(directory):
     """
     with _board(directory) as (device, link, wire_log):
         bridge, bridge_log = _start_bridge(link, os.path.join(directory, 'bridge.log'))
-        record = []  # (connection, t_k [s], speed [rad/s])
-        session = {'n': 1, 'last_t': -1.0}
+        record = []  # (connection, t_k - the connection's first stamp [s], speed [rad/s])
+        # the connection seen in the stamps: its first stamp [s] and sample index, and the
+        # controller's trigger count before it (the board's gate counts per connection)
+        session = {'n': 1, 'last_t': None, 't0': None, 'k0': None, 'triggers0': 0}
+        last_decided = {'k': -1, 'triggers': 0}
         arrivals, cmd_arrivals = (
             [],
             [],
@@ -220,11 +227,16 @@ def _unplug_scenario(directory):
                 probe = rclpy.create_node('probe', context=ctx)
 
                 def on_meas(msg):
-                    t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-                    if t < session['last_t'] - 0.1:
-                        session['n'] += 1  # the bridge's timeline restarted: a new connection
+                    ns = stamp_to_ns(msg.header.stamp)
+                    t = ns * 1e-9
+                    assert session['last_t'] is None or t > session['last_t']  # only forward
+                    if session['last_t'] is None or t > session['last_t'] + 0.1:
+                        if session['last_t'] is not None:
+                            session['n'] += 1  # a gap in the stamps: a new connection
+                        session['t0'], session['k0'] = t, sample_index(ns, 2000.0)
+                        session['triggers0'] = last_decided['triggers']
                     session['last_t'] = t
-                    record.append((session['n'], t, msg.velocity[0]))
+                    record.append((session['n'], t - session['t0'], msg.velocity[0]))
                     arrivals.append(time.monotonic())
 
                 def on_cmd(msg):
@@ -232,7 +244,15 @@ def _unplug_scenario(directory):
 
                 def on_decided(msg):
                     k, triggers = msg.data
-                    gate['line'] = f'gate {session["n"]} {k} {triggers}\n'
+                    last_decided['triggers'] = triggers
+                    if session['k0'] is None or k < session['k0']:
+                        # a sample of an earlier connection, decided late: its triggers are not
+                        # the new connection's
+                        session['triggers0'] = max(session['triggers0'], triggers)
+                        return
+                    # the board counts lines and targets since its enable
+                    j, n = k - session['k0'], triggers - session['triggers0']
+                    gate['line'] = f'gate {session["n"]} {j} {n}\n'
 
                 probe.create_subscription(JointState, 'joint_states', on_meas, QOS_MEASUREMENT)
                 probe.create_subscription(Float64MultiArray, 'u_q_command', on_cmd, QOS_COMMAND)
@@ -265,10 +285,11 @@ def _unplug_scenario(directory):
                 out['triggers_1'] = len(controller.decisions)
                 # loop latency seen in this process (a figure): a command's arrival after the
                 # sample it was decided on
+                k0 = session['k0']  # decisions carry the sample index on ROS time
                 lat = sorted(
-                    1e3 * (tc - arrivals[k])
+                    1e3 * (tc - arrivals[k - k0])
                     for (k, _), tc in zip(controller.decisions, cmd_arrivals)
-                    if k < len(arrivals)
+                    if 0 <= k - k0 < len(arrivals)
                 )
                 out['latency_ms'] = (lat[len(lat) // 2], lat[int(0.99 * len(lat))])
                 print(
@@ -297,9 +318,10 @@ def _unplug_scenario(directory):
                 _wait_line(device, r'^ok gate off', 5.0)
                 with open(os.path.join(directory, 'record.json'), 'w') as fh:
                     json.dump(record, fh)
-                out['triggers'] = len(
-                    controller.decisions
-                )  # trigger_count restarts with the timeline
+                out['triggers'] = len(controller.decisions)
+                # a reconnect is no clock reset: the trigger count goes on
+                assert controller.trigger_count == out['triggers']
+                assert controller.rejects.counts['clock_jumped_back'] == 0
                 for n in (observer, controller, probe):
                     n.destroy_node()
         finally:
@@ -330,8 +352,8 @@ def test_bridge_closes_the_loop_counts_match_and_it_recovers_from_an_unplug(tmp_
     assert dip > 20.0  # the load step is felt ...
     # ... and rejected (offline the mean over 2.6-2.9 s is 1200.6 rpm)
     assert _mean_speed_rpm(record, 2.6, 2.9, 1) == pytest.approx(1200.0, abs=25.0)
-    # ---- tracking, connection 2: the timeline restarted -------------------------------------
-    assert _mean_speed_rpm(record, 0.7, 1.0, 2) == pytest.approx(500.0, abs=25.0)
+    # ---- tracking, connection 2: the run (and its reference schedule) went on ----------------
+    assert _mean_speed_rpm(record, 0.7, 1.0, 2) == pytest.approx(1200.0, abs=25.0)
     assert _mean_speed_rpm(record, 1.6, 1.9, 2) == pytest.approx(1200.0, abs=25.0)
 
     assert dev['error'] is None and not dev['tripped'] and not dev['driver_fault'], dev
@@ -454,7 +476,8 @@ def test_bridge_zeroes_and_disables_the_motor_when_the_controller_dies(board, tm
             ex = make_executor(ctx)
             ex.add_node(observer)
             ex.add_node(probe)
-            assert _spin_until(ex, lambda: record and record[-1] >= 1.5, 30.0), (
+            # stamps on ROS time: the run's time is the stamp minus the first one
+            assert _spin_until(ex, lambda: record and record[-1] - record[0] >= 1.5, 30.0), (
                 'the loop did not run; bridge log:\n'
                 + open(str(tmp_path / 'bridge.log')).read()[-3000:]
             )

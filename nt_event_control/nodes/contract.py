@@ -23,6 +23,21 @@ Topic contract (README, "Topic contract", is the normative text):
   uses it to advance in lockstep (only after receiving ``triggers`` commands)
   and, when paced, to measure how late the controller is.
 * ``/clock`` (rosgraph_msgs/Clock) from the simulated plant.
+
+Stamps (:mod:`.timeline` has the helpers).  Every ``joint_states`` stamp is a point of the sample
+grid k / ``sample_rate_hz`` in integer nanoseconds, so :func:`sample_index` of it is the integer
+sample index k that the observer and controller pair, order and count samples by:
+
+* the simulated plant stamps simulated time, k / fs from 0;
+* the bridge stamps ROS time on its node's clock: t_enable + j / fs for the j-th line of a
+  connection, t_enable the grid point at the connection's first line and after the previous
+  connection's last stamp.  Stamps only go forward; a reconnect is a forward gap.
+
+The reference schedule runs on run time: the stamp itself on the simulated clock (stamps before
+``timeline.ROS_TIME_FROM_S`` = 1e9 s), the time since the controller's first sample on ROS time.
+Clock-reset rule: only a stamp more than ``clock_reset_s`` *behind* the last one is a clock reset
+(a restarted simulation: the node starts over, schedule and trigger count included).  A forward
+gap (a reconnect, missed samples) is no clock reset: the schedule and the counts go on.
 """
 
 from __future__ import annotations

@@ -118,6 +118,7 @@ class ControllerNode(Node):
         self.est_order = SampleOrder(reset_samples)
         self.rejects = RejectCounter(self.get_logger())
         self._zero_est = [0.0] * self.n_est
+        self.schedule = ScheduleClock(self.fs)  # run time of the reference schedule
         self._reset_timeline()
         self.decisions = []  # (k, u) at trigger instants
         self.stale_samples = 0  # samples decided (or skipped) under estimate_loss_policy
@@ -132,7 +133,6 @@ class ControllerNode(Node):
         self.first_k = None
         self.last_est_k = None
         self.estimates_stale = False
-        self.schedule = ScheduleClock(self.fs)  # run time of the reference schedule
 
     # ---- inputs -------------------------------------------------------------------------
     def _on_measurement(self, msg: JointState) -> None:
@@ -180,6 +180,7 @@ class ControllerNode(Node):
         self._reset_timeline()
         self.meas_order.last = self.est_order.last = None
         self.ctrl.reset()
+        self.schedule.reset()
         self.get_logger().warning(
             'sample clock jumped back: controller state reset, next good sample fires'
         )
