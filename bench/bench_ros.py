@@ -19,6 +19,19 @@ Benchmark of the ROS lockstep loop against the bare message rate (prints figures
 
 Each is measured ``--repeats`` times (interleaved) and the medians are quoted, with the
 issue's goals: real-time factor >= 0.3 and loop rate >= 0.5 x bare rate.
+
+``--observe`` measures instead what observing the loop costs (issue 10): the real loop in three
+settings, interleaved in the same run, each in a fresh context --
+
+* ``off``: no ``~/controller_state`` (``state_every_samples: 0``) and no /diagnostics status
+  during the run (``diagnostics_period_s: 60``);
+* ``state``: the state topic every ``--state-every`` samples (default: the shipped 20), no status;
+* ``state+diagnostics``: the shipped defaults (state every 20 samples, a status per node a
+  second).
+
+Reported per setting: median wall time, real-time factor and process CPU seconds (all threads)
+per simulated second, and each one's cost against ``off`` (rate and CPU).  The state topic has no
+subscriber here (a plot tool or a recorder adds the cost of delivering to it, see README).
 """
 
 from __future__ import annotations
@@ -122,17 +135,20 @@ def instrument(plant, clock: SampleClock) -> None:
     plant._advance = timed_advance
 
 
-def run_loop(params_file: str, duration: float) -> dict:
+def run_loop(params_file: str, duration: float, extra=()) -> dict:
     """One lockstep run of the three real nodes; figures and the message pattern it produced."""
     ros_args = ['--ros-args', '--params-file', params_file, '-p', f'duration_s:={duration!r}']
+    ros_args += list(extra)
 
     def body(context):
         plant, observer, controller, counter_node, counter = build_nodes(context=context)
         nodes = [plant, observer, controller, counter_node]
         clock = SampleClock()
         instrument(plant, clock)
+        cpu0 = time.process_time()
         try:
             run_lockstep(plant, nodes, timeout_s=TIMEOUT_S)
+            cpu = time.process_time() - cpu0
         finally:
             for n in nodes:
                 n.destroy_node()
@@ -153,6 +169,9 @@ def run_loop(params_file: str, duration: float) -> dict:
             'clock_every': plant.params['clock_every_samples'],
             'peers': plant.params['lockstep_peers'],
             'executor': executor_name(context),
+            'cpu_s': cpu,
+            'states': controller.state.published if controller.state is not None else 0,
+            'statuses': sum(n.diagnostics.published for n in (plant, observer, controller)),
         }
 
     return in_context(ros_args, body)
@@ -320,6 +339,60 @@ def runs_text(values, fmt='{:.3f}') -> str:
     return ', '.join(fmt.format(v) for v in values)
 
 
+OBSERVE_SETTINGS = {
+    'off': ['-p', 'controller:state_every_samples:=0', '-p', 'diagnostics_period_s:=60.0'],
+    'state': ['-p', 'diagnostics_period_s:=60.0'],  # state_every_samples set in main
+    'state+diagnostics': [],  # the shipped defaults
+}
+
+
+def observe(args) -> int:
+    """Cost of ~/controller_state and /diagnostics: the three settings, interleaved."""
+    runs = {name: [] for name in OBSERVE_SETTINGS}
+    every = ['-p', f'controller:state_every_samples:={args.state_every}']
+    for i in range(args.repeats):
+        for name, extra in OBSERVE_SETTINGS.items():
+            extra = extra + (every if name != 'off' else [])
+            r = run_loop(args.params_file, args.duration, extra)
+            runs[name].append(r)
+            wall, cpu, states, statuses = r['wall'], r['cpu_s'], r['states'], r['statuses']
+            print(
+                f'run {i + 1}/{args.repeats} {name}: wall {wall:.3f} s, CPU {cpu:.3f} s, '
+                f'{states} state messages, {statuses} statuses',
+                file=sys.stderr,
+                flush=True,
+            )
+    first = runs['off'][0]
+    executor, samples, triggers = first['executor'], first['samples'], first['triggers']
+    print(
+        f'rclpy executor: {executor}, {os.cpu_count()} cores, load average '
+        f'{os.getloadavg()[0]:.2f}; scenario {args.params_file}, duration_s {args.duration:g} '
+        f'-> {samples} samples, {triggers} triggers; '
+        f'state every {args.state_every} samples; {args.repeats} runs each, interleaved'
+    )
+    base = None
+    for name, rs in runs.items():
+        wall = statistics.median(r['wall'] for r in rs)
+        cpu = statistics.median(r['cpu_s'] / r['sim_s'] for r in rs)
+        rtf = first['sim_s'] / wall
+        walls = runs_text(r['wall'] for r in rs)
+        states, statuses = rs[0]['states'], rs[0]['statuses']
+        line = (
+            f'{name:18s}: wall median {wall:.3f} s (runs {walls}), '
+            f'real-time factor {rtf:.3f}, CPU {cpu:.2f} s per simulated s, '
+            f'{states} state messages, {statuses} statuses'
+        )
+        if base is None:
+            base = (rtf, cpu)
+        else:
+            line += (
+                f'; vs off: rate {100 * (rtf / base[0] - 1):+.1f} %, '
+                f'CPU {100 * (cpu / base[1] - 1):+.1f} %'
+            )
+        print(line)
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     ap.add_argument(
@@ -329,7 +402,17 @@ def main(argv=None) -> int:
         '--repeats', type=int, default=3, help='runs of each measurement; medians are quoted'
     )
     ap.add_argument('--params-file', default=os.path.join(ROOT, 'config', 'pmsm.yaml'))
+    ap.add_argument(
+        '--observe',
+        action='store_true',
+        help='measure the cost of ~/controller_state and /diagnostics instead (on vs off)',
+    )
+    ap.add_argument(
+        '--state-every', type=int, default=20, help='state_every_samples with --observe'
+    )
     args = ap.parse_args(argv)
+    if args.observe:
+        return observe(args)
 
     loops, bares = [], []
     for i in range(args.repeats):

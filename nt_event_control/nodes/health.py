@@ -41,6 +41,12 @@ REJECT_CAUSES = (NON_FINITE, BAD_LAYOUT, OUT_OF_ORDER, CLOCK_RESET)  # always li
 PLANT_HARDWARE_ID = 'simulated_pmsm'
 
 
+class Changes(dict):
+    """The increases :class:`Deltas` returns; ``d.name`` reads ``d['name']``."""
+
+    __getattr__ = dict.__getitem__
+
+
 class Deltas:
     """
     Increase of named counters since the previous call (a counter that went down restarted).
@@ -51,8 +57,8 @@ class Deltas:
     def __init__(self):
         self._last = {}
 
-    def __call__(self, counts: dict) -> dict:
-        out = {}
+    def __call__(self, counts: dict) -> Changes:
+        out = Changes()
         for name, value in counts.items():
             last = self._last.get(name)
             out[name] = value if last is None or value < last else value - last
@@ -83,6 +89,12 @@ def reject_values(counts) -> list:
     """Return ``(rejected <cause>, n)`` for the known causes, then any other cause, sorted."""
     causes = list(REJECT_CAUSES) + sorted(c for c in counts if c not in REJECT_CAUSES)
     return [(f'rejected {cause}', counts.get(cause, 0)) for cause in causes]
+
+
+def rejected_in(changes: dict) -> dict:
+    """Return {cause: increase} from the ``rejected <cause>`` entries of ``changes``."""
+    prefix = 'rejected '
+    return {k.replace(prefix, '', 1): n for k, n in changes.items() if k.startswith(prefix)}
 
 
 def rejected_text(delta: dict) -> str:
@@ -139,22 +151,20 @@ def controller_diagnostics(node) -> DiagnosticsPublisher:
                 Level.STALE, 'waiting for joint_states and disturbance_estimates', values
             )
         v = Verdict()
-        rejected = {k[len('rejected ') :]: n for k, n in d.items() if k.startswith('rejected ')}
+        rejected = rejected_in(d)
         if any(rejected.values()):
             v.add(Level.WARN, rejected_text(rejected))
         if node.estimates_stale:
             v.add(
                 Level.WARN,
-                f'disturbance estimates stale: policy {node.params["estimate_loss_policy"]}',
+                'disturbance estimates stale: policy ' + node.params['estimate_loss_policy'],
             )
         elif d['stale']:
-            v.add(Level.WARN, f'{d["stale"]} sample(s) without fresh estimates in the last period')
+            v.add(Level.WARN, f'{d.stale} sample(s) without fresh estimates in the last period')
         if d['non_finite']:
-            v.add(Level.WARN, f'{d["non_finite"]} non-finite candidate(s): the last command held')
+            v.add(Level.WARN, f'{d.non_finite} non-finite candidate(s): the last command held')
         if d['saturated']:
-            v.add(
-                Level.WARN, f'command saturated at the voltage limit in {d["saturated"]} samples'
-            )
+            v.add(Level.WARN, f'command saturated at the voltage limit in {d.saturated} samples')
         saved = 100.0 * (1.0 - triggers / samples) if samples else 0.0
         return v.report(f'tracking: {triggers} triggers, {saved:.1f} % of updates saved', values)
 
@@ -182,11 +192,11 @@ def observer_diagnostics(node) -> DiagnosticsPublisher:
         if node.samples == 0 and not node.rejects.total:
             return Report(Level.STALE, 'waiting for joint_states', values)
         v = Verdict()
-        rejected = {k[len('rejected ') :]: n for k, n in d.items() if k.startswith('rejected ')}
+        rejected = rejected_in(d)
         if any(rejected.values()):
             v.add(Level.WARN, rejected_text(rejected))
         if d['missed']:
-            v.add(Level.WARN, f'{d["missed"]} sample(s) missed in the last period (held inputs)')
+            v.add(Level.WARN, f'{d.missed} sample(s) missed in the last period (held inputs)')
         return v.report(f'estimating: {node.samples} samples', values)
 
     return DiagnosticsPublisher(node, 'estimates', report, node.diagnostics_period_s)
@@ -241,11 +251,11 @@ def plant_diagnostics(node) -> DiagnosticsPublisher:
                 'applying 0 V until a command arrives',
             )
         elif d['lost']:
-            v.add(Level.WARN, f'{d["lost"]} liveliness loss(es) in the last period')
+            v.add(Level.WARN, f'{d.lost} liveliness loss(es) in the last period')
         if d['commands_lost']:
-            v.add(Level.WARN, f'{d["commands_lost"]} command(s) lost in transport')
+            v.add(Level.WARN, f'{d.commands_lost} command(s) lost in transport')
         if d['clipped']:
-            v.add(Level.WARN, f'u_q clipped to the drive limit in {d["clipped"]} samples')
+            v.add(Level.WARN, f'u_q clipped to the drive limit in {d.clipped} samples')
         if not node._started and not v.reasons:
             return Report(Level.STALE, 'waiting for observer and controller', values)
         done = 'finished' if node.finished else 'running'
@@ -352,7 +362,7 @@ def bridge_diagnostics(node) -> DiagnosticsPublisher:
                 return Report(Level.STALE, f'opening {link.port}', values)
             v.add(
                 Level.ERROR,
-                f'board disconnected ({last_error["text"] or "no port"}); reconnecting',
+                'board disconnected (' + (last_error['text'] or 'no port') + '); reconnecting',
             )
         elif state == L.CONFIGURING:
             v.add(Level.WARN, f'configuring the board (connection {link.connections + 1})')
@@ -368,19 +378,19 @@ def bridge_diagnostics(node) -> DiagnosticsPublisher:
         if timeouts:
             v.add(
                 Level.WARN,
-                f'timeouts in the last period: echo={d["echo"]}, status={d["status"]}, '
-                f'sample={d["sample"]} (the board was configured again)',
+                f'timeouts in the last period: echo={d.echo}, status={d.status}, '
+                f'sample={d.sample} (the board was configured again)',
             )
         if node.liveliness.lost and not node.liveliness.alive:
             v.add(Level.WARN, 'controller lost (liveliness): motor disabled until a command')
         elif d['lost']:
-            v.add(Level.WARN, f'{d["lost"]} liveliness loss(es) in the last period')
+            v.add(Level.WARN, f'{d.lost} liveliness loss(es) in the last period')
         if d['targets_dropped'] and state == L.RUNNING:
-            v.add(Level.WARN, f'{d["targets_dropped"]} target(s) dropped')
+            v.add(Level.WARN, f'{d.targets_dropped} target(s) dropped')
         if d['device_errors']:
             v.add(Level.WARN, f"{d['device_errors']} 'err' repl(ies) from the board")
         if d['lag_warnings']:
-            v.add(Level.WARN, f'{d["lag_warnings"]} sample(s) far from their stamps')
+            v.add(Level.WARN, f'{d.lag_warnings} sample(s) far from their stamps')
         return v.report(f'running: connection {link.connections}, {link.samples} samples', values)
 
     diag = DiagnosticsPublisher(
