@@ -113,6 +113,18 @@ def values(status) -> dict:
     return {kv.key: kv.value for kv in status.values}
 
 
+def print_transitions(seen, name, keys=()):
+    """Print each change of level or message of ``name`` (the README's fault table)."""
+    last = None
+    for s in seen.by_name.get(name, []):
+        now = (level_of(s).name, s.message)
+        if now != last:
+            v = values(s)
+            shown = ', '.join(f'{k}={v.get(k)}' for k in keys)
+            print(f'{name} [{s.hardware_id}]: {now[0]} {now[1]!r} {shown}')
+            last = now
+
+
 # ---- NaN measurements: observer and controller ------------------------------------------------
 
 
@@ -187,7 +199,10 @@ def test_nan_measurements_turn_observer_and_controller_to_warn_and_back_to_ok():
             assert seen.levels(name)[-3:] == [Level.OK, Level.WARN, Level.OK], seen.levels(name)
             assert values(seen.last(name))['rejected non_finite'] == '3'  # the total stays
             assert seen.last(name).hardware_id == 'none'
-        assert seen.last(ctrl_name).message.startswith('tracking: ')
+        assert seen.last(ctrl_name).message == 'tracking'
+        assert seen.last(obs_name).message == 'estimating'
+        print_transitions(seen, obs_name, ('samples', 'rejected non_finite'))
+        print_transitions(seen, ctrl_name, ('triggers', 'rejected non_finite'))
     finally:
         dom.close()
 
@@ -228,6 +243,9 @@ def test_killed_controller_turns_the_plant_to_warn_and_a_new_one_back_to_ok(tmp_
         assert seen.levels(name)[-3:] == [Level.OK, Level.WARN, Level.OK], seen.levels(name)
         assert values(seen.last(name))['controller alive'] == 'true'
         assert values(seen.last(name))['liveliness losses'] == '1'
+        print_transitions(
+            seen, name, ('controller alive', 'liveliness losses', 'u_q in force [V]')
+        )
     finally:
         for p in procs:
             p.kill()
@@ -303,7 +321,7 @@ def test_unplugged_board_turns_the_bridge_to_error_and_back_to_ok(tmp_path):
         board.stdin.write('plug\n')
         board.stdin.flush()
         assert dom.spin_until(
-            lambda: seen.is_(name, Level.OK, 'running: connection', n), HANG_S
+            lambda: seen.is_(name, Level.OK, 'running (connection', n), HANG_S
         ), log_text()
         assert dom.spin_until(lambda: len(stamps) > n_before_plug + 50, HANG_S), log_text()
         assert Level.ERROR in seen.levels(name)
@@ -322,6 +340,9 @@ def test_unplugged_board_turns_the_bridge_to_error_and_back_to_ok(tmp_path):
         second = stamps[n_before_plug:]
         assert second and second[0] >= t_plug - period
         assert stamps[n_before_plug - 1] < t_plug
+        print_transitions(
+            seen, name, ('link state', 'connections', 'serial errors', 'line rate [lines/s]')
+        )
     finally:
         if bridge is not None and bridge.poll() is None:
             bridge.send_signal(2)
@@ -396,5 +417,50 @@ def test_diagnostics_period_is_no_unknown_override():
             node = dom.add(cls(context=dom.context))
             assert 'diagnostics_period_s' not in unused_overrides(node)
             assert node.diagnostics.period_s == 0.2
+    finally:
+        dom.close()
+
+
+def test_controller_status_warns_while_the_estimates_are_stale():
+    dom = Domain({}, extra=PERIOD)
+    try:
+        controller = dom.add(ControllerNode(context=dom.context))
+        s = controller.diagnostics.publish()
+        assert level_of(s) == Level.STALE
+        controller.first_k, controller.last_k = 0, 99  # as after 100 samples
+        s = controller.diagnostics.publish()
+        assert (level_of(s), s.message) == (Level.OK, 'tracking')
+        assert values(s)['samples in this timeline'] == '100'
+        controller.estimates_stale, controller.stale_samples = True, 30
+        s = controller.diagnostics.publish()
+        assert level_of(s) == Level.WARN
+        assert s.message == 'disturbance estimates stale: policy zero_feedforward'
+        assert values(s)['stale-estimate samples'] == '30'
+        controller.estimates_stale = False  # back; the 30 samples were in the last period
+        controller.last_k = 199
+        s = controller.diagnostics.publish()
+        assert level_of(s) == Level.OK  # no stale sample since the previous report
+    finally:
+        dom.close()
+
+
+def test_bridge_status_is_error_on_a_latched_drive_fault(tmp_path):
+    from nt_event_control.nodes.bridge_node import BridgeNode
+    from nt_event_control.simplefoc import link as L
+
+    port = str(tmp_path / 'no_such_board')
+    dom = Domain({}, extra=['--params-file', SIMPLEFOC_YAML, '-p', f'bridge:port:={port}'])
+    try:
+        bridge = dom.add(BridgeNode(context=dom.context))
+        link = bridge.link
+        with link._lock:  # as _drive_fault_locked leaves it
+            link.state, link.fault_reason = L.FAULT, 'the drive is not following its voltage'
+            link.drive_faults = 1
+        s = bridge.diagnostics.publish()
+        assert level_of(s) == Level.ERROR
+        assert s.message == (
+            'drive fault latched: the drive is not following its voltage; restart the bridge'
+        )
+        assert values(s)['drive faults'] == '1' and values(s)['link state'] == 'fault'
     finally:
         dom.close()

@@ -18,7 +18,9 @@ Levels (README, "Observing the loop", has the table of messages):
   latched drive fault (bridge);
 * WARN: the loop runs but something is wrong: rejected inputs, stale estimates, a lost controller
   (liveliness), clipped or saturated voltage, dropped serial lines, timeouts;
-* OK otherwise.  Several reasons are joined with ``; `` and the level is the worst of them.
+* OK otherwise, with a message that does not change while it stays OK (``tracking``,
+  ``estimating``, ``running``, ``running (connection N)``): the numbers are in the values.
+  Several reasons are joined with ``; ``, the worst first, and the level is the worst of them.
 
 Keys carry their unit in brackets and values stay plain numbers (see :mod:`.diagnostics`).
 """
@@ -165,8 +167,7 @@ def controller_diagnostics(node) -> DiagnosticsPublisher:
             v.add(Level.WARN, f'{d.non_finite} non-finite candidate(s): the last command held')
         if d['saturated']:
             v.add(Level.WARN, f'command saturated at the voltage limit in {d.saturated} samples')
-        saved = 100.0 * (1.0 - triggers / samples) if samples else 0.0
-        return v.report(f'tracking: {triggers} triggers, {saved:.1f} % of updates saved', values)
+        return v.report('tracking', values)
 
     return DiagnosticsPublisher(node, 'control', report, node.diagnostics_period_s)
 
@@ -197,7 +198,7 @@ def observer_diagnostics(node) -> DiagnosticsPublisher:
             v.add(Level.WARN, rejected_text(rejected))
         if d['missed']:
             v.add(Level.WARN, f'{d.missed} sample(s) missed in the last period (held inputs)')
-        return v.report(f'estimating: {node.samples} samples', values)
+        return v.report('estimating', values)
 
     return DiagnosticsPublisher(node, 'estimates', report, node.diagnostics_period_s)
 
@@ -258,8 +259,7 @@ def plant_diagnostics(node) -> DiagnosticsPublisher:
             v.add(Level.WARN, f'u_q clipped to the drive limit in {d.clipped} samples')
         if not node._started and not v.reasons:
             return Report(Level.STALE, 'waiting for observer and controller', values)
-        done = 'finished' if node.finished else 'running'
-        return v.report(f'{done}: sample {node.k}, {sim_s:.3f} s simulated', values)
+        return v.report('finished' if node.finished else 'running', values)
 
     diag = DiagnosticsPublisher(
         node, 'drive', report, node.diagnostics_period_s, hardware_id=PLANT_HARDWARE_ID
@@ -391,7 +391,7 @@ def bridge_diagnostics(node) -> DiagnosticsPublisher:
             v.add(Level.WARN, f"{d['device_errors']} 'err' repl(ies) from the board")
         if d['lag_warnings']:
             v.add(Level.WARN, f'{d.lag_warnings} sample(s) far from their stamps')
-        return v.report(f'running: connection {link.connections}, {link.samples} samples', values)
+        return v.report(f'running (connection {link.connections})', values)
 
     diag = DiagnosticsPublisher(
         node, 'serial link', report, node.diagnostics_period_s, hardware_id=link.port
