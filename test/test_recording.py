@@ -40,6 +40,7 @@ LOOP_TOPICS = (
     '/u_q_command',
     '/lockstep/decided',
     '/clock',
+    '/controller/controller_state',
     '/diagnostics',
 )
 
@@ -130,6 +131,13 @@ def test_main_job_recording_has_every_measurement_stamp_once_in_order(recorded_m
     s, decoded = recorded_main_job['summary'], recorded_main_job['decoded']
     assert_stamps_once_and_in_order(decoded['/joint_states'], s['samples'])
     assert_stamps_once_and_in_order(decoded['/disturbance_estimates'], s['samples'])
+    # the controller's state: every 20th sample, in order, its trigger count that of the decided
+    states = decoded['/controller/controller_state']
+    stamps = [stamp_to_ns(m.header.stamp) for _, _, m in states]
+    assert stamps == [sample_ns(k, 20000.0) for k in range(0, s['samples'], 20)]
+    decided = dict(tuple(m.data) for _, _, m in decoded['/lockstep/decided'])
+    triggers = [m.position[list(m.name).index('triggers')] for _, _, m in states]
+    assert triggers == [decided[k] for k in range(0, s['samples'], 20)]
     clock = [stamp_to_ns(m.clock) for _, _, m in decoded['/clock']]
     assert clock == sorted(set(clock)) and clock[0] == 0
 
@@ -326,7 +334,10 @@ def run_loop_with_recorder(tmp_path, stop_at_sample, sig, extra_publishers=None)
         wait_for(lambda: bag.is_dir() or recorder.popen.poll() is not None, 'the recorder')
         assert recorder.popen.poll() is None, recorder.output()
         ctx = rclpy.Context()
-        rclpy.init(args=['test'] + ros_args(SHORT), context=ctx, domain_id=domain_id)
+        # the loop's nodes report every 0.2 s: their statuses are in the bag (the drain after
+        # the run spins them for 1 s)
+        loop_args = ros_args(SHORT) + ['-p', 'diagnostics_period_s:=0.2']
+        rclpy.init(args=['test'] + loop_args, context=ctx, domain_id=domain_id)
         try:
             plant, observer, controller, counter_node, counter = build_nodes(context=ctx)
             nodes = [plant, observer, controller, counter_node]
@@ -434,7 +445,12 @@ def test_recorder_started_before_the_loop_records_all_of_it_and_closes_on_sigint
     assert counts['/note'] >= 1 and decoded['/note'][0][2].data.startswith('note ')
     # the recorder's own status is in /diagnostics (and so in the bag)
     names = {s.name for _, _, m in decoded['/diagnostics'] for s in m.status}
-    assert 'recorder: recording' in names
+    assert {
+        'recorder: recording',
+        'plant: drive',
+        'observer: estimates',
+        'controller: control',
+    } <= names
 
 
 def test_loop_stopping_mid_run_leaves_a_valid_bag_closed_on_sigterm(tmp_path):
