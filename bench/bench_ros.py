@@ -31,7 +31,10 @@ settings, interleaved in the same run, each in a fresh context --
 
 Reported per setting: median wall time, real-time factor and process CPU seconds (all threads)
 per simulated second, and each one's cost against ``off`` (rate and CPU).  The state topic has no
-subscriber here (a plot tool or a recorder adds the cost of delivering to it, see README).
+subscriber here (a plot tool or a recorder adds the cost of delivering to it, see README).  Then,
+less sensitive to the machine's load, the CPU time of the pieces themselves in a tight loop: one
+state message (assembled and published), one status of each node, the per-sample test; and their
+share of the ``off`` loop's CPU time per sample.
 """
 
 from __future__ import annotations
@@ -390,7 +393,62 @@ def observe(args) -> int:
                 f'CPU {100 * (cpu / base[1] - 1):+.1f} %'
             )
         print(line)
+    pieces(args, statistics.median(r['cpu_s'] / r['samples'] for r in runs['off']))
     return 0
+
+
+def pieces(args, loop_cpu_per_sample_s: float) -> None:
+    """CPU time of one state message, one status per node and the per-sample test."""
+    from nt_event_control.core.controller import Decision
+
+    extra = ['-p', f'controller:state_every_samples:={args.state_every}']
+    ros_args = ['--ros-args', '--params-file', args.params_file] + extra
+
+    def body(context):
+        plant, observer, controller, counter_node, _ = build_nodes(context=context)
+        try:
+            controller.first_k, controller.last_k = 0, 1000  # as after a run, for the status
+            dec = Decision(True, 1.0, 1.1, False)
+            state, n = controller.state, 20_000
+            t0 = time.process_time()
+            for i in range(n):
+                k = i * state.every
+                state.publish(k, k / controller.fs, 52.0, dec)
+            publish_s = (time.process_time() - t0) / n
+            statuses = {}
+            for node in (plant, observer, controller):
+                t0 = time.process_time()
+                for _ in range(1000):
+                    node.diagnostics.publish()
+                statuses[node.diagnostics.name] = (time.process_time() - t0) / 1000
+            every = state.every
+            t0 = time.process_time()
+            hits = 0
+            for k in range(1_000_000):
+                if state is not None and k % every == 0:
+                    hits += 1
+            test_s = (time.process_time() - t0) / 1_000_000
+            return publish_s, statuses, test_s
+        finally:
+            for n in (plant, observer, controller, counter_node):
+                n.destroy_node()
+
+    publish_s, statuses, test_s = in_context(ros_args, body)
+    per_sample = publish_s / args.state_every + test_s
+    loop_us = 1e6 * loop_cpu_per_sample_s
+    share = 100 * per_sample / loop_cpu_per_sample_s
+    print(
+        f'pieces (CPU): one state message {1e6 * publish_s:.1f} us (assembled and published, '
+        f'no subscriber), the per-sample test {1e6 * test_s:.2f} us; every {args.state_every} '
+        f'samples: {1e6 * per_sample:.2f} us per sample = {share:.2f} % of the off loop '
+        f'({loop_us:.1f} us CPU per sample)'
+    )
+    total = sum(statuses.values())
+    text = ', '.join(f'{name} {1e6 * t:.0f} us' for name, t in statuses.items())
+    print(
+        f'pieces (CPU): one status each: {text}; at 1 Hz {1e3 * total:.2f} ms per second of wall '
+        f'time ({100 * total:.3f} % of one core)'
+    )
 
 
 def main(argv=None) -> int:
