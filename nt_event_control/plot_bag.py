@@ -7,11 +7,13 @@ Figures from a recording: the main job's PMSM figures (``plots.py``) drawn from 
     python -m nt_event_control.plot_bag BAG [--out DIR] [--label TEXT] [--namespace NS]
 
 Reads ``joint_states`` (speed, i_q, applied u_q), ``lockstep/decided`` (``[k, triggers]``: the
-trigger instants) and ``u_q_command`` (the held voltage) with ``rosbags``, so it needs no ROS.
+trigger instants), ``u_q_command`` (the held voltage) and, when recorded, the controller's
+``controller/controller_state`` (the speed reference) with ``rosbags``, so it needs no ROS.
 Writes ``bag_speed.png``, ``bag_iq.png``, ``bag_triggers.png`` and ``bag_uq.png`` (the windows of
 the Sec. 6 scenario: the reference step at 8 s and the load step at 10 s) and prints, as its last
 stdout line, one JSON object: ``samples``, ``triggers``, ``commands``, ``messages_per_topic``,
-``figures``.  The speed reference is not on these topics, so the figures show no reference line.
+``figures``.  The reference line comes from the state topic's ``reference_rpm`` (every
+``state_every_samples`` samples, held in between); a bag without it has no reference line.
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ class BagError(RuntimeError):
 MEASUREMENT = 'joint_states'
 DECIDED = 'lockstep/decided'
 COMMAND = 'u_q_command'
+STATE = 'controller/controller_state'
 
 
 def _topic(connections, namespace, name):
@@ -69,9 +72,11 @@ def load_trace(bag: str, namespace: str | None = None):
             raise BagError(f"'{bag}' has no {MEASUREMENT} topic")
         dec = _topic(reader.connections, namespace, DECIDED)
         cmd = _topic(reader.connections, namespace, COMMAND)
+        state = _topic(reader.connections, namespace, STATE)
         stamps, speed, i_q, u_applied, decided, commands = [], [], [], [], [], []
+        reference = []  # (stamp ns, reference rpm) from the controller's state
         index = None
-        wanted = [c for c in (js, dec, cmd) if c is not None]
+        wanted = [c for c in (js, dec, cmd, state) if c is not None]
         for conn, _, raw in reader.messages(connections=wanted):
             msg = store.deserialize_cdr(raw, conn.msgtype)
             if conn is js:
@@ -84,22 +89,26 @@ def load_trace(bag: str, namespace: str | None = None):
                 u_applied.append(msg.effort[index[1]])
             elif conn is dec:
                 decided.append((int(msg.data[0]), int(msg.data[1])))
+            elif conn is state:
+                ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+                reference.append((ns, float(msg.position[list(msg.name).index('reference_rpm')])))
             else:
                 commands.append(float(msg.data[0]) if len(msg.data) else float('nan'))
     except (ValueError, IndexError) as err:
         raise BagError(f"'{bag}': {MEASUREMENT} does not follow the topic contract ({err})")
     finally:
         reader.close()
-    return build_trace(stamps, speed, i_q, u_applied, decided, commands), counts
+    return build_trace(stamps, speed, i_q, u_applied, decided, commands, reference), counts
 
 
-def build_trace(stamps, speed, i_q, u_applied, decided, commands) -> Trace:
+def build_trace(stamps, speed, i_q, u_applied, decided, commands, reference=()) -> Trace:
     """
     Return a Trace of the recorded samples (what ``plots.plot_pmsm_runs`` draws).
 
     Sample k of ``lockstep/decided`` is the k-th measurement after the first one recorded; a
     trigger is a sample at which the running trigger count rises, and the held u_q from there is
-    the next ``u_q_command`` in order.
+    the next ``u_q_command`` in order.  ``reference``: (stamp ns, rpm) pairs, each held until the
+    next (NaN before the first).
     """
     ns = np.asarray(stamps, dtype=np.int64)
     n = len(ns)
@@ -122,9 +131,16 @@ def build_trace(stamps, speed, i_q, u_applied, decided, commands) -> Trace:
         u[i] = held
     speed = np.asarray(speed, dtype=float)
     nan = np.full(n, np.nan)
+    speed_ref = nan.copy()
+    if len(reference):
+        ref = sorted(reference)
+        ref_ns = np.asarray([r[0] for r in ref], dtype=np.int64)
+        ref_rpm = np.asarray([r[1] for r in ref], dtype=float)
+        j = np.searchsorted(ref_ns, ns, side='right') - 1  # the latest state at or before
+        speed_ref = np.where(j >= 0, ref_rpm[np.clip(j, 0, None)], np.nan)
     signals = {
         'speed_rpm': rad_s_to_rpm(speed),
-        'speed_ref_rpm': nan,  # not on the recorded topics
+        'speed_ref_rpm': speed_ref,  # from the controller's state topic, if recorded
         'i_q_a': np.asarray(i_q, dtype=float),
         'u_q_applied_v': np.asarray(u_applied, dtype=float),
     }

@@ -491,6 +491,11 @@ def test_trace_from_a_recording_holds_what_the_loop_did(recorded_main_job):
     commands = [m.data[0] for _, _, m in decoded['/u_q_command']]
     assert list(trace.u[trace.fired]) == commands  # the held u_q changes exactly at triggers
     assert trace.t[1] == pytest.approx(1 / 20000.0)
+    # the reference from the controller's state topic: the 500 -> 1500 rpm step at 50 ms, held
+    # between two states (every 20 samples), so it shows at sample 1000 exactly
+    ref = trace.signals['speed_ref_rpm']
+    assert list(ref[:1000]) == pytest.approx([500.0] * 1000)
+    assert list(ref[1000:]) == pytest.approx([1500.0] * (len(ref) - 1000))
 
 
 def test_plot_bag_names_what_is_wrong(tmp_path):
