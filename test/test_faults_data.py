@@ -175,7 +175,7 @@ def test_clock_jump_back_resets_and_resumes_cleanly():
         assert rig.spin_until(lambda: rig.ctrl.rejects.counts['clock_jumped_back'] == 2)
         rig.settle(0.1)
         assert len(rig.commands) == n_cmd  # neither actuates nor resets anything
-        assert rig.ctrl.last_k == 19 and rig.ctrl.diagnostics()['timeline_restarts'] == 0
+        assert rig.ctrl.last_k == 19 and rig.ctrl.counters()['timeline_restarts'] == 0
         rig.send(20)  # the old timeline goes on: one message cannot reset the controller
         assert rig.spin_until(lambda: rig.ctrl.last_k == 20)
         for k in (2, 3):  # a restart: rejected until 3 consecutive messages confirm it
@@ -184,7 +184,7 @@ def test_clock_jump_back_resets_and_resumes_cleanly():
         rig.send(4)  # the third: the new timeline starts here, and its first sample fires
         assert rig.spin_until(lambda: rig.ctrl.last_k == 4)
         assert rig.spin_until(lambda: len(rig.commands) == n_cmd + 1)
-        d = rig.ctrl.diagnostics()
+        d = rig.ctrl.counters()
         assert d['timeline_restarts'] == 1 and d['triggers'] == 1
         assert d['triggers_total'] == d['commands_total'] == len(rig.commands)
         rig.destroy()

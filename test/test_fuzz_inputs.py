@@ -315,7 +315,7 @@ def test_hostile_streams_never_actuate_nan_lock_out_or_hang():
             loop.barrier()
 
         valid_run(60)
-        assert loop.decided and ctrl.diagnostics()['commands_total'] > 0
+        assert loop.decided and ctrl.counters()['commands_total'] > 0
         # valid samples after hostile ones are decided again within this many: a confirmed
         # break (3 messages), then at worst the estimate timeout (a decision without estimates)
         bound = 3 + TIMEOUT + 2
@@ -350,13 +350,13 @@ def test_hostile_streams_never_actuate_nan_lock_out_or_hang():
         confirm = 3  # the contract's rule (not the constant: the test checks the constant)
         singles = n_outside - confirm * hostile.timelines
         budget = 2 * (hostile.timelines + singles // confirm) + hostile.ratchets + 1
-        for d in (obs.diagnostics(), ctrl.diagnostics()):
+        for d in (obs.counters(), ctrl.counters()):
             assert d['timeline_restarts'] + d['resyncs'] <= budget, (d, budget)
         # -- after the hostile ones: decided and estimated again within the bound, every time
         for first, decided, estimated, clock in recovery:
             assert decided == estimated == clock == first + bound, (first, decided, estimated)
         # -- bounded work per message
-        d_obs, d_ctrl = obs.diagnostics(), ctrl.diagnostics()
+        d_obs, d_ctrl = obs.counters(), ctrl.counters()
         assert 0 < d_obs['observer_steps_max_per_message'] <= MAX_GAP
         assert len(ctrl.pairing.est) <= ctrl.pairing.cap and len(ctrl.pairing.meas) <= TIMEOUT + 1
         assert d_ctrl['non_finite_candidates'] == 0  # nothing non-finite got past the inputs

@@ -30,6 +30,10 @@ from .contract import QOS_MEASUREMENT
 from .contract import TOPIC_DECIDED
 from .contract import TOPIC_ESTIMATES
 from .contract import TOPIC_MEASUREMENT
+from .controller_state import ControllerState
+from .controller_state import declare_every
+from .diagnostics import declare_period
+from .health import controller_diagnostics
 from .inputs import check_max_gap
 from .inputs import FRESH
 from .inputs import Pairing
@@ -48,6 +52,7 @@ from .parameters import parameter_values
 from .parameters import set_parameters_result
 from .parameters import StartupError
 from .runner import run_node
+from .timeline import ScheduleClock
 from ..core.build import build_controller
 from ..core.build import build_law
 from ..core.build import build_model
@@ -69,6 +74,9 @@ class ControllerNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__('controller', **kwargs)
+        # before declare_core_parameters, whose unknown-override warning would name them
+        self.diagnostics_period_s = declare_period(self)
+        state_every = declare_every(self)
         self.params = p = declare_core_parameters(self, CONTROLLER)
         if p['controller_type'] != 'nonrecursive':
             raise StartupError(
@@ -133,6 +141,14 @@ class ControllerNode(Node):
         )
         self._saturated_before = 0  # saturation counts of timelines before this one
         self.received = {TOPIC_MEASUREMENT: 0, TOPIC_ESTIMATES: 0}  # messages, accepted or not
+        self.schedule = ScheduleClock(self.fs)  # run time of the reference schedule
+        self.state = ControllerState(self, state_every) if state_every else None
+        self.diagnostics = controller_diagnostics(self)
+
+    @property
+    def first_k(self):
+        """Return the first sample of this timeline (None: none yet)."""
+        return self.pairing.first_k
 
     @property
     def last_k(self) -> int:
@@ -177,6 +193,7 @@ class ControllerNode(Node):
         self._saturated_before += self.ctrl.saturation_count
         self.pairing.clear()
         self.ctrl.reset()
+        self.schedule.reset()
         self._last_est = self._zero_est
         self.estimates_stale = False
         self.log_once(
@@ -217,7 +234,7 @@ class ControllerNode(Node):
                 self.estimates_stale = False
                 self.log_once('info', 'stale_end', f'disturbance estimates back at sample {k}')
         self.pairing.decided(k)  # drops pairs that can no longer complete
-        t = k / self.fs
+        t = self.schedule.time(k)
         exo = self.ref.exo(t)
         x = self.pm.state(speed, i_q, exo[0])
         dec = self.ctrl.step(t, x, self.ref.derivatives(t), est, exo)
@@ -233,6 +250,8 @@ class ControllerNode(Node):
             self.totals['commands'] += 1
             self.decisions.append((k, dec.u))
         self._publish_decided(k)
+        if self.state is not None and k % self.state.every == 0:
+            self.state.publish(k, t, speed, dec)
 
     def _publish_decided(self, k: int) -> None:
         self._decided.data = [k, self.ctrl.trigger_count]
@@ -261,7 +280,7 @@ class ControllerNode(Node):
         self.get_logger().info('applied ' + ', '.join(f'{k}={v}' for k, v in changes.items()))
         return set_parameters_result(True)
 
-    def diagnostics(self) -> dict:
+    def counters(self) -> dict:
         """
         Return the node's counters as a plain dict.
 
@@ -289,7 +308,7 @@ class ControllerNode(Node):
         return out
 
     def on_exit(self) -> int:
-        d = self.diagnostics()
+        d = self.counters()
         self.get_logger().info(
             f'controller summary: samples={self.last_k + 1}, triggers={self.trigger_count} '
             f'(this timeline), triggers_total={d["triggers_total"]}, '

@@ -20,6 +20,8 @@ from .contract import QOS_ESTIMATES
 from .contract import QOS_MEASUREMENT
 from .contract import TOPIC_ESTIMATES
 from .contract import TOPIC_MEASUREMENT
+from .diagnostics import declare_period
+from .health import observer_diagnostics
 from .inputs import check_max_gap
 from .inputs import NEXT
 from .inputs import parse_measurement
@@ -48,6 +50,8 @@ class ObserverNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__('observer', **kwargs)
+        # before declare_core_parameters, whose unknown-override warning would name it
+        self.diagnostics_period_s = declare_period(self)
         self.params = p = declare_core_parameters(self, OBSERVER)
         try:
             self.bank = build_observer(p)
@@ -81,6 +85,7 @@ class ObserverNode(Node):
         self.steps = 0  # observer steps (bounded per message: <= max_gap_samples)
         self.max_steps_per_message = 0
         self.received = 0  # joint_states messages, accepted or not
+        self.diagnostics = observer_diagnostics(self)
 
     def _on_measurement(self, msg: JointState) -> None:
         self.received += 1
@@ -129,7 +134,7 @@ class ObserverNode(Node):
         self.params = new
         return set_parameters_result(True)
 
-    def diagnostics(self) -> dict:
+    def counters(self) -> dict:
         """Return the node's counters (for its life: they survive clock resets) as a plain dict."""
         out = {
             'samples': self.samples,
@@ -145,7 +150,7 @@ class ObserverNode(Node):
         return out
 
     def on_exit(self) -> int:
-        d = self.diagnostics()
+        d = self.counters()
         self.get_logger().info(
             f'observer summary: samples={self.samples}, missed_samples={self.missed_samples}, '
             f'timeline_restarts={d["timeline_restarts"]}, resyncs={d["resyncs"]}, '
