@@ -254,7 +254,8 @@ def plant_diagnostics(node) -> DiagnosticsPublisher:
             v.add(
                 Level.ERROR,
                 f'over-current trip at t = {pl.trip_time_s:.6f} s (|i_q| = '
-                f'{abs(pl.trip_i_q_a):.2f} A > {pl.trip_current:.2f} A): latched off (drive disabled, coasting)',
+                f'{abs(pl.trip_i_q_a):.2f} A > {pl.trip_current:.2f} A): '
+                'latched off (drive disabled, coasting)',
             )
         if node.controller_lost and not node.controller_alive:
             v.add(
