@@ -367,6 +367,7 @@ def test_plant_status_is_stale_before_the_loop_then_error_on_a_trip():
         assert level_of(s) == Level.STALE and s.message == 'waiting for observer and controller'
         assert s.name == 'plant: drive' and s.hardware_id == 'simulated_pmsm'
         pl = plant.plant
+        pl.enabled = True  # as at the first command (the drive starts disabled, coasting)
         for k in range(4000):  # the full voltage into a motor at 500 rpm: the current trips it
             pl.advance(100.0, k / FS)
             if pl.tripped:
@@ -427,17 +428,17 @@ def test_controller_status_warns_while_the_estimates_are_stale():
         controller = dom.add(ControllerNode(context=dom.context))
         s = controller.diagnostics.publish()
         assert level_of(s) == Level.STALE
-        controller.first_k, controller.last_k = 0, 99  # as after 100 samples
+        controller.pairing.first_k, controller.pairing.last_k = 0, 99  # as after 100 samples
         s = controller.diagnostics.publish()
         assert (level_of(s), s.message) == (Level.OK, 'tracking')
         assert values(s)['samples in this timeline'] == '100'
         controller.estimates_stale, controller.stale_samples = True, 30
         s = controller.diagnostics.publish()
         assert level_of(s) == Level.WARN
-        assert s.message == 'disturbance estimates stale: policy zero_feedforward'
+        assert s.message == 'disturbance estimates stale: policy hold_command'  # the default
         assert values(s)['stale-estimate samples'] == '30'
         controller.estimates_stale = False  # back; the 30 samples were in the last period
-        controller.last_k = 199
+        controller.pairing.last_k = 199
         s = controller.diagnostics.publish()
         assert level_of(s) == Level.OK  # no stale sample since the previous report
     finally:

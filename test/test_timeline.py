@@ -163,7 +163,7 @@ class RosTimeRig:
             self.ex.spin_once(timeout_sec=0.02)
         return cond()
 
-    def send(self, k):
+    def send(self, k, wait=True):
         """Publish sample k (grid index on ROS time) and its estimates; wait for its state."""
         ns = SampleGrid(FS).ns(k)
         m = JointState()
@@ -178,6 +178,8 @@ class RosTimeRig:
         e.name = ['z_1_2', 'z_1_3', 'z_2_2']
         e.position = [0.0, 0.0, 0.0]
         self.pub_est.publish(e)
+        if not wait:
+            return None
         assert self.spin_until(lambda: ns in self.states), f'no state for sample {k}'
         return self.states[ns]
 
@@ -207,21 +209,26 @@ def test_controller_on_ros_time_runs_the_schedule_from_its_first_sample():
         assert ref == pytest.approx([500.0] * STEP_AT + [1500.0] * 5)
         assert first[0]['fired'] == 1.0  # the first sample fires
         triggers = first[-1]['triggers']
-        # a reconnect: one second of samples missing, stamps forward -- no clock reset
-        gap = rig.send(k0 + STEP_AT + 5 + 20000)
-        assert gap['schedule_time_s'] == (STEP_AT + 5 + 20000) / FS
+        # a reconnect: one second of samples missing, stamps forward -- no clock reset.  Beyond
+        # max_gap_samples the sample clock needs 3 consistent messages (issue 15): the first two
+        # are rejected as ahead of the sample clock, the third resyncs in O(1)
+        g = k0 + STEP_AT + 5 + 20000
+        rig.send(g, wait=False)
+        rig.send(g + 1, wait=False)
+        gap = rig.send(g + 2)
+        # the two measurements and their estimates (ahead of the measurement clock too)
+        assert rig.ctrl.rejects.counts['ahead_of_sample_clock'] == 4
+        assert rig.ctrl.clock.resyncs == 1
+        assert gap['schedule_time_s'] == (STEP_AT + 5 + 20000 + 2) / FS  # the schedule goes on
         assert gap['triggers'] >= triggers  # the count goes on
         assert rig.ctrl.rejects.counts['clock_jumped_back'] == 0
-        # a jump back by 10 s (a restarted source): a clock reset, the schedule starts again
+        # a jump back by 10 s (a restarted source), confirmed by 3 messages: a clock reset, the
+        # schedule starts again
         back = k0 - 200000
-        ns = SampleGrid(FS).ns(back)
-        m = JointState()
-        m.header.stamp.sec, m.header.stamp.nanosec = divmod(ns, 10**9)
-        m.name = ['motor', 'motor_u_q']
-        m.velocity, m.effort, m.position = [W0, math.nan], [0.05, 1.3], [0.0, math.nan]
-        rig.pub_meas.publish(m)  # rejected: the jump itself
-        assert rig.spin_until(lambda: rig.ctrl.rejects.counts['clock_jumped_back'] == 1)
-        after = rig.send(back + 1)
+        rig.send(back, wait=False)
+        rig.send(back + 1, wait=False)
+        after = rig.send(back + 2)
+        assert rig.ctrl.rejects.counts['clock_jumped_back'] == 2
         assert after['schedule_time_s'] == 0.0 and after['reference_rpm'] == pytest.approx(500.0)
         assert after['fired'] == 1.0 and after['triggers'] == 1.0  # a fresh timeline
         rig.destroy()

@@ -135,7 +135,7 @@ class ObserverNode(Node):
         return set_parameters_result(True)
 
     def counters(self) -> dict:
-        """Return the node's counters (for its life: they survive clock resets) as a plain dict."""
+        """Return the node's counts as a plain dict (for its life: they survive clock resets)."""
         out = {
             'samples': self.samples,
             'missed_samples': self.missed_samples,
