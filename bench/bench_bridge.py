@@ -199,17 +199,17 @@ def main(argv=None) -> int:
     print('|---|---|---|---|---|---|---|---|')
     for r in rows:
         print(
-            f'| {r["m_v"]:g} | {r["loop_s"]:.2f} | {r["controller_triggers"]} | '
-            f'{r["targets_sent"]} | '
-            f'{r["host_to_board_bit_s"]:,} | {100 * r["host_to_board_bit_s"] / BAUD:.1f} % | '
-            f'{r["board_to_host_bit_s"]:,} | {100 * r["board_to_host_bit_s"] / BAUD:.0f} % |'
+            f"| {r['m_v']:g} | {r['loop_s']:.2f} | {r['controller_triggers']} | "
+            f"{r['targets_sent']} | "
+            f"{r['host_to_board_bit_s']:,} | {100 * r['host_to_board_bit_s'] / BAUD:.1f} % | "
+            f"{r['board_to_host_bit_s']:,} | {100 * r['board_to_host_bit_s'] / BAUD:.0f} % |"
         )
     base = rows[0]['bytes_sent'] / rows[0]['loop_s']
     for r in rows[1:]:
         print(
-            f'm = {r["m_v"]:g} V writes {base / (r["bytes_sent"] / r["loop_s"]):.1f}x '
+            f"m = {r['m_v']:g} V writes {base / (r['bytes_sent'] / r['loop_s']):.1f}x "
             'fewer bytes per second '
-            f'than m = {rows[0]["m_v"]:g} V'
+            f"than m = {rows[0]['m_v']:g} V"
         )
     print(json.dumps({'bench': 'bridge_wire', 'runs': rows}))
     return 0

@@ -59,9 +59,9 @@ def main(argv=None) -> int:
                 r['wall_s'] = time.monotonic() - t0
                 rows.append(r)
                 print(
-                    f'{name} #{i + 1}: safe={r["safe"]} exit={r["exit_code"]} '
-                    f'traceback={r["traceback"]} after last target={r["after_last_target"]} '
-                    f'signals during stop={r["summary"].get("signals_during_stop")}',
+                    f"{name} #{i + 1}: safe={r['safe']} exit={r['exit_code']} "
+                    f"traceback={r['traceback']} after last target={r['after_last_target']} "
+                    f"signals during stop={r['summary'].get('signals_during_stop')}",
                     flush=True,
                 )
             results[name] = {
@@ -77,7 +77,7 @@ def main(argv=None) -> int:
     print('\n| signals (gap %g ms) | trials | ended safe | exit 0 | tracebacks |' % args.gap_ms)
     print('|---|---|---|---|---|')
     for name, r in results.items():
-        print(f'| {name} | {r["trials"]} | {r["safe"]} | {r["exit_0"]} | {r["tracebacks"]} |')
+        print(f"| {name} | {r['trials']} | {r['safe']} | {r['exit_0']} | {r['tracebacks']} |")
     print(json.dumps({'gap_ms': args.gap_ms, 'load_avg': os.getloadavg(), 'results': results}))
     return 0
 

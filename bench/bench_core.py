@@ -190,7 +190,7 @@ def main() -> int:
     dur = params['duration_s']
     print(f'python {platform.python_version()} on {platform.machine()}, {os.cpu_count()} cores')
     print(f'load average at start: {load()}')
-    print(f'scenario: {dur:g} s at {params["sample_rate_hz"]:.0f} Hz, m = {params["m"]} V')
+    print(f"scenario: {dur:g} s at {params['sample_rate_hz']:.0f} Hz, m = {params['m']} V")
     fig = {'load_start': os.getloadavg()}
 
     simulate(params)  # compile (or load) first, so that no timed run pays for it
@@ -203,7 +203,7 @@ def main() -> int:
         print(
             f'1. one run, {label}: median wall {med(wall):.4f} s = {dur / med(wall):.1f}x real '
             f'time, CPU {med(cpu):.4f} s = {dur / med(cpu):.1f}x ({1e9 * med(cpu) / n:.0f} '
-            f'ns/sample); runs (wall) {", ".join(f"{w:.4f}" for w in wall)}'
+            f"ns/sample); runs (wall) {', '.join(f'{w:.4f}' for w in wall)}"
         )
     fig['run_reference_s'] = {'wall': ref_runs, 'cpu': ref_cpu}
     fig['run_compiled_s'] = {'wall': comp_runs, 'cpu': comp_cpu}
@@ -223,7 +223,7 @@ def main() -> int:
     print(
         f'3. offline CLI, whole process with run.npz + metrics.json: median wall {med(cli):.2f} s '
         f'= {dur / med(cli):.1f}x real time, CPU {med(cli_cpu):.2f} s = '
-        f'{dur / med(cli_cpu):.1f}x (wall runs {", ".join(f"{w:.2f}" for w in cli)}); with --csv '
+        f"{dur / med(cli_cpu):.1f}x (wall runs {', '.join(f'{w:.2f}' for w in cli)}); with --csv "
         f'--plots: wall {med(csv_w):.2f} s = {dur / med(csv_w):.1f}x, CPU {med(csv_cpu):.2f} s'
     )
     fig['cli_s'] = {'wall': cli, 'cpu': cli_cpu}
@@ -233,9 +233,9 @@ def main() -> int:
     for label in ('cold', 'cached'):
         c = ct[label]
         print(
-            f'4. kernels {label}: offline run build + kernel {c["offline_run_s"]:.2f} s '
+            f"4. kernels {label}: offline run build + kernel {c['offline_run_s']:.2f} s "
             f"(of which the loop kernel {c['kernel_s']:.2f} s), nodes' per-sample steps "
-            f'{c["node_steps_s"]:.2f} s (imports {c["imports_s"]:.2f} s)'
+            f"{c['node_steps_s']:.2f} s (imports {c['imports_s']:.2f} s)"
         )
     fig['compile'] = ct
 
@@ -245,10 +245,10 @@ def main() -> int:
         s = time_sweep(args.params_file, size)
         fig['sweep'].append(s)
         print(
-            f'5. sweep of {size:>4} configurations ({dur:g} s each): wall {s["wall_s"]:.2f} s = '
-            f'{s["configurations_per_s"]:.1f} configurations/s (build {s["build_s"]:.2f} s, '
-            f'run {s["run_s"]:.2f} s, {os.cpu_count()} processes); CPU: parent '
-            f'{s["cpu_parent_s"]:.2f} s, workers {s["cpu_workers_s"]:.2f} s'
+            f"5. sweep of {size:>4} configurations ({dur:g} s each): wall {s['wall_s']:.2f} s = "
+            f"{s['configurations_per_s']:.1f} configurations/s (build {s['build_s']:.2f} s, "
+            f"run {s['run_s']:.2f} s, {os.cpu_count()} processes); CPU: parent "
+            f"{s['cpu_parent_s']:.2f} s, workers {s['cpu_workers_s']:.2f} s"
         )
     print(f'load average at end: {load()}')
     fig['load_end'] = os.getloadavg()

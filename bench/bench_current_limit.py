@@ -102,11 +102,11 @@ def main(argv=None) -> int:
     )
     print('|---|---|---|---|---|---|---|---|')
     for r in rows:
-        lim = 'off' if r['limit'] == 0.0 else f'{r["limit"]:g}'
+        lim = 'off' if r['limit'] == 0.0 else f"{r['limit']:g}"
         print(
-            f'| {r["m"]:g} | {lim} | {r["triggers"]:,} | {r["limited"]:,} | '
-            f'{r["peak_step"]:.2f} | {r["peak_load"]:.2f} | {r["peak_all"]:.2f} | '
-            f'{r["speed_end"]:.0f} |'
+            f"| {r['m']:g} | {lim} | {r['triggers']:,} | {r['limited']:,} | "
+            f"{r['peak_step']:.2f} | {r['peak_load']:.2f} | {r['peak_all']:.2f} | "
+            f"{r['speed_end']:.0f} |"
         )
     if args.figure:
         import matplotlib

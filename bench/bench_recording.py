@@ -97,11 +97,11 @@ def main(argv=None) -> int:
             cpu_on.append(b['cpu_per_s'])
             cpu_ratios.append(b['cpu_per_s'] / a['cpu_per_s'])
             print(
-                f'run {i + 1}: RTF off {a["rtf"]:.3f}, on {b["rtf"]:.3f} (ratio '
-                f'{ratios[-1]:.3f}); CPU s per simulated s off {a["cpu_per_s"]:.2f}, on '
-                f'{b["cpu_per_s"]:.2f} (ratio {cpu_ratios[-1]:.3f}); bag {rec["size_mb"]:.2f} MB, '
-                f'{rec["messages"]} messages, '
-                f'commands in bag {cmds} == triggers {b["triggers"]}',
+                f"run {i + 1}: RTF off {a['rtf']:.3f}, on {b['rtf']:.3f} (ratio "
+                f"{ratios[-1]:.3f}); CPU s per simulated s off {a['cpu_per_s']:.2f}, on "
+                f"{b['cpu_per_s']:.2f} (ratio {cpu_ratios[-1]:.3f}); bag {rec['size_mb']:.2f} MB, "
+                f"{rec['messages']} messages, "
+                f"commands in bag {cmds} == triggers {b['triggers']}",
                 flush=True,
             )
         print(
@@ -115,7 +115,7 @@ def main(argv=None) -> int:
             f'{statistics.median(cpu_ratios):.3f}'
         )
         print(
-            f'bag: {rec["size_mb"] / args.duration:.2f} MB per simulated second (zstd chunks); '
+            f"bag: {rec['size_mb'] / args.duration:.2f} MB per simulated second (zstd chunks); "
             + ', '.join(f'{t} {n}' for t, n in rec['messages_per_topic'].items())
         )
     finally:

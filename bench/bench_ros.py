@@ -477,8 +477,8 @@ def main(argv=None) -> int:
         loops.append(run_loop(args.params_file, args.duration))
         bares.append(run_bare(loops[-1]))
         print(
-            f'run {i + 1}/{args.repeats}: loop {loops[-1]["wall"]:.3f} s, '
-            f'bare {bares[-1]["wall"]:.3f} s',
+            f"run {i + 1}/{args.repeats}: loop {loops[-1]['wall']:.3f} s, "
+            f"bare {bares[-1]['wall']:.3f} s",
             file=sys.stderr,
             flush=True,
         )
@@ -491,33 +491,33 @@ def main(argv=None) -> int:
     rtf = sim_s / wall
     ratio = loop_rate / bare_rate
     print(
-        f'rclpy executor: {first["executor"]}, ROS_DOMAIN_ID {os.environ["ROS_DOMAIN_ID"]}, '
+        f"rclpy executor: {first['executor']}, ROS_DOMAIN_ID {os.environ['ROS_DOMAIN_ID']}, "
         f'{os.cpu_count()} cores'
     )
     print(
         f'scenario: {args.params_file}, duration_s {args.duration:g} -> {samples} samples '
-        f'at {first["fs"]:.0f} Hz, '
-        f'{first["triggers"]} triggers ({100 * first["triggers"] / samples:.1f} % of samples)'
+        f"at {first['fs']:.0f} Hz, "
+        f"{first['triggers']} triggers ({100 * first['triggers'] / samples:.1f} % of samples)"
     )
     print(
         f'(a) lockstep loop: wall median {wall:.3f} s '
-        f'(runs {runs_text(r["wall"] for r in loops)}), '
+        f"(runs {runs_text(r['wall'] for r in loops)}), "
         f'simulated {sim_s:.4f} s, real-time factor {rtf:.3f}, {loop_rate:,.0f} samples/s, '
         f'{1e6 / loop_rate:.1f} us/sample'
     )
     print(
-        f'(b) bare messages: wall median {statistics.median(r["wall"] for r in bares):.3f} s '
-        f'(runs {runs_text(r["wall"] for r in bares)}), {bare_rate:,.0f} samples/s, '
+        f"(b) bare messages: wall median {statistics.median(r['wall'] for r in bares):.3f} s "
+        f"(runs {runs_text(r['wall'] for r in bares)}), {bare_rate:,.0f} samples/s, "
         f'{1e6 / bare_rate:.1f} us/sample'
     )
     print(f'loop_rate / bare_rate = {ratio:.3f}')
     print(
-        f'goal real-time factor >= {RTF_GOAL}: {"met" if rtf >= RTF_GOAL else "NOT met"} '
+        f"goal real-time factor >= {RTF_GOAL}: {'met' if rtf >= RTF_GOAL else 'NOT met'} "
         f'({rtf:.3f})'
     )
     print(
         f'goal loop rate >= {RATIO_GOAL} x bare rate: '
-        f'{"met" if ratio >= RATIO_GOAL else "NOT met"} ({ratio:.3f})'
+        f"{'met' if ratio >= RATIO_GOAL else 'NOT met'} ({ratio:.3f})"
     )
     return 0
 

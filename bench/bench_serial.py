@@ -304,18 +304,18 @@ def table(runs: list[dict], baud: int, key: str | None) -> str:
             '| '
             + ' | '.join(
                 [
-                    f'{r["m_v"]:g}',
-                    f'{r["triggers"]:,}',
-                    f'{r["commands_s"]:,.1f}',
-                    f'{r["h2d_bytes_s"]:,.0f}',
-                    f'{r["h2d_bit_s"]:,.0f}',
-                    f'{r["h2d_pct"]:.2f}',
-                    f'{d["d2h_echo_bit_s"]:,.0f}',
-                    f'{d["d2h_monitor_bit_s"]:,.0f}',
-                    f'{d["d2h_pct"]:.1f}',
-                    f'{d["monitor_line_bytes_mean"]:.2f}',
-                    f'{d["max_monitor_lines_s_at_baud"]:,.1f}',
-                    f'{d["min_baud_d2h_bit_s"]:,.0f}',
+                    f"{r['m_v']:g}",
+                    f"{r['triggers']:,}",
+                    f"{r['commands_s']:,.1f}",
+                    f"{r['h2d_bytes_s']:,.0f}",
+                    f"{r['h2d_bit_s']:,.0f}",
+                    f"{r['h2d_pct']:.2f}",
+                    f"{d['d2h_echo_bit_s']:,.0f}",
+                    f"{d['d2h_monitor_bit_s']:,.0f}",
+                    f"{d['d2h_pct']:.1f}",
+                    f"{d['monitor_line_bytes_mean']:.2f}",
+                    f"{d['max_monitor_lines_s_at_baud']:,.1f}",
+                    f"{d['min_baud_d2h_bit_s']:,.0f}",
                     fmt_baud(d['min_standard_baud_d2h']),
                     f'{ratio:,.1f}' if ratio is not None else 'n/a',
                 ]
@@ -369,10 +369,10 @@ def main(argv: list[str] | None = None) -> int:
             raise ParameterError(
                 'model',
                 f'the SimpleFOC bridge drives a PMSM; {args.params_file} has '
-                f'model {base["model"]!r}',
+                f"model {base['model']!r}",
             )
         if not base['duration_s'] > 0:
-            raise ParameterError('duration_s', f'must be > 0, got {base["duration_s"]}')
+            raise ParameterError('duration_s', f"must be > 0, got {base['duration_s']}")
         sweep = []
         for m in SWEEP_M:  # build (and so validate) every run before any runs
             p = resolve(sections, {**overrides, 'm': m})
@@ -387,14 +387,14 @@ def main(argv: list[str] | None = None) -> int:
     print(f'python {platform.python_version()} on {platform.machine()}, {os.cpu_count()} cores')
     print(
         f'params file: {os.path.relpath(args.params_file)}; '
-        f'scenario {base["duration_s"]:g} s at {fs:.0f} Hz '
-        f'({int(round(base["duration_s"] * fs)) + 1} samples), m_bar = {base["m_bar"]:g} V; '
+        f"scenario {base['duration_s']:g} s at {fs:.0f} Hz "
+        f"({int(round(base['duration_s'] * fs)) + 1} samples), m_bar = {base['m_bar']:g} V; "
         f'capacity {args.baud:,} bit/s, 8N1 = {BITS_PER_BYTE} bits/byte'
     )
     src = 'bridge section' if bridge else 'CommanderConfig() defaults'
     print(
         f'commander ({src}): motor letter {cfg.motor_letter!r}, eol {cfg.eol!r}, target decimals '
-        f'{cfg.target_decimals}, monitored {", ".join(cfg.monitor_variables)} '
+        f"{cfg.target_decimals}, monitored {', '.join(cfg.monitor_variables)} "
         '(one line per sample), '
         f'e.g. target {cfg.target(2.5)!r}'
     )
@@ -404,8 +404,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f'  running m = {m:g} V ...', file=sys.stderr, flush=True)
         r = measure_run(p, cfg, m, args.baud)
         print(
-            f'  m = {m:g} V: {r["triggers"]} triggers, simulate {r["wall_simulate_s"]:.1f} s, '
-            f'count {r["wall_count_s"]:.1f} s',
+            f"  m = {m:g} V: {r['triggers']} triggers, simulate {r['wall_simulate_s']:.1f} s, "
+            f"count {r['wall_count_s']:.1f} s",
             file=sys.stderr,
             flush=True,
         )
@@ -417,8 +417,8 @@ def main(argv: list[str] | None = None) -> int:
         )
         if r['triggers'] != r['trigger_count_meta']:
             print(
-                f'warning: m = {r["m_v"]:g}: fired[] sums to {r["triggers"]}, controller counted '
-                f'{r["trigger_count_meta"]}',
+                f"warning: m = {r['m_v']:g}: fired[] sums to {r['triggers']}, controller counted "
+                f"{r['trigger_count_meta']}",
                 file=sys.stderr,
             )
     wall = time.perf_counter() - t_all
@@ -426,7 +426,7 @@ def main(argv: list[str] | None = None) -> int:
     print()
     print(
         'Counted from the trace (monitoring: speed, i_q, applied u_q; '
-        f'angle {runs[0]["angle_source"]}):'
+        f"angle {runs[0]['angle_source']}):"
     )
     print()
     print(table(runs, args.baud, None))
@@ -434,7 +434,7 @@ def main(argv: list[str] | None = None) -> int:
         print()
         print(
             "As measured (monitoring from the plant's noisy sensor readings and its integrated "
-            f'shaft angle, {runs[-1]["as_measured"]["final_angle_rad"]:.0f} rad at the end; '
+            f"shaft angle, {runs[-1]['as_measured']['final_angle_rad']:.0f} rad at the end; "
             'host→dev and echoes as above):'
         )
         print()
@@ -444,27 +444,27 @@ def main(argv: list[str] | None = None) -> int:
     for r in runs:
         am = r['as_measured']
         line = (
-            f'm = {r["m_v"]:g} V: peak over {PEAK_WINDOW_S * 1000:.0f} ms windows host→dev '
-            f'{r["h2d_peak_bit_s_100ms"]:,.0f} bit/s, '
-            f'dev→host {r["d2h_peak_bit_s_100ms"]:,.0f} bit/s'
-            + (f' (as measured {am["d2h_peak_bit_s_100ms"]:,.0f})' if am else '')
+            f"m = {r['m_v']:g} V: peak over {PEAK_WINDOW_S * 1000:.0f} ms windows host→dev "
+            f"{r['h2d_peak_bit_s_100ms']:,.0f} bit/s, "
+            f"dev→host {r['d2h_peak_bit_s_100ms']:,.0f} bit/s"
+            + (f" (as measured {am['d2h_peak_bit_s_100ms']:,.0f})" if am else '')
         )
         if isinstance(configured, (int, float)) and configured > 0:
             line += (
                 f"; at the file's baud_rate {configured:,}: "
-                f'host→dev {100 * r["h2d_bit_s"] / configured:.1f} %, '
-                f'dev→host mean {100 * r["d2h_bit_s"] / configured:.1f} %'
+                f"host→dev {100 * r['h2d_bit_s'] / configured:.1f} %, "
+                f"dev→host mean {100 * r['d2h_bit_s'] / configured:.1f} %"
                 + (
-                    f' (as measured {100 * am["d2h_bit_s"] / configured:.1f} %, peak '
-                    f'{100 * am["d2h_peak_bit_s_100ms"] / configured:.1f} %)'
+                    f" (as measured {100 * am['d2h_bit_s'] / configured:.1f} %, peak "
+                    f"{100 * am['d2h_peak_bit_s_100ms'] / configured:.1f} %)"
                     if am
                     else ''
                 )
             )
         print(line)
     print(
-        f'wall time {wall:.1f} s (simulate {sum(r["wall_simulate_s"] for r in runs):.1f} s, '
-        f'count {sum(r["wall_count_s"] for r in runs):.1f} s)'
+        f"wall time {wall:.1f} s (simulate {sum(r['wall_simulate_s'] for r in runs):.1f} s, "
+        f"count {sum(r['wall_count_s'] for r in runs):.1f} s)"
     )
 
     out = {

@@ -260,11 +260,11 @@ def main() -> int:
     }
     tripped = plant.get('tripped')
     print(
-        f'trips: {plant.get("overcurrent_trips")} (tripped={tripped}), NaN commands: '
+        f"trips: {plant.get('overcurrent_trips')} (tripped={tripped}), NaN commands: "
         f'{witness.non_finite}, beyond the limit: {witness.beyond_limit}, stale episodes: '
-        f'{ctrl.get("stale_episodes")} ({ctrl.get("stale_estimate_samples")} samples), max |i_q| '
-        f'{witness.max_abs_i_q:.2f} A, lag median/max {plant.get("controller_lag_samples_median")}'
-        f'/{plant.get("controller_lag_samples_max")} samples',
+        f"{ctrl.get('stale_episodes')} ({ctrl.get('stale_estimate_samples')} samples), max |i_q| "
+        f"{witness.max_abs_i_q:.2f} A, lag median/max {plant.get('controller_lag_samples_median')}"
+        f"/{plant.get('controller_lag_samples_max')} samples",
         flush=True,
     )
     print(json.dumps(result))

@@ -120,8 +120,8 @@ def main() -> int:
                 rows.append(r)
                 print(
                     f'{pol:20s} start {t0:7.3f} s  {n:5d} samples: max |i_q| '
-                    f'{r["max_abs_i_q_a"]:6.2f} A  tripped {str(r["tripped"]):5s}  '
-                    f'max speed error {r["max_speed_error_rpm"]:7.1f} rpm',
+                    f"{r['max_abs_i_q_a']:6.2f} A  tripped {str(r['tripped']):5s}  "
+                    f"max speed error {r['max_speed_error_rpm']:7.1f} rpm",
                     flush=True,
                 )
     print(json.dumps({'baseline': baseline, 'runs': rows}))

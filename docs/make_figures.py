@@ -108,12 +108,12 @@ def main() -> int:
         for label, m in out[g].items():
             rec = m['recovery_time_s']
             lines.append(
-                f'| {label.split()[2]} | {m["triggers"]} '
-                f'| {100 * m["triggers"] / m["samples"]:.2f} % '
-                f'| {_fmt(m["speed_dip_rpm"])} | {_fmt(m["load_response_dip_rpm"])} '
-                f'| {"never" if rec is None else f"{1e3 * rec:.1f}"} '
-                f'| {_fmt(m["speed_error_rms_rpm"], 2)} '
-                f'| {_fmt(m["max_abs_i_q_a"])} |'
+                f"| {label.split()[2]} | {m['triggers']} "
+                f"| {100 * m['triggers'] / m['samples']:.2f} % "
+                f"| {_fmt(m['speed_dip_rpm'])} | {_fmt(m['load_response_dip_rpm'])} "
+                f"| {'never' if rec is None else f'{1e3 * rec:.1f}'} "
+                f"| {_fmt(m['speed_error_rms_rpm'], 2)} "
+                f"| {_fmt(m['max_abs_i_q_a'])} |"
             )
         lines.append('')
     lines += [
@@ -125,10 +125,10 @@ def main() -> int:
     ]
     for label, m in out['robot_arm'].items():
         lines.append(
-            f'| {label} | {m["triggers"]} '
-            f'| {m["min_inter_event_s"]:.3f} / {m["mean_inter_event_s"]:.4f} '
-            f'| {m["iae"]:.3f} | {m["max_abs_error"]:.4f} | {m["final_abs_error"]:.4f} '
-            f'| {m["control_energy"]:.1f} |'
+            f"| {label} | {m['triggers']} "
+            f"| {m['min_inter_event_s']:.3f} / {m['mean_inter_event_s']:.4f} "
+            f"| {m['iae']:.3f} | {m['max_abs_error']:.4f} | {m['final_abs_error']:.4f} "
+            f"| {m['control_energy']:.1f} |"
         )
     tradeoff = tradeoff_sweep(fig_dir)
     out['tradeoff'] = tradeoff
@@ -198,31 +198,31 @@ def tradeoff_lines(t: dict) -> list[str]:
     ]
     for r in t['rows']:
         lines.append(
-            f'| {r["m"]:g} | {r["m_bar"]:g} | {r["updates_per_s"]:,.0f} / '
-            f'{r["updates_per_s_peak_100ms"]:,.0f} | {r["h2d_bit_s"]:,.0f} / '
-            f'{r["h2d_peak_bit_s_100ms"]:,.0f} | {r["speed_error_rms_rpm"]:.2f} '
-            f'| {_fmt(r["speed_dip_rpm"])} '
-            f'| {"yes" if r["pareto_speed_error_rms_rpm"] else "-"} / '
-            f'{"yes" if r["pareto_speed_dip_rpm"] else "-"} |'
+            f"| {r['m']:g} | {r['m_bar']:g} | {r['updates_per_s']:,.0f} / "
+            f"{r['updates_per_s_peak_100ms']:,.0f} | {r['h2d_bit_s']:,.0f} / "
+            f"{r['h2d_peak_bit_s_100ms']:,.0f} | {r['speed_error_rms_rpm']:.2f} "
+            f"| {_fmt(r['speed_dip_rpm'])} "
+            f"| {'yes' if r['pareto_speed_error_rms_rpm'] else '-'} / "
+            f"{'yes' if r['pareto_speed_dip_rpm'] else '-'} |"
         )
     lines += ['', '| SimpleFOC link | recommended (best speed error RMS, peak within the link) |',
               '|---|---|']  # fmt: skip
     for rec in t['recommendations']:
         c = rec['configuration']
         what = (
-            f'm = {c["m"]:g} V, m_bar = {c["m_bar"]:g} V: speed error RMS '
-            f'{rec[t["objective"]]:.2f} rpm, peak {rec["h2d_peak_bit_s_100ms"]:,.0f} bit/s'
+            f"m = {c['m']:g} V, m_bar = {c['m_bar']:g} V: speed error RMS "
+            f"{rec[t['objective']]:.2f} rpm, peak {rec['h2d_peak_bit_s_100ms']:,.0f} bit/s"
             if rec['met']
-            else f'none fits; closest m = {c["m"]:g} V, m_bar = {c["m_bar"]:g} V'
+            else f"none fits; closest m = {c['m']:g} V, m_bar = {c['m_bar']:g} V"
         )
-        lines.append(f'| {rec["budget"]:,.0f} baud | {what} |')
+        lines.append(f"| {rec['budget']:,.0f} baud | {what} |")
     lines += ['', '| recommended configuration, noise seeds 1-4 | speed error RMS [rpm] '
               '| peak host->drive [bit/s] |', '|---|---|---|']  # fmt: skip
     for rob in t['other_seeds']:
         c = rob['configuration']
         rms, peak = rob['speed_error_rms_rpm'], rob['h2d_peak_bit_s_100ms']
         lines.append(
-            f'| m = {c["m"]:g} V, m_bar = {c["m_bar"]:g} V | {min(rms):.2f} ... {max(rms):.2f} '
+            f"| m = {c['m']:g} V, m_bar = {c['m_bar']:g} V | {min(rms):.2f} ... {max(rms):.2f} "
             f'| {min(peak):,.0f} ... {max(peak):,.0f} |'
         )
     return lines

@@ -192,8 +192,8 @@ def main(argv: list[str] | None = None) -> int:
     run_s = t_sim - load_s
     path = 'compiled' if trace.meta.get('compiled') else 'reference Python'
     print(
-        f'simulated {params["duration_s"]:g} s ({n_samples:,} samples, {path}) in '
-        f'{run_s:.3f} s = {params["duration_s"] / max(run_s, 1e-9):.0f}x real time; build and '
+        f"simulated {params['duration_s']:g} s ({n_samples:,} samples, {path}) in "
+        f"{run_s:.3f} s = {params['duration_s'] / max(run_s, 1e-9):.0f}x real time; build and "
         f'kernel load {t_built - t_start + load_s:.2f} s; outputs {t_write:.2f} s',
         file=sys.stderr,
     )
@@ -203,7 +203,7 @@ def main(argv: list[str] | None = None) -> int:
         label = (
             params['controller_type']
             if params['controller_type'] == 'baseline'
-            else f'm = {params["m"]:g}'
+            else f"m = {params['m']:g}"
         )
         plot_runs(params['model'], {label: trace}, args.out)
     print(json.dumps(metrics))

@@ -47,7 +47,7 @@ def _topic(connections, namespace, name):
         found = [c for c in connections if c.topic == '/' + name or c.topic.endswith('/' + name)]
     if len(found) > 1:
         raise BagError(
-            f'several {name} topics ({", ".join(c.topic for c in found)}): choose one with '
+            f"several {name} topics ({', '.join(c.topic for c in found)}): choose one with "
             f'--namespace'
         )
     return found[0] if found else None

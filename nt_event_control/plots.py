@@ -202,7 +202,7 @@ def plot_tradeoff(
         for rec in recommendations:
             if rec['on'].startswith('h2d'):
                 ax.axvline(rec['budget'], ls='--', lw=0.8, color='gray')
-                ax.annotate(f'{rec["budget"]:,.0f} bit/s', (rec['budget'], ax.get_ylim()[1]),
+                ax.annotate(f"{rec['budget']:,.0f} bit/s", (rec['budget'], ax.get_ylim()[1]),
                             fontsize=7, rotation=90, va='top', ha='right',
                             color='gray')  # fmt: skip
             r = rec['row']

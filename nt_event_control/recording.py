@@ -92,7 +92,7 @@ class BagWriter:
     def __init__(self, path, compression: str = 'zstd'):
         if compression not in COMPRESSIONS:
             raise RecordingError(
-                f'recording compression must be one of {", ".join(COMPRESSIONS)}, '
+                f"recording compression must be one of {', '.join(COMPRESSIONS)}, "
                 f'got {compression!r}'
             )
         self.path = check_new_bag_path(path)

@@ -428,7 +428,7 @@ def sweep(
     allowed = OBJECTIVES + (PMSM_OBJECTIVES if model == 'pmsm' else ())
     if objective not in allowed:
         raise SweepError(
-            f'--objective {objective!r}: not a metric of this model; one of {", ".join(allowed)}'
+            f"--objective {objective!r}: not a metric of this model; one of {', '.join(allowed)}"
         )
     cfg = commander(sections)
     thresholds: dict = {}
@@ -541,22 +541,22 @@ def sweep(
     for r in recs:
         row = r['row']
         what = (
-            f'{r["budget"]:,.0f} bit/s host->drive ({basis})'
+            f"{r['budget']:,.0f} bit/s host->drive ({basis})"
             if r['on'].startswith('h2d')
-            else f'{r["budget"]:g} updates/s ({basis})'
+            else f"{r['budget']:g} updates/s ({basis})"
         )
         conf = _label({s: row[s] for s in swept})
         if r['met']:
             log(
                 f'budget {what}: best {objective} = {row[objective]:.4g} at {conf} '
-                f'({row["updates_per_s"]:,.0f} updates/s, {row["h2d_bit_s"]:,.0f} bit/s mean, '
-                f'{row["h2d_peak_bit_s_100ms"]:,.0f} peak)'
+                f"({row['updates_per_s']:,.0f} updates/s, {row['h2d_bit_s']:,.0f} bit/s mean, "
+                f"{row['h2d_peak_bit_s_100ms']:,.0f} peak)"
             )
         else:
             status = 2
             log(
                 f'error: budget {what}: no configuration meets it; the closest is {conf} '
-                f'({row[r["on"]]:,.0f}, {objective} = {row[objective]})',
+                f"({row[r['on']]:,.0f}, {objective} = {row[objective]})",
                 file=sys.stderr,
             )
     return status, summary
@@ -651,9 +651,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     w = summary['wall_s']
     print(
-        f'{summary["configurations"]} configurations: built in {w["build"]:.1f} s, ran in '
-        f'{w["run"]:.1f} s ({w["configurations_per_s"]:.1f} configurations/s, '
-        f'{summary["workers"]}); wrote {args.out}/sweep.csv, sweep.json'
+        f"{summary['configurations']} configurations: built in {w['build']:.1f} s, ran in "
+        f"{w['run']:.1f} s ({w['configurations_per_s']:.1f} configurations/s, "
+        f"{summary['workers']}); wrote {args.out}/sweep.csv, sweep.json"
         + ('' if args.no_figure else ', tradeoff.png'),
         file=sys.stderr,
     )

@@ -258,7 +258,7 @@ def _unplug_scenario(directory):
                         return
                     # the board counts lines and targets since its enable
                     j, n = k - session['k0'], triggers - session['triggers0']
-                    gate['line'] = f'gate {session["n"]} {j} {n}\n'
+                    gate['line'] = f"gate {session['n']} {j} {n}\n"
 
                 probe.create_subscription(JointState, 'joint_states', on_meas, QOS_MEASUREMENT)
                 probe.create_subscription(Float64MultiArray, 'u_q_command', on_cmd, QOS_COMMAND)
@@ -300,8 +300,8 @@ def _unplug_scenario(directory):
                 out['latency_ms'] = (lat[len(lat) // 2], lat[int(0.99 * len(lat))])
                 print(
                     '\nsample -> command latency in the test process: '
-                    f'median {out["latency_ms"][0]:.2f} ms, '
-                    f'p99 {out["latency_ms"][1]:.2f} ms'
+                    f"median {out['latency_ms'][0]:.2f} ms, "
+                    f"p99 {out['latency_ms'][1]:.2f} ms"
                 )
 
                 # ---- unplug, inject, plug back -----------------------------------------------
@@ -346,8 +346,8 @@ def test_bridge_closes_the_loop_counts_match_and_it_recovers_from_an_unplug(tmp_
     record, summary, dev, wire = r['record'], r['summary'], r['device'], r['wire']
     triggers, triggers_1 = r['triggers'], r['triggers_1']
     print(
-        f'\ngate: the board waited for the controller {dev["gate_holds"]} times, '
-        f'{dev["gate_held_s"]:.3f} s in all (0 when the host kept up)'
+        f"\ngate: the board waited for the controller {dev['gate_holds']} times, "
+        f"{dev['gate_held_s']:.3f} s in all (0 when the host kept up)"
     )
 
     # ---- tracking, connection 1: speed step and load step ----------------------------------
@@ -369,10 +369,10 @@ def test_bridge_closes_the_loop_counts_match_and_it_recovers_from_an_unplug(tmp_
     print(
         f'\nbridge loop: triggers {triggers} (connection 1: {triggers_1}), '
         f'targets on the wire {received}, sent {sent}, dropped {dropped} '
-        f'(injected {len(INJECTED)}), bytes sent {summary["bytes_sent"]}, '
-        f'received {summary["bytes_received"]}, '
-        f'arrival lag median {summary.get("arrival_lag_ms_median")} ms '
-        f'max {summary.get("arrival_lag_ms_max")} ms; '
+        f"(injected {len(INJECTED)}), bytes sent {summary['bytes_sent']}, "
+        f"received {summary['bytes_received']}, "
+        f"arrival lag median {summary.get('arrival_lag_ms_median')} ms "
+        f"max {summary.get('arrival_lag_ms_max')} ms; "
         f'device {dev}'
     )
     # every command was written or dropped; what was written reached the board, except what was

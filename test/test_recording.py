@@ -422,7 +422,7 @@ def extra_topic_publishers(ctx):
     def tick():
         state['n'] += 1
         speed.publish(Float64(data=1500.0))
-        note.publish(String(data=f'note {state["n"]}'))
+        note.publish(String(data=f"note {state['n']}"))
 
     node.create_timer(0.2, tick)
     return node

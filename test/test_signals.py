@@ -208,11 +208,11 @@ def test_loop_nodes_exit_0_with_their_summary_on_repeated_stop_signals(case, tmp
             lambda: len(witness.applied) > 100 and len(witness.commands) > 0, timeout=WAIT_S
         ):
             logs = {n: (tmp_path / f'{n}.log').read_text(errors='replace') for n in procs}
+            codes = {n: p.poll() for n, p in procs.items()}
             pytest.fail(
                 f'the loop did not start within {WAIT_S} s (samples seen '
                 f'{len(witness.applied)}, commands {len(witness.commands)}, exit codes '
-                f'{ {n: p.poll() for n, p in procs.items()} }):\n'
-                + '\n'.join(f'--- {n}\n{text}' for n, text in logs.items())
+                f'{codes}):\n' + '\n'.join(f'--- {n}\n{text}' for n, text in logs.items())
             )
         for proc in procs.values():  # the same sequence to each, as a launcher does
             send(proc, signals, back_to_back)

@@ -86,8 +86,8 @@ def test_small_sweep_rows_equal_single_offline_runs_exactly(small):
     assert [(r['m'], r['m_bar']) for r in rows] == [(0.2, 1.2), (0.2, 2.0), (0.4, 1.2), (0.4, 2.0)]
     cfg = CommanderConfig()
     for r in rows:
-        out = tmp / f'single{r["index"]}'
-        sets = ['--set', f'm={r["m"]}', '--set', f'm_bar={r["m_bar"]}']
+        out = tmp / f"single{r['index']}"
+        sets = ['--set', f"m={r['m']}", '--set', f"m_bar={r['m_bar']}"]
         assert offline.main(['--params-file', PMSM, *SHORT, *sets, '--out', str(out)]) == 0
         single = json.loads((out / 'metrics.json').read_text())
         single.pop('max_abs_error_window')
@@ -166,7 +166,7 @@ def test_budget_nobody_meets_reports_the_closest_and_exits_2(tmp_path, small, ca
     err = capsys.readouterr().err
     closest = min(doc['rows'], key=lambda r: r['updates_per_s_peak_100ms'])
     assert 'no configuration meets it; the closest is' in err
-    assert f'm={closest["m"]!r}, m_bar={closest["m_bar"]!r}' in err
+    assert f"m={closest['m']!r}, m_bar={closest['m_bar']!r}" in err
     rec = json.loads((out / 'sweep.json').read_text())['recommendations'][0]
     assert not rec['met'] and rec['index'] == closest['index']  # the table is complete
 

@@ -115,7 +115,7 @@ def current_band(params, model: StrictFeedbackModel) -> float | None:
         raise ParameterError(
             name,
             f"applies to controller_type 'nonrecursive' only (the baseline has no current "
-            f'limit), got {params["controller_type"]!r}; set it to 0',
+            f"limit), got {params['controller_type']!r}; set it to 0",
         )
     band = model.resistance * limit
     m = params['m']

@@ -104,7 +104,7 @@ def _function(
         for i, elt in enumerate(elts):
             target = ast.Subscript(ast.Name(out, ast.Load()), ast.Constant(i), ast.Store())
             stmts.append(ast.Assign(targets=[target], value=elt, lineno=0))
-    lines = [f'def {name}({", ".join(params)}):'] + ['    ' + p for p in prelude]
+    lines = [f"def {name}({', '.join(params)}):"] + ['    ' + p for p in prelude]
     for stmt in stmts:
         ast.fix_missing_locations(stmt)
         lines += ['    ' + line for line in ast.unparse(stmt).splitlines()]

@@ -191,9 +191,8 @@ def _write_once(path: str, text: str) -> None:
 def module_name(kind: str, source: str) -> str:
     """Return the importable name of a generated module: its kind and its source's hash."""
     nb = _numba()
-    digest = hashlib.sha256(
-        f'{sys.version}\0{nb.__version__ if nb else ""}\0{source}'.encode()
-    ).hexdigest()[:20]
+    nb_version = nb.__version__ if nb else ''
+    digest = hashlib.sha256(f'{sys.version}\0{nb_version}\0{source}'.encode()).hexdigest()[:20]
     return f'ntec_{kind}_{digest}'
 
 

@@ -583,7 +583,7 @@ _DISTURBED = {'pmsm': [1, 2], 'robot_arm': [2, 3]}
 def specs_for(model: str, disturbed_channels: list[int] | None = None) -> dict[str, ParamSpec]:
     """All parameter specs for a model, by name."""
     if model not in MODELS:
-        raise ParameterError('model', f'unknown model {model!r}; known: {", ".join(MODELS)}')
+        raise ParameterError('model', f"unknown model {model!r}; known: {', '.join(MODELS)}")
     specs = list(_SHARED)
     if model == 'pmsm':
         specs += _PMSM_SHARED + _PMSM_CONTROLLER + _PMSM_PLANT

@@ -109,9 +109,9 @@ class BridgeNode(Node):
             raise StartupError(
                 f"parameter 'baud_rate': {p['baud_rate']} bit/s cannot carry the board's stream "
                 f'in the worst case ({cfg.worst_case_line_bytes()}-byte lines of '
-                f'{",".join(cfg.monitor_variables)} with {cfg.monitor_decimals} decimals and a '
+                f"{','.join(cfg.monitor_variables)} with {cfg.monitor_decimals} decimals and a "
                 f'{cfg.worst_case_echo_bytes()}-byte target echo at sample_rate_hz '
-                f'{p["sample_rate_hz"]:g} Hz need {self.monitor_bits_per_s:.0f} bit/s, limit '
+                f"{p['sample_rate_hz']:g} Hz need {self.monitor_bits_per_s:.0f} bit/s, limit "
                 f'{LINK_CAPACITY_SHARE:.0%} of the baud rate): raise baud_rate, monitor fewer '
                 f'variables (angle is the widest) or decimals, or lower sample_rate_hz '
                 f'(link_capacity_check: false for a native-USB board, whose baud rate is nominal)'
@@ -154,9 +154,9 @@ class BridgeNode(Node):
         else:
             register(self._stop.set)
         self.get_logger().info(
-            f'SimpleFOC bridge on {p["port"]} at {p["baud_rate"]} baud, '
+            f"SimpleFOC bridge on {p['port']} at {p['baud_rate']} baud, "
             f"motor '{cfg.motor_letter}', monitoring "
-            f'{",".join(cfg.monitor_variables)} (MMS{cfg.monitor_flags}, '
+            f"{','.join(cfg.monitor_variables)} (MMS{cfg.monitor_flags}, "
             f'downsample {cfg.monitor_downsample}) '
             f'<= {self.monitor_bits_per_s:.0f} bit/s at {self.fs:g} Hz'
         )
@@ -233,13 +233,13 @@ class BridgeNode(Node):
     def _on_controller_lost(self) -> None:
         self.link.safe_stop(
             f'controller lost: no live {TOPIC_COMMAND} publisher (lease '
-            f'{self.params["command_lease_s"]} s)'
+            f"{self.params['command_lease_s']} s)"
         )
 
     def _on_command_incompatible(self, info) -> None:
         self.get_logger().error(
             f'a {TOPIC_COMMAND} publisher offers QoS incompatible with this bridge (policy '
-            f'{getattr(info.last_policy_kind, "name", info.last_policy_kind)}); '
+            f"{getattr(info.last_policy_kind, 'name', info.last_policy_kind)}); "
             f'its commands are not received',
             throttle_duration_sec=5.0,
         )

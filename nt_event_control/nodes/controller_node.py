@@ -106,12 +106,12 @@ class ControllerNode(Node):
         if p['estimate_loss_policy'] not in _LOSS_POLICIES:
             raise StartupError(
                 f"parameter 'estimate_loss_policy': must be one of {', '.join(_LOSS_POLICIES)}, "
-                f'got {p["estimate_loss_policy"]!r}'
+                f"got {p['estimate_loss_policy']!r}"
             )
         if p['estimate_timeout_samples'] < 1:
             raise StartupError(
                 f"parameter 'estimate_timeout_samples': must be >= 1, "
-                f'got {p["estimate_timeout_samples"]}'
+                f"got {p['estimate_timeout_samples']}"
             )
         try:
             reset_samples = int(
@@ -214,8 +214,8 @@ class ControllerNode(Node):
                 'error',
                 'stale',
                 f'disturbance estimates stale (none within '
-                f'{self.params["estimate_timeout_samples"]} samples) at sample {k}: policy '
-                f'{policy} (episode {self.totals["stale_episodes"]})',
+                f"{self.params['estimate_timeout_samples']} samples) at sample {k}: policy "
+                f"{policy} (episode {self.totals['stale_episodes']})",
             )
         if policy == 'zero_feedforward':
             self._decide(k, speed, i_q, self._zero_est, fresh=False)
@@ -311,12 +311,12 @@ class ControllerNode(Node):
         d = self.counters()
         self.get_logger().info(
             f'controller summary: samples={self.last_k + 1}, triggers={self.trigger_count} '
-            f'(this timeline), triggers_total={d["triggers_total"]}, '
-            f'commands_total={d["commands_total"]}, samples_total={d["samples_total"]}, '
-            f'timeline_restarts={d["timeline_restarts"]}, resyncs={d["resyncs"]}, '
-            f'saturated={d["saturated"]}, saturated_total={d["saturated_total"]}, '
-            f'non_finite_candidates={d["non_finite_candidates"]}, '
-            f'stale_estimate_samples={self.stale_samples}, stale_episodes={d["stale_episodes"]}, '
+            f"(this timeline), triggers_total={d['triggers_total']}, "
+            f"commands_total={d['commands_total']}, samples_total={d['samples_total']}, "
+            f"timeline_restarts={d['timeline_restarts']}, resyncs={d['resyncs']}, "
+            f"saturated={d['saturated']}, saturated_total={d['saturated_total']}, "
+            f"non_finite_candidates={d['non_finite_candidates']}, "
+            f"stale_estimate_samples={self.stale_samples}, stale_episodes={d['stale_episodes']}, "
             f'rejected: {self.rejects.text()}'
         )
         return 0

@@ -156,7 +156,7 @@ def declare_period(node) -> float:
 
 def status_name(node, what: str) -> str:
     """Return diagnostic_updater's status name ``"<node>: <what>"`` (namespace kept)."""
-    return f'{node.get_fully_qualified_name().lstrip("/")}: {what}'
+    return f"{node.get_fully_qualified_name().lstrip('/')}: {what}"
 
 
 class DiagnosticsPublisher:

@@ -153,7 +153,7 @@ class ObserverNode(Node):
         d = self.counters()
         self.get_logger().info(
             f'observer summary: samples={self.samples}, missed_samples={self.missed_samples}, '
-            f'timeline_restarts={d["timeline_restarts"]}, resyncs={d["resyncs"]}, '
+            f"timeline_restarts={d['timeline_restarts']}, resyncs={d['resyncs']}, "
             f'rejected: {self.rejects.text()}'
         )
         return 0

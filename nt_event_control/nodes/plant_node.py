@@ -228,9 +228,9 @@ class PlantNode(Node):
     def _on_command_incompatible(self, info) -> None:
         self.get_logger().error(
             f'a {TOPIC_COMMAND} publisher offers QoS incompatible with this plant (policy '
-            f'{getattr(info.last_policy_kind, "name", info.last_policy_kind)}); publishers must '
+            f"{getattr(info.last_policy_kind, 'name', info.last_policy_kind)}); publishers must "
             f'be reliable with AUTOMATIC liveliness and a lease <= command_lease_s = '
-            f'{self.params["command_lease_s"]} s (contract.QOS_COMMAND); its commands are not '
+            f"{self.params['command_lease_s']} s (contract.QOS_COMMAND); its commands are not "
             f'received',
             throttle_duration_sec=5.0,
         )
@@ -300,7 +300,7 @@ class PlantNode(Node):
         pl = self.plant
         self.get_logger().error(
             f'over-current trip: |i_q| = {abs(pl.trip_i_q_a):.2f} A > {pl.trip_current:.2f} A '
-            f'({self.params["overcurrent_trip_multiple"]:g} x rated) '
+            f"({self.params['overcurrent_trip_multiple']:g} x rated) "
             f'at t = {pl.trip_time_s:.6f} s; '
             f'the drive is latched off from now on: {SAFE_STATE}'
         )

@@ -217,7 +217,7 @@ class RecorderNode(Node):
         self.diagnostics = DiagnosticsPublisher(self, 'recording', self._report, self.period_s)
         self.get_logger().info(
             f'recording {len(self._subs)} topics to {self.bag.path} ({self.bag.compression})'
-            + (f'; waiting for the type of {", ".join(self._waiting)}' if self._waiting else '')
+            + (f"; waiting for the type of {', '.join(self._waiting)}" if self._waiting else '')
         )
 
     # ---- parameters ---------------------------------------------------------------------
@@ -285,7 +285,7 @@ class RecorderNode(Node):
         if values['compression'] not in COMPRESSIONS:
             raise StartupError(
                 f"parameter 'compression': must be one of {', '.join(COMPRESSIONS)}, "
-                f'got {values["compression"]!r}'
+                f"got {values['compression']!r}"
             )
         return values
 
@@ -398,8 +398,8 @@ class RecorderNode(Node):
             return 1
         per_topic = ', '.join(f'{t}={n}' for t, n in s['messages_per_topic'].items())
         self.get_logger().info(
-            f'recorder summary: path={s["path"]} messages={s["messages"]} '
-            f'size_mb={s["size_mb"]:.3f} ({per_topic}); dropped={self.dropped}'
+            f"recorder summary: path={s['path']} messages={s['messages']} "
+            f"size_mb={s['size_mb']:.3f} ({per_topic}); dropped={self.dropped}"
         )
         return 1 if self.failed is not None else 0
 

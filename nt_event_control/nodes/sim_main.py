@@ -303,7 +303,7 @@ def main(argv=None) -> int:
         print('plots: ' + ', '.join(paths))
         if recording is not None:
             print(
-                f'recording {recording["path"]}: {recording["size_mb"]:.1f} MB, messages '
+                f"recording {recording['path']}: {recording['size_mb']:.1f} MB, messages "
                 + ', '.join(f'{t} {n}' for t, n in recording['messages_per_topic'].items())
             )
         print(json.dumps(summary))

@@ -125,7 +125,7 @@ class CommanderConfig:
         unknown = [v for v in variables if v not in MONITOR_ORDER]
         if unknown:
             raise ParameterError(
-                'monitor_variables', f'unknown {unknown}; known: {", ".join(MONITOR_ORDER)}'
+                'monitor_variables', f"unknown {unknown}; known: {', '.join(MONITOR_ORDER)}"
             )
         if len(set(variables)) != len(variables):
             raise ParameterError('monitor_variables', f'repeated entries in {list(variables)}')
@@ -133,7 +133,7 @@ class CommanderConfig:
         if missing:
             raise ParameterError(
                 'monitor_variables',
-                f'must include {", ".join(REQUIRED_VARIABLES)} (the '
+                f"must include {', '.join(REQUIRED_VARIABLES)} (the "
                 f'measured speed and i_q); missing {missing}',
             )
         # the firmware prints in its own order whatever order was asked for
@@ -290,7 +290,7 @@ class CommanderConfig:
             raise DroppedLine(
                 PARTIAL,
                 f'{len(fields)} fields, expected {len(self.monitor_variables)} '
-                f'({", ".join(self.monitor_variables)})',
+                f"({', '.join(self.monitor_variables)})",
             )
         values = {}
         for name, f in zip(self.monitor_variables, fields):

@@ -120,7 +120,7 @@ class SimulatedSimpleFOC:
             raise ParameterError(
                 'model',
                 f"the simulated SimpleFOC device drives a PMSM: must be 'pmsm', "
-                f'got {params["model"]!r}',
+                f"got {params['model']!r}",
             )
         self.port = PtyPort(link)
         self.link = self.port.link
@@ -405,7 +405,7 @@ def main(argv=None) -> int:
     ap.add_argument(
         '--sketch-preset',
         default='readme',
-        help=f'what runs on the board: {", ".join(PRESETS)} (default readme)',
+        help=f"what runs on the board: {', '.join(PRESETS)} (default readme)",
     )
     ap.add_argument(
         '--sketch',
@@ -425,7 +425,7 @@ def main(argv=None) -> int:
         overrides = dict(parse_set(a) for a in args.set)
         if args.sketch_preset not in PRESETS:
             raise ParameterError(
-                'sketch_preset', f'must be one of {", ".join(PRESETS)}, got {args.sketch_preset!r}'
+                'sketch_preset', f"must be one of {', '.join(PRESETS)}, got {args.sketch_preset!r}"
             )
         sketch = PRESETS[args.sketch_preset].with_values(**dict(parse_set(a) for a in args.sketch))
         dev = SimulatedSimpleFOC(
@@ -461,7 +461,7 @@ def main(argv=None) -> int:
                     print(f'bad gate line {word!r}', file=sys.stderr, flush=True)
             elif word:
                 print(
-                    f'unknown control line {word!r} (plug, unplug, {", ".join(ACTIONS)}, quit)',
+                    f"unknown control line {word!r} (plug, unplug, {', '.join(ACTIONS)}, quit)",
                     file=sys.stderr,
                     flush=True,
                 )

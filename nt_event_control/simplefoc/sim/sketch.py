@@ -123,14 +123,14 @@ class Sketch:
         for name in values:
             if name not in known:
                 raise ParameterError(
-                    name, f'not a sketch setting; known: {", ".join(sorted(known))}'
+                    name, f"not a sketch setting; known: {', '.join(sorted(known))}"
                 )
         return replace(self, **values)
 
 
 def _choice(name, value, allowed):
     if value not in allowed:
-        raise ParameterError(name, f'must be one of {", ".join(allowed)}, got {value!r}')
+        raise ParameterError(name, f"must be one of {', '.join(allowed)}, got {value!r}")
 
 
 def _positive(v) -> bool:
