@@ -650,7 +650,9 @@ def test_process_sigterm_prints_summary(tmp_path):
             proc.wait()
     assert proc.returncode == 0, err
     summary = json.loads(out.strip().splitlines()[-1])
-    assert summary['targets_received'] == 1 and summary['steps'] > 0
+    # how many loop periods ran depends on when SIGTERM lands after the reply (a clean-clone run
+    # saw 0), so the summary's step count is only required to be there
+    assert summary['targets_received'] == 1 and isinstance(summary['steps'], int)
     assert not os.path.lexists(link)
 
 
