@@ -99,7 +99,8 @@ QOS_DECIDED = QOS_MEASUREMENT
 # (create_command_publisher), so a controller whose callbacks are stuck loses liveliness too, which
 # AUTOMATIC (asserted by the DDS layer) would not show.  A subscriber requests its own lease (the
 # plant: command_lease_s), compatible only if it is >= the offered one.  Volatile on purpose:
-# a late-joining plant gets no replay of old commands (it applies 0 V until the next trigger).
+# a late-joining plant gets no replay of old commands (its drive stays disabled until the next
+# trigger).
 COMMAND_LEASE_OFFERED_S = 0.25
 QOS_COMMAND = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,

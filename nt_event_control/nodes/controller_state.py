@@ -59,6 +59,7 @@ from rclpy.qos import ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from .contract import ns_to_stamp
+from .parameters import declare_node_parameter
 from .parameters import StartupError
 from .timeline import SampleGrid
 from ..core.reference import rad_s_to_rpm
@@ -118,15 +119,8 @@ def declare_every(node) -> int:
         read_only=True,
         integer_range=[IntegerRange(from_value=0, to_value=MAX_EVERY, step=1)],
     )
-    try:
-        node.declare_parameter(EVERY_PARAMETER, DEFAULT_EVERY, descriptor)
-    except Exception as err:  # rclpy raises several types (range, type) for a bad override
-        text = str(err).splitlines()[0] if str(err) else type(err).__name__
-        raise StartupError(
-            f"parameter '{EVERY_PARAMETER}': must be an integer within [0, {MAX_EVERY}] "
-            f'samples ({text})'
-        ) from None
-    return check_every(node.get_parameter(EVERY_PARAMETER).value)
+    rule = f'must be an integer within [0, {MAX_EVERY}] samples'
+    return check_every(declare_node_parameter(node, descriptor, DEFAULT_EVERY, rule))
 
 
 def steady_state_labels(n_values: int) -> list:

@@ -45,6 +45,7 @@ from rclpy.qos import HistoryPolicy
 from rclpy.qos import QoSProfile
 from rclpy.qos import ReliabilityPolicy
 
+from .parameters import declare_node_parameter
 from .parameters import StartupError
 
 
@@ -143,15 +144,8 @@ def declare_period(node) -> float:
             FloatingPointRange(from_value=MIN_PERIOD_S, to_value=MAX_PERIOD_S, step=0.0)
         ],
     )
-    try:
-        node.declare_parameter(PERIOD_PARAMETER, DEFAULT_PERIOD_S, descriptor)
-    except Exception as err:  # rclpy raises several types (range, type) for a bad override
-        text = str(err).splitlines()[0] if str(err) else type(err).__name__
-        raise StartupError(
-            f"parameter '{PERIOD_PARAMETER}': must be a number within [{MIN_PERIOD_S:g}, "
-            f'{MAX_PERIOD_S:g}] s ({text})'
-        ) from None
-    return check_period(node.get_parameter(PERIOD_PARAMETER).value)
+    rule = f'must be a number within [{MIN_PERIOD_S:g}, {MAX_PERIOD_S:g}] s'
+    return check_period(declare_node_parameter(node, descriptor, DEFAULT_PERIOD_S, rule))
 
 
 def status_name(node, what: str) -> str:

@@ -143,7 +143,7 @@ def controller_diagnostics(node) -> DiagnosticsPublisher:
         values = [
             ('samples in this timeline', samples),
             ('triggers', triggers),
-            ('commands sent (since start)', len(node.decisions)),
+            ('commands sent (since start)', node.totals['commands']),
             ('trigger rate', rate, 'Hz'),
             ('updates saved', None if not samples else 100.0 * (1.0 - triggers / samples), '%'),
             ('held u_q', ctrl.trigger.u, 'V'),

@@ -224,6 +224,21 @@ def declare_core_parameters(node, section: str, extra: list[ParamSpec] = ()) -> 
     return values
 
 
+def declare_node_parameter(node, descriptor: ParameterDescriptor, default, rule: str):
+    """
+    Declare a node-only parameter (not in the core's schema) and return its value.
+
+    rclpy raises several exception types for an override it refuses (range, type); each becomes
+    one :class:`StartupError` line naming the parameter, its ``rule`` and rclpy's first line.
+    """
+    try:
+        node.declare_parameter(descriptor.name, default, descriptor)
+    except Exception as err:  # rclpy raises several types (range, type) for a bad override
+        text = str(err).splitlines()[0] if str(err) else type(err).__name__
+        raise StartupError(f"parameter '{descriptor.name}': {rule} ({text})") from None
+    return node.get_parameter(descriptor.name).value
+
+
 def unused_overrides(node) -> list:
     """Names given a value (params file or -p) that the node never declared; rclpy ignores them."""
     overrides = getattr(node, '_parameter_overrides', {})  # rclpy keeps them here (Jazzy)
