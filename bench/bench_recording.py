@@ -33,6 +33,7 @@ sys.path.insert(0, ROOT)
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 os.environ.setdefault('ROS_DOMAIN_ID', str(random.randint(100, 200)))
 
+from nt_event_control.nodes.history import RECORD_ALL_ARGS  # noqa: E402
 from nt_event_control.nodes.recorder import RecorderNode  # noqa: E402
 from nt_event_control.nodes.sim_main import build_nodes  # noqa: E402
 from nt_event_control.nodes.sim_main import run_lockstep  # noqa: E402
@@ -46,6 +47,7 @@ def one_run(params_file: str, duration: float, bag: str | None) -> dict:
     """Run the loop once; with ``bag``, record it there. Return RTF, triggers and the bag."""
     ctx = rclpy.Context()
     args = ['bench', '--ros-args', '--params-file', params_file, '-p', f'duration_s:={duration!r}']
+    args += list(RECORD_ALL_ARGS)  # the main job's recording, as sim does
     rclpy.init(args=args, context=ctx)
     try:
         plant, observer, controller, counter_node, counter = build_nodes(context=ctx)

@@ -65,6 +65,7 @@ from nt_event_control.nodes.contract import TOPIC_COMMAND  # noqa: E402
 from nt_event_control.nodes.contract import TOPIC_DECIDED  # noqa: E402
 from nt_event_control.nodes.contract import TOPIC_ESTIMATES  # noqa: E402
 from nt_event_control.nodes.contract import TOPIC_MEASUREMENT  # noqa: E402
+from nt_event_control.nodes.history import RECORD_ALL_ARGS  # noqa: E402
 from nt_event_control.nodes.runner import make_executor  # noqa: E402
 from nt_event_control.nodes.sim_main import build_nodes  # noqa: E402
 from nt_event_control.nodes.sim_main import run_lockstep  # noqa: E402
@@ -141,7 +142,7 @@ def instrument(plant, clock: SampleClock) -> None:
 def run_loop(params_file: str, duration: float, extra=()) -> dict:
     """One lockstep run of the three real nodes; figures and the message pattern it produced."""
     ros_args = ['--ros-args', '--params-file', params_file, '-p', f'duration_s:={duration!r}']
-    ros_args += list(extra)
+    ros_args += list(RECORD_ALL_ARGS) + list(extra)  # the main job's recording, as sim does
 
     def body(context):
         plant, observer, controller, counter_node, counter = build_nodes(context=context)

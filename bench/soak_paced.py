@@ -6,6 +6,7 @@ Paced soak of the three-process loop: trips, NaNs, stale episodes, memory (not a
 
     python bench/soak_paced.py [--minutes 10] [--rtf 0.05] [--install .colcon/install]
                                [--params-file config/pmsm.yaml] [--out /tmp/soak]
+                               [--warmup-sim-s 60] [--rss-out FILE]
 
 Starts ``plant``, ``observer`` and ``controller`` as three OS processes (``python -m
 nt_event_control.nodes.<x>_node`` from this tree, or the installed executables with
@@ -21,6 +22,12 @@ and controller are stopped with SIGINT and their summary lines are parsed: trips
 stale-estimate episodes and samples, rejections, resyncs and restarts (the controller, the
 observer).  The last line is one JSON object with every figure.  Run it inside
 ``/work/bin/isolated`` (or any private network namespace).
+
+Memory: each RSS sample is taken with the simulated time the plant has reached (the stamp of the
+last ``joint_states`` the witness saw).  Per node the result gives the RSS at the first sample and
+at the end, and the slope in MB per simulated hour: the least-squares line through the samples
+after ``--warmup-sim-s`` of simulated time (imports, compiled-kernel loading and the DDS queues
+filling are not growth).  ``--rss-out`` writes every sample as JSON.
 """
 
 from __future__ import annotations
@@ -99,6 +106,7 @@ class Witness:
         self.v_limit = v_limit
         self.commands = self.non_finite = self.beyond_limit = 0
         self.samples = 0
+        self.last_stamp_s = 0.0  # simulated time of the last joint_states seen
         self.max_abs_i_q = 0.0
         self.context = rclpy.Context()
         rclpy.init(args=['witness'], context=self.context, domain_id=DOMAIN)
@@ -120,6 +128,8 @@ class Witness:
 
     def _on_meas(self, msg) -> None:
         self.samples += 1
+        st = msg.header.stamp
+        self.last_stamp_s = st.sec + st.nanosec * 1e-9
         if len(msg.effort):
             self.max_abs_i_q = max(self.max_abs_i_q, abs(msg.effort[0]))
 
@@ -157,6 +167,37 @@ def summary(text: str, who: str) -> dict:
     return out
 
 
+def rss_slope(samples: list, warmup_sim_s: float) -> dict:
+    """
+    Start, end and growth of one node's RSS; ``samples`` are (wall_s, sim_s, rss_mb).
+
+    The slope is the least-squares line of RSS against simulated time over the samples taken
+    after ``warmup_sim_s``, in MB per simulated hour (None with fewer than 3 such samples).
+    """
+    good = [s for s in samples if math.isfinite(s[2])]
+    if not good:
+        return {'start_mb': None, 'end_mb': None, 'slope_mb_per_sim_h': None}
+    after = [s for s in good if s[1] >= warmup_sim_s]
+    out = {
+        'start_mb': round(good[0][2], 2),
+        'after_warmup_mb': round(after[0][2], 2) if after else None,
+        'end_mb': round(good[-1][2], 2),
+        'max_mb': round(max(s[2] for s in good), 2),
+        'samples_after_warmup': len(after),
+        'slope_mb_per_sim_h': None,
+    }
+    if len(after) >= 3:
+        x = [s[1] for s in after]
+        y = [s[2] for s in after]
+        mx, my = sum(x) / len(x), sum(y) / len(y)
+        sxx = sum((a - mx) ** 2 for a in x)
+        if sxx > 0:
+            slope = sum((a - mx) * (b - my) for a, b in zip(x, y)) / sxx  # MB per simulated s
+            out['slope_mb_per_sim_h'] = round(slope * 3600.0, 3)
+            out['sim_s_fitted'] = [round(x[0], 1), round(x[-1], 1)]
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[1])
     ap.add_argument('--minutes', type=float, default=10.0, help='wall time of the run [min]')
@@ -167,6 +208,13 @@ def main() -> int:
     ap.add_argument('--sample-s', type=float, default=10.0, help='RSS sampling period [s]')
     ap.add_argument('--out', help='directory for the node logs (default: a temporary one)')
     ap.add_argument('--set', action='append', default=[], help='extra -p NAME:=VALUE')
+    ap.add_argument(
+        '--warmup-sim-s',
+        type=float,
+        default=60.0,
+        help='simulated seconds left out of the RSS slope (start-up) [s]',
+    )
+    ap.add_argument('--rss-out', help='write every RSS sample (wall s, simulated s, MB) as JSON')
     args = ap.parse_args()
 
     params = resolve(read_params_file(args.params_file))
@@ -207,12 +255,14 @@ def main() -> int:
         witness.spin_for(0.5)
         if time.monotonic() >= next_sample:
             next_sample += args.sample_s
+            now = round(time.monotonic() - t0, 1)
             for n in NODES:
-                rss[n].append(rss_mb(procs[n][0].pid))
+                rss[n].append((now, witness.last_stamp_s, rss_mb(procs[n][0].pid)))
             print(
-                f'  {time.monotonic() - t0:6.0f} s: samples seen {witness.samples}, commands '
-                f'{witness.commands}, max |i_q| {witness.max_abs_i_q:.2f} A, RSS '
-                + ' '.join(f'{n} {rss[n][-1]:.0f} MB' for n in NODES),
+                f'  {now:6.0f} s wall, {witness.last_stamp_s:7.1f} s simulated: samples seen '
+                f'{witness.samples}, commands {witness.commands}, max |i_q| '
+                f'{witness.max_abs_i_q:.2f} A, RSS '
+                + ' '.join(f'{n} {rss[n][-1][2]:.1f} MB' for n in NODES),
                 flush=True,
             )
     witness.spin_for(2.0)
@@ -248,14 +298,8 @@ def main() -> int:
             'commands_beyond_limit': witness.beyond_limit,
             'max_abs_i_q_a': round(witness.max_abs_i_q, 2),
         },
-        'rss_mb': {
-            n: {
-                'first': round(v[0], 1) if v else None,
-                'last': round(v[-1], 1) if v else None,
-                'max': round(max(v), 1) if v else None,
-            }
-            for n, v in rss.items()
-        },
+        'rss_mb': {n: rss_slope(v, args.warmup_sim_s) for n, v in rss.items()},
+        'simulated_s_reached': witness.last_stamp_s,
         'exit_codes': {n: procs[n][0].returncode for n in NODES},
     }
     tripped = plant.get('tripped')
@@ -267,6 +311,16 @@ def main() -> int:
         f"/{plant.get('controller_lag_samples_max')} samples",
         flush=True,
     )
+    for n in NODES:
+        r = result['rss_mb'][n]
+        print(
+            f"RSS {n}: start {r['start_mb']} MB, end {r['end_mb']} MB, slope "
+            f"{r['slope_mb_per_sim_h']} MB per simulated hour (after {args.warmup_sim_s:g} s)",
+            flush=True,
+        )
+    if args.rss_out:
+        with open(args.rss_out, 'w') as fh:
+            json.dump({'result': result, 'samples': rss}, fh)
     print(json.dumps(result))
     return 0
 

@@ -9,6 +9,7 @@ import random
 from conftest import CONFIG
 from nt_event_control.core.params import SHARED
 from nt_event_control.core.params import specs_for
+from nt_event_control.nodes.history import RECORD_ALL_ARGS
 import rclpy
 
 
@@ -35,7 +36,9 @@ def ros_args(overrides=None, params_file=PMSM_YAML):
     a node's section are overridden as ``-p node:name:=v``.
     """
     specs = specs_for('pmsm')
-    args = ['--ros-args', '--params-file', params_file]
+    # the tests read the plant's record and the controller's decisions: keep the whole (finite)
+    # run; test_memory_bounds.py checks the bounded default
+    args = ['--ros-args', '--params-file', params_file] + list(RECORD_ALL_ARGS)
     for name, value in (overrides or {}).items():
         section = specs[name].section if name in specs else SHARED
         if isinstance(value, list):

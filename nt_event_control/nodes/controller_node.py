@@ -34,6 +34,8 @@ from .controller_state import ControllerState
 from .controller_state import declare_every
 from .diagnostics import declare_period
 from .health import controller_diagnostics
+from .history import declare_record
+from .history import history
 from .inputs import check_max_gap
 from .inputs import FRESH
 from .inputs import Pairing
@@ -77,6 +79,7 @@ class ControllerNode(Node):
         # before declare_core_parameters, whose unknown-override warning would name them
         self.diagnostics_period_s = declare_period(self)
         state_every = declare_every(self)
+        self.record_samples = declare_record(self)
         self.params = p = declare_core_parameters(self, CONTROLLER)
         if p['controller_type'] != 'nonrecursive':
             raise StartupError(
@@ -133,7 +136,8 @@ class ControllerNode(Node):
         self._zero_est = [0.0] * self.n_est
         self._last_est = self._zero_est  # the last estimates decided with (hold_last_estimates)
         self.estimates_stale = False
-        self.decisions = []  # (k, u) at trigger instants
+        # (k, u) at trigger instants, bounded by record_samples (nodes/history.py)
+        self.decisions = history(self.record_samples)
         self.stale_samples = 0  # samples decided (or skipped) under estimate_loss_policy
         # for the node's life (they survive clock resets; trigger_count is per timeline)
         self.totals = dict.fromkeys(

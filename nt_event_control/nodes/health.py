@@ -247,8 +247,8 @@ def plant_diagnostics(node) -> DiagnosticsPublisher:
         ]
         if pl.tripped:
             values += [('trip time', pl.trip_time_s, 's'), ('trip i_q', pl.trip_i_q_a, 'A')]
-        if node.lag_samples:
-            values.append(('controller lag', node.lag_samples[-1], 'samples'))
+        if node.lag_last is not None:
+            values.append(('controller lag', node.lag_last, 'samples'))
         v = Verdict()
         if pl.tripped:
             v.add(

@@ -41,6 +41,7 @@ While the drive is off the measurement's applied u_q is 0 V (what the inverter a
 
 from __future__ import annotations
 
+from collections import deque
 import math
 import time
 
@@ -64,6 +65,9 @@ from .contract import TOPIC_ESTIMATES
 from .contract import TOPIC_MEASUREMENT
 from .diagnostics import declare_period
 from .health import plant_diagnostics
+from .history import declare_record
+from .history import history
+from .history import LAG_WINDOW
 from .parameters import declare_core_parameters
 from .parameters import StartupError
 from .runner import run_node
@@ -85,6 +89,7 @@ class PlantNode(Node):
         super().__init__('plant', **kwargs)
         # before declare_core_parameters, whose unknown-override warning would name it
         self.diagnostics_period_s = declare_period(self)
+        self.record_samples = declare_record(self)
         self.params = p = declare_core_parameters(self, PLANT)
         if p['time_mode'] not in ('lockstep', 'paced'):
             raise StartupError(
@@ -149,10 +154,16 @@ class PlantNode(Node):
         self.decided_k = -1
         self.decided_triggers = 0
         self.finished = False
-        self.record = {'speed': [], 'i_q': [], 'u_applied': [], 'load': []}
-        self.lag_samples = []  # paced: plant sample - controller's last decided sample
-        self.command_log = []  # (sample at which it is applied, u_q)
-        self.safe_log = []  # (sample from which 0 V applies, time.monotonic()) per loss
+        # bounded by record_samples (nodes/history.py): nothing by default, -1 the whole run
+        n = self.record_samples
+        self.record = {'speed': history(n), 'i_q': history(n), 'u_applied': history(n)}
+        self.record['load'] = history(n)
+        self.command_log = history(n)  # (sample at which it is applied, u_q)
+        self.safe_log = history(n)  # (sample from which 0 V applies, time.monotonic()) per loss
+        # paced: plant sample - controller's last decided sample, over the last LAG_WINDOW ticks
+        self.lag_recent = deque(maxlen=LAG_WINDOW)
+        self.lag_last = None
+        self.lag_max = None  # over the run
         self.commands_lost = 0  # reported by DDS (message_lost); should stay 0
         self._trip_logged = False
         self._started = False
@@ -255,15 +266,17 @@ class PlantNode(Node):
         """Integrate [t_k, t_{k+1}) with the command in force and publish sample k+1."""
         t = self.k / self.fs
         rec = self.record
-        rec['speed'].append(self.plant.speed)
-        rec['i_q'].append(self.plant.i_q)
+        speed, i_q = self.plant.speed, self.plant.i_q
         # the last interval is integrated too (not published), as the offline simulator does, so
         # the record and the clip and trip counts are the simulator's
         u_applied, tl = self.plant.advance(self.u_q, t)
         if self.plant.tripped and not self._trip_logged:
             self._log_trip()
-        rec['load'].append(tl)
-        rec['u_applied'].append(u_applied)
+        if self.record_samples:
+            rec['speed'].append(speed)
+            rec['i_q'].append(i_q)
+            rec['load'].append(tl)
+            rec['u_applied'].append(u_applied)
         if self.k + 1 >= self.n_samples:
             self.finished = True
             return
@@ -293,7 +306,10 @@ class PlantNode(Node):
         target = int((now - self._t0) * self.params['real_time_factor'] * self.fs)
         while self.k < target and not self.finished:
             self._advance()
-        self.lag_samples.append(self.k - self.decided_k)
+        lag = self.k - self.decided_k
+        self.lag_recent.append(lag)
+        self.lag_last = lag
+        self.lag_max = lag if self.lag_max is None else max(self.lag_max, lag)
 
     def _log_trip(self) -> None:
         self._trip_logged = True
@@ -322,10 +338,10 @@ class PlantNode(Node):
         if pl.tripped:
             out['trip_time_s'] = pl.trip_time_s
             out['trip_i_q_a'] = pl.trip_i_q_a
-        if self.lag_samples:
-            lags = sorted(self.lag_samples)
+        if self.lag_recent:  # the median of the last LAG_WINDOW ticks, the maximum of the run
+            lags = sorted(self.lag_recent)
             out['controller_lag_samples_median'] = lags[len(lags) // 2]
-            out['controller_lag_samples_max'] = lags[-1]
+            out['controller_lag_samples_max'] = self.lag_max
         return out
 
     def on_exit(self) -> int:

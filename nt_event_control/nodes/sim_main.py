@@ -34,6 +34,7 @@ from std_msgs.msg import Float64MultiArray
 from .contract import QOS_COMMAND
 from .contract import TOPIC_COMMAND
 from .contract import TOPIC_DECIDED
+from .history import RECORD_ALL_ARGS
 from .parameters import params_file_arguments
 from .parameters import StartupError
 from .runner import make_executor
@@ -209,6 +210,9 @@ def main(argv=None) -> int:
         if not ros_args:
             ros_args = ['--ros-args']
         ros_args += ['-p', f'duration_s:={args.duration!r}']
+    # the summary and the plots come from the plant's record and the controller's decisions:
+    # this finite, in-process run keeps all of them (a node from ros2 run keeps none)
+    ros_args = (ros_args or ['--ros-args']) + list(RECORD_ALL_ARGS)
     try:
         sim_args, note = params_file_arguments(['sim'] + ros_args, 'pmsm.yaml')
     except StartupError as err:
