@@ -54,6 +54,8 @@ from .parameters import parameter_values
 from .parameters import set_parameters_result
 from .parameters import StartupError
 from .runner import run_node
+from .speed_reference import declare_reference_parameters
+from .speed_reference import SpeedReferenceInput
 from .timeline import ScheduleClock
 from ..core.build import build_controller
 from ..core.build import build_law
@@ -80,6 +82,7 @@ class ControllerNode(Node):
         self.diagnostics_period_s = declare_period(self)
         state_every = declare_every(self)
         self.record_samples = declare_record(self)
+        ref_values = declare_reference_parameters(self)
         self.params = p = declare_core_parameters(self, CONTROLLER)
         if p['controller_type'] != 'nonrecursive':
             raise StartupError(
@@ -146,6 +149,22 @@ class ControllerNode(Node):
         self._saturated_before = 0  # saturation counts of timelines before this one
         self.received = {TOPIC_MEASUREMENT: 0, TOPIC_ESTIMATES: 0}  # messages, accepted or not
         self.schedule = ScheduleClock(self.fs)  # run time of the reference schedule
+        # the run-time speed reference (PMSM): topic ~/speed_reference, README "Run-time speed
+        # reference"; the schedule is in force until the first reference from the topic applies
+        self.speed_ref = None
+        if p['model'] == 'pmsm':
+            try:
+                self.speed_ref = SpeedReferenceInput(
+                    self,
+                    ref_values,
+                    self.joint,
+                    self.fs,
+                    self.pm.rated_speed_rpm,
+                    p['input_speed_limit_multiple'],
+                )
+            except ParameterError as err:
+                raise StartupError(str(err)) from None
+        self.w_ref = None  # the speed reference decided with on the last sample [rad/s]
         self.state = ControllerState(self, state_every) if state_every else None
         self.diagnostics = controller_diagnostics(self)
 
@@ -198,6 +217,8 @@ class ControllerNode(Node):
         self.pairing.clear()
         self.ctrl.reset()
         self.schedule.reset()
+        if self.speed_ref is not None:
+            self.speed_ref.reset()
         self._last_est = self._zero_est
         self.estimates_stale = False
         self.log_once(
@@ -240,6 +261,9 @@ class ControllerNode(Node):
         self.pairing.decided(k)  # drops pairs that can no longer complete
         t = self.schedule.time(k)
         exo = self.ref.exo(t)
+        if self.speed_ref is not None:
+            exo = (self.speed_ref.value(k, exo[0]),)
+        self.w_ref = exo[0]
         x = self.pm.state(speed, i_q, exo[0])
         dec = self.ctrl.step(t, x, self.ref.derivatives(t), est, exo)
         self.totals['samples'] += 1
@@ -309,10 +333,13 @@ class ControllerNode(Node):
             'received_estimates': self.received[TOPIC_ESTIMATES],
         }
         out.update(self.rejects.as_dict())
+        if self.speed_ref is not None:
+            out.update(self.speed_ref.counters())
         return out
 
     def on_exit(self) -> int:
         d = self.counters()
+        refs = '' if self.speed_ref is None else self.speed_ref.text() + ', '
         self.get_logger().info(
             f'controller summary: samples={self.last_k + 1}, triggers={self.trigger_count} '
             f"(this timeline), triggers_total={d['triggers_total']}, "
@@ -321,7 +348,7 @@ class ControllerNode(Node):
             f"saturated={d['saturated']}, saturated_total={d['saturated_total']}, "
             f"non_finite_candidates={d['non_finite_candidates']}, "
             f"stale_estimate_samples={self.stale_samples}, stale_episodes={d['stale_episodes']}, "
-            f'rejected: {self.rejects.text()}'
+            f'{refs}rejected: {self.rejects.text()}'
         )
         return 0
 

@@ -164,7 +164,7 @@ class ControllerState:
             saturated - last_s if last_s is not None and saturated >= last_s else saturated
         )
         self._last_triggers, self._last_saturated = triggers, saturated
-        w_ref = node.ref.exo(t)[0]
+        w_ref = node.w_ref if node.w_ref is not None else node.ref.exo(t)[0]  # as decided
         xstar = ctrl.last_xstar
         values = [
             rad_s_to_rpm(w_ref),

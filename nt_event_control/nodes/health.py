@@ -27,6 +27,7 @@ Keys carry their unit in brackets and values stay plain numbers (see :mod:`.diag
 
 from __future__ import annotations
 
+import math
 import time
 
 from .diagnostics import DiagnosticsPublisher
@@ -124,6 +125,7 @@ def controller_diagnostics(node) -> DiagnosticsPublisher:
 
     def report() -> Report:
         ctrl = node.ctrl
+        sref = node.speed_ref
         triggers = ctrl.trigger_count
         first, last = node.first_k, node.last_k
         samples = last - first + 1 if first is not None and last >= first else 0
@@ -135,6 +137,7 @@ def controller_diagnostics(node) -> DiagnosticsPublisher:
                 'non_finite': ctrl.non_finite_count,
                 'stale': node.stale_samples,
                 **{f'rejected {c}': n for c, n in node.rejects.counts.items()},
+                'references rejected': sref.rejects.total if sref is not None else 0,
             }
         )
         rate = None
@@ -155,6 +158,13 @@ def controller_diagnostics(node) -> DiagnosticsPublisher:
             ('estimate loss policy', node.params['estimate_loss_policy']),
             ('schedule on ROS time', node.schedule.on_ros_time),
         ] + reject_values(node.rejects.counts)
+        if sref is not None:  # the run-time speed reference (nodes/speed_reference.py)
+            w = node.w_ref
+            values += [
+                ('speed reference', None if w is None else w * 30.0 / math.pi, 'rpm'),
+                ('speed reference source', sref.source),
+                ('speed references pending', sref.ref.pending),
+            ] + [(f'reference rejected {c}', n) for c, n in sorted(sref.rejects.counts.items())]
         values += lifetime_values(node)
         if node.state is not None:
             values.append(('controller_state every', node.state.every, 'samples'))
@@ -166,6 +176,12 @@ def controller_diagnostics(node) -> DiagnosticsPublisher:
         rejected = rejected_in(d)
         if any(rejected.values()):
             v.add(Level.WARN, rejected_text(rejected))
+        if d['references rejected']:
+            v.add(
+                Level.WARN,
+                f"rejected {d['references rejected']} speed reference(s) in the last period "
+                '(the reference in force stays)',
+            )
         if node.estimates_stale:
             v.add(
                 Level.WARN,
