@@ -2,7 +2,7 @@
 # SPDX-License-Identifier: Apache-2.0
 
 """
-The speed reference changed three times through ``~/speed_reference`` while the loop runs.
+The speed reference changed three times through ``speed_reference`` while the loop runs.
 
     python bench/reference_topic.py [--rtf 0.02] [--out docs/figures/speed_reference_topic.png]
 
@@ -71,9 +71,7 @@ def run(mode: str, rtf: float) -> dict:
         observer = ObserverNode(context=ctx)
         controller = ControllerNode(context=ctx)
         source = rclpy.create_node('reference_source', context=ctx)
-        pub = source.create_publisher(
-            JointState, '/controller/speed_reference', QOS_SPEED_REFERENCE
-        )
+        pub = source.create_publisher(JointState, '/speed_reference', QOS_SPEED_REFERENCE)
         counter_node = rclpy.create_node('command_counter', context=ctx)
         counter = CommandCounter(counter_node)
         in_force = {}  # the reference the controller decided each sample with [rad/s]
@@ -182,7 +180,7 @@ def figure(runs: list, path: str) -> None:
         t = [k / FS for k in range(len(r['speed_rpm']))]
         ref = r['reference_rpm']  # NaN on samples the controller did not decide (paced lag)
         ax.plot(t, r['speed_rpm'], lw=0.6, label='speed (plant)')
-        ax.plot(t, ref, 'k--', lw=1.0, label='reference decided with (~/speed_reference)')
+        ax.plot(t, ref, 'k--', lw=1.0, label='reference decided with (speed_reference)')
         for tc, _ in BAD:
             ax.axvline(tc, color='r', lw=0.6, ls=':')
         title = (

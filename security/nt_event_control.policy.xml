@@ -18,9 +18,8 @@
   disturbance_estimates.  Every other node only subscribes.  Topic names are relative, as the
   nodes create them: for a namespaced loop (namespace:=motor1) set ns="/motor1" on each profile.
 
-  Entries marked PROVISIONAL are topics that open issues add (their names may still change
-  there; test/test_security.py does not require a running node to create them):
-    speed_reference     the speed reference input of the controller (std_msgs/Float64, rpm)
+  The controller subscribes to speed_reference, its run-time speed reference (sensor_msgs/JointState,
+  velocity[0] in rad/s, README "Run-time speed reference"); the operator may publish it.
   Every node publishes its status on /diagnostics (diagnostic_msgs/DiagnosticArray); the
   controller publishes ~/controller_state (sensor_msgs/JointState, README "Controller state").
   Each node also has the standard node interfaces: it publishes rosout and /parameter_events
@@ -101,7 +100,7 @@
             <topic>joint_states</topic>
             <topic>disturbance_estimates</topic>
             <topic>/clock</topic>
-            <topic>speed_reference</topic> <!-- PROVISIONAL -->
+            <topic>speed_reference</topic>
           </topics>
           <topics publish="ALLOW">
             <topic>/parameter_events</topic>
@@ -204,7 +203,7 @@
           <topics subscribe="ALLOW">
             <topic>joint_states</topic>
             <topic>disturbance_estimates</topic>
-            <topic>speed_reference</topic> <!-- PROVISIONAL -->
+            <topic>speed_reference</topic>
           </topics>
           <topics publish="ALLOW">
             <topic>/parameter_events</topic>
@@ -306,7 +305,7 @@
       <profiles>
         <profile ns="/" node="operator">
           <topics publish="ALLOW">
-            <topic>speed_reference</topic> <!-- PROVISIONAL -->
+            <topic>speed_reference</topic>
             <topic>rosout</topic>
           </topics>
           <topics subscribe="ALLOW">

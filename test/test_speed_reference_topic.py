@@ -2,7 +2,7 @@
 # SPDX-License-Identifier: Apache-2.0
 
 """
-The controller's run-time speed reference (``~/speed_reference``), in lockstep, in this process.
+The controller's run-time speed reference (``speed_reference``), in lockstep, in this process.
 
 A publisher node sends references while the loop runs, each stamped with the sample it applies
 from, plus bad ones between them.  The reference the controller decides with is taken on every
@@ -34,7 +34,7 @@ SCENARIO = {
     'reference_times_s': [0.0, 0.1],  # a schedule step at 0.1 s: the topic wins by then
     'reference_speed_rpm': [500.0, 3000.0],
 }
-TOPIC = '/controller/speed_reference'
+TOPIC = '/speed_reference'
 # (plant sample at which it is published, apply-from sample, rpm); all while the loop runs
 GOOD = [(100, 400, 1000.0), (700, 1200, 1500.0), (1500, 2000, 800.0)]
 # (plant sample at which it is published, message fields, cause)

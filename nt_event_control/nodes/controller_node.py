@@ -149,7 +149,7 @@ class ControllerNode(Node):
         self._saturated_before = 0  # saturation counts of timelines before this one
         self.received = {TOPIC_MEASUREMENT: 0, TOPIC_ESTIMATES: 0}  # messages, accepted or not
         self.schedule = ScheduleClock(self.fs)  # run time of the reference schedule
-        # the run-time speed reference (PMSM): topic ~/speed_reference, README "Run-time speed
+        # the run-time speed reference (PMSM): topic speed_reference, README "Run-time speed
         # reference"; the schedule is in force until the first reference from the topic applies
         self.speed_ref = None
         if p['model'] == 'pmsm':

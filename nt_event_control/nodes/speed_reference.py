@@ -2,7 +2,7 @@
 # SPDX-License-Identifier: Apache-2.0
 
 """
-The controller's run-time speed reference: topic ``~/speed_reference``.
+The controller's run-time speed reference: topic ``speed_reference``.
 
 README, "Run-time speed reference", specifies it.
 
@@ -44,7 +44,7 @@ from ..core.reference import rpm_to_rad_s
 from ..core.runtime_reference import RuntimeReference
 
 
-TOPIC_SPEED_REFERENCE = '~/speed_reference'
+TOPIC_SPEED_REFERENCE = 'speed_reference'
 # reliable (what ros2 topic pub offers by default), volatile: an old reference is not replayed
 QOS_SPEED_REFERENCE = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
@@ -109,7 +109,7 @@ def check_reference_parameters(values, rated_speed_rpm: float, speed_multiple: f
 
 
 class SpeedReferenceInput:
-    """Subscribes to ``~/speed_reference`` for a controller node and says what is in force."""
+    """Subscribes to ``speed_reference`` for a controller node and says what is in force."""
 
     def __init__(self, node, values, joint: str, fs: float, rated_speed_rpm: float, multiple):
         limit, rate = check_reference_parameters(values, rated_speed_rpm, multiple)
