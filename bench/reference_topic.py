@@ -164,7 +164,8 @@ def settled(r: dict) -> list:
     out = []
     ends = [t for t, _ in CHANGES[1:]] + [DURATION_S]
     for (t, rpm), end in zip(CHANGES, ends):
-        seg = r['speed_rpm'][int(round((end - 0.05) * FS)) : int(round(end * FS))]
+        lo, hi = int(round((end - 0.05) * FS)), int(round(end * FS))
+        seg = r['speed_rpm'][lo:hi]
         out.append(round(sum(abs(v - rpm) for v in seg) / len(seg), 2))
     return out
 

@@ -35,7 +35,8 @@ def run(record):
     else:
         args = ros_args(SCENARIO)
         i = args.index(f'plant:{RECORD_PARAMETER}:=-1')  # drop the tests' whole-run setting
-        del args[i - 1 : i + 3]
+        start, end = i - 1, i + 3  # the two '-p', value pairs
+        del args[start:end]
     ctx = rclpy.Context()
     rclpy.init(args=['test'] + (ros_args(SCENARIO) + extra if extra else args), context=ctx)
     try:
