@@ -226,15 +226,26 @@ def test_observer_rejects_bad_measurements_and_publishes_nothing_for_them():
         assert rig.spin_until(lambda: len(rig.estimates) == 3)
         rig.send(3, with_estimates=False, u_q=math.nan)
         rig.send(3, with_estimates=False, names=('motor',))
-        rig.send(2, with_estimates=False)
-        assert rig.spin_until(lambda: rig.obs.rejects.total == 3)
+        rig.send(1, with_estimates=False)
+        rig.send(2, with_estimates=False, speed=800.0)  # the last stamp with other values
+        assert rig.spin_until(lambda: rig.obs.rejects.total == 4)
         rig.settle(0.1)
         assert len(rig.estimates) == 3
         assert rig.obs.rejects.counts == {
             'non_finite': 1,
             'bad_layout': 1,
-            'duplicate_or_out_of_order': 1,
+            'duplicate_or_out_of_order': 2,
         }
+        # the last measurement again, unchanged: a re-offer; its estimates again, not a step
+        steps = rig.obs.steps
+        rig.send(2, with_estimates=False)
+        assert rig.spin_until(lambda: len(rig.estimates) == 4)
+        rig.settle(0.1)
+        assert len(rig.estimates) == 4 and rig.obs.reoffers == 1 and rig.obs.steps == steps
+        assert rig.estimates[3].header.stamp == rig.estimates[2].header.stamp
+        assert list(rig.estimates[3].position) == list(rig.estimates[2].position)
+        assert rig.obs.rejects.total == 4
+        rig.estimates.pop()
         rig.send(3, with_estimates=False)
         assert rig.spin_until(lambda: len(rig.estimates) == 4)
         assert all(math.isfinite(v) for v in rig.estimates[-1].position)

@@ -33,6 +33,7 @@ QOS = QoSProfile(
     durability=DurabilityPolicy.VOLATILE,
 )
 FS = 20000.0
+REOFFER_S = 0.1  # README, lockstep handshake: an undecided sample is offered again this often
 
 
 class StandInMotor(Node):
@@ -40,7 +41,9 @@ class StandInMotor(Node):
     A PMSM with 10 % more inertia and 5 % more resistance than the controller's model.
 
     It is integrated by forward Euler with 20 substeps; speaks joint_states / u_q_command /
-    lockstep/decided as the README says.
+    lockstep/decided as the README says, start-up handshake included: sample 0 once two
+    subscribers match joint_states, and an undecided sample published again, unchanged, every
+    0.1 s.
     """
 
     def __init__(self, context, n_samples, speed0_rad_s):
@@ -62,7 +65,11 @@ class StandInMotor(Node):
         self.pub = self.create_publisher(JointState, 'joint_states', QOS)
         self.create_subscription(Float64MultiArray, 'u_q_command', self._on_cmd, QOS)
         self.create_subscription(UInt64MultiArray, 'lockstep/decided', self._on_decided, QOS)
+        self.reoffers = 0
+        self._offered = None  # the sample published at the previous re-offer tick
+        self._msg = None
         self.create_timer(0.01, self._start)
+        self.create_timer(REOFFER_S, self._reoffer)
 
     def _start(self):
         if (
@@ -82,7 +89,14 @@ class StandInMotor(Node):
         msg.velocity = [self.w, math.nan]
         msg.effort = [self.iq, self.u_applied]
         self.speeds.append(self.w)
+        self._msg = msg
         self.pub.publish(msg)
+
+    def _reoffer(self):
+        if self.started and not self.finished and self._offered == self.k:
+            self.reoffers += 1
+            self.pub.publish(self._msg)  # the same stamp and values
+        self._offered = self.k
 
     def _on_cmd(self, msg):
         self.received += 1

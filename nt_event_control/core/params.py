@@ -413,6 +413,16 @@ _NODES = [
         2,
         'start once this many subscribers listen to joint_states (observer + controller)',
     ),
+    ParamSpec(
+        'lockstep_reoffer_s',
+        PLANT,
+        FLOAT,
+        0.1,
+        'lockstep: publish a sample again (same stamp, same content) when it is still '
+        'undecided this long after it was offered, so that a message lost at start-up (an '
+        'endpoint not yet matched) cannot stall the loop',
+        's',
+    ),
 ]
 
 # The SimpleFOC hardware bridge (nodes/bridge_node.py; the rules are checked in simplefoc/).

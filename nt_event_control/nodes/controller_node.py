@@ -10,6 +10,14 @@ offline simulator's very code) and, **only when the trigger fires**, publishes
 ``u_q_command``.  After every decision it publishes ``lockstep/decided``
 ``[k, triggers]`` (the plant's lockstep handshake; never the actuation topic).
 
+The start-up handshake (README, "Lockstep handshake"): a measurement is taken only while a
+subscriber is matched on ``u_q_command`` (a command is never sent into an unmatched writer,
+where DDS would drop it and a lockstep plant would wait for it forever); the others are
+dropped and counted (``no_command_subscriber``), as if the controller were not there yet.  A
+measurement that repeats the last accepted one exactly is a **re-offer**: if that sample is
+decided, its ``lockstep/decided`` is published again (never a command: each sample is decided
+once); if it waits for its estimates, nothing happens (the observer re-sends them).
+
 m, m_bar, epsilon, L, K and P can be changed live through the parameter
 services; a new value is checked by building the new law first, and applies
 from the next sample.
@@ -27,6 +35,7 @@ from .contract import create_command_publisher
 from .contract import QOS_DECIDED
 from .contract import QOS_ESTIMATES
 from .contract import QOS_MEASUREMENT
+from .contract import TOPIC_COMMAND
 from .contract import TOPIC_DECIDED
 from .contract import TOPIC_ESTIMATES
 from .contract import TOPIC_MEASUREMENT
@@ -141,6 +150,9 @@ class ControllerNode(Node):
         )
         self._saturated_before = 0  # saturation counts of timelines before this one
         self.received = {TOPIC_MEASUREMENT: 0, TOPIC_ESTIMATES: 0}  # messages, accepted or not
+        self.no_command_subscriber = 0  # measurements dropped: nobody matched on u_q_command
+        self.reoffers = 0  # exact repeats of the last accepted measurement
+        self._last_in = None  # (k, speed, i_q) of the last accepted measurement
         self.schedule = ScheduleClock(self.fs)  # run time of the reference schedule
         self.state = ControllerState(self, state_every) if state_every else None
         self.diagnostics = controller_diagnostics(self)
@@ -161,10 +173,17 @@ class ControllerNode(Node):
         try:
             k = parse_sample(msg.header.stamp, self.fs)
             speed, i_q, _ = parse_measurement(msg, self.joint, self.limits)
+            if (k, speed, i_q) == self._last_in:
+                self._on_reoffer(k)
+                return
+            if self.pub_cmd.get_subscription_count() < 1:
+                self._no_command_subscriber(k)
+                return
             verdict, _ = self.clock.admit(k)
         except Reject as err:
             self.rejects(err, TOPIC_MEASUREMENT)
             return
+        self._last_in = (k, speed, i_q)
         if verdict == START and self.clock.starts > 1:
             self._clock_reset(k)
         elif verdict == RESYNC:  # the timeline goes on from k: what waits for others is void
@@ -175,6 +194,21 @@ class ControllerNode(Node):
             self._decide(k, speed, i_q, est)
         elif action == STALE:
             self._decide_without_estimates(k, speed, i_q)
+
+    def _on_reoffer(self, k: int) -> None:
+        """Sample k offered again: say again that it is decided (once decided, never twice)."""
+        self.reoffers += 1
+        if k == self.last_k:
+            self._publish_decided(k)
+
+    def _no_command_subscriber(self, k: int) -> None:
+        self.no_command_subscriber += 1
+        self.log_once(
+            'warning',
+            'no_command_subscriber',
+            f'sample {k} not taken: no subscriber matched on {TOPIC_COMMAND} yet (a command '
+            f'now would be lost); waiting for the plant or bridge',
+        )
 
     def _on_estimates(self, msg: JointState) -> None:
         self.received[TOPIC_ESTIMATES] += 1
@@ -303,6 +337,9 @@ class ControllerNode(Node):
             'estimates_stale': self.estimates_stale,
             'received_joint_states': self.received[TOPIC_MEASUREMENT],
             'received_estimates': self.received[TOPIC_ESTIMATES],
+            'no_command_subscriber': self.no_command_subscriber,
+            'reoffers': self.reoffers,
+            'repeated_estimates': self.pairing.repeats,
         }
         out.update(self.rejects.as_dict())
         return out

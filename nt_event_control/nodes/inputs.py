@@ -257,7 +257,10 @@ class Pairing:
     * estimates of a sample not yet measured are kept if they are at most ``ahead`` samples
       ahead of the measurement clock (else ``ahead_of_sample_clock``; and before the first
       measurement only while the store has room), in a store of at most ``cap`` entries;
-      estimates of a decided sample only say that the observer is alive (``last_est_k``).
+      estimates of a decided sample only say that the observer is alive (``last_est_k``);
+    * estimates equal to those already held or paired for the same sample are a **repeat** (the
+      observer answering a re-offer, README "Lockstep handshake"): ignored and counted in
+      ``repeats``, never rejected, never a second decision.
 
     An estimates message, whatever its stamp, can therefore neither reset the controller nor
     make it ignore the observer's next estimates.
@@ -267,6 +270,7 @@ class Pairing:
         self.timeout = int(timeout)
         self.ahead = int(ahead)
         self.cap = self.ahead + self.timeout + int(max_gap) + 2
+        self.repeats = 0  # estimates that repeated ones already held or paired (for the life)
         self.clear()
 
     def clear(self) -> None:
@@ -277,6 +281,7 @@ class Pairing:
         self.first_k = None
         self.last_k = -1  # last decided sample
         self.last_est_k = None  # newest estimates not ahead of the measurement clock
+        self._paired = None  # (k, estimates) of the last pair completed
 
     def resync(self) -> None:
         """Start over after a resync of the clock, keeping estimates that may still pair."""
@@ -293,6 +298,7 @@ class Pairing:
         est = self.est.pop(k, None)
         if est is not None:
             self.last_est_k = k
+            self._paired = (k, est)
             return FRESH, est
         newest = self.last_est_k if self.last_est_k is not None else self.first_k
         if k - newest > self.timeout:
@@ -302,11 +308,16 @@ class Pairing:
 
     def estimates(self, k: int, est):
         """Take the estimates of sample k: return the measurement they complete (or None)."""
+        if (k, est) == self._paired or (k in self.est and self.est[k] == est):
+            self.repeats += 1
+            return None
         if k <= self.last_k or (self.meas_last is not None and k <= self.meas_last):
             value = self.meas.pop(k, None)
             if value is None and self.last_est_k is not None and k <= self.last_est_k:
                 raise Reject(OUT_OF_ORDER, f'estimates of sample {k} not after {self.last_est_k}')
             self.last_est_k = k if self.last_est_k is None else max(self.last_est_k, k)
+            if value is not None:
+                self._paired = (k, est)
             return value
         if self.meas_last is not None and k - self.meas_last > self.ahead:
             raise Reject(

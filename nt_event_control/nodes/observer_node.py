@@ -9,6 +9,10 @@ On the measurement of sample k (which carries the u_q applied over
 from k-1 to k and publishes the estimates stamped t_k.  For the PMSM it runs in
 the reference-free frame (omega_ref = 0, see ``core/pmsm.py``), so it needs no
 reference and no jump handling.
+
+A measurement that repeats the last accepted one exactly (same stamp, same values: a lockstep
+plant offering an undecided sample again, README "Lockstep handshake") is a **re-offer**: the
+estimates of that sample are published again, unchanged, and the bank is not stepped.
 """
 
 from __future__ import annotations
@@ -85,6 +89,8 @@ class ObserverNode(Node):
         self.steps = 0  # observer steps (bounded per message: <= max_gap_samples)
         self.max_steps_per_message = 0
         self.received = 0  # joint_states messages, accepted or not
+        self.reoffers = 0  # exact repeats of the last accepted measurement: estimates sent again
+        self._last_in = None  # (k, speed, i_q, u_applied) of the last accepted measurement
         self.diagnostics = observer_diagnostics(self)
 
     def _on_measurement(self, msg: JointState) -> None:
@@ -92,10 +98,15 @@ class ObserverNode(Node):
         try:
             k = parse_sample(msg.header.stamp, self.fs)
             speed, i_q, u_applied = parse_measurement(msg, self.joint, self.limits)
+            if (k, speed, i_q, u_applied) == self._last_in:  # a re-offer: estimates again
+                self.reoffers += 1
+                self.pub.publish(self._out)
+                return
             verdict, gap = self.clock.admit(k)
         except Reject as err:
             self.rejects(err, TOPIC_MEASUREMENT)
             return
+        self._last_in = (k, speed, i_q, u_applied)
         x0 = self.pm.state(speed, i_q, 0.0)
         if verdict == NEXT:
             self.missed_samples += gap - 1
@@ -144,6 +155,7 @@ class ObserverNode(Node):
             'observer_steps_max_per_message': self.max_steps_per_message,
             'timeline_restarts': max(0, self.clock.starts - 1),
             'resyncs': self.clock.resyncs,
+            'reoffers': self.reoffers,
             'last_sample': -1 if self.clock.last is None else self.clock.last,
         }
         out.update(self.rejects.as_dict())

@@ -9,7 +9,10 @@ Publishes one ``joint_states`` message per sample and ``/clock``; applies each
 
 * ``lockstep``: advance sample k -> k+1 only after ``lockstep/decided`` says the
   controller has decided on sample k *and* all the commands it counted have
-  arrived, so a run is deterministic and equals the offline simulator;
+  arrived, so a run is deterministic and equals the offline simulator; a sample
+  still undecided ``lockstep_reoffer_s`` after it was offered is published again,
+  unchanged (the start-up handshake of the topic contract: a message lost to an
+  endpoint that had not matched yet cannot stall the loop);
 * ``paced``: advance at ``real_time_factor`` simulated seconds per wall second
   whatever the controller does; the controller's lag (samples between the
   plant's clock and the controller's latest decision) is measured and reported.
@@ -44,6 +47,8 @@ from __future__ import annotations
 import math
 import time
 
+from rclpy.clock import Clock as RosClock
+from rclpy.clock import ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -103,6 +108,9 @@ class PlantNode(Node):
             raise StartupError(
                 f"parameter 'clock_every_samples': must be >= 1, got {p['clock_every_samples']}"
             )
+        reoffer = p['lockstep_reoffer_s']
+        if not (math.isfinite(reoffer) and reoffer > 0):
+            raise StartupError(f"parameter 'lockstep_reoffer_s': must be > 0 s, got {reoffer}")
         if not p['duration_s'] > 0:
             raise StartupError(f"parameter 'duration_s': must be > 0, got {p['duration_s']}")
         lease = p['command_lease_s']
@@ -154,6 +162,8 @@ class PlantNode(Node):
         self.command_log = []  # (sample at which it is applied, u_q)
         self.safe_log = []  # (sample from which 0 V applies, time.monotonic()) per loss
         self.commands_lost = 0  # reported by DDS (message_lost); should stay 0
+        self.reoffers = 0  # lockstep: samples published again (the start-up handshake)
+        self._reoffer_k = None  # the sample offered at the previous re-offer tick
         self._trip_logged = False
         self._started = False
         self._t0 = None
@@ -180,6 +190,13 @@ class PlantNode(Node):
         self._start_timer.cancel()
         if self.lockstep:
             self._publish_measurement()
+            # wall time, steady: a sample the loop has not decided is offered again (README,
+            # "Lockstep handshake"); after one to two periods without progress
+            self.create_timer(
+                self.params['lockstep_reoffer_s'],
+                self._on_reoffer_tick,
+                clock=RosClock(clock_type=ClockType.STEADY_TIME),
+            )
         else:
             self.create_timer(0.001, self._on_paced_tick)
 
@@ -271,6 +288,20 @@ class PlantNode(Node):
         self.k += 1
         self._publish_measurement()
 
+    def _on_reoffer_tick(self) -> None:
+        if self.finished:
+            return
+        if self._reoffer_k == self.k:  # no progress for a whole period: offer sample k again
+            self.reoffers += 1
+            self.pub_meas.publish(self._msg)  # unchanged since it was published: same content
+            if self.reoffers == 1:
+                self.get_logger().info(
+                    f'lockstep: sample {self.k} still undecided after '
+                    f"{self.params['lockstep_reoffer_s']} s; offered again (and every "
+                    f'period until it is decided)'
+                )
+        self._reoffer_k = self.k
+
     def _publish_measurement(self) -> None:
         speed, i_q = self.plant.measure()
         msg = self._msg
@@ -318,6 +349,7 @@ class PlantNode(Node):
             'overcurrent_trips': int(pl.tripped),
             'controller_lost': self.controller_lost,
             'commands_lost': self.commands_lost,
+            'reoffers': self.reoffers,
         }
         if pl.tripped:
             out['trip_time_s'] = pl.trip_time_s

@@ -1,0 +1,137 @@
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
+
+"""
+Start-ups of the lockstep loop, one after another, for the start-up stress test.
+
+Every node of a start-up has its own rclpy Context, i.e. its own DDS participant, so the nodes
+discover each other as separate processes do (within one participant Fast DDS matches endpoints
+at once, and no start-up race could show).  Each start-up runs in its own namespace, so that it
+never matches the endpoints of the one before.
+
+Run as a script, this module is a plant process that serves many start-ups (one new participant
+each) on commands read from stdin: ``start NS KIND`` -> ``done NS K COMMANDS TRIGGERS``.
+"""
+
+import math
+import os
+import sys
+import time
+
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+if HERE not in sys.path:
+    sys.path.insert(0, HERE)
+
+from nt_event_control.nodes.controller_node import ControllerNode  # noqa: E402
+from nt_event_control.nodes.observer_node import ObserverNode  # noqa: E402
+from nt_event_control.nodes.plant_node import PlantNode  # noqa: E402
+import rclpy  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from ros_helpers import ros_args  # noqa: E402
+
+
+FS = 20000.0
+LAST_SAMPLE = 100  # a start-up succeeds when sample 100 is decided
+# 101 samples: the project plant finishes when sample 100 is decided
+LOOP = {'duration_s': LAST_SAMPLE / FS}
+GUARD_S = 60.0  # a hang guard only: a start-up that got going takes well under a second
+
+
+def node_args(ns):
+    """Return the rclpy arguments of a loop node in namespace ``ns``."""
+    return ['startup'] + ros_args(LOOP) + ['-r', f'__ns:={ns}']
+
+
+def make_plant(kind, ctx):
+    """Return the plant of a start-up: the project's (``project``) or the README-only one."""
+    if kind == 'project':
+        return PlantNode(context=ctx)
+    from test_ros_plant_swap import StandInMotor
+
+    return StandInMotor(ctx, n_samples=LAST_SAMPLE + 1, speed0_rad_s=500 * math.pi / 30)
+
+
+def plant_reached(plant) -> int:
+    """Return the last sample the plant saw decided (LAST_SAMPLE once it finished)."""
+    if plant.finished:
+        return LAST_SAMPLE
+    return plant.k - 1 if plant.k else -1
+
+
+def plant_commands(plant) -> tuple:
+    """Return (commands received, triggers the controller reported) of either plant."""
+    if isinstance(plant, PlantNode):
+        return plant.commands_received, plant.decided_triggers
+    return plant.received, plant.decided[1]
+
+
+class Startup:
+    """
+    One start-up in namespace ``ns``: contexts and nodes made in ``order``, ``delay_s`` apart.
+
+    ``order`` lists the roles made here (``plant``, ``observer``, ``controller``); a plant in
+    another process is not among them.
+    """
+
+    def __init__(self, ns, order, plant_kind='project', delay_s=0.0):
+        self.ns = ns
+        self.contexts, self.nodes = [], {}
+        self.ex = None
+        for role in order:
+            ctx = rclpy.Context()
+            rclpy.init(args=node_args(ns), context=ctx)
+            self.contexts.append(ctx)
+            if self.ex is None:
+                self.ex = SingleThreadedExecutor(context=ctx)
+            if role == 'plant':
+                node = make_plant(plant_kind, ctx)
+            elif role == 'observer':
+                node = ObserverNode(context=ctx)
+            else:
+                node = ControllerNode(context=ctx)
+            self.nodes[role] = node
+            self.ex.add_node(node)
+            self.spin_for(delay_s)
+
+    def spin_for(self, seconds):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.ex.spin_once(timeout_sec=0.005)
+
+    def spin_until(self, cond, guard_s=GUARD_S):
+        end = time.monotonic() + guard_s
+        while not cond() and time.monotonic() < end:
+            self.ex.spin_once(timeout_sec=0.01)
+        return cond()
+
+    def close(self):
+        self.ex.shutdown()
+        for node in self.nodes.values():
+            node.destroy_node()
+        for ctx in self.contexts:
+            rclpy.shutdown(context=ctx)
+
+
+def child_main() -> int:
+    """Serve start-ups as the plant process: one new participant per ``start NS KIND`` line."""
+    print('ready', flush=True)
+    for line in sys.stdin:
+        words = line.split()
+        if not words or words[0] != 'start':
+            break
+        ns, kind, guard_s = words[1], words[2], float(words[3])
+        s = Startup(ns, ['plant'], kind)
+        plant = s.nodes['plant']
+        s.spin_until(lambda: plant.finished, guard_s)
+        received, triggers = plant_commands(plant)
+        # the last decision's commands may still be in flight when the plant finishes
+        s.spin_until(lambda: plant_commands(plant)[0] >= plant_commands(plant)[1], 5.0)
+        received, triggers = plant_commands(plant)
+        print(f'done {ns} {plant_reached(plant)} {received} {triggers}', flush=True)
+        s.close()
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(child_main())

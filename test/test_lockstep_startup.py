@@ -1,0 +1,306 @@
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
+
+"""
+The lockstep start-up cannot deadlock (issue 9, item 3; README, "Lockstep handshake").
+
+Before the handshake was complete, a plant written from the README alone stalled at sample 0 in
+6 of 46 start-ups: it cannot see whether the observer's estimates writer has matched the
+controller's reader, and an estimate of sample 0 written before that match is dropped by DDS
+(volatile), so the controller waited for it forever.  Now a lockstep plant offers an undecided
+sample again; the observer answers a re-offer with the estimates it already computed (no second
+step), the controller decides each sample once and only says again that it decided, and it takes
+no measurement while nobody is matched on ``u_q_command`` (a command sent then would be lost).
+
+The stress test starts and stops the loop many times, every node with its own DDS participant,
+the plant in this process or in another one, and asserts what happened in each start-up: sample
+100 reached, commands received = triggers, no input rejected.  Waits are hang guards only.
+"""
+
+import itertools
+import os
+import select
+import subprocess
+import sys
+import time
+
+from conftest import load
+from nt_event_control.core.simulator import simulate
+from nt_event_control.nodes.contract import QOS_COMMAND
+from nt_event_control.nodes.contract import QOS_DECIDED
+from nt_event_control.nodes.contract import QOS_ESTIMATES
+from nt_event_control.nodes.contract import QOS_MEASUREMENT
+from nt_event_control.nodes.controller_node import ControllerNode
+from nt_event_control.nodes.inputs import Pairing
+from nt_event_control.nodes.runner import make_executor
+import numpy as np
+import rclpy
+from ros_helpers import RosContext
+from sensor_msgs.msg import JointState
+from startup_helpers import GUARD_S
+from startup_helpers import LAST_SAMPLE
+from startup_helpers import LOOP
+from startup_helpers import node_args
+from startup_helpers import plant_commands
+from startup_helpers import plant_reached
+from startup_helpers import Startup
+from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import UInt64MultiArray
+from test_faults_data import Rig
+
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+IN_PROCESS = 40  # start-ups with all three nodes here (three participants)
+PLANT_PROCESS = 12  # start-ups with the plant in one other process (a new participant each)
+MODULE_PROCESS = 2  # start-ups with the plant as `python -m nt_event_control.nodes.plant_node`
+ORDERS = list(itertools.permutations(['plant', 'observer', 'controller']))
+
+
+def _check_loop(s, plant):
+    """Return what one start-up did; every value is asserted by the caller."""
+    obs, ctrl = s.nodes['observer'], s.nodes['controller']
+    received, triggers = plant_commands(plant) if plant is not None else (None, None)
+    return {
+        'reached': plant_reached(plant) if plant is not None else None,
+        'controller_last': ctrl.last_k,
+        'received': received,
+        'triggers': triggers,
+        'controller_triggers': ctrl.trigger_count,
+        'rejected': obs.rejects.total + ctrl.rejects.total,
+        'plant_reoffers': getattr(plant, 'reoffers', 0),
+        'observer_reoffers': obs.reoffers,
+        'controller_reoffers': ctrl.reoffers,
+        'no_command_subscriber': ctrl.no_command_subscriber,
+    }
+
+
+def _in_process(i, offline):
+    kind = ('project', 'readme')[i % 2]
+    order = ORDERS[(i // 2) % len(ORDERS)]
+    s = Startup(f'/startup_{os.getpid()}_{i}', order, kind, delay_s=(0.0, 0.05)[(i // 12) % 2])
+    try:
+        plant = s.nodes['plant']
+        s.spin_until(lambda: plant.finished)
+        # the last decision's commands may be in flight when the plant finishes
+        s.spin_until(lambda: plant_commands(plant)[0] >= plant_commands(plant)[1], 10.0)
+        out = _check_loop(s, plant)
+        out['where'] = f'in process, {kind} plant, made {"/".join(order)}'
+        if kind == 'project':  # equals the offline simulator, re-offered or not
+            fired = [k for k, _ in s.nodes['controller'].decisions]
+            out['equals_offline'] = fired == list(np.nonzero(offline.fired)[0]) and np.array_equal(
+                plant.record['u_applied'], offline.signals['u_q_applied_v']
+            )
+        return out
+    finally:
+        s.close()
+
+
+def _plant_process(child, i):
+    kind = ('project', 'readme')[i % 2]
+    ns = f'/startup_{os.getpid()}_p{i}'
+    child.stdin.write(f'start {ns} {kind} {GUARD_S}\n')
+    child.stdin.flush()
+    s = Startup(ns, [('observer', 'controller'), ('controller', 'observer')][(i // 2) % 2])
+    try:
+        line = ''
+        end = time.monotonic() + GUARD_S + 30.0
+        while not line and time.monotonic() < end and child.poll() is None:
+            s.ex.spin_once(timeout_sec=0.01)
+            if select.select([child.stdout], [], [], 0)[0]:
+                line = child.stdout.readline().strip()
+        out = _check_loop(s, None)
+        words = line.split()
+        assert words[:2] == ['done', ns], f'plant process: {line!r}'
+        out.update(reached=int(words[2]), received=int(words[3]), triggers=int(words[4]))
+        out['where'] = f'plant process, {kind} plant'
+        return out
+    finally:
+        s.close()
+
+
+def _module_process(i, log_path):
+    ns = f'/startup_{os.getpid()}_m{i}'
+    with open(log_path, 'w') as log:
+        proc = subprocess.Popen(
+            [sys.executable, '-m', 'nt_event_control.nodes.plant_node'] + node_args(ns)[1:],
+            stdout=log,
+            stderr=subprocess.STDOUT,
+        )
+        s = Startup(ns, [('observer', 'controller'), ('controller', 'observer')][i % 2])
+        try:
+            end = time.monotonic() + GUARD_S + 30.0
+            while proc.poll() is None and time.monotonic() < end:
+                s.ex.spin_once(timeout_sec=0.01)
+            out = _check_loop(s, None)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+            proc.wait()
+            s.close()
+    text = open(log_path).read()
+    summary = [line for line in text.splitlines() if 'plant summary:' in line]
+    assert proc.returncode == 0 and summary, text[-2000:]
+    fields = dict(f.split('=', 1) for f in summary[0].split('plant summary: ')[1].split(', '))
+    out.update(
+        reached=int(fields['samples']) - 1,
+        received=int(fields['commands_received']),
+        triggers=int(fields['controller_triggers']),
+        plant_reoffers=int(fields['reoffers']),
+        where='python -m plant process',
+    )
+    return out
+
+
+def test_every_one_of_many_start_ups_reaches_sample_100(tmp_path):
+    offline = simulate(load('pmsm.yaml', **LOOP))
+    t0 = time.monotonic()
+    results = [_in_process(i, offline) for i in range(IN_PROCESS)]
+    child = subprocess.Popen(
+        [sys.executable, os.path.join(HERE, 'startup_helpers.py')],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=open(tmp_path / 'plant_process.log', 'w'),
+        text=True,
+        bufsize=1,
+    )
+    try:
+        assert child.stdout.readline().strip() == 'ready'
+        results += [_plant_process(child, i) for i in range(PLANT_PROCESS)]
+        child.stdin.write('quit\n')
+        child.stdin.flush()
+        assert child.wait(timeout=60) == 0
+    finally:
+        if child.poll() is None:
+            child.kill()
+            child.wait()
+    results += [_module_process(i, tmp_path / f'plant_m{i}.log') for i in range(MODULE_PROCESS)]
+    elapsed = time.monotonic() - t0
+
+    reached = sum(r['reached'] == LAST_SAMPLE for r in results)
+    reoffered = [r for r in results if r['plant_reoffers']]
+    print(
+        f'{len(results)} start-ups tried, {reached} reached sample {LAST_SAMPLE} '
+        f'({elapsed:.1f} s); {len(reoffered)} needed a re-offer (plant re-offers '
+        f'{sum(r["plant_reoffers"] for r in results)}, observer answered '
+        f'{sum(r["observer_reoffers"] for r in results)}, controller '
+        f'{sum(r["controller_reoffers"] for r in results)}); measurements taken before a '
+        f'command subscriber matched: none, dropped '
+        f'{sum(r["no_command_subscriber"] for r in results)}'
+    )
+    for r in reoffered:
+        print('  re-offered:', r)
+    assert len(results) >= 50
+    for r in results:
+        assert r['reached'] == LAST_SAMPLE, r
+        assert r['controller_last'] == LAST_SAMPLE, r
+        # count equality: every trigger arrived as one command, nothing more
+        assert r['received'] == r['triggers'] == r['controller_triggers'] > 0, r
+        assert r['rejected'] == 0, r  # a re-offer is never a rejected input
+        assert r.get('equals_offline', True), r
+
+
+def test_a_reoffered_sample_is_decided_once_and_only_its_decision_repeated():
+    with RosContext() as ctx:
+        rig = Rig(ctx)
+        for k in range(5):
+            rig.send(k)
+        assert rig.spin_until(lambda: rig.ctrl.last_k == 4 and len(rig.decided) == 5)
+        rig.settle(0.1)
+        n_cmd, triggers = len(rig.commands), rig.ctrl.trigger_count
+        rig.send(4)  # measurement and estimates of the decided sample again, unchanged
+        assert rig.spin_until(lambda: len(rig.decided) == 6)
+        rig.settle(0.1)
+        assert rig.decided[-1] == [4, triggers] and len(rig.commands) == n_cmd
+        assert rig.ctrl.reoffers == 1 and rig.ctrl.pairing.repeats == 1
+        assert rig.ctrl.rejects.total == 0 and rig.ctrl.totals['samples'] == 5
+        # a sample that waits for its estimates: a re-offer says nothing, the estimates decide
+        rig.send(5, with_estimates=False)
+        rig.send(5, with_estimates=False)
+        rig.settle(0.2)
+        assert len(rig.decided) == 6 and rig.ctrl.reoffers == 2 and rig.ctrl.last_k == 4
+        e = JointState()
+        e.header.stamp = rig.measurement(5).header.stamp
+        e.name = ['z_1_2', 'z_1_3', 'z_2_2']
+        e.position = [0.0, 0.0, 0.0]
+        rig.pub_est.publish(e)
+        assert rig.spin_until(lambda: rig.ctrl.last_k == 5 and len(rig.decided) == 7)
+        # the same stamp with other values is no re-offer: rejected as before
+        rig.send(5, with_estimates=False, speed=800.0)
+        assert rig.spin_until(lambda: rig.ctrl.rejects.counts['duplicate_or_out_of_order'] == 1)
+        rig.settle(0.1)
+        assert len(rig.decided) == 7 and rig.ctrl.totals['samples'] == 6
+        rig.destroy()
+
+
+def test_no_measurement_is_taken_while_nobody_is_matched_on_the_command_topic():
+    with RosContext() as ctx:
+        ctrl = ControllerNode(context=ctx)
+        io = rclpy.create_node('io', context=ctx)
+        pub_meas = io.create_publisher(JointState, 'joint_states', QOS_MEASUREMENT)
+        pub_est = io.create_publisher(JointState, 'disturbance_estimates', QOS_ESTIMATES)
+        decided = []
+        io.create_subscription(
+            UInt64MultiArray,
+            'lockstep/decided',
+            lambda m: decided.append(list(m.data)),
+            QOS_DECIDED,
+        )
+        ex = make_executor(context=ctx)
+        ex.add_node(ctrl)
+        ex.add_node(io)
+
+        def spin_until(cond, timeout=10.0):  # a hang guard
+            end = time.monotonic() + timeout
+            while not cond() and time.monotonic() < end:
+                ex.spin_once(timeout_sec=0.02)
+            return cond()
+
+        def send(k):
+            meas = Rig.measurement(k)
+            pub_meas.publish(meas)
+            est = JointState(name=['z_1_2', 'z_1_3', 'z_2_2'], position=[0.0, 0.0, 0.0])
+            est.header.stamp = meas.header.stamp
+            pub_est.publish(est)
+
+        assert spin_until(
+            lambda: pub_meas.get_subscription_count() >= 1 and pub_est.get_subscription_count()
+        )
+        for k in range(3):
+            send(k)
+        assert spin_until(
+            lambda: ctrl.no_command_subscriber == 3 and ctrl.received['disturbance_estimates'] == 3
+        )
+        assert ctrl.last_k == -1 and ctrl.clock.last is None and not decided
+        commands = []
+        io.create_subscription(
+            Float64MultiArray, 'u_q_command', lambda m: commands.append(m.data[0]), QOS_COMMAND
+        )
+        assert spin_until(lambda: ctrl.pub_cmd.get_subscription_count() >= 1)
+        send(2)  # offered again: now it is taken, and decided once with its estimates
+        assert spin_until(lambda: decided == [[2, 1]] and len(commands) == 1)
+        spin_until(lambda: ctrl.received['disturbance_estimates'] == 4)
+        assert ctrl.rejects.total == 0 and ctrl.pairing.repeats == 1
+        ex.shutdown()
+        ctrl.destroy_node()
+        io.destroy_node()
+
+
+def test_pairing_ignores_repeated_estimates_and_rejects_changed_ones():
+    from nt_event_control.nodes.inputs import Reject
+
+    p = Pairing(timeout=20, max_gap=50)
+    assert p.estimates(3, [1.0]) is None
+    assert p.estimates(3, [1.0]) is None and p.repeats == 1  # held, then the same again
+    try:
+        p.estimates(3, [2.0])
+        raise AssertionError('changed estimates of a held sample were taken')
+    except Reject as err:
+        assert err.cause == 'duplicate_or_out_of_order'
+    assert p.measurement(3, 'm3') == ('fresh', [1.0])
+    p.decided(3)
+    assert p.estimates(3, [1.0]) is None and p.repeats == 2  # paired, then the same again
+    try:
+        p.estimates(3, [2.0])
+        raise AssertionError('changed estimates of a decided sample were taken')
+    except Reject as err:
+        assert err.cause == 'duplicate_or_out_of_order'
