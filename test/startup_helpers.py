@@ -16,6 +16,7 @@ each) on commands read from stdin: ``start NS KIND`` -> ``done NS K COMMANDS TRI
 import math
 import os
 import sys
+import tempfile
 import time
 
 
@@ -35,12 +36,19 @@ FS = 20000.0
 LAST_SAMPLE = 100  # a start-up succeeds when sample 100 is decided
 # 101 samples: the project plant finishes when sample 100 is decided
 LOOP = {'duration_s': LAST_SAMPLE / FS}
+# A long liveliness lease: a process starved for 0.5 s on a loaded machine would otherwise count
+# as a lost controller and switch the drive off, which is another test's subject
+# (test_faults_plant.py).  A file, because `-p plant:...` names only a plant in the root
+# namespace.
+LEASE_YAML = os.path.join(tempfile.mkdtemp(prefix='nt_startup_'), 'lease.yaml')
+with open(LEASE_YAML, 'w') as f:
+    f.write('/**/plant:\n  ros__parameters:\n    command_lease_s: 3600.0\n')
 GUARD_S = 60.0  # a hang guard only: a start-up that got going takes well under a second
 
 
 def node_args(ns):
     """Return the rclpy arguments of a loop node in namespace ``ns``."""
-    return ['startup'] + ros_args(LOOP) + ['-r', f'__ns:={ns}']
+    return ['startup'] + ros_args(LOOP) + ['--params-file', LEASE_YAML, '-r', f'__ns:={ns}']
 
 
 def make_plant(kind, ctx):
@@ -71,13 +79,14 @@ class Startup:
     One start-up in namespace ``ns``: contexts and nodes made in ``order``, ``delay_s`` apart.
 
     ``order`` lists the roles made here (``plant``, ``observer``, ``controller``); a plant in
-    another process is not among them.
+    another process is not among them.  ``ex``: an executor shared with other start-ups that
+    run at the same time (their own one otherwise).
     """
 
-    def __init__(self, ns, order, plant_kind='project', delay_s=0.0):
+    def __init__(self, ns, order, plant_kind='project', delay_s=0.0, ex=None):
         self.ns = ns
         self.contexts, self.nodes = [], {}
-        self.ex = None
+        self.ex, self._own_ex = ex, ex is None
         for role in order:
             ctx = rclpy.Context()
             rclpy.init(args=node_args(ns), context=ctx)
@@ -106,8 +115,11 @@ class Startup:
         return cond()
 
     def close(self):
-        self.ex.shutdown()
+        if self._own_ex:
+            self.ex.shutdown()
         for node in self.nodes.values():
+            if not self._own_ex:
+                self.ex.remove_node(node)
             node.destroy_node()
         for ctx in self.contexts:
             rclpy.shutdown(context=ctx)
@@ -128,7 +140,8 @@ def child_main() -> int:
         # the last decision's commands may still be in flight when the plant finishes
         s.spin_until(lambda: plant_commands(plant)[0] >= plant_commands(plant)[1], 5.0)
         received, triggers = plant_commands(plant)
-        print(f'done {ns} {plant_reached(plant)} {received} {triggers}', flush=True)
+        reoffers = plant.reoffers
+        print(f'done {ns} {plant_reached(plant)} {received} {triggers} {reoffers}', flush=True)
         s.close()
     return 0
 

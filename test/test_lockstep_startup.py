@@ -32,9 +32,11 @@ from nt_event_control.nodes.contract import QOS_ESTIMATES
 from nt_event_control.nodes.contract import QOS_MEASUREMENT
 from nt_event_control.nodes.controller_node import ControllerNode
 from nt_event_control.nodes.inputs import Pairing
+from nt_event_control.nodes.plant_node import PlantNode
 from nt_event_control.nodes.runner import make_executor
 import numpy as np
 import rclpy
+from rclpy.executors import SingleThreadedExecutor
 from ros_helpers import RosContext
 from sensor_msgs.msg import JointState
 from startup_helpers import GUARD_S
@@ -50,7 +52,15 @@ from test_faults_data import Rig
 
 
 HERE = os.path.dirname(os.path.abspath(__file__))
+# the processes run this checkout's package, as this test does
+ENV = dict(
+    os.environ,
+    PYTHONPATH=os.pathsep.join(
+        [os.path.dirname(HERE), HERE] + [p for p in [os.environ.get('PYTHONPATH')] if p]
+    ),
+)
 IN_PROCESS = 40  # start-ups with all three nodes here (three participants)
+BATCH = 5  # of them at the same time (each in its namespace)
 PLANT_PROCESS = 12  # start-ups with the plant in one other process (a new participant each)
 MODULE_PROCESS = 2  # start-ups with the plant as `python -m nt_event_control.nodes.plant_node`
 ORDERS = list(itertools.permutations(['plant', 'observer', 'controller']))
@@ -74,25 +84,41 @@ def _check_loop(s, plant):
     }
 
 
-def _in_process(i, offline):
-    kind = ('project', 'readme')[i % 2]
-    order = ORDERS[(i // 2) % len(ORDERS)]
-    s = Startup(f'/startup_{os.getpid()}_{i}', order, kind, delay_s=(0.0, 0.05)[(i // 12) % 2])
+def _done(s):
+    plant = s.nodes['plant']
+    received, triggers = plant_commands(plant)
+    # the last decision's commands may be in flight when the plant finishes
+    return plant.finished and received >= triggers
+
+
+def _in_process_batch(first, ex, offline):
+    """Run start-ups first .. first + BATCH - 1 at the same time, one namespace each."""
+    batch = []
     try:
-        plant = s.nodes['plant']
-        s.spin_until(lambda: plant.finished)
-        # the last decision's commands may be in flight when the plant finishes
-        s.spin_until(lambda: plant_commands(plant)[0] >= plant_commands(plant)[1], 10.0)
-        out = _check_loop(s, plant)
-        out['where'] = f'in process, {kind} plant, made {"/".join(order)}'
-        if kind == 'project':  # equals the offline simulator, re-offered or not
-            fired = [k for k, _ in s.nodes['controller'].decisions]
-            out['equals_offline'] = fired == list(np.nonzero(offline.fired)[0]) and np.array_equal(
-                plant.record['u_applied'], offline.signals['u_q_applied_v']
-            )
-        return out
+        for i in range(first, first + BATCH):
+            kind = ('project', 'readme')[i % 2]
+            order = ORDERS[(i // 2) % len(ORDERS)]
+            s = Startup(f'/startup_{os.getpid()}_{i}', order, kind, (0.0, 0.05)[i % 3 == 0], ex)
+            s.where = f'in process, {kind} plant, made {"/".join(order)}'
+            batch.append(s)
+        end = time.monotonic() + GUARD_S
+        while not all(_done(s) for s in batch) and time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.01)
+        results = []
+        for s in batch:
+            plant = s.nodes['plant']
+            out = _check_loop(s, plant)
+            out['where'] = s.where
+            if isinstance(plant, PlantNode):  # equals the offline simulator, re-offered or not
+                fired = [k for k, _ in s.nodes['controller'].decisions]
+                out['equals_offline'] = fired == list(
+                    np.nonzero(offline.fired)[0]
+                ) and np.array_equal(plant.record['u_applied'], offline.signals['u_q_applied_v'])
+            results.append(out)
+        return results
     finally:
-        s.close()
+        for s in batch:
+            s.close()
 
 
 def _plant_process(child, i):
@@ -112,6 +138,7 @@ def _plant_process(child, i):
         words = line.split()
         assert words[:2] == ['done', ns], f'plant process: {line!r}'
         out.update(reached=int(words[2]), received=int(words[3]), triggers=int(words[4]))
+        out['plant_reoffers'] = int(words[5])
         out['where'] = f'plant process, {kind} plant'
         return out
     finally:
@@ -125,6 +152,7 @@ def _module_process(i, log_path):
             [sys.executable, '-m', 'nt_event_control.nodes.plant_node'] + node_args(ns)[1:],
             stdout=log,
             stderr=subprocess.STDOUT,
+            env=ENV,
         )
         s = Startup(ns, [('observer', 'controller'), ('controller', 'observer')][i % 2])
         try:
@@ -154,7 +182,16 @@ def _module_process(i, log_path):
 def test_every_one_of_many_start_ups_reaches_sample_100(tmp_path):
     offline = simulate(load('pmsm.yaml', **LOOP))
     t0 = time.monotonic()
-    results = [_in_process(i, offline) for i in range(IN_PROCESS)]
+    runner = rclpy.Context()  # the shared executor's own (no node in it)
+    rclpy.init(args=['runner'], context=runner)
+    ex = SingleThreadedExecutor(context=runner)
+    results = []
+    try:
+        for first in range(0, IN_PROCESS, BATCH):
+            results += _in_process_batch(first, ex, offline)
+    finally:
+        ex.shutdown()
+        rclpy.shutdown(context=runner)
     child = subprocess.Popen(
         [sys.executable, os.path.join(HERE, 'startup_helpers.py')],
         stdin=subprocess.PIPE,
@@ -162,6 +199,7 @@ def test_every_one_of_many_start_ups_reaches_sample_100(tmp_path):
         stderr=open(tmp_path / 'plant_process.log', 'w'),
         text=True,
         bufsize=1,
+        env=ENV,
     )
     try:
         assert child.stdout.readline().strip() == 'ready'
