@@ -24,6 +24,28 @@ Topic contract (README, "Topic contract", is the normative text):
   and, when paced, to measure how late the controller is.
 * ``/clock`` (rosgraph_msgs/Clock) from the simulated plant.
 
+Lockstep handshake (README, "Lockstep handshake", step by step).  The topics are volatile, so a
+message written before its writer matched a reader is dropped, and no node sees every match of
+the loop (the plant cannot see the observer's estimates writer match the controller's reader).
+So:
+
+1. the plant publishes sample 0 once its ``joint_states`` publisher has ``lockstep_peers``
+   matched subscriptions;
+2. it advances k -> k+1 only after ``lockstep/decided`` reported k and ``triggers`` commands
+   arrived;
+3. while sample k is undecided it publishes the *same* message again (same stamp, same values)
+   every ``lockstep_reoffer_s`` (0.1 s) of wall time: a **re-offer**, never a new sample;
+4. the observer answers a measurement equal to the last one it accepted with the estimates of
+   that sample, unchanged, without stepping;
+5. the controller takes measurements only while a subscriber is matched on ``u_q_command``
+   (else dropped and counted, ``no_command_subscriber``: a command into an unmatched writer
+   would be lost); it answers a re-offer of a decided sample with its ``lockstep/decided``
+   again, never a command (each sample is decided once: triggers = actuation messages), and of
+   a waiting one with nothing; estimates equal to those it holds or paired for that sample are
+   ignored (``repeated_estimates``), not rejected.
+
+Whatever was lost at the start, the next re-offer brings it again.
+
 Stamps (:mod:`.timeline` has the helpers).  Every ``joint_states`` stamp is a point of the sample
 grid k / ``sample_rate_hz`` in integer nanoseconds, so :func:`sample_index` of it is the integer
 sample index k that the observer and controller pair, order and count samples by:
@@ -46,7 +68,9 @@ Stamps and the sample clock (what a subscriber accepts; ``nodes/inputs.py`` impl
   k = round(stamp * sample_rate_hz);
 * each subscriber keeps the *sample clock* of the measurements it accepted: the last accepted k.
   The next sample is accepted when 1 <= k - last <= ``max_gap_samples`` (50 by default); a
-  repeat or a step back of at most ``clock_reset_s`` is rejected (``duplicate_or_out_of_order``);
+  message equal to the last accepted one (stamp and values) is a re-offer (above: answered, not
+  rejected, no clock moves); any other repeat or a step back of at most ``clock_reset_s`` is
+  rejected (``duplicate_or_out_of_order``);
 * a stamp more than ``max_gap_samples`` ahead of the sample clock is rejected and counted as
   ``ahead_of_sample_clock`` (AHEAD_OF_SAMPLE_CLOCK), and one more than ``clock_reset_s`` behind
   as ``clock_jumped_back``; no rejected stamp becomes the new "last" stamp.  Only when
