@@ -277,7 +277,10 @@ class Loop:
             lambda: (
                 self.obs.received == self.sent_m
                 and c['joint_states'] == self.sent_m
-                and c['disturbance_estimates'] == self.sent_e + self.obs.samples
+                # the observer publishes once per accepted sample and once per re-offer (an
+                # exact repeat of the last accepted measurement)
+                and c['disturbance_estimates']
+                == self.sent_e + self.obs.samples + self.obs.reoffers
             )
         ), (self.obs.received, dict(c), self.sent_m, self.sent_e, self.obs.samples)
 

@@ -32,6 +32,7 @@ from fault_helpers import Domain
 from fault_helpers import raise_priority
 from fault_helpers import restore_priority
 from nt_event_control.nodes.contract import create_command_publisher
+from nt_event_control.nodes.contract import QOS_COMMAND
 from nt_event_control.nodes.contract import QOS_MEASUREMENT
 from nt_event_control.nodes.contract import sample_index
 from nt_event_control.nodes.contract import sample_ns
@@ -48,6 +49,7 @@ from nt_event_control.nodes.timeline import SampleGrid
 import pytest
 import rclpy
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 
 
 FS = 20000.0
@@ -129,12 +131,24 @@ def print_transitions(seen, name, keys=()):
 
 
 class MeasurementSource:
-    """Plays the plant: publishes joint_states of a motor at 500 rpm, one sample at a time."""
+    """
+    Plays the plant: publishes joint_states of a motor at 500 rpm, one sample at a time.
+
+    It listens on u_q_command as a plant does: the controller takes no measurement while nobody
+    is matched there.
+    """
 
     def __init__(self, dom):
         self.node = dom.add(rclpy.create_node('source', context=dom.context))
         self.pub = self.node.create_publisher(JointState, 'joint_states', QOS_MEASUREMENT)
+        self.commands = 0
+        self.node.create_subscription(
+            Float64MultiArray, 'u_q_command', self._on_command, QOS_COMMAND
+        )
         self.k = 0
+
+    def _on_command(self, msg):
+        self.commands += 1
 
     def send(self, speed=W0, i_q=0.0):
         m = JointState()
@@ -156,7 +170,12 @@ def test_nan_measurements_turn_observer_and_controller_to_warn_and_back_to_ok():
         seen = Statuses(dom)
         obs_name, ctrl_name = 'observer: estimates', 'controller: control'
         assert dom.spin_until(
-            lambda: src.pub.get_subscription_count() >= 2 and seen.count(ctrl_name), HANG_S
+            lambda: (
+                src.pub.get_subscription_count() >= 2
+                and controller.pub_cmd.get_subscription_count() >= 1
+                and seen.count(ctrl_name)
+            ),
+            HANG_S,
         )
         assert level_of(seen.last(ctrl_name)) == Level.STALE
         assert seen.last(ctrl_name).message == 'waiting for joint_states and disturbance_estimates'

@@ -152,7 +152,7 @@ class ControllerNode(Node):
         self.received = {TOPIC_MEASUREMENT: 0, TOPIC_ESTIMATES: 0}  # messages, accepted or not
         self.no_command_subscriber = 0  # measurements dropped: nobody matched on u_q_command
         self.reoffers = 0  # exact repeats of the last accepted measurement
-        self._last_in = None  # (k, speed, i_q) of the last accepted measurement
+        self._last_in = None  # (k, speed, i_q, u_q) of the last accepted measurement
         self.schedule = ScheduleClock(self.fs)  # run time of the reference schedule
         self.state = ControllerState(self, state_every) if state_every else None
         self.diagnostics = controller_diagnostics(self)
@@ -172,8 +172,8 @@ class ControllerNode(Node):
         self.received[TOPIC_MEASUREMENT] += 1
         try:
             k = parse_sample(msg.header.stamp, self.fs)
-            speed, i_q, _ = parse_measurement(msg, self.joint, self.limits)
-            if (k, speed, i_q) == self._last_in:
+            speed, i_q, u_q = parse_measurement(msg, self.joint, self.limits)
+            if (k, speed, i_q, u_q) == self._last_in:
                 self._on_reoffer(k)
                 return
             if self.pub_cmd.get_subscription_count() < 1:
@@ -183,7 +183,7 @@ class ControllerNode(Node):
         except Reject as err:
             self.rejects(err, TOPIC_MEASUREMENT)
             return
-        self._last_in = (k, speed, i_q)
+        self._last_in = (k, speed, i_q, u_q)
         if verdict == START and self.clock.starts > 1:
             self._clock_reset(k)
         elif verdict == RESYNC:  # the timeline goes on from k: what waits for others is void
@@ -204,7 +204,7 @@ class ControllerNode(Node):
     def _no_command_subscriber(self, k: int) -> None:
         self.no_command_subscriber += 1
         self.log_once(
-            'warning',
+            'info',
             'no_command_subscriber',
             f'sample {k} not taken: no subscriber matched on {TOPIC_COMMAND} yet (a command '
             f'now would be lost); waiting for the plant or bridge',

@@ -154,11 +154,15 @@ def controller_diagnostics(node) -> DiagnosticsPublisher:
             ('estimates stale', node.estimates_stale),
             ('estimate loss policy', node.params['estimate_loss_policy']),
             ('schedule on ROS time', node.schedule.on_ros_time),
+            ('measurements without a command subscriber', node.no_command_subscriber),
+            ('re-offered samples', node.reoffers),
         ] + reject_values(node.rejects.counts)
         values += lifetime_values(node)
         if node.state is not None:
             values.append(('controller_state every', node.state.every, 'samples'))
         if first is None:
+            if node.no_command_subscriber:  # measurements arrive, but nobody to command
+                return Report(Level.STALE, 'waiting for a u_q_command subscriber', values)
             return Report(
                 Level.STALE, 'waiting for joint_states and disturbance_estimates', values
             )
