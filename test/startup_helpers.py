@@ -126,23 +126,37 @@ class Startup:
 
 
 def child_main() -> int:
-    """Serve start-ups as the plant process: one new participant per ``start NS KIND`` line."""
+    """
+    Serve start-ups as the plant process, a batch at a time, one new participant per plant.
+
+    ``start GUARD_S NS KIND [NS KIND ...]`` starts the plants together; one ``done NS K
+    COMMANDS TRIGGERS REOFFERS`` line per plant follows when all finished (or at the guard).
+    """
     print('ready', flush=True)
+    runner = rclpy.Context()
+    rclpy.init(args=['plant_process'], context=runner)
+    ex = SingleThreadedExecutor(context=runner)
     for line in sys.stdin:
         words = line.split()
         if not words or words[0] != 'start':
             break
-        ns, kind, guard_s = words[1], words[2], float(words[3])
-        s = Startup(ns, ['plant'], kind)
-        plant = s.nodes['plant']
-        s.spin_until(lambda: plant.finished, guard_s)
-        received, triggers = plant_commands(plant)
-        # the last decision's commands may still be in flight when the plant finishes
-        s.spin_until(lambda: plant_commands(plant)[0] >= plant_commands(plant)[1], 5.0)
-        received, triggers = plant_commands(plant)
-        reoffers = plant.reoffers
-        print(f'done {ns} {plant_reached(plant)} {received} {triggers} {reoffers}', flush=True)
-        s.close()
+        guard_s, pairs = float(words[1]), list(zip(words[2::2], words[3::2]))
+        batch = [Startup(ns, ['plant'], kind, ex=ex) for ns, kind in pairs]
+        plants = [b.nodes['plant'] for b in batch]
+
+        def done():
+            # the last decision's commands may still be in flight when the plant finishes
+            return all(p.finished and plant_commands(p)[0] >= plant_commands(p)[1] for p in plants)
+
+        end = time.monotonic() + guard_s
+        while not done() and time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.01)
+        for b, p in zip(batch, plants):
+            received, triggers = plant_commands(p)
+            print(f'done {b.ns} {plant_reached(p)} {received} {triggers} {p.reoffers}', flush=True)
+            b.close()
+    ex.shutdown()
+    rclpy.shutdown(context=runner)
     return 0
 
 

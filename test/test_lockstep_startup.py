@@ -60,8 +60,8 @@ ENV = dict(
     ),
 )
 IN_PROCESS = 40  # start-ups with all three nodes here (three participants)
-BATCH = 5  # of them at the same time (each in its namespace)
-PLANT_PROCESS = 12  # start-ups with the plant in one other process (a new participant each)
+BATCH = 5  # start-ups at the same time (each in its namespace)
+PLANT_PROCESS = 15  # start-ups with the plant in one other process (a new participant each)
 MODULE_PROCESS = 2  # start-ups with the plant as `python -m nt_event_control.nodes.plant_node`
 ORDERS = list(itertools.permutations(['plant', 'observer', 'controller']))
 
@@ -99,7 +99,7 @@ def _in_process_batch(first, ex, offline):
             kind = ('project', 'readme')[i % 2]
             order = ORDERS[(i // 2) % len(ORDERS)]
             s = Startup(f'/startup_{os.getpid()}_{i}', order, kind, (0.0, 0.05)[i % 3 == 0], ex)
-            s.where = f'in process, {kind} plant, made {"/".join(order)}'
+            s.where = f"in process, {kind} plant, made {'/'.join(order)}"
             batch.append(s)
         end = time.monotonic() + GUARD_S
         while not all(_done(s) for s in batch) and time.monotonic() < end:
@@ -121,62 +121,92 @@ def _in_process_batch(first, ex, offline):
             s.close()
 
 
-def _plant_process(child, i):
-    kind = ('project', 'readme')[i % 2]
-    ns = f'/startup_{os.getpid()}_p{i}'
-    child.stdin.write(f'start {ns} {kind} {GUARD_S}\n')
+def _pair_order(i):
+    return [('observer', 'controller'), ('controller', 'observer')][(i // 2) % 2]
+
+
+def _plant_process_batch(child, first, ex):
+    """Start-ups first .. first + BATCH - 1 at the same time, their plants in ``child``."""
+    kinds = {
+        f'/startup_{os.getpid()}_p{i}': ('project', 'readme')[i % 2]
+        for i in range(first, first + BATCH)
+    }
+    child.stdin.write(
+        f'start {GUARD_S} ' + ' '.join(f'{ns} {k}' for ns, k in kinds.items()) + '\n'
+    )
     child.stdin.flush()
-    s = Startup(ns, [('observer', 'controller'), ('controller', 'observer')][(i // 2) % 2])
+    batch = {
+        ns: Startup(ns, _pair_order(i), ex=ex) for i, ns in zip(range(first, first + BATCH), kinds)
+    }
     try:
-        line = ''
+        lines = []
         end = time.monotonic() + GUARD_S + 30.0
-        while not line and time.monotonic() < end and child.poll() is None:
-            s.ex.spin_once(timeout_sec=0.01)
-            if select.select([child.stdout], [], [], 0)[0]:
-                line = child.stdout.readline().strip()
-        out = _check_loop(s, None)
-        words = line.split()
-        assert words[:2] == ['done', ns], f'plant process: {line!r}'
-        out.update(reached=int(words[2]), received=int(words[3]), triggers=int(words[4]))
-        out['plant_reoffers'] = int(words[5])
-        out['where'] = f'plant process, {kind} plant'
-        return out
+        while len(lines) < len(batch) and time.monotonic() < end and child.poll() is None:
+            ex.spin_once(timeout_sec=0.01)
+            while select.select([child.stdout], [], [], 0)[0] and len(lines) < len(batch):
+                lines.append(child.stdout.readline().strip())
+        assert len(lines) == len(batch), f'plant process answered {lines!r}'
+        results = []
+        for line in lines:
+            words = line.split()
+            assert words[0] == 'done' and words[1] in batch, f'plant process: {line!r}'
+            out = _check_loop(batch[words[1]], None)
+            out.update(reached=int(words[2]), received=int(words[3]), triggers=int(words[4]))
+            out['plant_reoffers'] = int(words[5])
+            out['where'] = f'plant process, {kinds[words[1]]} plant'
+            results.append(out)
+        return results
     finally:
-        s.close()
+        for s in batch.values():
+            s.close()
 
 
-def _module_process(i, log_path):
-    ns = f'/startup_{os.getpid()}_m{i}'
-    with open(log_path, 'w') as log:
-        proc = subprocess.Popen(
-            [sys.executable, '-m', 'nt_event_control.nodes.plant_node'] + node_args(ns)[1:],
-            stdout=log,
-            stderr=subprocess.STDOUT,
-            env=ENV,
-        )
-        s = Startup(ns, [('observer', 'controller'), ('controller', 'observer')][i % 2])
-        try:
-            end = time.monotonic() + GUARD_S + 30.0
-            while proc.poll() is None and time.monotonic() < end:
-                s.ex.spin_once(timeout_sec=0.01)
-            out = _check_loop(s, None)
-        finally:
+def _module_processes(tmp_path, ex):
+    """Start-ups with `python -m` plants, all at the same time."""
+    procs, loops, logs = {}, {}, {}
+    for i in range(MODULE_PROCESS):
+        ns = f'/startup_{os.getpid()}_m{i}'
+        logs[ns] = tmp_path / f'plant_m{i}.log'
+        with open(logs[ns], 'w') as log:
+            procs[ns] = subprocess.Popen(
+                [sys.executable, '-m', 'nt_event_control.nodes.plant_node'] + node_args(ns)[1:],
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                env=ENV,
+            )
+        loops[ns] = Startup(ns, _pair_order(i), ex=ex)
+    results = []
+    try:
+        end = time.monotonic() + GUARD_S + 30.0
+        while any(p.poll() is None for p in procs.values()) and time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.01)
+        for ns, proc in procs.items():
+            out = _check_loop(loops[ns], None)
             if proc.poll() is None:
                 proc.kill()
             proc.wait()
+            text = open(logs[ns]).read()
+            summary = [line for line in text.splitlines() if 'plant summary:' in line]
+            assert proc.returncode == 0 and summary, text[-2000:]
+            fields = dict(
+                f.split('=', 1) for f in summary[0].split('plant summary: ')[1].split(', ')
+            )
+            out.update(
+                reached=int(fields['samples']) - 1,
+                received=int(fields['commands_received']),
+                triggers=int(fields['controller_triggers']),
+                plant_reoffers=int(fields['reoffers']),
+                where='python -m plant process',
+            )
+            results.append(out)
+        return results
+    finally:
+        for p in procs.values():
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+        for s in loops.values():
             s.close()
-    text = open(log_path).read()
-    summary = [line for line in text.splitlines() if 'plant summary:' in line]
-    assert proc.returncode == 0 and summary, text[-2000:]
-    fields = dict(f.split('=', 1) for f in summary[0].split('plant summary: ')[1].split(', '))
-    out.update(
-        reached=int(fields['samples']) - 1,
-        received=int(fields['commands_received']),
-        triggers=int(fields['controller_triggers']),
-        plant_reoffers=int(fields['reoffers']),
-        where='python -m plant process',
-    )
-    return out
 
 
 def test_every_one_of_many_start_ups_reaches_sample_100(tmp_path):
@@ -186,12 +216,6 @@ def test_every_one_of_many_start_ups_reaches_sample_100(tmp_path):
     rclpy.init(args=['runner'], context=runner)
     ex = SingleThreadedExecutor(context=runner)
     results = []
-    try:
-        for first in range(0, IN_PROCESS, BATCH):
-            results += _in_process_batch(first, ex, offline)
-    finally:
-        ex.shutdown()
-        rclpy.shutdown(context=runner)
     child = subprocess.Popen(
         [sys.executable, os.path.join(HERE, 'startup_helpers.py')],
         stdin=subprocess.PIPE,
@@ -202,28 +226,36 @@ def test_every_one_of_many_start_ups_reaches_sample_100(tmp_path):
         env=ENV,
     )
     try:
+        for first in range(0, IN_PROCESS, BATCH):
+            results += _in_process_batch(first, ex, offline)
         assert child.stdout.readline().strip() == 'ready'
-        results += [_plant_process(child, i) for i in range(PLANT_PROCESS)]
+        for first in range(0, PLANT_PROCESS, BATCH):
+            results += _plant_process_batch(child, first, ex)
         child.stdin.write('quit\n')
         child.stdin.flush()
         assert child.wait(timeout=60) == 0
+        results += _module_processes(tmp_path, ex)
     finally:
         if child.poll() is None:
             child.kill()
             child.wait()
-    results += [_module_process(i, tmp_path / f'plant_m{i}.log') for i in range(MODULE_PROCESS)]
+        ex.shutdown()
+        rclpy.shutdown(context=runner)
     elapsed = time.monotonic() - t0
 
     reached = sum(r['reached'] == LAST_SAMPLE for r in results)
     reoffered = [r for r in results if r['plant_reoffers']]
+    total = {
+        key: sum(r[key] for r in results)
+        for key in ('plant_reoffers', 'observer_reoffers', 'controller_reoffers')
+    }
+    dropped = sum(r['no_command_subscriber'] for r in results)
     print(
         f'{len(results)} start-ups tried, {reached} reached sample {LAST_SAMPLE} '
         f'({elapsed:.1f} s); {len(reoffered)} needed a re-offer (plant re-offers '
-        f'{sum(r["plant_reoffers"] for r in results)}, observer answered '
-        f'{sum(r["observer_reoffers"] for r in results)}, controller '
-        f'{sum(r["controller_reoffers"] for r in results)}); measurements taken before a '
-        f'command subscriber matched: none, dropped '
-        f'{sum(r["no_command_subscriber"] for r in results)}'
+        f"{total['plant_reoffers']}, observer answered {total['observer_reoffers']}, "
+        f"controller {total['controller_reoffers']}); measurements dropped while nobody was "
+        f'matched on u_q_command: {dropped}'
     )
     for r in reoffered:
         print('  re-offered:', r)
