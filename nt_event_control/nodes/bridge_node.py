@@ -26,6 +26,23 @@ disable, reconnect with back-off; board reset -> zero target, disable, configure
 not following -> zero target, disable, latched fault.  The serial work is
 :class:`..simplefoc.link.CommanderLink` (no ROS), run in a reader thread of this node.
 
+Managed node (``rclpy.lifecycle``; README, "Lifecycle of the bridge").  The motor is enabled
+only while the node is **active**:
+
+* ``configure``: open the port, configure and verify the board (the link's ``configured``
+  state: motor disabled, ``ME0``); a port that cannot be opened, or a board that does not answer
+  as configured in ``CONFIGURE_ATTEMPTS`` attempts, is FAILURE, the port closed again, with an
+  error line naming the cause;
+* ``activate``: from then on the link sends ``ME1`` once the observer and controller are
+  there (at once if they are) and samples are published; refused (FAILURE) unless the board is
+  configured now (it was unplugged since, a latched drive fault, ...);
+* ``deactivate``: zero target and ``ME0`` at once, no more samples, commands dropped (counted);
+* ``cleanup``: zero target, ``ME0``, port closed; ``shutdown`` (from any state) and
+  ``on_error`` the same.  Shutdown ends the process (``finished``).
+
+``autostart`` (default false) takes the node through configure and activate when it starts.
+Transitions that are impossible from the current state are refused (:mod:`.lifecycle`).
+
 Shutdown runs the safe stop (zero target, ``ME0``, wait for its echo, close) exactly once on
 every exit path -- SIGINT/SIGTERM (first or repeated), an exception, ``destroy_node``, the
 interpreter exiting: the reader thread does it as its last act, so a signal in the main thread
@@ -43,10 +60,11 @@ import threading
 import time
 
 from rclpy.event_handler import SubscriptionEventCallbacks
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from . import lifecycle
 from .contract import COMMAND_LEASE_OFFERED_S
 from .contract import CommandLiveliness
 from .contract import ns_to_stamp
@@ -56,6 +74,8 @@ from .contract import TOPIC_COMMAND
 from .contract import TOPIC_MEASUREMENT
 from .diagnostics import declare_period
 from .health import bridge_diagnostics
+from .lifecycle import FAILURE
+from .lifecycle import SUCCESS
 from .parameters import declare_core_parameters
 from .parameters import StartupError
 from .runner import run_node
@@ -64,16 +84,20 @@ from ..core.errors import ParameterError
 from ..core.params import BRIDGE
 from ..core.params import BRIDGE_SPECS
 from ..core.params import specs_for
+from ..simplefoc import link as L
 from ..simplefoc.config import commander_config
 from ..simplefoc.config import make_link
 from ..simplefoc.protocol import bits_per_second
 
 
 LINK_CAPACITY_SHARE = 0.9  # the monitoring stream may use at most this share of the baud rate
+# configure fails at once when the port cannot be opened, else after this many failed
+# configurations of the board in a row (the line-rate check can fail once on a busy host)
+CONFIGURE_ATTEMPTS = 3
 
 
-class BridgeNode(Node):
-    """The SimpleFOC board behind the topic contract."""
+class BridgeNode(LifecycleNode):
+    """The SimpleFOC board behind the topic contract, as a managed node."""
 
     # what run_node reads when no --params-file is given (the hardware scenario, not the paper's)
     DEFAULT_PARAMS_FILE = 'simplefoc.yaml'
@@ -83,6 +107,7 @@ class BridgeNode(Node):
         lease_spec = specs_for('pmsm')['command_lease_s']
         # before declare_core_parameters, whose unknown-override warning would name it
         self.diagnostics_period_s = declare_period(self)
+        autostart = lifecycle.declare_autostart(self, False)
         self.params = p = declare_core_parameters(
             self, BRIDGE, extra=list(BRIDGE_SPECS.values()) + [lease_spec]
         )
@@ -140,19 +165,21 @@ class BridgeNode(Node):
         self._msg.name = [joint, joint + '_u_q']
         self.commands_received = 0
         self.commands_rejected = 0
+        self.commands_inactive = 0  # arrived while the node was not active: dropped
         self.signals_during_stop = 0
+        self.active = False  # the lifecycle state is active: the motor may be enabled
+        self.configure_failure = None  # why the last configure failed (None: it did not)
         self._stop = threading.Event()
-        self._stopped = None  # the board's acknowledgement of the safe stop, once it ran
+        self._stopped = None  # the board's acknowledgement of the last safe stop
+        self._reader = None  # the link's thread, from configure to cleanup
         # Not a daemon: the interpreter waits for the reader's safe stop, whatever ends the main
         # thread; the atexit hook (run before non-daemon threads are joined) makes it stop.
-        self._reader = threading.Thread(
-            target=self.link.run, args=(self._stop,), name='simplefoc-link', daemon=False
-        )
+        self._daemon = False
         register = getattr(threading, '_register_atexit', None)
         if register is None:  # pragma: no cover - Python < 3.9
-            self._reader.daemon = True
+            self._daemon = True
         else:
-            register(self._stop.set)
+            register(self._on_interpreter_exit)
         self.get_logger().info(
             f"SimpleFOC bridge on {p['port']} at {p['baud_rate']} baud, "
             f"motor '{cfg.motor_letter}', monitoring "
@@ -161,7 +188,6 @@ class BridgeNode(Node):
             f'<= {self.monitor_bits_per_s:.0f} bit/s at {self.fs:g} Hz'
         )
         self.diagnostics = bridge_diagnostics(self)
-        self._reader.start()
         # SIGINT/SIGTERM only ask the bridge to finish (run_node watches ``finished``) and are
         # counted; they never raise, so none can land inside a callback or cut the safe stop short
         self.finished = False
@@ -170,6 +196,109 @@ class BridgeNode(Node):
         if threading.current_thread() is threading.main_thread():
             for sig in (signal.SIGINT, signal.SIGTERM):
                 self._previous_handlers[sig] = signal.signal(sig, self._on_signal)
+        lifecycle.guard_transitions(self)
+        if autostart:
+            lifecycle.start(self)
+
+    # ---- lifecycle (the executor's thread, or the constructor for autostart) --------------
+    def on_configure(self, state) -> lifecycle.TransitionCallbackReturn:
+        """Open the port and configure the board, motor disabled; FAILURE says why."""
+        link = self.link
+        self.configure_failure = None
+        link.reopen()
+        opens, failures = link.open_failures, link.connect_failures + link.serial_errors
+        self._stop = threading.Event()
+        self._stopped = None
+        self._reader = threading.Thread(
+            target=link.run, args=(self._stop,), name='simplefoc-link', daemon=self._daemon
+        )
+        self._reader.start()
+        cause = None
+        while cause is None:  # bounded: each attempt ends within boot_timeout_s + the replies
+            if link.state in (L.CONFIGURED, L.RUNNING, L.FAULT):
+                break
+            if link.open_failures > opens or (
+                link.connect_failures + link.serial_errors >= failures + CONFIGURE_ATTEMPTS
+            ):
+                cause = link.last_failure or 'serial error during configuration'
+            elif self.finished:
+                cause = 'stop requested'
+            elif not self._reader.is_alive():
+                cause = 'the link thread ended'
+            else:
+                self._stop.wait(0.01)
+        if cause is not None:
+            self.stop_link()
+            self.configure_failure = cause
+            self.get_logger().error(
+                f"configure failed on {self.params['port']}: {cause}; port closed, motor "
+                f'disabled (state unconfigured)'
+            )
+            return FAILURE
+        self.get_logger().info(
+            f"configured: board on {self.params['port']} configured and verified, motor "
+            f'disabled (ME0); activate to enable it'
+        )
+        return SUCCESS
+
+    def on_activate(self, state) -> lifecycle.TransitionCallbackReturn:
+        """Let the link enable the motor (once observer and controller are there)."""
+        link = self.link
+        if link.state != L.CONFIGURED and link.state != L.RUNNING:
+            why = {
+                L.DISCONNECTED: 'the port is not open (unplugged? ' + str(link.last_failure) + ')',
+                L.CONFIGURING: 'it is being configured again (it reset or was reconnected)',
+                L.FAULT: f'a drive fault is latched ({link.fault_reason}); cleanup, configure',
+                L.CLOSED: 'the port is closed',
+            }.get(link.state, link.state)
+            self.get_logger().error(
+                f'activate refused: the board is not configured: {why}; motor not enabled'
+            )
+            return FAILURE
+        self.active = True
+        wait = '' if self._loop_ready() else ' once the observer and controller are there'
+        self.get_logger().info(f'active: the motor is enabled (ME1){wait}; samples published')
+        return SUCCESS
+
+    def on_deactivate(self, state) -> lifecycle.TransitionCallbackReturn:
+        """Zero target and ME0 now; no samples, commands dropped."""
+        self.active = False  # first: the link's ready() says no from here on
+        self.link.disarm()
+        self.get_logger().info(
+            'inactive: zero target and ME0 sent; no samples published, commands dropped'
+        )
+        return SUCCESS
+
+    def on_cleanup(self, state) -> lifecycle.TransitionCallbackReturn:
+        """Zero target, ME0, close the port."""
+        self.active = False
+        acked = self.stop_link()
+        self.get_logger().info(f'cleaned up: port closed (ME0 acknowledged: {acked})')
+        return SUCCESS
+
+    def on_shutdown(self, state) -> lifecycle.TransitionCallbackReturn:
+        """From any state: zero target, ME0, close; then the process ends."""
+        self.active = False
+        acked = self.stop_link()
+        self.get_logger().info(
+            f'shut down from {state.label}: motor disabled (ME0 acknowledged: '
+            f'{acked}), port closed'
+        )
+        self.finished = True
+        return SUCCESS
+
+    def on_error(self, state) -> lifecycle.TransitionCallbackReturn:
+        """Handle a transition that raised: zero target, ME0, close; back to unconfigured."""
+        self.active = False
+        self.stop_link()
+        self.get_logger().error(
+            f'error in a transition from {state.label}: motor disabled, '
+            f'port closed (state unconfigured)'
+        )
+        return SUCCESS
+
+    def _on_interpreter_exit(self) -> None:
+        self._stop.set()
 
     def _on_signal(self, signum, frame) -> None:
         self.signals_received += 1
@@ -177,17 +306,20 @@ class BridgeNode(Node):
 
     def _loop_ready(self) -> bool:
         """
-        Return whether observer and controller are matched.
+        Return whether the node is active and observer and controller are matched.
 
-        Called from the link's thread before it enables.
+        Called from the link's thread before it enables the motor.
         """
         return (
-            self.pub_meas.get_subscription_count() >= self.params['wait_for_subscribers']
+            self.active
+            and self.pub_meas.get_subscription_count() >= self.params['wait_for_subscribers']
             and self.sub_cmd.get_publisher_count() >= 1
         )
 
     # ---- board -> ROS (reader thread) ------------------------------------------------------
     def _on_sample(self, k: int, sample, arrival_ns: int, u_q: float) -> None:
+        if not self.active:
+            return
         msg = self._msg
         ns_to_stamp(self.timeline.stamp_ns(k, arrival_ns, self._clock_now_ns), msg.header.stamp)
         msg.position = [sample.angle_rad if sample.angle_rad is not None else math.nan, math.nan]
@@ -213,6 +345,14 @@ class BridgeNode(Node):
     # ---- ROS -> board ----------------------------------------------------------------------
     def _on_command(self, msg: Float64MultiArray) -> None:
         self.commands_received += 1
+        if not self.active:
+            self.commands_inactive += 1
+            self.get_logger().warning(
+                f'u_q_command dropped: the bridge is {lifecycle.state_label(self)}, not active '
+                f'(ros2 lifecycle set {self.get_fully_qualified_name()} activate)',
+                throttle_duration_sec=5.0,
+            )
+            return
         if len(msg.data) != 1 or not math.isfinite(msg.data[0]):
             self.commands_rejected += 1
             self.get_logger().warning(
@@ -231,6 +371,8 @@ class BridgeNode(Node):
             )
 
     def _on_controller_lost(self) -> None:
+        if not self.active:
+            return  # the motor is disabled already
         self.link.safe_stop(
             f'controller lost: no live {TOPIC_COMMAND} publisher (lease '
             f"{self.params['command_lease_s']} s)"
@@ -249,6 +391,7 @@ class BridgeNode(Node):
         out = {
             'commands_received': self.commands_received,
             'commands_rejected': self.commands_rejected,
+            'commands_inactive': self.commands_inactive,
             'controller_lost': self.liveliness.lost,
         }
         out.update(self.link.counters())
@@ -259,9 +402,11 @@ class BridgeNode(Node):
         Stop the reader thread, which then writes zero target and ME0 and closes; wait for it.
 
         Idempotent.  A KeyboardInterrupt (a repeated SIGINT/SIGTERM) during the wait is counted,
-        not raised: the safe stop is never cut short.  True if the board acknowledged ME0.
+        not raised: the safe stop is never cut short.  True if the board acknowledged ME0 (the
+        last time the port was open; None if it never was).
         """
-        if self._stopped is not None:
+        self.active = False
+        if self._reader is None:
             return self._stopped
         self._stop.set()
         deadline = time.monotonic() + 3.0 * self.params['reply_timeout_s'] + 2.0
@@ -274,6 +419,7 @@ class BridgeNode(Node):
             except KeyboardInterrupt:
                 self.signals_during_stop += 1
         self._stopped = acked
+        self._reader = None
         return acked
 
     def _count_signal(self, signum, frame) -> None:
@@ -286,8 +432,11 @@ class BridgeNode(Node):
                 signal.signal(sig, self._count_signal)
             except ValueError:  # not the main thread
                 pass
+        state = lifecycle.state_label(self)
+        lifecycle.shut_down(self)  # on_shutdown: the safe stop, from any state
         acked = self.stop_link()
         s = self.summary()
+        s['lifecycle_state'] = state
         s['disable_acknowledged'] = acked
         s['signals_received'] = self.signals_received
         s['signals_during_stop'] = self.signals_during_stop

@@ -294,6 +294,7 @@ def _force_on_lost(liveliness, diag) -> None:
 # ---- bridge -------------------------------------------------------------------------------------
 def bridge_diagnostics(node) -> DiagnosticsPublisher:
     """Report ``bridge: serial link``: link state, dropped lines, timeouts, line rate, lag."""
+    from .lifecycle import state_label
     from ..simplefoc import link as L
     from ..simplefoc.protocol import MALFORMED
     from ..simplefoc.protocol import OUT_OF_RANGE
@@ -330,7 +331,9 @@ def bridge_diagnostics(node) -> DiagnosticsPublisher:
         )
         timeline = node.timeline
         lag_ms, max_lag_ms = timeline.take_lag_ms()
+        lifecycle_state = state_label(node)
         values = [
+            ('lifecycle state', lifecycle_state),
             ('link state', link.state),
             ('port', link.port),
             ('baud rate', link.baud_rate, 'bit/s'),
@@ -361,6 +364,7 @@ def bridge_diagnostics(node) -> DiagnosticsPublisher:
             ('liveliness losses', node.liveliness.lost),
             ('commands received', node.commands_received),
             ('commands rejected', node.commands_rejected),
+            ('commands while inactive', node.commands_inactive),
             ('timeline connection', timeline.connection),
         ]
         if link.fault_reason:
@@ -378,8 +382,23 @@ def bridge_diagnostics(node) -> DiagnosticsPublisher:
             )
         elif state == L.CONFIGURING:
             v.add(Level.WARN, f'configuring the board (connection {link.connections + 1})')
+        elif state == L.CLOSED and lifecycle_state == 'unconfigured':
+            if node.configure_failure:
+                v.add(Level.ERROR, f'configure failed: {node.configure_failure}; port closed')
+            else:
+                return Report(
+                    Level.STALE, 'unconfigured: port closed, waiting for configure', values
+                )
         elif state == L.CLOSED:
             v.add(Level.WARN, 'link closed (the bridge is stopping)')
+        elif state == L.CONFIGURED and not node.active:
+            return Report(Level.OK, 'inactive: board configured, motor disabled', values)
+        elif state == L.CONFIGURED:
+            return Report(
+                Level.STALE,
+                'active: motor enabled once the observer and controller are there',
+                values,
+            )
         dropped_now = d['partial'] + d['malformed'] + d['out_of_range']
         if dropped_now:
             parts = ', '.join(

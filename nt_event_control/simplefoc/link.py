@@ -25,8 +25,15 @@ Life of a connection (``state``):
     ``rate_tolerance`` of ``sample_rate_hz``; a current column that is exactly 0 in every line
     (or the boot message ``No current sense``) means no current sense.  A failure backs off and
     tries again **with the port left open** (closing and reopening resets boards with an
-    auto-reset circuit).  Then, motor still disabled, it waits until ``ready()`` says the loop
-    is wired (observer and controller listen), so the timeline starts with them.
+    auto-reset circuit).
+``configured``
+    The board is configured and verified, the motor disabled.  It stays so until ``ready()``
+    says the loop may start (the bridge is active, observer and controller listen), so the
+    timeline starts with them; meanwhile the monitoring is drained (not published), ``ME`` is
+    polled every ``status_poll_s`` and must answer ``ME0`` within ``reply_timeout_s``, and a boot
+    message, a user-friendly reply or ``sample_timeout_s`` without a line sends it back to
+    ``configuring``.  Then ``ME1`` is sent; a missing acknowledgement is a failed connection.
+    :meth:`disarm` (the bridge deactivated) comes back here from ``running``.
 ``running``
     ``ME1`` sent and acknowledged.  Monitoring lines become samples; every target is written at
     once, and the board's echo of it is counted (``target_acks``); ``ME`` is polled every
@@ -42,7 +49,9 @@ Life of a connection (``state``):
     published as 0), targets are dropped and counted, the motor is never enabled again until
     the bridge is restarted.
 ``closed``
-    :meth:`shutdown` ran: zero target, ``ME0``, port closed; nothing is written any more.
+    :meth:`shutdown` ran: zero target, ``ME0``, port closed; nothing is written any more, until
+    :meth:`reopen` makes the link ``disconnected`` again for another :meth:`run` (the bridge
+    cleaned up and configured again; that also clears a latched drive fault).
 
 A read or write error (port gone, cable pulled) -> best-effort zero target and disable, close,
 back off, reconnect.  :meth:`safe_stop` (a lost controller) writes a zero target and disables
@@ -83,9 +92,10 @@ from .protocol import USER_FRIENDLY
 from ..core.errors import ParameterError
 
 
-DISCONNECTED, CONFIGURING, RUNNING, FAULT, CLOSED = (
+DISCONNECTED, CONFIGURING, CONFIGURED, RUNNING, FAULT, CLOSED = (
     'disconnected',
     'configuring',
+    'configured',
     'running',
     'fault',
     'closed',
@@ -214,6 +224,7 @@ class CommanderLink:
         self.device_errors = 0  # "err" replies while running
         self.connections = 0  # successful configurations
         self.connect_failures = 0
+        self.open_failures = 0  # of them: the port could not be opened
         self.serial_errors = 0
         self.safe_stops = 0
         self.reconfigurations = 0  # the board reset or left machine mode while running
@@ -237,6 +248,8 @@ class CommanderLink:
         self._backoff = backoff_initial_s
         self._next_attempt = 0.0
         self._last_fail_text = None
+        self.last_failure = None  # why the last connection attempt failed (None after a success)
+        self._wait_noted = False  # the wait in ``configured`` was logged
         self._closed = threading.Event()
         self._close_started = False
         self._close_acked = False
@@ -275,6 +288,45 @@ class CommanderLink:
             self.motor_enabled = False
             self.last_sent_u = 0.0
         self.on_event('error', f'{reason}: zero target and motor disabled')
+
+    def disarm(self) -> bool:
+        """
+        Zero target and ``ME0``; from ``running`` back to ``configured`` (no timeline, no samples).
+
+        The motor is enabled again only once ``ready()`` says so.  Also in ``configured`` an
+        ``ME0`` is written (an ``ME1`` may have just gone out).  True if something was written.
+        """
+        with self._lock:
+            if self.state == RUNNING:
+                ok = self._write_stop_locked()
+                self._enter_configured_locked()
+                return ok
+            if self.state == CONFIGURED:
+                return self._write_locked(self.cfg.enable(False), targets=0)
+            self.motor_enabled = False
+            return False
+
+    def reopen(self) -> None:
+        """
+        Make a ``closed`` link ``disconnected`` again, for another :meth:`run`.
+
+        The counters go on; a latched drive fault is cleared (the bridge was cleaned up).
+        """
+        with self._lock:
+            if self._reader is not None and self._reader.is_alive():
+                raise RuntimeError('the link is still running')
+            if self.state != CLOSED:
+                return
+            self._ser, self.state = None, DISCONNECTED
+            self.motor_enabled = self.board_enabled = False
+            self.fault_reason = None
+            self._buf = b''
+            self._pending_lines.clear()
+            self._backoff, self._next_attempt = self.backoff_initial_s, 0.0
+            self._last_fail_text = self.last_failure = None
+            self._close_started = self._close_acked = False
+            self._closed.clear()
+            self._reader = None
 
     def _write_stop_locked(self) -> bool:
         """Write zero target + ME0 (one write; the echo of the zero is expected too)."""
@@ -384,6 +436,8 @@ class CommanderLink:
                         stop.wait(min(delay, 0.05))
                         continue
                     self._connect(stop)
+                elif self.state == CONFIGURED:
+                    self._hold_configured(stop)
                 else:
                     self._read_running()
         finally:
@@ -401,6 +455,7 @@ class CommanderLink:
                 rts=self.rts,
             )
         except Exception as err:
+            self.open_failures += 1
             self._connect_failed(f'cannot open {self.port}: {err}')
             return
         with self._lock:
@@ -422,17 +477,10 @@ class CommanderLink:
                 self._fault_locked(f'during configuration: {err}')
             return
         self._backoff = self.backoff_initial_s
-        self._last_fail_text = None
-        if self.state == RUNNING:
-            self.connections += 1
-            self.on_event(
-                'info',
-                f'connected to {self.port} at {self.baud_rate} baud; monitoring at '
-                f'{self.measured_rate_hz:.1f} lines/s (sample_rate_hz {self.fs:g}); motor '
-                f'enabled (connection {self.connections})',
-            )
+        self._last_fail_text = self.last_failure = None
 
     def _connect_failed(self, text: str) -> None:
+        self.last_failure = text
         self.connect_failures += 1
         self._next_attempt = time.monotonic() + self._backoff
         level = 'warning' if text != self._last_fail_text else 'debug'
@@ -493,8 +541,43 @@ class CommanderLink:
         if self.fault_reason is not None:  # latched: configured, never enabled again
             self._start_timeline(FAULT)
             return
-        self._await_ready(stop)
-        self._write_config(cfg.enable(True))
+        with self._lock:
+            self._enter_configured_locked()
+
+    def _enter_configured_locked(self) -> None:
+        now = time.monotonic()
+        self.state = CONFIGURED
+        self.motor_enabled = self.board_enabled = False
+        self._enable_expected.clear()
+        self._echoes_pending = 0
+        self._echo_wait_since = None
+        self._poll_sent_at = None
+        self._next_poll = now + self.status_poll_s
+        self._last_line_t = now
+
+    def _hold_configured(self, stop: threading.Event) -> None:
+        """In ``configured``: enable once ``ready()``, else watch the board one read long."""
+        try:
+            if self.ready():
+                self._enable(stop)
+            else:
+                self._watch_configured()
+        except LinkError as err:
+            with self._lock:
+                if self.state == CONFIGURED:
+                    self.state = CONFIGURING
+            self._connect_failed(str(err))
+        except Exception as err:  # SerialException (an OSError): the port went away
+            with self._lock:
+                self._fault_locked(f'while configured: {err}')
+
+    def _enable(self, stop: threading.Event) -> None:
+        """Send ``ME1``; on its acknowledgement the timeline starts, if still ``ready()``."""
+        cfg = self.cfg
+        with self._lock:
+            if self.state != CONFIGURED or not self.ready():
+                return
+            self._write_config(cfg.enable(True))
         if (
             self._await_reply(
                 re.escape(cfg.motor_letter) + 'E1',
@@ -506,7 +589,79 @@ class CommanderLink:
             is None
         ):
             raise LinkError(f'no acknowledgement of {cfg.enable(True)!r}')
-        self._start_timeline(RUNNING)
+        with self._lock:
+            if self.state != CONFIGURED or not self.ready():  # disarmed meanwhile
+                self._write_config(cfg.target(0.0) + cfg.enable(False))
+                return
+            self._start_timeline(RUNNING)
+            self.connections += 1
+            self._wait_noted = False
+        self.on_event(
+            'info',
+            f'connected to {self.port} at {self.baud_rate} baud; monitoring at '
+            f'{self.measured_rate_hz:.1f} lines/s (sample_rate_hz {self.fs:g}); motor '
+            f'enabled (connection {self.connections})',
+        )
+
+    def _watch_configured(self) -> None:
+        """
+        Drain the monitoring, poll ``ME`` (must be ``ME0``), notice a reset.
+
+        Motor disabled; one read (at most the port's 20 ms timeout).
+        """
+        cfg = self.cfg
+        if not self._wait_noted:
+            self._wait_noted = True
+            self.on_event(
+                'info', 'board configured, motor disabled: waiting for the observer and controller'
+            )
+        lines = self._lines()
+        drained = not self._pending_lines and self._ser.in_waiting == 0
+        now = time.monotonic()
+        if lines:
+            self._last_line_t = now
+        for raw in lines:
+            if _looks_numeric(raw):
+                continue
+            text = raw.decode('ascii', 'replace').strip()
+            enabled = cfg.enable_reply(text)
+            if enabled is not None:
+                self._poll_sent_at = None
+                if enabled:
+                    self._back_to_configuring(
+                        'the board enabled the motor by itself while the bridge holds it disabled'
+                    )
+                    return
+                continue
+            if classify_text(text, cfg.motor_letter) in (BANNER, USER_FRIENDLY):
+                self._back_to_configuring(f'the board printed {text[:60]!r}: it reset')
+                return
+        sent = self._poll_sent_at
+        if drained and sent is not None and now - sent > self.reply_timeout_s:
+            self.status_timeouts += 1
+            self._back_to_configuring(
+                f'status poll {cfg.status_query()!r} not answered within reply_timeout_s = '
+                f'{self.reply_timeout_s} s'
+            )
+        elif now - self._last_line_t > self.sample_timeout_s:
+            self.sample_timeouts += 1
+            self._back_to_configuring(
+                f'no monitoring line for {now - self._last_line_t:.3f} s (sample_timeout_s = '
+                f'{self.sample_timeout_s} s)'
+            )
+        elif sent is None and now >= self._next_poll:
+            self._next_poll = now + self.status_poll_s
+            self._write_config(cfg.status_query())
+            self._poll_sent_at = now
+            self.status_polls += 1
+
+    def _back_to_configuring(self, text: str) -> None:
+        """From ``configured``: ``ME0`` and configure the board again."""
+        with self._lock:
+            self.reconfigurations += 1
+            self._write_config(self.cfg.target(0.0) + self.cfg.enable(False))
+            self.state = CONFIGURING
+        self.on_event('error', f'{text}: zero target and ME0 sent; the board is configured again')
 
     def _start_timeline(self, state: str) -> None:
         with self._lock:
@@ -524,22 +679,6 @@ class CommanderLink:
             self._last_line_t = time.monotonic()
             if self.drive_check is not None:
                 self.drive_check.reset()
-
-    def _await_ready(self, stop) -> None:
-        """
-        Wait, motor disabled and monitoring drained, until ``ready()``.
-
-        ``ready()`` means observer and controller listening.
-        """
-        if self.ready():
-            return
-        self.on_event(
-            'info', 'board configured, motor disabled: waiting for the observer and controller'
-        )
-        while not stop.is_set() and not self.ready():
-            self._lines()  # keep the input drained; these lines are before the timeline starts
-        if stop.is_set():
-            raise LinkError('stopped while waiting for the observer and controller')
 
     def _write_config(self, data: bytes) -> None:
         with self._lock:

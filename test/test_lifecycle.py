@@ -1,0 +1,353 @@
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
+
+"""
+The bridge and the controller as managed nodes (issue 9, item 2).
+
+Transitions are requested as ``ros2 lifecycle set`` does: ``lifecycle_msgs`` ChangeState and
+GetState service calls from a client node, all nodes in this process on one spinning executor.
+The bridge runs against the simulated SimpleFOC board; after each transition the test asserts
+what the board received and its enable state (its own account), never a time:
+
+* configure -> the board configured, motor disabled; activate -> ``ME1``, enabled;
+  deactivate -> ``M0.000`` + ``ME0``, disabled; activate again -> enabled; cleanup -> port closed
+  (another client can open it exclusively); configure again; shutdown -> disabled, closed;
+* transitions from the wrong state are refused (success False, a log line naming the state) and
+  the motor is never enabled; activate with the board unplugged after configure is FAILURE, the
+  motor never enabled; configure with no board is FAILURE naming the port;
+* ``autostart``: the bridge's default is off, the controller's on; a non-bool is refused;
+* the controller deactivated publishes no command (counted by an independent subscriber) and
+  stops asserting its liveliness; activated again, its next sample fires.
+"""
+
+import time
+
+from conftest import CONFIG
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState
+from lifecycle_msgs.srv import GetState
+from nt_event_control.nodes.bridge_node import BridgeNode
+from nt_event_control.nodes.contract import create_command_publisher
+from nt_event_control.nodes.contract import QOS_MEASUREMENT
+from nt_event_control.nodes.contract import TOPIC_MEASUREMENT
+from nt_event_control.nodes.parameters import StartupError
+from nt_event_control.nodes.runner import make_executor
+from nt_event_control.simplefoc import link as L
+from nt_event_control.simplefoc.sim_device import SimulatedSimpleFOC
+import pytest
+import rclpy
+from rclpy.parameter import Parameter
+from ros_helpers import RosContext
+from sensor_msgs.msg import JointState
+import serial
+
+
+SIMPLEFOC_YAML = f'{CONFIG}/simplefoc.yaml'
+BOUND_S = 60.0  # liveness bound only: exceeding it means a hang, not slowness
+
+
+class Operator:
+    """A client node that calls /<node>/change_state and get_state, spinning ``executor``."""
+
+    def __init__(self, ctx, executor, node_name):
+        self.node = rclpy.create_node('operator', context=ctx)
+        executor.add_node(self.node)
+        self.ex = executor
+        self.change = self.node.create_client(ChangeState, f'/{node_name}/change_state')
+        self.get = self.node.create_client(GetState, f'/{node_name}/get_state')
+        assert self.spin_until(
+            lambda: self.change.service_is_ready() and self.get.service_is_ready()
+        )
+
+    def spin_until(self, cond, bound_s=BOUND_S) -> bool:
+        end = time.monotonic() + bound_s
+        while time.monotonic() < end:
+            if cond():
+                return True
+            self.ex.spin_once(timeout_sec=0.01)
+        return cond()
+
+    def _call(self, client, request):
+        future = client.call_async(request)
+        assert self.spin_until(future.done), 'no service response'
+        return future.result()
+
+    def set(self, label: str) -> bool:
+        """Request the transition ``label`` (as ros2 lifecycle set does); return success."""
+        return self._call(
+            self.change, ChangeState.Request(transition=Transition(label=label))
+        ).success
+
+    def set_id(self, transition_id: int) -> bool:
+        return self._call(
+            self.change, ChangeState.Request(transition=Transition(id=transition_id))
+        ).success
+
+    def state(self) -> str:
+        return self._call(self.get, GetState.Request()).current_state.label
+
+
+class Loop:
+    """Stand-ins for observer and controller: a joint_states subscriber, a command publisher."""
+
+    def __init__(self, ctx, executor):
+        self.node = rclpy.create_node('loop_stand_in', context=ctx)
+        self.samples = 0
+        self.node.create_subscription(JointState, TOPIC_MEASUREMENT, self._on, QOS_MEASUREMENT)
+        self.pub = create_command_publisher(self.node)
+        executor.add_node(self.node)
+
+    def _on(self, msg):
+        self.samples += 1
+
+
+def _board(tmp_path):
+    dev = SimulatedSimpleFOC(
+        SIMPLEFOC_YAML,
+        str(tmp_path / 'ttyACM0'),
+        overrides={'initial_speed_rpm': 0.0},
+        log_path=str(tmp_path / 'wire.jsonl'),
+    )
+    dev.start()
+    return dev
+
+
+def _bridge(ctx, port, **extra):
+    overrides = [
+        Parameter('port', value=port),
+        Parameter('wait_for_subscribers', value=1),
+        Parameter('reply_timeout_s', value=2.0),  # a starved simulated board answers late
+        Parameter('sample_timeout_s', value=10.0),
+        Parameter('boot_timeout_s', value=3.0),
+    ] + [Parameter(k, value=v) for k, v in extra.items()]
+    return BridgeNode(context=ctx, parameter_overrides=overrides)
+
+
+def _rx(dev):
+    """Lines the board received (status polls ``ME`` left out)."""
+    return [text for _, _, text in dev.wire_log if text != 'ME']
+
+
+def _enable_lines(lines):
+    return [ln for ln in lines if ln in ('ME0', 'ME1')]
+
+
+def _can_open_exclusively(path) -> bool:
+    try:
+        port = serial.Serial(path, 115200, timeout=0, exclusive=True)
+    except (serial.SerialException, OSError):
+        return False
+    port.close()
+    return True
+
+
+pytestmark = pytest.mark.realtime  # the simulated board's 2 kHz loop runs in this process
+
+
+def test_bridge_walks_the_lifecycle_and_enables_the_motor_only_when_active(tmp_path):
+    dev = _board(tmp_path)
+    try:
+        with RosContext(params_file=SIMPLEFOC_YAML) as ctx:
+            ex = make_executor(ctx)
+            bridge = _bridge(ctx, dev.link)
+            ex.add_node(bridge)
+            op = Operator(ctx, ex, 'bridge')
+            loop = Loop(ctx, ex)
+            try:
+                assert op.state() == 'unconfigured'
+                assert not bridge.get_parameter('autostart').value  # off by default
+                assert dev.summary()['opens'] == 0 and _rx(dev) == []  # the port is not opened
+
+                assert op.set('configure') and op.state() == 'inactive'
+                assert bridge.link.state == L.CONFIGURED
+                configured = _rx(dev)
+                assert 'ME1' not in configured and configured.count('ME0') >= 1
+                assert dev.summary()['enabled'] == 0
+                # inactive: the stand-ins are there, yet nothing is enabled and nothing published
+                assert not op.spin_until(lambda: dev.summary()['enabled'] == 1, 1.0)
+                assert loop.samples == 0 and 'ME1' not in _rx(dev)
+
+                assert op.set('activate') and op.state() == 'active'
+                assert op.spin_until(lambda: dev.summary()['enabled'] == 1)
+                assert op.spin_until(lambda: loop.samples > 0)
+                assert _enable_lines(_rx(dev)[len(configured) :]) == ['ME1']
+                msg = loop.pub.msg_type()
+                msg.data = [1.5]
+                assert op.spin_until(
+                    lambda: loop.pub.publish(msg) or dev.summary()['target'] == 1.5
+                )
+
+                before = len(_rx(dev))
+                assert op.set('deactivate') and op.state() == 'inactive'
+                assert op.spin_until(lambda: dev.summary()['enabled'] == 0)
+                rx = _rx(dev)
+                last = max(i for i, ln in enumerate(rx) if ln == 'M1.500')
+                assert rx[last + 1 :] == ['M0.000', 'ME0'], rx[last + 1 :]  # exactly
+                assert dev.summary()['target'] == 0.0
+                samples = loop.samples
+                sent = bridge.link.targets_sent
+                loop.pub.publish(msg)  # dropped while inactive: never written
+                assert op.spin_until(lambda: bridge.commands_inactive >= 1)
+                assert bridge.link.targets_sent == sent and 'ME1' not in _rx(dev)[before:]
+                assert dev.summary()['enabled'] == 0
+                op.spin_until(lambda: False, 0.3)  # samples in flight arrive
+                samples = loop.samples
+                op.spin_until(lambda: False, 0.3)
+                assert loop.samples == samples  # no samples while inactive
+
+                assert op.set('activate') and op.state() == 'active'  # and again
+                assert op.spin_until(lambda: dev.summary()['enabled'] == 1)
+                assert _enable_lines(_rx(dev)[before:]) == ['ME0', 'ME1']
+                assert op.set('deactivate') and op.spin_until(
+                    lambda: dev.summary()['enabled'] == 0
+                )
+
+                assert op.set('cleanup') and op.state() == 'unconfigured'
+                assert bridge.link.state == L.CLOSED and dev.summary()['enabled'] == 0
+                assert _can_open_exclusively(dev.link)  # the bridge closed the port
+
+                opens = dev.summary()['opens']
+                assert op.set('configure') and op.state() == 'inactive'  # again after cleanup
+                assert dev.summary()['opens'] > opens and dev.summary()['enabled'] == 0
+                assert op.set('activate') and op.spin_until(lambda: dev.summary()['enabled'] == 1)
+                before = len(_rx(dev))
+                assert op.set('shutdown') and op.state() == 'finalized'
+                s = dev.summary()
+                assert s['enabled'] == 0 and s['target'] == 0.0
+                assert _rx(dev)[before:][-2:] == ['M0.000', 'ME0']
+                assert bridge.link.state == L.CLOSED and _can_open_exclusively(dev.link)
+                assert bridge.finished  # the runner ends the process
+                assert not op.set('activate')  # finalized: nothing more
+                assert dev.summary()['enabled'] == 0
+            finally:
+                bridge.destroy_node()
+    finally:
+        dev.stop()
+
+
+def test_bridge_refuses_transitions_from_the_wrong_state_and_never_enables(tmp_path):
+    dev = _board(tmp_path)
+    try:
+        with RosContext(params_file=SIMPLEFOC_YAML) as ctx:
+            ex = make_executor(ctx)
+            bridge = _bridge(ctx, dev.link)
+            ex.add_node(bridge)
+            op = Operator(ctx, ex, 'bridge')
+            Loop(ctx, ex)
+            errors = []
+            log = bridge.get_logger()
+            log_error = log.error
+            log.error = lambda text, **kw: errors.append(text) or log_error(text, **kw)
+            try:
+                assert not op.set('activate')  # unconfigured
+                assert not op.set_id(Transition.TRANSITION_DEACTIVATE)
+                assert not op.set('cleanup')
+                assert not op.set('no_such_transition')
+                assert op.state() == 'unconfigured'  # the node is still there and answers
+                assert len(errors) == 4
+                assert errors[0].startswith(
+                    "transition 'activate' refused: not possible from state 'unconfigured' "
+                    '(possible: configure, shutdown)'
+                ), errors[0]
+                assert "transition 'deactivate' refused" in errors[1]
+                assert dev.summary()['opens'] == 0 and _rx(dev) == []  # nothing was sent
+
+                assert op.set('configure')
+                assert not op.set('configure')  # twice
+                assert not op.set('deactivate')  # not active
+                assert op.state() == 'inactive'
+                assert op.set('activate')
+                assert op.spin_until(lambda: dev.summary()['enabled'] == 1)
+                assert not op.set('activate') and not op.set('cleanup')  # active
+                assert op.state() == 'active' and dev.summary()['enabled'] == 1
+            finally:
+                bridge.destroy_node()
+            assert dev.summary()['enabled'] == 0  # destroy_node: the safe stop
+    finally:
+        dev.stop()
+
+
+def test_bridge_activate_with_the_board_unplugged_fails_and_never_enables(tmp_path):
+    dev = _board(tmp_path)
+    try:
+        with RosContext(params_file=SIMPLEFOC_YAML) as ctx:
+            ex = make_executor(ctx)
+            bridge = _bridge(ctx, dev.link)
+            ex.add_node(bridge)
+            op = Operator(ctx, ex, 'bridge')
+            Loop(ctx, ex)
+            try:
+                assert op.set('configure')
+                dev.unplug()  # the cable is pulled while inactive
+                assert op.spin_until(lambda: bridge.link.state == L.DISCONNECTED)
+                assert not op.set('activate')
+                assert op.state() == 'inactive'
+                assert 'ME1' not in _rx(dev) and dev.summary()['enabled'] == 0
+                assert bridge.link.connections == 0 and not bridge.active
+            finally:
+                bridge.destroy_node()
+    finally:
+        dev.stop()
+
+
+def test_bridge_configure_without_a_board_fails_naming_the_port(tmp_path):
+    port = str(tmp_path / 'no_such_board')
+    with RosContext(params_file=SIMPLEFOC_YAML) as ctx:
+        ex = make_executor(ctx)
+        bridge = _bridge(ctx, port)
+        ex.add_node(bridge)
+        op = Operator(ctx, ex, 'bridge')
+        try:
+            assert not op.set('configure')
+            assert op.state() == 'unconfigured'
+            assert bridge.configure_failure.startswith(f'cannot open {port}')
+            assert bridge.link.state == L.CLOSED
+            s = bridge.diagnostics.publish()
+            assert s.message.startswith(f'configure failed: cannot open {port}')
+            assert not op.set('activate')  # still unconfigured
+        finally:
+            bridge.destroy_node()
+
+
+def test_bridge_configure_with_a_silent_board_fails(tmp_path):
+    """A pty nobody answers on: no reply to @3 within boot_timeout_s."""
+    dev = SimulatedSimpleFOC(SIMPLEFOC_YAML, str(tmp_path / 'ttyACM0'))
+    dev.plug()  # plugged, but its loop never runs: the board does not answer
+    try:
+        with RosContext(params_file=SIMPLEFOC_YAML) as ctx:
+            ex = make_executor(ctx)
+            bridge = _bridge(ctx, dev.link, boot_timeout_s=0.5)
+            ex.add_node(bridge)
+            op = Operator(ctx, ex, 'bridge')
+            try:
+                assert not op.set('configure')
+                assert op.state() == 'unconfigured'
+                assert 'no answer to' in bridge.configure_failure
+                assert bridge.link.state == L.CLOSED and bridge.link.motor_enabled is False
+            finally:
+                bridge.destroy_node()
+    finally:
+        dev.stop()
+
+
+def test_bridge_autostart_parameter(tmp_path):
+    dev = _board(tmp_path)
+    try:
+        with RosContext(params_file=SIMPLEFOC_YAML) as ctx:
+            with pytest.raises(StartupError, match="parameter 'autostart': must be true or false"):
+                _bridge(ctx, dev.link, autostart='yes')
+            ex = make_executor(ctx)
+            loop = Loop(ctx, ex)
+            bridge = _bridge(ctx, dev.link, autostart=True)  # configured and active when built
+            ex.add_node(bridge)
+            try:
+                op = Operator(ctx, ex, 'bridge')
+                assert op.state() == 'active'
+                assert op.spin_until(lambda: dev.summary()['enabled'] == 1)
+                assert op.spin_until(lambda: loop.samples > 0)
+                assert _enable_lines(_rx(dev))[-1] == 'ME1'
+            finally:
+                bridge.destroy_node()
+            assert dev.summary()['enabled'] == 0
+    finally:
+        dev.stop()
