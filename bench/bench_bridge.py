@@ -106,6 +106,8 @@ def run_once(m: float, seconds: float, domain: int, tmp: str) -> dict:
                 '-p',
                 f'bridge:port:={link}',
                 '-p',
+                'bridge:autostart:=true',
+                '-p',
                 'bridge:reply_timeout_s:=5.0',
                 '-p',
                 'bridge:sample_timeout_s:=30.0',

@@ -25,7 +25,9 @@
   controller publishes ~/controller_state (sensor_msgs/JointState, README "Controller state").
   Each node also has the standard node interfaces: it publishes rosout and /parameter_events
   and serves its parameter services and ~/get_type_description; observer and controller
-  (use_sim_time in the launch file) read /clock.
+  (use_sim_time in the launch file) read /clock.  Bridge and controller are managed (lifecycle) nodes: they
+  publish ~/transition_event and serve ~/change_state, ~/get_state, ~/get_available_states,
+  ~/get_available_transitions and ~/get_transition_graph.
 
   The README's "Security (SROS2)" section gives the ros2 security commands that make a keystore,
   the enclaves and their permissions from this file (installed in share/nt_event_control/security).
@@ -94,6 +96,7 @@
             <topic>u_q_command</topic>
             <topic>lockstep/decided</topic>
             <topic>rosout</topic>
+            <topic>~/transition_event</topic>
             <topic>~/controller_state</topic>
             <topic>/diagnostics</topic>
           </topics>
@@ -114,6 +117,11 @@
             <service>~/list_parameters</service>
             <service>~/set_parameters</service>
             <service>~/set_parameters_atomically</service>
+            <service>~/change_state</service>
+            <service>~/get_state</service>
+            <service>~/get_available_states</service>
+            <service>~/get_available_transitions</service>
+            <service>~/get_transition_graph</service>
           </services>
         </profile>
       </profiles>
@@ -124,6 +132,7 @@
           <topics publish="ALLOW">
             <topic>joint_states</topic>
             <topic>rosout</topic>
+            <topic>~/transition_event</topic>
             <topic>/diagnostics</topic>
           </topics>
           <topics subscribe="ALLOW">
@@ -140,6 +149,11 @@
             <service>~/list_parameters</service>
             <service>~/set_parameters</service>
             <service>~/set_parameters_atomically</service>
+            <service>~/change_state</service>
+            <service>~/get_state</service>
+            <service>~/get_available_states</service>
+            <service>~/get_available_transitions</service>
+            <service>~/get_transition_graph</service>
           </services>
         </profile>
       </profiles>
@@ -198,6 +212,7 @@
             <topic>u_q_command</topic>
             <topic>lockstep/decided</topic>
             <topic>rosout</topic>
+            <topic>~/transition_event</topic>
             <topic>~/controller_state</topic>
             <topic>/diagnostics</topic>
           </topics>
@@ -217,6 +232,11 @@
             <service>~/list_parameters</service>
             <service>~/set_parameters</service>
             <service>~/set_parameters_atomically</service>
+            <service>~/change_state</service>
+            <service>~/get_state</service>
+            <service>~/get_available_states</service>
+            <service>~/get_available_transitions</service>
+            <service>~/get_transition_graph</service>
           </services>
         </profile>
         <!-- the recorder of sim with the record option, in the same process -->
@@ -302,7 +322,8 @@
       </profiles>
     </enclave>
     <enclave path="/nt_event_control/operator">
-      <!-- a tool that sets the speed reference and watches the loop: it may not actuate -->
+      <!-- a tool that sets the speed reference, arms and disarms (lifecycle) and watches the
+           loop: it may not publish commands -->
       <profiles>
         <profile ns="/" node="operator">
           <topics publish="ALLOW">
@@ -330,6 +351,13 @@
             <service>/observer/get_parameters</service>
             <service>/observer/list_parameters</service>
             <service>/observer/set_parameters</service>
+            <!-- ros2 lifecycle get / list / set: arming (activate) and disarming the bridge -->
+            <service>/bridge/change_state</service>
+            <service>/bridge/get_state</service>
+            <service>/bridge/get_available_transitions</service>
+            <service>/controller/change_state</service>
+            <service>/controller/get_state</service>
+            <service>/controller/get_available_transitions</service>
           </services>
         </profile>
       </profiles>

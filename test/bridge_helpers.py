@@ -84,7 +84,7 @@ def board_process(link, wire_log, *extra) -> subprocess.Popen:
 
 
 def bridge_process(link, log, *extra) -> subprocess.Popen:
-    """Start the bridge node on ``link`` with config/simplefoc.yaml; output to the file ``log``."""
+    """Start the bridge on ``link`` (config/simplefoc.yaml, autostart); output to ``log``."""
     return subprocess.Popen(
         [
             sys.executable,
@@ -95,6 +95,8 @@ def bridge_process(link, log, *extra) -> subprocess.Popen:
             SIMPLEFOC_YAML,
             '-p',
             f'bridge:port:={link}',
+            '-p',
+            'bridge:autostart:=true',  # configure and activate at start, as before issue 9
             *extra,
         ],
         stdout=log,

@@ -47,6 +47,7 @@ from nt_event_control.nodes.timeline import ROS_TIME_FROM_NS
 from nt_event_control.nodes.timeline import SampleGrid
 import pytest
 import rclpy
+from rclpy.lifecycle import TransitionCallbackReturn
 from sensor_msgs.msg import JointState
 
 
@@ -391,10 +392,14 @@ def test_bridge_status_is_error_when_the_port_cannot_be_opened(tmp_path):
     dom = Domain({}, extra=['--params-file', SIMPLEFOC_YAML, '-p', f'bridge:port:={port}'])
     try:
         bridge = dom.add(BridgeNode(context=dom.context))
-        assert dom.spin_until(lambda: bridge.link.connect_failures >= 1, HANG_S)
+        s = bridge.diagnostics.publish()  # unconfigured: the port is not opened yet
+        assert (level_of(s), s.message) == (Level.STALE, 'unconfigured: port closed')
+        assert bridge.trigger_configure() == TransitionCallbackReturn.FAILURE
+        assert bridge.link.open_failures == 1
         s = bridge.diagnostics.publish()
-        assert level_of(s) == Level.ERROR and 'board disconnected (cannot open' in s.message
-        assert s.hardware_id == port and values(s)['link state'] == 'disconnected'
+        assert level_of(s) == Level.ERROR and 'configure failed: cannot open' in s.message
+        assert s.hardware_id == port and values(s)['link state'] == 'closed'
+        assert values(s)['lifecycle state'] == 'unconfigured'
         assert s.name == 'bridge: serial link'
     finally:
         dom.close()

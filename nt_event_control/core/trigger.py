@@ -59,6 +59,10 @@ class EventTrigger:
         st[K.TR_T_LAST] = 0.0
         st[K.TR_COUNT] = 0.0
 
+    def rearm(self) -> None:
+        """Make the next sample fire (the held value is no longer applied); the count goes on."""
+        self.state[K.TR_STARTED] = 0.0
+
     @property
     def u(self) -> float:
         """Held value (transmitted units)."""

@@ -112,23 +112,30 @@ QOS_COMMAND = QoSProfile(
 )
 
 
-def create_command_publisher(node):
+def create_command_publisher(node, live=None):
     """
     Create the u_q_command publisher with its liveliness asserted every lease/3 of wall time.
 
     Every publisher of u_q_command must be made here (or assert liveliness the same way): with
-    MANUAL_BY_TOPIC, a silent publisher that does not assert looks dead after 0.25 s.
+    MANUAL_BY_TOPIC, a silent publisher that does not assert looks dead after 0.25 s.  ``live``:
+    a callable; while it returns False nothing is asserted (a deactivated controller).
     """
     from rclpy.clock import Clock
     from rclpy.clock import ClockType
     from std_msgs.msg import Float64MultiArray
 
     pub = node.create_publisher(Float64MultiArray, TOPIC_COMMAND, QOS_COMMAND)
-    pub.assert_liveliness()
+    if live is None:
+        assert_now = pub.assert_liveliness
+    else:
+
+        def assert_now():
+            if live():
+                pub.assert_liveliness()
+
+    assert_now()
     node.create_timer(
-        COMMAND_LEASE_OFFERED_S / 3.0,
-        pub.assert_liveliness,
-        clock=Clock(clock_type=ClockType.STEADY_TIME),
+        COMMAND_LEASE_OFFERED_S / 3.0, assert_now, clock=Clock(clock_type=ClockType.STEADY_TIME)
     )
     return pub
 

@@ -13,16 +13,25 @@ offline simulator's very code) and, **only when the trigger fires**, publishes
 m, m_bar, epsilon, L, K and P can be changed live through the parameter
 services; a new value is checked by building the new law first, and applies
 from the next sample.
+
+Managed node (:mod:`.lifecycle`), ``autostart`` true by default: it is active when built, so
+``ros2 run`` and the main job need no extra step.  Not active (deactivated, or built with
+``autostart: false``): every sample is taken in (sample clock, pairing) and acknowledged on
+``lockstep/decided`` with the trigger count unchanged, but nothing is decided and no command
+is published, and the command publisher stops asserting its liveliness, so that a plant or
+bridge in another process sees the controller lost after its lease and disables the drive.
+Activated again, its next sample fires (the held command is no longer what the drive applies).
 """
 
 from __future__ import annotations
 
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_msgs.msg import MultiArrayDimension
 from std_msgs.msg import UInt64MultiArray
 
+from . import lifecycle
 from .contract import create_command_publisher
 from .contract import QOS_DECIDED
 from .contract import QOS_ESTIMATES
@@ -69,7 +78,7 @@ _LOSS_POLICIES = ('hold_command', 'hold_last_estimates', 'zero_feedforward')
 _LAW_PARAMS = {'high_gain_L', 'gain_K', 'lyapunov_P', 'epsilon', 'm', 'm_bar'}
 
 
-class ControllerNode(Node):
+class ControllerNode(LifecycleNode):
     """Thin wrapper around :class:`nt_event_control.core.controller.EventTriggeredController`."""
 
     def __init__(self, **kwargs):
@@ -77,6 +86,7 @@ class ControllerNode(Node):
         # before declare_core_parameters, whose unknown-override warning would name them
         self.diagnostics_period_s = declare_period(self)
         state_every = declare_every(self)
+        autostart = lifecycle.declare_autostart(self, True)
         self.params = p = declare_core_parameters(self, CONTROLLER)
         if p['controller_type'] != 'nonrecursive':
             raise StartupError(
@@ -93,7 +103,9 @@ class ControllerNode(Node):
         self.get_logger().info(f'P ({self.ctrl.law.p_source}): {self.ctrl.law.p_check.report()}')
         self.fs = p['sample_rate_hz']
         self.n_est = len(self.ctrl.steady_state.estimate_symbols)
-        self.pub_cmd = create_command_publisher(self)
+        self.active = False  # the lifecycle state is active: decide and publish commands
+        self.inactive_samples = 0  # samples taken in while not active (nothing decided)
+        self.pub_cmd = create_command_publisher(self, live=lambda: self.active)
         self.pub_decided = self.create_publisher(UInt64MultiArray, TOPIC_DECIDED, QOS_DECIDED)
         self.create_subscription(
             JointState, TOPIC_MEASUREMENT, self._on_measurement, QOS_MEASUREMENT
@@ -144,6 +156,36 @@ class ControllerNode(Node):
         self.schedule = ScheduleClock(self.fs)  # run time of the reference schedule
         self.state = ControllerState(self, state_every) if state_every else None
         self.diagnostics = controller_diagnostics(self)
+        lifecycle.guard_transitions(self)
+        if autostart:
+            lifecycle.start(self)
+
+    # ---- lifecycle ----------------------------------------------------------------------
+    def on_activate(self, state) -> lifecycle.TransitionCallbackReturn:
+        """Decide and publish again; the next sample fires."""
+        self.ctrl.trigger.rearm()
+        self.active = True
+        return lifecycle.SUCCESS
+
+    def on_deactivate(self, state) -> lifecycle.TransitionCallbackReturn:
+        """Stop deciding and publishing commands; liveliness no longer asserted."""
+        self.active = False
+        self.get_logger().info(
+            'inactive: no commands, u_q_command liveliness not asserted (a plant or bridge in '
+            'another process disables the drive after its lease)'
+        )
+        return lifecycle.SUCCESS
+
+    def on_shutdown(self, state) -> lifecycle.TransitionCallbackReturn:
+        """Stop deciding; the runner ends the process."""
+        self.active = False
+        self.finished = True
+        return lifecycle.SUCCESS
+
+    def on_error(self, state) -> lifecycle.TransitionCallbackReturn:
+        """Stop deciding; back to unconfigured."""
+        self.active = False
+        return lifecycle.SUCCESS
 
     @property
     def first_k(self):
@@ -205,6 +247,9 @@ class ControllerNode(Node):
 
     def _decide_without_estimates(self, k: int, speed: float, i_q: float) -> None:
         """Estimates are stale: apply estimate_loss_policy for sample k."""
+        if not self.active:
+            self._decide(k, speed, i_q, None)  # not decided
+            return
         self.stale_samples += 1
         policy = self.params['estimate_loss_policy']
         if not self.estimates_stale:
@@ -228,6 +273,11 @@ class ControllerNode(Node):
 
     # ---- one sample ---------------------------------------------------------------------
     def _decide(self, k: int, speed: float, i_q: float, est, fresh: bool = True) -> None:
+        if not self.active:  # taken in and acknowledged, not decided
+            self.inactive_samples += 1
+            self.pairing.decided(k)
+            self._publish_decided(k)
+            return
         if fresh:
             self._last_est = est
             if self.estimates_stale:

@@ -154,6 +154,8 @@ def controller_diagnostics(node) -> DiagnosticsPublisher:
             ('estimates stale', node.estimates_stale),
             ('estimate loss policy', node.params['estimate_loss_policy']),
             ('schedule on ROS time', node.schedule.on_ros_time),
+            ('active', node.active),
+            ('samples while inactive', node.inactive_samples),
         ] + reject_values(node.rejects.counts)
         values += lifetime_values(node)
         if node.state is not None:
@@ -163,6 +165,8 @@ def controller_diagnostics(node) -> DiagnosticsPublisher:
                 Level.STALE, 'waiting for joint_states and disturbance_estimates', values
             )
         v = Verdict()
+        if not node.active:
+            v.add(Level.WARN, 'not active: no commands sent (ros2 lifecycle set, activate)')
         rejected = rejected_in(d)
         if any(rejected.values()):
             v.add(Level.WARN, rejected_text(rejected))
@@ -373,6 +377,11 @@ def bridge_diagnostics(node) -> DiagnosticsPublisher:
         state = link.state
         if state == L.FAULT:
             v.add(Level.ERROR, f'drive fault latched: {link.fault_reason}; restart the bridge')
+        elif lifecycle_state in ('unconfigured', 'finalized'):  # the port is closed
+            if node.configure_failure:
+                v.add(Level.ERROR, f'configure failed: {node.configure_failure}; port closed')
+            else:
+                return Report(Level.STALE, f'{lifecycle_state}: port closed', values)
         elif state == L.DISCONNECTED:
             if link.connections == 0 and link.connect_failures == 0:
                 return Report(Level.STALE, f'opening {link.port}', values)
@@ -382,13 +391,6 @@ def bridge_diagnostics(node) -> DiagnosticsPublisher:
             )
         elif state == L.CONFIGURING:
             v.add(Level.WARN, f'configuring the board (connection {link.connections + 1})')
-        elif state == L.CLOSED and lifecycle_state == 'unconfigured':
-            if node.configure_failure:
-                v.add(Level.ERROR, f'configure failed: {node.configure_failure}; port closed')
-            else:
-                return Report(
-                    Level.STALE, 'unconfigured: port closed, waiting for configure', values
-                )
         elif state == L.CLOSED:
             v.add(Level.WARN, 'link closed (the bridge is stopping)')
         elif state == L.CONFIGURED and not node.active:
