@@ -141,9 +141,11 @@ def _can_open_exclusively(path) -> bool:
     return True
 
 
-pytestmark = pytest.mark.realtime  # the simulated board's 2 kHz loop runs in this process
+# the simulated board's 2 kHz loop runs in this process (the bridge refuses a slow board)
+realtime = pytest.mark.realtime
 
 
+@realtime
 def test_bridge_walks_the_lifecycle_and_enables_the_motor_only_when_active(tmp_path):
     dev = _board(tmp_path)
     try:
@@ -225,6 +227,7 @@ def test_bridge_walks_the_lifecycle_and_enables_the_motor_only_when_active(tmp_p
         dev.stop()
 
 
+@realtime
 def test_bridge_refuses_transitions_from_the_wrong_state_and_never_enables(tmp_path):
     dev = _board(tmp_path)
     try:
@@ -267,6 +270,7 @@ def test_bridge_refuses_transitions_from_the_wrong_state_and_never_enables(tmp_p
         dev.stop()
 
 
+@realtime
 def test_bridge_activate_with_the_board_unplugged_fails_and_never_enables(tmp_path):
     dev = _board(tmp_path)
     try:
@@ -290,6 +294,7 @@ def test_bridge_activate_with_the_board_unplugged_fails_and_never_enables(tmp_pa
         dev.stop()
 
 
+@realtime
 def test_bridge_configure_without_a_board_fails_naming_the_port(tmp_path):
     port = str(tmp_path / 'no_such_board')
     with RosContext(params_file=SIMPLEFOC_YAML) as ctx:
@@ -309,6 +314,7 @@ def test_bridge_configure_without_a_board_fails_naming_the_port(tmp_path):
             bridge.destroy_node()
 
 
+@realtime
 def test_bridge_configure_with_a_silent_board_fails(tmp_path):
     """A pty nobody answers on: no reply to @3 within boot_timeout_s."""
     dev = SimulatedSimpleFOC(SIMPLEFOC_YAML, str(tmp_path / 'ttyACM0'))
@@ -330,6 +336,7 @@ def test_bridge_configure_with_a_silent_board_fails(tmp_path):
         dev.stop()
 
 
+@realtime
 def test_bridge_autostart_parameter(tmp_path):
     dev = _board(tmp_path)
     try:
@@ -351,3 +358,111 @@ def test_bridge_autostart_parameter(tmp_path):
             assert dev.summary()['enabled'] == 0
     finally:
         dev.stop()
+
+
+# ---- the controller -----------------------------------------------------------------------------
+
+
+def test_controller_is_active_by_default_and_stops_commanding_while_inactive():
+    """Lockstep, in-process: no command while inactive, the first sample after activate fires."""
+    from nt_event_control.nodes.contract import QOS_DECIDED
+    from nt_event_control.nodes.contract import TOPIC_DECIDED
+    from nt_event_control.nodes.sim_main import build_nodes
+    from ros_helpers import SHORT
+    from std_msgs.msg import UInt64MultiArray
+
+    with RosContext(SHORT) as ctx:
+        plant, observer, controller, counter_node, counter = build_nodes(context=ctx)
+        ex = make_executor(ctx)
+        for n in (plant, observer, controller, counter_node):
+            ex.add_node(n)
+        decided = []  # [k, triggers] as the plant sees them
+        counter_node.create_subscription(
+            UInt64MultiArray, TOPIC_DECIDED, lambda m: decided.append(tuple(m.data)), QOS_DECIDED
+        )
+        op = Operator(ctx, ex, 'controller')
+        try:
+            assert controller.get_parameter('autostart').value and op.state() == 'active'
+            assert op.spin_until(lambda: plant.k >= 1500)
+            assert op.set('deactivate') and op.state() == 'inactive'
+            commands_off = controller.totals['commands']
+            assert op.spin_until(lambda: plant.k >= 3000)  # the lockstep plant is not stalled
+            assert controller.totals['commands'] == commands_off
+            assert not op.set('deactivate')  # twice: refused
+            assert op.set('activate') and op.state() == 'active'
+            k_on = controller.active_from_k - 1  # the last sample taken in while inactive
+            k_off = k_on - controller.inactive_samples  # the last sample decided before
+            assert controller.inactive_samples >= 1000
+            assert op.spin_until(lambda: plant.finished)
+            assert op.spin_until(lambda: counter.count >= controller.trigger_count)
+            assert op.spin_until(lambda: len(decided) >= plant.k + 1)
+        finally:
+            for n in (plant, observer, controller, counter_node):
+                n.destroy_node()
+    by_k = dict(decided)
+    assert sorted(by_k) == list(range(plant.k + 1))  # every sample acknowledged once
+    inactive = [by_k[k] for k in range(k_off, k_on + 1)]
+    assert len(set(inactive)) == 1  # no trigger while inactive (k_off: the last active one)
+    assert by_k[k_on + 1] == by_k[k_on] + 1  # the first active sample fires
+    # count equality still holds: triggers == messages received == messages seen
+    assert controller.trigger_count == plant.commands_received == counter.count
+
+
+def test_deactivated_controller_stops_asserting_its_liveliness():
+    """A reader in another participant sees the publisher lost, then alive again."""
+    from nt_event_control.nodes.contract import qos_command_subscription
+    from nt_event_control.nodes.contract import TOPIC_COMMAND
+    from nt_event_control.nodes.controller_node import ControllerNode
+    from rclpy.event_handler import SubscriptionEventCallbacks
+    from std_msgs.msg import Float64MultiArray
+
+    with RosContext() as ctx, RosContext() as other:
+        controller = ControllerNode(context=ctx)
+        ex = make_executor(ctx)
+        ex.add_node(controller)
+        op = Operator(ctx, ex, 'controller')
+        watcher = rclpy.create_node('watcher', context=other)
+        alive = []
+        watcher.create_subscription(
+            Float64MultiArray,
+            TOPIC_COMMAND,
+            lambda m: None,
+            qos_command_subscription(1.0),
+            event_callbacks=SubscriptionEventCallbacks(
+                liveliness=lambda info: alive.append(info.alive_count)
+            ),
+        )
+        ex_other = make_executor(other)
+        ex_other.add_node(watcher)
+
+        def spin_both(cond):
+            return op.spin_until(lambda: ex_other.spin_once(timeout_sec=0.01) or cond())
+
+        try:
+            assert spin_both(lambda: alive[-1:] == [1])
+            assert op.set('deactivate')
+            assert spin_both(lambda: alive[-1:] == [0])  # lost: no assertion while inactive
+            assert op.set('activate')
+            assert spin_both(lambda: alive[-1:] == [1])
+            assert alive == [1, 0, 1]
+        finally:
+            watcher.destroy_node()
+            controller.destroy_node()
+
+
+def test_controller_autostart_off_waits_unconfigured():
+    from nt_event_control.nodes.controller_node import ControllerNode
+
+    with RosContext() as ctx:
+        controller = ControllerNode(
+            context=ctx, parameter_overrides=[Parameter('autostart', value=False)]
+        )
+        try:
+            ex = make_executor(ctx)
+            ex.add_node(controller)
+            op = Operator(ctx, ex, 'controller')
+            assert op.state() == 'unconfigured' and not controller.active
+            assert not op.set('activate')
+            assert op.set('configure') and op.set('activate') and controller.active
+        finally:
+            controller.destroy_node()

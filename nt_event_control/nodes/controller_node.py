@@ -105,6 +105,7 @@ class ControllerNode(LifecycleNode):
         self.n_est = len(self.ctrl.steady_state.estimate_symbols)
         self.active = False  # the lifecycle state is active: decide and publish commands
         self.inactive_samples = 0  # samples taken in while not active (nothing decided)
+        self.active_from_k = None  # the first sample after the last activation
         self.pub_cmd = create_command_publisher(self, live=lambda: self.active)
         self.pub_decided = self.create_publisher(UInt64MultiArray, TOPIC_DECIDED, QOS_DECIDED)
         self.create_subscription(
@@ -165,6 +166,11 @@ class ControllerNode(LifecycleNode):
         """Decide and publish again; the next sample fires."""
         self.ctrl.trigger.rearm()
         self.active = True
+        self.active_from_k = self.last_k + 1
+        if self.last_k >= 0:
+            self.get_logger().info(
+                f'active: deciding again from sample {self.active_from_k} (it fires)'
+            )
         return lifecycle.SUCCESS
 
     def on_deactivate(self, state) -> lifecycle.TransitionCallbackReturn:
