@@ -108,6 +108,8 @@ def run_once(m: float, seconds: float, domain: int, tmp: str) -> dict:
                 '-p',
                 'bridge:autostart:=true',
                 '-p',
+                'bridge:configure_attempts:=100',
+                '-p',
                 'bridge:reply_timeout_s:=5.0',
                 '-p',
                 'bridge:sample_timeout_s:=30.0',

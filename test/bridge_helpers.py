@@ -97,6 +97,8 @@ def bridge_process(link, log, *extra) -> subprocess.Popen:
             f'bridge:port:={link}',
             '-p',
             'bridge:autostart:=true',  # configure and activate at start, as before issue 9
+            '-p',
+            'bridge:configure_attempts:=100',  # a starved simulated board fails the rate check
             *extra,
         ],
         stdout=log,

@@ -68,6 +68,7 @@ def _board_and_node(tmp_path, ctx, node_class=BridgeNode):
         parameter_overrides=[
             rclpy.parameter.Parameter('port', value=dev.link),
             rclpy.parameter.Parameter('autostart', value=True),
+            rclpy.parameter.Parameter('configure_attempts', value=100),
             rclpy.parameter.Parameter('wait_for_subscribers', value=0),
             rclpy.parameter.Parameter('reply_timeout_s', value=2.0),
             rclpy.parameter.Parameter('sample_timeout_s', value=10.0),
@@ -158,6 +159,7 @@ driver = rclpy.create_node('driver')
 create_command_publisher(driver)
 node = BridgeNode(parameter_overrides=[Parameter('port', value=link),
                                        Parameter('autostart', value=True),
+                                       Parameter('configure_attempts', value=100),
                                        Parameter('wait_for_subscribers', value=0)])
 end = time.monotonic() + 60.0
 while node.link.state != 'running' and time.monotonic() < end:

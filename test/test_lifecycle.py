@@ -113,13 +113,16 @@ def _board(tmp_path):
 
 
 def _bridge(ctx, port, **extra):
-    overrides = [
-        Parameter('port', value=port),
-        Parameter('wait_for_subscribers', value=1),
-        Parameter('reply_timeout_s', value=2.0),  # a starved simulated board answers late
-        Parameter('sample_timeout_s', value=10.0),
-        Parameter('boot_timeout_s', value=3.0),
-    ] + [Parameter(k, value=v) for k, v in extra.items()]
+    values = {
+        'port': port,
+        'wait_for_subscribers': 1,
+        'reply_timeout_s': 2.0,  # a starved simulated board answers late
+        'sample_timeout_s': 10.0,
+        'boot_timeout_s': 3.0,
+        'configure_attempts': 100,  # a starved simulated board fails the line-rate check
+        **extra,
+    }
+    overrides = [Parameter(k, value=v) for k, v in values.items()]
     return BridgeNode(context=ctx, parameter_overrides=overrides)
 
 
@@ -322,13 +325,14 @@ def test_bridge_configure_with_a_silent_board_fails(tmp_path):
     try:
         with RosContext(params_file=SIMPLEFOC_YAML) as ctx:
             ex = make_executor(ctx)
-            bridge = _bridge(ctx, dev.link, boot_timeout_s=0.5)
+            bridge = _bridge(ctx, dev.link, boot_timeout_s=0.5, configure_attempts=2)
             ex.add_node(bridge)
             op = Operator(ctx, ex, 'bridge')
             try:
                 assert not op.set('configure')
                 assert op.state() == 'unconfigured'
                 assert 'no answer to' in bridge.configure_failure
+                assert bridge.link.connect_failures == 2  # configure_attempts
                 assert bridge.link.state == L.CLOSED and bridge.link.motor_enabled is False
             finally:
                 bridge.destroy_node()
@@ -343,6 +347,8 @@ def test_bridge_autostart_parameter(tmp_path):
         with RosContext(params_file=SIMPLEFOC_YAML) as ctx:
             with pytest.raises(StartupError, match="parameter 'autostart': must be true or false"):
                 _bridge(ctx, dev.link, autostart='yes')
+            with pytest.raises(StartupError, match="parameter 'configure_attempts': must be an"):
+                _bridge(ctx, dev.link, configure_attempts=0)
             ex = make_executor(ctx)
             loop = Loop(ctx, ex)
             bridge = _bridge(ctx, dev.link, autostart=True)  # configured and active when built

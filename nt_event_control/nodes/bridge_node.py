@@ -30,9 +30,9 @@ Managed node (``rclpy.lifecycle``; README, "Lifecycle of the bridge").  The moto
 only while the node is **active**:
 
 * ``configure``: open the port, configure and verify the board (the link's ``configured``
-  state: motor disabled, ``ME0``); a port that cannot be opened, or a board that does not answer
-  as configured in ``CONFIGURE_ATTEMPTS`` attempts, is FAILURE, the port closed again, with an
-  error line naming the cause;
+  state: motor disabled, ``ME0``); a port that cannot be opened, or a board that does not
+  answer as configured in ``configure_attempts`` (3) attempts in a row, is FAILURE, the port
+  closed again, with an error line naming the cause;
 * ``activate``: from then on the link sends ``ME1`` once the observer and controller are
   there (at once if they are) and samples are published; refused (FAILURE) unless the board is
   configured now (it was unplugged since, a latched drive fault, ...);
@@ -91,9 +91,6 @@ from ..simplefoc.protocol import bits_per_second
 
 
 LINK_CAPACITY_SHARE = 0.9  # the monitoring stream may use at most this share of the baud rate
-# configure fails at once when the port cannot be opened, else after this many failed
-# configurations of the board in a row (the line-rate check can fail once on a busy host)
-CONFIGURE_ATTEMPTS = 3
 
 
 class BridgeNode(LifecycleNode):
@@ -108,6 +105,9 @@ class BridgeNode(LifecycleNode):
         # before declare_core_parameters, whose unknown-override warning would name it
         self.diagnostics_period_s = declare_period(self)
         autostart = lifecycle.declare_autostart(self, False)
+        # configure fails at once when the port cannot be opened, else after this many failed
+        # configurations of the board in a row (the line-rate check can fail on a busy host)
+        self.configure_attempts = lifecycle.declare_configure_attempts(self, 3)
         self.params = p = declare_core_parameters(
             self, BRIDGE, extra=list(BRIDGE_SPECS.values()) + [lease_spec]
         )
@@ -218,7 +218,7 @@ class BridgeNode(LifecycleNode):
             if link.state in (L.CONFIGURED, L.RUNNING, L.FAULT):
                 break
             if link.open_failures > opens or (
-                link.connect_failures + link.serial_errors >= failures + CONFIGURE_ATTEMPTS
+                link.connect_failures + link.serial_errors >= failures + self.configure_attempts
             ):
                 cause = link.last_failure or 'serial error during configuration'
             elif self.finished:

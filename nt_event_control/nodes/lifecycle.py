@@ -22,6 +22,7 @@ The node's ``on_*`` callbacks are its own; nothing here knows about motors.
 from __future__ import annotations
 
 from lifecycle_msgs.msg import Transition
+from rcl_interfaces.msg import IntegerRange
 from rcl_interfaces.msg import ParameterDescriptor
 from rcl_interfaces.msg import ParameterType
 from rclpy.lifecycle import TransitionCallbackReturn
@@ -48,6 +49,25 @@ def declare_autostart(node, default: bool) -> bool:
         read_only=True,
     )
     return declare_node_parameter(node, descriptor, bool(default), 'must be true or false')
+
+
+def declare_configure_attempts(node, default: int = 3) -> int:
+    """
+    Declare ``configure_attempts`` (read-only int in [1, 100]) and return it.
+
+    How many failed configurations of a device in a row make ``configure`` fail.
+    """
+    descriptor = ParameterDescriptor(
+        name='configure_attempts',
+        type=ParameterType.PARAMETER_INTEGER,
+        description=(
+            'configure fails after this many failed configurations of the board in a row '
+            '(a port that cannot be opened fails at once)'
+        ),
+        read_only=True,
+        integer_range=[IntegerRange(from_value=1, to_value=100, step=1)],
+    )
+    return declare_node_parameter(node, descriptor, int(default), 'must be an integer in [1, 100]')
 
 
 def state_label(node) -> str:

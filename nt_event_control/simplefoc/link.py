@@ -250,6 +250,7 @@ class CommanderLink:
         self._last_fail_text = None
         self.last_failure = None  # why the last connection attempt failed (None after a success)
         self._wait_noted = False  # the wait in ``configured`` was logged
+        self._disable_echo_pending = False  # in ``configured``: E replies before our ME0's echo
         self._closed = threading.Event()
         self._close_started = False
         self._close_acked = False
@@ -300,6 +301,11 @@ class CommanderLink:
             if self.state == RUNNING:
                 ok = self._write_stop_locked()
                 self._enter_configured_locked()
+                # replies to what was sent while running (a status poll: ME1) may still come;
+                # the enable state is judged again from the echo of this ME0 on, which is awaited
+                # like a status poll's reply
+                self._disable_echo_pending = True
+                self._poll_sent_at = time.monotonic()
                 return ok
             if self.state == CONFIGURED:
                 return self._write_locked(self.cfg.enable(False), targets=0)
@@ -554,6 +560,7 @@ class CommanderLink:
         self._poll_sent_at = None
         self._next_poll = now + self.status_poll_s
         self._last_line_t = now
+        self._disable_echo_pending = False
 
     def _hold_configured(self, stop: threading.Event) -> None:
         """In ``configured``: enable once ``ready()``, else watch the board one read long."""
@@ -625,6 +632,11 @@ class CommanderLink:
                 continue
             text = raw.decode('ascii', 'replace').strip()
             enabled = cfg.enable_reply(text)
+            if enabled is not None and self._disable_echo_pending:
+                if enabled == 0:  # our ME0's echo (replies sent before it are older)
+                    self._disable_echo_pending = False
+                    self._poll_sent_at = None
+                continue
             if enabled is not None:
                 self._poll_sent_at = None
                 if enabled:
@@ -649,7 +661,7 @@ class CommanderLink:
                 f'no monitoring line for {now - self._last_line_t:.3f} s (sample_timeout_s = '
                 f'{self.sample_timeout_s} s)'
             )
-        elif sent is None and now >= self._next_poll:
+        elif sent is None and now >= self._next_poll and not self._disable_echo_pending:
             self._next_poll = now + self.status_poll_s
             self._write_config(cfg.status_query())
             self._poll_sent_at = now
