@@ -9,6 +9,17 @@ Bridge, observer and controller as three processes.
     ros2 launch nt_event_control simplefoc_bridge.launch.py
     ros2 launch nt_event_control simplefoc_bridge.launch.py port:=/dev/serial/by-id/usb-... \
         params_file:=/path/to.yaml
+    ros2 launch nt_event_control simplefoc_bridge.launch.py activate:=true
+
+The bridge is a managed node: by default it starts **unconfigured** (port closed, the motor as the
+board left it at power-up, nothing sent) and is brought up by hand (README, "Lifecycle of the
+bridge")::
+
+    ros2 lifecycle set /bridge configure   # open the port, configure the board, ME0
+    ros2 lifecycle set /bridge activate    # ME1 once observer and controller are there
+
+``activate:=true`` sets the bridge's ``autostart`` instead: configure and activate at start.
+Observer and controller start active (their ``autostart`` is true).
 
 Every node reads ``params_file`` (default: the installed ``config/simplefoc.yaml``; sections
 ``/**/bridge``, ``/**/observer``, ``/**/controller`` plus ``/**``); one that does not exist
@@ -24,6 +35,7 @@ from launch.actions import DeclareLaunchArgument
 from launch.actions import OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from nt_event_control.launching import existing_params_file
+from nt_event_control.launching import launch_bool
 from nt_event_control.launching import loop_node
 from nt_event_control.launching import shipped_config
 from nt_event_control.launching import shutdown_on_exit
@@ -34,7 +46,9 @@ def launch_setup(context):
     namespace = LaunchConfiguration('namespace').perform(context)
     params_file = existing_params_file(LaunchConfiguration('params_file').perform(context))
     port = LaunchConfiguration('port').perform(context)
-    bridge = loop_node('bridge', namespace, [params_file] + ([{'port': port}] if port else []))
+    activate = launch_bool('activate', LaunchConfiguration('activate').perform(context))
+    overrides = {'autostart': activate, **({'port': port} if port else {})}
+    bridge = loop_node('bridge', namespace, [params_file, overrides])
     observer = loop_node('observer', namespace, [params_file])
     controller = loop_node('controller', namespace, [params_file])
     return [
@@ -59,6 +73,13 @@ def generate_launch_description():
                 'port',
                 default_value='',
                 description="serial device of the board (empty: the file's bridge.port)",
+            ),
+            DeclareLaunchArgument(
+                'activate',
+                default_value='false',
+                choices=['true', 'false'],
+                description='bring the bridge up to active (motor enabled once the loop is '
+                'there) at start; false: it waits unconfigured for ros2 lifecycle set',
             ),
             DeclareLaunchArgument(
                 'namespace', default_value='', description='ROS namespace of the three nodes'

@@ -38,6 +38,14 @@ def existing_params_file(path: str) -> str:
     return path
 
 
+def launch_bool(name: str, text: str) -> bool:
+    """Return a launch argument given as true/false; anything else stops the launch, naming it."""
+    value = text.strip().lower()
+    if value not in ('true', 'false'):
+        raise RuntimeError(f'launch argument {name}:={text!r}: must be true or false')
+    return value == 'true'
+
+
 def shutdown_on_exit(action, reason: str, errors_only: bool) -> RegisterEventHandler:
     """Shut the launch down when ``action`` exits (``errors_only``: with a status other than 0)."""
 
