@@ -34,8 +34,8 @@ only while the node is **active**:
   answer as configured in ``configure_attempts`` (3) attempts in a row, is FAILURE, the port
   closed again, with an error line naming the cause;
 * ``activate``: from then on the link sends ``ME1`` once the observer and controller are
-  there (at once if they are) and samples are published; refused (FAILURE) unless the board is
-  configured now (it was unplugged since, a latched drive fault, ...);
+  there (at once if they are) and samples are published; refused (FAILURE) when the port is
+  not open any more (unplugged since configure) or a drive fault is latched;
 * ``deactivate``: zero target and ``ME0`` at once, no more samples, commands dropped (counted);
 * ``cleanup``: zero target, ``ME0``, port closed; ``shutdown`` (from any state) and
   ``on_error`` the same.  Shutdown ends the process (``finished``).
@@ -244,10 +244,11 @@ class BridgeNode(LifecycleNode):
     def on_activate(self, state) -> lifecycle.TransitionCallbackReturn:
         """Let the link enable the motor (once observer and controller are there)."""
         link = self.link
-        if link.state != L.CONFIGURED and link.state != L.RUNNING:
+        # configuring: configured by this node's configure, now verified again (it reset, or a
+        # poll went unanswered); the motor is enabled only once that succeeds
+        if link.state not in (L.CONFIGURED, L.RUNNING, L.CONFIGURING):
             why = {
                 L.DISCONNECTED: 'the port is not open (unplugged? ' + str(link.last_failure) + ')',
-                L.CONFIGURING: 'it is being configured again (it reset or was reconnected)',
                 L.FAULT: f'a drive fault is latched ({link.fault_reason}); cleanup, configure',
                 L.CLOSED: 'the port is closed',
             }.get(link.state, link.state)
