@@ -55,7 +55,8 @@ class Wire:
     def lines(self):
         with open(self.path) as fh:
             rx = [json.loads(r)['rx'] for r in fh if '"rx"' in r]
-        new, self.seen = rx[self.seen :], len(rx)
+        seen = self.seen
+        new, self.seen = rx[seen:], len(rx)
         return new
 
 

@@ -32,6 +32,8 @@ class _Recorded:
 
 
 class _LaunchConfiguration:
+    """A stand-in substitution: its value from a dict as the context."""
+
     def __init__(self, name):
         self.name = name
 

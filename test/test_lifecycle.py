@@ -72,7 +72,7 @@ class Operator:
         assert self.spin_until(future.done), 'no service response'
         return future.result()
 
-    def set(self, label: str) -> bool:
+    def change(self, label: str) -> bool:
         """Request the transition ``label`` (as ros2 lifecycle set does); return success."""
         return self._call(
             self.change, ChangeState.Request(transition=Transition(label=label))
@@ -163,7 +163,7 @@ def test_bridge_walks_the_lifecycle_and_enables_the_motor_only_when_active(tmp_p
                 assert not bridge.get_parameter('autostart').value  # off by default
                 assert dev.summary()['opens'] == 0 and _rx(dev) == []  # the port is not opened
 
-                assert op.set('configure') and op.state() == 'inactive'
+                assert op.change('configure') and op.state() == 'inactive'
                 assert bridge.link.state == L.CONFIGURED
                 configured = _rx(dev)
                 assert 'ME1' not in configured and configured.count('ME0') >= 1
@@ -172,10 +172,11 @@ def test_bridge_walks_the_lifecycle_and_enables_the_motor_only_when_active(tmp_p
                 assert not op.spin_until(lambda: dev.summary()['enabled'] == 1, 1.0)
                 assert loop.samples == 0 and 'ME1' not in _rx(dev)
 
-                assert op.set('activate') and op.state() == 'active'
+                assert op.change('activate') and op.state() == 'active'
                 assert op.spin_until(lambda: dev.summary()['enabled'] == 1)
                 assert op.spin_until(lambda: loop.samples > 0)
-                assert _enable_lines(_rx(dev)[len(configured) :]) == ['ME1']
+                n_configured = len(configured)
+                assert _enable_lines(_rx(dev)[n_configured:]) == ['ME1']
                 msg = loop.pub.msg_type()
                 msg.data = [1.5]
                 assert op.spin_until(
@@ -183,11 +184,11 @@ def test_bridge_walks_the_lifecycle_and_enables_the_motor_only_when_active(tmp_p
                 )
 
                 before = len(_rx(dev))
-                assert op.set('deactivate') and op.state() == 'inactive'
+                assert op.change('deactivate') and op.state() == 'inactive'
                 assert op.spin_until(lambda: dev.summary()['enabled'] == 0)
                 rx = _rx(dev)
-                last = max(i for i, ln in enumerate(rx) if ln == 'M1.500')
-                assert rx[last + 1 :] == ['M0.000', 'ME0'], rx[last + 1 :]  # exactly
+                after = 1 + max(i for i, ln in enumerate(rx) if ln == 'M1.500')
+                assert rx[after:] == ['M0.000', 'ME0'], rx[after:]  # exactly
                 assert dev.summary()['target'] == 0.0
                 samples = loop.samples
                 sent = bridge.link.targets_sent
@@ -200,29 +201,31 @@ def test_bridge_walks_the_lifecycle_and_enables_the_motor_only_when_active(tmp_p
                 op.spin_until(lambda: False, 0.3)
                 assert loop.samples == samples  # no samples while inactive
 
-                assert op.set('activate') and op.state() == 'active'  # and again
+                assert op.change('activate') and op.state() == 'active'  # and again
                 assert op.spin_until(lambda: dev.summary()['enabled'] == 1)
                 assert _enable_lines(_rx(dev)[before:]) == ['ME0', 'ME1']
-                assert op.set('deactivate') and op.spin_until(
+                assert op.change('deactivate') and op.spin_until(
                     lambda: dev.summary()['enabled'] == 0
                 )
 
-                assert op.set('cleanup') and op.state() == 'unconfigured'
+                assert op.change('cleanup') and op.state() == 'unconfigured'
                 assert bridge.link.state == L.CLOSED and dev.summary()['enabled'] == 0
                 assert _can_open_exclusively(dev.link)  # the bridge closed the port
 
                 opens = dev.summary()['opens']
-                assert op.set('configure') and op.state() == 'inactive'  # again after cleanup
+                assert op.change('configure') and op.state() == 'inactive'  # again after cleanup
                 assert dev.summary()['opens'] > opens and dev.summary()['enabled'] == 0
-                assert op.set('activate') and op.spin_until(lambda: dev.summary()['enabled'] == 1)
+                assert op.change('activate') and op.spin_until(
+                    lambda: dev.summary()['enabled'] == 1
+                )
                 before = len(_rx(dev))
-                assert op.set('shutdown') and op.state() == 'finalized'
+                assert op.change('shutdown') and op.state() == 'finalized'
                 s = dev.summary()
                 assert s['enabled'] == 0 and s['target'] == 0.0
                 assert _rx(dev)[before:][-2:] == ['M0.000', 'ME0']
                 assert bridge.link.state == L.CLOSED and _can_open_exclusively(dev.link)
                 assert bridge.finished  # the runner ends the process
-                assert not op.set('activate')  # finalized: nothing more
+                assert not op.change('activate')  # finalized: nothing more
                 assert dev.summary()['enabled'] == 0
             finally:
                 bridge.destroy_node()
@@ -245,10 +248,10 @@ def test_bridge_refuses_transitions_from_the_wrong_state_and_never_enables(tmp_p
             log_error = log.error
             log.error = lambda text, **kw: errors.append(text) or log_error(text, **kw)
             try:
-                assert not op.set('activate')  # unconfigured
+                assert not op.change('activate')  # unconfigured
                 assert not op.set_id(Transition.TRANSITION_DEACTIVATE)
-                assert not op.set('cleanup')
-                assert not op.set('no_such_transition')
+                assert not op.change('cleanup')
+                assert not op.change('no_such_transition')
                 assert op.state() == 'unconfigured'  # the node is still there and answers
                 assert len(errors) == 4
                 assert errors[0].startswith(
@@ -258,13 +261,13 @@ def test_bridge_refuses_transitions_from_the_wrong_state_and_never_enables(tmp_p
                 assert "transition 'deactivate' refused" in errors[1]
                 assert dev.summary()['opens'] == 0 and _rx(dev) == []  # nothing was sent
 
-                assert op.set('configure')
-                assert not op.set('configure')  # twice
-                assert not op.set('deactivate')  # not active
+                assert op.change('configure')
+                assert not op.change('configure')  # twice
+                assert not op.change('deactivate')  # not active
                 assert op.state() == 'inactive'
-                assert op.set('activate')
+                assert op.change('activate')
                 assert op.spin_until(lambda: dev.summary()['enabled'] == 1)
-                assert not op.set('activate') and not op.set('cleanup')  # active
+                assert not op.change('activate') and not op.change('cleanup')  # active
                 assert op.state() == 'active' and dev.summary()['enabled'] == 1
             finally:
                 bridge.destroy_node()
@@ -284,10 +287,10 @@ def test_bridge_activate_with_the_board_unplugged_fails_and_never_enables(tmp_pa
             op = Operator(ctx, ex, 'bridge')
             Loop(ctx, ex)
             try:
-                assert op.set('configure')
+                assert op.change('configure')
                 dev.unplug()  # the cable is pulled while inactive
                 assert op.spin_until(lambda: bridge.link.state == L.DISCONNECTED)
-                assert not op.set('activate')
+                assert not op.change('activate')
                 assert op.state() == 'inactive'
                 assert 'ME1' not in _rx(dev) and dev.summary()['enabled'] == 0
                 assert bridge.link.connections == 0 and not bridge.active
@@ -306,13 +309,13 @@ def test_bridge_configure_without_a_board_fails_naming_the_port(tmp_path):
         ex.add_node(bridge)
         op = Operator(ctx, ex, 'bridge')
         try:
-            assert not op.set('configure')
+            assert not op.change('configure')
             assert op.state() == 'unconfigured'
             assert bridge.configure_failure.startswith(f'cannot open {port}')
             assert bridge.link.state == L.CLOSED
             s = bridge.diagnostics.publish()
             assert s.message.startswith(f'configure failed: cannot open {port}')
-            assert not op.set('activate')  # still unconfigured
+            assert not op.change('activate')  # still unconfigured
         finally:
             bridge.destroy_node()
 
@@ -329,7 +332,7 @@ def test_bridge_configure_with_a_silent_board_fails(tmp_path):
             ex.add_node(bridge)
             op = Operator(ctx, ex, 'bridge')
             try:
-                assert not op.set('configure')
+                assert not op.change('configure')
                 assert op.state() == 'unconfigured'
                 assert 'no answer to' in bridge.configure_failure
                 assert bridge.link.connect_failures == 2  # configure_attempts
@@ -390,12 +393,12 @@ def test_controller_is_active_by_default_and_stops_commanding_while_inactive():
         try:
             assert controller.get_parameter('autostart').value and op.state() == 'active'
             assert op.spin_until(lambda: plant.k >= 1500)
-            assert op.set('deactivate') and op.state() == 'inactive'
+            assert op.change('deactivate') and op.state() == 'inactive'
             commands_off = controller.totals['commands']
             assert op.spin_until(lambda: plant.k >= 3000)  # the lockstep plant is not stalled
             assert controller.totals['commands'] == commands_off
-            assert not op.set('deactivate')  # twice: refused
-            assert op.set('activate') and op.state() == 'active'
+            assert not op.change('deactivate')  # twice: refused
+            assert op.change('activate') and op.state() == 'active'
             k_on = controller.active_from_k - 1  # the last sample taken in while inactive
             k_off = k_on - controller.inactive_samples  # the last sample decided before
             assert controller.inactive_samples >= 1000
@@ -446,9 +449,9 @@ def test_deactivated_controller_stops_asserting_its_liveliness():
 
         try:
             assert spin_both(lambda: alive[-1:] == [1])
-            assert op.set('deactivate')
+            assert op.change('deactivate')
             assert spin_both(lambda: alive[-1:] == [0])  # lost: no assertion while inactive
-            assert op.set('activate')
+            assert op.change('activate')
             assert spin_both(lambda: alive[-1:] == [1])
             assert alive == [1, 0, 1]
         finally:
@@ -468,7 +471,7 @@ def test_controller_autostart_off_waits_unconfigured():
             ex.add_node(controller)
             op = Operator(ctx, ex, 'controller')
             assert op.state() == 'unconfigured' and not controller.active
-            assert not op.set('activate')
-            assert op.set('configure') and op.set('activate') and controller.active
+            assert not op.change('activate')
+            assert op.change('configure') and op.change('activate') and controller.active
         finally:
             controller.destroy_node()

@@ -246,12 +246,18 @@ class BridgeNode(LifecycleNode):
         link = self.link
         # configuring: configured by this node's configure, now verified again (it reset, or a
         # poll went unanswered); the motor is enabled only once that succeeds
-        if link.state not in (L.CONFIGURED, L.RUNNING, L.CONFIGURING):
+        if link.fault_reason is not None or link.state not in (
+            L.CONFIGURED,
+            L.RUNNING,
+            L.CONFIGURING,
+        ):
             why = {
                 L.DISCONNECTED: 'the port is not open (unplugged? ' + str(link.last_failure) + ')',
                 L.FAULT: f'a drive fault is latched ({link.fault_reason}); cleanup, configure',
                 L.CLOSED: 'the port is closed',
             }.get(link.state, link.state)
+            if link.fault_reason is not None:  # latched, also while it is configured again
+                why = f'a drive fault is latched ({link.fault_reason}); cleanup, configure'
             self.get_logger().error(
                 f'activate refused: the board is not configured: {why}; motor not enabled'
             )

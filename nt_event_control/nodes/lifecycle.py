@@ -112,7 +112,7 @@ def guard_transitions(node) -> None:
 def _transition_name(transition_id: int) -> str:
     for name in dir(Transition):
         if name.startswith('TRANSITION_') and getattr(Transition, name) == transition_id:
-            return name[len('TRANSITION_') :].lower()
+            return name.removeprefix('TRANSITION_').lower()
     return str(transition_id)
 
 
