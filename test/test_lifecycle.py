@@ -53,10 +53,10 @@ class Operator:
         self.node = rclpy.create_node('operator', context=ctx)
         executor.add_node(self.node)
         self.ex = executor
-        self.change = self.node.create_client(ChangeState, f'/{node_name}/change_state')
+        self.change_client = self.node.create_client(ChangeState, f'/{node_name}/change_state')
         self.get = self.node.create_client(GetState, f'/{node_name}/get_state')
         assert self.spin_until(
-            lambda: self.change.service_is_ready() and self.get.service_is_ready()
+            lambda: self.change_client.service_is_ready() and self.get.service_is_ready()
         )
 
     def spin_until(self, cond, bound_s=BOUND_S) -> bool:
@@ -75,12 +75,12 @@ class Operator:
     def change(self, label: str) -> bool:
         """Request the transition ``label`` (as ros2 lifecycle set does); return success."""
         return self._call(
-            self.change, ChangeState.Request(transition=Transition(label=label))
+            self.change_client, ChangeState.Request(transition=Transition(label=label))
         ).success
 
     def set_id(self, transition_id: int) -> bool:
         return self._call(
-            self.change, ChangeState.Request(transition=Transition(id=transition_id))
+            self.change_client, ChangeState.Request(transition=Transition(id=transition_id))
         ).success
 
     def state(self) -> str:
