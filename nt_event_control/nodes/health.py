@@ -159,6 +159,8 @@ def controller_diagnostics(node) -> DiagnosticsPublisher:
             ('schedule on ROS time', node.schedule.on_ros_time),
             ('measurements without a command subscriber', node.no_command_subscriber),
             ('re-offered samples', node.reoffers),
+            ('active', node.active),
+            ('samples while inactive', node.inactive_samples),
         ] + reject_values(node.rejects.counts)
         if sref is not None:  # the run-time speed reference (nodes/speed_reference.py)
             w = node.w_ref
@@ -177,6 +179,8 @@ def controller_diagnostics(node) -> DiagnosticsPublisher:
                 Level.STALE, 'waiting for joint_states and disturbance_estimates', values
             )
         v = Verdict()
+        if not node.active:
+            v.add(Level.WARN, 'not active: no commands sent (ros2 lifecycle set, activate)')
         rejected = rejected_in(d)
         if any(rejected.values()):
             v.add(Level.WARN, rejected_text(rejected))
@@ -314,6 +318,7 @@ def _force_on_lost(liveliness, diag) -> None:
 # ---- bridge -------------------------------------------------------------------------------------
 def bridge_diagnostics(node) -> DiagnosticsPublisher:
     """Report ``bridge: serial link``: link state, dropped lines, timeouts, line rate, lag."""
+    from .lifecycle import state_label
     from ..simplefoc import link as L
     from ..simplefoc.protocol import MALFORMED
     from ..simplefoc.protocol import OUT_OF_RANGE
@@ -350,7 +355,9 @@ def bridge_diagnostics(node) -> DiagnosticsPublisher:
         )
         timeline = node.timeline
         lag_ms, max_lag_ms = timeline.take_lag_ms()
+        lifecycle_state = state_label(node)
         values = [
+            ('lifecycle state', lifecycle_state),
             ('link state', link.state),
             ('port', link.port),
             ('baud rate', link.baud_rate, 'bit/s'),
@@ -381,6 +388,7 @@ def bridge_diagnostics(node) -> DiagnosticsPublisher:
             ('liveliness losses', node.liveliness.lost),
             ('commands received', node.commands_received),
             ('commands rejected', node.commands_rejected),
+            ('commands while inactive', node.commands_inactive),
             ('timeline connection', timeline.connection),
         ]
         if link.fault_reason:
@@ -389,6 +397,11 @@ def bridge_diagnostics(node) -> DiagnosticsPublisher:
         state = link.state
         if state == L.FAULT:
             v.add(Level.ERROR, f'drive fault latched: {link.fault_reason}; restart the bridge')
+        elif lifecycle_state in ('unconfigured', 'finalized'):  # the port is closed
+            if node.configure_failure:
+                v.add(Level.ERROR, f'configure failed: {node.configure_failure}; port closed')
+            else:
+                return Report(Level.STALE, f'{lifecycle_state}: port closed', values)
         elif state == L.DISCONNECTED:
             if link.connections == 0 and link.connect_failures == 0:
                 return Report(Level.STALE, f'opening {link.port}', values)
@@ -400,6 +413,14 @@ def bridge_diagnostics(node) -> DiagnosticsPublisher:
             v.add(Level.WARN, f'configuring the board (connection {link.connections + 1})')
         elif state == L.CLOSED:
             v.add(Level.WARN, 'link closed (the bridge is stopping)')
+        elif state == L.CONFIGURED and not node.active:
+            return Report(Level.OK, 'inactive: board configured, motor disabled', values)
+        elif state == L.CONFIGURED:
+            return Report(
+                Level.STALE,
+                'active: motor enabled once the observer and controller are there',
+                values,
+            )
         dropped_now = d['partial'] + d['malformed'] + d['out_of_range']
         if dropped_now:
             parts = ', '.join(
