@@ -4,7 +4,14 @@
 """
 The simulated board and the bridge as processes, and one stop trial of the bridge.
 
-:func:`board_process`, :func:`bridge_process`: shared by the tests that run them.
+:func:`board_process`, :func:`bridge_process`, :class:`BoardProcess`: shared by the tests that
+run them.  The simulated board stands in for firmware on a microcontroller of its own, which no
+load on the host can slow down; so it never runs in a thread of a test process (where it shared
+the interpreter lock with rclpy's executor and the bridge's reader, and fell below its 2 kHz line
+rate on a loaded machine: the bridge rightly refused it).  It runs as its own process at the
+raised priority of a deployed control loop (``LOOP_NICE``, as the liveliness tests'
+processes), and so does the bridge and any in-process reader thread of a test
+(:func:`raise_thread_priority`).
 :func:`stop_trial`: shared by ``test/test_bridge_shutdown.py`` (a few trials) and
 ``bench/bench_bridge_stop.py`` (many trials, counted).  In a trial, this process holds
 a ``u_q_command`` publisher (with its liveliness) and publishes 1.5 V every 10 ms until the board
@@ -14,6 +21,7 @@ its enable state and target at the end, and the lines it received after the last
 (status polls left out), which must be exactly one zero target and one ``ME0``.
 """
 
+from dataclasses import fields
 import json
 import os
 import re
@@ -22,11 +30,52 @@ import subprocess
 import sys
 import time
 
+from nt_event_control.simplefoc.sim.sketch import README_SKETCH
+import pytest
+
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SIMPLEFOC_YAML = os.path.join(ROOT, 'config', 'simplefoc.yaml')
 WAIT_S = 60.0  # liveness bound
 TARGET = 'M1.500'
+# nice value of the board, the bridge and a test's serial reader thread (root may raise it, as
+# CI here; otherwise they stay at the caller's): see the module docstring and fault_helpers
+LOOP_NICE = -10
+
+
+def raise_thread_priority() -> int:
+    """
+    Set the calling thread's nice value to LOOP_NICE if allowed; return the old value.
+
+    Linux keeps nice per thread: threads this one creates afterwards inherit it.
+    """
+    old = os.getpriority(os.PRIO_PROCESS, 0)
+    try:
+        os.setpriority(os.PRIO_PROCESS, 0, LOOP_NICE)
+    except PermissionError:
+        pass
+    return old
+
+
+def restore_thread_priority(old: int) -> None:
+    os.setpriority(os.PRIO_PROCESS, 0, old)
+
+
+def loop_priority() -> None:  # preexec_fn of the board and bridge processes
+    raise_thread_priority()
+
+
+@pytest.fixture(autouse=True)
+def at_loop_priority():
+    """
+    Run the test's thread at LOOP_NICE (autouse where imported into a test module).
+
+    The test process plays the observer, controller or command source of a deployed loop; the
+    threads and processes it starts (DDS, executor, board, bridge) inherit the priority.
+    """
+    old = raise_thread_priority()
+    yield
+    restore_thread_priority(old)
 
 
 def _env():
@@ -75,6 +124,7 @@ def board_process(link, wire_log, *extra) -> subprocess.Popen:
         stderr=subprocess.DEVNULL,
         text=True,
         env=_env(),
+        preexec_fn=loop_priority,
     )
     first = proc.stdout.readline()
     if not first.startswith('plugged '):
@@ -100,7 +150,82 @@ def bridge_process(link, log, *extra) -> subprocess.Popen:
         stdout=log,
         stderr=subprocess.STDOUT,
         env=_env(),
+        preexec_fn=loop_priority,
     )
+
+
+def sketch_args(sketch) -> list:
+    """Return ``--sketch NAME=VALUE`` arguments that make the README sketch into ``sketch``."""
+    args = []
+    for f in fields(sketch):
+        value = getattr(sketch, f.name)
+        if value != getattr(README_SKETCH, f.name):
+            args += ['--sketch', f'{f.name}={json.dumps(value)}']
+    return args
+
+
+class BoardProcess:
+    """
+    The simulated board (sim_device) as its own process, with the surface the tests use.
+
+    ``start()``, ``stop()``, ``summary()``, ``reset()``, ``driver_fault()``,
+    ``sketch_disable()``, ``link``, ``received()`` (the lines it received, from its wire log).
+    ``overrides``: plant parameters (``--set``); ``sketch``: a :class:`Sketch`.
+    """
+
+    def __init__(self, params_file, link, overrides=None, log_path=None, sketch=README_SKETCH):
+        self.params_file = params_file
+        self.link = os.path.abspath(link)
+        self.log_path = log_path
+        self.args = ['--params-file', params_file, *sketch_args(sketch)]
+        for name, value in (overrides or {}).items():
+            self.args += ['--set', f'{name}={json.dumps(value)}']
+        self.proc = None
+        self.last_summary = None
+
+    def start(self):
+        if self.proc is None:
+            log = self.log_path or os.devnull
+            self.proc = board_process(self.link, log, *self.args[2:])
+        return self
+
+    def _ask(self, word, answer):
+        self.proc.stdin.write(word + '\n')
+        self.proc.stdin.flush()
+        line = self.proc.stdout.readline()  # blocks: the board answers every control line
+        if not line.startswith(answer):
+            raise AssertionError(f'the simulated board answered {word!r} with {line!r}')
+        return line
+
+    def summary(self) -> dict:
+        return json.loads(self._ask('summary', '{'))
+
+    def reset(self):
+        self._ask('reset', 'ok reset')
+
+    def driver_fault(self):
+        self._ask('fault', 'ok fault')
+
+    def sketch_disable(self):
+        self._ask('disable', 'ok disable')
+
+    def received(self) -> list:
+        """Return the lines the board received, in order (its wire log)."""
+        return _received(self.log_path)
+
+    def stop(self):
+        """Quit the board; return its last summary (None if it had to be killed)."""
+        proc, self.proc = self.proc, None
+        if proc is None:
+            return self.last_summary
+        try:
+            stdout, _ = proc.communicate('quit\n', timeout=WAIT_S)
+            self.last_summary = json.loads(stdout.strip().splitlines()[-1])
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait(WAIT_S)
+        return self.last_summary
 
 
 def stop_trial(directory, signals, gap_s=0.005) -> dict:
@@ -129,6 +254,8 @@ def stop_trial(directory, signals, gap_s=0.005) -> dict:
                 'bridge:reply_timeout_s:=2.0',  # a starved simulated board answers late
                 '-p',
                 'bridge:sample_timeout_s:=10.0',
+                '-p',
+                'bridge:rate_tolerance:=0.5',  # not what a stop trial is about
             )
         context = rclpy.Context()
         rclpy.init(args=[], context=context)

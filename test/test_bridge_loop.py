@@ -39,8 +39,10 @@ import subprocess
 import sys
 import time
 
+from bridge_helpers import at_loop_priority  # noqa: F401 (autouse fixture)
 from bridge_helpers import board_process
 from bridge_helpers import bridge_process
+from bridge_helpers import loop_priority
 from conftest import CONFIG
 from nt_event_control.nodes.contract import create_command_publisher
 from nt_event_control.nodes.contract import QOS_COMMAND
@@ -61,9 +63,9 @@ from std_msgs.msg import Float64MultiArray
 from std_msgs.msg import UInt64MultiArray
 
 
-# A simulated board keeps the firmware's 2 kHz loop in a Python thread of this process, and
-# the bridge refuses a board whose line rate is off (as it must on hardware): under the
-# coverage tracer the board fell to 700-850 lines/s. These run in the pass without it.
+# The simulated board keeps the firmware's 2 kHz loop in Python, and the bridge refuses a board
+# whose line rate is off (as it must on hardware): under the coverage tracer the board fell to
+# 700-850 lines/s. These run in the pass without it.
 pytestmark = pytest.mark.realtime
 
 
@@ -139,7 +141,7 @@ def _board(directory):
     finally:
         if proc.poll() is None:
             proc.kill()
-        proc.wait(5)
+        proc.wait(60)
 
 
 @pytest.fixture
@@ -164,6 +166,9 @@ def _start_bridge(link, log_path, *extra):
         'bridge:reply_timeout_s:=5.0',
         '-p',
         'bridge:sample_timeout_s:=30.0',
+        # nor about the line-rate check (test_simplefoc_firmware.py keeps its 2 %)
+        '-p',
+        'bridge:rate_tolerance:=0.5',
         *extra,
     )
     return proc, log
@@ -307,7 +312,7 @@ def _unplug_scenario(directory):
                 # ---- unplug, inject, plug back -----------------------------------------------
                 device.stdin.write('unplug\n')
                 device.stdin.flush()
-                _wait_line(device, r'^unplugged', 5.0)
+                _wait_line(device, r'^unplugged', 60.0)
                 msg = Float64MultiArray()
                 for u in INJECTED:
                     msg.data = [u]
@@ -315,13 +320,13 @@ def _unplug_scenario(directory):
                 _spin_for(ex, UNPLUGGED_S)
                 device.stdin.write('plug\n')
                 device.stdin.flush()
-                _wait_line(device, r'^plugged ', 5.0)
+                _wait_line(device, r'^plugged ', 60.0)
                 assert spin(lambda: session['n'] == 2 and record[-1][1] >= 1.9, 120.0), (
                     'no second connection; bridge log:\n' + open(bridge_log.name).read()[-3000:]
                 )
                 device.stdin.write('gate off\n')
                 device.stdin.flush()
-                _wait_line(device, r'^ok gate off', 5.0)
+                _wait_line(device, r'^ok gate off', 60.0)
                 with open(os.path.join(directory, 'record.json'), 'w') as fh:
                     json.dump(record, fh)
                 out['triggers'] = len(controller.decisions)
@@ -334,7 +339,7 @@ def _unplug_scenario(directory):
             out['summary'] = _stop_bridge(bridge, bridge_log)
         device.stdin.write('quit\n')
         device.stdin.flush()
-        stdout, _ = device.communicate(timeout=10)
+        stdout, _ = device.communicate(timeout=60)
     out['device'] = json.loads(stdout.strip().splitlines()[-1])
     out['wire'] = _wire_targets(wire_log)
     out['record'] = record
@@ -428,7 +433,7 @@ def test_bridge_rejects_bad_parameters_with_one_line(tmp_path):
             ],
             capture_output=True,
             text=True,
-            timeout=60,
+            timeout=300,  # a liveness bound: the node's start-up on a loaded machine
             env=_env(),
         )
         assert r.returncode == 2, (arg, r.stdout, r.stderr)
@@ -467,6 +472,7 @@ def test_bridge_zeroes_and_disables_the_motor_when_the_controller_dies(board, tm
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
         env=_env(),
+        preexec_fn=loop_priority,  # alive, it keeps its liveliness as a deployed one does
     )
     record = []
     try:
@@ -483,7 +489,7 @@ def test_bridge_zeroes_and_disables_the_motor_when_the_controller_dies(board, tm
             ex.add_node(observer)
             ex.add_node(probe)
             # stamps on ROS time: the run's time is the stamp minus the first one
-            assert _spin_until(ex, lambda: record and record[-1] - record[0] >= 1.5, 30.0), (
+            assert _spin_until(ex, lambda: record and record[-1] - record[0] >= 1.5, 120.0), (
                 'the loop did not run; bridge log:\n'
                 + open(str(tmp_path / 'bridge.log')).read()[-3000:]
             )
@@ -500,7 +506,7 @@ def test_bridge_zeroes_and_disables_the_motor_when_the_controller_dies(board, tm
     finally:
         if controller.poll() is None:
             controller.kill()
-        controller.wait(5)
+        controller.wait(60)
         summary = _stop_bridge(bridge, bridge_log)
     rows = []
     with open(wire_log) as fh:

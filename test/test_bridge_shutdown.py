@@ -7,9 +7,10 @@ The bridge's safe stop runs exactly once on every exit path (issue 16, item 1).
 Bridge and simulated board as processes (:mod:`bridge_helpers`): signals in quick
 succession, and SIGTERM then SIGINT; the board must end disabled with a zero target, having
 received exactly one zero target and one ``ME0`` after the last command, and the bridge must exit
-0 without a traceback.  In this process: ``destroy_node`` without ``on_exit`` (twice), and an
-exception in a callback (``run_node`` lets it through ``destroy_node``).  Verdicts are on what the
-board received and its state, never on a time; bench/bench_bridge_stop.py runs many trials.
+0 without a traceback.  With the bridge node in this process (the board still a process of its
+own): ``destroy_node`` without ``on_exit`` (twice), and an exception in a callback (``run_node``
+lets it through ``destroy_node``).  Verdicts are on what the board received and its state, never
+on a time; bench/bench_bridge_stop.py runs many trials.
 """
 
 import json
@@ -18,21 +19,25 @@ import subprocess
 import sys
 import time
 
+from bridge_helpers import at_loop_priority  # noqa: F401 (autouse fixture)
+from bridge_helpers import BoardProcess
+from bridge_helpers import raise_thread_priority
+from bridge_helpers import restore_thread_priority
 from bridge_helpers import stop_trial
+from bridge_helpers import wait_for
 from conftest import CONFIG
 from nt_event_control.nodes.bridge_node import BridgeNode
 from nt_event_control.nodes.contract import create_command_publisher
 from nt_event_control.nodes.runner import make_executor
-from nt_event_control.simplefoc.sim_device import SimulatedSimpleFOC
 import pytest
 import rclpy
 from ros_helpers import RosContext
 from std_msgs.msg import Float64MultiArray
 
 
-# A simulated board keeps the firmware's 2 kHz loop in a Python thread of this process, and
-# the bridge refuses a board whose line rate is off (as it must on hardware): under the
-# coverage tracer the board fell to 700-850 lines/s. These run in the pass without it.
+# The simulated board keeps the firmware's 2 kHz loop in Python, and the bridge refuses a board
+# whose line rate is off (as it must on hardware): under the coverage tracer the board fell to
+# 700-850 lines/s. These run in the pass without it.
 pytestmark = pytest.mark.realtime
 
 
@@ -56,22 +61,27 @@ def test_repeated_signals_never_cut_the_safe_stop_short(tmp_path, signals):
 
 
 def _board_and_node(tmp_path, ctx, node_class=BridgeNode):
-    dev = SimulatedSimpleFOC(
+    dev = BoardProcess(
         SIMPLEFOC_YAML,
         str(tmp_path / 'ttyACM0'),
         overrides={'initial_speed_rpm': 0.0},
         log_path=str(tmp_path / 'wire.jsonl'),
-    )
-    dev.start()
-    node = node_class(
-        context=ctx,
-        parameter_overrides=[
-            rclpy.parameter.Parameter('port', value=dev.link),
-            rclpy.parameter.Parameter('wait_for_subscribers', value=0),
-            rclpy.parameter.Parameter('reply_timeout_s', value=2.0),
-            rclpy.parameter.Parameter('sample_timeout_s', value=10.0),
-        ],
-    )
+    ).start()
+    # the node's reader thread inherits this thread's priority: that of a deployed bridge
+    old = raise_thread_priority()
+    try:
+        node = node_class(
+            context=ctx,
+            parameter_overrides=[
+                rclpy.parameter.Parameter('port', value=dev.link),
+                rclpy.parameter.Parameter('wait_for_subscribers', value=0),
+                rclpy.parameter.Parameter('reply_timeout_s', value=2.0),
+                rclpy.parameter.Parameter('sample_timeout_s', value=10.0),
+                rclpy.parameter.Parameter('rate_tolerance', value=0.5),  # not about the rate
+            ],
+        )
+    finally:
+        restore_thread_priority(old)
     return dev, node
 
 
@@ -93,10 +103,17 @@ def _drive(ctx, node, dev, seconds_bound=60.0):
 
 
 def _stops(dev):
-    rx = [text for _, _, text in dev.wire_log if text != 'ME']
+    """Return what the board received after its last 1.5 V target (status polls left out)."""
+    rx = [text for text in dev.received() if text != 'ME']
     last = max(i for i, ln in enumerate(rx) if ln == 'M1.500')
     after = last + 1
     return rx[after:]
+
+
+def _stopped(dev):
+    """Wait (a liveness bound) until the board has the safe stop's ME0; return its summary."""
+    wait_for(lambda: 'ME0' in _stops(dev))
+    return dev.summary()
 
 
 def test_destroy_node_alone_stops_the_board_once(tmp_path):
@@ -107,7 +124,7 @@ def test_destroy_node_alone_stops_the_board_once(tmp_path):
             driver.destroy_node()
             node.destroy_node()  # no on_exit: the path of an exception out of spin
             node.stop_link()  # and again: nothing more is written
-            s = dev.summary()
+            s = _stopped(dev)
         finally:
             dev.stop()
     assert _stops(dev) == ['M0.000', 'ME0']
@@ -135,7 +152,7 @@ def test_an_exception_in_a_callback_still_stops_the_board_once(tmp_path):
                     _drive(ctx, node, dev)
             # what run_node's finally does on its way out
             node.destroy_node()
-            s = dev.summary()
+            s = _stopped(dev)
         finally:
             dev.stop()
     assert _stops(dev) == ['M0.000', 'ME0']
@@ -148,15 +165,13 @@ import rclpy
 from rclpy.parameter import Parameter
 from nt_event_control.nodes.bridge_node import BridgeNode
 from nt_event_control.nodes.contract import create_command_publisher
-from nt_event_control.simplefoc.sim_device import SimulatedSimpleFOC
-yaml, link, wire = sys.argv[1:4]
-dev = SimulatedSimpleFOC(yaml, link, log_path=wire)
-dev.start()
+yaml, link = sys.argv[1:3]
 rclpy.init(args=['--ros-args', '--params-file', yaml])
 driver = rclpy.create_node('driver')
 create_command_publisher(driver)
 node = BridgeNode(parameter_overrides=[Parameter('port', value=link),
-                                       Parameter('wait_for_subscribers', value=0)])
+                                       Parameter('wait_for_subscribers', value=0),
+                                       Parameter('rate_tolerance', value=0.5)])
 end = time.monotonic() + 60.0
 while node.link.state != 'running' and time.monotonic() < end:
     time.sleep(0.01)
@@ -168,14 +183,26 @@ sys.exit(0)  # no on_exit, no destroy_node: the interpreter exits
 def test_the_interpreter_exiting_still_stops_the_board_once(tmp_path):
     """The reader is no daemon; threading's exit hook stops it, and it runs the safe stop."""
     link, wire = str(tmp_path / 'ttyACM0'), str(tmp_path / 'wire.jsonl')
-    r = subprocess.run(
-        [sys.executable, '-c', EXIT_SCRIPT, SIMPLEFOC_YAML, link, wire],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        env=dict(os.environ, PYTHONPATH=ROOT + os.pathsep + os.environ.get('PYTHONPATH', '')),
-    )
-    assert r.returncode == 0 and r.stdout.strip() == 'running', (r.stdout, r.stderr[-2000:])
+    dev = BoardProcess(SIMPLEFOC_YAML, link, log_path=wire).start()
+    try:
+        r = subprocess.run(
+            [sys.executable, '-c', EXIT_SCRIPT, SIMPLEFOC_YAML, link],
+            capture_output=True,
+            text=True,
+            timeout=300,  # a liveness bound
+            env=dict(os.environ, PYTHONPATH=ROOT + os.pathsep + os.environ.get('PYTHONPATH', '')),
+            preexec_fn=raise_thread_priority,  # a deployed bridge's priority
+        )
+        assert r.returncode == 0 and r.stdout.strip() == 'running', (r.stdout, r.stderr[-2000:])
+
+        def stopped():  # the board has read the safe stop's lines (waited for: a liveness bound)
+            rx = dev.received()
+            enabled_at = rx.index('ME1') if 'ME1' in rx else len(rx)
+            return 'ME0' in rx[enabled_at:]
+
+        wait_for(stopped)
+    finally:
+        dev.stop()
     with open(wire) as fh:
         rx = [json.loads(x)['rx'] for x in fh if '"rx"' in x]
     enabled_at = rx.index('ME1') + 1

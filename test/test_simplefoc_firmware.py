@@ -5,14 +5,17 @@
 The bridge against the simulated board's firmware behaviours (issue 11), one test per failure mode.
 
 Each test runs the bridge's serial side (:func:`nt_event_control.simplefoc.config.make_link`,
-what the node runs, no ROS) against :class:`SimulatedSimpleFOC` on a real pty, with the board
-reproducing what the real firmware does (the firmware source is named in each test).  Every one
-of these failed against the bridge before issue 11 (README, "Firmware behaviours").
+what the node runs, no ROS) in a thread of this process against the simulated board
+(``sim_device``) in a process of its own on a real pty, with the board reproducing what the real
+firmware does (the firmware source is named in each test).  Every one of these failed against
+the bridge before issue 11 (README, "Firmware behaviours").
 
 The board runs on its own clock, so these tests wait for states and counts with a liveness
-bound (``WAIT_S``), never for a time; the bridge's own real-time limits that a test is not
-about are widened (``reply_timeout_s``, ``sample_timeout_s``), because the simulated board is a
-process on a busy machine that can be starved for longer than firmware ever is.
+bound (``WAIT_S``), never for a time.  Board process and reader thread run at the raised
+priority of a deployed loop (:mod:`bridge_helpers`).  The bridge's own real-time limits that a
+test is not about are widened (``reply_timeout_s``, ``sample_timeout_s`` and the line-rate
+tolerance ``rate_tolerance``), because the simulated board is a process on a busy machine that
+can be starved for longer than firmware ever is; the tests of the rate check keep its 2 %.
 """
 
 import json
@@ -20,6 +23,9 @@ import math
 import os
 import threading
 
+from bridge_helpers import at_loop_priority  # noqa: F401 (autouse fixture)
+from bridge_helpers import BoardProcess
+from bridge_helpers import raise_thread_priority
 from bridge_helpers import wait_for
 from nt_event_control.core.metrics import summarize
 from nt_event_control.core.params import read_params_file
@@ -30,28 +36,29 @@ from nt_event_control.simplefoc.config import bridge_parameters
 from nt_event_control.simplefoc.protocol import bits_per_second
 from nt_event_control.simplefoc.sim.sketch import FIRMWARE_DEFAULTS
 from nt_event_control.simplefoc.sim.sketch import README_SKETCH
-from nt_event_control.simplefoc.sim_device import SimulatedSimpleFOC
 import pytest
 import serial
 
 
-# A simulated board keeps the firmware's 2 kHz loop in a Python thread of this process, and
-# the bridge refuses a board whose line rate is off (as it must on hardware): under the
-# coverage tracer the board fell to 700-850 lines/s. These run in the pass without it.
+# The simulated board keeps the firmware's 2 kHz loop in Python, and the bridge refuses a board
+# whose line rate is off (as it must on hardware): under the coverage tracer the board fell to
+# 700-850 lines/s. These run in the pass without it.
 pytestmark = pytest.mark.realtime
 
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PARAMS = os.path.join(ROOT, 'config', 'simplefoc.yaml')
 WAIT_S = 30.0  # liveness bound: what must happen happens long before
-RELAXED = {'reply_timeout_s': 2.0, 'sample_timeout_s': 5.0}  # not what these tests are about
+# not what these tests are about (the rate tests set rate_tolerance back to the 2 % default)
+RELAXED = {'reply_timeout_s': 2.0, 'sample_timeout_s': 5.0, 'rate_tolerance': 0.5}
+STRICT_RATE = {'rate_tolerance': 0.02}
 
 
 class Rig:
-    """A simulated board in a thread and the bridge's link in another, on one pty."""
+    """A simulated board in a process and the bridge's link in a thread, on one pty."""
 
     def __init__(self, tmp_path, sketch=README_SKETCH, plant=None, **bridge):
-        self.dev = SimulatedSimpleFOC(
+        self.dev = BoardProcess(
             PARAMS,
             str(tmp_path / 'ttyACM0'),
             overrides={'initial_speed_rpm': 0.0, **(plant or {})},
@@ -77,9 +84,13 @@ class Rig:
             on_event=lambda level, text: self.events.append((level, text)),
         )
         self.stop_event = threading.Event()
-        self.thread = threading.Thread(target=self.link.run, args=(self.stop_event,))
+        self.thread = threading.Thread(target=self._run_link, args=(self.stop_event,))
         self.thread.start()
         return self
+
+    def _run_link(self, stop):
+        raise_thread_priority()  # this thread only: the reader of a deployed bridge
+        self.link.run(stop)
 
     def stop(self):
         if self.link is not None:
@@ -109,7 +120,8 @@ def test_a_board_reset_with_the_port_open_is_configured_again(tmp_path, rigs, de
     """
     FOCMotor.cpp / BLDCMotor.cpp: after a reset the README sketch is silent (monitor_downsample 0).
 
-    With debug on the boot messages say so at once; without, the sample watchdog does.
+    With debug on the boot messages say so at once; without, the sample watchdog or the status
+    poll does.
     """
     sketch = README_SKETCH.with_values(debug=debug, boot_time_scale=0.05)
     r = rigs(tmp_path, sketch, sample_timeout_s=0.1).start()
@@ -118,7 +130,12 @@ def test_a_board_reset_with_the_port_open_is_configured_again(tmp_path, rigs, de
     assert wait_for(lambda: r.link.connections == 2)  # before: running, 0 samples, for good
     n = len(r.samples)
     assert wait_for(lambda: len(r.samples) > n + 200)  # the loop streams again
-    assert r.said('a boot message') if debug else r.link.sample_timeouts >= 1
+    if debug:
+        assert r.said('a boot message')
+    else:  # whichever comes first on this host: the sample watchdog, or the status poll that
+        # the board answers late (after its boot) and in its power-up, user-friendly mode
+        link = r.link
+        assert link.sample_timeouts + link.status_timeouts >= 1 or r.said('user-friendly')
     assert r.dev.summary()['resets'] == 1
 
 
@@ -168,7 +185,7 @@ def test_a_board_without_current_sense_is_refused(tmp_path, rigs, at_boot):
     ids=['v2.3.2', 'free-running'],
 )
 def test_a_line_rate_9_percent_off_is_refused(tmp_path, rigs, sketch):
-    r = rigs(tmp_path, sketch).start()
+    r = rigs(tmp_path, sketch, **STRICT_RATE).start()
     assert wait_for(lambda: r.link.connect_failures >= 2)
     assert r.link.connections == 0  # before: accepted by the 10 % tolerance, stamps 10 % off
     assert r.said('lines/s but sample_rate_hz is 2000 Hz')
@@ -177,7 +194,7 @@ def test_a_line_rate_9_percent_off_is_refused(tmp_path, rigs, sketch):
 
 def test_a_paced_board_is_measured_within_2_percent(tmp_path, rigs):
     """The control of the 2 % check: the README sketch's paced loop is accepted."""
-    r = rigs(tmp_path).start()
+    r = rigs(tmp_path, **STRICT_RATE).start()
     assert wait_for(lambda: r.link.connections == 1)
     assert abs(r.link.measured_rate_hz / 2000.0 - 1.0) <= 0.02
 
@@ -256,7 +273,7 @@ def test_a_partial_line_in_the_board_buffer_is_never_applied(tmp_path, rigs):
     r.dev.start()
     with serial.Serial(r.dev.link, 115200) as ser:  # a target cut short: 'M1.' arrives
         ser.write(b'M1.')
-        assert wait_for(lambda: r.dev.port.rx_bytes == 3)
+        assert wait_for(lambda: r.dev.summary()['rx_bytes'] == 3)
     r.start(board=False)  # the board already runs
     assert wait_for(lambda: r.link.connections == 1)
     wire = r.wire()

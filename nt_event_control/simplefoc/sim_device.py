@@ -27,9 +27,9 @@ Run it in a thread (:class:`SimulatedSimpleFOC`) or as a process::
 whose stdin takes ``unplug``, ``plug``, ``reset`` (the MCU resets, the port stays open),
 ``fault`` (the driver shuts its outputs down), ``disable`` (the sketch calls
 ``motor.disable()``), ``gate <epoch> <k> <triggers>`` / ``gate off`` (the test gate of
-:mod:`.sim.board`), ``quit`` (EOF: quit), which answers ``plugged <slave>`` / ``unplugged`` /
-``ok <word>`` on stdout, and which prints its JSON summary as the last line on quit, SIGTERM or
-SIGINT.
+:mod:`.sim.board`), ``summary`` (the JSON summary now, one line), ``quit`` (EOF: quit), which
+answers ``plugged <slave>`` / ``unplugged`` / ``ok <word>`` on stdout, and which prints its JSON
+summary as the last line on quit, SIGTERM or SIGINT.
 """
 
 from __future__ import annotations
@@ -451,6 +451,8 @@ def main(argv=None) -> int:
             elif word in ACTIONS:
                 getattr(dev, ACTIONS[word])()
                 print(f'ok {word}', flush=True)
+            elif word == 'summary':
+                print(json.dumps(dev.summary()), flush=True)
             elif word == 'gate off':
                 dev.gate_off()
                 print('ok gate off', flush=True)
@@ -461,7 +463,8 @@ def main(argv=None) -> int:
                     print(f'bad gate line {word!r}', file=sys.stderr, flush=True)
             elif word:
                 print(
-                    f"unknown control line {word!r} (plug, unplug, {', '.join(ACTIONS)}, quit)",
+                    f'unknown control line {word!r} '
+                    f"(plug, unplug, {', '.join(ACTIONS)}, gate, summary, quit)",
                     file=sys.stderr,
                     flush=True,
                 )
