@@ -219,7 +219,17 @@ def _unplug_scenario(directory):
     Return what it measured (asserts only that it ran).
     """
     with _board(directory) as (device, link, wire_log):
-        bridge, bridge_log = _start_bridge(link, os.path.join(directory, 'bridge.log'))
+        bridge, bridge_log = _start_bridge(
+            link,
+            os.path.join(directory, 'bridge.log'),
+            # not what this scenario is about (the controller-death test below keeps 0.5 s): on a
+            # loaded host this process's controller kept its liveliness late, the bridge took it
+            # for lost and stopped the motor (46 times in one run at a load average of 20)
+            '-p',
+            'bridge:command_lease_s:=10.0',
+            '-p',
+            'bridge:reply_timeout_s:=30.0',
+        )
         record = []  # (connection, t_k - the connection's first stamp [s], speed [rad/s])
         # the connection seen in the stamps: its first stamp [s] and sample index, and the
         # controller's trigger count before it (the board's gate counts per connection)
