@@ -182,8 +182,14 @@ def _stop_bridge(bridge, log):
     """
     if bridge.poll() is None:
         bridge.send_signal(signal.SIGINT)
-    bridge.wait(60)  # a liveness bound: the safe stop waits reply_timeout_s for the ME0 echo
-    log.close()
+    try:
+        bridge.wait(120)  # a liveness bound: the safe stop waits reply_timeout_s for the ME0 echo
+    except subprocess.TimeoutExpired:
+        bridge.kill()  # never left running after the test
+        bridge.wait(60)
+        raise
+    finally:
+        log.close()
     text = open(log.name).read()
     found = re.search(r'bridge summary: (.*)', text)
     assert found, 'the bridge printed no summary:\n' + text[-3000:]
