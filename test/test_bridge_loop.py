@@ -491,6 +491,7 @@ def test_bridge_zeroes_and_disables_the_motor_when_the_controller_dies(board, tm
         preexec_fn=loop_priority,  # alive, it keeps its liveliness as a deployed one does
     )
     record = []
+    commands = []
     try:
         with RosContext(params_file=SIMPLEFOC_YAML) as ctx:
             observer = ObserverNode(context=ctx)
@@ -501,11 +502,17 @@ def test_bridge_zeroes_and_disables_the_motor_when_the_controller_dies(board, tm
                 lambda m: record.append(m.header.stamp.sec + m.header.stamp.nanosec * 1e-9),
                 QOS_MEASUREMENT,
             )
+            probe.create_subscription(
+                Float64MultiArray, 'u_q_command', lambda m: commands.append(m.data[0]), QOS_COMMAND
+            )
             ex = make_executor(ctx)
             ex.add_node(observer)
             ex.add_node(probe)
-            # stamps on ROS time: the run's time is the stamp minus the first one
-            assert _spin_until(ex, lambda: record and record[-1] - record[0] >= 1.5, 120.0), (
+            # stamps on ROS time: the run's time is the stamp minus the first one; and the
+            # controller process is up and commanding (its start-up takes what the host gives it)
+            assert _spin_until(
+                ex, lambda: len(commands) >= 10 and record and record[-1] - record[0] >= 1.5, 300.0
+            ), (
                 'the loop did not run; bridge log:\n'
                 + open(str(tmp_path / 'bridge.log')).read()[-3000:]
             )
