@@ -61,8 +61,25 @@ def restore_thread_priority(old: int) -> None:
     os.setpriority(os.PRIO_PROCESS, 0, old)
 
 
-def loop_priority() -> None:  # preexec_fn of the board and bridge processes
+def loop_priority() -> None:  # preexec_fn of the bridge and loop processes
     raise_thread_priority()
+
+
+BOARD_FIFO_PRIORITY = 10
+
+
+def board_priority() -> None:
+    """
+    Preexec_fn of the simulated board: real-time FIFO scheduling if allowed, else LOOP_NICE.
+
+    The board stands in for a microcontroller that no host load slows down; at nice -10 it still
+    fell to 60 % of its line rate at a load average of 15-20 on 2 cores.  It sleeps between its
+    1 ms wake-ups (about 16 % of a core), and the kernel's real-time throttling bounds it anyway.
+    """
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(BOARD_FIFO_PRIORITY))
+    except (PermissionError, OSError, AttributeError):
+        raise_thread_priority()
 
 
 @pytest.fixture(autouse=True)
@@ -124,7 +141,7 @@ def board_process(link, wire_log, *extra) -> subprocess.Popen:
         stderr=subprocess.DEVNULL,
         text=True,
         env=_env(),
-        preexec_fn=loop_priority,
+        preexec_fn=board_priority,
     )
     first = proc.stdout.readline()
     if not first.startswith('plugged '):

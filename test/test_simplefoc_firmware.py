@@ -130,8 +130,9 @@ def test_a_board_reset_with_the_port_open_is_configured_again(tmp_path, rigs, de
     assert wait_for(lambda: r.link.connections == 2)  # before: running, 0 samples, for good
     n = len(r.samples)
     assert wait_for(lambda: len(r.samples) > n + 200)  # the loop streams again
-    if debug:
-        assert r.said('a boot message')
+    if debug:  # the boot message, read as such or as board text while configuring again (when
+        # the sample watchdog came first on this host)
+        assert r.said('a boot message') or r.said('board text before @3 was answered: MOT')
     else:  # whichever comes first on this host: the sample watchdog, or the status poll that
         # the board answers late (after its boot) and in its power-up, user-friendly mode
         link = r.link
