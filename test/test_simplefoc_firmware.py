@@ -132,7 +132,9 @@ def test_a_board_reset_with_the_port_open_is_configured_again(tmp_path, rigs, de
     assert wait_for(lambda: len(r.samples) > n + 200)  # the loop streams again
     if debug:  # the boot message, read as such or as board text while configuring again (when
         # the sample watchdog came first on this host)
-        assert r.said('a boot message') or r.said('board text before @3 was answered: MOT')
+        assert r.said('a boot message') or any(
+            'board text before @3' in t and 'MOT' in t for _, t in r.events
+        )
     else:  # whichever comes first on this host: the sample watchdog, or the status poll that
         # the board answers late (after its boot) and in its power-up, user-friendly mode
         link = r.link
