@@ -468,7 +468,11 @@ def test_bridge_zeroes_and_disables_the_motor_when_the_controller_dies(board, tm
     (command_lease_s = 0.5 s).
     """
     device, link, wire_log = board
-    bridge, bridge_log = _start_bridge(link, str(tmp_path / 'bridge.log'))
+    # the status poll's reply timeout is not what this test is about (the lease is): at 5 s a
+    # loaded host once left a poll unanswered and the bridge configured the board again
+    bridge, bridge_log = _start_bridge(
+        link, str(tmp_path / 'bridge.log'), '-p', 'bridge:reply_timeout_s:=30.0'
+    )
     ref_args = [
         '-p',
         'controller:reference_times_s:=[0.0, 1.0]',
