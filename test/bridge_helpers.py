@@ -268,7 +268,8 @@ def stop_trial(directory, signals, gap_s=0.005) -> dict:
                 '-p',
                 'bridge:wait_for_subscribers:=0',
                 '-p',
-                'bridge:reply_timeout_s:=2.0',  # a starved simulated board answers late
+                # a starved host reads the board's answers late (2 s once missed the ME0 echo)
+                'bridge:reply_timeout_s:=20.0',
                 '-p',
                 'bridge:sample_timeout_s:=10.0',
                 '-p',
