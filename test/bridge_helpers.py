@@ -268,8 +268,7 @@ def stop_trial(directory, signals, gap_s=0.005) -> dict:
                 '-p',
                 'bridge:wait_for_subscribers:=0',
                 '-p',
-                # a starved host reads the board's answers late (2 s once missed the ME0 echo)
-                'bridge:reply_timeout_s:=20.0',
+                'bridge:reply_timeout_s:=2.0',  # a starved simulated board answers late
                 '-p',
                 'bridge:sample_timeout_s:=10.0',
                 '-p',
