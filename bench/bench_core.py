@@ -6,21 +6,27 @@ Benchmark of the ROS-free core, reference Python path against the compiled path 
 
     python bench/bench_core.py [--repeats 3] [--params-file config/pmsm.yaml] [--quick]
 
-Prints, from one run, on the 12 s PMSM scenario at 20 kHz (240,001 samples):
+Prints, from one run (about 3 minutes on a quiet 2-core machine), on the 12 s PMSM scenario at
+20 kHz (240,001 samples):
 
-1. one observer + controller sample called from Python, as the ROS nodes call it, reference
+0. the machine's speed reference: CPU seconds of ``sum(range(10**7))`` in this Python (median
+   of 5), so that figures from different days and machines can be compared;
+1. one whole run (simulation only), reference and compiled: wall time, x real time;
+2. one observer + controller sample called from Python, as the ROS nodes call it, reference
    and compiled (median over blocks of 10,000 samples replayed from a recorded run) [us];
-2. one whole run, reference and compiled: wall time, x real time (median of --repeats);
-3. the whole offline CLI with its outputs (run.npz + metrics.json; and with --csv --plots),
-   as a subprocess: wall time, x real time (median of --repeats);
-4. first-call compile time of the kernels, cold (an empty cache directory) and cached, for
-   the offline run and for the nodes' per-sample steps (subprocesses);
-5. the sweep: configurations per second at 1, 100 and 1,000 configurations (--quick: 1, 20).
+3. the whole offline CLI as a subprocess, process start to exit, with its default outputs
+   (run.npz + metrics.json; the prepared run and the native kernel cached, the default
+   after a first run), and with --csv --plots: wall time, x real time;
+4. compile time, cold (an empty cache directory: the CLI's first run, numba's compilation and
+   the native library) and cached, and the nodes' per-sample steps cold / cached;
+5. the sweep command (``python -m nt_event_control.sweep``, default outputs: table and
+   figure) at 1, 100 and 1,000 configurations of m: whole-process wall time and
+   configurations per second (--quick: 1 and 20).
 
-The machine's load average is printed before and after: this machine is shared, so every
-figure is given as wall time and as CPU time of the processes doing the work (CPU time is
-what an idle machine's wall time would be; on a loaded one wall time is the larger).  The last
-line is one JSON object with every figure.
+This machine is shared: every figure carries the 1-minute load average at its start, and wall
+and CPU time (CPU time is about what an idle machine's wall time would be).  Ratios (compiled
+against reference) are measured in the same run.  The last line is one JSON object with every
+figure.
 """
 
 from __future__ import annotations
@@ -41,7 +47,6 @@ import time
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
-from nt_event_control import sweep  # noqa: E402
 from nt_event_control.core.build import observer_exo  # noqa: E402
 from nt_event_control.core.build import pmsm_parameters  # noqa: E402
 from nt_event_control.core.params import read_params_file  # noqa: E402
@@ -124,55 +129,88 @@ def children_cpu() -> float:
     return r.ru_utime + r.ru_stime
 
 
-def time_cli(params_file: str, repeats: int, extra: list[str]) -> tuple[list, list]:
-    wall, cpu = [], []
+def speed_reference() -> float:
+    """CPU seconds of sum(range(10**7)) (median of 5): this machine's speed today."""
+    out = []
+    for _ in range(5):
+        c0 = time.process_time()
+        sum(range(10**7))
+        out.append(time.process_time() - c0)
+    return med(out)
+
+
+def timed(cmd: list, env=None) -> tuple[float, float, str]:
+    """Wall and CPU seconds of a subprocess, start to exit; its stderr."""
+    t0, c0 = time.perf_counter(), children_cpu()
+    r = subprocess.run(cmd, cwd=ROOT, env=env, check=True, capture_output=True, text=True)
+    return time.perf_counter() - t0, children_cpu() - c0, r.stderr
+
+
+def cli_cmd(params_file: str, out: str, extra: list) -> list:
+    return [sys.executable, '-m', 'nt_event_control.offline', '--params-file', params_file,
+            '--out', out, '--progress', 'off', *extra]  # fmt: skip
+
+
+def time_cli(params_file: str, repeats: int, extra: list[str], env=None) -> dict:
+    """Time the CLI, whole process, after one untimed run (which prepares and caches it)."""
+    wall, cpu, loads = [], [], []
     with tempfile.TemporaryDirectory() as tmp:
+        _, _, err = timed(cli_cmd(params_file, tmp, extra), env)
         for _ in range(repeats):
-            t0, c0 = time.perf_counter(), children_cpu()
-            subprocess.run(
-                [sys.executable, '-m', 'nt_event_control.offline', '--params-file', params_file,
-                 '--out', tmp, *extra],
-                cwd=ROOT, check=True, capture_output=True,
-            )  # fmt: skip
-            wall.append(time.perf_counter() - t0)
-            cpu.append(children_cpu() - c0)
-    return wall, cpu
+            loads.append(os.getloadavg()[0])
+            w, c, err = timed(cli_cmd(params_file, tmp, extra), env)
+            wall.append(w)
+            cpu.append(c)
+    line = next((x for x in err.splitlines() if x.startswith('simulated')), '')
+    return {'wall': wall, 'cpu': cpu, 'load': loads, 'stderr': line}
 
 
 def compile_times(params_file: str) -> dict:
+    """Cold and cached, in a fresh cache directory: the CLI, then the nodes' steps."""
     out = {}
-    with tempfile.TemporaryDirectory() as cache:
+    with tempfile.TemporaryDirectory() as cache, tempfile.TemporaryDirectory() as tmp:
         env = dict(os.environ, NT_EVENT_CONTROL_CACHE_DIR=cache, PYTHONPATH=ROOT)
-        for label in ('cold', 'cached'):
+        for label in ('cli_cold', 'cli_cached'):
+            load0 = os.getloadavg()[0]
+            w, c, _ = timed(cli_cmd(params_file, tmp, []), env)
+            out[label] = {'wall': w, 'cpu': c, 'load': load0}
+        for label in ('nodes_cold', 'nodes_cached'):
+            load0 = os.getloadavg()[0]
             r = subprocess.run(
                 [sys.executable, '-c', COMPILE_PROBE, params_file],
                 cwd=ROOT, env=env, check=True, capture_output=True, text=True,
             )  # fmt: skip
-            out[label] = json.loads(r.stdout.strip().splitlines()[-1])
+            out[label] = json.loads(r.stdout.strip().splitlines()[-1]) | {'load': load0}
     return out
 
 
+def sweep_grid(n: int) -> str:
+    if n == 1:
+        return 'm=0.3'
+    return f'm=0:{(n - 1) / n:.6g}:{1.0 / n:.6g}'
+
+
 def time_sweep(params_file: str, n: int) -> dict:
-    sections = read_params_file(params_file)
-    step = 1.0 / max(n, 1)
-    grid = [('m', [round(i * step * 1.0, 9) for i in range(n)])]
-    configs = sweep.configurations(grid, None)
+    """Time the sweep command, whole process, default outputs (table and figure)."""
     with tempfile.TemporaryDirectory() as tmp:
-        t0, c0, k0 = time.perf_counter(), time.process_time(), children_cpu()
-        _, summary = sweep.sweep(
-            sections, {'m_bar': 1.2}, configs, tmp, os.cpu_count() or 1, None, [], None,
-            False, True, log=lambda *a, **k: None,
-        )  # fmt: skip
-        wall = time.perf_counter() - t0
-        cpu_parent, cpu_workers = time.process_time() - c0, children_cpu() - k0
+        load0 = os.getloadavg()[0]
+        cmd = [sys.executable, '-m', 'nt_event_control.sweep', '--params-file', params_file,
+               '--grid', sweep_grid(n), '--set', 'm_bar=1.2', '--out', tmp,
+               '--progress', 'off']  # fmt: skip
+        t0, c0 = time.perf_counter(), children_cpu()
+        r = subprocess.run(cmd, cwd=ROOT, check=True, capture_output=True, text=True)
+        wall, cpu = time.perf_counter() - t0, children_cpu() - c0
+        summary = json.loads(r.stdout.strip().splitlines()[-1])
+    if summary['configurations'] != n:
+        raise RuntimeError(f"sweep ran {summary['configurations']} configurations, not {n}")
     return {
         'configurations': n,
         'wall_s': wall,
-        'cpu_parent_s': cpu_parent,
-        'cpu_workers_s': cpu_workers,
+        'cpu_s': cpu,
         'build_s': summary['wall_s']['build'],
         'run_s': summary['wall_s']['run'],
         'configurations_per_s': n / wall,
+        'load': load0,
     }
 
 
@@ -188,12 +226,18 @@ def main() -> int:
     args = ap.parse_args()
     params = resolve(read_params_file(args.params_file))
     dur = params['duration_s']
-    print(f'python {platform.python_version()} on {platform.machine()}, {os.cpu_count()} cores')
-    print(f'load average at start: {load()}')
-    print(f"scenario: {dur:g} s at {params['sample_rate_hz']:.0f} Hz, m = {params['m']} V")
     fig = {'load_start': os.getloadavg()}
+    ref = speed_reference()
+    fig['speed_reference_s'] = ref
+    print(f'python {platform.python_version()} on {platform.machine()}, {os.cpu_count()} cores')
+    print(
+        f'0. speed reference: sum(range(10**7)) takes {ref:.3f} s of CPU (typical x86 core: '
+        f'0.15-0.25 s); load average at start: {load()}'
+    )
+    print(f"scenario: {dur:g} s at {params['sample_rate_hz']:.0f} Hz, m = {params['m']} V")
 
     simulate(params)  # compile (or load) first, so that no timed run pays for it
+    la = os.getloadavg()[0]
     ref_runs, ref_cpu = time_runs(params, args.repeats, False)
     comp_runs, comp_cpu = time_runs(params, args.repeats, None)
     trace = simulate(params)
@@ -203,39 +247,44 @@ def main() -> int:
         print(
             f'1. one run, {label}: median wall {med(wall):.4f} s = {dur / med(wall):.1f}x real '
             f'time, CPU {med(cpu):.4f} s = {dur / med(cpu):.1f}x ({1e9 * med(cpu) / n:.0f} '
-            f"ns/sample); runs (wall) {', '.join(f'{w:.4f}' for w in wall)}"
+            f"ns/sample); runs (wall) {', '.join(f'{w:.4f}' for w in wall)} [load {la:.1f}]"
         )
-    fig['run_reference_s'] = {'wall': ref_runs, 'cpu': ref_cpu}
-    fig['run_compiled_s'] = {'wall': comp_runs, 'cpu': comp_cpu}
+    print(f'   compiled : reference (CPU) = 1 : {med(ref_cpu) / med(comp_cpu):.0f}')
+    fig['run_reference_s'] = {'wall': ref_runs, 'cpu': ref_cpu, 'load': la}
+    fig['run_compiled_s'] = {'wall': comp_runs, 'cpu': comp_cpu, 'load': la}
 
+    la = os.getloadavg()[0]
     ref_us = per_sample_us(params, trace, False)
     comp_us = per_sample_us(params, trace, None)
     print(
         f"2. observer + controller sample from Python (the nodes' call), CPU: reference median "
         f'{med(ref_us):.2f} us, compiled median {med(comp_us):.2f} us ({len(ref_us)} blocks of '
-        f'10,000; budget at 20 kHz: 50 us)'
+        f'10,000; budget at 20 kHz: 50 us) [load {la:.1f}]'
     )
     fig['sample_reference_us'] = med(ref_us)
     fig['sample_compiled_us'] = med(comp_us)
 
-    cli, cli_cpu = time_cli(args.params_file, args.repeats, [])
-    csv_w, csv_cpu = time_cli(args.params_file, args.repeats, ['--csv', '--plots'])
+    cli = time_cli(args.params_file, args.repeats, [])
+    full = time_cli(args.params_file, 1, ['--csv', '--plots'])
     print(
-        f'3. offline CLI, whole process with run.npz + metrics.json: median wall {med(cli):.2f} s '
-        f'= {dur / med(cli):.1f}x real time, CPU {med(cli_cpu):.2f} s = '
-        f"{dur / med(cli_cpu):.1f}x (wall runs {', '.join(f'{w:.2f}' for w in cli)}); with --csv "
-        f'--plots: wall {med(csv_w):.2f} s = {dur / med(csv_w):.1f}x, CPU {med(csv_cpu):.2f} s'
+        f"3. offline CLI, whole process (start to exit) with run.npz + metrics.json, cached: "
+        f"median wall {med(cli['wall']):.2f} s = {dur / med(cli['wall']):.1f}x real time, CPU "
+        f"{med(cli['cpu']):.2f} s = {dur / med(cli['cpu']):.1f}x (wall runs "
+        f"{', '.join(f'{w:.2f}' for w in cli['wall'])}) [load "
+        f"{', '.join(f'{x:.1f}' for x in cli['load'])}]\n   its own report: {cli['stderr']}\n"
+        f"   with --csv --plots: wall {med(full['wall']):.2f} s = {dur / med(full['wall']):.1f}x,"
+        f" CPU {med(full['cpu']):.2f} s [load {full['load'][0]:.1f}]"
     )
-    fig['cli_s'] = {'wall': cli, 'cpu': cli_cpu}
-    fig['cli_csv_plots_s'] = {'wall': csv_w, 'cpu': csv_cpu}
+    fig['cli_s'] = cli
+    fig['cli_csv_plots_s'] = full
 
     ct = compile_times(args.params_file)
     for label in ('cold', 'cached'):
-        c = ct[label]
+        c, nd = ct[f'cli_{label}'], ct[f'nodes_{label}']
         print(
-            f"4. kernels {label}: offline run build + kernel {c['offline_run_s']:.2f} s "
-            f"(of which the loop kernel {c['kernel_s']:.2f} s), nodes' per-sample steps "
-            f"{c['node_steps_s']:.2f} s (imports {c['imports_s']:.2f} s)"
+            f"4. {label}: the CLI's whole process {c['wall']:.2f} s wall / {c['cpu']:.2f} s CPU "
+            f"[load {c['load']:.1f}]; nodes' per-sample steps {nd['node_steps_s']:.2f} s "
+            f"[load {nd['load']:.1f}]"
         )
     fig['compile'] = ct
 
@@ -245,10 +294,10 @@ def main() -> int:
         s = time_sweep(args.params_file, size)
         fig['sweep'].append(s)
         print(
-            f"5. sweep of {size:>4} configurations ({dur:g} s each): wall {s['wall_s']:.2f} s = "
-            f"{s['configurations_per_s']:.1f} configurations/s (build {s['build_s']:.2f} s, "
-            f"run {s['run_s']:.2f} s, {os.cpu_count()} processes); CPU: parent "
-            f"{s['cpu_parent_s']:.2f} s, workers {s['cpu_workers_s']:.2f} s"
+            f"5. sweep of {size:>4} configurations ({dur:g} s each), whole command: wall "
+            f"{s['wall_s']:.2f} s = {s['configurations_per_s']:.1f} configurations/s (inside: "
+            f"build {s['build_s']:.2f} s, run {s['run_s']:.2f} s on {os.cpu_count()} processes); "
+            f"CPU {s['cpu_s']:.2f} s [load {s['load']:.1f}]"
         )
     print(f'load average at end: {load()}')
     fig['load_end'] = os.getloadavg()

@@ -27,14 +27,15 @@ import time
 import numpy as np
 
 from .core.errors import ParameterError
-from .core.metrics import summarize
 from .core.params import parse_set
 from .core.params import read_params_file
 from .core.params import resolve
-from .core.simulator import build_loop
-from .core.simulator import simulate
-from .core.simulator import Trace
+from .core.trace import Trace
 from .core.validation import check_positive
+
+
+# sympy, scipy and numba are imported only when a run is built (not when its prepared form is
+# in the run cache, .core.run_cache): they take longer to import than the whole 12 s run
 
 
 def trace_columns(trace: Trace) -> tuple[list[str], np.ndarray]:
@@ -151,34 +152,28 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--no-csv', action='store_true', help=argparse.SUPPRESS)
     ap.add_argument('--progress', choices=['auto', 'on', 'off'], default='auto')
     args = ap.parse_args(argv)
-    t_start = time.perf_counter()
     try:
         params = resolve_cli(args.params_file, args.set, args.controller, args.duration)
-        loop = build_loop(params)  # validates everything before anything runs
     except ParameterError as err:
         print(f'error: {err}', file=sys.stderr)
         return 2
-    t_built = time.perf_counter()
-    law = getattr(loop.controller, 'law', None)
-    if law is not None:
-        print(f'P ({law.p_source}): {law.p_check.report()}', file=sys.stderr)
     n_samples = int(round(params['duration_s'] * params['sample_rate_hz'])) + 1
+    record = 'none' if args.no_record and not (args.csv or args.plots) else 'full'
     enabled = args.progress == 'on' or (args.progress == 'auto' and sys.stderr.isatty())
     bar = _Progress(n_samples, enabled)
     try:
-        t0 = time.perf_counter()
-        trace = simulate(params, progress=bar if enabled else None, loop=loop)
-        t_sim = time.perf_counter() - t0
+        out = _run(params, n_samples, record, bar if enabled else None)
+    except ParameterError as err:
+        print(f'error: {err}', file=sys.stderr)
+        return 2
     finally:
         bar.close()
-    metrics = summarize(
-        trace, params['metrics_transient_s'], params.get('metrics_recovery_band_rpm', 5.0)
-    )
+    trace, metrics, timing = out
     metrics['controller_type'] = params['controller_type']
     metrics['model'] = params['model']
-    metrics['current_limited_samples'] = trace.meta.get('current_limited_samples', 0)
-    if 'drive_tripped' in trace.meta:
-        metrics['drive_tripped'] = trace.meta['drive_tripped']
+    metrics['current_limited_samples'] = timing['counts'].get('current_limited_samples', 0)
+    if 'drive_tripped' in timing['counts']:
+        metrics['drive_tripped'] = timing['counts']['drive_tripped']
     os.makedirs(args.out, exist_ok=True)
     t0 = time.perf_counter()
     if not args.no_record:
@@ -188,17 +183,15 @@ def main(argv: list[str] | None = None) -> int:
     if args.csv and not args.no_csv:
         write_csv(trace, os.path.join(args.out, 'run.csv'))
     t_write = time.perf_counter() - t0
-    load_s = trace.meta.get('kernel_load_s', 0.0)
-    run_s = t_sim - load_s
-    path = 'compiled' if trace.meta.get('compiled') else 'reference Python'
+    run_s = timing['run_s']
     print(
-        f"simulated {params['duration_s']:g} s ({n_samples:,} samples, {path}) in "
-        f"{run_s:.3f} s = {params['duration_s'] / max(run_s, 1e-9):.0f}x real time; build and "
-        f'kernel load {t_built - t_start + load_s:.2f} s; outputs {t_write:.2f} s',
+        f"simulated {params['duration_s']:g} s ({n_samples:,} samples, {timing['path']}) in "
+        f"{run_s:.3f} s = {params['duration_s'] / max(run_s, 1e-9):.0f}x real time; "
+        f"{timing['setup']} {timing['setup_s']:.2f} s; outputs {t_write:.2f} s",
         file=sys.stderr,
     )
     if args.plots and not args.no_plots:
-        from .plots import plot_runs
+        from .plots import plot_runs  # noqa: PLC0415 - matplotlib: only when asked
 
         label = (
             params['controller_type']
@@ -208,6 +201,109 @@ def main(argv: list[str] | None = None) -> int:
         plot_runs(params['model'], {label: trace}, args.out)
     print(json.dumps(metrics))
     return 0
+
+
+def _run(params: dict, n_samples: int, record: str, progress):
+    """
+    Build (or load the prepared form of) the run and run it: (Trace or None, metrics, timing).
+
+    A parameter set run before comes from :mod:`.core.run_cache` and runs in the kernel's
+    native library (no sympy, scipy or numba imported); otherwise it is built -- every rule
+    checked, ParameterError naming the first bad one -- run by numba, and stored for next
+    time.  The metrics are accumulated in the loop (:func:`.core.kernels.metrics_update`, as
+    the sweep does); without numba the reference path runs and :func:`.core.metrics.summarize`
+    computes them.
+    """
+    from .core import jit  # noqa: PLC0415
+    from .core.metrics import metrics_from_accumulators  # noqa: PLC0415
+    from .core.metrics import metrics_spec  # noqa: PLC0415
+
+    t0 = time.perf_counter()
+    entry = None
+    use_cache = not jit.disabled_by_env()
+    if use_cache:
+        from .core import run_cache  # noqa: PLC0415
+
+        entry = run_cache.lookup(params, n_samples)
+    snapshot = None
+    if entry is not None:
+        run, report, native = entry.run, entry.report, entry.native
+        setup = 'prepared run from the cache' + (
+            ', native kernel' if native is not None else f' ({entry.native_error}), numba'
+        )
+    else:
+        from .core import compiled_run  # noqa: PLC0415
+        from .core.simulator import build_loop  # noqa: PLC0415
+
+        loop = build_loop(params)  # validates everything before anything runs
+        law = getattr(loop.controller, 'law', None)
+        report = f'P ({law.p_source}): {law.p_check.report()}' if law is not None else None
+        run = compiled_run.prepare(loop, n_samples) if use_cache else None
+        if run is not None:
+            import pickle  # noqa: PLC0415
+
+            snapshot = pickle.dumps(run, protocol=pickle.HIGHEST_PROTOCOL)
+        native = None
+        setup = 'build and kernel load'
+    if report is not None:
+        print(report, file=sys.stderr)
+    if run is None:
+        from .core.metrics import summarize  # noqa: PLC0415
+        from .core.simulator import simulate  # noqa: PLC0415
+
+        t1 = time.perf_counter()
+        trace = simulate(params, progress=progress, loop=loop)
+        run_s = time.perf_counter() - t1
+        metrics = summarize(
+            trace, params['metrics_transient_s'], params.get('metrics_recovery_band_rpm', 5.0)
+        )
+        load_s = trace.meta.get('kernel_load_s', 0.0)
+        counts = trace.meta
+        path = 'compiled' if trace.meta.get('compiled') else 'reference Python'
+        return trace, metrics, _timing(path, setup, t1 - t0 + load_s, run_s - load_s, counts)
+    ms = metrics_spec(
+        run.meta,
+        n_samples,
+        params['metrics_transient_s'],
+        params.get('metrics_recovery_band_rpm', 5.0),
+    )
+    t1 = time.perf_counter()
+    trace, acc, _ = run.run(progress, record, metrics=ms, native=native)
+    t2 = time.perf_counter()
+    counts = run.counts()
+    load_s = trace.meta['kernel_load_s'] if trace is not None else 0.0
+    metrics = metrics_from_accumulators(acc, ms)
+    if run.pmsm:
+        metrics['voltage_clipped_samples'] = counts['voltage_clipped_samples']
+    if snapshot is not None:
+        _store(params, n_samples, run, snapshot, report)
+    path = 'native' if native is not None else 'compiled'
+    return trace, metrics, _timing(path, setup, t1 - t0 + load_s, t2 - t1 - load_s, counts)
+
+
+def _timing(path: str, setup: str, setup_s: float, run_s: float, counts: dict) -> dict:
+    return {
+        'path': path,
+        'setup': setup,
+        'setup_s': setup_s,
+        'run_s': run_s,
+        'counts': counts,
+    }
+
+
+def _store(params: dict, n_samples: int, run, snapshot: bytes, report: str | None) -> None:
+    """Keep the prepared run, and build the kernel's native library if there is none yet."""
+    from .core import native  # noqa: PLC0415
+    from .core import run_cache  # noqa: PLC0415
+
+    lib = desc = error = None
+    try:
+        desc = run.native_descriptor()
+        lib = run.build_native()
+    except native.NativeUnavailable as exc:
+        error = str(exc)
+        print(f'note: no native kernel ({error}); later runs load numba', file=sys.stderr)
+    run_cache.store(params, n_samples, snapshot, report, lib, desc, error)
 
 
 if __name__ == '__main__':

@@ -234,8 +234,31 @@ def commander(sections: dict):
 # ---------------------------------------------------------------- running
 
 
+_NOISE: dict = {}  # per worker process: noise_key -> the shared sensor-noise table
+_NOISE_KEPT = 4
+
+
+def _noise(run):
+    """Return the run's sensor-noise table, drawn once per worker and noise key."""
+    key = run.noise_key()
+    if key is None:
+        return None
+    table = _NOISE.get(key)
+    if table is None:
+        while len(_NOISE) >= _NOISE_KEPT:
+            _NOISE.pop(next(iter(_NOISE)))
+        table = _NOISE[key] = run.noise_table()
+    return table
+
+
 def _run_chunk(payload):
-    """Worker side: run the packed configurations; returns [(index, acc, wire acc, counts)]."""
+    """
+    Worker side: run the packed configurations; returns [(index, acc, wire acc, counts)].
+
+    The configurations of a chunk run one after the other in the compiled loop, sharing what
+    does not depend on the configuration: the sensor noise of every sample (drawing it was
+    ~40 % of a run) is drawn once per worker and seed (:func:`_noise`).
+    """
     modules, items = payload
     for name, text in modules:
         jit.load_named(name, text)
@@ -243,7 +266,7 @@ def _run_chunk(payload):
     out = []
     with gc_paused():
         for index, run, ms, wt in items:
-            _, acc, wacc = run.run(record='none', metrics=ms, wire=wt)
+            _, acc, wacc = run.run(record='none', metrics=ms, wire=wt, noise=_noise(run))
             out.append((index, acc, wacc[: K.WA_RING].copy(), run.counts()))
     return out
 
@@ -447,6 +470,9 @@ def sweep(
     client = connect(scheduler, scheduler_timeout_s) if scheduler else None  # before any run
     if client is None and jobs > 1:
         items[0][1].compile_kernel()  # once here: the worker processes inherit it
+        for item in items:  # and the noise tables (a few seeds at most are kept)
+            if len(_NOISE) < _NOISE_KEPT:
+                _noise(item[1])
     t_built = time.perf_counter()
     payloads = _payloads([tuple(i) for i in items])
     results: dict = {}

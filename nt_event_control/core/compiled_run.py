@@ -25,6 +25,10 @@ import numpy as np
 from . import jit
 from . import kernels as K
 from . import loops
+from .trace import Trace
+
+
+NOISE_ARG = 9  # index of the noise table in the PMSM kernel's scenario arguments
 
 
 class CompileFailed(Exception):
@@ -56,17 +60,47 @@ class CompiledRun:
             mod = jit.load_named(name, text)
         return getattr(mod, self.kernel)
 
-    def run(self, progress=None, record: str = 'full', metrics=None, wire=None):
+    @property
+    def kernel_id(self) -> str:
+        """Return the name of the loop kernel: generated module and entry point."""
+        return f'{self.modules[-1][0]}.{self.kernel}'
+
+    def noise_key(self):
+        """
+        Return what the sensor noise depends on (None: a noise-free or non-PMSM run).
+
+        Runs with equal keys draw the same noise at every sample: the generator's state, the
+        two levels and the length.
+        """
+        if not self.pmsm:
+            return None
+        pc, mt, rs = self.scenario[2], self.scenario[3], self.scenario[4]
+        sn, cn = float(pc[K.PC_SPEED_NOISE]), float(pc[K.PC_CURRENT_NOISE])
+        if sn == 0.0 and cn == 0.0:
+            return None
+        return (mt.tobytes(), rs.tobytes(), sn, cn, self.n_samples)
+
+    def noise_table(self) -> np.ndarray:
+        """Sensor noise of every sample (:func:`.kernels.noise_table`), this run's state kept."""
+        pc, mt, rs = self.scenario[2], self.scenario[3], self.scenario[4]
+        out = np.empty((self.n_samples, 2))
+        jit.generic_kernels().noise_table(pc, mt.copy(), rs.copy(), out)
+        return out
+
+    def run(
+        self, progress=None, record: str = 'full', metrics=None, wire=None, native=None, noise=None
+    ):
         """
         Run all samples; returns (Trace or None, metric accumulators, link accumulators).
 
         ``record``: 'full', 'metrics' (the Trace columns summarize reads) or 'none'.
         ``metrics``: spec array of :func:`.kernels.metrics_update` to accumulate in the loop;
         ``wire``: thresholds of :func:`.kernels.wire_bytes` to count the link's bytes.
+        ``native``: a :class:`.native.NativeKernel` of this kernel to run instead of numba's
+        (the same machine code, without importing numba).  ``noise``: the PMSM's sensor noise
+        drawn beforehand (:meth:`noise_table` of a run with the same :meth:`noise_key`); the
+        same doubles as drawing it in the loop, but the generator's state does not advance.
         """
-        from .simulator import Trace  # noqa: PLC0415 - simulator imports this module
-
-        kernel = self._kernel()
         n, ns = self.n, self.n_samples
         cols = ns if record != 'none' else 0
         rows = ns if record == 'full' else 0
@@ -95,24 +129,36 @@ class CompiledRun:
             wt,
             wacc,
         )
+        scenario = self.scenario
+        if noise is not None:
+            scenario = scenario[:NOISE_ARG] + (noise,) + scenario[NOISE_ARG + 1 :]
+        args = (*self.common, *scenario, *records)
         t0 = time.perf_counter()
-        try:
-            kernel(0, 0, *self.common, *self.scenario, *records)  # compile or load the cache
-        except jit.compile_errors() as exc:
-            raise CompileFailed(' '.join(str(exc).split())[:400]) from None
+        if native is not None:
+            step = native.bind(args)
+        else:
+            kernel = self._kernel()
+            try:
+                kernel(0, 0, *args)  # compile or load the cache
+            except jit.compile_errors() as exc:
+                raise CompileFailed(' '.join(str(exc).split())[:400]) from None
+
+            def step(k0, k1):
+                kernel(k0, k1, *args)
+
         load_s = time.perf_counter() - t0
         chunks = 100 if progress is not None else 1
         edges = np.linspace(0, ns, chunks + 1).astype(int)
         for k0, k1 in zip(edges[:-1], edges[1:]):
             if k1 > k0:
-                kernel(int(k0), int(k1), *self.common, *self.scenario, *records)
+                step(int(k0), int(k1))
                 if progress is not None:
                     progress(int(k1), ns)
         if record == 'none':
             return None, acc, wacc
         meta = dict(self.meta)
         meta.update(self.counts())
-        meta.update({'compiled': True, 'kernel_load_s': load_s})
+        meta.update({'compiled': True, 'kernel_load_s': load_s, 'native': native is not None})
         signals = {}
         if self.pmsm:
             rpm = 60.0 / (2.0 * math.pi)
@@ -148,12 +194,38 @@ class CompiledRun:
         self.run_samples(0, 0)
         return time.perf_counter() - t0
 
-    def run_samples(self, k0: int, k1: int) -> None:
-        """Run samples k0..k1-1, recording and accumulating nothing (k0 = k1: compile only)."""
+    def _no_records(self) -> tuple:
         rec = np.empty((loops.REC_SIZE, 0))
         e2 = np.empty((0, self.n))
         records = (rec, False, e2, np.empty((0, self.n_estimates)), e2, np.empty(0, np.bool_))
-        records += (np.empty(0, np.bool_), np.zeros(0), np.zeros(1), np.zeros(0), np.zeros(1))
+        return records + (
+            np.empty(0, np.bool_),
+            np.zeros(0),
+            np.zeros(1),
+            np.zeros(0),
+            np.zeros(1),
+        )
+
+    def native_descriptor(self) -> tuple:
+        """Argument layout of the loop kernel for :mod:`.native` (needs numba)."""
+        from numba import typeof  # noqa: PLC0415
+
+        from . import native  # noqa: PLC0415
+
+        args = (0, 0, *self.common, *self.scenario, *self._no_records())
+        return native.descriptor(tuple(typeof(a) for a in args))
+
+    def build_native(self) -> str:
+        """Build (or find) this kernel's shared library (:func:`.native.build`); its path."""
+        from . import native  # noqa: PLC0415
+
+        self.compile_kernel()
+        desc = self.native_descriptor()
+        return native.build(self._kernel(), desc, native.library_path(self.kernel_id, desc))
+
+    def run_samples(self, k0: int, k1: int) -> None:
+        """Run samples k0..k1-1, recording and accumulating nothing (k0 = k1: compile only)."""
+        records = self._no_records()
         try:
             self._kernel()(k0, k1, *self.common, *self.scenario, *records)
         except jit.compile_errors() as exc:
@@ -258,6 +330,7 @@ def prepare(loop, n_samples: int) -> CompiledRun | None:
             np.array(sched.values, dtype=float),
             np.array(load.times if load is not None else [0.0], dtype=float),
             np.array(load.values if load is not None else [0.0], dtype=float),
+            np.zeros((0, 2)),  # noise drawn in the loop (a sweep passes a shared table)
         )
         meta['load_changes_s'] = load.change_times() if load is not None else []
         kernel = 'loop_pmsm'

@@ -25,6 +25,7 @@ from __future__ import annotations
 import atexit
 import hashlib
 import importlib.util
+import json
 import os
 import shutil
 import sys
@@ -63,7 +64,7 @@ def _numba():
     """Return the numba module, or None when it is missing or disabled."""
     if 'numba' not in _state:
         mod = None
-        if os.environ.get(ENV_DISABLE, '1').strip().lower() not in ('0', 'false', 'no', 'off'):
+        if not disabled_by_env():
             try:
                 import numba as mod  # noqa: PLC0415 - optional, heavy
             except ImportError as exc:  # pragma: no cover - numba is a pinned dependency
@@ -71,6 +72,45 @@ def _numba():
                 mod = None
         _state['numba'] = mod
     return _state['numba']
+
+
+def disabled_by_env() -> bool:
+    """Return whether ``NT_EVENT_CONTROL_JIT`` turns the compiled path off."""
+    return os.environ.get(ENV_DISABLE, '1').strip().lower() in ('0', 'false', 'no', 'off')
+
+
+def numba_version() -> str:
+    """
+    Return numba's version ('0' without it), without importing numba when it is not loaded.
+
+    (The offline CLI's cached path runs a native library and never imports numba.)
+    """
+    if 'numba' in _state:
+        nb = _state['numba']
+        return nb.__version__ if nb is not None else '0'
+    if disabled_by_env():
+        return '0'
+    if 'numba' in sys.modules:
+        return sys.modules['numba'].__version__
+    spec = importlib.util.find_spec('numba')
+    if spec is None or not spec.origin:
+        return '0'
+    # numba's own record of its version (numba/_version.py, versioneer), without importing it
+    # (importlib.metadata alone costs more than a tenth of a second)
+    try:
+        with open(
+            os.path.join(os.path.dirname(spec.origin), '_version.py'), encoding='utf-8'
+        ) as fh:
+            text = fh.read()
+        start = text.index("'''", text.index('version_json')) + 3
+        return json.loads(text[start : text.index("'''", start)])['version']
+    except (OSError, ValueError, KeyError):
+        from importlib import metadata  # noqa: PLC0415
+
+        try:
+            return metadata.version('numba')
+        except metadata.PackageNotFoundError:
+            return '0'
 
 
 def enabled() -> bool:
@@ -142,10 +182,7 @@ def cache_dir() -> str:
     with _lock:
         if 'cache_dir' in _state:
             return _state['cache_dir']
-        nb = _numba()
-        version = (
-            f'py{sys.version_info[0]}{sys.version_info[1]}-numba{nb.__version__ if nb else 0}'
-        )
+        version = f'py{sys.version_info[0]}{sys.version_info[1]}-numba{numba_version()}'
         base = os.environ.get(ENV_CACHE_DIR)
         if not base:
             xdg = os.environ.get('XDG_CACHE_HOME') or os.path.join(

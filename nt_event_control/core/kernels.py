@@ -21,7 +21,7 @@ import math
 
 # not inlined: called from Python once per sample, or big enough that a call costs nothing
 # (the others are inlined into their compiled callers)
-ENTRY_POINTS = ('pmsm_measure', 'pmsm_plant_step', 'metrics_over_trace', 'account')
+ENTRY_POINTS = ('pmsm_measure', 'pmsm_plant_step', 'metrics_over_trace', 'account', 'noise_table')
 
 # ---- trigger (trigger.py), eq. (12) and the baseline's eq. (29) ------------------------------
 # one float64 array per trigger:
@@ -321,6 +321,22 @@ def pmsm_measure(pl, pc, mt, rs):
         i_q = pl[PL_IQ] + rng_gauss(mt, rs, 0.0, cn)
         return speed, i_q
     return pl[PL_SPEED], pl[PL_IQ]
+
+
+def noise_table(pc, mt, rs, out):
+    """
+    Draw the sensor noise :func:`pmsm_measure` adds at each of ``out.shape[0]`` samples.
+
+    out[k] = (speed noise [rad/s], current noise [A]) of sample k, drawn in pmsm_measure's
+    order from the generator state (mt, rs), which advances.  Runs that share a seed and the
+    noise levels (a sweep) share the table: the loop adds out[k] instead of drawing, the same
+    doubles.  Only for noise on (either level non-zero), as pmsm_measure draws only then.
+    """
+    sn = pc[PC_SPEED_NOISE]
+    cn = pc[PC_CURRENT_NOISE]
+    for k in range(out.shape[0]):
+        out[k, 0] = rng_gauss(mt, rs, 0.0, sn)
+        out[k, 1] = rng_gauss(mt, rs, 0.0, cn)
 
 
 def schedule_index(times, idx, t):

@@ -119,11 +119,17 @@ def loop_pmsm(
     k0, k1, fs, b, lp, kind,
     mc, oc, z, est, otmp,
     cc, lc, bc, bs, fv, st, tr, xs, yr,
-    pl, pc, mt, rs, ref_t, ref_rpm, load_t, load_v,
+    pl, pc, mt, rs, ref_t, ref_rpm, load_t, load_v, noise,
     rec, full, rec_x, rec_e, rec_xs, rec_fired, rec_sat, acc, ms, wt, wacc,
 ):  # fmt: skip
-    """Run samples k0..k1-1 of the PMSM loop (eq. 31): sensors, observer, controller, plant."""
+    """
+    Run samples k0..k1-1 of the PMSM loop (eq. 31): sensors, observer, controller, plant.
+
+    ``noise``: the sensor noise of every sample, drawn beforehand (:func:`.kernels.noise_table`,
+    shared by the runs of a sweep), or shape (0, 2): drawn here from (mt, rs).
+    """
     recording = rec.shape[1] > 0
+    tabled = noise.shape[0] > 0
     accounting = acc.shape[0] > 0 or wt.shape[0] > 0
     dt = 1.0 / fs
     ri = int(lp[LP_REF])
@@ -138,7 +144,11 @@ def loop_pmsm(
         exo = (w_ref,)
         speed = pl[PL_SPEED]
         i_q = pl[PL_IQ]
-        speed_m, i_q_m = pmsm_measure(pl, pc, mt, rs)
+        if tabled:
+            speed_m = speed + noise[k, 0]
+            i_q_m = i_q + noise[k, 1]
+        else:
+            speed_m, i_q_m = pmsm_measure(pl, pc, mt, rs)
         x = pmsm_state(pc, speed_m, i_q_m, w_ref)
         x0 = pmsm_state(pc, speed_m, i_q_m, 0.0)
         if k == 0:

@@ -31,18 +31,20 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 import random
+from typing import TYPE_CHECKING
 
 import numpy as np
-import sympy as sp
 
 from . import jit
 from . import kernels as K
 from .errors import ParameterError
-from .model import StrictFeedbackModel
-from .observer import zoh_discretize
 from .validation import check_finite
 from .validation import check_nonnegative
 from .validation import check_positive
+
+
+if TYPE_CHECKING:  # sympy, scipy: imported where used (the parameter schema imports this module)
+    from .model import StrictFeedbackModel
 
 
 OBSERVER_EXO = (0.0,)
@@ -83,6 +85,10 @@ class PMSMParameters:
 
     def model(self) -> StrictFeedbackModel:
         """Eq. (31) as a :class:`StrictFeedbackModel` with exogenous omega_ref."""
+        import sympy as sp  # noqa: PLC0415 - heavy; not needed to read parameters
+
+        from .model import StrictFeedbackModel  # noqa: PLC0415
+
         x1, x2, w_ref = sp.symbols('x1 x2 omega_ref', real=True)
         c = self.torque_constant**2
         j, ls, rs, b = (
@@ -214,6 +220,8 @@ class PMSMPlant:
         warm_up=True,
     ):
         self.params = params
+        from .observer import zoh_discretize  # noqa: PLC0415 - scipy
+
         self.dt = check_positive('sample period', dt)
         p = params
         kt, j, ls, rs, b = (

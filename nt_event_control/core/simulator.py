@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import contextlib
 from dataclasses import dataclass
-from dataclasses import field
 import gc
 from typing import Callable
 
@@ -40,24 +39,7 @@ from .build import Reference
 from .build import sample_period
 from .reference import rad_s_to_rpm
 from .steady_state import SteadyState
-
-
-@dataclass
-class Trace:
-    """Per-sample record of a run (arrays of length ``samples``)."""
-
-    t: np.ndarray
-    y: np.ndarray  # tracked output x_1 (model units)
-    y_ref: np.ndarray  # y_r
-    x: np.ndarray  # states (samples x n), controller frame
-    xstar: np.ndarray  # steady-state estimates x*_1..x*_n (NaN for the baseline)
-    estimates: np.ndarray  # observer estimates (samples x size)
-    w: np.ndarray  # candidate (transmitted units)
-    u: np.ndarray  # applied (held) actuation (transmitted units)
-    fired: np.ndarray  # bool, trigger instants
-    saturated: np.ndarray  # bool
-    signals: dict = field(default_factory=dict)  # model-specific physical signals
-    meta: dict = field(default_factory=dict)
+from .trace import Trace
 
 
 @dataclass
