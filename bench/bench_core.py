@@ -223,6 +223,9 @@ def main() -> int:
     ap.add_argument('--params-file', default=os.path.join(ROOT, 'config', 'pmsm.yaml'))
     ap.add_argument('--repeats', type=int, default=3)
     ap.add_argument('--quick', action='store_true', help='sweep of 1 and 20 configurations')
+    ap.add_argument(
+        '--no-cold', action='store_true', help='skip the cold compiles (minutes on a busy machine)'
+    )
     args = ap.parse_args()
     params = resolve(read_params_file(args.params_file))
     dur = params['duration_s']
@@ -278,8 +281,8 @@ def main() -> int:
     fig['cli_s'] = cli
     fig['cli_csv_plots_s'] = full
 
-    ct = compile_times(args.params_file)
-    for label in ('cold', 'cached'):
+    ct = compile_times(args.params_file) if not args.no_cold else {}
+    for label in ('cold', 'cached') if ct else ():
         c, nd = ct[f'cli_{label}'], ct[f'nodes_{label}']
         print(
             f"4. {label}: the CLI's whole process {c['wall']:.2f} s wall / {c['cpu']:.2f} s CPU "

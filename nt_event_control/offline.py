@@ -215,11 +215,10 @@ def _run(params: dict, n_samples: int, record: str, progress):
     computes them.
     """
     from .core import jit  # noqa: PLC0415
-    from .core.metrics import metrics_from_accumulators  # noqa: PLC0415
-    from .core.metrics import metrics_spec  # noqa: PLC0415
 
     t0 = time.perf_counter()
     entry = None
+    loop = None
     use_cache = not jit.disabled_by_env()
     if use_cache:
         from .core import run_cache  # noqa: PLC0415
@@ -247,20 +246,37 @@ def _run(params: dict, n_samples: int, record: str, progress):
         setup = 'build and kernel load'
     if report is not None:
         print(report, file=sys.stderr)
-    if run is None:
-        from .core.metrics import summarize  # noqa: PLC0415
-        from .core.simulator import simulate  # noqa: PLC0415
+    if run is not None:
+        from .core.compiled_run import CompileFailed  # noqa: PLC0415
 
-        t1 = time.perf_counter()
-        trace = simulate(params, progress=progress, loop=loop)
-        run_s = time.perf_counter() - t1
-        metrics = summarize(
-            trace, params['metrics_transient_s'], params.get('metrics_recovery_band_rpm', 5.0)
-        )
-        load_s = trace.meta.get('kernel_load_s', 0.0)
-        counts = trace.meta
-        path = 'compiled' if trace.meta.get('compiled') else 'reference Python'
-        return trace, metrics, _timing(path, setup, t1 - t0 + load_s, run_s - load_s, counts)
+        try:
+            return _run_prepared(
+                params, n_samples, record, progress, run, native, t0, setup, snapshot, report
+            )
+        except CompileFailed:  # numba could not compile the loop: the objects' own path
+            from .core.simulator import build_loop  # noqa: PLC0415
+
+            loop = build_loop(params) if entry is not None else loop
+    from .core.metrics import summarize  # noqa: PLC0415
+    from .core.simulator import simulate  # noqa: PLC0415
+
+    t1 = time.perf_counter()
+    trace = simulate(params, progress=progress, loop=loop)
+    run_s = time.perf_counter() - t1
+    metrics = summarize(
+        trace, params['metrics_transient_s'], params.get('metrics_recovery_band_rpm', 5.0)
+    )
+    load_s = trace.meta.get('kernel_load_s', 0.0)
+    counts = trace.meta
+    path = 'compiled' if trace.meta.get('compiled') else 'reference Python'
+    return trace, metrics, _timing(path, setup, t1 - t0 + load_s, run_s - load_s, counts)
+
+
+def _run_prepared(params, n_samples, record, progress, run, native, t0, setup, snapshot, report):
+    """Run a prepared run (native or numba), metrics accumulated in the loop; store it."""
+    from .core.metrics import metrics_from_accumulators  # noqa: PLC0415
+    from .core.metrics import metrics_spec  # noqa: PLC0415
+
     ms = metrics_spec(
         run.meta,
         n_samples,
