@@ -35,8 +35,17 @@ PMSM_SHORT = {'duration_s': 0.3, 'reference_times_s': [0.0, 0.1], 'load_times_s'
 CASES = {
     'pmsm': ('pmsm.yaml', PMSM_SHORT),
     'pmsm_m0.4_mbar2': ('pmsm.yaml', dict(PMSM_SHORT, m=0.4, m_bar=2.0)),
-    'pmsm_baseline': ('pmsm.yaml', dict(PMSM_SHORT, controller_type='baseline')),
+    'pmsm_baseline': (
+        'pmsm.yaml',
+        dict(
+            PMSM_SHORT,
+            controller_type='baseline',
+            baseline_gains=[2000.0, 2000.0],
+            baseline_filter_bandwidths=[2000.0],
+        ),
+    ),
     'robot_arm': ('robot_arm.yaml', {'duration_s': 2.0}),
+    'robot_arm_baseline': ('robot_arm.yaml', {'duration_s': 2.0, 'controller_type': 'baseline'}),
     'simplefoc_tripped': (
         'simplefoc.yaml',
         {'duration_s': 0.3, 'load_torque_nm': [0.0, 0.5], 'current_limit_a': 0.0, 'm': 0.0},
