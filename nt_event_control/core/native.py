@@ -193,7 +193,8 @@ def build(kernel, desc: tuple, path: str) -> str:
             check=False,
         )
         if r.returncode != 0:
-            raise NativeUnavailable(f'linking failed: {" ".join(r.stderr.split())[:300]}')
+            why = ' '.join(r.stderr.split())[:300]
+            raise NativeUnavailable(f'linking failed: {why}')
         fd, part = tempfile.mkstemp(dir=os.path.dirname(path), prefix='.native-', suffix='.so')
         os.close(fd)
         try:
