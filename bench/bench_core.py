@@ -270,7 +270,7 @@ def main() -> int:
     cli = time_cli(args.params_file, args.repeats, [])
     full = time_cli(args.params_file, 1, ['--csv', '--plots'])
     print(
-        f"3. offline CLI, whole process (start to exit) with run.npz + metrics.json, cached: "
+        f'3. offline CLI, whole process (start to exit) with run.npz + metrics.json, cached: '
         f"median wall {med(cli['wall']):.2f} s = {dur / med(cli['wall']):.1f}x real time, CPU "
         f"{med(cli['cpu']):.2f} s = {dur / med(cli['cpu']):.1f}x (wall runs "
         f"{', '.join(f'{w:.2f}' for w in cli['wall'])}) [load "
@@ -297,7 +297,7 @@ def main() -> int:
         s = time_sweep(args.params_file, size)
         fig['sweep'].append(s)
         print(
-            f"5. sweep of {size:>4} configurations ({dur:g} s each), whole command: wall "
+            f'5. sweep of {size:>4} configurations ({dur:g} s each), whole command: wall '
             f"{s['wall_s']:.2f} s = {s['configurations_per_s']:.1f} configurations/s (inside: "
             f"build {s['build_s']:.2f} s, run {s['run_s']:.2f} s on {os.cpu_count()} processes); "
             f"CPU {s['cpu_s']:.2f} s [load {s['load']:.1f}]"

@@ -131,7 +131,8 @@ class CompiledRun:
         )
         scenario = self.scenario
         if noise is not None:
-            scenario = scenario[:NOISE_ARG] + (noise,) + scenario[NOISE_ARG + 1 :]
+            after = NOISE_ARG + 1
+            scenario = scenario[:NOISE_ARG] + (noise,) + scenario[after:]
         args = (*self.common, *scenario, *records)
         t0 = time.perf_counter()
         if native is not None:

@@ -103,7 +103,8 @@ def numba_version() -> str:
         ) as fh:
             text = fh.read()
         start = text.index("'''", text.index('version_json')) + 3
-        return json.loads(text[start : text.index("'''", start)])['version']
+        end = text.index("'''", start)
+        return json.loads(text[start:end])['version']
     except (OSError, ValueError, KeyError):
         from importlib import metadata  # noqa: PLC0415
 
