@@ -166,18 +166,24 @@ def build(kernel, desc: tuple, path: str) -> str:
         types.CPointer(types.int64),
         types.CPointer(types.float64),
     )
-    cf = numba.cfunc(sig, nopython=True, error_model='numpy')(ns['entry'])
-    lib = cf._library
-    lib._ensure_finalized()
-    codegen = lib._codegen
-    tm = ll.Target.from_triple(ll.get_process_triple()).create_target_machine(
-        cpu=codegen._get_host_cpu_name(),
-        features=codegen._tm_features,
-        opt=3,
-        reloc='pic',
-        codemodel='default',
-    )
-    obj = tm.emit_object(lib._final_module)
+    try:  # numba's private codegen objects (numba is pinned): any change is "unavailable"
+        cf = numba.cfunc(sig, nopython=True, error_model='numpy')(ns['entry'])
+        lib = cf._library
+        lib._ensure_finalized()
+        codegen = lib._codegen
+        tm = ll.Target.from_triple(ll.get_process_triple()).create_target_machine(
+            cpu=codegen._get_host_cpu_name(),
+            features=codegen._tm_features,
+            opt=3,
+            reloc='pic',
+            codemodel='default',
+        )
+        obj = tm.emit_object(lib._final_module)
+        symbol = cf.native_name
+    except (AttributeError, TypeError, RuntimeError) as exc:
+        raise NativeUnavailable(
+            f'numba {numba.__version__} does not expose its code generator as expected ({exc})'
+        ) from None
     with tempfile.TemporaryDirectory(prefix='ntec-native-') as tmp:
         o_path = os.path.join(tmp, 'kernel.o')
         c_path = os.path.join(tmp, 'entry.c')
@@ -185,7 +191,7 @@ def build(kernel, desc: tuple, path: str) -> str:
         with open(o_path, 'wb') as fh:
             fh.write(obj)
         with open(c_path, 'w', encoding='utf-8') as fh:
-            fh.write(STUBS % {'symbol': cf.native_name})
+            fh.write(STUBS % {'symbol': symbol})
         r = subprocess.run(
             [cc, '-shared', '-fPIC', '-O2', '-o', so_tmp, o_path, c_path, '-lm'],
             capture_output=True,
