@@ -45,7 +45,8 @@ with open(LEASE_YAML, 'w') as f:
     f.write('/**/plant:\n  ros__parameters:\n    command_lease_s: 3600.0\n')
     # the comparison with the offline simulator reads the whole (finite) record of a namespaced
     # plant and controller (nodes/history.py: nothing is kept by default)
-    f.write('    record_samples: -1\n/**/controller:\n  ros__parameters:\n    record_samples: -1\n')
+    f.write('    record_samples: -1\n')
+    f.write('/**/controller:\n  ros__parameters:\n    record_samples: -1\n')
 GUARD_S = 60.0  # a hang guard only: a start-up that got going takes well under a second
 
 
