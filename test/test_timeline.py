@@ -13,6 +13,7 @@ from fractions import Fraction
 import math
 import time
 
+from nt_event_control.nodes.contract import QOS_COMMAND
 from nt_event_control.nodes.contract import QOS_ESTIMATES
 from nt_event_control.nodes.contract import QOS_MEASUREMENT
 from nt_event_control.nodes.contract import sample_index
@@ -30,6 +31,7 @@ import pytest
 import rclpy
 from ros_helpers import ros_args
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 
 
 # ---- the grid ----------------------------------------------------------------------------------
@@ -143,6 +145,8 @@ class RosTimeRig:
         self.io.create_subscription(
             JointState, '/controller/controller_state', self._on_state, QOS_STATE
         )
+        # it plays the plant: the controller takes no sample while nobody listens to its commands
+        self.io.create_subscription(Float64MultiArray, 'u_q_command', lambda m: None, QOS_COMMAND)
         self.ex = make_executor(context=ctx)
         self.ex.add_node(self.ctrl)
         self.ex.add_node(self.io)
@@ -151,6 +155,7 @@ class RosTimeRig:
                 self.pub_meas.get_subscription_count() >= 1
                 and self.pub_est.get_subscription_count() >= 1
                 and self.ctrl.state._pub.get_subscription_count() >= 1
+                and self.ctrl.pub_cmd.get_subscription_count() >= 1
             )
         )
 
