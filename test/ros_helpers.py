@@ -3,6 +3,7 @@
 
 """In-process rclpy helpers for the node tests (no launch_testing)."""
 
+import gc
 import os
 import random
 
@@ -65,4 +66,7 @@ class RosContext:
 
     def __exit__(self, *exc):
         rclpy.shutdown(context=self.context)
+        # free the participant now: lingering ones count against Fast DDS's 32 participants per
+        # host and domain under LOCALHOST discovery (startup_helpers.free_participants)
+        gc.collect()
         return False

@@ -13,6 +13,7 @@ Run as a script, this module is a plant process that serves many start-ups (one 
 each) on commands read from stdin: ``start NS KIND`` -> ``done NS K COMMANDS TRIGGERS``.
 """
 
+import gc
 import math
 import os
 import sys
@@ -48,6 +49,20 @@ with open(LEASE_YAML, 'w') as f:
     f.write('    record_samples: -1\n')
     f.write('/**/controller:\n  ros__parameters:\n    record_samples: -1\n')
 GUARD_S = 60.0  # a hang guard only: a start-up that got going takes well under a second
+
+
+def free_participants():
+    """
+    Free the DDS participants of destroyed nodes now, not at the next cyclic collection.
+
+    A destroyed rclpy node stays in reference cycles (its callbacks are bound methods), and its
+    participant lives until the garbage collector frees them.  Those that linger count against
+    the 32 participants per host and domain that Fast DDS discovers with
+    ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (README, "Discovery on one host"): start-ups made
+    after them got participant IDs above 31, their observer and controller never discovered
+    each other, and the loop stalled at sample 0 (12 of 57 start-ups once).
+    """
+    gc.collect()
 
 
 def node_args(ns):
@@ -127,6 +142,7 @@ class Startup:
             node.destroy_node()
         for ctx in self.contexts:
             rclpy.shutdown(context=ctx)
+        free_participants()
 
 
 def child_main() -> int:

@@ -126,7 +126,9 @@ class ControllerNode(LifecycleNode):
         self.create_subscription(
             JointState, TOPIC_MEASUREMENT, self._on_measurement, QOS_MEASUREMENT
         )
-        self.create_subscription(JointState, TOPIC_ESTIMATES, self._on_estimates, QOS_ESTIMATES)
+        self.sub_est = self.create_subscription(
+            JointState, TOPIC_ESTIMATES, self._on_estimates, QOS_ESTIMATES
+        )
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._cmd = Float64MultiArray()
         self._cmd.layout.dim = [MultiArrayDimension(label='u_q_volts', size=1, stride=1)]
@@ -271,6 +273,16 @@ class ControllerNode(LifecycleNode):
         self.reoffers += 1
         if k == self.last_k:
             self._publish_decided(k)
+        elif self.sub_est.get_publisher_count() < 1:
+            # offered again and still waiting: say why, it is no transient (README, "Discovery")
+            self.log_once(
+                'warning',
+                'no_estimates_publisher',
+                f'sample {k} waits for its {TOPIC_ESTIMATES}, but no publisher of it is matched: '
+                f'is the observer running, in this namespace and domain, and discovered? (with '
+                f'ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST Fast DDS discovers at most 32 '
+                f'participants per host and domain)',
+            )
 
     def _no_command_subscriber(self, k: int) -> None:
         self.no_command_subscriber += 1

@@ -178,6 +178,12 @@ def controller_diagnostics(node) -> DiagnosticsPublisher:
             return Report(
                 Level.STALE, 'waiting for joint_states and disturbance_estimates', values
             )
+        if last < first:  # measurements taken, none decided yet: the estimates are missing
+            if node.sub_est.get_publisher_count() < 1:
+                why = 'no publisher matched (observer missing or not discovered)'
+            else:
+                why = 'none received for the samples taken'
+            return Report(Level.STALE, f'waiting for disturbance_estimates: {why}', values)
         v = Verdict()
         if not node.active:
             v.add(Level.WARN, 'not active: no commands sent (ros2 lifecycle set, activate)')
