@@ -99,16 +99,16 @@ class Startup:
 
     ``order`` lists the roles made here (``plant``, ``observer``, ``controller``); a plant in
     another process is not among them.  ``ex``: an executor shared with other start-ups that
-    run at the same time (their own one otherwise).
+    run at the same time (their own one otherwise).  ``extra_args``: more ``--ros-args`` words.
     """
 
-    def __init__(self, ns, order, plant_kind='project', delay_s=0.0, ex=None):
+    def __init__(self, ns, order, plant_kind='project', delay_s=0.0, ex=None, extra_args=()):
         self.ns = ns
         self.contexts, self.nodes = [], {}
         self.ex, self._own_ex = ex, ex is None
         for role in order:
             ctx = rclpy.Context()
-            rclpy.init(args=node_args(ns), context=ctx)
+            rclpy.init(args=node_args(ns) + list(extra_args), context=ctx)
             self.contexts.append(ctx)
             if self.ex is None:
                 self.ex = SingleThreadedExecutor(context=ctx)

@@ -424,6 +424,11 @@ def test_sample_clock_needs_three_consistent_messages_for_a_break():
         assert clock.admit(6 + j) == ('next', 1)
         assert cause(5000 + j) == 'ahead_of_sample_clock'
     assert clock.last == 25
+    # a restarted lockstep plant: sample 0 once, then offered again (the same stamp) until decided
+    clock = SampleClock(reset_samples=20, max_gap=50)
+    assert clock.admit(100) == ('start', 0)
+    assert [cause(0), cause(0)] == ['clock_jumped_back'] * 2
+    assert clock.admit(0) == ('start', 0) and clock.starts == 2  # the repeats confirmed it
 
 
 def test_pairing_keys_estimates_by_the_measurement_clock_in_bounded_stores():

@@ -423,3 +423,37 @@ def test_a_sample_waiting_for_estimates_with_no_observer_matched_says_so():
         ex.shutdown()
         ctrl.destroy_node()
         io.destroy_node()
+
+
+def test_a_plant_restarted_under_a_running_loop_is_taken_as_a_new_timeline():
+    """
+    A lockstep plant restarted while the observer and controller run: its sample 0 is far behind.
+
+    A step back that far is a restart only once 3 consistent messages confirm it (contract); a
+    lockstep plant sends sample 0 and then only offers it again, so the re-offers must count, or
+    the new plant waits at sample 0 for good.
+    """
+    # clock_reset_s 1 ms (20 samples): the first run's 100 samples back is a restart, not a resync
+    s = Startup(
+        f'/restart_{os.getpid()}',
+        ['observer', 'controller', 'plant'],
+        extra_args=['-p', 'clock_reset_s:=0.001'],
+    )
+    try:
+        first = s.nodes['plant']
+        assert s.spin_until(lambda: _done(s)), _check_loop(s, first)
+        ctrl, obs = s.nodes['controller'], s.nodes['observer']
+        triggers_first = ctrl.trigger_count
+        s.ex.remove_node(first)
+        first.destroy_node()
+        second = PlantNode(context=s.contexts[-1])
+        s.nodes['plant'] = second
+        s.ex.add_node(second)
+        assert s.spin_until(lambda: _done(s)), _check_loop(s, second)
+        assert second.reoffers >= 2  # sample 0 was confirmed by its re-offers
+        assert ctrl.clock.starts == 2 and obs.clock.starts == 2
+        received, triggers = plant_commands(second)
+        assert received == triggers == ctrl.trigger_count > 0 and triggers_first > 0
+        assert ctrl.last_k == LAST_SAMPLE
+    finally:
+        s.close()

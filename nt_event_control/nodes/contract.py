@@ -74,7 +74,7 @@ Stamps and the sample clock (what a subscriber accepts; ``nodes/inputs.py`` impl
 * a stamp more than ``max_gap_samples`` ahead of the sample clock is rejected and counted as
   ``ahead_of_sample_clock`` (AHEAD_OF_SAMPLE_CLOCK), and one more than ``clock_reset_s`` behind
   as ``clock_jumped_back``; no rejected stamp becomes the new "last" stamp.  Only when
-  TIMELINE_CONFIRM_MESSAGES (3) consecutive consistent messages (each 1..``max_gap_samples``
+  TIMELINE_CONFIRM_MESSAGES (3) consecutive consistent messages (each 0..``max_gap_samples``
   after the one before, no accepted message between) agree is the break adopted: a **restart**
   when it goes back by more than ``clock_reset_s`` (a new timeline, as a fresh node), else a
   **resync** (the observer re-anchors at the measured state, keeping its estimates: O(1), no

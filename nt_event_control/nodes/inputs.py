@@ -176,7 +176,7 @@ class SampleClock:
     * more than ``reset_samples`` back: ``clock_jumped_back`` (a restarted simulation?);
     * more than ``max_gap`` ahead: ``ahead_of_sample_clock``;
 
-    and adopted only when ``confirm`` consecutive consistent messages (each 1..``max_gap``
+    and adopted only when ``confirm`` consecutive consistent messages (each 0..``max_gap``
     samples after the one before, with no accepted message between) agree: the confirming
     message is then accepted as START (far back: a new timeline) or RESYNC (ahead, or a little
     back: the timeline goes on from there).  So a stream that pushed the clock away (a hostile
@@ -206,7 +206,9 @@ class SampleClock:
             self.last, self._chain = k, None
             return NEXT, gap
         chain = self._chain
-        if chain is not None and 0 < k - chain[0] <= self.max_gap:
+        # a repeat counts (0 samples after): a restarted lockstep plant sends its sample 0 once
+        # and then only offers it again until it is decided
+        if chain is not None and 0 <= k - chain[0] <= self.max_gap:
             chain[0] = k
             chain[1] += 1
         else:
