@@ -86,6 +86,18 @@ def _check_loop(s, plant):
     }
 
 
+def _spinner(ex):
+    """Return spin_until(cond, timeout) on ``ex``: True once cond() holds (a hang guard only)."""
+
+    def spin_until(cond, timeout=10.0):
+        end = time.monotonic() + timeout
+        while not cond() and time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.02)
+        return cond()
+
+    return spin_until
+
+
 def _done(s):
     plant = s.nodes['plant']
     received, triggers = plant_commands(plant)
@@ -326,12 +338,7 @@ def test_no_measurement_is_taken_while_nobody_is_matched_on_the_command_topic():
         ex = make_executor(context=ctx)
         ex.add_node(ctrl)
         ex.add_node(io)
-
-        def spin_until(cond, timeout=10.0):  # a hang guard
-            end = time.monotonic() + timeout
-            while not cond() and time.monotonic() < end:
-                ex.spin_once(timeout_sec=0.02)
-            return cond()
+        spin_until = _spinner(ex)
 
         def send(k):
             meas = Rig.measurement(k)
@@ -394,12 +401,7 @@ def test_a_sample_waiting_for_estimates_with_no_observer_matched_says_so():
         ex = make_executor(context=ctx)
         ex.add_node(ctrl)
         ex.add_node(io)
-
-        def spin_until(cond, timeout=10.0):  # a hang guard
-            end = time.monotonic() + timeout
-            while not cond() and time.monotonic() < end:
-                ex.spin_once(timeout_sec=0.02)
-            return cond()
+        spin_until = _spinner(ex)
 
         assert spin_until(
             lambda: (
