@@ -988,6 +988,11 @@ class CommanderLink:
                 if ser is not None:
                     data = self.cfg.target(0.0) + self.cfg.enable(False)
                     try:
+                        # what is unread is monitoring we no longer use: without it the reply is
+                        # the next thing to read, not behind seconds of backlog on a busy host
+                        ser.reset_input_buffer()
+                        self._buf = b''
+                        self._pending_lines.clear()
                         ser.write(data)
                         self.bytes_sent += len(data)
                         self.commands_sent += 2
