@@ -67,7 +67,6 @@ from std_msgs.msg import Float64MultiArray
 from . import lifecycle
 from .contract import COMMAND_LEASE_OFFERED_S
 from .contract import CommandLiveliness
-from .contract import ns_to_stamp
 from .contract import qos_command_subscription
 from .contract import QOS_MEASUREMENT
 from .contract import TOPIC_COMMAND
@@ -80,6 +79,9 @@ from .parameters import declare_core_parameters
 from .parameters import StartupError
 from .runner import run_node
 from .timeline import BridgeTimeline
+from .wire import command_layout
+from .wire import measurement_layout
+from .wire import raw_callback
 from ..core.errors import ParameterError
 from ..core.params import BRIDGE
 from ..core.params import BRIDGE_SPECS
@@ -154,15 +156,14 @@ class BridgeNode(LifecycleNode):
         self.sub_cmd = self.create_subscription(
             Float64MultiArray,
             TOPIC_COMMAND,
-            self._on_command,
+            raw_callback(command_layout(), self._on_command, self.get_logger()),
             qos_command_subscription(lease),
             event_callbacks=SubscriptionEventCallbacks(
                 liveliness=self.liveliness, incompatible_qos=self._on_command_incompatible
             ),
+            raw=True,
         )
-        joint = p['joint_name']
-        self._msg = JointState()
-        self._msg.name = [joint, joint + '_u_q']
+        self._layout = measurement_layout(p['joint_name'])  # joint_states as bytes (wire.py)
         self.commands_received = 0
         self.commands_rejected = 0
         self.commands_inactive = 0  # arrived while the node was not active: dropped
@@ -327,12 +328,14 @@ class BridgeNode(LifecycleNode):
     def _on_sample(self, k: int, sample, arrival_ns: int, u_q: float) -> None:
         if not self.active:
             return
-        msg = self._msg
-        ns_to_stamp(self.timeline.stamp_ns(k, arrival_ns, self._clock_now_ns), msg.header.stamp)
-        msg.position = [sample.angle_rad if sample.angle_rad is not None else math.nan, math.nan]
-        msg.velocity = [sample.velocity_rad_s, math.nan]
-        msg.effort = [sample.current_q_a, u_q]
-        self.pub_meas.publish(msg)
+        sec, nanosec = divmod(
+            self.timeline.stamp_ns(k, arrival_ns, self._clock_now_ns), 1_000_000_000
+        )
+        angle = sample.angle_rad if sample.angle_rad is not None else math.nan
+        speed, i_q = sample.velocity_rad_s, sample.current_q_a
+        self.pub_meas.publish(
+            self._layout.pack(sec, nanosec, angle, math.nan, speed, math.nan, i_q, u_q)
+        )
 
     def _clock_now_ns(self) -> int:
         return self.get_clock().now().nanoseconds

@@ -248,10 +248,15 @@ class CommandLiveliness:
 
 def stamp_problem(stamp) -> str:
     """Return what is wrong with a builtin_interfaces/Time for the contract ('' if nothing)."""
-    if not 0 <= stamp.nanosec < 1_000_000_000:
-        return f'stamp nanosec {stamp.nanosec} not in [0, 1e9)'
-    if stamp.sec < 0:
-        return f'stamp sec {stamp.sec} < 0 (samples start at t = 0)'
+    return stamp_values_problem(stamp.sec, stamp.nanosec)
+
+
+def stamp_values_problem(sec: int, nanosec: int) -> str:
+    """Return what is wrong with a stamp given as (sec, nanosec) ('' if nothing)."""
+    if not 0 <= nanosec < 1_000_000_000:
+        return f'stamp nanosec {nanosec} not in [0, 1e9)'
+    if sec < 0:
+        return f'stamp sec {sec} < 0 (samples start at t = 0)'
     return ''
 
 

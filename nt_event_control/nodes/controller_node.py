@@ -29,14 +29,15 @@ Managed node (:mod:`.lifecycle`), ``autostart`` true by default: it is active wh
 is published, and the command publisher stops asserting its liveliness, so that a plant or
 bridge in another process sees the controller lost after its lease and disables the drive.
 Activated again, its next sample fires (the held command is no longer what the drive applies).
+
+The loop's topics are handled as bytes (:mod:`.wire`: raw subscriptions, ``publish(bytes)``),
+the same messages on the wire at a fraction of rclpy's per-message cost.
 """
 
 from __future__ import annotations
 
 from rclpy.lifecycle import LifecycleNode
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
-from std_msgs.msg import MultiArrayDimension
 from std_msgs.msg import UInt64MultiArray
 
 from . import lifecycle
@@ -57,9 +58,8 @@ from .history import history
 from .inputs import check_max_gap
 from .inputs import FRESH
 from .inputs import Pairing
-from .inputs import parse_estimates
-from .inputs import parse_measurement
-from .inputs import parse_sample
+from .inputs import read_estimates
+from .inputs import read_measurement
 from .inputs import Reject
 from .inputs import RejectCounter
 from .inputs import RESYNC
@@ -75,6 +75,10 @@ from .runner import run_node
 from .speed_reference import declare_reference_parameters
 from .speed_reference import SpeedReferenceInput
 from .timeline import ScheduleClock
+from .wire import command_layout
+from .wire import decided_layout
+from .wire import estimates_layout
+from .wire import measurement_layout
 from ..core.build import build_controller
 from ..core.build import build_law
 from ..core.build import build_model
@@ -124,15 +128,14 @@ class ControllerNode(LifecycleNode):
         self.pub_cmd = create_command_publisher(self, live=lambda: self.active)
         self.pub_decided = self.create_publisher(UInt64MultiArray, TOPIC_DECIDED, QOS_DECIDED)
         self.create_subscription(
-            JointState, TOPIC_MEASUREMENT, self._on_measurement, QOS_MEASUREMENT
+            JointState, TOPIC_MEASUREMENT, self._on_measurement, QOS_MEASUREMENT, raw=True
         )
         self.sub_est = self.create_subscription(
-            JointState, TOPIC_ESTIMATES, self._on_estimates, QOS_ESTIMATES
+            JointState, TOPIC_ESTIMATES, self._on_estimates, QOS_ESTIMATES, raw=True
         )
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self._cmd = Float64MultiArray()
-        self._cmd.layout.dim = [MultiArrayDimension(label='u_q_volts', size=1, stride=1)]
-        self._decided = UInt64MultiArray()
+        self._cmd = command_layout()  # u_q_command: data = [u_q], dim[0].label = u_q_volts
+        self._decided = decided_layout()
         if p['estimate_loss_policy'] not in _LOSS_POLICIES:
             raise StartupError(
                 f"parameter 'estimate_loss_policy': must be one of {', '.join(_LOSS_POLICIES)}, "
@@ -153,6 +156,8 @@ class ControllerNode(LifecycleNode):
             raise StartupError(str(err)) from None
         self.joint = p['joint_name']
         self.labels = self.ctrl.steady_state.estimate_labels()
+        self._layout_meas = measurement_layout(self.joint)
+        self._layout_est = estimates_layout(self.labels)
         self.est_limits = estimate_limits(
             self.ctrl.steady_state, self.model.input_gain, self.model.u_limit
         )
@@ -241,11 +246,12 @@ class ControllerNode(LifecycleNode):
         return self.pairing.last_k
 
     # ---- inputs -------------------------------------------------------------------------
-    def _on_measurement(self, msg: JointState) -> None:
+    def _on_measurement(self, raw: bytes) -> None:
         self.received[TOPIC_MEASUREMENT] += 1
         try:
-            k = parse_sample(msg.header.stamp, self.fs)
-            speed, i_q, u_q = parse_measurement(msg, self.joint, self.limits)
+            _, _, k, speed, i_q, u_q = read_measurement(
+                raw, self._layout_meas, self.joint, self.limits, self.fs
+            )
             if (k, speed, i_q, u_q) == self._last_in:
                 self._on_reoffer(k)
                 return
@@ -293,11 +299,10 @@ class ControllerNode(LifecycleNode):
             f'now would be lost); waiting for the plant or bridge',
         )
 
-    def _on_estimates(self, msg: JointState) -> None:
+    def _on_estimates(self, raw: bytes) -> None:
         self.received[TOPIC_ESTIMATES] += 1
         try:
-            k = parse_sample(msg.header.stamp, self.fs)
-            est = parse_estimates(msg, self.labels, self.est_limits)
+            k, est = read_estimates(raw, self._layout_est, self.labels, self.est_limits, self.fs)
             m = self.pairing.estimates(k, est)
         except Reject as err:
             self.rejects(err, TOPIC_ESTIMATES)
@@ -375,8 +380,7 @@ class ControllerNode(LifecycleNode):
             )
         if dec.fired:
             self.totals['triggers'] += 1
-            self._cmd.data = [dec.u]
-            self.pub_cmd.publish(self._cmd)
+            self.pub_cmd.publish(self._cmd.pack(dec.u))
             self.totals['commands'] += 1
             self.decisions.append((k, dec.u))
         self._publish_decided(k)
@@ -384,8 +388,7 @@ class ControllerNode(LifecycleNode):
             self.state.publish(k, t, speed, dec)
 
     def _publish_decided(self, k: int) -> None:
-        self._decided.data = [k, self.ctrl.trigger_count]
-        self.pub_decided.publish(self._decided)
+        self.pub_decided.publish(self._decided.pack(k, self.ctrl.trigger_count))
 
     @property
     def trigger_count(self) -> int:

@@ -6,10 +6,12 @@ Checking what arrives on the loop's topics before any of it reaches the core.
 
 Shared by the observer and controller nodes, written for a publisher that is broken or hostile:
 
-* **parsing** of ``joint_states`` by joint name and of ``disturbance_estimates`` by label, with
-  stamps checked (``nanosec < 1e9``, ``sec >= 0``) and values checked for finiteness *and*
-  plausibility against the bounds of :mod:`..core.plausibility` (a finite 1e308 is rejected,
-  -0.0 becomes 0.0);
+* **parsing** of ``joint_states`` by joint name and of ``disturbance_estimates`` by label, from
+  the bytes a raw subscription delivers (:func:`read_measurement`, :func:`read_estimates`: the
+  contract's own layout through :mod:`.wire`, anything else through rclpy's deserializer and
+  the same checks), with stamps checked (``nanosec < 1e9``, ``sec >= 0``) and values checked
+  for finiteness *and* plausibility against the bounds of :mod:`..core.plausibility` (a finite
+  1e308 is rejected, -0.0 becomes 0.0);
 * **the sample clock** (:class:`SampleClock`): the rules of the topic contract
   (:mod:`.contract`): duplicates and reordering are rejected; a stamp more than
   ``max_gap_samples`` ahead of the last accepted sample, or far behind it (a restart), is
@@ -36,7 +38,10 @@ from .contract import ESTIMATES_AHEAD_SAMPLES
 from .contract import sample_index
 from .contract import stamp_problem
 from .contract import stamp_to_ns
+from .contract import stamp_values_problem
 from .contract import TIMELINE_CONFIRM_MESSAGES
+from .wire import decode
+from .wire import DecodeError
 from ..core.errors import ParameterError
 
 
@@ -82,6 +87,14 @@ def parse_sample(stamp, fs: float) -> int:
     if problem:
         raise Reject(BAD_STAMP, problem)
     return sample_index(stamp_to_ns(stamp), fs)
+
+
+def parse_stamp_values(sec: int, nanosec: int, fs: float) -> int:
+    """:func:`parse_sample` of a stamp given as (sec, nanosec)."""
+    problem = stamp_values_problem(sec, nanosec)
+    if problem:
+        raise Reject(BAD_STAMP, problem)
+    return sample_index(sec * 1_000_000_000 + nanosec, fs)
 
 
 def _checked(name: str, value: float, limit: float, unit: str) -> float:
@@ -142,6 +155,55 @@ def parse_estimates(msg, labels: list[str], limits: list[float]) -> list[float]:
             f'estimates {_echo_names(msg.name)} x {len(values)} values, expected {labels!r}',
         )
     return [_checked(n, v, lim, '') for n, v, lim in zip(labels, values, limits)]
+
+
+def _decoded(layout, raw: bytes, topic: str):
+    try:
+        return decode(layout, raw)
+    except DecodeError as err:
+        raise Reject(BAD_LAYOUT, f'{topic}: {err}') from None
+
+
+def read_measurement(raw: bytes, layout, joint: str, limits, fs: float) -> tuple:
+    """
+    Return (sec, nanosec, k, speed, i_q, u_q) of a ``joint_states`` message as received raw.
+
+    ``layout``: :func:`.wire.measurement_layout` of ``joint``.  The same values and the same
+    rejections as :func:`parse_sample` and :func:`parse_measurement` of the deserialized message
+    (in the same order: stamp, layout, speed, i_q, u_q); bytes of the contract's layout (the
+    names in order, two entries each) skip the deserializer.
+    """
+    v = layout.unpack(raw)
+    if v is None:
+        msg = _decoded(layout, raw, 'joint_states')
+        sec, nanosec = msg.header.stamp.sec, msg.header.stamp.nanosec
+        k = parse_sample(msg.header.stamp, fs)
+        return (sec, nanosec, k) + parse_measurement(msg, joint, limits)
+    sec, nanosec, _, _, speed, _, i_q, u_q = v
+    return (
+        sec,
+        nanosec,
+        parse_stamp_values(sec, nanosec, fs),
+        _checked('speed', speed, limits.speed_rad_s, 'rad/s'),
+        _checked('i_q', i_q, limits.current_a, 'A'),
+        _checked('u_q', u_q, limits.voltage_v, 'V'),
+    )
+
+
+def read_estimates(raw: bytes, layout, labels: list[str], limits: list[float], fs: float):
+    """
+    Return (k, estimates) of a ``disturbance_estimates`` message as received raw.
+
+    ``layout``: :func:`.wire.estimates_layout` of ``labels``.  The same values and rejections as
+    :func:`parse_sample` and :func:`parse_estimates` of the deserialized message.
+    """
+    v = layout.unpack(raw)
+    if v is None:
+        msg = _decoded(layout, raw, 'disturbance_estimates')
+        k = parse_sample(msg.header.stamp, fs)
+        return k, parse_estimates(msg, labels, limits)
+    k = parse_stamp_values(v[0], v[1], fs)
+    return k, [_checked(n, x, lim, '') for n, x, lim in zip(labels, v[2:], limits)]
 
 
 MAX_GAP_LIMIT = 10_000

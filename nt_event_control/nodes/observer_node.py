@@ -13,6 +13,9 @@ reference and no jump handling.
 A measurement that repeats the last accepted one exactly (same stamp, same values: a lockstep
 plant offering an undecided sample again, README "Lockstep handshake") is a **re-offer**: the
 estimates of that sample are published again, unchanged, and the bank is not stepped.
+
+Both topics are handled as bytes (:mod:`.wire`: a raw subscription, ``publish(bytes)``), the
+same messages on the wire at a fraction of rclpy's per-message cost.
 """
 
 from __future__ import annotations
@@ -28,8 +31,7 @@ from .diagnostics import declare_period
 from .health import observer_diagnostics
 from .inputs import check_max_gap
 from .inputs import NEXT
-from .inputs import parse_measurement
-from .inputs import parse_sample
+from .inputs import read_measurement
 from .inputs import Reject
 from .inputs import RejectCounter
 from .inputs import RESYNC
@@ -40,6 +42,8 @@ from .parameters import parameter_values
 from .parameters import set_parameters_result
 from .parameters import StartupError
 from .runner import run_node
+from .wire import estimates_layout
+from .wire import measurement_layout
 from ..core.build import build_observer
 from ..core.build import observer_exo
 from ..core.build import pmsm_parameters
@@ -68,11 +72,12 @@ class ObserverNode(Node):
         self.joint = p['joint_name']
         self.pub = self.create_publisher(JointState, TOPIC_ESTIMATES, QOS_ESTIMATES)
         self.create_subscription(
-            JointState, TOPIC_MEASUREMENT, self._on_measurement, QOS_MEASUREMENT
+            JointState, TOPIC_MEASUREMENT, self._on_measurement, QOS_MEASUREMENT, raw=True
         )
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self._out = JointState()
-        self._out.name = self.bank.labels()
+        self._layout_in = measurement_layout(self.joint)
+        self._layout_out = estimates_layout(self.bank.labels())
+        self._out = None  # the bytes of the last estimates published (a re-offer sends them again)
         try:
             self.clock = SampleClock(
                 int(round(check_positive('clock_reset_s', p['clock_reset_s']) * self.fs)),
@@ -93,11 +98,12 @@ class ObserverNode(Node):
         self._last_in = None  # (k, speed, i_q, u_applied) of the last accepted measurement
         self.diagnostics = observer_diagnostics(self)
 
-    def _on_measurement(self, msg: JointState) -> None:
+    def _on_measurement(self, raw: bytes) -> None:
         self.received += 1
         try:
-            k = parse_sample(msg.header.stamp, self.fs)
-            speed, i_q, u_applied = parse_measurement(msg, self.joint, self.limits)
+            sec, nanosec, k, speed, i_q, u_applied = read_measurement(
+                raw, self._layout_in, self.joint, self.limits, self.fs
+            )
             if (k, speed, i_q, u_applied) == self._last_in:  # a re-offer: estimates again
                 self.reoffers += 1
                 self.pub.publish(self._out)
@@ -125,10 +131,8 @@ class ObserverNode(Node):
                 self.log_once('warning', 'restart', f'sample clock restarted at sample {k}')
         self.prev_x0 = x0
         self.samples += 1
-        out = self._out
-        out.header.stamp = msg.header.stamp
-        out.position = self.bank.estimates
-        self.pub.publish(out)
+        self._out = self._layout_out.pack(sec, nanosec, *self.bank.estimates)
+        self.pub.publish(self._out)
 
     def _on_set_parameters(self, params):
         """Observer gains and bandwidths can change live; rebuilt and checked before they apply."""

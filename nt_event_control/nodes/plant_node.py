@@ -76,6 +76,10 @@ from .history import LAG_WINDOW
 from .parameters import declare_core_parameters
 from .parameters import StartupError
 from .runner import run_node
+from .wire import command_layout
+from .wire import decided_layout
+from .wire import measurement_layout
+from .wire import raw_callback
 from ..core.build import build_plant
 from ..core.errors import ParameterError
 from ..core.params import PLANT
@@ -139,21 +143,26 @@ class PlantNode(Node):
         self.sub_cmd = self.create_subscription(
             Float64MultiArray,
             TOPIC_COMMAND,
-            self._on_command,
+            raw_callback(command_layout(), self._on_command, self.get_logger()),
             qos_command_subscription(lease),
             event_callbacks=SubscriptionEventCallbacks(
                 liveliness=self.liveliness,
                 incompatible_qos=self._on_command_incompatible,
                 message_lost=self._on_command_lost,
             ),
+            raw=True,
         )
         self.sub_decided = self.create_subscription(
-            UInt64MultiArray, TOPIC_DECIDED, self._on_decided, QOS_DECIDED
+            UInt64MultiArray,
+            TOPIC_DECIDED,
+            raw_callback(decided_layout(), self._on_decided, self.get_logger()),
+            QOS_DECIDED,
+            raw=True,
         )
 
         joint = p['joint_name']
-        self._msg = JointState()
-        self._msg.name = [joint, joint + '_u_q']
+        self._layout = measurement_layout(joint)  # joint_states as bytes (nodes/wire.py)
+        self._msg = b''  # the last measurement published
         self._clock_msg = Clock()
         self.k = 0  # the sample whose measurement was published last
         self.u_q = SAFE_U_Q_V  # command in force (V); none before the first one: drive disabled
@@ -317,16 +326,15 @@ class PlantNode(Node):
 
     def _publish_measurement(self) -> None:
         speed, i_q = self.plant.measure()
-        msg = self._msg
         ns = sample_ns(self.k, self.fs)
-        ns_to_stamp(ns, msg.header.stamp)
-        msg.position = [self.plant.theta, math.nan]
-        msg.velocity = [speed, math.nan]
-        msg.effort = [i_q, self.u_applied]
+        sec, nanosec = divmod(ns, 1_000_000_000)
+        self._msg = self._layout.pack(
+            sec, nanosec, self.plant.theta, math.nan, speed, math.nan, i_q, self.u_applied
+        )
         if self.k % self.params['clock_every_samples'] == 0:
             ns_to_stamp(ns, self._clock_msg.clock)
             self.pub_clock.publish(self._clock_msg)
-        self.pub_meas.publish(msg)
+        self.pub_meas.publish(self._msg)
 
     def _on_paced_tick(self) -> None:
         now = time.perf_counter()

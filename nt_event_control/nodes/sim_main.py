@@ -29,6 +29,7 @@ import time
 
 import numpy as np
 import rclpy
+from rclpy.task import Future
 from std_msgs.msg import Float64MultiArray
 
 from .contract import QOS_COMMAND
@@ -38,18 +39,26 @@ from .history import RECORD_ALL_ARGS
 from .parameters import params_file_arguments
 from .parameters import StartupError
 from .runner import make_executor
+from .wire import command_layout
+from .wire import raw_callback
 from ..core.metrics import summarize
 from ..core.reference import rad_s_to_rpm
 from ..core.simulator import Trace
 
 
 class CommandCounter:
-    """An independent subscriber that counts actuation messages."""
+    """An independent subscriber that counts actuation messages (raw, as the plant takes them)."""
 
     def __init__(self, node):
         self.count = 0
         self.values = []
-        node.create_subscription(Float64MultiArray, TOPIC_COMMAND, self._cb, QOS_COMMAND)
+        node.create_subscription(
+            Float64MultiArray,
+            TOPIC_COMMAND,
+            raw_callback(command_layout(), self._cb, node.get_logger()),
+            QOS_COMMAND,
+            raw=True,
+        )
 
     def _cb(self, msg):
         self.count += 1
@@ -83,9 +92,17 @@ def recorder_settled(recorder, plant, controller) -> bool:
     return decided >= plant.k + 1 and commands >= controller.trigger_count and states >= published
 
 
+# Once the loop runs, the executor dispatches callbacks in its own (C++) loop for this long
+# before the progress, the timeout and the end are looked at: a return to Python per callback
+# (spin_once) cost about 4.5 us of CPU per message here (issue 13).
+SPIN_SLICE_S = 0.05
+
+
 def run_lockstep(plant, nodes, progress=None, timeout_s=None, settled=None, settle_timeout_s=10.0):
     """
     Spin until the plant finishes; returns wall seconds from the first sample to the last.
+
+    (The end is seen within ``SPIN_SLICE_S``, so the figure is that much long at most.)
 
     ``settled`` (optional): after the last sample, go on spinning until it returns True (at most
     ``settle_timeout_s``), e.g. until an independent counter has taken the last command, so that
@@ -97,11 +114,15 @@ def run_lockstep(plant, nodes, progress=None, timeout_s=None, settled=None, sett
     t0 = time.perf_counter()
     t_first = None
     last_report = 0
+    never = Future()  # spin in the executor's own loop, back here every SPIN_SLICE_S
     try:
         while not plant.finished:
-            if t_first is None and plant.k > 0:
-                t_first = time.perf_counter()
-            ex.spin_once(timeout_sec=0.5)
+            if t_first is None:
+                if plant.k > 0:
+                    t_first = time.perf_counter()
+                ex.spin_once(timeout_sec=0.5)  # one callback at a time until the first sample
+            else:
+                ex.spin_until_future_complete(never, timeout_sec=SPIN_SLICE_S)
             if progress is not None and plant.k - last_report >= 2000:
                 progress(plant.k - last_report)
                 last_report = plant.k
