@@ -61,6 +61,8 @@ setup(
             'bridge = nt_event_control.nodes.bridge_node:main',
             'simplefoc_sim = nt_event_control.simplefoc.sim_device:main',
             'recorder = nt_event_control.nodes.recorder:main',
+            'composed = nt_event_control.nodes.composed:main',
+            'composed_bridge = nt_event_control.nodes.composed:main_bridge',
         ],
     },
 )

@@ -74,3 +74,28 @@ def loop_node(executable: str, namespace: str, parameters: list) -> Node:
         output='screen',
         emulate_tty=True,
     )
+
+
+def composed_process(executable: str, namespace: str, params_file: str, overrides=None) -> Node:
+    """
+    Return the process of several of the loop's nodes (``composed``, ``composed_bridge``).
+
+    No ``name``: launch_ros would remap every node of the process to it; each node keeps its
+    own (= its params-file section).  ``overrides``: {node: {parameter: value}}, given as
+    ``-p node:parameter:=value`` (launch_ros's dict parameters would apply to every node of the
+    process).  Its SROS2 enclave is ``/nt_event_control/composed``.
+    """
+    args = ['--enclave', f'/{PACKAGE}/composed']
+    for node, values in (overrides or {}).items():
+        for name, value in values.items():
+            text = str(value).lower() if isinstance(value, bool) else str(value)
+            args += ['-p', f'{node}:{name}:={text}']
+    return Node(
+        package=PACKAGE,
+        executable=executable,
+        namespace=namespace,
+        parameters=[params_file],
+        ros_arguments=args,
+        output='screen',
+        emulate_tty=True,
+    )

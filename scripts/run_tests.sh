@@ -68,11 +68,11 @@ if [[ "${NT_SKIP_COLCON:-0}" != "1" ]]; then
     fi
 
     missing=()
-    for exe in plant observer controller sim offline bridge simplefoc_sim recorder; do
+    for exe in plant observer controller sim offline bridge simplefoc_sim recorder composed composed_bridge; do
         [[ -x "$PREFIX/lib/$PKG/$exe" ]] || missing+=("lib/$PKG/$exe (executable)")
     done
     [[ -f "$PREFIX/share/$PKG/package.xml" ]] || missing+=("share/$PKG/package.xml")
-    for f in config/pmsm.yaml config/simplefoc.yaml launch/nt_event_control.launch.py \
+    for f in config/pmsm.yaml config/simplefoc.yaml launch/nt_event_control.launch.py launch/composed.launch.py \
         launch/simplefoc_bridge.launch.py security/nt_event_control.policy.xml; do
         [[ -f "$PREFIX/share/$PKG/$f" ]] || missing+=("share/$PKG/$f")
     done
@@ -88,7 +88,7 @@ if [[ "${NT_SKIP_COLCON:-0}" != "1" ]]; then
     shebang="$(head -n1 "$PREFIX/lib/$PKG/plant")"
     [[ "$shebang" == "#!$VENV/bin/python"* ]] \
         || die "unexpected shebang in lib/$PKG/plant: '$shebang' (want #!$VENV/bin/python)"
-    log "colcon install OK: lib/$PKG/{plant,observer,controller,sim,offline,bridge,simplefoc_sim}, share/$PKG/{package.xml,config,launch,security}, ament index marker"
+    log "colcon install OK: lib/$PKG/{plant,observer,controller,sim,offline,bridge,simplefoc_sim,recorder,composed,composed_bridge}, share/$PKG/{package.xml,config,launch,security}, ament index marker"
 
     # Expose the install to the tests (PYTHONPATH, AMENT_PREFIX_PATH), as
     # sourcing install/setup.sh would; the source tree still comes first on

@@ -51,6 +51,7 @@ from rcl_interfaces.srv import GetParameters
 from rcl_interfaces.srv import SetParameters
 import rclpy
 from rclpy.parameter import Parameter
+from rclpy.serialization import deserialize_message
 from ros_helpers import PMSM_YAML
 from ros_helpers import RosContext
 from sensor_msgs.msg import JointState
@@ -211,7 +212,9 @@ class Tap:
         self.pub, self.out = pub, out
 
     def publish(self, msg):
-        self.out.append((sample_of(msg), list(msg.position)))
+        # the observer publishes bytes (nodes/wire.py): the message as a subscriber gets it
+        m = deserialize_message(msg, JointState) if isinstance(msg, bytes) else msg
+        self.out.append((sample_of(m), list(m.position)))
         self.pub.publish(msg)
 
 

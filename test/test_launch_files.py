@@ -112,3 +112,36 @@ def test_the_bridge_launch_activates_only_when_asked(launch_stubs):
 def test_the_simulated_loop_launch_still_loads(launch_stubs):
     module = launch_stubs('nt_event_control.launch.py')
     assert 'params_file' in _arguments(module.generate_launch_description())
+
+
+def _composed(module, **given):
+    context = {
+        'namespace': '',
+        'params_file': SIMPLEFOC_YAML,
+        'bridge': 'true',
+        'port': '',
+        'activate': 'false',
+    }
+    context.update(given)
+    actions = module.launch_setup(context)
+    (process,) = [a for a in actions if 'executable' in a.kwargs]
+    assert 'name' not in process.kwargs  # each node keeps its own name (= its file section)
+    assert process.kwargs['parameters'] == [SIMPLEFOC_YAML]
+    return process.kwargs['executable'], process.kwargs['ros_arguments']
+
+
+def test_the_composed_launch_runs_one_process_with_or_without_the_bridge(launch_stubs):
+    module = launch_stubs('composed.launch.py')
+    args = _arguments(module.generate_launch_description())
+    assert (
+        args['bridge']['default_value'] == 'true' and args['activate']['default_value'] == 'false'
+    )
+    enclave = ['--enclave', '/nt_event_control/composed']
+    assert _composed(module) == ('composed_bridge', enclave + ['-p', 'bridge:autostart:=false'])
+    assert _composed(module, activate='true', port='/dev/ttyACM1') == (
+        'composed_bridge',
+        enclave + ['-p', 'bridge:autostart:=true', '-p', 'bridge:port:=/dev/ttyACM1'],
+    )
+    assert _composed(module, bridge='false', activate='true') == ('composed', enclave)
+    with pytest.raises(RuntimeError, match="launch argument bridge:='yes': must be true or"):
+        _composed(module, bridge='yes')

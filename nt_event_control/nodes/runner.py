@@ -87,7 +87,8 @@ def run_node(factory, args=None) -> int:
             return 2
         if not stop.requested:
             executor = make_executor()
-            executor.add_node(node)
+            for n in getattr(node, 'nodes', (node,)):  # composed.Composed: several nodes
+                executor.add_node(n)
             try:
                 while rclpy.ok() and not getattr(node, 'finished', False) and not stop.requested:
                     executor.spin_once(timeout_sec=0.1)
