@@ -338,6 +338,128 @@ def run_bare(pattern: dict) -> dict:
     return in_context([], body)
 
 
+# ---- 3. the loop as OS processes ----------------------------------------------------------
+PROCESS_LAYOUTS = {
+    # name: the processes besides the plant, each a module of the tree's nt_event_control.nodes
+    'three': ('observer_node', 'controller_node'),
+    'composed': ('composed',),  # observer + controller in one process (issue 13)
+}
+
+
+def run_processes(tree: str, layout: str, params_file: str, duration: float) -> dict:
+    """
+    One lockstep run of the loop as processes of the source tree ``tree``, plant last.
+
+    The rate is read off ``/clock`` (every ``clock_every_samples``), which any version of the
+    plant publishes: wall time and simulated time from the first /clock message to the last,
+    received here (one more subscriber, of a message every 20 samples).  The counts come from the
+    plant's and the controller's summary lines.
+    """
+    import re
+    import signal
+    import subprocess
+    import tempfile
+
+    env = dict(os.environ, PYTHONPATH=tree, PYTHONUNBUFFERED='1')
+    env.pop('_ROS_WHEELS_BOOTSTRAP_COMPLETE', None)
+    base = ['--ros-args', '--params-file', params_file, '-p', f'duration_s:={duration!r}']
+    ticks = []  # (wall, simulated seconds)
+
+    def body(context):
+        node = rclpy.create_node('bench_clock', context=context)
+        node.create_subscription(
+            Clock,
+            '/clock',
+            lambda m: ticks.append((time.perf_counter(), stamp_to_ns(m.clock) / 1e9)),
+            10,
+        )
+        executor = make_executor(context=context)
+        executor.add_node(node)
+        procs, logs = {}, {}
+        try:
+            with tempfile.TemporaryDirectory() as tmp:
+                for name in PROCESS_LAYOUTS[layout] + ('plant_node',):
+                    logs[name] = open(os.path.join(tmp, name + '.log'), 'w+')
+                    procs[name] = subprocess.Popen(
+                        [sys.executable, '-m', f'nt_event_control.nodes.{name}'] + base,
+                        cwd=tree,
+                        env=env,
+                        stdout=logs[name],
+                        stderr=subprocess.STDOUT,
+                    )
+                end = time.monotonic() + TIMEOUT_S
+                while procs['plant_node'].poll() is None and time.monotonic() < end:
+                    executor.spin_once(timeout_sec=0.1)
+                for name in PROCESS_LAYOUTS[layout]:
+                    procs[name].send_signal(signal.SIGINT)
+                    procs[name].wait(timeout=30)
+                text = {}
+                for name, fh in logs.items():
+                    fh.seek(0)
+                    text[name] = fh.read()
+                    fh.close()
+        finally:
+            for p in procs.values():
+                if p.poll() is None:
+                    p.kill()
+            executor.shutdown()
+            node.destroy_node()
+        plant = dict(re.findall(r'(\w+)=([\w.]+)', text['plant_node'].split('plant summary:')[-1]))
+        ctrl = re.search(
+            r'controller summary: samples=(\d+), triggers=(\d+)', ''.join(text.values())
+        )
+        if ctrl is None or not plant.get('samples'):
+            raise RuntimeError(f'{layout} run of {tree} failed:\n' + '\n'.join(text.values()))
+        triggers = int(ctrl.group(2))
+        if not int(plant['commands_received']) == int(plant['controller_triggers']) == triggers:
+            raise RuntimeError(f'message counts differ: plant {plant}, controller {triggers}')
+        (w0, s0), (w1, s1) = ticks[0], ticks[-1]
+        return {
+            'samples': int(plant['samples']),
+            'triggers': triggers,
+            'wall': w1 - w0,
+            'sim_s': s1 - s0,
+            'rtf': (s1 - s0) / (w1 - w0),
+        }
+
+    return in_context([], body)
+
+
+def processes(args) -> int:
+    """Measure the loop as processes: each tree x layout, interleaved; print the medians."""
+    trees = args.tree or [ROOT]
+    runs = {}
+    for i in range(args.repeats):
+        for tree in trees:
+            for layout in args.layouts.split(','):
+                if layout == 'composed' and not os.path.exists(
+                    os.path.join(tree, 'nt_event_control', 'nodes', 'composed.py')
+                ):
+                    continue  # a tree from before the composed executable
+                r = run_processes(tree, layout, args.params_file, args.duration)
+                runs.setdefault((tree, layout), []).append(r)
+                print(
+                    f"run {i + 1}/{args.repeats} {tree} {layout}: {r['samples']} samples, "
+                    f"{r['triggers']} triggers, wall {r['wall']:.3f} s, RTF {r['rtf']:.3f}, "
+                    f'load {os.getloadavg()[0]:.1f}',
+                    file=sys.stderr,
+                    flush=True,
+                )
+    print(
+        f'{os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f}; lockstep, '
+        f'duration_s {args.duration:g}; {args.repeats} runs each, interleaved'
+    )
+    for (tree, layout), rs in runs.items():
+        rtf = statistics.median(r['rtf'] for r in rs)
+        fs = (rs[0]['samples'] - 1) / args.duration
+        walls = runs_text(r['rtf'] for r in rs)
+        print(
+            f'{tree} {layout:9s}: real-time factor {rtf:.3f} (runs {walls}), '
+            f"{rtf * fs:,.0f} samples/s, {rs[0]['triggers']} triggers"
+        )
+    return 0
+
+
 # ---- report -------------------------------------------------------------------------------
 def runs_text(values, fmt='{:.3f}') -> str:
     return ', '.join(fmt.format(v) for v in values)
@@ -469,9 +591,26 @@ def main(argv=None) -> int:
     ap.add_argument(
         '--state-every', type=int, default=20, help='state_every_samples with --observe'
     )
+    ap.add_argument(
+        '--processes',
+        action='store_true',
+        help='measure the loop as OS processes instead (plant, observer, controller; and plant '
+        '+ composed)',
+    )
+    ap.add_argument(
+        '--layouts', default='three,composed', help='with --processes: three and/or composed'
+    )
+    ap.add_argument(
+        '--tree',
+        action='append',
+        help='with --processes: a source tree to run (repeatable; default: this one), e.g. an '
+        'export of another branch, to compare in the same run',
+    )
     args = ap.parse_args(argv)
     if args.observe:
         return observe(args)
+    if args.processes:
+        return processes(args)
 
     loops, bares = [], []
     for i in range(args.repeats):

@@ -4,7 +4,8 @@
 """
 The colcon install layout, end to end: plant, observer and controller as three OS processes.
 
-Runs the *installed* console scripts (``lib/nt_event_control/{plant,observer,controller}``)
+Runs the *installed* console scripts (``lib/nt_event_control/{plant,observer,controller}``;
+and again with observer and controller as the one ``composed`` process)
 with the *installed* configuration (``share/nt_event_control/config/pmsm.yaml``) on a
 private DDS domain, counts ``u_q_command`` with an independent subscriber in this
 process, and checks that every trigger the controller counted reached the plant and
@@ -36,7 +37,7 @@ from std_msgs.msg import Float64MultiArray
 
 
 PKG = 'nt_event_control'
-EXECUTABLES = ('plant', 'observer', 'controller')
+EXECUTABLES = ('plant', 'observer', 'controller', 'composed')
 TOPIC_COMMAND = 'u_q_command'
 # The topic contract's QoS for u_q_command, spelled out (checked against the package below).
 QOS_COMMAND = QoSProfile(
@@ -196,7 +197,8 @@ def parse_controller_summary(text: str) -> dict:
     return {'samples': int(m.group(1)), 'triggers': int(m.group(2))}
 
 
-def test_installed_nodes_as_three_processes_close_the_loop(tmp_path, monkeypatch):
+@pytest.mark.parametrize('composed', [False, True], ids=['three_processes', 'composed'])
+def test_installed_nodes_as_three_processes_close_the_loop(composed, tmp_path, monkeypatch):
     prefix = install_prefix()
     exes, params, site = installed_paths(prefix)
     from nt_event_control.nodes import contract
@@ -221,10 +223,12 @@ def test_installed_nodes_as_three_processes_close_the_loop(tmp_path, monkeypatch
             '-p',
             'controller:reference_speed_rpm:=[500.0,1500.0]',
         ]
-        for name in ('observer', 'controller'):
+        # composed: one process, the nodes' own parameters as -p node:name:=value
+        loop = ('composed',) if composed else ('observer', 'controller')
+        for name in loop:
             procs[name] = Proc(
                 name,
-                [exes[name]] + base + sim_time + (burst if name == 'controller' else []),
+                [exes[name]] + base + sim_time + (burst if name != 'observer' else []),
                 env,
                 str(tmp_path),
             )
@@ -248,18 +252,18 @@ def test_installed_nodes_as_three_processes_close_the_loop(tmp_path, monkeypatch
             deadline,
             f'the independent counter to see the {received} commands the plant received',
         )
-        for name in ('controller', 'observer'):
+        for name in loop:
             procs[name].popen.send_signal(signal.SIGINT)
-        for name in ('controller', 'observer'):
+        for name in loop:
             procs[name].popen.wait(timeout=max(1.0, deadline - time.monotonic()))
 
         assert plant.returncode == 0, f'plant exited with {plant.returncode}'
-        for name in ('controller', 'observer'):
+        for name in loop:
             assert procs[name].popen.returncode == 0, (
                 f'{name} exited with {procs[name].popen.returncode} on SIGINT'
             )
         ps = parse_plant_summary(procs['plant'].output())
-        cs = parse_controller_summary(procs['controller'].output())
+        cs = parse_controller_summary(procs[loop[-1]].output())
         assert int(ps['samples']) == EXPECTED_SAMPLES
         assert cs['samples'] == EXPECTED_SAMPLES
         triggers = cs['triggers']
