@@ -24,8 +24,11 @@ taken only for bytes that rclpy would turn into the very same values.
 Encoding: the classic little-endian CDR of ``rmw_fastrtps`` (encapsulation ``00 01``),
 alignment of each primitive to its size relative to the payload (after the 4-byte
 encapsulation header), a string as a uint32 length (with the terminating NUL), its bytes and a
-NUL, a sequence as a uint32 count and its elements.  Padding bytes are written as zeros and
-never compared on the way in (another writer may leave anything there).
+NUL, a sequence as a uint32 count and its elements.  A message may be followed by more bytes
+than it needs (Fast CDR's writer sends the length its size estimate gave, which counts
+alignment before an *empty* sequence of 8-byte elements that the writer itself does not
+write); a deserializer ignores them, and so does :meth:`Layout.unpack`.  Padding bytes are
+written as zeros and never compared on the way in (another writer may leave anything there).
 """
 
 from __future__ import annotations
@@ -145,12 +148,12 @@ class Layout:
 
     def unpack(self, raw: bytes):
         """Return the slots' values of bytes of this layout, or None for other bytes."""
-        if len(raw) != self.size or raw[:2] != CDR_LE:
+        if len(raw) < self.size or raw[:2] != CDR_LE:
             return None
         for start, end, data in self._checks:
             if raw[start:end] != data:
                 return None
-        return self._unstruct.unpack(raw)
+        return self._unstruct.unpack_from(raw)
 
 
 def joint_state_layout(names, n_position: int, n_velocity: int, n_effort: int) -> Layout:
