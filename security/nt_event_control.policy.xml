@@ -10,6 +10,7 @@
     /nt_event_control/controller  controller (trigger, control law)
     /nt_event_control/bridge      SimpleFOC hardware bridge (in place of plant)
     /nt_event_control/sim         the one-process main job (executable sim; with its record option, the recorder too)
+    /nt_event_control/composed    observer + controller (+ bridge) in one process (composed, composed_bridge)
     /nt_event_control/recorder    the recorder (executable recorder)
     /nt_event_control/operator    a person or tool that sets the speed reference and watches
 
@@ -284,6 +285,94 @@
             <service>~/list_parameters</service>
             <service>~/set_parameters</service>
             <service>~/set_parameters_atomically</service>
+          </services>
+        </profile>
+      </profiles>
+    </enclave>
+    <enclave path="/nt_event_control/composed">
+      <!-- executables composed and composed_bridge: one process, one participant; on ROS
+           time (no use_sim_time), so no /clock; the bridge profile for composed_bridge -->
+      <profiles>
+        <profile ns="/" node="observer">
+          <topics publish="ALLOW">
+            <topic>disturbance_estimates</topic>
+            <topic>rosout</topic>
+            <topic>/diagnostics</topic>
+          </topics>
+          <topics subscribe="ALLOW">
+            <topic>joint_states</topic>
+          </topics>
+          <topics publish="ALLOW">
+            <topic>/parameter_events</topic>
+          </topics>
+          <services reply="ALLOW">
+            <service>~/describe_parameters</service>
+            <service>~/get_parameter_types</service>
+            <service>~/get_parameters</service>
+            <service>~/get_type_description</service>
+            <service>~/list_parameters</service>
+            <service>~/set_parameters</service>
+            <service>~/set_parameters_atomically</service>
+          </services>
+        </profile>
+        <profile ns="/" node="controller">
+          <topics publish="ALLOW">
+            <topic>u_q_command</topic>
+            <topic>lockstep/decided</topic>
+            <topic>rosout</topic>
+            <topic>~/transition_event</topic>
+            <topic>~/controller_state</topic>
+            <topic>/diagnostics</topic>
+          </topics>
+          <topics subscribe="ALLOW">
+            <topic>joint_states</topic>
+            <topic>disturbance_estimates</topic>
+            <topic>speed_reference</topic>
+          </topics>
+          <topics publish="ALLOW">
+            <topic>/parameter_events</topic>
+          </topics>
+          <services reply="ALLOW">
+            <service>~/describe_parameters</service>
+            <service>~/get_parameter_types</service>
+            <service>~/get_parameters</service>
+            <service>~/get_type_description</service>
+            <service>~/list_parameters</service>
+            <service>~/set_parameters</service>
+            <service>~/set_parameters_atomically</service>
+            <service>~/change_state</service>
+            <service>~/get_state</service>
+            <service>~/get_available_states</service>
+            <service>~/get_available_transitions</service>
+            <service>~/get_transition_graph</service>
+          </services>
+        </profile>
+        <profile ns="/" node="bridge">
+          <topics publish="ALLOW">
+            <topic>joint_states</topic>
+            <topic>rosout</topic>
+            <topic>~/transition_event</topic>
+            <topic>/diagnostics</topic>
+          </topics>
+          <topics subscribe="ALLOW">
+            <topic>u_q_command</topic>
+          </topics>
+          <topics publish="ALLOW">
+            <topic>/parameter_events</topic>
+          </topics>
+          <services reply="ALLOW">
+            <service>~/describe_parameters</service>
+            <service>~/get_parameter_types</service>
+            <service>~/get_parameters</service>
+            <service>~/get_type_description</service>
+            <service>~/list_parameters</service>
+            <service>~/set_parameters</service>
+            <service>~/set_parameters_atomically</service>
+            <service>~/change_state</service>
+            <service>~/get_state</service>
+            <service>~/get_available_states</service>
+            <service>~/get_available_transitions</service>
+            <service>~/get_transition_graph</service>
           </services>
         </profile>
       </profiles>

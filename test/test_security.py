@@ -145,7 +145,16 @@ def test_only_the_owner_of_a_loop_topic_may_publish_it(topic, publishers):
 
 def test_every_enclave_of_the_executables_is_in_the_policy():
     enclaves = {path for path, _ in profiles()}
-    names = ('plant', 'observer', 'controller', 'bridge', 'sim', 'recorder', 'operator')
+    names = (
+        'plant',
+        'observer',
+        'controller',
+        'bridge',
+        'sim',
+        'composed',
+        'recorder',
+        'operator',
+    )
     assert enclaves == {f'/nt_event_control/{name}' for name in names}
 
 
@@ -261,3 +270,21 @@ def test_the_bridge_creates_exactly_what_its_enclave_allows(tmp_path):
     finally:
         dom.close()
     check_against_policy('/nt_event_control/bridge', graph)
+
+
+def test_the_composed_process_creates_exactly_what_its_enclave_allows(tmp_path):
+    # composed_bridge: observer, controller and bridge in one process, as composed.py builds them
+    from nt_event_control.nodes.composed import loop_factory
+
+    port = str(tmp_path / 'no_such_board')  # never opened
+    dom = Domain(
+        {},
+        extra=['--params-file', os.path.join(CONFIG, 'simplefoc.yaml'), '-p', f'port:={port}'],
+    )
+    try:
+        nodes = [dom.add(n) for n in loop_factory(True)(context=dom.context).nodes]
+        graph = settled_graph(dom, nodes)
+    finally:
+        dom.close()
+    assert set(graph) == {'observer', 'controller', 'bridge'}
+    check_against_policy('/nt_event_control/composed', graph)

@@ -24,6 +24,8 @@ highest of the nodes' ``on_exit`` statuses.
 
 from __future__ import annotations
 
+import functools
+
 from .runner import run_node
 
 
@@ -67,23 +69,23 @@ class Composed:
             self.nodes.pop().destroy_node()
 
 
-def _observer_controller():
-    from .controller_node import ControllerNode
-    from .observer_node import ObserverNode
-
-    return [ObserverNode, ControllerNode]
-
-
 def loop_factory(with_bridge: bool):
-    """Return run_node's factory: observer, controller and (``with_bridge``) the bridge."""
+    """
+    Return run_node's factory: observer, controller and (``with_bridge``) the bridge.
 
-    def factory():
-        factories = _observer_controller()
+    The factory passes its keyword arguments (a ``context``) to every node.
+    """
+
+    def factory(**kwargs):
+        from .controller_node import ControllerNode
+        from .observer_node import ObserverNode
+
+        classes = [ObserverNode, ControllerNode]
         if with_bridge:
             from .bridge_node import BridgeNode
 
-            factories.append(BridgeNode)  # last: matched by the others when it enables
-        return Composed(factories)
+            classes.append(BridgeNode)  # last: matched by the others when it enables
+        return Composed([functools.partial(cls, **kwargs) for cls in classes])
 
     factory.DEFAULT_PARAMS_FILE = 'simplefoc.yaml' if with_bridge else 'pmsm.yaml'
     return factory
