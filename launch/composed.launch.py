@@ -25,6 +25,8 @@ from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
 from launch.actions import OpaqueFunction
 from launch.substitutions import LaunchConfiguration
+from nt_event_control.launching import bridge_arguments
+from nt_event_control.launching import bridge_overrides
 from nt_event_control.launching import composed_process
 from nt_event_control.launching import existing_params_file
 from nt_event_control.launching import launch_bool
@@ -37,12 +39,8 @@ def launch_setup(context):
     namespace = LaunchConfiguration('namespace').perform(context)
     params_file = existing_params_file(LaunchConfiguration('params_file').perform(context))
     with_bridge = launch_bool('bridge', LaunchConfiguration('bridge').perform(context))
-    overrides = {}
-    if with_bridge:
-        port = LaunchConfiguration('port').perform(context)
-        activate = launch_bool('activate', LaunchConfiguration('activate').perform(context))
-        # the bridge's own parameters only (observer and controller start active)
-        overrides['bridge'] = {'autostart': activate, **({'port': port} if port else {})}
+    # the bridge's own parameters only (observer and controller start active)
+    overrides = {'bridge': bridge_overrides(context)} if with_bridge else {}
     executable = 'composed_bridge' if with_bridge else 'composed'
     process = composed_process(executable, namespace, params_file, overrides)
     return [shutdown_on_exit(process, f'{executable} exited', errors_only=False), process]
@@ -62,17 +60,7 @@ def generate_launch_description():
                 choices=['true', 'false'],
                 description='run the SimpleFOC bridge in the process too',
             ),
-            DeclareLaunchArgument(
-                'port',
-                default_value='',
-                description="serial device of the board (empty: the file's bridge.port)",
-            ),
-            DeclareLaunchArgument(
-                'activate',
-                default_value='false',
-                choices=['true', 'false'],
-                description='bring the bridge up to active at start (bridge:=true only)',
-            ),
+            *bridge_arguments('bring the bridge up to active at start (bridge:=true only)'),
             DeclareLaunchArgument(
                 'namespace', default_value='', description='ROS namespace of the nodes'
             ),

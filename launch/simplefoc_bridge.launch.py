@@ -34,8 +34,9 @@ from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
 from launch.actions import OpaqueFunction
 from launch.substitutions import LaunchConfiguration
+from nt_event_control.launching import bridge_arguments
+from nt_event_control.launching import bridge_overrides
 from nt_event_control.launching import existing_params_file
-from nt_event_control.launching import launch_bool
 from nt_event_control.launching import loop_node
 from nt_event_control.launching import shipped_config
 from nt_event_control.launching import shutdown_on_exit
@@ -45,10 +46,7 @@ def launch_setup(context):
     """Return the shutdown rules, then observer, controller and bridge."""
     namespace = LaunchConfiguration('namespace').perform(context)
     params_file = existing_params_file(LaunchConfiguration('params_file').perform(context))
-    port = LaunchConfiguration('port').perform(context)
-    activate = launch_bool('activate', LaunchConfiguration('activate').perform(context))
-    overrides = {'autostart': activate, **({'port': port} if port else {})}
-    bridge = loop_node('bridge', namespace, [params_file, overrides])
+    bridge = loop_node('bridge', namespace, [params_file, bridge_overrides(context)])
     observer = loop_node('observer', namespace, [params_file])
     controller = loop_node('controller', namespace, [params_file])
     return [
@@ -69,17 +67,9 @@ def generate_launch_description():
                 default_value=shipped_config('simplefoc.yaml'),
                 description='parameters file with bridge/observer/controller sections',
             ),
-            DeclareLaunchArgument(
-                'port',
-                default_value='',
-                description="serial device of the board (empty: the file's bridge.port)",
-            ),
-            DeclareLaunchArgument(
-                'activate',
-                default_value='false',
-                choices=['true', 'false'],
-                description='bring the bridge up to active (motor enabled once the loop is '
-                'there) at start; false: it waits unconfigured for ros2 lifecycle set',
+            *bridge_arguments(
+                'bring the bridge up to active (motor enabled once the loop is there) at start; '
+                'false: it waits unconfigured for ros2 lifecycle set'
             ),
             DeclareLaunchArgument(
                 'namespace', default_value='', description='ROS namespace of the three nodes'

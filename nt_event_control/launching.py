@@ -11,10 +11,12 @@ install has and the PyPI wheels used for the tests here do not).
 import os
 
 from ament_index_python.packages import get_package_share_directory
+from launch.actions import DeclareLaunchArgument
 from launch.actions import EmitEvent
 from launch.actions import RegisterEventHandler
 from launch.event_handlers import OnProcessExit
 from launch.events import Shutdown
+from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 
@@ -44,6 +46,30 @@ def launch_bool(name: str, text: str) -> bool:
     if value not in ('true', 'false'):
         raise RuntimeError(f'launch argument {name}:={text!r}: must be true or false')
     return value == 'true'
+
+
+def bridge_arguments(activate_description: str) -> list:
+    """Return the bridge's launch arguments ``port`` and ``activate``."""
+    return [
+        DeclareLaunchArgument(
+            'port',
+            default_value='',
+            description="serial device of the board (empty: the file's bridge.port)",
+        ),
+        DeclareLaunchArgument(
+            'activate',
+            default_value='false',
+            choices=['true', 'false'],
+            description=activate_description,
+        ),
+    ]
+
+
+def bridge_overrides(context) -> dict:
+    """Return the bridge's parameters from ``port`` and ``activate`` (``autostart``, ``port``)."""
+    port = LaunchConfiguration('port').perform(context)
+    activate = launch_bool('activate', LaunchConfiguration('activate').perform(context))
+    return {'autostart': activate, **({'port': port} if port else {})}
 
 
 def shutdown_on_exit(action, reason: str, errors_only: bool) -> RegisterEventHandler:
