@@ -33,6 +33,7 @@ written as zeros and never compared on the way in (another writer may leave anyt
 
 from __future__ import annotations
 
+import operator
 import struct
 
 from rclpy.serialization import deserialize_message
@@ -55,31 +56,21 @@ class Layout:
 
     def __init__(self, msg_type):
         self.msg_type = msg_type
-        self._enc = ['<4s']  # encoding format: constants as 's' fields
-        self._dec = ['<4x']  # decoding format: constants skipped
+        self._enc = ['<4s']  # the format: constants as fields too (compared on the way in)
         self._args = [_HEADER]  # the encoder's arguments, None at the slots
-        self._checks = []  # (start, end, bytes) that a received message must hold
         self._pos = 0  # offset in the payload (alignment is relative to it)
-        self._struct = self._unstruct = None
+        self._struct = None
 
     def _align(self, n: int) -> None:
         pad = -self._pos % n
         if pad:
             self._enc.append(f'{pad}x')
-            self._dec.append(f'{pad}x')
             self._pos += pad
 
     def _field(self, code: str, size: int, value=None) -> Layout:
         self._align(size)
         self._enc.append(code)
-        if value is None:
-            self._dec.append(code)
-            self._args.append(None)
-        else:
-            self._dec.append(f'{size}x')
-            self._args.append(value)
-            start = 4 + self._pos
-            self._checks.append((start, start + size, struct.pack('<' + code, value)))
+        self._args.append(value)
         self._pos += size
         return self
 
@@ -94,10 +85,7 @@ class Layout:
         data = text.encode() + b'\x00'
         self.u32(len(data))
         self._enc.append(f'{len(data)}s')
-        self._dec.append(f'{len(data)}x')
         self._args.append(data)
-        start = 4 + self._pos
-        self._checks.append((start, start + len(data), data))
         self._pos += len(data)
         return self
 
@@ -125,35 +113,41 @@ class Layout:
     def done(self) -> Layout:
         """Compile the layout (call once, after the last field)."""
         self._struct = struct.Struct(''.join(self._enc))
-        self._unstruct = struct.Struct(''.join(self._dec))
         self.size = self._struct.size
-        self._slots = [i for i, a in enumerate(self._args) if a is None]
-        # the constants before, between and after the slots, for pack()
-        self._segments = []
-        last = 0
-        for i in self._slots:
-            self._segments.append(tuple(self._args[last:i]))
-            last = i + 1
-        self._tail = tuple(self._args[last:])
+        args = self._args
+        slots = [i for i, a in enumerate(args) if a is None]
+        consts = [i for i, a in enumerate(args) if a is not None and i > 0]  # not the header
+        self._slots_of, self._consts_of = _getter(slots), _getter(consts)
+        self._consts = tuple(args[i] for i in consts)
+        # pack(): one call of the struct with the constants in place, as a compiled lambda
+        params = [f'v{j}' for j in range(len(slots))]
+        values = iter(params)
+        fields = [next(values) if a is None else f'c{i}' for i, a in enumerate(args)]
+        scope = {f'c{i}': a for i, a in enumerate(args) if a is not None}
+        scope['pack'] = self._struct.pack
+        self._pack = eval(f"lambda {', '.join(params)}: pack({', '.join(fields)})", scope)
         return self
 
     def pack(self, *values) -> bytes:
         """Return the message's bytes with the slots' ``values`` (in wire order)."""
-        args = []
-        for seg, v in zip(self._segments, values):
-            args += seg
-            args.append(v)
-        args += self._tail
-        return self._struct.pack(*args)
+        return self._pack(*values)
 
     def unpack(self, raw: bytes):
         """Return the slots' values of bytes of this layout, or None for other bytes."""
         if len(raw) < self.size or raw[:2] != CDR_LE:
             return None
-        for start, end, data in self._checks:
-            if raw[start:end] != data:
-                return None
-        return self._unstruct.unpack_from(raw)
+        fields = self._struct.unpack_from(raw)  # padding skipped: never compared
+        if self._consts_of(fields) != self._consts:
+            return None
+        return self._slots_of(fields)
+
+
+def _getter(indices):
+    """Return a function of a tuple that returns the tuple of its items at ``indices``."""
+    if len(indices) == 1:
+        i = indices[0]
+        return lambda t: (t[i],)
+    return operator.itemgetter(*indices) if indices else lambda t: ()
 
 
 def joint_state_layout(names, n_position: int, n_velocity: int, n_effort: int) -> Layout:
