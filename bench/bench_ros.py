@@ -346,14 +346,25 @@ PROCESS_LAYOUTS = {
 }
 
 
+def process_cpu_s(pid: int) -> float:
+    """Return the CPU seconds (user + system) a live process has used, from /proc."""
+    try:
+        with open(f'/proc/{pid}/stat') as fh:
+            fields = fh.read().rsplit(')', 1)[1].split()
+    except OSError:
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
 def run_processes(tree: str, layout: str, params_file: str, duration: float) -> dict:
     """
     One lockstep run of the loop as processes of the source tree ``tree``, plant last.
 
     The rate is read off ``/clock`` (every ``clock_every_samples``), which any version of the
     plant publishes: wall time and simulated time from the first /clock message to the last,
-    received here (one more subscriber, of a message every 20 samples).  The counts come from the
-    plant's and the controller's summary lines.
+    received here (one more subscriber, of a message every 20 samples); the CPU time of the node
+    processes over the same span from /proc (every 10th /clock message).  The counts come from
+    the plant's and the controller's summary lines.
     """
     import re
     import signal
@@ -364,18 +375,20 @@ def run_processes(tree: str, layout: str, params_file: str, duration: float) -> 
     env.pop('_ROS_WHEELS_BOOTSTRAP_COMPLETE', None)
     base = ['--ros-args', '--params-file', params_file, '-p', f'duration_s:={duration!r}']
     ticks = []  # (wall, simulated seconds)
+    marks = []  # (simulated seconds, CPU seconds of the node processes) every 10th tick
+    procs = {}
+
+    def on_clock(m) -> None:
+        ticks.append((time.perf_counter(), stamp_to_ns(m.clock) / 1e9))
+        if len(ticks) % 10 == 1:
+            marks.append((ticks[-1][1], sum(process_cpu_s(p.pid) for p in procs.values())))
 
     def body(context):
         node = rclpy.create_node('bench_clock', context=context)
-        node.create_subscription(
-            Clock,
-            '/clock',
-            lambda m: ticks.append((time.perf_counter(), stamp_to_ns(m.clock) / 1e9)),
-            10,
-        )
+        node.create_subscription(Clock, '/clock', on_clock, 10)
         executor = make_executor(context=context)
         executor.add_node(node)
-        procs, logs = {}, {}
+        logs = {}
         try:
             with tempfile.TemporaryDirectory() as tmp:
                 for name in PROCESS_LAYOUTS[layout] + ('plant_node',):
@@ -414,12 +427,15 @@ def run_processes(tree: str, layout: str, params_file: str, duration: float) -> 
         if not int(plant['commands_received']) == int(plant['controller_triggers']) == triggers:
             raise RuntimeError(f'message counts differ: plant {plant}, controller {triggers}')
         (w0, s0), (w1, s1) = ticks[0], ticks[-1]
+        (m0, c0), (m1, c1) = marks[0], marks[-1]
+        fs = (int(plant['samples']) - 1) / duration
         return {
             'samples': int(plant['samples']),
             'triggers': triggers,
             'wall': w1 - w0,
             'sim_s': s1 - s0,
             'rtf': (s1 - s0) / (w1 - w0),
+            'cpu_us_per_sample': 1e6 * (c1 - c0) / ((m1 - m0) * fs),
         }
 
     return in_context([], body)
@@ -441,6 +457,7 @@ def processes(args) -> int:
                 print(
                     f"run {i + 1}/{args.repeats} {tree} {layout}: {r['samples']} samples, "
                     f"{r['triggers']} triggers, wall {r['wall']:.3f} s, RTF {r['rtf']:.3f}, "
+                    f"CPU {r['cpu_us_per_sample']:.0f} us/sample, "
                     f'load {os.getloadavg()[0]:.1f}',
                     file=sys.stderr,
                     flush=True,
@@ -453,9 +470,11 @@ def processes(args) -> int:
         rtf = statistics.median(r['rtf'] for r in rs)
         fs = (rs[0]['samples'] - 1) / args.duration
         walls = runs_text(r['rtf'] for r in rs)
+        cpu = statistics.median(r['cpu_us_per_sample'] for r in rs)
         print(
             f'{tree} {layout:9s}: real-time factor {rtf:.3f} (runs {walls}), '
-            f"{rtf * fs:,.0f} samples/s, {rs[0]['triggers']} triggers"
+            f"{rtf * fs:,.0f} samples/s, {rs[0]['triggers']} triggers, CPU of the node processes "
+            f'{cpu:.0f} us per sample'
         )
     return 0
 
@@ -643,7 +662,8 @@ def main(argv=None) -> int:
         f'(a) lockstep loop: wall median {wall:.3f} s '
         f"(runs {runs_text(r['wall'] for r in loops)}), "
         f'simulated {sim_s:.4f} s, real-time factor {rtf:.3f}, {loop_rate:,.0f} samples/s, '
-        f'{1e6 / loop_rate:.1f} us/sample'
+        f'{1e6 / loop_rate:.1f} us/sample; CPU (all threads, wiring included) '
+        f"{1e6 * statistics.median(r['cpu_s'] / r['samples'] for r in loops):.1f} us/sample"
     )
     print(
         f"(b) bare messages: wall median {statistics.median(r['wall'] for r in bares):.3f} s "

@@ -24,6 +24,10 @@ Topic contract (README, "Topic contract", is the normative text):
   and, when paced, to measure how late the controller is.
 * ``/clock`` (rosgraph_msgs/Clock) from the simulated plant.
 
+The project's nodes publish and take the loop's messages as CDR bytes (:mod:`.wire`, issue 13):
+the same messages on the wire, so a typed publisher or subscriber of any of these topics sees
+no difference.
+
 Lockstep handshake (README, "Lockstep handshake", step by step).  The topics are volatile, so a
 message written before its writer matched a reader is dropped, and no node sees every match of
 the loop (the plant cannot see the observer's estimates writer match the controller's reader).
