@@ -58,10 +58,10 @@ from rclpy.qos import QoSProfile
 from rclpy.qos import ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
-from .contract import ns_to_stamp
 from .parameters import declare_node_parameter
 from .parameters import StartupError
 from .timeline import SampleGrid
+from .wire import joint_state_layout
 from ..core.reference import rad_s_to_rpm
 
 
@@ -143,8 +143,8 @@ class ControllerState:
         self.every = every
         n_xstar = node.ctrl.law.n + 1
         self.labels = list(LABELS) + steady_state_labels(n_xstar)
-        self._msg = JointState()
-        self._msg.name = self.labels
+        # as bytes (nodes/wire.py): name = the labels, position = the values
+        self._layout = joint_state_layout(self.labels, len(self.labels), 0, 0)
         self._pub = node.create_publisher(JointState, TOPIC_STATE, QOS_STATE)
         self._grid = SampleGrid(node.fs)
         self.published = 0
@@ -184,10 +184,8 @@ class ControllerState:
             values += [math.nan] * (len(self.labels) - len(LABELS))
         else:  # x1*..xn*, and u* in volts (x*_{n+1} is b u*, b the model's input gain)
             values += [float(v) for v in xstar[:-1]] + [float(xstar[-1]) / ctrl.law.b]
-        msg = self._msg
-        ns_to_stamp(self._grid.ns(k), msg.header.stamp)
-        msg.position = values
-        self._pub.publish(msg)
+        sec, nanosec = divmod(self._grid.ns(k), 1_000_000_000)
+        self._pub.publish(self._layout.pack(sec, nanosec, *values))
         self.published += 1
 
     def destroy(self) -> None:
