@@ -48,7 +48,7 @@ class Composed:
 
     @property
     def finished(self) -> bool:
-        """Return whether some node is finished (the process then stops)."""
+        """Return whether some node is done (then the process stops)."""
         return any(getattr(n, 'finished', False) for n in self.nodes)
 
     def get_logger(self):

@@ -81,7 +81,7 @@ class Layout:
         return self._field('I', 4, value)
 
     def string(self, text: str) -> Layout:
-        """Add a constant string (UTF-8)."""
+        """Add a constant text (UTF-8)."""
         data = text.encode() + b'\x00'
         self.u32(len(data))
         self._enc.append(f'{len(data)}s')
