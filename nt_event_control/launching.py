@@ -11,10 +11,12 @@ install has and the PyPI wheels used for the tests here do not).
 import os
 
 from ament_index_python.packages import get_package_share_directory
+from launch.actions import DeclareLaunchArgument
 from launch.actions import EmitEvent
 from launch.actions import RegisterEventHandler
 from launch.event_handlers import OnProcessExit
 from launch.events import Shutdown
+from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 
@@ -46,6 +48,30 @@ def launch_bool(name: str, text: str) -> bool:
     return value == 'true'
 
 
+def bridge_arguments(activate_description: str) -> list:
+    """Return the bridge's launch arguments ``port`` and ``activate``."""
+    return [
+        DeclareLaunchArgument(
+            'port',
+            default_value='',
+            description="serial device of the board (empty: the file's bridge.port)",
+        ),
+        DeclareLaunchArgument(
+            'activate',
+            default_value='false',
+            choices=['true', 'false'],
+            description=activate_description,
+        ),
+    ]
+
+
+def bridge_overrides(context) -> dict:
+    """Return the bridge's parameters from ``port`` and ``activate`` (``autostart``, ``port``)."""
+    port = LaunchConfiguration('port').perform(context)
+    activate = launch_bool('activate', LaunchConfiguration('activate').perform(context))
+    return {'autostart': activate, **({'port': port} if port else {})}
+
+
 def shutdown_on_exit(action, reason: str, errors_only: bool) -> RegisterEventHandler:
     """Shut the launch down when ``action`` exits (``errors_only``: with a status other than 0)."""
 
@@ -71,6 +97,31 @@ def loop_node(executable: str, namespace: str, parameters: list) -> Node:
         namespace=namespace,
         parameters=parameters,
         ros_arguments=['--enclave', f'/{PACKAGE}/{executable}'],
+        output='screen',
+        emulate_tty=True,
+    )
+
+
+def composed_process(executable: str, namespace: str, params_file: str, overrides=None) -> Node:
+    """
+    Return the process of several of the loop's nodes (``composed``, ``composed_bridge``).
+
+    No ``name``: launch_ros would remap every node of the process to it; each node keeps its
+    own (= its params-file section).  ``overrides``: {node: {parameter: value}}, given as
+    ``-p node:parameter:=value`` (launch_ros's dict parameters would apply to every node of the
+    process).  Its SROS2 enclave is ``/nt_event_control/composed``.
+    """
+    args = ['--enclave', f'/{PACKAGE}/composed']
+    for node, values in (overrides or {}).items():
+        for name, value in values.items():
+            text = str(value).lower() if isinstance(value, bool) else str(value)
+            args += ['-p', f'{node}:{name}:={text}']
+    return Node(
+        package=PACKAGE,
+        executable=executable,
+        namespace=namespace,
+        parameters=[params_file],
+        ros_arguments=args,
         output='screen',
         emulate_tty=True,
     )

@@ -24,6 +24,10 @@ Topic contract (README, "Topic contract", is the normative text):
   and, when paced, to measure how late the controller is.
 * ``/clock`` (rosgraph_msgs/Clock) from the simulated plant.
 
+The project's nodes publish and take the loop's messages as CDR bytes (:mod:`.wire`, issue 13):
+the same messages on the wire, so a typed publisher or subscriber of any of these topics sees
+no difference.
+
 Lockstep handshake (README, "Lockstep handshake", step by step).  The topics are volatile, so a
 message written before its writer matched a reader is dropped, and no node sees every match of
 the loop (the plant cannot see the observer's estimates writer match the controller's reader).
@@ -248,10 +252,15 @@ class CommandLiveliness:
 
 def stamp_problem(stamp) -> str:
     """Return what is wrong with a builtin_interfaces/Time for the contract ('' if nothing)."""
-    if not 0 <= stamp.nanosec < 1_000_000_000:
-        return f'stamp nanosec {stamp.nanosec} not in [0, 1e9)'
-    if stamp.sec < 0:
-        return f'stamp sec {stamp.sec} < 0 (samples start at t = 0)'
+    return stamp_values_problem(stamp.sec, stamp.nanosec)
+
+
+def stamp_values_problem(sec: int, nanosec: int) -> str:
+    """Return what is wrong with a stamp given as (sec, nanosec) ('' if nothing)."""
+    if not 0 <= nanosec < 1_000_000_000:
+        return f'stamp nanosec {nanosec} not in [0, 1e9)'
+    if sec < 0:
+        return f'stamp sec {sec} < 0 (samples start at t = 0)'
     return ''
 
 
