@@ -18,7 +18,11 @@ unchanged (README, "Topic contract" and "SimpleFOC hardware bridge"):
   schedule runs from its first sample (:class:`.timeline.ScheduleClock`);
 * each ``u_q_command`` message is written at once as one target line, and only then:
   bytes on the wire scale with the triggers.  Nothing is written while the port is
-  not connected and configured; such commands are dropped and counted.
+  not connected and configured; such commands are dropped and counted;
+* ``lockstep/decided`` is read to measure each sample's decision latency (:mod:`.latency`):
+  line arrival -> receipt of the controller's decision on that sample (its command, when it
+  fires, is published and written before), p50 / p99 / max and the samples never decided, in
+  the summary and on /diagnostics.
 
 Faults: controller liveliness lost (lease ``command_lease_s``) -> zero target and motor
 disabled until the next command; serial error or port gone -> best-effort zero target and
@@ -63,16 +67,20 @@ from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.lifecycle import LifecycleNode
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import UInt64MultiArray
 
 from . import lifecycle
 from .contract import COMMAND_LEASE_OFFERED_S
 from .contract import CommandLiveliness
 from .contract import qos_command_subscription
+from .contract import QOS_DECIDED
 from .contract import QOS_MEASUREMENT
 from .contract import TOPIC_COMMAND
+from .contract import TOPIC_DECIDED
 from .contract import TOPIC_MEASUREMENT
 from .diagnostics import declare_period
 from .health import bridge_diagnostics
+from .latency import DecisionLatency
 from .lifecycle import FAILURE
 from .lifecycle import SUCCESS
 from .parameters import declare_core_parameters
@@ -80,6 +88,7 @@ from .parameters import StartupError
 from .runner import run_node
 from .timeline import BridgeTimeline
 from .wire import command_layout
+from .wire import decided_layout
 from .wire import measurement_layout
 from .wire import raw_callback
 from ..core.errors import ParameterError
@@ -164,6 +173,15 @@ class BridgeNode(LifecycleNode):
             raw=True,
         )
         self._layout = measurement_layout(p['joint_name'])  # joint_states as bytes (wire.py)
+        # line arrival -> lockstep/decided receipt per sample, fixed memory (module latency)
+        self.latency = DecisionLatency()
+        self.sub_decided = self.create_subscription(
+            UInt64MultiArray,
+            TOPIC_DECIDED,
+            raw_callback(decided_layout(), self._on_decided, self.get_logger()),
+            QOS_DECIDED,
+            raw=True,
+        )
         self.commands_received = 0
         self.commands_rejected = 0
         self.commands_inactive = 0  # arrived while the node was not active: dropped
@@ -328,11 +346,12 @@ class BridgeNode(LifecycleNode):
     def _on_sample(self, k: int, sample, arrival_ns: int, u_q: float) -> None:
         if not self.active:
             return
-        sec, nanosec = divmod(
-            self.timeline.stamp_ns(k, arrival_ns, self._clock_now_ns), 1_000_000_000
-        )
+        timeline = self.timeline
+        sec, nanosec = divmod(timeline.stamp_ns(k, arrival_ns, self._clock_now_ns), 1_000_000_000)
         angle = sample.angle_rad if sample.angle_rad is not None else math.nan
         speed, i_q = sample.velocity_rad_s, sample.current_q_a
+        # before publishing: the decision may arrive (executor thread) before publish() returns
+        self.latency.offer(timeline.last_k, arrival_ns)  # the sample index of the stamp
         self.pub_meas.publish(
             self._layout.pack(sec, nanosec, angle, math.nan, speed, math.nan, i_q, u_q)
         )
@@ -380,6 +399,10 @@ class BridgeNode(LifecycleNode):
                 throttle_duration_sec=1.0,
             )
 
+    def _on_decided(self, msg: UInt64MultiArray) -> None:
+        if len(msg.data) == 2:
+            self.latency.decide(int(msg.data[0]), time.monotonic_ns())
+
     def _on_controller_lost(self) -> None:
         if not self.active:
             return  # the motor is disabled already
@@ -405,6 +428,7 @@ class BridgeNode(LifecycleNode):
             'controller_lost': self.liveliness.lost,
         }
         out.update(self.link.counters())
+        out.update(self.latency.summary())
         return out
 
     def stop_link(self) -> bool:

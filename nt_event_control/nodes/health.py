@@ -38,6 +38,7 @@ from .inputs import BAD_LAYOUT
 from .inputs import CLOCK_RESET
 from .inputs import NON_FINITE
 from .inputs import OUT_OF_ORDER
+from .latency import diagnostics_values as latency_values
 
 
 REJECT_CAUSES = (NON_FINITE, BAD_LAYOUT, OUT_OF_ORDER, CLOCK_RESET)  # always listed, in this order
@@ -107,6 +108,16 @@ def rejected_text(delta: dict) -> str:
 
 def _monotonic_s() -> float:
     return time.monotonic()
+
+
+def add_latency_verdict(v, skipped: int, window: int) -> None:
+    """WARN for samples the controller did not decide in the last period (module latency)."""
+    if skipped:
+        v.add(
+            Level.WARN,
+            f'{skipped} sample(s) not decided in the last period (the controller skipped them '
+            f'or decided more than {window} samples late)',
+        )
 
 
 def lifetime_values(node) -> list:
@@ -246,7 +257,7 @@ def observer_diagnostics(node) -> DiagnosticsPublisher:
 
 # ---- plant --------------------------------------------------------------------------------------
 def plant_diagnostics(node) -> DiagnosticsPublisher:
-    """Report ``plant: drive``: liveliness losses, voltage clips, over-current trip, RTF."""
+    """Report ``plant: drive``: liveliness, clips, trip, RTF, paced decision latency."""
     deltas = Deltas()
     rtf = Rate()
 
@@ -257,6 +268,7 @@ def plant_diagnostics(node) -> DiagnosticsPublisher:
                 'clipped': pl.voltage_clipped,
                 'lost': node.controller_lost,
                 'commands_lost': node.commands_lost,
+                'skipped': node.latency.skipped,
             }
         )
         sim_s = node.k / node.fs
@@ -279,6 +291,8 @@ def plant_diagnostics(node) -> DiagnosticsPublisher:
             values += [('trip time', pl.trip_time_s, 's'), ('trip i_q', pl.trip_i_q_a, 'A')]
         if node.lag_last is not None:
             values.append(('controller lag', node.lag_last, 'samples'))
+        if not node.lockstep:
+            values += latency_values(node.latency)
         v = Verdict()
         if pl.tripped:
             v.add(
@@ -299,6 +313,7 @@ def plant_diagnostics(node) -> DiagnosticsPublisher:
             v.add(Level.WARN, f'{d.commands_lost} command(s) lost in transport')
         if d['clipped']:
             v.add(Level.WARN, f'u_q clipped to the drive limit in {d.clipped} samples')
+        add_latency_verdict(v, d['skipped'], node.latency.window)
         if not node._started and not v.reasons:
             return Report(Level.STALE, 'waiting for observer and controller', values)
         return v.report('finished' if node.finished else 'running', values)
@@ -323,7 +338,7 @@ def _force_on_lost(liveliness, diag) -> None:
 
 # ---- bridge -------------------------------------------------------------------------------------
 def bridge_diagnostics(node) -> DiagnosticsPublisher:
-    """Report ``bridge: serial link``: link state, dropped lines, timeouts, line rate, lag."""
+    """Report ``bridge: serial link``: link state, drops, timeouts, line rate, lag, latency."""
     from .lifecycle import state_label
     from ..simplefoc import link as L
     from ..simplefoc.protocol import MALFORMED
@@ -357,6 +372,7 @@ def bridge_diagnostics(node) -> DiagnosticsPublisher:
                 'device_errors': link.device_errors,
                 'lost': node.liveliness.lost,
                 'lag_warnings': link.lag_warnings,
+                'skipped': node.latency.skipped,
             }
         )
         timeline = node.timeline
@@ -396,7 +412,7 @@ def bridge_diagnostics(node) -> DiagnosticsPublisher:
             ('commands rejected', node.commands_rejected),
             ('commands while inactive', node.commands_inactive),
             ('timeline connection', timeline.connection),
-        ]
+        ] + latency_values(node.latency)
         if link.fault_reason:
             values.append(('drive fault', link.fault_reason))
         v = Verdict()
@@ -450,6 +466,7 @@ def bridge_diagnostics(node) -> DiagnosticsPublisher:
             v.add(Level.WARN, f"{d['device_errors']} 'err' repl(ies) from the board")
         if d['lag_warnings']:
             v.add(Level.WARN, f'{d.lag_warnings} sample(s) far from their stamps')
+        add_latency_verdict(v, d['skipped'], node.latency.window)
         return v.report(f'running (connection {link.connections})', values)
 
     diag = DiagnosticsPublisher(

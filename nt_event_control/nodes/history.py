@@ -13,8 +13,8 @@ controller's decisions) or per command may grow without bound.  The node-only pa
 * ``-1``: the whole run, in plain lists, for in-process users of a finite run only: the main job
   (``sim``, which draws its figures from the plant's record) and the tests.
 
-Statistics over a run that never ends (the plant's controller lag) keep a running maximum and a
-fixed window of recent values (:data:`LAG_WINDOW`) instead.
+Statistics over a run that never ends (the paced plant's and the bridge's decision latency and
+controller lag) are kept in fixed-size histograms and a fixed window instead (:mod:`.latency`).
 """
 
 from __future__ import annotations
@@ -40,8 +40,6 @@ RECORD_ALL_ARGS = (
     '-p',
     f'controller:{RECORD_PARAMETER}:={RECORD_ALL}',
 )
-# the plant's controller-lag median is over the last LAG_WINDOW paced ticks (1 ms each: 65 s)
-LAG_WINDOW = 65_536
 
 
 def declare_record(node) -> int:

@@ -14,8 +14,12 @@ Publishes one ``joint_states`` message per sample and ``/clock``; applies each
   unchanged (the start-up handshake of the topic contract: a message lost to an
   endpoint that had not matched yet cannot stall the loop);
 * ``paced``: advance at ``real_time_factor`` simulated seconds per wall second
-  whatever the controller does; the controller's lag (samples between the
-  plant's clock and the controller's latest decision) is measured and reported.
+  whatever the controller does.  Every sample's decision latency is measured
+  (:mod:`.latency`): from the wall instant the sample is due, t_0 + k / (fs x
+  real_time_factor), to the receipt of ``lockstep/decided`` for it; p50 / p99 / max
+  and the samples never decided are in the summary and on /diagnostics, and so is the
+  controller's lag in samples (the plant's sample minus the decided one, at each
+  decision), all per sample in fixed-size histograms.
 
 The physics is :class:`nt_event_control.core.pmsm.PMSMPlant`, the same object
 the offline simulator integrates.
@@ -44,7 +48,6 @@ While the drive is off the measurement's applied u_q is 0 V (what the inverter a
 
 from __future__ import annotations
 
-from collections import deque
 import math
 import time
 
@@ -72,7 +75,8 @@ from .diagnostics import declare_period
 from .health import plant_diagnostics
 from .history import declare_record
 from .history import history
-from .history import LAG_WINDOW
+from .latency import DecisionLatency
+from .latency import LogHistogram
 from .parameters import declare_core_parameters
 from .parameters import StartupError
 from .runner import run_node
@@ -177,10 +181,12 @@ class PlantNode(Node):
         self.record['load'] = history(n)
         self.command_log = history(n)  # (sample at which it is applied, u_q)
         self.safe_log = history(n)  # (sample from which 0 V applies, time.monotonic()) per loss
-        # paced: plant sample - controller's last decided sample, over the last LAG_WINDOW ticks
-        self.lag_recent = deque(maxlen=LAG_WINDOW)
-        self.lag_last = None
-        self.lag_max = None  # over the run
+        # paced, per sample, fixed memory: due instant -> lockstep/decided receipt [s], and the
+        # lag at each decision (plant sample - decided sample) [samples; 0 lands in underflow]
+        self.latency = DecisionLatency()
+        self.lag = LogHistogram(low=1.0, high=1e12)
+        self.lag_last = None  # plant sample - controller's last decided sample, at the last tick
+        self._ns_per_sample = 1e9 / (p['real_time_factor'] * self.fs)  # wall time per sample
         self.commands_lost = 0  # reported by DDS (message_lost); should stay 0
         self.reoffers = 0  # lockstep: samples published again (the start-up handshake)
         self._reoffer_k = None  # the sample offered at the previous re-offer tick
@@ -240,6 +246,9 @@ class PlantNode(Node):
         self.decided_k, self.decided_triggers = int(msg.data[0]), int(msg.data[1])
         if self.lockstep:
             self._try_advance()
+        elif self._t0 is not None:
+            self.latency.decide(self.decided_k, time.monotonic_ns())
+            self.lag.add(self.k - self.decided_k)
 
     @property
     def controller_alive(self) -> bool:
@@ -334,21 +343,20 @@ class PlantNode(Node):
         if self.k % self.params['clock_every_samples'] == 0:
             ns_to_stamp(ns, self._clock_msg.clock)
             self.pub_clock.publish(self._clock_msg)
+        if self._t0 is not None:  # paced: the sample was due at t_0 + k x wall time per sample
+            self.latency.offer(self.k, self._t0 + int(self.k * self._ns_per_sample))
         self.pub_meas.publish(self._msg)
 
     def _on_paced_tick(self) -> None:
-        now = time.perf_counter()
+        now = time.monotonic_ns()
         if self._t0 is None:
             self._t0 = now
             self._publish_measurement()
             return
-        target = int((now - self._t0) * self.params['real_time_factor'] * self.fs)
+        target = int((now - self._t0) / self._ns_per_sample)
         while self.k < target and not self.finished:
             self._advance()
-        lag = self.k - self.decided_k
-        self.lag_recent.append(lag)
-        self.lag_last = lag
-        self.lag_max = lag if self.lag_max is None else max(self.lag_max, lag)
+        self.lag_last = self.k - self.decided_k
 
     def _log_trip(self) -> None:
         self._trip_logged = True
@@ -378,10 +386,11 @@ class PlantNode(Node):
         if pl.tripped:
             out['trip_time_s'] = pl.trip_time_s
             out['trip_i_q_a'] = pl.trip_i_q_a
-        if self.lag_recent:  # the median of the last LAG_WINDOW ticks, the maximum of the run
-            lags = sorted(self.lag_recent)
-            out['controller_lag_samples_median'] = lags[len(lags) // 2]
-            out['controller_lag_samples_max'] = self.lag_max
+        if not self.lockstep:  # per sample over the run (module latency: fixed memory)
+            out.update(self.latency.summary())
+        if self.lag.count:  # at each decision; the median to the histogram's resolution
+            out['controller_lag_samples_median'] = round(self.lag.quantile(0.5))
+            out['controller_lag_samples_max'] = self.lag.max
         return out
 
     def on_exit(self) -> int:
