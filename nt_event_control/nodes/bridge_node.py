@@ -85,6 +85,7 @@ from .lifecycle import FAILURE
 from .lifecycle import SUCCESS
 from .parameters import declare_core_parameters
 from .parameters import StartupError
+from .realtime import declare_realtime
 from .runner import run_node
 from .timeline import BridgeTimeline
 from .wire import command_layout
@@ -115,6 +116,7 @@ class BridgeNode(LifecycleNode):
         lease_spec = specs_for('pmsm')['command_lease_s']
         # before declare_core_parameters, whose unknown-override warning would name it
         self.diagnostics_period_s = declare_period(self)
+        self.realtime = declare_realtime(self)  # applied by the runner (module realtime)
         autostart = lifecycle.declare_autostart(self, False)
         # configure fails at once when the port cannot be opened, else after this many failed
         # configurations of the board in a row (the line-rate check can fail on a busy host)

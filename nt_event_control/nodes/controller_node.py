@@ -71,6 +71,7 @@ from .parameters import declare_core_parameters
 from .parameters import parameter_values
 from .parameters import set_parameters_result
 from .parameters import StartupError
+from .realtime import declare_realtime
 from .runner import run_node
 from .speed_reference import declare_reference_parameters
 from .speed_reference import SpeedReferenceInput
@@ -102,6 +103,7 @@ class ControllerNode(LifecycleNode):
         super().__init__('controller', **kwargs)
         # before declare_core_parameters, whose unknown-override warning would name them
         self.diagnostics_period_s = declare_period(self)
+        self.realtime = declare_realtime(self)  # applied by the runner (module realtime)
         state_every = declare_every(self)
         self.record_samples = declare_record(self)
         ref_values = declare_reference_parameters(self)

@@ -173,7 +173,7 @@ class DecisionLatency:
             self._last_offered_k = k
 
     def decide(self, k: int, now_ns: int):
-        """The decision on sample k arrived at ``now_ns``; return its latency [s] or None."""
+        """Take the decision on sample k, arrived at ``now_ns``; return its latency [s] or None."""
         slot = k % self.window
         with self._lock:
             if self._k[slot] != k:

@@ -41,6 +41,7 @@ from .parameters import declare_core_parameters
 from .parameters import parameter_values
 from .parameters import set_parameters_result
 from .parameters import StartupError
+from .realtime import declare_realtime
 from .runner import run_node
 from .wire import estimates_layout
 from .wire import measurement_layout
@@ -60,6 +61,7 @@ class ObserverNode(Node):
         super().__init__('observer', **kwargs)
         # before declare_core_parameters, whose unknown-override warning would name it
         self.diagnostics_period_s = declare_period(self)
+        self.realtime = declare_realtime(self)  # applied by the runner (module realtime)
         self.params = p = declare_core_parameters(self, OBSERVER)
         try:
             self.bank = build_observer(p)

@@ -79,6 +79,7 @@ from .latency import DecisionLatency
 from .latency import LogHistogram
 from .parameters import declare_core_parameters
 from .parameters import StartupError
+from .realtime import declare_realtime
 from .runner import run_node
 from .wire import command_layout
 from .wire import decided_layout
@@ -102,6 +103,7 @@ class PlantNode(Node):
         super().__init__('plant', **kwargs)
         # before declare_core_parameters, whose unknown-override warning would name it
         self.diagnostics_period_s = declare_period(self)
+        self.realtime = declare_realtime(self)  # applied by the runner (module realtime)
         self.record_samples = declare_record(self)
         self.params = p = declare_core_parameters(self, PLANT)
         if p['time_mode'] not in ('lockstep', 'paced'):

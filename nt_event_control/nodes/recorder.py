@@ -60,6 +60,7 @@ from .diagnostics import Report
 from .diagnostics import TOPIC_DIAGNOSTICS
 from .parameters import StartupError
 from .parameters import unused_overrides
+from .realtime import declare_realtime
 from .runner import run_node
 from ..recording import BagWriter
 from ..recording import COMPRESSIONS
@@ -172,6 +173,7 @@ class RecorderNode(Node):
         super().__init__('recorder', parameter_overrides=overrides, **kwargs)
         p = self._declare()
         self.period_s = declare_period(self)
+        self.realtime = declare_realtime(self)  # applied by the runner
         if warn_unused:
             for name in unused_overrides(self):
                 self.get_logger().warning(

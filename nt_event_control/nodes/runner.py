@@ -56,8 +56,8 @@ def run_node(factory, args=None) -> int:
 
     Init (a missing ``--params-file`` -> one line, exit 2; none given -> the shipped default
     ``factory.DEFAULT_PARAMS_FILE``, else ``pmsm.yaml``, said on stderr), build (StartupError ->
-    one line, exit 2), spin until the node is ``finished`` or a stop is requested, ``on_exit``,
-    destroy, shutdown.
+    one line, exit 2), apply the node's real-time options to the process (:mod:`.realtime`),
+    spin until the node is ``finished`` or a stop is requested, ``on_exit``, destroy, shutdown.
     """
     stop = StopRequest()
     stop.install()  # before anything slow: a signal from now on is a request, never an exception
@@ -86,6 +86,9 @@ def run_node(factory, args=None) -> int:
             print(f'error: {err}', file=sys.stderr, flush=True)
             return 2
         if not stop.requested:
+            from .realtime import apply_to_nodes
+
+            apply_to_nodes([node])  # SCHED_FIFO, affinity, mlockall: a warning where not permitted
             executor = make_executor()
             for n in getattr(node, 'nodes', (node,)):  # composed.Composed: several nodes
                 executor.add_node(n)

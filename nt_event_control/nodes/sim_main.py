@@ -253,6 +253,9 @@ def main(argv=None) -> int:
         except StartupError as err:
             print(f'error: {err}', file=sys.stderr)
             return 2
+        from .realtime import apply_to_nodes
+
+        apply_to_nodes([plant, observer, controller])  # the process's real-time options, if any
         bar = None
         if not args.no_progress:
             from tqdm import tqdm
