@@ -7,11 +7,14 @@ Nothing a node keeps per sample or per command grows beyond its bound (``record_
 The three nodes run in lockstep in this process for more samples than the bound, with m = 0
 (every sample fires, so the per-command containers fill as fast as the per-sample ones).  The
 containers must hold exactly the bound, the newest entries, while the counters count the run.
+The paced plant's per-sample latency statistics (nodes/latency.py) keep a fixed window and fixed
+histograms: a paced run of more samples than its window leaves their sizes unchanged.
 """
 
 from nt_event_control.nodes.controller_node import ControllerNode
-from nt_event_control.nodes.history import LAG_WINDOW
 from nt_event_control.nodes.history import RECORD_PARAMETER
+from nt_event_control.nodes.latency import DecisionLatency
+from nt_event_control.nodes.latency import LogHistogram
 from nt_event_control.nodes.observer_node import ObserverNode
 from nt_event_control.nodes.parameters import StartupError
 from nt_event_control.nodes.plant_node import PlantNode
@@ -24,6 +27,13 @@ from ros_helpers import ros_args
 
 SCENARIO = {'duration_s': 0.02, 'm': 0.0}  # 401 samples at 20 kHz, every one fires
 SAMPLES = 401
+
+
+def latency_sizes(t: DecisionLatency) -> tuple:
+    return (t.window, len(t._k), len(t._origin), len(t._seq), len(t.run), len(t.period))
+
+
+FRESH_SIZES = latency_sizes(DecisionLatency())
 
 
 def run(record):
@@ -55,7 +65,7 @@ def run(record):
             'record': {k: list(v) for k, v in plant.record.items()},
             'command_log': list(plant.command_log),
             'safe_log_maxlen': getattr(plant.safe_log, 'maxlen', 'unbounded'),
-            'lag_maxlen': plant.lag_recent.maxlen,
+            'latency_sizes': latency_sizes(plant.latency),
             'decisions': list(controller.decisions),
             'triggers': controller.trigger_count,
             'commands_total': controller.counters()['commands_total'],
@@ -82,7 +92,7 @@ def test_per_sample_and_per_command_containers_stay_within_the_bound():
     for name, values in r['record'].items():
         assert len(values) == bound, name
     assert r['safe_log_maxlen'] == bound
-    assert r['lag_maxlen'] == LAG_WINDOW
+    assert r['latency_sizes'] == FRESH_SIZES
 
 
 def test_default_keeps_nothing_per_sample():
@@ -105,5 +115,39 @@ def test_bad_record_samples_names_the_parameter(node_cls):
     try:
         with pytest.raises(StartupError, match=f"parameter '{RECORD_PARAMETER}'"):
             node_cls(context=ctx)
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
+def test_paced_latency_statistics_stay_fixed_beyond_their_window():
+    window = 64  # far fewer than the run's samples: the ring wraps 15 times
+    ctx = rclpy.Context()
+    paced = dict(SCENARIO, duration_s=0.05, time_mode='paced', real_time_factor=0.05)
+    rclpy.init(args=['test'] + ros_args(paced), context=ctx)
+    try:
+        plant = PlantNode(context=ctx)
+        plant.latency = DecisionLatency(window=window)
+        hist_bins = len(plant.lag)
+        observer = ObserverNode(context=ctx)
+        controller = ControllerNode(context=ctx)
+        counter_node = rclpy.create_node('counter', context=ctx)
+        counter = CommandCounter(counter_node)
+        nodes = [plant, observer, controller, counter_node]
+        run_lockstep(
+            plant,
+            nodes,
+            timeout_s=240,
+            settled=lambda: (
+                plant.decided_k >= plant.k and counter.count >= controller.trigger_count
+            ),
+        )
+        t = plant.latency
+        assert t.offered == plant.k + 1 == 1001 > 15 * window
+        assert (len(t._k), len(t._origin), len(t._seq)) == (window,) * 3
+        assert len(t.run) == len(t.period) == len(LogHistogram()) and len(plant.lag) == hist_bins
+        assert t.run.count == t.decided and t.decided + t.undecided == t.offered
+        assert plant.lag.count == t.decided + t.unmatched  # one lag per decision received
+        for n in nodes:
+            n.destroy_node()
     finally:
         rclpy.try_shutdown(context=ctx)

@@ -3,6 +3,8 @@
 
 """The three nodes in-process: lockstep equals the offline simulator, counts match, parameters."""
 
+import time
+
 from conftest import load
 from nt_event_control.core.simulator import simulate
 from nt_event_control.nodes.controller_node import ControllerNode
@@ -174,13 +176,58 @@ def test_paced_mode_runs_and_reports_lag():
             [plant, observer, controller, counter_node],
             timeout_s=120,
             settled=lambda: (
-                controller.last_k >= plant.k and counter.count >= controller.trigger_count
+                controller.last_k >= plant.k
+                and plant.decided_k >= plant.k
+                and counter.count >= controller.trigger_count
             ),
         )
         s = plant.summary()
         assert s['samples'] == 1001 and s['time_mode'] == 'paced'
         assert 'controller_lag_samples_max' in s and s['controller_lag_samples_max'] >= 0
+        assert s['controller_lag_samples_median'] <= s['controller_lag_samples_max']
         assert controller.trigger_count == counter.count > 0
+        # per-sample decision latency: every sample published is decided or counted undecided
+        p50, p99 = s['decision_latency_ms_p50'], s['decision_latency_ms_p99']
+        assert 0.0 < p50 <= p99 <= s['decision_latency_ms_max']
+        assert s['decided_samples'] + s['undecided_samples'] == s['samples']
+        assert s['decided_samples'] > 0 and s['undecided_pending'] == 0  # the last one decided
+        for n in (plant, observer, controller, counter_node):
+            n.destroy_node()
+
+
+def test_paced_samples_the_controller_never_saw_are_counted_undecided():
+    with RosContext({'duration_s': 0.05, 'time_mode': 'paced', 'real_time_factor': 0.05}) as ctx:
+        plant, observer, controller, counter_node, _ = build_nodes(context=ctx)
+        ex = make_executor(context=ctx)
+        for n in (plant, observer, counter_node):
+            ex.add_node(n)
+        ex_controller = make_executor(context=ctx)  # spun until the cut, then never again
+        ex_controller.add_node(controller)
+
+        def both():
+            ex.spin_once(timeout_sec=0.005)
+            ex_controller.spin_once(timeout_sec=0.005)
+            return plant.decided_k >= 300
+
+        try:
+            end = time.monotonic() + 120.0  # a hang guard
+            while not both() and time.monotonic() < end:
+                pass
+            assert plant.decided_k >= 300
+            cut = plant.k  # the controller takes nothing from here on: a hung controller
+            assert _spin_until(ex, lambda: plant.finished, timeout=120.0)
+            _spin_until(ex, lambda: False, timeout=0.2)  # decisions that were in flight
+        finally:
+            ex.shutdown()
+            ex_controller.shutdown()
+        s = plant.summary()
+        after = s['samples'] - 1 - cut  # published after the controller stopped taking any
+        assert after > 0
+        assert s['undecided_samples'] >= s['undecided_pending'] >= after
+        assert 0 < s['decided_samples'] <= cut + 1
+        assert s['decided_samples'] + s['undecided_samples'] == s['samples']
+        p50, p99 = s['decision_latency_ms_p50'], s['decision_latency_ms_p99']
+        assert 0.0 < p50 <= p99 <= s['decision_latency_ms_max']
         for n in (plant, observer, controller, counter_node):
             n.destroy_node()
 
