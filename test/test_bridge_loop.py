@@ -393,7 +393,11 @@ def test_bridge_closes_the_loop_counts_match_and_it_recovers_from_an_unplug(tmp_
         f"(injected {len(INJECTED)}), bytes sent {summary['bytes_sent']}, "
         f"received {summary['bytes_received']}, "
         f"arrival lag median {summary.get('arrival_lag_ms_median')} ms "
-        f"max {summary.get('arrival_lag_ms_max')} ms; "
+        f"max {summary.get('arrival_lag_ms_max')} ms; decision latency "
+        f"p50 {summary.get('decision_latency_ms_p50')} ms "
+        f"p99 {summary.get('decision_latency_ms_p99')} ms "
+        f"max {summary.get('decision_latency_ms_max')} ms, "
+        f"undecided {summary.get('undecided_samples')}; "
         f'device {dev}'
     )
     # every command was written or dropped; what was written reached the board, except what was
@@ -565,3 +569,14 @@ def test_bridge_zeroes_and_disables_the_motor_when_the_controller_dies(board, tm
     )
     assert kept_on and int(summary['connections']) == 1 and int(summary['reconfigurations']) == 0
     assert int(summary['drive_faults']) == 0
+    # decision latency per sample (line arrival -> lockstep/decided at the bridge): the 2000
+    # samples after the kill were never decided, and are the newest ones (pending)
+    p50, p99, largest = (float(summary[f'decision_latency_ms_{q}']) for q in ('p50', 'p99', 'max'))
+    print(
+        f'bridge decision latency p50 {p50} ms, p99 {p99} ms, max {largest} ms; '
+        f"decided {summary['decided_samples']}, undecided {summary['undecided_samples']} "
+        f"(pending {summary['undecided_pending']})"
+    )
+    assert 0.0 < p50 <= p99 <= largest
+    assert int(summary['decided_samples']) >= 10  # it commanded 10 times before the kill
+    assert int(summary['undecided_samples']) >= int(summary['undecided_pending']) >= 2000

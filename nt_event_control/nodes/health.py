@@ -115,8 +115,8 @@ def add_latency_verdict(v, skipped: int, window: int) -> None:
     if skipped:
         v.add(
             Level.WARN,
-            f'{skipped} sample(s) not decided in the last period (the controller skipped them '
-            f'or decided more than {window} samples late)',
+            f'{skipped} sample(s) found undecided in the last period (the controller skipped '
+            f'them, was absent, or decided more than {window} samples late)',
         )
 
 
