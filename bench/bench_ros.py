@@ -20,6 +20,10 @@ Benchmark of the ROS lockstep loop against the bare message rate (prints figures
 Each is measured ``--repeats`` times (interleaved) and the medians are quoted, with the
 issue's goals: real-time factor >= 0.3 and loop rate >= 0.5 x bare rate.
 
+``--paced`` measures instead the paced loop's per-sample decision latency (p50 / p99 / max,
+undecided samples) in one and three processes, with and without ``realtime_priority``: see
+``bench/paced_latency.py``, which takes the arguments after ``--paced``.
+
 ``--observe`` measures instead what observing the loop costs (issue 10): the real loop in three
 settings, interleaved in the same run, each in a fresh context --
 
@@ -594,6 +598,11 @@ def pieces(args, loop_cpu_per_sample_s: float) -> None:
 
 
 def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ['--paced']:  # issue 13, item 4: bench/paced_latency.py, its own arguments
+        import paced_latency
+
+        return paced_latency.main(argv[1:])
     ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     ap.add_argument(
         '--duration', type=float, default=1.0, help='simulated seconds per run (duration_s)'

@@ -19,7 +19,9 @@ Publishes one ``joint_states`` message per sample and ``/clock``; applies each
   real_time_factor), to the receipt of ``lockstep/decided`` for it; p50 / p99 / max
   and the samples never decided are in the summary and on /diagnostics, and so is the
   controller's lag in samples (the plant's sample minus the decided one, at each
-  decision), all per sample in fixed-size histograms.
+  decision), all per sample in fixed-size histograms.  The samples due are published by
+  a timer every sample of wall time (at most every 0.25 ms, at least every 1 ms); how late
+  that publishes them (``publish_late_ms_*``) is part of the latency.
 
 The physics is :class:`nt_event_control.core.pmsm.PMSMPlant`, the same object
 the offline simulator integrates.
@@ -94,6 +96,10 @@ from ..core.params import PLANT
 # command, tripped): the drive is disabled and coasts, it applies nothing
 SAFE_U_Q_V = 0.0
 SAFE_STATE = 'drive disabled (all switches off: it coasts, i_q -> 0)'
+# paced: the timer that publishes the samples due runs every sample of wall time, but not more
+# often than every 0.25 ms (a Python timer callback costs tens of us) nor less than every 1 ms
+PACED_TICK_MIN_S = 0.25e-3
+PACED_TICK_MAX_S = 1e-3
 
 
 class PlantNode(Node):
@@ -189,6 +195,12 @@ class PlantNode(Node):
         self.lag = LogHistogram(low=1.0, high=1e12)
         self.lag_last = None  # plant sample - controller's last decided sample, at the last tick
         self._ns_per_sample = 1e9 / (p['real_time_factor'] * self.fs)  # wall time per sample
+        # the paced timer: one sample of wall time, within [PACED_TICK_MIN_S, PACED_TICK_MAX_S]
+        self.paced_tick_s = min(
+            PACED_TICK_MAX_S, max(PACED_TICK_MIN_S, self._ns_per_sample * 1e-9)
+        )
+        # due instant -> publish (the plant's own lateness, inside the latency above) [s]
+        self.publish_late = LogHistogram()
         self.commands_lost = 0  # reported by DDS (message_lost); should stay 0
         self.reoffers = 0  # lockstep: samples published again (the start-up handshake)
         self._reoffer_k = None  # the sample offered at the previous re-offer tick
@@ -226,7 +238,7 @@ class PlantNode(Node):
                 clock=RosClock(clock_type=ClockType.STEADY_TIME),
             )
         else:
-            self.create_timer(0.001, self._on_paced_tick)
+            self._paced_timer = self.create_timer(self.paced_tick_s, self._on_paced_tick)
 
     # ---- inputs -------------------------------------------------------------------------
     def _on_command(self, msg: Float64MultiArray) -> None:
@@ -346,13 +358,20 @@ class PlantNode(Node):
             ns_to_stamp(ns, self._clock_msg.clock)
             self.pub_clock.publish(self._clock_msg)
         if self._t0 is not None:  # paced: the sample was due at t_0 + k x wall time per sample
-            self.latency.offer(self.k, self._t0 + int(self.k * self._ns_per_sample))
+            due = self._t0 + int(self.k * self._ns_per_sample)
+            self.latency.offer(self.k, due)
+            self.publish_late.add(max(0, time.monotonic_ns() - due) * 1e-9)
         self.pub_meas.publish(self._msg)
 
     def _on_paced_tick(self) -> None:
         now = time.monotonic_ns()
         if self._t0 is None:
-            self._t0 = now
+            # sample 0 is due at this call's scheduled instant, so that the samples fall due on
+            # the timer's later ticks, not just after them (a call runs a little late)
+            timer = self._paced_timer
+            until = timer.time_until_next_call()
+            scheduled = now if until is None else now + until - timer.timer_period_ns
+            self._t0 = min(now, scheduled)
             self._publish_measurement()
             return
         target = int((now - self._t0) / self._ns_per_sample)
@@ -390,6 +409,11 @@ class PlantNode(Node):
             out['trip_i_q_a'] = pl.trip_i_q_a
         if not self.lockstep:  # per sample over the run (module latency: fixed memory)
             out.update(self.latency.summary())
+            h = self.publish_late
+            for name, q in (('p50', 0.5), ('p99', 0.99)):
+                v = h.quantile(q)
+                out[f'publish_late_ms_{name}'] = None if v is None else round(1e3 * v, 3)
+            out['publish_late_ms_max'] = None if h.max is None else round(1e3 * h.max, 3)
         if self.lag.count:  # at each decision; the median to the histogram's resolution
             out['controller_lag_samples_median'] = round(self.lag.quantile(0.5))
             out['controller_lag_samples_max'] = self.lag.max
