@@ -7,6 +7,7 @@ Serial traffic of the SimpleFOC bridge in the real closed loop, periodic vs even
 Prints figures.
 
     python bench/bench_bridge.py [--seconds 4] [--m 0 0.2 0.4]
+    python bench/bench_bridge.py --m 0.2 --priorities 0 80 --repeats 3   (decision latency)
 
 For each m: the simulated SimpleFOC board (20 kHz loop, 2 kHz monitoring) on a pseudo-terminal,
 the ``bridge`` node and observer + controller each in its own process, ``config/simplefoc.yaml``
@@ -18,7 +19,16 @@ per second the controller ran, board -> host rates per second the bridge was con
 so the bytes are what crossed the pty, counted by the bridge.  (A pty has no baud rate: the
 shares of 115,200 bit/s are what the same bytes would need on a UART, 10 bits per byte.)
 
-Prints a markdown table and, as the last line, one JSON object.  Not a test.
+Decision latency (issue 13): the bridge's summary gives, per sample, the time from the monitoring
+line's arrival to the receipt of the controller's ``lockstep/decided`` for it (nodes/latency.py;
+the sample's command, when it fires, is written before that), p50 / p99 / max, and the samples
+never decided (of them, the last ones published after the controller was stopped: ``pending``).
+``--priorities`` runs every m with each ``realtime_priority`` (0 = off; SCHED_FIFO on every
+thread of the bridge, observer and controller processes; the simulated board keeps the normal
+policy, as hardware is not scheduled by the host), ``--repeats`` times, interleaved; the second
+table has the medians, with the load average (1 min) at the start of each run.
+
+Prints markdown tables and, as the last line, one JSON object.  Not a test.
 """
 
 from __future__ import annotations
@@ -28,6 +38,7 @@ import json
 import os
 import re
 import signal
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -47,16 +58,26 @@ def _env(domain: int) -> dict:
     return env
 
 
-def _node(module: str, args: list, env: dict, log) -> subprocess.Popen:
+LATENCY = (
+    'decision_latency_ms_p50',
+    'decision_latency_ms_p99',
+    'decision_latency_ms_max',
+    'undecided_samples',
+    'undecided_pending',
+)
+
+
+def _node(module: str, args: list, env: dict, log, priority: int = 0) -> subprocess.Popen:
+    rt = ['-p', f'realtime_priority:={priority}'] if priority else []
     return subprocess.Popen(
-        [sys.executable, '-m', module, '--ros-args', '--params-file', YAML] + args,
+        [sys.executable, '-m', module, '--ros-args', '--params-file', YAML] + args + rt,
         stdout=log,
         stderr=subprocess.STDOUT,
         env=env,
     )
 
 
-def run_once(m: float, seconds: float, domain: int, tmp: str) -> dict:
+def run_once(m: float, seconds: float, domain: int, tmp: str, priority: int = 0) -> dict:
     env = _env(domain)
     link = os.path.join(tmp, f'tty_{domain}')
     device = subprocess.Popen(
@@ -93,9 +114,11 @@ def run_once(m: float, seconds: float, domain: int, tmp: str) -> dict:
         f'controller:m:={m}',
     ]
     procs = {
-        'observer': _node('nt_event_control.nodes.observer_node', [], env, logs['observer']),
+        'observer': _node(
+            'nt_event_control.nodes.observer_node', [], env, logs['observer'], priority
+        ),
         'controller': _node(
-            'nt_event_control.nodes.controller_node', ref, env, logs['controller']
+            'nt_event_control.nodes.controller_node', ref, env, logs['controller'], priority
         ),
         'bridge': _node(
             'nt_event_control.nodes.bridge_node',
@@ -116,6 +139,7 @@ def run_once(m: float, seconds: float, domain: int, tmp: str) -> dict:
             ],
             env,
             logs['bridge'],
+            priority,
         ),
     }
     try:
@@ -150,21 +174,21 @@ def run_once(m: float, seconds: float, domain: int, tmp: str) -> dict:
     s = dict(
         kv.split('=', 1) for kv in re.search(r'bridge summary: (.*)', text).group(1).split(', ')
     )
+    # samples_total: the samples it decided (samples= is the last sample index + 1, on ROS time)
     ctl = re.search(
-        r'controller summary: samples=(\d+), triggers=(\d+)', open(logs['controller'].name).read()
+        r'controller summary: .*triggers=(\d+) .*samples_total=(\d+)',
+        open(logs['controller'].name).read(),
     )
     samples = int(s['samples'])
     run_s = samples / 2000.0  # the bridge's connection: board -> host bytes were counted over it
-    ctl_s = (
-        int(ctl.group(1)) / 2000.0
-    )  # the controller's decisions: every target was written within it
+    ctl_s = int(ctl.group(2)) / 2000.0  # the controller's decisions: every target within it
     out = {
         'm_v': m,
         'loop_s': round(ctl_s, 3),
         'bridge_s': round(run_s, 3),
         'samples': samples,
-        'controller_samples': int(ctl.group(1)),
-        'controller_triggers': int(ctl.group(2)),
+        'controller_samples': int(ctl.group(2)),
+        'controller_triggers': int(ctl.group(1)),
         'targets_sent': int(s['targets_sent']),
         'target_acks': int(s['target_acks']),
         'status_polls': int(s['status_polls']),
@@ -175,7 +199,13 @@ def run_once(m: float, seconds: float, domain: int, tmp: str) -> dict:
         'dropped': int(s['dropped_partial'])
         + int(s['dropped_malformed'])
         + int(s['dropped_out_of_range']),
+        'realtime_priority': priority,
+        'realtime_applied': sum(
+            'real-time options:' in open(f.name).read() for f in logs.values()
+        ),
     }
+    for key in LATENCY:
+        out[key] = None if s[key] == 'None' else float(s[key])
     out['host_to_board_bit_s'] = round(out['bytes_sent'] * BITS_PER_BYTE / ctl_s)
     # while the timeline ran: the configuration and the wait for the nodes are not in run_s
     out['board_to_host_bit_s'] = round(out['bytes_received_running'] * BITS_PER_BYTE / run_s)
@@ -188,14 +218,32 @@ def main(argv=None) -> int:
     ap.add_argument(
         '--m', type=float, nargs='+', default=[0.0, 0.2, 0.4], help='trigger thresholds [V]'
     )
+    ap.add_argument(
+        '--priorities', type=int, nargs='+', default=[0], help='realtime_priority values (0: off)'
+    )
+    ap.add_argument('--repeats', type=int, default=1, help='runs of each (m, priority)')
     a = ap.parse_args(argv)
-    if not (a.seconds > 0) or any(not (m >= 0) for m in a.m):
-        print('error: --seconds must be > 0 and every --m >= 0', file=sys.stderr)
+    if not (a.seconds > 0) or any(not (m >= 0) for m in a.m) or a.repeats < 1:
+        print('error: --seconds must be > 0, every --m >= 0, --repeats >= 1', file=sys.stderr)
         return 2
-    rows = []
+    runs = {(m, p): [] for m in a.m for p in a.priorities}
     with tempfile.TemporaryDirectory() as tmp:
-        for i, m in enumerate(a.m):
-            rows.append(run_once(m, a.seconds, 140 + (os.getpid() + i) % 90, tmp))
+        i = 0
+        for rep in range(a.repeats):
+            for (m, p), rs in runs.items():
+                load = os.getloadavg()[0]
+                r = run_once(m, a.seconds, 140 + (os.getpid() + i) % 90, tmp, p)
+                r['load_1min'] = round(load, 2)
+                rs.append(r)
+                i += 1
+                print(
+                    f'run {rep + 1}/{a.repeats} m {m:g} V, realtime_priority {p}: '
+                    + ', '.join(f'{k} {r[k]}' for k in LATENCY)
+                    + f", load {load:.2f}, real-time options in {r['realtime_applied']} processes",
+                    file=sys.stderr,
+                    flush=True,
+                )
+    rows = [rs[0] for (m, p), rs in runs.items() if p == a.priorities[0]]
     print(
         '| m [V] | loop [s] | triggers | targets written | host → board [bit/s] '
         '| share of 115,200 | board → host [bit/s] | share of 115,200 |'
@@ -215,7 +263,29 @@ def main(argv=None) -> int:
             'fewer bytes per second '
             f"than m = {rows[0]['m_v']:g} V"
         )
-    print(json.dumps({'bench': 'bridge_wire', 'runs': rows}))
+    print(
+        f'\ndecision latency at the bridge (line arrival -> lockstep/decided), medians of '
+        f'{a.repeats} run(s), {os.cpu_count()} cores:'
+    )
+    print(
+        '| m [V] | realtime_priority | p50 [ms] | p99 [ms] | max [ms] | undecided '
+        '| of them after the controller stopped | load avg (runs) |'
+    )
+    print('|---|---|---|---|---|---|---|---|')
+    for (m, p), rs in runs.items():
+        med = {
+            k: statistics.median(r[k] for r in rs if r[k] is not None)
+            if any(r[k] is not None for r in rs)
+            else float('nan')
+            for k in LATENCY
+        }
+        loads = ', '.join(f"{r['load_1min']:.1f}" for r in rs)
+        print(
+            f"| {m:g} | {p or 'off'} | {med['decision_latency_ms_p50']:.3f} "
+            f"| {med['decision_latency_ms_p99']:.3f} | {med['decision_latency_ms_max']:.3f} "
+            f"| {med['undecided_samples']:g} | {med['undecided_pending']:g} | {loads} |"
+        )
+    print(json.dumps({'bench': 'bridge_wire', 'runs': [r for rs in runs.values() for r in rs]}))
     return 0
 
 
