@@ -138,7 +138,7 @@ def run_one(a, priority: int, tmp: str) -> dict:
     line = [ln for ln in proc.stdout.splitlines() if ln.startswith('CHILD ')]
     if proc.returncode != 0 or not line:
         raise RuntimeError('one-process run failed:\n' + (proc.stdout + proc.stderr)[-3000:])
-    s = json.loads(line[-1][len('CHILD ') :])
+    s = json.loads(line[-1].split(' ', 1)[1])
     return dict(s, **realtime_lines(proc.stderr))
 
 

@@ -28,6 +28,18 @@
     rated_speed_rpm: 4107.0
     metrics_transient_s: 1.0
     metrics_recovery_band_rpm: 20.0
+    # Real-time options of each node process (README, "Real-time options"); read at start, off
+    # by default.  Applied to every thread of the process (executor, Fast DDS, the serial
+    # reader); where the system does not permit one, the node logs a warning naming it and runs
+    # without it.  Paced at 2 kHz on a loaded 2-core host (load 11-17), SCHED_FIFO took the
+    # decision latency (sample -> lockstep/decided) from p99 75 ms - 1.3 s to 1.3 - 5 ms in one
+    # process and kept the three-process loop deciding every sample (bench_ros.py --paced).
+    # realtime_priority: 80      # SCHED_FIFO priority 1..99 (0 = off); needs CAP_SYS_NICE or
+    #                            # RLIMIT_RTPRIO >= it (ulimit -r, limits.conf rtprio)
+    # cpu_affinity: [1]          # CPUs the process may run on ([] = any)
+    # lock_memory: true          # mlockall: no paging, no late page faults; ~1 GB locked per
+    #                            # process here (stacks, heaps made resident); CAP_IPC_LOCK or
+    #                            # an unlimited RLIMIT_MEMLOCK
 
 /**/bridge:
   ros__parameters:

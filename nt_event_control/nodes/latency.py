@@ -107,7 +107,7 @@ class LogHistogram:
 
     def quantile(self, q: float):
         """
-        Return the q-quantile (0 <= q <= 1) of the values counted, None if there are none.
+        Return the quantile at q, 0 <= q <= 1, of the values counted; None if there are none.
 
         The value of rank ceil(q n) (numpy's ``inverted_cdf``; rank 1 for q = 0) lies in one bin;
         the answer is that bin's geometric middle clamped to [min, max]: within ``resolution``
