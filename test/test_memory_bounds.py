@@ -18,6 +18,7 @@ from nt_event_control.nodes.latency import LogHistogram
 from nt_event_control.nodes.observer_node import ObserverNode
 from nt_event_control.nodes.parameters import StartupError
 from nt_event_control.nodes.plant_node import PlantNode
+from nt_event_control.nodes.sim_main import build_nodes
 from nt_event_control.nodes.sim_main import CommandCounter
 from nt_event_control.nodes.sim_main import run_lockstep
 import pytest
@@ -125,13 +126,9 @@ def test_paced_latency_statistics_stay_fixed_beyond_their_window():
     paced = dict(SCENARIO, duration_s=0.05, time_mode='paced', real_time_factor=0.05)
     rclpy.init(args=['test'] + ros_args(paced), context=ctx)
     try:
-        plant = PlantNode(context=ctx)
-        plant.latency = DecisionLatency(window=window)
+        plant, observer, controller, counter_node, counter = build_nodes(context=ctx)
+        plant.latency = DecisionLatency(window=window)  # before the loop starts (nothing spun)
         hist_bins = len(plant.lag)
-        observer = ObserverNode(context=ctx)
-        controller = ControllerNode(context=ctx)
-        counter_node = rclpy.create_node('counter', context=ctx)
-        counter = CommandCounter(counter_node)
         nodes = [plant, observer, controller, counter_node]
         run_lockstep(
             plant,
