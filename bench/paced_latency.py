@@ -16,7 +16,8 @@ second), the observer and the controller, as
   the launch file run them),
 
 each with ``realtime_priority`` 0 (off) and every value of ``--priorities`` (SCHED_FIFO on every
-thread of each process, nodes/realtime.py), interleaved, ``--repeats`` runs each, every run in
+thread of each process, nodes/realtime.py; with ``--lock-memory`` each priority also with
+``lock_memory``), interleaved, ``--repeats`` runs each, every run in
 fresh processes on a private DDS domain.  From the plant's summary line (nodes/latency.py): the
 decision latency per sample -- from the wall instant the sample is due to the receipt of
 ``lockstep/decided`` at the plant -- p50 / p99 / max, the samples never decided and, of them, the
@@ -57,12 +58,12 @@ FIGURES = (
 START_TIMEOUT_S = 180.0
 
 
-def ros_args(a, priority: int) -> list:
+def ros_args(a, priority: int, lock: bool = False) -> list:
     args = ['--ros-args', '--params-file', a.params_file]
     args += ['-p', 'plant:time_mode:=paced', '-p', 'plant:real_time_factor:=1.0']
     args += ['-p', f'sample_rate_hz:={float(a.rate)!r}', '-p', f'duration_s:={a.duration!r}']
     args += ['-p', f'realtime_priority:={priority}']
-    if a.lock_memory and priority:
+    if lock:
         args += ['-p', 'lock_memory:=true']
     return args
 
@@ -126,10 +127,10 @@ def child(argv) -> int:
     return 0
 
 
-def run_one(a, priority: int, tmp: str) -> dict:
+def run_one(a, priority: int, lock: bool, tmp: str) -> dict:
     domain = random.randint(100, 200)
     proc = subprocess.run(
-        [sys.executable, os.path.abspath(__file__), '--child'] + ros_args(a, priority),
+        [sys.executable, os.path.abspath(__file__), '--child'] + ros_args(a, priority, lock),
         capture_output=True,
         text=True,
         env=env(domain),
@@ -142,7 +143,7 @@ def run_one(a, priority: int, tmp: str) -> dict:
     return dict(s, **realtime_lines(proc.stderr))
 
 
-def run_three(a, priority: int, tmp: str) -> dict:
+def run_three(a, priority: int, lock: bool, tmp: str) -> dict:
     domain = random.randint(100, 200)
     logs = {n: os.path.join(tmp, f'{n}_{domain}.log') for n in NODES}
     procs = {}
@@ -151,7 +152,7 @@ def run_three(a, priority: int, tmp: str) -> dict:
             with open(logs[name], 'w') as log:
                 procs[name] = subprocess.Popen(
                     [sys.executable, '-m', f'nt_event_control.nodes.{name}_node']
-                    + ros_args(a, priority),
+                    + ros_args(a, priority, lock),
                     stdout=log,
                     stderr=subprocess.STDOUT,
                     env=env(domain),
@@ -183,23 +184,31 @@ def main(argv=None) -> int:
     ap.add_argument(
         '--priorities', type=int, nargs='+', default=[0, 80], help='realtime_priority values'
     )
-    ap.add_argument('--lock-memory', action='store_true', help='lock_memory with a priority')
+    ap.add_argument(
+        '--lock-memory',
+        action='store_true',
+        help='also run every priority > 0 with lock_memory (a configuration of its own)',
+    )
     ap.add_argument('--setups', nargs='+', default=['one', 'three'], choices=sorted(SETUPS))
     ap.add_argument('--params-file', default=SIMPLEFOC_YAML)
     a = ap.parse_args(argv)
     if not (a.duration > 0 and a.repeats >= 1 and a.rate > 0):
         print('error: --duration, --rate must be > 0 and --repeats >= 1', file=sys.stderr)
         return 2
-    runs = {(s, p): [] for s in a.setups for p in a.priorities}
+    configs = [(p, False) for p in a.priorities]
+    configs += [(p, True) for p in a.priorities if p and a.lock_memory]
+    runs = {(s, p, lock): [] for s in a.setups for p, lock in configs}
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(a.repeats):
-            for (setup, prio), rs in runs.items():
+            for (setup, prio, lock), rs in runs.items():
                 load = os.getloadavg()[0]
-                r = SETUPS[setup](a, prio, tmp)
+                r = SETUPS[setup](a, prio, lock, tmp)
                 r['load_1min'] = load
                 rs.append(r)
                 print(
-                    f'run {i + 1}/{a.repeats} {setup} process(es), realtime_priority {prio}: '
+                    f'run {i + 1}/{a.repeats} {setup} process(es), realtime_priority {prio}'
+                    + (' lock_memory' if lock else '')
+                    + ': '
                     + ', '.join(f'{k} {r.get(k)}' for k in FIGURES)
                     + f", load {load:.2f}, real-time options applied in {r['applied']} process(es)"
                     + (f"; {r['warnings'][0]}" if r['warnings'] else ''),
@@ -210,18 +219,18 @@ def main(argv=None) -> int:
         f'paced {a.rate:g} Hz at real-time factor 1, {a.duration:g} s per run '
         f'({int(a.rate * a.duration) + 1} samples), {a.repeats} runs each, interleaved; '
         f'{os.cpu_count()} cores; scenario {os.path.relpath(a.params_file, ROOT)}'
-        + ('; lock_memory with a priority' if a.lock_memory else '')
     )
     print(
         '| setup | realtime_priority | p50 [ms] | p99 [ms] | max [ms] | undecided '
         '| of them in flight at the end | plant publish late p50 / p99 [ms] | load avg (runs) |'
     )
     print('|---|---|---|---|---|---|---|---|---|')
-    for (setup, prio), rs in runs.items():
+    for (setup, prio, lock), rs in runs.items():
         med = {k: statistics.median(r[k] for r in rs) for k in FIGURES}
         loads = ', '.join(f"{r['load_1min']:.1f}" for r in rs)
         print(
-            f"| {setup} | {prio or 'off'} | {med['decision_latency_ms_p50']:.3f} "
+            f"| {setup} | {prio or 'off'}{' + lock_memory' if lock else ''} "
+            f"| {med['decision_latency_ms_p50']:.3f} "
             f"| {med['decision_latency_ms_p99']:.3f} | {med['decision_latency_ms_max']:.3f} "
             f"| {med['undecided_samples']:g} | {med['undecided_pending']:g} "
             f"| {med['publish_late_ms_p50']:.3f} / {med['publish_late_ms_p99']:.3f} | {loads} |"
@@ -236,11 +245,12 @@ def main(argv=None) -> int:
                     {
                         'setup': s,
                         'realtime_priority': p,
+                        'lock_memory': lock,
                         **{k: r.get(k) for k in FIGURES},
                         'samples': r.get('samples'),
                         'load_1min': r['load_1min'],
                     }
-                    for (s, p), rs in runs.items()
+                    for (s, p, lock), rs in runs.items()
                     for r in rs
                 ],
             }
