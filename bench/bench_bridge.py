@@ -64,6 +64,7 @@ LATENCY = (
     'decision_latency_ms_max',
     'undecided_samples',
     'undecided_pending',
+    'undecided_at_start',
 )
 
 
@@ -269,7 +270,7 @@ def main(argv=None) -> int:
     )
     print(
         '| m [V] | realtime_priority | p50 [ms] | p99 [ms] | max [ms] | undecided '
-        '| of them after the controller stopped | load avg (runs) |'
+        '| of them: after the controller stopped, before its first decision | load avg (runs) |'
     )
     print('|---|---|---|---|---|---|---|---|')
     for (m, p), rs in runs.items():
@@ -283,7 +284,8 @@ def main(argv=None) -> int:
         print(
             f"| {m:g} | {p or 'off'} | {med['decision_latency_ms_p50']:.3f} "
             f"| {med['decision_latency_ms_p99']:.3f} | {med['decision_latency_ms_max']:.3f} "
-            f"| {med['undecided_samples']:g} | {med['undecided_pending']:g} | {loads} |"
+            f"| {med['undecided_samples']:g} "
+            f"| {med['undecided_pending']:g}, {med['undecided_at_start']:g} | {loads} |"
         )
     print(json.dumps({'bench': 'bridge_wire', 'runs': [r for rs in runs.values() for r in rs]}))
     return 0

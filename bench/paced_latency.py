@@ -52,6 +52,7 @@ FIGURES = (
     'decision_latency_ms_max',
     'undecided_samples',
     'undecided_pending',
+    'undecided_at_start',
     'publish_late_ms_p50',
     'publish_late_ms_p99',
 )
@@ -222,7 +223,8 @@ def main(argv=None) -> int:
     )
     print(
         '| setup | realtime_priority | p50 [ms] | p99 [ms] | max [ms] | undecided '
-        '| of them in flight at the end | plant publish late p50 / p99 [ms] | load avg (runs) |'
+        '| of them: in flight at the end, before the first decision '
+        '| plant publish late p50 / p99 [ms] | load avg (runs) |'
     )
     print('|---|---|---|---|---|---|---|---|---|')
     for (setup, prio, lock), rs in runs.items():
@@ -232,7 +234,8 @@ def main(argv=None) -> int:
             f"| {setup} | {prio or 'off'}{' + lock_memory' if lock else ''} "
             f"| {med['decision_latency_ms_p50']:.3f} "
             f"| {med['decision_latency_ms_p99']:.3f} | {med['decision_latency_ms_max']:.3f} "
-            f"| {med['undecided_samples']:g} | {med['undecided_pending']:g} "
+            f"| {med['undecided_samples']:g} "
+            f"| {med['undecided_pending']:g}, {med['undecided_at_start']:g} "
             f"| {med['publish_late_ms_p50']:.3f} / {med['publish_late_ms_p99']:.3f} | {loads} |"
         )
     print(

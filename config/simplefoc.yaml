@@ -37,9 +37,8 @@
     # realtime_priority: 80      # SCHED_FIFO priority 1..99 (0 = off); needs CAP_SYS_NICE or
     #                            # RLIMIT_RTPRIO >= it (ulimit -r, limits.conf rtprio)
     # cpu_affinity: [1]          # CPUs the process may run on ([] = any)
-    # lock_memory: true          # mlockall: no paging, no late page faults; ~1 GB locked per
-    #                            # process here (stacks, heaps made resident); CAP_IPC_LOCK or
-    #                            # an unlimited RLIMIT_MEMLOCK
+    # lock_memory: true          # mlockall, pages locked when first touched: never paged out;
+    #                            # CAP_IPC_LOCK or an unlimited RLIMIT_MEMLOCK
 
 /**/bridge:
   ros__parameters:

@@ -82,7 +82,17 @@ def test_tracker_counts_decided_skipped_pending_and_latencies():
     s = t.summary()
     assert s['decision_latency_ms_p50'] == s['decision_latency_ms_max'] == pytest.approx(2.0)
     assert s['decided_samples'] == 5 and s['undecided_samples'] == 5
-    assert s['undecided_pending'] == 4
+    assert s['undecided_pending'] == 4 and s['undecided_at_start'] == 0
+
+
+def test_samples_before_the_first_decision_are_counted_at_start():
+    t = DecisionLatency(window=16)
+    for k in range(6):
+        t.offer(k, 0)
+    t.decide(3, 10)  # 0..2 were never taken (the controller was not ready)
+    t.decide(4, 10)
+    assert t.before_first == 3 and t.summary()['undecided_at_start'] == 3
+    assert t.undecided == 4 and t.pending == 1 and t.skipped == 3
 
 
 def test_a_decision_beyond_the_window_is_undecided_and_late():

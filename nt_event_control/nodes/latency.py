@@ -25,8 +25,10 @@ A node that runs for days keeps nothing per sample beyond a fixed window
 * a sample is **undecided** when no decision for it arrived: skipped by the controller (a later
   sample was decided), decided only after ``WINDOW`` newer samples were published (then counted
   in ``late`` too), or not decided yet when the summary is taken.  ``pending`` is the part of
-  them published after the newest decision received (in flight, or the controller is gone).
-  ``undecided`` = published - decided, exactly.
+  them published after the newest decision received (in flight, or the controller is gone),
+  ``at_start`` those published before the first decision (the loop's start-up: a controller
+  takes no sample before it has matched a ``u_q_command`` subscriber).  ``undecided`` =
+  published - decided, exactly.
 
 No ROS here: the nodes call :meth:`DecisionLatency.offer` when they publish a sample and
 :meth:`DecisionLatency.decide` when ``lockstep/decided`` arrives.  Thread-safe (the bridge offers
@@ -156,6 +158,7 @@ class DecisionLatency:
         self.unmatched = 0  # decisions for no waiting sample (repeats, late, unknown samples)
         self.evicted = 0  # samples that left the window undecided
         self._newest_seq = 0  # publication number of the newest sample decided
+        self._first_seq = None  # publication number of the first sample decided
         self._newest_k = None
         self._last_offered_k = None
         self._lock = threading.Lock()
@@ -184,6 +187,8 @@ class DecisionLatency:
                 return None
             self._k[slot] = -1
             self.decided += 1
+            if self._first_seq is None:
+                self._first_seq = self._seq[slot]
             if self._newest_k is None or k > self._newest_k:
                 self._newest_k = k
                 self._newest_seq = self._seq[slot]
@@ -201,6 +206,11 @@ class DecisionLatency:
     def pending(self) -> int:
         """Return the samples published after the newest one decided (in flight, or no one)."""
         return self.offered - self._newest_seq
+
+    @property
+    def before_first(self) -> int:
+        """Return the samples published before the first one decided (start-up; 0 if none)."""
+        return 0 if self._first_seq is None else self._first_seq - 1
 
     @property
     def skipped(self) -> int:
@@ -223,6 +233,7 @@ class DecisionLatency:
         out['decided_samples'] = self.decided
         out['undecided_samples'] = self.undecided
         out['undecided_pending'] = self.pending
+        out['undecided_at_start'] = self.before_first  # published before the first decision
         out['decisions_late'] = self.late
         return out
 
@@ -244,4 +255,5 @@ def diagnostics_values(tracker: DecisionLatency) -> list:
         ('decided samples', tracker.decided),
         ('undecided samples', tracker.undecided),
         ('undecided pending', tracker.pending),
+        ('undecided at start', tracker.before_first),
     ]

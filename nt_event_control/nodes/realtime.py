@@ -10,8 +10,12 @@ runner applies them once the node is built, :func:`apply_to_nodes`):
 * ``realtime_priority`` (integer, 0 = off, 1..99): run the process's threads under ``SCHED_FIFO``
   at this priority (Linux; a higher number runs first; the kernel's own threaded IRQs sit at 50);
 * ``cpu_affinity`` (integer list, empty = off): the CPUs the threads may run on;
-* ``lock_memory`` (bool): ``mlockall(MCL_CURRENT | MCL_FUTURE)``, so that no page of the process
-  is paged out or faulted in later (mapped thread stacks and heaps become resident at once).
+* ``lock_memory`` (bool): ``mlockall(MCL_CURRENT | MCL_FUTURE | MCL_ONFAULT)``: no page of the
+  process is ever paged out; a page is locked when it is first touched, so a page the process has
+  never used still faults once.  Without ``MCL_ONFAULT`` (kernels before 4.4: the fallback) every
+  mapped page is made resident at once: measured here, a 0.4 s stall of the node process after it
+  became discoverable (the loop's first samples wait) and +420 MB resident per node process (thread
+  stacks, heaps, library mappings), for no measured gain in steady state.
 
 What is covered.  The call is made after the node is built, on **every thread the process has
 then** (``/proc/self/task``): the executor's (main) thread, the threads Fast DDS created for the
@@ -58,7 +62,7 @@ LOCK_MEMORY = 'lock_memory'
 NAMES = (PRIORITY, AFFINITY, LOCK_MEMORY)
 MAX_PRIORITY = 99  # SCHED_FIFO's range on Linux is 1..99
 MAX_CPU = 1023  # CPU_SETSIZE - 1
-MCL_CURRENT, MCL_FUTURE = 1, 2
+MCL_CURRENT, MCL_FUTURE, MCL_ONFAULT = 1, 2, 4
 CAP_IPC_LOCK, CAP_SYS_NICE = 14, 23  # bits of CapEff (linux/capability.h)
 
 
@@ -226,7 +230,7 @@ def set_affinity(cpus, tids) -> str | None:
 
 
 def lock_all_memory() -> str | None:
-    """mlockall(MCL_CURRENT | MCL_FUTURE); return None, or why it was not done."""
+    """mlockall(MCL_CURRENT | MCL_FUTURE | MCL_ONFAULT); return None, or why it was not done."""
     limit = resource.getrlimit(resource.RLIMIT_MEMLOCK)[0]
     if not _has(CAP_IPC_LOCK) and limit != resource.RLIM_INFINITY:
         memlock = _limit_text(limit, 1024, ' KiB')
@@ -240,10 +244,13 @@ def lock_all_memory() -> str | None:
         mlockall = libc.mlockall
     except (OSError, AttributeError):  # pragma: no cover - no libc mlockall
         return 'mlockall is not available on this platform'
-    if mlockall(MCL_CURRENT | MCL_FUTURE) != 0:
-        code = ctypes.get_errno()
-        return f'mlockall refused ({errno.errorcode.get(code, code)}: {os.strerror(code)})'
-    return None
+    if mlockall(MCL_CURRENT | MCL_FUTURE | MCL_ONFAULT) == 0:
+        return None
+    code = ctypes.get_errno()
+    if code == errno.EINVAL and mlockall(MCL_CURRENT | MCL_FUTURE) == 0:  # no MCL_ONFAULT
+        return None
+    code = ctypes.get_errno() if code == errno.EINVAL else code
+    return f'mlockall refused ({errno.errorcode.get(code, code)}: {os.strerror(code)})'
 
 
 def memory_kib() -> int | None:
