@@ -24,9 +24,11 @@ line's arrival to the receipt of the controller's ``lockstep/decided`` for it (n
 the sample's command, when it fires, is written before that), p50 / p99 / max, and the samples
 never decided (of them, the last ones published after the controller was stopped: ``pending``).
 ``--priorities`` runs every m with each ``realtime_priority`` (0 = off; SCHED_FIFO on every
-thread of the bridge, observer and controller processes; the simulated board keeps the normal
-policy, as hardware is not scheduled by the host), ``--repeats`` times, interleaved; the second
-table has the medians, with the load average (1 min) at the start of each run.
+thread of the bridge, observer and controller processes), ``--repeats`` times, interleaved; the
+second table has the medians, with the load average (1 min) at the start of each run.  The
+simulated board is a host process too: on a loaded host it is starved and prints its lines in
+bursts, which a real board does not; ``--board-priority`` runs it under SCHED_FIFO in every run
+(the same for both settings of the nodes).
 
 Prints markdown tables and, as the last line, one JSON object.  Not a test.
 """
@@ -78,7 +80,20 @@ def _node(module: str, args: list, env: dict, log, priority: int = 0) -> subproc
     )
 
 
-def run_once(m: float, seconds: float, domain: int, tmp: str, priority: int = 0) -> dict:
+def _fifo(priority: int):
+    """Return a preexec_fn that runs the child under SCHED_FIFO at ``priority`` (0: None)."""
+    if not priority:
+        return None
+
+    def preexec():
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+
+    return preexec
+
+
+def run_once(
+    m: float, seconds: float, domain: int, tmp: str, priority: int = 0, board_priority: int = 0
+) -> dict:
     env = _env(domain)
     link = os.path.join(tmp, f'tty_{domain}')
     device = subprocess.Popen(
@@ -100,6 +115,7 @@ def run_once(m: float, seconds: float, domain: int, tmp: str, priority: int = 0)
         stderr=subprocess.DEVNULL,
         text=True,
         env=env,
+        preexec_fn=_fifo(board_priority),  # the board stands for hardware: host load aside
     )
     assert device.stdout.readline().startswith('plugged'), 'the simulated board did not start'
     logs = {
@@ -223,6 +239,12 @@ def main(argv=None) -> int:
         '--priorities', type=int, nargs='+', default=[0], help='realtime_priority values (0: off)'
     )
     ap.add_argument('--repeats', type=int, default=1, help='runs of each (m, priority)')
+    ap.add_argument(
+        '--board-priority',
+        type=int,
+        default=0,
+        help='SCHED_FIFO priority of the simulated board process in every run (0: normal)',
+    )
     a = ap.parse_args(argv)
     if not (a.seconds > 0) or any(not (m >= 0) for m in a.m) or a.repeats < 1:
         print('error: --seconds must be > 0, every --m >= 0, --repeats >= 1', file=sys.stderr)
@@ -233,7 +255,7 @@ def main(argv=None) -> int:
         for rep in range(a.repeats):
             for (m, p), rs in runs.items():
                 load = os.getloadavg()[0]
-                r = run_once(m, a.seconds, 140 + (os.getpid() + i) % 90, tmp, p)
+                r = run_once(m, a.seconds, 140 + (os.getpid() + i) % 90, tmp, p, a.board_priority)
                 r['load_1min'] = round(load, 2)
                 rs.append(r)
                 i += 1
@@ -266,7 +288,8 @@ def main(argv=None) -> int:
         )
     print(
         f'\ndecision latency at the bridge (line arrival -> lockstep/decided), medians of '
-        f'{a.repeats} run(s), {os.cpu_count()} cores:'
+        f'{a.repeats} run(s), {os.cpu_count()} cores, board SCHED_FIFO priority '
+        f"{a.board_priority or 'off'}:"
     )
     print(
         '| m [V] | realtime_priority | p50 [ms] | p99 [ms] | max [ms] | undecided '

@@ -31,9 +31,12 @@
     # Real-time options of each node process (README, "Real-time options"); read at start, off
     # by default.  Applied to every thread of the process (executor, Fast DDS, the serial
     # reader); where the system does not permit one, the node logs a warning naming it and runs
-    # without it.  Paced at 2 kHz on a loaded 2-core host (load 11-17), SCHED_FIFO took the
-    # decision latency (sample -> lockstep/decided) from p99 75 ms - 1.3 s to 1.3 - 5 ms in one
-    # process and kept the three-process loop deciding every sample (bench_ros.py --paced).
+    # without it.  Measured on a shared 2-core host at load average 7-10 (indicative; medians
+    # of 3 runs, bench_ros.py --paced, the simulated plant paced at 2 kHz): with
+    # realtime_priority 80 the decision latency (sample -> lockstep/decided) was p50 0.40 ms,
+    # p99 1.2-5.8 ms in one process, p50 0.77 ms, p99 2.1-2.3 ms in three; without it the loop
+    # fell behind (p50 33 ms and 0.9 s, about half the samples never decided).  lock_memory
+    # made no measurable difference there.
     # realtime_priority: 80      # SCHED_FIFO priority 1..99 (0 = off); needs CAP_SYS_NICE or
     #                            # RLIMIT_RTPRIO >= it (ulimit -r, limits.conf rtprio)
     # cpu_affinity: [1]          # CPUs the process may run on ([] = any)
