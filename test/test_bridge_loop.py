@@ -235,6 +235,10 @@ def _unplug_scenario(directory):
             'bridge:command_lease_s:=10.0',
             '-p',
             'bridge:reply_timeout_s:=30.0',
+            # the bridge without its lockstep/decided subscription (the controller-death test
+            # below measures the decision latency): the summary has no latency figures
+            '-p',
+            'bridge:decision_latency:=false',
         )
         record = []  # (connection, t_k - the connection's first stamp [s], speed [rad/s])
         # the connection seen in the stamps: its first stamp [s] and sample index, and the
@@ -393,11 +397,7 @@ def test_bridge_closes_the_loop_counts_match_and_it_recovers_from_an_unplug(tmp_
         f"(injected {len(INJECTED)}), bytes sent {summary['bytes_sent']}, "
         f"received {summary['bytes_received']}, "
         f"arrival lag median {summary.get('arrival_lag_ms_median')} ms "
-        f"max {summary.get('arrival_lag_ms_max')} ms; decision latency "
-        f"p50 {summary.get('decision_latency_ms_p50')} ms "
-        f"p99 {summary.get('decision_latency_ms_p99')} ms "
-        f"max {summary.get('decision_latency_ms_max')} ms, "
-        f"undecided {summary.get('undecided_samples')}; "
+        f"max {summary.get('arrival_lag_ms_max')} ms; "
         f'device {dev}'
     )
     # every command was written or dropped; what was written reached the board, except what was
@@ -425,6 +425,7 @@ def test_bridge_closes_the_loop_counts_match_and_it_recovers_from_an_unplug(tmp_
     # on shutdown the bridge sent a zero target and disabled the motor, once
     assert summary['disable_acknowledged'] == 'True'
     assert wire[2]['lines'][-2:] == ['M0.000', 'ME0']
+    assert 'decision_latency_ms_p50' not in summary  # decision_latency: false
     assert dev['enabled'] == 0 and dev['target'] == 0.0 and dev['drive'] == 'coasting'
 
 
@@ -438,6 +439,8 @@ def test_bridge_rejects_bad_parameters_with_one_line(tmp_path):
         ('bridge:monitor_variables:=[voltage_q,current_q,velocity,angle]', 'baud_rate'),
         ('bridge:velocity_lpf_tf_s:=0.0', 'velocity_lpf_tf_s'),  # item 7: 0 / 0 in the firmware
         ('bridge:sample_timeout_s:=0.001', 'sample_timeout_s'),
+        ('bridge:decision_latency:=maybe', 'decision_latency'),
+        ('bridge:realtime_priority:=100', 'realtime_priority'),
     ]
     for arg, name in cases:
         r = subprocess.run(

@@ -22,7 +22,9 @@ unchanged (README, "Topic contract" and "SimpleFOC hardware bridge"):
 * ``lockstep/decided`` is read to measure each sample's decision latency (:mod:`.latency`):
   line arrival -> receipt of the controller's decision on that sample (its command, when it
   fires, is published and written before), p50 / p99 / max and the samples never decided, in
-  the summary and on /diagnostics.
+  the summary and on /diagnostics.  That is one more callback per sample (measured here at
+  2 kHz: about 10-12 % of a core on a loaded 2-core host); ``decision_latency: false`` (read at
+  start) does without the subscription and the figures.
 
 Faults: controller liveliness lost (lease ``command_lease_s``) -> zero target and motor
 disabled until the next command; serial error or port gone -> best-effort zero target and
@@ -63,6 +65,8 @@ import signal
 import threading
 import time
 
+from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import ParameterType
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.lifecycle import LifecycleNode
 from sensor_msgs.msg import JointState
@@ -84,6 +88,7 @@ from .latency import DecisionLatency
 from .lifecycle import FAILURE
 from .lifecycle import SUCCESS
 from .parameters import declare_core_parameters
+from .parameters import declare_node_parameter
 from .parameters import StartupError
 from .realtime import declare_realtime
 from .runner import run_node
@@ -121,6 +126,18 @@ class BridgeNode(LifecycleNode):
         # configure fails at once when the port cannot be opened, else after this many failed
         # configurations of the board in a row (the line-rate check can fail on a busy host)
         self.configure_attempts = lifecycle.declare_configure_attempts(self, 3)
+        measure = declare_node_parameter(
+            self,
+            ParameterDescriptor(
+                name='decision_latency',
+                type=ParameterType.PARAMETER_BOOL,
+                description='read lockstep/decided to measure the decision latency of each sample '
+                '(one callback per sample) (read at start)',
+                read_only=True,
+            ),
+            True,
+            'must be true or false',
+        )
         self.params = p = declare_core_parameters(
             self, BRIDGE, extra=list(BRIDGE_SPECS.values()) + [lease_spec]
         )
@@ -176,14 +193,15 @@ class BridgeNode(LifecycleNode):
         )
         self._layout = measurement_layout(p['joint_name'])  # joint_states as bytes (wire.py)
         # line arrival -> lockstep/decided receipt per sample, fixed memory (module latency)
-        self.latency = DecisionLatency()
-        self.sub_decided = self.create_subscription(
-            UInt64MultiArray,
-            TOPIC_DECIDED,
-            raw_callback(decided_layout(), self._on_decided, self.get_logger()),
-            QOS_DECIDED,
-            raw=True,
-        )
+        self.latency = DecisionLatency() if measure else None
+        if measure:
+            self.create_subscription(
+                UInt64MultiArray,
+                TOPIC_DECIDED,
+                raw_callback(decided_layout(), self._on_decided, self.get_logger()),
+                QOS_DECIDED,
+                raw=True,
+            )
         self.commands_received = 0
         self.commands_rejected = 0
         self.commands_inactive = 0  # arrived while the node was not active: dropped
@@ -352,8 +370,8 @@ class BridgeNode(LifecycleNode):
         sec, nanosec = divmod(timeline.stamp_ns(k, arrival_ns, self._clock_now_ns), 1_000_000_000)
         angle = sample.angle_rad if sample.angle_rad is not None else math.nan
         speed, i_q = sample.velocity_rad_s, sample.current_q_a
-        # before publishing: the decision may arrive (executor thread) before publish() returns
-        self.latency.offer(timeline.last_k, arrival_ns)  # the sample index of the stamp
+        if self.latency is not None:  # before publishing: the decision may arrive meanwhile
+            self.latency.offer(timeline.last_k, arrival_ns)  # the sample index of the stamp
         self.pub_meas.publish(
             self._layout.pack(sec, nanosec, angle, math.nan, speed, math.nan, i_q, u_q)
         )
@@ -430,7 +448,8 @@ class BridgeNode(LifecycleNode):
             'controller_lost': self.liveliness.lost,
         }
         out.update(self.link.counters())
-        out.update(self.latency.summary())
+        if self.latency is not None:
+            out.update(self.latency.summary())
         return out
 
     def stop_link(self) -> bool:

@@ -372,7 +372,7 @@ def bridge_diagnostics(node) -> DiagnosticsPublisher:
                 'device_errors': link.device_errors,
                 'lost': node.liveliness.lost,
                 'lag_warnings': link.lag_warnings,
-                'skipped': node.latency.skipped,
+                'skipped': 0 if node.latency is None else node.latency.skipped,
             }
         )
         timeline = node.timeline
@@ -412,7 +412,9 @@ def bridge_diagnostics(node) -> DiagnosticsPublisher:
             ('commands rejected', node.commands_rejected),
             ('commands while inactive', node.commands_inactive),
             ('timeline connection', timeline.connection),
-        ] + latency_values(node.latency)
+        ]
+        if node.latency is not None:
+            values += latency_values(node.latency)
         if link.fault_reason:
             values.append(('drive fault', link.fault_reason))
         v = Verdict()
@@ -466,7 +468,8 @@ def bridge_diagnostics(node) -> DiagnosticsPublisher:
             v.add(Level.WARN, f"{d['device_errors']} 'err' repl(ies) from the board")
         if d['lag_warnings']:
             v.add(Level.WARN, f'{d.lag_warnings} sample(s) far from their stamps')
-        add_latency_verdict(v, d['skipped'], node.latency.window)
+        if node.latency is not None:
+            add_latency_verdict(v, d['skipped'], node.latency.window)
         return v.report(f'running (connection {link.connections})', values)
 
     diag = DiagnosticsPublisher(
