@@ -6,12 +6,15 @@ Paced decision latency of the ROS loop, with and without the real-time options (
 
     python bench/bench_ros.py --paced [--duration 5] [--repeats 3] [--rate 2000]
                                       [--priorities 0 80] [--lock-memory]
-                                      [--setups one three] [--params-file config/simplefoc.yaml]
+                                      [--setups one composed three]
+                                      [--params-file config/simplefoc.yaml]
 
 The simulated plant in paced mode at ``real_time_factor`` 1 (``--rate`` samples per wall
 second), the observer and the controller, as
 
-* ``one``: one OS process (``sim_main.build_nodes`` on one executor, as the main job), and
+* ``one``: one OS process (``sim_main.build_nodes`` on one executor, as the main job),
+* ``composed``: two OS processes, the plant and the ``composed`` executable (observer +
+  controller on one executor, ``nt_event_control.nodes.composed``), and
 * ``three``: three OS processes (``python -m nt_event_control.nodes.<x>_node``, as the README and
   the launch file run them),
 
@@ -45,7 +48,6 @@ import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SIMPLEFOC_YAML = os.path.join(ROOT, 'config', 'simplefoc.yaml')
-NODES = ('plant', 'observer', 'controller')
 FIGURES = (
     'decision_latency_ms_p50',
     'decision_latency_ms_p99',
@@ -144,15 +146,16 @@ def run_one(a, priority: int, lock: bool, tmp: str) -> dict:
     return dict(s, **realtime_lines(proc.stderr))
 
 
-def run_three(a, priority: int, lock: bool, tmp: str) -> dict:
+def run_processes(a, priority: int, lock: bool, tmp: str, modules: dict) -> dict:
+    """Run ``modules`` ({name: module}) as processes, the plant last; its summary."""
     domain = random.randint(100, 200)
-    logs = {n: os.path.join(tmp, f'{n}_{domain}.log') for n in NODES}
+    logs = {n: os.path.join(tmp, f'{n}_{domain}.log') for n in modules}
     procs = {}
     try:
-        for name in ('observer', 'controller', 'plant'):
+        for name, module in modules.items():
             with open(logs[name], 'w') as log:
                 procs[name] = subprocess.Popen(
-                    [sys.executable, '-m', f'nt_event_control.nodes.{name}_node']
+                    [sys.executable, '-m', f'nt_event_control.nodes.{module}']
                     + ros_args(a, priority, lock),
                     stdout=log,
                     stderr=subprocess.STDOUT,
@@ -161,20 +164,29 @@ def run_three(a, priority: int, lock: bool, tmp: str) -> dict:
         t0 = time.monotonic()
         procs['plant'].wait(START_TIMEOUT_S + 2 * a.duration)
         wall = time.monotonic() - t0
-        for name in ('controller', 'observer'):
+        for name in reversed([n for n in modules if n != 'plant']):
             procs[name].send_signal(signal.SIGINT)
             procs[name].wait(30)
     finally:
         for p in procs.values():
             if p.poll() is None:
                 p.kill()
-    text = open(logs['plant']).read()
-    s = parse_summary(text, 'plant')
-    s['wall_s'] = wall  # includes the start-up of the three processes
-    return dict(s, **realtime_lines(''.join(open(logs[n]).read() for n in NODES)))
+    s = parse_summary(open(logs['plant']).read(), 'plant')
+    s['wall_s'] = wall  # includes the start-up of the processes
+    return dict(s, **realtime_lines(''.join(open(logs[n]).read() for n in modules)))
 
 
-SETUPS = {'one': run_one, 'three': run_three}
+def run_three(a, priority: int, lock: bool, tmp: str) -> dict:
+    modules = {'observer': 'observer_node', 'controller': 'controller_node'}
+    return run_processes(a, priority, lock, tmp, dict(modules, plant='plant_node'))
+
+
+def run_composed(a, priority: int, lock: bool, tmp: str) -> dict:
+    """Run the plant and the ``composed`` executable (observer + controller): two processes."""
+    return run_processes(a, priority, lock, tmp, {'composed': 'composed', 'plant': 'plant_node'})
+
+
+SETUPS = {'one': run_one, 'composed': run_composed, 'three': run_three}
 
 
 def main(argv=None) -> int:
@@ -190,7 +202,9 @@ def main(argv=None) -> int:
         action='store_true',
         help='also run every priority > 0 with lock_memory (a configuration of its own)',
     )
-    ap.add_argument('--setups', nargs='+', default=['one', 'three'], choices=sorted(SETUPS))
+    ap.add_argument(
+        '--setups', nargs='+', default=['one', 'composed', 'three'], choices=sorted(SETUPS)
+    )
     ap.add_argument('--params-file', default=SIMPLEFOC_YAML)
     a = ap.parse_args(argv)
     if not (a.duration > 0 and a.repeats >= 1 and a.rate > 0):

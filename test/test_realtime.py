@@ -108,9 +108,9 @@ def _fifo_permitted() -> bool:
 
 
 class ObserverProcess:
-    """The observer executable with ``-p`` options, its log in ``tmp_path``."""
+    """The observer executable (or ``module``) with ``-p`` options, its log in ``tmp_path``."""
 
-    def __init__(self, tmp_path, extra, prefix=()):
+    def __init__(self, tmp_path, extra, prefix=(), module='observer_node'):
         env = dict(os.environ)
         env.update(
             {
@@ -121,7 +121,7 @@ class ObserverProcess:
             }
         )
         self.log = tmp_path / 'observer.log'
-        argv = list(prefix) + [sys.executable, '-m', 'nt_event_control.nodes.observer_node']
+        argv = list(prefix) + [sys.executable, '-m', f'nt_event_control.nodes.{module}']
         with open(self.log, 'wb') as out:
             self.popen = subprocess.Popen(
                 argv + ['--ros-args'] + list(extra),
@@ -175,10 +175,11 @@ RT_ARGS = [
 
 
 @pytest.mark.skipif(not sys.platform.startswith('linux'), reason='SCHED_FIFO: Linux')
-def test_the_options_are_applied_to_every_thread_of_a_node_process(tmp_path):
+@pytest.mark.parametrize('module', ['observer_node', 'composed'])
+def test_the_options_are_applied_to_every_thread_of_a_node_process(tmp_path, module):
     if not _fifo_permitted():
         pytest.skip('SCHED_FIFO is not permitted to this user here (the refusal test covers it)')
-    proc = ObserverProcess(tmp_path, RT_ARGS)
+    proc = ObserverProcess(tmp_path, RT_ARGS, module=module)
     try:
         assert proc.wait_for(r'real-time options: SCHED_FIFO priority'), proc.text()
         tids = proc.threads()

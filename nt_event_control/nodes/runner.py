@@ -56,7 +56,7 @@ def run_node(factory, args=None) -> int:
 
     Init (a missing ``--params-file`` -> one line, exit 2; none given -> the shipped default
     ``factory.DEFAULT_PARAMS_FILE``, else ``pmsm.yaml``, said on stderr), build (StartupError ->
-    one line, exit 2), apply the node's real-time options to the process (:mod:`.realtime`),
+    one line, exit 2), apply the nodes' real-time options to the process (:mod:`.realtime`),
     spin until the node is ``finished`` or a stop is requested, ``on_exit``, destroy, shutdown.
     """
     stop = StopRequest()
@@ -88,9 +88,10 @@ def run_node(factory, args=None) -> int:
         if not stop.requested:
             from .realtime import apply_to_nodes
 
-            apply_to_nodes([node])  # SCHED_FIFO, affinity, mlockall: a warning where not permitted
+            nodes = list(getattr(node, 'nodes', (node,)))  # composed.Composed: several nodes
+            apply_to_nodes(nodes)  # SCHED_FIFO, affinity, mlockall: a warning where not permitted
             executor = make_executor()
-            for n in getattr(node, 'nodes', (node,)):  # composed.Composed: several nodes
+            for n in nodes:
                 executor.add_node(n)
             try:
                 while rclpy.ok() and not getattr(node, 'finished', False) and not stop.requested:
