@@ -137,6 +137,7 @@
           </topics>
           <topics subscribe="ALLOW">
             <topic>u_q_command</topic>
+            <topic>lockstep/decided</topic>
           </topics>
           <topics publish="ALLOW">
             <topic>/parameter_events</topic>
@@ -356,6 +357,7 @@
           </topics>
           <topics subscribe="ALLOW">
             <topic>u_q_command</topic>
+            <topic>lockstep/decided</topic>
           </topics>
           <topics publish="ALLOW">
             <topic>/parameter_events</topic>

@@ -18,10 +18,11 @@ Topic contract (README, "Topic contract", is the normative text):
   ``name`` = z_<i>_<j> (the paper's z^_{i,j}), ``position`` = the values.
 * ``u_q_command`` (std_msgs/Float64MultiArray), controller -> plant or bridge;
   ``data = [u_q]`` in volts, published **only at trigger instants**.
-* ``lockstep/decided`` (std_msgs/UInt64MultiArray), controller -> plant;
+* ``lockstep/decided`` (std_msgs/UInt64MultiArray), controller -> plant or bridge;
   ``data = [k, triggers]`` after the controller decided on sample k; the plant
-  uses it to advance in lockstep (only after receiving ``triggers`` commands)
-  and, when paced, to measure how late the controller is.
+  uses it to advance in lockstep (only after receiving ``triggers`` commands),
+  and the paced plant and the bridge to measure each sample's decision latency
+  (:mod:`.latency`).
 * ``/clock`` (rosgraph_msgs/Clock) from the simulated plant.
 
 The project's nodes publish and take the loop's messages as CDR bytes (:mod:`.wire`, issue 13):
