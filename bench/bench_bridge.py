@@ -60,14 +60,8 @@ def _env(domain: int) -> dict:
     return env
 
 
-LATENCY = (
-    'decision_latency_ms_p50',
-    'decision_latency_ms_p99',
-    'decision_latency_ms_max',
-    'undecided_samples',
-    'undecided_pending',
-    'undecided_at_start',
-)
+sys.path.insert(0, ROOT)
+from nt_event_control.nodes.latency import FIGURES as LATENCY  # noqa: E402 (no ROS in it)
 
 
 def _node(module: str, args: list, env: dict, log, priority: int = 0) -> subprocess.Popen:

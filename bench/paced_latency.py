@@ -48,16 +48,11 @@ import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SIMPLEFOC_YAML = os.path.join(ROOT, 'config', 'simplefoc.yaml')
-FIGURES = (
-    'decision_latency_ms_p50',
-    'decision_latency_ms_p99',
-    'decision_latency_ms_max',
-    'undecided_samples',
-    'undecided_pending',
-    'undecided_at_start',
-    'publish_late_ms_p50',
-    'publish_late_ms_p99',
-)
+sys.path.insert(0, ROOT)
+from nt_event_control.nodes.latency import FIGURES as LATENCY  # noqa: E402 (no ROS in it)
+
+
+FIGURES = LATENCY + ('publish_late_ms_p50', 'publish_late_ms_p99')
 START_TIMEOUT_S = 180.0
 
 
@@ -106,7 +101,6 @@ def realtime_lines(text: str) -> dict:
 # ---- one process: this file run as the child --------------------------------------------------
 def child(argv) -> int:
     """Run the three nodes in this process (paced) and print the plant's summary as JSON."""
-    sys.path.insert(0, ROOT)
     from nt_event_control.nodes.realtime import apply_to_nodes
     from nt_event_control.nodes.sim_main import build_nodes
     from nt_event_control.nodes.sim_main import run_lockstep

@@ -48,6 +48,15 @@ BINS_PER_DECADE = 100
 # relative half-width of a bin: a quantile is within this factor of the sample quantile
 RESOLUTION = math.sqrt(10.0 ** (1.0 / BINS_PER_DECADE)) - 1.0  # 1.16 %
 WINDOW = 16_384  # samples a decision may come after its sample (0.82 s at 20 kHz, 8.2 s at 2 kHz)
+# the summary's figures the benches tabulate (DecisionLatency.summary has these and two counts)
+FIGURES = (
+    'decision_latency_ms_p50',
+    'decision_latency_ms_p99',
+    'decision_latency_ms_max',
+    'undecided_samples',
+    'undecided_pending',
+    'undecided_at_start',
+)
 
 
 class LogHistogram:
