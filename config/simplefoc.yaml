@@ -31,12 +31,15 @@
     # Real-time options of each node process (README, "Real-time options"); read at start, off
     # by default.  Applied to every thread of the process (executor, Fast DDS, the serial
     # reader); where the system does not permit one, the node logs a warning naming it and runs
-    # without it.  Measured on a shared 2-core host at load average 7-10 (indicative; medians
-    # of 3 runs, bench_ros.py --paced, the simulated plant paced at 2 kHz): with
-    # realtime_priority 80 the decision latency (sample -> lockstep/decided) was p50 0.40 ms,
-    # p99 1.2-5.8 ms in one process, p50 0.77 ms, p99 2.1-2.3 ms in three; without it the loop
-    # fell behind (p50 33 ms and 0.9 s, about half the samples never decided).  lock_memory
-    # made no measurable difference there.
+    # without it.  Measured on a shared 2-core host at load average 16-22 (indicative; medians
+    # of 3 runs, bench_ros.py --paced, the simulated plant paced at 2 kHz), decision latency
+    # sample -> lockstep/decided, p50 / p99:
+    #   realtime_priority 80: one process 0.25 / 0.39 ms, plant + composed 0.43 / 1.08 ms,
+    #                         three processes 0.48 / 1.8 ms, every sample decided (but 21 at
+    #                         start in some runs: the loop's start-up)
+    #   off:                  one process 1.9 / 9.4 ms; composed and three fell behind (0.5 s,
+    #                         a third of the samples never decided)
+    # lock_memory made no measurable difference there.
     # realtime_priority: 80      # SCHED_FIFO priority 1..99 (0 = off); needs CAP_SYS_NICE or
     #                            # RLIMIT_RTPRIO >= it (ulimit -r, limits.conf rtprio)
     # cpu_affinity: [1]          # CPUs the process may run on ([] = any)
