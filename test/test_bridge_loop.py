@@ -235,6 +235,10 @@ def _unplug_scenario(directory):
             'bridge:command_lease_s:=10.0',
             '-p',
             'bridge:reply_timeout_s:=30.0',
+            # the bridge without its lockstep/decided subscription (the controller-death test
+            # below measures the decision latency): the summary has no latency figures
+            '-p',
+            'bridge:decision_latency:=false',
         )
         record = []  # (connection, t_k - the connection's first stamp [s], speed [rad/s])
         # the connection seen in the stamps: its first stamp [s] and sample index, and the
@@ -421,6 +425,7 @@ def test_bridge_closes_the_loop_counts_match_and_it_recovers_from_an_unplug(tmp_
     # on shutdown the bridge sent a zero target and disabled the motor, once
     assert summary['disable_acknowledged'] == 'True'
     assert wire[2]['lines'][-2:] == ['M0.000', 'ME0']
+    assert 'decision_latency_ms_p50' not in summary  # decision_latency: false
     assert dev['enabled'] == 0 and dev['target'] == 0.0 and dev['drive'] == 'coasting'
 
 
@@ -434,6 +439,8 @@ def test_bridge_rejects_bad_parameters_with_one_line(tmp_path):
         ('bridge:monitor_variables:=[voltage_q,current_q,velocity,angle]', 'baud_rate'),
         ('bridge:velocity_lpf_tf_s:=0.0', 'velocity_lpf_tf_s'),  # item 7: 0 / 0 in the firmware
         ('bridge:sample_timeout_s:=0.001', 'sample_timeout_s'),
+        ('bridge:decision_latency:=maybe', 'decision_latency'),
+        ('bridge:realtime_priority:=100', 'realtime_priority'),
     ]
     for arg, name in cases:
         r = subprocess.run(
@@ -565,3 +572,14 @@ def test_bridge_zeroes_and_disables_the_motor_when_the_controller_dies(board, tm
     )
     assert kept_on and int(summary['connections']) == 1 and int(summary['reconfigurations']) == 0
     assert int(summary['drive_faults']) == 0
+    # decision latency per sample (line arrival -> lockstep/decided at the bridge): the 2000
+    # samples after the kill were never decided, and are the newest ones (pending)
+    p50, p99, largest = (float(summary[f'decision_latency_ms_{q}']) for q in ('p50', 'p99', 'max'))
+    print(
+        f'bridge decision latency p50 {p50} ms, p99 {p99} ms, max {largest} ms; '
+        f"decided {summary['decided_samples']}, undecided {summary['undecided_samples']} "
+        f"(pending {summary['undecided_pending']})"
+    )
+    assert 0.0 < p50 <= p99 <= largest
+    assert int(summary['decided_samples']) >= 10  # it commanded 10 times before the kill
+    assert int(summary['undecided_samples']) >= int(summary['undecided_pending']) >= 2000
