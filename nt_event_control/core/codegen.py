@@ -247,21 +247,30 @@ def _control_kernels(steady_state) -> Generated:
             out='_out',
         )
     ]
-    # eq. (11) as NonRecursiveLaw.w computes it: lc = [n, m_bar_u, 1/b, fb_1..fb_n, pb_1..pb_n]
-    law = ['def law_w(_lc, _x, _xs):', f'    acc = _xs[{n}]', '    s = 0.0']
+    # eq. (11) as NonRecursiveLaw.w computes it: lc = [n, m_bar_u, 1/b, fb_1..fb_n, pb_1..pb_n];
+    # in two parts around the tanh, which the sweep's lanes (lanes.py) compute apart
+    law = ['def law_terms(_lc, _x, _xs):', f'    acc = _xs[{n}]', '    s = 0.0']
     for j in range(n):
         law += [
             f'    e = _x[{j}] - _xs[{j}]',
             f'    acc += _lc[{3 + j}] * e',
             f'    s += _lc[{3 + n + j}] * e',
         ]
-    law += [
-        '    if _lc[1] != 0.0:',
-        '        acc -= _lc[1] * math.tanh(s)',
-        '    return acc * _lc[2]',
-    ]
+    law += ['    return acc, s']
     parts.append('\n'.join(law))
-    funcs = ['steady_state', 'law_w', 'controller_step']
+    parts.append(
+        'def law_finish(_lc, acc, th):\n'
+        '    if _lc[1] != 0.0:\n'
+        '        acc -= _lc[1] * th\n'
+        '    return acc * _lc[2]'
+    )
+    parts.append(
+        'def law_w(_lc, _x, _xs):\n'
+        '    acc, s = law_terms(_lc, _x, _xs)\n'
+        '    th = math.tanh(s) if _lc[1] != 0.0 else 0.0\n'
+        '    return law_finish(_lc, acc, th)'
+    )
+    funcs = ['steady_state', 'law_terms', 'law_finish', 'law_w', 'controller_step']
     emf = model.back_emf_function()
     if emf is None:
         parts.append(

@@ -455,6 +455,35 @@ def metrics_reset(acc):
 
 def metrics_update(acc, ms, t, e, u, fired, saturated, speed_rpm, speed_ref_rpm, i_q):
     """Add one sample (t [s], error e = y - y_r, held u, ...; PMSM speeds in rpm, i_q [A])."""
+    keep, pre, win = metrics_windows(ms, t)
+    metrics_add(acc, ms, keep, pre, win, t, e, u, fired, saturated, speed_rpm, speed_ref_rpm, i_q)
+
+
+def metrics_windows(ms, t):
+    """
+    Return which windows of the spec ms the sample at t [s] is in: (kept, pre-load, load).
+
+    kept: outside the transient windows after the start and each reference change; pre-load:
+    within ``ms[MS_PRE]`` before the first load step; load: from that step to ``ms[MS_T1]``
+    (both False without a load step).  The same for every run of a spec: a sweep's lanes share it.
+    """
+    keep = True
+    for j in range(int(ms[MS_N_STARTS])):
+        s = ms[MS_STARTS + j]
+        if t >= s - 1e-12 and t < s + ms[MS_TRANSIENT] - 1e-12:
+            keep = False
+    t0 = ms[MS_T0]
+    if math.isnan(t0):
+        return keep, False, False
+    pre = t >= t0 - ms[MS_PRE] - 1e-12 and t < t0 - 1e-12
+    win = t >= t0 - 1e-12 and t < ms[MS_T1]
+    return keep, pre, win
+
+
+def metrics_add(
+    acc, ms, keep, pre, win, t, e, u, fired, saturated, speed_rpm, speed_ref_rpm, i_q
+):  # fmt: skip
+    """:func:`metrics_update` of a sample whose windows (:func:`metrics_windows`) are known."""
     acc[MA_SAMPLES] += 1.0
     if fired:
         acc[MA_TRIGGERS] += 1.0
@@ -471,11 +500,6 @@ def metrics_update(acc, ms, t, e, u, fired, saturated, speed_rpm, speed_ref_rpm,
     acc[MA_IAE] += ae
     acc[MA_FINAL_ERR] = ae
     acc[MA_ENERGY] += u * u
-    keep = True
-    for j in range(int(ms[MS_N_STARTS])):
-        s = ms[MS_STARTS + j]
-        if t >= s - 1e-12 and t < s + ms[MS_TRANSIENT] - 1e-12:
-            keep = False
     if keep:
         acc[MA_KEPT] += 1.0
         if not math.isnan(acc[MA_MAX_ERR]) and not ae <= acc[MA_MAX_ERR]:
@@ -488,13 +512,10 @@ def metrics_update(acc, ms, t, e, u, fired, saturated, speed_rpm, speed_ref_rpm,
     ai = abs(i_q)
     if not math.isnan(acc[MA_MAX_IQ]) and not ai <= acc[MA_MAX_IQ]:
         acc[MA_MAX_IQ] = ai
-    t0 = ms[MS_T0]
-    if math.isnan(t0):
-        return
-    if t >= t0 - ms[MS_PRE] - 1e-12 and t < t0 - 1e-12:
+    if pre:
         acc[MA_PRE_SUM] += speed_rpm
         acc[MA_PRE_N] += 1.0
-    if t >= t0 - 1e-12 and t < ms[MS_T1]:
+    if win:
         if acc[MA_WIN_N] == 0.0 and acc[MA_PRE_N] > 0.0:
             acc[MA_PRE] = acc[MA_PRE_SUM] / acc[MA_PRE_N]
         acc[MA_WIN_N] += 1.0
@@ -564,14 +585,22 @@ def wire_bytes(wt, u):
 def wire_update(wt, wacc, k, nbytes):
     """Account sample k's bytes (0: no trigger); the peaks over any W consecutive samples."""
     w = int(wt[WT_WINDOW])
-    slot = WA_RING + k % w
+    wire_add(wacc, w, WA_RING + k % w, k >= w - 1, nbytes)
+
+
+def wire_add(wacc, w, slot, full, nbytes):
+    """
+    :func:`wire_update` with its window W, the sample's ring slot and whether W samples are in.
+
+    (The same for every run of a sweep at a sample: the lanes compute them once.)
+    """
     fired = 1.0 if nbytes > 0.0 else 0.0
     wacc[WA_TOTAL] += nbytes
     wacc[WA_WINDOW] += nbytes - wacc[slot]
     wacc[WA_T_WINDOW] += fired - wacc[slot + w]
     wacc[slot] = nbytes
     wacc[slot + w] = fired
-    if k >= w - 1:
+    if full:
         if wacc[WA_WINDOW] > wacc[WA_PEAK]:
             wacc[WA_PEAK] = wacc[WA_WINDOW]
         if wacc[WA_T_WINDOW] > wacc[WA_T_PEAK]:

@@ -1,0 +1,409 @@
+# SPDX-FileCopyrightText: 2026 nt_event_control maintainers
+# SPDX-License-Identifier: Apache-2.0
+
+"""
+Many PMSM runs in one compiled call, configurations side by side in vector registers (sweep).
+
+A sweep's configurations of one model differ in their arrays (trigger threshold, gains, motor
+constants, ...), not in their code.  :func:`lane_module` writes the loop of
+:mod:`.lane_loops` and every per-sample kernel it calls -- the functions of :mod:`.kernels`
+and the model's generated ones (:mod:`.codegen`), their very source -- as functions of one
+buffer: an array argument ``pl`` of one configuration becomes the row offset of ``pl`` in the
+buffer, and ``pl[i]`` becomes ``buf[(pl + i) * LANES + lane]``.  The operations and their
+order do not change, only where each configuration's numbers live, so every lane gives the
+doubles of a single run (``test/test_sweep.py`` checks the rows against single offline runs;
+``test/test_lanes.py`` the lanes against :func:`.loops.loop_pmsm`).  The compiler sees LANES
+independent, contiguous copies of the same straight-line arithmetic and vectorizes it.
+
+:func:`lane_key` says which prepared runs (:class:`.compiled_run.CompiledRun`) can share a
+call (same model code and layout, schedules, metric spec, link format and sensor noise);
+:func:`run_lanes` runs up to LANES of them and returns what a sweep keeps of each.
+"""
+
+from __future__ import annotations
+
+import ast
+import copy
+from dataclasses import dataclass
+import hashlib
+
+import numpy as np
+
+from . import jit
+from . import kernels as K
+from . import lane_loops
+from . import loops
+
+
+LANES = 16  # configurations per call: 4 AVX2 vectors of doubles per row
+BUFFER = '_LS'  # the buffer's name in the generated source
+LANE = '_ln'  # the lane index
+ROOT = 'loop_pmsm_lanes'
+# buffer indices as unsigned integers: numba then adds no test for a negative (from-the-end)
+# index, so the compiler sees every address as base + constant + lane
+UNSIGNED = '_lane_index'
+
+
+class LaneUnsupported(jit.JitUnavailable):
+    """A kernel cannot be written for lanes (the message says which and why)."""
+
+
+# ---------------------------------------------------------------- the source transformation
+
+
+def _functions(texts: list[str]) -> dict:
+    """Every top-level function of these module sources by name (later texts win)."""
+    out = {}
+    for text in texts:
+        for node in ast.parse(text).body:
+            if isinstance(node, ast.FunctionDef):
+                out[node.name] = node
+    return out
+
+
+class _Lanes(ast.NodeTransformer):
+    """
+    Rewrite one function for lanes (subscripts into the buffer, calls into lane versions).
+
+    Subscripts of lane arrays become subscripts of the buffer; calls of kernels with lane-array
+    arguments become calls of their lane versions (made on demand, recursively).
+
+    ``handles``: lane array name -> the expression of its row offset (a parameter of the
+    function, or a constant in the loop); ``root``: the loop, where lane subscripts must be
+    inside ``for _ln in range(LANES)``.
+    """
+
+    def __init__(self, gen, name: str, handles: dict, root: bool):
+        self.gen = gen
+        self.name = name
+        self.handles = handles
+        self.root = root
+        self.depth = 0 if root else 1
+
+    def _fail(self, node, what: str):
+        raise LaneUnsupported(f'{self.name}, line {getattr(node, "lineno", "?")}: {what}')
+
+    def _is_lane(self, node) -> bool:
+        return isinstance(node, ast.Name) and node.id in self.handles
+
+    def visit_For(self, node):  # noqa: N802 - ast.NodeTransformer's naming
+        lanes = (
+            self.root
+            and isinstance(node.target, ast.Name)
+            and node.target.id == LANE
+            and isinstance(node.iter, ast.Call)
+            and isinstance(node.iter.func, ast.Name)
+            and node.iter.func.id == 'range'
+        )
+        if lanes:
+            self.depth += 1
+        node = self.generic_visit(node)
+        if lanes:
+            self.depth -= 1
+        return node
+
+    def visit_Name(self, node):  # noqa: N802
+        if node.id in self.handles:
+            self._fail(node, f'lane array {node.id!r} used other than indexed or passed on')
+        if node.id == 'LANES':
+            return ast.copy_location(ast.Constant(LANES), node)
+        if node.id in (BUFFER, LANE, UNSIGNED) and not self.root:
+            self._fail(node, f'the name {node.id!r} is reserved')
+        return node
+
+    def visit_Subscript(self, node):  # noqa: N802
+        if not self._is_lane(node.value):
+            return self.generic_visit(node)
+        if self.depth == 0:
+            self._fail(node, f'{node.value.id}[...] outside a lane loop')
+        if isinstance(node.slice, (ast.Slice, ast.Tuple)):
+            self._fail(node, f'{node.value.id}: only a single index per lane array')
+        row = ast.BinOp(self.handles[node.value.id](), ast.Add(), self.visit(node.slice))
+        flat = ast.BinOp(
+            ast.BinOp(row, ast.Mult(), ast.Constant(LANES)), ast.Add(), ast.Name(LANE, ast.Load())
+        )
+        index = ast.Call(ast.Name(UNSIGNED, ast.Load()), [flat], [])
+        return ast.copy_location(
+            ast.Subscript(ast.Name(BUFFER, ast.Load()), index, node.ctx), node
+        )
+
+    def visit_Call(self, node):  # noqa: N802
+        if node.keywords:
+            self._fail(node, 'keyword arguments')
+        callee = node.func.id if isinstance(node.func, ast.Name) else None
+        lanes = [self._is_lane(a) for a in node.args]
+        if not any(lanes):
+            return self.generic_visit(node)
+        if callee not in self.gen.sources:
+            self._fail(node, f'lane array passed to {ast.unparse(node.func)}()')
+        if self.depth == 0:
+            self._fail(node, f'{callee}() with lane arrays outside a lane loop')
+        variant = self.gen.variant(callee, tuple(lanes))
+        args = [ast.Name(BUFFER, ast.Load()), ast.Name(LANE, ast.Load())]
+        args += [
+            self.handles[a.id]() if lane else self.visit(a) for a, lane in zip(node.args, lanes)
+        ]
+        return ast.copy_location(ast.Call(ast.Name(variant, ast.Load()), args, []), node)
+
+    def rewrite(self, fdef: ast.FunctionDef, lane_params, extra) -> ast.FunctionDef:
+        """Return fdef rewritten, its lane parameters dropped (loop) or kept as offsets."""
+        fdef = copy.deepcopy(fdef)  # the parsed source serves every lane pattern
+        for sub in ast.walk(fdef):
+            targets = []
+            if isinstance(sub, (ast.Assign, ast.AugAssign, ast.AnnAssign, ast.For)):
+                targets = sub.targets if isinstance(sub, ast.Assign) else [sub.target]
+            for name in (n for t in targets for n in _bound_names(t)):
+                if name in self.handles:
+                    self._fail(sub, f'lane array {name!r} assigned')
+        args = fdef.args
+        if args.vararg or args.kwarg or args.kwonlyargs or args.defaults or args.posonlyargs:
+            self._fail(fdef, 'only plain positional parameters')
+        kept = [a for a in args.args if not (self.root and a.arg in lane_params)]
+        new_args = [ast.arg(p) for p in extra] + [ast.arg(a.arg) for a in kept]
+        body = [self.visit(stmt) for stmt in fdef.body]
+        if body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant):
+            body = body[1:] or [ast.Pass()]
+        fdef.name = self.name
+        fdef.args = ast.arguments(
+            posonlyargs=[], args=new_args, kwonlyargs=[], kw_defaults=[], defaults=[]
+        )
+        fdef.body = body
+        fdef.decorator_list = []
+        fdef.returns = None
+        return ast.fix_missing_locations(fdef)
+
+
+class _Generator:
+    """The lane versions of the functions reachable from the loop, made once per lane pattern."""
+
+    def __init__(self, sources: dict):
+        self.sources = sources
+        self.done: dict = {}  # (name, lanes) -> variant name
+        self.parts: list[str] = []
+
+    def variant(self, name: str, lanes: tuple) -> str:
+        key = (name, lanes)
+        if key not in self.done:
+            vname = f'{name}__lanes{sum(1 << i for i, f in enumerate(lanes) if f)}'
+            self.done[key] = vname
+            fdef = self.sources[name]
+            params = [a.arg for a in fdef.args.args]
+            if len(params) != len(lanes):
+                raise LaneUnsupported(
+                    f'{name}: called with {len(lanes)} of {len(params)} arguments'
+                )
+            handles = {p: _name_factory(p) for p, lane in zip(params, lanes) if lane}
+            out = _Lanes(self, vname, handles, root=False).rewrite(fdef, (), (BUFFER, LANE))
+            self.parts.append(ast.unparse(out))
+        return self.done[key]
+
+
+def _bound_names(target) -> list:
+    """Names an assignment target binds (not the arrays it indexes)."""
+    if isinstance(target, ast.Name):
+        return [target.id]
+    if isinstance(target, (ast.Tuple, ast.List)):
+        return [n for elt in target.elts for n in _bound_names(elt)]
+    if isinstance(target, ast.Starred):
+        return _bound_names(target.value)
+    return []
+
+
+def _name_factory(name: str):
+    return lambda: ast.Name(name, ast.Load())
+
+
+def _const_factory(value: int):
+    return lambda: ast.Constant(value)
+
+
+# ---------------------------------------------------------------- layout and module
+
+
+def layout(run, window: int) -> dict:
+    """Row offset and size of every lane array for this run's sizes (the ring: ``window``)."""
+    arrays = _lane_arrays(run, None)
+    sizes = {name: arrays[name].size for name in lane_loops.LANE_ARRAYS}
+    sizes['wacc'] = K.WA_RING + 2 * window
+    out, row = {}, 0
+    for name in lane_loops.LANE_ARRAYS:
+        out[name] = (row, sizes[name])
+        row += sizes[name]
+    return out
+
+
+def _lane_arrays(run, metrics_acc) -> dict:
+    """Return this run's arrays of :data:`.lane_loops.LANE_ARRAYS` (the ring left empty)."""
+    c, s = run.common, run.scenario
+    acc = metrics_acc if metrics_acc is not None else np.zeros(K.MA_SIZE)
+    return {
+        'lp': c[2],
+        'b': np.array([c[1]], dtype=float),
+        'mc': c[4],
+        'oc': c[5],
+        'z': c[6],
+        'est': c[7],
+        'otmp': c[8],
+        'cc': c[9],
+        'lc': c[10],
+        'st': c[14],
+        'tr': c[15],
+        'xs': c[16],
+        'pl': s[1],
+        'pc': s[2],
+        'acc': acc,
+        'sc': np.zeros(lane_loops.SC_SIZE),
+        'wacc': np.zeros(0),
+    }
+
+
+def _constants(module) -> str:
+    return ''.join(
+        f'{k} = {v!r}\n'
+        for k, v in vars(module).items()
+        if k.isupper() and isinstance(v, int) and not isinstance(v, bool) and k != 'LANES'
+    )
+
+
+def lane_source(modules: list, rows: dict) -> tuple[str, list]:
+    """
+    Source of the lane module for a run's generated modules and its layout; its functions.
+
+    ``modules``: the run's [(name, text)]: the generic kernels first, then the model's.
+    """
+    from .codegen import _PRELUDE  # noqa: PLC0415
+
+    kernels_name = modules[0][0]
+    texts = [jit.kernel_source(K)] + [text for _, text in modules[1:]]
+    sources = _functions(texts)
+    gen = _Generator(sources)
+    root = _functions([jit.kernel_source(lane_loops)])[ROOT]
+    handles = {name: _const_factory(rows[name][0]) for name in lane_loops.LANE_ARRAYS}
+    out = _Lanes(gen, ROOT, handles, root=True).rewrite(root, handles, ())
+    out.args.args.append(ast.arg(BUFFER))
+    parts = gen.parts + [ast.unparse(ast.fix_missing_locations(out))]
+    head = (
+        _PRELUDE
+        + f'from {kernels_name} import *\n\n'
+        + _constants(loops)
+        + _constants(lane_loops)
+        + f'LANES = {LANES}\n'
+        + f'from numpy import uint64 as {UNSIGNED}\n'
+    )
+    return head + '\n\n' + '\n\n\n'.join(parts) + '\n', list(gen.done.values())
+
+
+def lane_module(modules: list, rows: dict):
+    """Import the lane module (its loop compiles at its first call)."""
+    body, names = lane_source(modules, rows)
+    return jit.load('lanes', body, names + [ROOT], (ROOT,))
+
+
+# ---------------------------------------------------------------- grouping and running
+
+
+def lane_key(run, ms: np.ndarray, wt: np.ndarray):
+    """
+    Return what runs must share to run as lanes of one call, or None (not possible).
+
+    Lanes share the code (the model's generated modules), the sizes of the arrays, the run's
+    length and rate, the reference and load schedules, the metric spec, the link format and
+    the sensor noise.  The PMSM loop with the non-recursive controller only.
+    """
+    if not run.pmsm or run.baseline or run.n != 2 or len(run.modules) != 4:
+        return None
+    s = run.scenario
+    sizes = tuple(a.size for a in _lane_arrays(run, None).values())
+    h = hashlib.sha256()
+    for part in (s[5], s[6], s[7], s[8], np.asarray(ms, dtype=float), np.asarray(wt, float)):
+        h.update(np.ascontiguousarray(part).tobytes() + b'|')
+    return (
+        tuple(name for name, _ in run.modules[:3]),
+        sizes,
+        run.n_samples,
+        run.fs,
+        tuple(s[0]),
+        h.hexdigest(),
+        run.noise_key(),
+    )
+
+
+@dataclass
+class LaneBatch:
+    """Up to LANES prepared runs of one :func:`lane_key`, and their lane module (picklable)."""
+
+    modules: list  # [(name, text)]: the generic kernels, then the lane module
+    rows: dict  # layout()
+    runs: list  # CompiledRun, all with the same lane_key
+    ms: np.ndarray
+    wt: np.ndarray
+
+
+def make_batch(runs: list, ms: np.ndarray, wt: np.ndarray) -> LaneBatch:
+    """Build (generate, and compile or load) the lane module for runs of one lane key."""
+    if not 0 < len(runs) <= LANES:
+        raise ValueError(f'a lane batch holds 1..{LANES} runs, got {len(runs)}')
+    rows = layout(runs[0], int(wt[K.WT_WINDOW]))
+    mod = lane_module(runs[0].modules, rows)
+    modules = [runs[0].modules[0], (mod.__name__, jit.module_text(mod))]
+    return LaneBatch(modules, rows, runs, np.asarray(ms, float), np.asarray(wt, float))
+
+
+def run_lanes(batch: LaneBatch, noise: np.ndarray | None, progress=None) -> list:
+    """
+    Run a batch: [(metric accumulators, link accumulators, counts)] per run, in order.
+
+    ``noise``: the runs' shared sensor-noise table (None: noise-free sensors).  The runs'
+    own arrays are left as they were.
+    """
+    mod = None
+    for name, text in batch.modules:
+        mod = jit.load_named(name, text)
+    kernel = getattr(mod, ROOT)
+    rows = batch.rows
+    n_rows = max(off + size for off, size in rows.values())
+    buf = np.zeros(n_rows * LANES)
+    grid = buf.reshape(n_rows, LANES)
+    runs = batch.runs
+    for lane in range(LANES):
+        run = runs[min(lane, len(runs) - 1)]  # spare lanes repeat the last run
+        acc = np.zeros(K.MA_SIZE)
+        K.metrics_reset(acc)
+        for name, arr in _lane_arrays(run, acc).items():
+            off, size = rows[name]
+            if arr.size:
+                if arr.size != size:
+                    raise ValueError(f'lane array {name}: {arr.size} values, layout has {size}')
+                grid[off : off + size, lane] = arr
+    first = runs[0]
+    s = first.scenario
+    ul = np.zeros(lane_loops.UL_SIZE)
+    table = noise if noise is not None else np.zeros((0, 2))
+    if noise is None and first.noise_key() is not None:
+        raise ValueError('these runs have sensor noise: pass their noise table')
+    args = (first.fs, ul, s[0], s[5], s[6], s[7], s[8], table, batch.ms, batch.wt, buf)
+    kernel(0, 0, *args)  # compile, or load from the disk cache
+    ns = first.n_samples
+    chunks = 10 if progress is not None else 1
+    edges = np.linspace(0, ns, chunks + 1).astype(int)
+    for k0, k1 in zip(edges[:-1], edges[1:]):
+        kernel(int(k0), int(k1), *args)
+        if progress is not None:
+            progress(int(k1), ns)
+    out = []
+    for lane in range(len(runs)):
+
+        def col(name, start=0, stop=None, lane=lane):
+            off, size = rows[name]
+            return grid[off + start : off + (size if stop is None else stop), lane].copy()
+
+        st, tr, pl = col('st'), col('tr'), col('pl')
+        counts = {
+            'trigger_count': int(tr[K.TR_COUNT]),
+            'non_finite_candidates': int(st[K.ST_NON_FINITE]),
+            'current_limited_samples': int(st[K.ST_LIMITED]),
+            'voltage_clipped_samples': int(pl[K.PL_CLIPPED]),
+            'drive_tripped': bool(pl[K.PL_TRIPPED]),
+        }
+        out.append((col('acc'), col('wacc', 0, K.WA_RING), counts))
+    return out
