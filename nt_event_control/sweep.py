@@ -59,6 +59,7 @@ import yaml
 from .core import compiled_run
 from .core import jit
 from .core import kernels as K
+from .core import lanes
 from .core.errors import ParameterError
 from .core.metrics import metrics_from_accumulators
 from .core.metrics import metrics_spec
@@ -253,39 +254,87 @@ def _noise(run):
 
 def _run_chunk(payload):
     """
-    Worker side: run the packed configurations; returns [(index, acc, wire acc, counts)].
+    Worker side: run one task; returns [(index, acc, wire acc, counts)].
 
-    The configurations of a chunk run one after the other in the compiled loop, sharing what
-    does not depend on the configuration: the sensor noise of every sample (drawing it was
-    ~40 % of a run) is drawn once per worker and seed (:func:`_noise`).
+    A task is a :class:`.lanes.LaneBatch` (up to LANES configurations in one compiled call)
+    or a chunk of configurations that run one after the other in the compiled loop.  Both
+    share what does not depend on the configuration: the sensor noise of every sample (drawing
+    it was ~40 % of a run) is drawn once per worker and seed (:func:`_noise`).
     """
-    modules, items = payload
+    kind, modules, items = payload
     for name, text in modules:
         jit.load_named(name, text)
     gc.freeze()
     out = []
     with gc_paused():
+        if kind == 'lanes':
+            indices, batch = items
+            results = lanes.run_lanes(batch, _noise(batch.probe))
+            return [(i, *r) for i, r in zip(indices, results)]
         for index, run, ms, wt in items:
             _, acc, wacc = run.run(record='none', metrics=ms, wire=wt, noise=_noise(run))
             out.append((index, acc, wacc[: K.WA_RING].copy(), run.counts()))
     return out
 
 
-def _payloads(items: list) -> list:
-    """Chunks of (index, run, spec, thresholds), each with the module texts once."""
+def _strip(run, modules: dict) -> None:
+    """Keep the run's module texts once in ``modules`` (a task carries each text once)."""
+    for name, text in run.modules:
+        if text is not None:
+            modules.setdefault(name, text)
+    run.modules = [(name, None) for name, _ in run.modules]
+
+
+def _payloads(items: list, use_lanes: bool = True) -> list:
+    """
+    Tasks for the workers: lane batches of the runs that can share a call, chunks of the rest.
+
+    ``items``: (index, run, metric spec, link thresholds); each task carries the texts of its
+    compiled modules once.
+    """
+    groups: dict = {}
+    rest = []
+    for item in items:
+        key = lanes.lane_key(item[1], item[2], item[3]) if use_lanes else None
+        if key is None:
+            rest.append(item)
+        else:
+            groups.setdefault(key, []).append(item)
     out = []
-    for i in range(0, len(items), CHUNK):
-        end = i + CHUNK
-        chunk = items[i:end]
+    for group in groups.values():
+        try:
+            batches = lanes.make_batches([it[1] for it in group], group[0][2], group[0][3])
+            lanes.compile_batch(batches[0])  # here, once (or loaded from the disk cache)
+        except lanes.LaneUnsupported as exc:
+            jit.warn_once(f'sweep: configurations one at a time ({exc})')
+            rest += group
+            continue
+        for i, batch in enumerate(batches):
+            modules = list(batch.modules)
+            batch.modules = [(name, None) for name, _ in modules]  # the task carries them
+            batch.probe.modules = [(name, None) for name, _ in batch.probe.modules]
+            indices = [it[0] for it in group[i * lanes.LANES : (i + 1) * lanes.LANES]]
+            out.append(('lanes', modules, (indices, batch)))
+    for i in range(0, len(rest), CHUNK):
+        chunk = rest[i : i + CHUNK]
         modules = {}
-        light = []
-        for index, run, ms, wt in chunk:
-            for name, text in run.modules:
-                modules.setdefault(name, text)
-            run.modules = [(name, None) for name, _ in run.modules]
-            light.append((index, run, ms, wt))
-        out.append((list(modules.items()), light))
+        for _, run, _, _ in chunk:
+            _strip(run, modules)
+        out.append(('runs', list(modules.items()), chunk))
     return out
+
+
+def _compile(payloads) -> None:
+    """Compile (or load) the chunks' loop kernels here, before the worker processes fork."""
+    seen = set()
+    for kind, modules, items in payloads:
+        names = tuple(name for name, _ in modules)
+        if kind == 'lanes' or names in seen:
+            continue  # the lane batches' loops compiled in _payloads
+        seen.add(names)
+        for name, text in modules:
+            jit.load_named(name, text)
+        items[0][1].compile_kernel()
 
 
 def _local(payloads, jobs: int, on_done):
@@ -422,6 +471,7 @@ def sweep(
     basis: str = 'peak',
     scheduler_timeout_s: float = 10.0,
     log=print,
+    use_lanes: bool = True,
 ) -> tuple[int, dict]:
     """Build and check everything, run, write; returns (exit status, summary)."""
     t_start = time.perf_counter()
@@ -468,13 +518,13 @@ def sweep(
             thresholds[window] = wire_thresholds(cfg, window)
         item[2:] = [ms, thresholds[window]]
     client = connect(scheduler, scheduler_timeout_s) if scheduler else None  # before any run
+    payloads = _payloads([tuple(i) for i in items], use_lanes)
     if client is None and jobs > 1:
-        items[0][1].compile_kernel()  # once here: the worker processes inherit it
+        _compile(payloads)  # once here: the worker processes inherit the kernels
         for item in items:  # and the noise tables (a few seeds at most are kept)
             if len(_NOISE) < _NOISE_KEPT:
                 _noise(item[1])
     t_built = time.perf_counter()
-    payloads = _payloads([tuple(i) for i in items])
     results: dict = {}
     bar = None
     if progress:
@@ -555,6 +605,7 @@ def sweep(
             'configurations_per_s': len(rows) / max(t_run - t_built, 1e-9),
         },
         'workers': 'dask ' + scheduler if scheduler else f'{max(1, jobs)} local processes',
+        'configurations_in_lanes': sum(len(p[2][0]) for p in payloads if p[0] == 'lanes'),
     }
 
     def draw(tmp):

@@ -84,6 +84,7 @@ def test_small_sweep_rows_equal_single_offline_runs_exactly(small):
     tmp, doc = small
     rows = doc['rows']
     assert [(r['m'], r['m_bar']) for r in rows] == [(0.2, 1.2), (0.2, 2.0), (0.4, 1.2), (0.4, 2.0)]
+    assert doc['configurations_in_lanes'] == 4  # side by side in one call (core/lanes.py)
     cfg = CommanderConfig()
     for r in rows:
         out = tmp / f"single{r['index']}"
@@ -241,3 +242,4 @@ def test_non_pmsm_sweep_uses_iae(tmp_path):
     assert rc == 0
     doc = json.loads((out / 'sweep.json').read_text())
     assert doc['objective'] == 'iae' and all(math.isfinite(r['iae']) for r in doc['rows'])
+    assert doc['configurations_in_lanes'] == 0  # one at a time in the compiled loop

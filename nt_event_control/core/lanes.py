@@ -330,32 +330,57 @@ def lane_key(run, ms: np.ndarray, wt: np.ndarray):
 
 @dataclass
 class LaneBatch:
-    """Up to LANES prepared runs of one :func:`lane_key`, and their lane module (picklable)."""
+    """Up to LANES prepared runs of one :func:`lane_key`, packed for one call (picklable)."""
 
     modules: list  # [(name, text)]: the generic kernels, then the lane module
     rows: dict  # layout()
-    runs: list  # CompiledRun, all with the same lane_key
+    count: int  # runs in the batch; the spare lanes repeat the last one
+    head: np.ndarray  # (rows before the ring, LANES): every lane's arrays at the start
+    probe: object  # the first run (CompiledRun): rate, length, schedules, sensor noise
     ms: np.ndarray
     wt: np.ndarray
 
 
-def make_batch(runs: list, ms: np.ndarray, wt: np.ndarray) -> LaneBatch:
-    """Build (generate, and compile or load) the lane module for runs of one lane key."""
-    if not 0 < len(runs) <= LANES:
-        raise ValueError(f'a lane batch holds 1..{LANES} runs, got {len(runs)}')
-    rows = layout(runs[0], int(wt[K.WT_WINDOW]))
-    mod = lane_module(runs[0].modules, rows)
-    modules = [runs[0].modules[0], (mod.__name__, jit.module_text(mod))]
-    return LaneBatch(modules, rows, runs, np.asarray(ms, float), np.asarray(wt, float))
+_sources: dict = {}
 
 
-def run_lanes(batch: LaneBatch, noise: np.ndarray | None, progress=None) -> list:
+def make_batches(runs: list, ms: np.ndarray, wt: np.ndarray) -> list:
     """
-    Run a batch: [(metric accumulators, link accumulators, counts)] per run, in order.
+    Pack runs of one :func:`lane_key` into batches of LANES, with their lane module.
 
-    ``noise``: the runs' shared sensor-noise table (None: noise-free sensors).  The runs'
-    own arrays are left as they were.
+    The module is generated once (and imported here: its loop compiles at its first call).
+    The runs are not changed.
     """
+    first = runs[0]
+    rows = layout(first, int(wt[K.WT_WINDOW]))
+    key = (tuple(name for name, _ in first.modules), tuple(sorted(rows.items())))
+    if key not in _sources:
+        mod = lane_module(first.modules, rows)
+        _sources[key] = (mod.__name__, jit.module_text(mod))
+    modules = [first.modules[0], _sources[key]]
+    head_rows = rows['wacc'][0]
+    out = []
+    for i in range(0, len(runs), LANES):
+        part = runs[i : i + LANES]
+        head = np.zeros((head_rows, LANES))
+        for lane in range(LANES):
+            run = part[min(lane, len(part) - 1)]  # spare lanes repeat the last run
+            acc = np.zeros(K.MA_SIZE)
+            K.metrics_reset(acc)
+            for name, arr in _lane_arrays(run, acc).items():
+                off, size = rows[name]
+                if name == 'wacc':  # the ring starts at zero
+                    continue
+                if arr.size != size:
+                    raise ValueError(f'lane array {name}: {arr.size} values, layout has {size}')
+                head[off : off + size, lane] = arr
+        spec = np.asarray(ms, dtype=float)
+        out.append(LaneBatch(modules, rows, len(part), head, part[0], spec, np.asarray(wt, float)))
+    return out
+
+
+def _bind(batch: LaneBatch, table: np.ndarray):
+    """Return the loop, its arguments (a fresh buffer: the batch's start) and the buffer."""
     mod = None
     for name, text in batch.modules:
         mod = jit.load_named(name, text)
@@ -364,26 +389,36 @@ def run_lanes(batch: LaneBatch, noise: np.ndarray | None, progress=None) -> list
     n_rows = max(off + size for off, size in rows.values())
     buf = np.zeros(n_rows * LANES)
     grid = buf.reshape(n_rows, LANES)
-    runs = batch.runs
-    for lane in range(LANES):
-        run = runs[min(lane, len(runs) - 1)]  # spare lanes repeat the last run
-        acc = np.zeros(K.MA_SIZE)
-        K.metrics_reset(acc)
-        for name, arr in _lane_arrays(run, acc).items():
-            off, size = rows[name]
-            if arr.size:
-                if arr.size != size:
-                    raise ValueError(f'lane array {name}: {arr.size} values, layout has {size}')
-                grid[off : off + size, lane] = arr
-    first = runs[0]
-    s = first.scenario
+    grid[: batch.head.shape[0]] = batch.head
+    probe = batch.probe
+    s = probe.scenario
     ul = np.zeros(lane_loops.UL_SIZE)
-    table = noise if noise is not None else np.zeros((0, 2))
-    if noise is None and first.noise_key() is not None:
+    args = (probe.fs, ul, s[0], s[5], s[6], s[7], s[8], table, batch.ms, batch.wt, buf)
+    try:
+        kernel(0, 0, *args)  # compile, or load from the disk cache
+    except jit.compile_errors() as exc:
+        raise LaneUnsupported(' '.join(str(exc).split())[:400]) from None
+    return kernel, args, grid
+
+
+def compile_batch(batch: LaneBatch) -> None:
+    """Compile the batch's loop (or load it from the disk cache) without running a sample."""
+    _bind(batch, np.zeros((0, 2)))
+
+
+def run_lanes(batch: LaneBatch, noise: np.ndarray | None, progress=None) -> list:
+    """
+    Run a batch: [(metric accumulators, link accumulators, counts)] per run, in order.
+
+    ``noise``: the runs' shared sensor-noise table (:meth:`.CompiledRun.noise_table`; None:
+    noise-free sensors).
+    """
+    probe = batch.probe
+    if noise is None and probe.noise_key() is not None:
         raise ValueError('these runs have sensor noise: pass their noise table')
-    args = (first.fs, ul, s[0], s[5], s[6], s[7], s[8], table, batch.ms, batch.wt, buf)
-    kernel(0, 0, *args)  # compile, or load from the disk cache
-    ns = first.n_samples
+    kernel, args, grid = _bind(batch, noise if noise is not None else np.zeros((0, 2)))
+    rows = batch.rows
+    ns = probe.n_samples
     chunks = 10 if progress is not None else 1
     edges = np.linspace(0, ns, chunks + 1).astype(int)
     for k0, k1 in zip(edges[:-1], edges[1:]):
@@ -391,11 +426,11 @@ def run_lanes(batch: LaneBatch, noise: np.ndarray | None, progress=None) -> list
         if progress is not None:
             progress(int(k1), ns)
     out = []
-    for lane in range(len(runs)):
+    for lane in range(batch.count):
 
-        def col(name, start=0, stop=None, lane=lane):
+        def col(name, stop=None, lane=lane):
             off, size = rows[name]
-            return grid[off + start : off + (size if stop is None else stop), lane].copy()
+            return grid[off : off + (size if stop is None else stop), lane].copy()
 
         st, tr, pl = col('st'), col('tr'), col('pl')
         counts = {
@@ -405,5 +440,5 @@ def run_lanes(batch: LaneBatch, noise: np.ndarray | None, progress=None) -> list
             'voltage_clipped_samples': int(pl[K.PL_CLIPPED]),
             'drive_tripped': bool(pl[K.PL_TRIPPED]),
         }
-        out.append((col('acc'), col('wacc', 0, K.WA_RING), counts))
+        out.append((col('acc'), col('wacc', K.WA_RING), counts))
     return out
