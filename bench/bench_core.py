@@ -21,7 +21,9 @@ Prints, from one run (about 3 minutes on a quiet 2-core machine), on the 12 s PM
    the native library) and cached, and the nodes' per-sample steps cold / cached;
 5. the sweep command (``python -m nt_event_control.sweep``, default outputs: table and
    figure) at 1, 100 and 1,000 configurations of m: whole-process wall time and
-   configurations per second (--quick: 1 and 20).
+   configurations per second (--quick: 1 and 20); ``--sweep-baseline DIR`` times the same
+   sweeps from another checkout too (e.g. main), alternating with this one, median of
+   ``--sweep-repeats`` each (``--sweep-only``: this section alone).
 
 This machine is shared: every figure carries the 1-minute load average at its start, and wall
 and CPU time (CPU time is about what an idle machine's wall time would be).  Ratios (compiled
@@ -190,15 +192,16 @@ def sweep_grid(n: int) -> str:
     return f'm=0:{(n - 1) / n:.6g}:{1.0 / n:.6g}'
 
 
-def time_sweep(params_file: str, n: int) -> dict:
-    """Time the sweep command, whole process, default outputs (table and figure)."""
+def time_sweep(params_file: str, n: int, root: str = ROOT) -> dict:
+    """Time the sweep command of checkout ``root``, whole process, default outputs."""
     with tempfile.TemporaryDirectory() as tmp:
         load0 = os.getloadavg()[0]
         cmd = [sys.executable, '-m', 'nt_event_control.sweep', '--params-file', params_file,
                '--grid', sweep_grid(n), '--set', 'm_bar=1.2', '--out', tmp,
                '--progress', 'off']  # fmt: skip
         t0, c0 = time.perf_counter(), children_cpu()
-        r = subprocess.run(cmd, cwd=ROOT, check=True, capture_output=True, text=True)
+        env = dict(os.environ, PYTHONPATH=root)
+        r = subprocess.run(cmd, cwd=root, env=env, check=True, capture_output=True, text=True)
         wall, cpu = time.perf_counter() - t0, children_cpu() - c0
         summary = json.loads(r.stdout.strip().splitlines()[-1])
     if summary['configurations'] != n:
@@ -211,7 +214,29 @@ def time_sweep(params_file: str, n: int) -> dict:
         'run_s': summary['wall_s']['run'],
         'configurations_per_s': n / wall,
         'load': load0,
+        'in_lanes': summary.get('configurations_in_lanes'),
     }
+
+
+def sweeps(params_file: str, sizes, repeats: int, baseline: str | None) -> list:
+    """Median figures per size; with a baseline checkout, both, alternating run by run."""
+    trees = [('new', ROOT)] + ([('baseline', os.path.abspath(baseline))] if baseline else [])
+    out = []
+    for size in sizes:
+        runs = {label: [] for label, _ in trees}
+        for _ in range(repeats):
+            for label, root in trees:
+                runs[label].append(time_sweep(params_file, size, root))
+        for label, _ in trees:
+            rs = runs[label]
+            fig = dict(min(rs, key=lambda r: abs(r['wall_s'] - med([x['wall_s'] for x in rs]))))
+            fig.update(tree=label, wall_runs_s=[r['wall_s'] for r in rs],
+                       loads=[r['load'] for r in rs])  # fmt: skip
+            fig['wall_s'] = med(fig['wall_runs_s'])
+            fig['cpu_s'] = med([r['cpu_s'] for r in rs])
+            fig['configurations_per_s'] = size / fig['wall_s']
+            out.append(fig)
+    return out
 
 
 def med(xs):
@@ -226,7 +251,12 @@ def main() -> int:
     ap.add_argument(
         '--no-cold', action='store_true', help='skip the cold compiles (minutes on a busy machine)'
     )
+    ap.add_argument('--sweep-baseline', metavar='DIR', help='also time the sweep of this checkout')
+    ap.add_argument('--sweep-repeats', type=int, default=1, metavar='N')
+    ap.add_argument('--sweep-only', action='store_true', help='section 5 alone')
     args = ap.parse_args()
+    if args.sweep_only:
+        return sweep_section(args, {'load_start': os.getloadavg()}, 0.0)
     params = resolve(read_params_file(args.params_file))
     dur = params['duration_s']
     fig = {'load_start': os.getloadavg()}
@@ -291,16 +321,24 @@ def main() -> int:
         )
     fig['compile'] = ct
 
+    return sweep_section(args, fig, dur)
+
+
+def sweep_section(args, fig: dict, dur: float) -> int:
+    """Section 5 (the sweep command), the end line and the JSON line."""
+    if not dur:
+        dur = resolve(read_params_file(args.params_file))['duration_s']
     sizes = (1, 20) if args.quick else (1, 100, 1000)
-    fig['sweep'] = []
-    for size in sizes:
-        s = time_sweep(args.params_file, size)
-        fig['sweep'].append(s)
+    fig['sweep'] = sweeps(args.params_file, sizes, args.sweep_repeats, args.sweep_baseline)
+    for s in fig['sweep']:
         print(
-            f'5. sweep of {size:>4} configurations ({dur:g} s each), whole command: wall '
-            f"{s['wall_s']:.2f} s = {s['configurations_per_s']:.1f} configurations/s (inside: "
-            f"build {s['build_s']:.2f} s, run {s['run_s']:.2f} s on {os.cpu_count()} processes); "
-            f"CPU {s['cpu_s']:.2f} s [load {s['load']:.1f}]"
+            f"5. sweep of {s['configurations']:>4} configurations ({dur:g} s each), "
+            f"{s['tree']}, whole command: median wall {s['wall_s']:.2f} s = "
+            f"{s['configurations_per_s']:.1f} configurations/s (inside: build {s['build_s']:.2f}"
+            f" s, run {s['run_s']:.2f} s on {os.cpu_count()} processes; {s['in_lanes']} in "
+            f"lanes); CPU {s['cpu_s']:.2f} s; wall runs "
+            f"{', '.join(f'{w:.2f}' for w in s['wall_runs_s'])} "
+            f"[load {', '.join(f'{x:.1f}' for x in s['loads'])}]"
         )
     print(f'load average at end: {load()}')
     fig['load_end'] = os.getloadavg()

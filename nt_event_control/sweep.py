@@ -301,6 +301,16 @@ def _payloads(items: list, use_lanes: bool = True) -> list:
         else:
             groups.setdefault(key, []).append(item)
     out = []
+    for key in list(groups):
+        group = groups[key]
+        cut = len(group) - len(group) % lanes.LANES
+        if len(group) - cut >= lanes.MIN_BATCH:
+            cut = len(group)
+        rest += group[cut:]  # a batch of a few costs more than running them one at a time
+        if cut:
+            groups[key] = group[:cut]
+        else:
+            del groups[key]
     for group in groups.values():
         try:
             batches = lanes.make_batches([it[1] for it in group], group[0][2], group[0][3])

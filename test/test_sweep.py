@@ -33,6 +33,8 @@ SHORT = [
     '--set',
     'metrics_transient_s=0.1',
 ]
+# 8 configurations: enough for one batch of lanes (core/lanes.py, MIN_BATCH)
+GRID = ['--grid', 'm=0.2,0.4', '--grid', 'm_bar=1.2,2.0', '--grid', 'epsilon=100,300']
 
 
 def _sweep(tmp_path, *args, name='sw'):
@@ -75,7 +77,7 @@ def test_wire_thresholds_count_exactly_the_protocols_target_lines():
 @pytest.fixture(scope='module')
 def small(tmp_path_factory):
     tmp = tmp_path_factory.mktemp('small')
-    rc, out = _sweep(tmp, '--grid', 'm=0.2,0.4', '--grid', 'm_bar=1.2,2.0', *SHORT, '--jobs', '2')
+    rc, out = _sweep(tmp, *GRID, *SHORT, '--jobs', '2')
     assert rc == 0
     return tmp, json.loads((out / 'sweep.json').read_text())
 
@@ -83,12 +85,15 @@ def small(tmp_path_factory):
 def test_small_sweep_rows_equal_single_offline_runs_exactly(small):
     tmp, doc = small
     rows = doc['rows']
-    assert [(r['m'], r['m_bar']) for r in rows] == [(0.2, 1.2), (0.2, 2.0), (0.4, 1.2), (0.4, 2.0)]
-    assert doc['configurations_in_lanes'] == 4  # side by side in one call (core/lanes.py)
+    assert [(r['m'], r['m_bar'], r['epsilon']) for r in rows] == [
+        (m, mb, eps) for m in (0.2, 0.4) for mb in (1.2, 2.0) for eps in (100, 300)
+    ]
+    assert doc['configurations_in_lanes'] == 8  # side by side in one call (core/lanes.py)
     cfg = CommanderConfig()
     for r in rows:
         out = tmp / f"single{r['index']}"
         sets = ['--set', f"m={r['m']}", '--set', f"m_bar={r['m_bar']}"]
+        sets += ['--set', f"epsilon={r['epsilon']}"]
         assert offline.main(['--params-file', PMSM, *SHORT, *sets, '--out', str(out)]) == 0
         single = json.loads((out / 'metrics.json').read_text())
         single.pop('max_abs_error_window')
@@ -102,6 +107,7 @@ def test_small_sweep_rows_equal_single_offline_runs_exactly(small):
             'pmsm.yaml',
             m=r['m'],
             m_bar=r['m_bar'],
+            epsilon=r['epsilon'],
             duration_s=0.6,
             reference_times_s=[0.0, 0.2],
             load_times_s=[0.0, 0.4],
@@ -146,7 +152,7 @@ def test_budget_recommends_the_best_tracking_that_fits(tmp_path, small, capsys):
     rows = doc['rows']
     budget = sorted(r['h2d_peak_bit_s_100ms'] for r in rows)[1]  # two configurations fit
     rc, out = _sweep(
-        tmp_path, '--grid', 'm=0.2,0.4', '--grid', 'm_bar=1.2,2.0', *SHORT, '--budget-bps',
+        tmp_path, *GRID, *SHORT, '--budget-bps',
         str(budget), '--jobs', '1',
     )  # fmt: skip
     assert rc == 0
@@ -160,14 +166,14 @@ def test_budget_recommends_the_best_tracking_that_fits(tmp_path, small, capsys):
 def test_budget_nobody_meets_reports_the_closest_and_exits_2(tmp_path, small, capsys):
     _, doc = small
     rc, out = _sweep(
-        tmp_path, '--grid', 'm=0.2,0.4', '--grid', 'm_bar=1.2,2.0', *SHORT,
+        tmp_path, *GRID, *SHORT,
         '--budget-updates-per-s', '1', '--jobs', '1',
     )  # fmt: skip
     assert rc == 2
     err = capsys.readouterr().err
     closest = min(doc['rows'], key=lambda r: r['updates_per_s_peak_100ms'])
     assert 'no configuration meets it; the closest is' in err
-    assert f"m={closest['m']!r}, m_bar={closest['m_bar']!r}" in err
+    assert f"m={closest['m']!r}, m_bar={closest['m_bar']!r}, epsilon={closest['epsilon']!r}" in err
     rec = json.loads((out / 'sweep.json').read_text())['recommendations'][0]
     assert not rec['met'] and rec['index'] == closest['index']  # the table is complete
 
@@ -224,7 +230,7 @@ def test_sweep_on_a_local_dask_cluster_gives_the_same_rows(tmp_path, small):
         n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
     ) as cluster:
         rc, out = _sweep(
-            tmp_path, '--grid', 'm=0.2,0.4', '--grid', 'm_bar=1.2,2.0', *SHORT,
+            tmp_path, *GRID, *SHORT,
             '--scheduler', cluster.scheduler_address,
         )  # fmt: skip
     assert rc == 0

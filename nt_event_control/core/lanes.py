@@ -36,6 +36,10 @@ from . import loops
 
 
 LANES = 16  # configurations per call: 4 AVX2 vectors of doubles per row
+# fewer runs than this in a batch run one at a time instead: a batch costs the same with its
+# spare lanes, about as much as 6 runs of the one-configuration loop (measured, 240,001 samples:
+# 9 ms per lane, 22 ms per single run)
+MIN_BATCH = 7
 BUFFER = '_LS'  # the buffer's name in the generated source
 LANE = '_ln'  # the lane index
 ROOT = 'loop_pmsm_lanes'
