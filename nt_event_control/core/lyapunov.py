@@ -10,6 +10,7 @@ A is the companion matrix of K (shift matrix with last row -K), B = [0..0, 1]^T.
 from __future__ import annotations
 
 from dataclasses import dataclass
+import functools
 
 import numpy as np
 from scipy.linalg import solve_continuous_lyapunov
@@ -29,7 +30,13 @@ def companion_matrix(k: list[float]) -> np.ndarray:
 
 def lyapunov_p(k: list[float]) -> np.ndarray:
     """Return the P with A^T P + P A = -I exactly (eq. 15 with equality)."""
-    a = companion_matrix(k)
+    return _lyapunov_p(tuple(float(v) for v in k)).copy()
+
+
+@functools.lru_cache(maxsize=64)
+def _lyapunov_p(k: tuple) -> np.ndarray:
+    """:func:`lyapunov_p`, remembered by K (a sweep asks for the same K again and again)."""
+    a = companion_matrix(list(k))
     p = solve_continuous_lyapunov(a.T, -np.eye(len(k)))
     return 0.5 * (p + p.T)
 
@@ -77,9 +84,16 @@ def check_p(p: np.ndarray, k: list[float], name: str = 'lyapunov_P') -> PCheck:
         raise ParameterError(
             name, f'must be positive definite; smallest eigenvalue is {eig[0]:.4g}'
         )
-    a = companion_matrix(k)
+    return PCheck(True, True, float(eig[0]), *_eq15(p.tobytes(), n, tuple(float(v) for v in k)))
+
+
+@functools.lru_cache(maxsize=64)
+def _eq15(p_bytes: bytes, n: int, k: tuple) -> tuple:
+    """(eq. 15 holds, max eig(A^T P + P A + I)) for P (its bytes, n x n) and K; remembered."""
+    p = np.frombuffer(p_bytes, dtype=float).reshape(n, n)
+    a = companion_matrix(list(k))
     m = a.T @ p + p @ a + np.eye(n)
     top = float(np.max(np.linalg.eigvalsh(0.5 * (m + m.T))))
     # rounding in A^T P + P A grows with |A| |P|: compare with a tolerance relative to that
     tol = 1e-9 * max(1.0, float(np.linalg.norm(a, 2) * np.linalg.norm(p, 2)))
-    return PCheck(True, True, float(eig[0]), top <= tol, top)
+    return top <= tol, top

@@ -5,6 +5,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Sequence
 
@@ -73,12 +74,24 @@ def check_hurwitz_coefficients(name: str, coeffs: Sequence[float], what: str = '
             f'polynomial {label} with coefficients {list(coeffs)} is not Hurwitz '
             f'(every coefficient must be > 0)',
         )
-    roots = np.roots([1.0] + list(coeffs))
-    margin = -1e-9 * (1.0 + np.abs(roots))
-    if len(roots) and np.any(roots.real >= margin):
-        worst = roots[np.argmax(roots.real - margin)]
+    worst = _unstable_root(tuple(float(c) for c in coeffs))
+    if worst is not None:
         raise ParameterError(
             name,
             f'polynomial {label} with coefficients {list(coeffs)} is not Hurwitz '
             f'(root {worst:.4g} has real part >= 0, to rounding)',
         )
+
+
+@functools.lru_cache(maxsize=256)
+def _unstable_root(coeffs: tuple):
+    """
+    Return the root of s^r + c_1 s^(r-1) + ... nearest to instability, None if all pass.
+
+    Remembered by the coefficients (a sweep checks the same gains for every configuration).
+    """
+    roots = np.roots([1.0] + list(coeffs))
+    margin = -1e-9 * (1.0 + np.abs(roots))
+    if len(roots) and np.any(roots.real >= margin):
+        return complex(roots[np.argmax(roots.real - margin)])
+    return None
