@@ -51,6 +51,7 @@ import multiprocessing
 import os
 import sys
 import tempfile
+import threading
 import time
 
 import numpy as np
@@ -347,7 +348,8 @@ def _compile(payloads) -> None:
         items[0][1].compile_kernel()
 
 
-def _local(payloads, jobs: int, on_done):
+def _local(payloads, jobs: int, on_done, meanwhile=None):
+    """Run the tasks here (one job) or on a pool of processes, calling meanwhile() once started."""
     if jobs <= 1 or len(payloads) == 1:
         for p in payloads:
             on_done(_run_chunk(p))
@@ -355,8 +357,22 @@ def _local(payloads, jobs: int, on_done):
     method = 'fork' if 'fork' in multiprocessing.get_all_start_methods() else 'spawn'
     ctx = multiprocessing.get_context(method)
     with concurrent.futures.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
-        for fut in concurrent.futures.as_completed([pool.submit(_run_chunk, p) for p in payloads]):
+        futures = [pool.submit(_run_chunk, p) for p in payloads]  # the workers start here
+        if meanwhile is not None:
+            meanwhile()
+        for fut in concurrent.futures.as_completed(futures):
             on_done(fut.result())
+
+
+def _import_plots() -> None:
+    from . import plots  # noqa: F401, PLC0415
+
+
+def _prefetch_plots():
+    """Import the figure's modules in a thread (half a second of CPU) while the workers run."""
+    thread = threading.Thread(target=_import_plots, name='sweep-import-plots', daemon=True)
+    thread.start()
+    return thread
 
 
 def connect(address: str, timeout_s: float = 10.0):
@@ -376,8 +392,10 @@ def connect(address: str, timeout_s: float = 10.0):
         ) from None
 
 
-def _dask(client, payloads, on_done):
+def _dask(client, payloads, on_done, meanwhile=None):
     futures = client.map(_run_chunk, payloads, pure=False)
+    if meanwhile is not None:
+        meanwhile()
     for fut in futures:  # in order (progress may pause behind a slow chunk)
         on_done(fut.result())
 
@@ -549,13 +567,21 @@ def sweep(
             bar.update(len(chunk))
 
     try:
+        threads = []
+
+        def meanwhile():
+            if figure:
+                threads.append(_prefetch_plots())
+
         if client is not None:
             try:
-                _dask(client, payloads, on_done)
+                _dask(client, payloads, on_done, meanwhile)
             finally:
                 client.close()
         else:
-            _local(payloads, jobs, on_done)
+            _local(payloads, jobs, on_done, meanwhile)
+        for thread in threads:
+            thread.join()
     finally:
         if bar is not None:
             bar.close()
