@@ -324,10 +324,11 @@ def _payloads(items: list, use_lanes: bool = True) -> list:
             modules = list(batch.modules)
             batch.modules = [(name, None) for name, _ in modules]  # the task carries them
             batch.probe.modules = [(name, None) for name, _ in batch.probe.modules]
-            indices = [it[0] for it in group[i * lanes.LANES : (i + 1) * lanes.LANES]]
+            start = i * lanes.LANES
+            indices = [it[0] for it in group[start:][: lanes.LANES]]
             out.append(('lanes', modules, (indices, batch)))
     for i in range(0, len(rest), CHUNK):
-        chunk = rest[i : i + CHUNK]
+        chunk = rest[i:][:CHUNK]
         modules = {}
         for _, run, _, _ in chunk:
             _strip(run, modules)

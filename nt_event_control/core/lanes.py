@@ -365,7 +365,7 @@ def make_batches(runs: list, ms: np.ndarray, wt: np.ndarray) -> list:
     head_rows = rows['wacc'][0]
     out = []
     for i in range(0, len(runs), LANES):
-        part = runs[i : i + LANES]
+        part = runs[i:][:LANES]
         head = np.zeros((head_rows, LANES))
         for lane in range(LANES):
             run = part[min(lane, len(part) - 1)]  # spare lanes repeat the last run
@@ -377,7 +377,8 @@ def make_batches(runs: list, ms: np.ndarray, wt: np.ndarray) -> list:
                     continue
                 if arr.size != size:
                     raise ValueError(f'lane array {name}: {arr.size} values, layout has {size}')
-                head[off : off + size, lane] = arr
+                end = off + size
+                head[off:end, lane] = arr
         spec = np.asarray(ms, dtype=float)
         out.append(LaneBatch(modules, rows, len(part), head, part[0], spec, np.asarray(wt, float)))
     return out
@@ -434,7 +435,8 @@ def run_lanes(batch: LaneBatch, noise: np.ndarray | None, progress=None) -> list
 
         def col(name, stop=None, lane=lane):
             off, size = rows[name]
-            return grid[off : off + (size if stop is None else stop), lane].copy()
+            end = off + (size if stop is None else stop)
+            return grid[off:end, lane].copy()
 
         st, tr, pl = col('st'), col('tr'), col('pl')
         counts = {
