@@ -55,10 +55,24 @@ def warm_compiled_kernels() -> str:
     try:
         for name in ('pmsm.yaml', 'robot_arm.yaml', 'simplefoc.yaml'):
             simulate(load(name, duration_s=0.01))
+        warm_lanes()
     finally:
         if cov is not None:
             cov.start()
     return f'compiled kernels ready in {time.perf_counter() - t0:.1f} s ({jit.cache_dir()})'
+
+
+def warm_lanes() -> None:
+    """Compile the sweep's lane loop (core/lanes.py) for the PMSM, as the sweep tests use it."""
+    from nt_event_control import sweep
+    from nt_event_control.core import compiled_run
+    from nt_event_control.core import lanes
+    from nt_event_control.core.metrics import metrics_spec
+    from nt_event_control.core.simulator import build_loop
+
+    run = compiled_run.prepare(build_loop(load('pmsm.yaml', duration_s=0.01), compiled=True), 201)
+    wt = sweep.wire_thresholds(sweep.commander({}), 20)
+    lanes.compile_batch(lanes.make_batches([run], metrics_spec(run.meta, 201), wt)[0])
 
 
 def pytest_sessionstart(session):
