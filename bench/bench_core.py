@@ -18,7 +18,8 @@ Prints, from one run (about 3 minutes on a quiet 2-core machine), on the 12 s PM
    (run.npz + metrics.json; the prepared run and the native kernel cached, the default
    after a first run), and with --csv --plots: wall time, x real time;
 4. compile time, cold (an empty cache directory: the CLI's first run, numba's compilation and
-   the native library) and cached, and the nodes' per-sample steps cold / cached;
+   the native library) and cached, and the nodes' per-sample steps and the sweep's lane loop
+   (core/lanes.py) cold / cached;
 5. the sweep command (``python -m nt_event_control.sweep``, default outputs: table and
    figure) at 1, 100 and 1,000 configurations of m: whole-process wall time and
    configurations per second (--quick: 1 and 20); ``--sweep-baseline DIR`` times the same
@@ -73,8 +74,15 @@ t2 = time.perf_counter()
 m = build_model(p)
 build_plant(p, m); build_observer(p, m); build_controller(p, m)  # warm_up=True: node steps
 t3 = time.perf_counter()
+from nt_event_control import sweep
+from nt_event_control.core import lanes
+from nt_event_control.core.metrics import metrics_spec
+wt = sweep.wire_thresholds(sweep.commander({}), 2000)
+batch = lanes.make_batches([run], metrics_spec(run.meta, 240001), wt)[0]
+lanes.compile_batch(batch)  # the sweep's lane loop
+t4 = time.perf_counter()
 print(json.dumps({'imports_s': t1 - t0, 'offline_run_s': t2 - t1, 'kernel_s': load_run,
-                  'node_steps_s': t3 - t2}))
+                  'node_steps_s': t3 - t2, 'sweep_lanes_s': t4 - t3}))
 """
 
 
@@ -316,8 +324,8 @@ def main() -> int:
         c, nd = ct[f'cli_{label}'], ct[f'nodes_{label}']
         print(
             f"4. {label}: the CLI's whole process {c['wall']:.2f} s wall / {c['cpu']:.2f} s CPU "
-            f"[load {c['load']:.1f}]; nodes' per-sample steps {nd['node_steps_s']:.2f} s "
-            f"[load {nd['load']:.1f}]"
+            f"[load {c['load']:.1f}]; nodes' per-sample steps {nd['node_steps_s']:.2f} s, "
+            f"the sweep's lane loop {nd['sweep_lanes_s']:.2f} s [load {nd['load']:.1f}]"
         )
     fig['compile'] = ct
 
