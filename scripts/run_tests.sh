@@ -6,7 +6,8 @@
 #   2. colcon build of this package    into .colcon/{build,install,log}
 #      and a check of what got installed
 #   3. pytest on test/                 (extra arguments are passed to pytest), with line
-#      coverage of the package measured in every process, subprocesses included
+#      coverage of the package measured in every process, subprocesses included: the traced
+#      pass on NT_TEST_WORKERS pytest-xdist workers, then the tests marked realtime alone
 #   4. the coverage report per module; on a full run (no pytest arguments) the run fails when
 #      the total is below the floor (.coveragerc, fail_under)
 #
@@ -14,6 +15,8 @@
 # Environment:
 #   NT_SKIP_COLCON=1   skip step 2 (quicker local iteration on the tests)
 #   NT_COVERAGE=0      do not measure coverage (steps 3-4 without it)
+#   NT_TEST_WORKERS=N  pytest-xdist workers of the first pass (default 2, one per core of the CI
+#                      machine; 1 runs it in the pytest process itself, e.g. for --pdb or -s)
 set -euo pipefail
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -25,9 +28,17 @@ COLCON_DIR="$ROOT/.colcon"
 PREFIX="$COLCON_DIR/install/$PKG"
 
 log() { printf '[run_tests] %s\n' "$*" >&2; }
+# "<phase>: N s" since the previous phase ended: the wall time of each step, in the log
+LAP=$SECONDS
+T0=$SECONDS
+phase() {
+    log "$1: $((SECONDS - LAP)) s"
+    LAP=$SECONDS
+}
 die() { printf '[run_tests] ERROR: %s\n' "$*" >&2; exit 1; }
 
 "$ROOT/scripts/setup_env.sh"
+phase "setup_env"
 
 # Make the venv the active Python for everything below (colcon runs setup.py
 # with the python it is installed in; PATH matters for subprocesses of tests).
@@ -89,6 +100,7 @@ if [[ "${NT_SKIP_COLCON:-0}" != "1" ]]; then
     [[ "$shebang" == "#!$VENV/bin/python"* ]] \
         || die "unexpected shebang in lib/$PKG/plant: '$shebang' (want #!$VENV/bin/python)"
     log "colcon install OK: lib/$PKG/{plant,observer,controller,sim,offline,bridge,simplefoc_sim,recorder,composed,composed_bridge}, share/$PKG/{package.xml,config,launch,security}, ament index marker"
+    phase "colcon build and install check"
 
     # Expose the install to the tests (PYTHONPATH, AMENT_PREFIX_PATH), as
     # sourcing install/setup.sh would; the source tree still comes first on
@@ -110,7 +122,16 @@ if [[ "${NT_COVERAGE:-1}" != "0" ]]; then
     export COVERAGE_FILE="$COV_DIR/.coverage"
 fi
 
-log "pytest test/"
+workers="${NT_TEST_WORKERS:-2}"
+[[ "$workers" =~ ^[1-9][0-9]*$ ]] || die "NT_TEST_WORKERS must be a whole number >= 1, got '$workers'"
+xdist=()
+if ((workers > 1)); then
+    # --dist loadfile: a file's tests stay on one worker, so a module fixture is built once; each
+    # worker keeps to its own DDS domain ids (test/domains.py).  The kernel cache is filled by the
+    # pytest_sessionstart of the main process (test/conftest.py) before the workers start.
+    xdist=(-n "$workers" --dist loadfile)
+fi
+log "pytest test/ (first pass: all but the realtime tests, ${workers} worker(s))"
 set +e
 # test/ unless the arguments name test paths themselves (options like -k still default to test/)
 targets=(test/)
@@ -119,14 +140,18 @@ for a in "$@"; do
 done
 # Tests marked "realtime" judge a Python loop that must keep a real-time rate (the 2 kHz bridge
 # loop over a pty); coverage's tracer slows such a loop 2-3x and they fail for that alone, so they
-# run in a second pass with coverage off.  An empty pass (exit 5) is fine.
-"$VENV/bin/python" -m pytest -q --durations=25 -m "not realtime" "${targets[@]}" "$@"
+# run in a second pass with coverage off, and alone: nothing else runs beside them.  An empty pass
+# (exit 5) is fine.
+"$VENV/bin/python" -m pytest -q --durations=25 "${xdist[@]}" -m "not realtime" "${targets[@]}" "$@"
 rc=$?
+phase "first pass"
+log "pytest test/ (realtime pass, alone, no coverage)"
 (
     unset COVERAGE_PROCESS_START COVERAGE_FILE
     "$VENV/bin/python" -m pytest -q --durations=10 -m realtime "${targets[@]}" "$@"
 )
 rt_rc=$?
+phase "realtime pass"
 if ((rt_rc != 0 && rt_rc != 5)) || ((rc == 5 && rt_rc == 0)); then
     rc=$rt_rc
 fi
@@ -145,12 +170,14 @@ if [[ "${NT_COVERAGE:-1}" != "0" ]]; then
     "$VENV/bin/python" -m coverage report --data-file="$COV_DIR/.coverage" "${floor[@]}"
     cov_rc=$?
     set -e
+    phase "coverage combine and report"
     if ((rc == 0 && cov_rc == 2)); then
         die "line coverage is below the floor (fail_under in .coveragerc)"
     elif ((cov_rc != 0 && cov_rc != 2)); then
         die "coverage report failed (exit $cov_rc)"
     fi
 fi
+log "run_tests.sh: $((SECONDS - T0)) s in all"
 case "$rc" in
     0) ;;
     5) die "pytest collected no tests (exit 5): CI must not pass without tests" ;;

@@ -6,6 +6,7 @@
 import os
 import time
 
+import domains
 from nt_event_control.core.params import read_params_file
 from nt_event_control.core.params import resolve
 import pytest
@@ -13,6 +14,8 @@ import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CONFIG = os.path.join(ROOT, 'config')
+# keep the tests off any other DDS traffic, and the xdist workers off each other's (domains.py)
+domains.set_session_domain()
 
 
 def load(name, **overrides):

@@ -9,13 +9,13 @@ process (``python -m ...controller_node``).
 """
 
 import os
-import random
 import re
 import subprocess
 import sys
 import time
 
 from conftest import ROOT
+import domains
 from nt_event_control.nodes.contract import QOS_COMMAND
 from nt_event_control.nodes.contract import QOS_MEASUREMENT
 from nt_event_control.nodes.contract import TOPIC_COMMAND
@@ -60,8 +60,8 @@ def _child_priority() -> None:
 
 
 def private_domain() -> int:
-    """Return a domain id of its own: ros_helpers uses 1-99, the installed-process test 100-200."""
-    return random.randint(201, 232)
+    """Return a domain id of its own (domains.PRIVATE, this xdist worker's slice, in turn)."""
+    return domains.private()
 
 
 class Domain:

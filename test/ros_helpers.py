@@ -5,7 +5,6 @@
 
 import gc
 import os
-import random
 
 from conftest import CONFIG
 from nt_event_control.core.params import SHARED
@@ -15,8 +14,7 @@ import rclpy
 
 
 PMSM_YAML = os.path.join(CONFIG, 'pmsm.yaml')
-# keep these tests off any other DDS traffic on the machine
-os.environ.setdefault('ROS_DOMAIN_ID', str(random.randint(1, 99)))
+# ROS_DOMAIN_ID: set by conftest (domains.py)
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
 # A short scenario with both events of Sec. 6: reference step at 50 ms, load step at 150 ms.

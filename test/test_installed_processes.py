@@ -17,13 +17,13 @@ to ``.colcon/install`` after its colcon build); without it the test is skipped.
 
 import glob
 import os
-import random
 import re
 import signal
 import subprocess
 import sys
 import time
 
+import domains
 import pytest
 import rclpy
 from rclpy.duration import Duration
@@ -205,7 +205,7 @@ def test_installed_nodes_as_three_processes_close_the_loop(composed, tmp_path, m
 
     assert QOS_COMMAND == contract.QOS_COMMAND and TOPIC_COMMAND == contract.TOPIC_COMMAND
 
-    domain_id = random.randint(100, 200)
+    domain_id = domains.installed()  # this xdist worker's slice of 100-200
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')  # read by rcl at init
     env = child_env(domain_id, site, os.path.join(prefix, PKG), str(tmp_path / 'ros_log'))
     base = ['--ros-args', '--params-file', params, '-p', f'duration_s:={DURATION_S}']
