@@ -28,12 +28,24 @@ COLCON_DIR="$ROOT/.colcon"
 PREFIX="$COLCON_DIR/install/$PKG"
 
 log() { printf '[run_tests] %s\n' "$*" >&2; }
-# "<phase>: N s" since the previous phase ended: the wall time of each step, in the log
+# CPU seconds of the finished child processes of this script (user + system, /proc/PID/stat)
+child_cpu_s() {
+    local st
+    read -r -a st < /proc/$$/stat
+    echo $(((st[15] + st[16]) / $(getconf CLK_TCK)))
+}
+# "<phase>: N s (M s CPU)" since the previous phase ended: wall time and the CPU time of the
+# processes it waited for, per step, in the log (the CPU time is what a loaded machine inflates
+# least)
 LAP=$SECONDS
+LAP_CPU=$(child_cpu_s)
 T0=$SECONDS
 phase() {
-    log "$1: $((SECONDS - LAP)) s"
+    local cpu
+    cpu=$(child_cpu_s)
+    log "$1: $((SECONDS - LAP)) s ($((cpu - LAP_CPU)) s CPU)"
     LAP=$SECONDS
+    LAP_CPU=$cpu
 }
 die() { printf '[run_tests] ERROR: %s\n' "$*" >&2; exit 1; }
 
@@ -120,6 +132,13 @@ if [[ "${NT_COVERAGE:-1}" != "0" ]]; then
     mkdir -p "$COV_DIR"
     export COVERAGE_PROCESS_START="$ROOT/.coveragerc"
     export COVERAGE_FILE="$COV_DIR/.coverage"
+    # Python 3.12+: coverage's sys.monitoring core (measured on the kernel-equality tests: 12.8 s
+    # of CPU against 23.8 s with the default tracer, 11.5 s without coverage; the same lines
+    # counted).  Not in .coveragerc: on 3.11 every process would warn that it is not available.
+    if [[ -z "${COVERAGE_CORE:-}" ]] \
+        && "$VENV/bin/python" -c 'import sys; sys.exit(sys.version_info < (3, 12))'; then
+        export COVERAGE_CORE=sysmon
+    fi
 fi
 
 workers="${NT_TEST_WORKERS:-2}"
@@ -131,7 +150,10 @@ if ((workers > 1)); then
     # pytest_sessionstart of the main process (test/conftest.py) before the workers start.
     xdist=(-n "$workers" --dist loadfile)
 fi
-log "pytest test/ (first pass: all but the realtime tests, ${workers} worker(s))"
+pyver="$("$VENV/bin/python" -c 'import platform; print(platform.python_version())')"
+cov_text=off
+[[ -n "${COVERAGE_PROCESS_START:-}" ]] && cov_text="core ${COVERAGE_CORE:-default}"
+log "pytest test/ (first pass: all but the realtime tests, $workers worker(s), Python $pyver, coverage $cov_text)"
 set +e
 # test/ unless the arguments name test paths themselves (options like -k still default to test/)
 targets=(test/)
@@ -177,7 +199,7 @@ if [[ "${NT_COVERAGE:-1}" != "0" ]]; then
         die "coverage report failed (exit $cov_rc)"
     fi
 fi
-log "run_tests.sh: $((SECONDS - T0)) s in all"
+log "run_tests.sh: $((SECONDS - T0)) s in all ($(child_cpu_s) s CPU)"
 case "$rc" in
     0) ;;
     5) die "pytest collected no tests (exit 5): CI must not pass without tests" ;;
