@@ -93,13 +93,15 @@ def main() -> int:
     overrides.update(dict(parse_set(s) for s in args.set))
     params = resolve(read_params_file(args.params_file), overrides)
     rows = []
-    print(f'{"delay":>16} {"max |i_q| after 1 s":>20} {"tripped":>8} {"saturated":>10}')
+    # str.format, not f-strings with quoted keys: flake8-quotes on Python 3.12 reads inside them
+    header = ('delay', 'max |i_q| after 1 s', 'tripped', 'saturated')
+    print('{:>16} {:>20} {:>8} {:>10}'.format(*header))
     for d in delays:
         row = run(params, d)
         rows.append(row)
         print(
-            f'{d:3d} ({row["delay_us"]:6.0f} us) {row["max_abs_i_q_a"]:18.2f} A '
-            f'{str(row["tripped"]):>8} {row["saturated_samples"]:10d}',
+            '{:3d} ({delay_us:6.0f} us) {max_abs_i_q_a:18.2f} A {tripped!s:>8} '
+            '{saturated_samples:10d}'.format(d, **row),
             flush=True,
         )
     safe = [r['delay_samples'] for r in rows if not r['tripped']]
