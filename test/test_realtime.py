@@ -12,7 +12,6 @@ RLIMIT_RTPRIO is usually 0).
 """
 
 import os
-import random
 import re
 import shutil
 import signal
@@ -21,6 +20,7 @@ import sys
 import time
 
 from conftest import ROOT
+import domains
 from nt_event_control.nodes.parameters import StartupError
 from nt_event_control.nodes.plant_node import PlantNode
 from nt_event_control.nodes.realtime import AFFINITY
@@ -114,7 +114,7 @@ class ObserverProcess:
         env = dict(os.environ)
         env.update(
             {
-                'ROS_DOMAIN_ID': str(random.randint(201, 232)),
+                'ROS_DOMAIN_ID': str(domains.private()),  # this xdist worker's own
                 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
                 'ROS_LOG_DIR': str(tmp_path / 'ros_log'),
                 'PYTHONUNBUFFERED': '1',
