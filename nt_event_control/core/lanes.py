@@ -85,7 +85,8 @@ class _Lanes(ast.NodeTransformer):
         self.depth = 0 if root else 1
 
     def _fail(self, node, what: str):
-        raise LaneUnsupported(f'{self.name}, line {getattr(node, "lineno", "?")}: {what}')
+        line = getattr(node, 'lineno', '?')
+        raise LaneUnsupported(f'{self.name}, line {line}: {what}')
 
     def _is_lane(self, node) -> bool:
         return isinstance(node, ast.Name) and node.id in self.handles

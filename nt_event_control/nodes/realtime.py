@@ -306,8 +306,9 @@ def apply(
             f"VmRSS {mem.get('VmRSS', 0) // 1024} MiB)"
         )
     if applied:
+        options = ', '.join(applied)
         info(
-            f'real-time options: {", ".join(applied)} on the {len(tids)} threads of this process '
+            f'real-time options: {options} on the {len(tids)} threads of this process '
             '(threads created later inherit them)'
         )
     return done
