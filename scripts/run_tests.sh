@@ -16,7 +16,8 @@
 #   NT_SKIP_COLCON=1   skip step 2 (quicker local iteration on the tests)
 #   NT_COVERAGE=0      do not measure coverage (steps 3-4 without it)
 #   NT_TEST_WORKERS=N  pytest-xdist workers of the first pass (default 2, one per core of the CI
-#                      machine; 1 runs it in the pytest process itself, e.g. for --pdb or -s)
+#                      machine; 1 when the arguments name one test path; 1 runs it in the pytest
+#                      process itself, e.g. for --pdb or -s)
 set -euo pipefail
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -141,7 +142,19 @@ if [[ "${NT_COVERAGE:-1}" != "0" ]]; then
     fi
 fi
 
-workers="${NT_TEST_WORKERS:-2}"
+# test/ unless the arguments name test paths themselves (options like -k still default to test/)
+targets=(test/)
+paths=0
+for a in "$@"; do
+    if [[ -e "${a%%::*}" ]]; then
+        targets=()
+        paths=$((paths + 1))
+    fi
+done
+# one named test file or test: one worker (a second would only start up and wait)
+default_workers=2
+((paths == 1)) && default_workers=1
+workers="${NT_TEST_WORKERS:-$default_workers}"
 [[ "$workers" =~ ^[1-9][0-9]*$ ]] || die "NT_TEST_WORKERS must be a whole number >= 1, got '$workers'"
 xdist=()
 if ((workers > 1)); then
@@ -155,11 +168,6 @@ cov_text=off
 [[ -n "${COVERAGE_PROCESS_START:-}" ]] && cov_text="core ${COVERAGE_CORE:-default}"
 log "pytest test/ (first pass: all but the realtime tests, $workers worker(s), Python $pyver, coverage $cov_text)"
 set +e
-# test/ unless the arguments name test paths themselves (options like -k still default to test/)
-targets=(test/)
-for a in "$@"; do
-    [[ -e "${a%%::*}" ]] && targets=()
-done
 # Tests marked "realtime" judge a Python loop that must keep a real-time rate (the 2 kHz bridge
 # loop over a pty); coverage's tracer slows such a loop 2-3x and they fail for that alone, so they
 # run in a second pass with coverage off, and alone: nothing else runs beside them.  An empty pass
