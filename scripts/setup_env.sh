@@ -26,8 +26,9 @@ STAMP="$VENV/.requirements.sha256"
 # only prints an error), else python3.  On 3.12 scripts/run_tests.sh measures coverage through
 # sys.monitoring, which slows the traced tests far less than the tracer of 3.11 does.
 default_python() {
-    local c
-    for c in python3.12 "$(pyenv root 2>/dev/null)"/versions/3.12*/bin/python3.12; do
+    local c pyenv_root
+    pyenv_root="$(pyenv root 2>/dev/null || printf '%s' "${PYENV_ROOT:-$HOME/.pyenv}")"
+    for c in python3.12 "$pyenv_root"/versions/3.12*/bin/python3.12; do
         if "$c" -c 'import sys; sys.exit(sys.version_info[:2] != (3, 12))' >/dev/null 2>&1; then
             printf '%s\n' "$c"
             return
