@@ -75,6 +75,7 @@ def load_trace(bag: str, namespace: str | None = None):
         state = _topic(reader.connections, namespace, STATE)
         stamps, speed, i_q, u_applied, decided, commands = [], [], [], [], [], []
         reference = []  # (stamp ns, reference rpm) from the controller's state
+        reoffered = 0  # joint_states repeating the sample before (README "Lockstep handshake")
         index = None
         wanted = [c for c in (js, dec, cmd, state) if c is not None]
         for conn, _, raw in reader.messages(connections=wanted):
@@ -83,7 +84,11 @@ def load_trace(bag: str, namespace: str | None = None):
                 if index is None:  # entries found by name: [J, J + '_u_q']
                     names = list(msg.name)
                     index = (0, names.index(names[0] + '_u_q'))
-                stamps.append(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
+                ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+                if stamps and ns == stamps[-1]:
+                    reoffered += 1  # the lockstep handshake offered this sample again: once
+                    continue
+                stamps.append(ns)
                 speed.append(msg.velocity[index[0]])
                 i_q.append(msg.effort[index[0]])
                 u_applied.append(msg.effort[index[1]])
@@ -98,7 +103,9 @@ def load_trace(bag: str, namespace: str | None = None):
         raise BagError(f"'{bag}': {MEASUREMENT} does not follow the topic contract ({err})")
     finally:
         reader.close()
-    return build_trace(stamps, speed, i_q, u_applied, decided, commands, reference), counts
+    trace = build_trace(stamps, speed, i_q, u_applied, decided, commands, reference)
+    trace.meta['reoffered_samples'] = reoffered  # recorded twice or more, plotted once
+    return trace, counts
 
 
 def build_trace(stamps, speed, i_q, u_applied, decided, commands, reference=()) -> Trace:
@@ -182,6 +189,7 @@ def main(argv=None) -> int:
         'samples': len(trace.t),
         'triggers': int(trace.fired.sum()),
         'commands': commands[0] if len(commands) == 1 else None,
+        'reoffered_samples': trace.meta['reoffered_samples'],
         'messages_per_topic': counts,
         'figures': paths,
     }

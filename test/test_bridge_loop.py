@@ -564,14 +564,17 @@ def test_bridge_zeroes_and_disables_the_motor_when_the_controller_dies(board, tm
     assert 0.0 < delay_s < 0.5 + 0.5
     # the targets before the stop are the dead controller's last ones in flight; after it, none
     past_stop = stop + 2  # the lines after the stop's zero target and ME0
-    assert [ln for _, ln in after[past_stop:] if _is_target(ln)] == ['M0.000']  # shutdown
-    assert int(summary['controller_lost']) == 1 and int(summary['safe_stops']) == 1
+    # what the board received after the stop, but the monitoring polls: on a failure, the story
+    story = [ln for _, ln in after[past_stop:] if ln != 'ME'][:40]
+    why = f'after the safe stop the board received {story}; bridge summary {summary}'
+    assert [ln for _, ln in after[past_stop:] if _is_target(ln)] == ['M0.000'], why  # shutdown
+    assert int(summary['controller_lost']) == 1 and int(summary['safe_stops']) == 1, why
     # nothing was unplugged: every target the bridge wrote reached the board
     assert sum(len(w['targets']) for w in _wire_targets(wire_log).values()) == int(
         summary['targets_sent']
-    )
+    ), why
     assert kept_on and int(summary['connections']) == 1 and int(summary['reconfigurations']) == 0
-    assert int(summary['drive_faults']) == 0
+    assert int(summary['drive_faults']) == 0, why
     # decision latency per sample (line arrival -> lockstep/decided at the bridge): the 2000
     # samples after the kill were never decided, and are the newest ones (pending)
     p50, p99, largest = (float(summary[f'decision_latency_ms_{q}']) for q in ('p50', 'p99', 'max'))

@@ -34,6 +34,10 @@ from rosbags.rosbag2 import Reader
 import yaml
 
 
+# re-offer period of these loops: short, so that re-offers (a busy host's) happen here also on a
+# quiet one, and the recordings' counts are checked with them
+REOFFER_S = 0.0005
+
 LOOP_TOPICS = (
     '/joint_states',
     '/disturbance_estimates',
@@ -83,9 +87,27 @@ def check_bag_is_complete(path, decoded):
     return counts
 
 
-def assert_stamps_once_and_in_order(messages, n_samples, fs=20000.0):
+def collapse_repeats(values):
+    """Return ``values`` with each run of equal neighbours kept once, and how many were dropped."""
+    out = []
+    for v in values:
+        if not out or v != out[-1]:
+            out.append(v)
+    return out, len(values) - len(out)
+
+
+def assert_stamps_in_order_repeats_counted(messages, n_samples, repeats, fs=20000.0):
+    """
+    Every sample's stamp in order; a stamp twice only right after itself, ``repeats`` in all.
+
+    The repeats are the lockstep handshake's re-offers (a sample undecided for a re-offer period
+    is published again, and the observer answers it with its estimates again): on a busy host
+    they happen, and the node that sent them counted each one.
+    """
     stamps = [stamp_to_ns(m.header.stamp) for _, _, m in messages]
-    assert stamps == [sample_ns(k, fs) for k in range(n_samples)]
+    once, repeated = collapse_repeats(stamps)
+    assert once == [sample_ns(k, fs) for k in range(n_samples)]
+    assert repeated == repeats
 
 
 @pytest.fixture(scope='module')
@@ -102,7 +124,7 @@ def recorded_main_job(tmp_path_factory):
         '--no-progress',
         '--record',
         str(bag),
-    ] + ros_args(SHORT)
+    ] + ros_args(dict(SHORT, lockstep_reoffer_s=REOFFER_S))
     # a domain of its own: nothing left over from another test may join its lockstep
     env = dict(os.environ, ROS_DOMAIN_ID=str(private_domain()))
     t0 = time.time_ns()
@@ -122,20 +144,26 @@ def test_main_job_recording_counts_equal_triggers_and_commands_received(recorded
     assert s['commands_in_recording'] == s['triggers']
     # the decided topic reports the running trigger count; it ends at the same number
     decided = [tuple(m.data) for _, _, m in decoded['/lockstep/decided']]
-    assert [k for k, _ in decided] == list(range(s['samples']))
+    once, again = collapse_repeats(decided)  # a re-offer of a decided sample: decided again
+    assert [k for k, _ in once] == list(range(s['samples']))
+    assert again == s['reoffers']['controller_decided_again']
     assert decided[-1][1] == s['triggers']
     assert all(len(m.data) == 1 and abs(m.data[0]) <= 13.9 for _, _, m in commands)
 
 
 def test_main_job_recording_has_every_measurement_stamp_once_in_order(recorded_main_job):
     s, decoded = recorded_main_job['summary'], recorded_main_job['decoded']
-    assert_stamps_once_and_in_order(decoded['/joint_states'], s['samples'])
-    assert_stamps_once_and_in_order(decoded['/disturbance_estimates'], s['samples'])
+    again = s['reoffers']
+    print(f'\nre-offers in the recorded main job: {again}')
+    assert_stamps_in_order_repeats_counted(decoded['/joint_states'], s['samples'], again['plant'])
+    assert_stamps_in_order_repeats_counted(
+        decoded['/disturbance_estimates'], s['samples'], again['observer']
+    )
     # the controller's state: every 20th sample, in order, its trigger count that of the decided
     states = decoded['/controller/controller_state']
     stamps = [stamp_to_ns(m.header.stamp) for _, _, m in states]
     assert stamps == [sample_ns(k, 20000.0) for k in range(0, s['samples'], 20)]
-    decided = dict(tuple(m.data) for _, _, m in decoded['/lockstep/decided'])
+    decided = dict(tuple(m.data) for _, _, m in decoded['/lockstep/decided'])  # repeats agree
     triggers = [m.position[list(m.name).index('triggers')] for _, _, m in states]
     assert triggers == [decided[k] for k in range(0, s['samples'], 20)]
     clock = [stamp_to_ns(m.clock) for _, _, m in decoded['/clock']]
@@ -336,7 +364,10 @@ def run_loop_with_recorder(tmp_path, stop_at_sample, sig, extra_publishers=None)
         ctx = rclpy.Context()
         # the loop's nodes report every 0.2 s: their statuses are in the bag (the drain after
         # the run spins them for 1 s)
-        loop_args = ros_args(SHORT) + ['-p', 'diagnostics_period_s:=0.2']
+        loop_args = ros_args(dict(SHORT, lockstep_reoffer_s=REOFFER_S)) + [
+            '-p',
+            'diagnostics_period_s:=0.2',
+        ]
         rclpy.init(args=['test'] + loop_args, context=ctx, domain_id=domain_id)
         try:
             plant, observer, controller, counter_node, counter = build_nodes(context=ctx)
@@ -358,7 +389,10 @@ def run_loop_with_recorder(tmp_path, stop_at_sample, sig, extra_publishers=None)
             # The loop's publishers stay until the recorder reports that it has what they sent
             # (on a busy machine it lags behind; nothing may be lost meanwhile).
             status.wait_for_counts(
-                {'/joint_states': plant.k + 1, '/u_q_command': controller.trigger_count}
+                {
+                    '/joint_states': plant.k + 1 + plant.reoffers,
+                    '/u_q_command': controller.trigger_count,
+                }
             )
             status.node.destroy_node()
             result = {
@@ -366,6 +400,8 @@ def run_loop_with_recorder(tmp_path, stop_at_sample, sig, extra_publishers=None)
                 'triggers': controller.trigger_count,
                 'received': plant.commands_received,
                 'finished': plant.finished,
+                'reoffers': plant.reoffers,
+                'estimates_again': observer.reoffers,
             }
             ex.shutdown()
             for n in nodes:
@@ -433,13 +469,22 @@ def test_recorder_started_before_the_loop_records_all_of_it_and_closes_on_sigint
         tmp_path, stop_at_sample=10**9, sig=signal.SIGINT, extra_publishers=extra_topic_publishers
     )
     assert r['finished'] and r['samples'] == 6001
+    print(f"\nre-offers in the loop: plant {r['reoffers']}, observer {r['estimates_again']}")
     assert r['rc'] == 0, r['output']
     assert 'recorder summary:' in r['output'] and 'Traceback' not in r['output']
     decoded = read_bag(r['bag'])
     counts = check_bag_is_complete(r['bag'], decoded)
     assert len(decoded['/u_q_command']) == r['triggers'] == r['received']
-    assert_stamps_once_and_in_order(decoded['/joint_states'], r['samples'])
-    assert_stamps_once_and_in_order(decoded['/disturbance_estimates'], r['samples'])
+    assert_stamps_in_order_repeats_counted(decoded['/joint_states'], r['samples'], r['reoffers'])
+    assert_stamps_in_order_repeats_counted(
+        decoded['/disturbance_estimates'], r['samples'], r['estimates_again']
+    )
+    # a figure's trace has every sample once, whatever was re-offered
+    from nt_event_control.plot_bag import load_trace
+
+    trace, _ = load_trace(r['bag'])
+    assert len(trace.t) == r['samples'] and trace.meta['reoffered_samples'] == r['reoffers']
+    assert int(trace.fired.sum()) == r['triggers']
     # the typed extra topic from the start, the untyped one once it was seen in the graph
     assert counts['/speed_ref'] >= 1 and all(m.data == 1500.0 for _, _, m in decoded['/speed_ref'])
     assert counts['/note'] >= 1 and decoded['/note'][0][2].data.startswith('note ')
@@ -460,7 +505,7 @@ def test_loop_stopping_mid_run_leaves_a_valid_bag_closed_on_sigterm(tmp_path):
     decoded = read_bag(r['bag'])
     check_bag_is_complete(r['bag'], decoded)
     assert len(decoded['/u_q_command']) == r['triggers'] == r['received']
-    assert_stamps_once_and_in_order(decoded['/joint_states'], r['samples'])
+    assert_stamps_in_order_repeats_counted(decoded['/joint_states'], r['samples'], r['reoffers'])
 
 
 # ---- a figure from a recording ----------------------------------------------------------------
@@ -470,7 +515,8 @@ def test_figures_from_a_recording_by_the_documented_command(recorded_main_job, t
     proc = run_cli('nt_event_control.plot_bag', [recorded_main_job['bag'], '--out', str(out)])
     assert proc.returncode == 0, proc.stdout + proc.stderr
     result = json.loads(proc.stdout.strip().splitlines()[-1])
-    assert result['samples'] == s['samples']
+    assert result['samples'] == s['samples']  # a re-offered sample is drawn once
+    assert result['reoffered_samples'] == s['reoffers']['plant']
     assert result['triggers'] == result['commands'] == s['triggers']
     names = sorted(os.path.basename(p) for p in result['figures'])
     assert names == ['bag_iq.png', 'bag_speed.png', 'bag_triggers.png', 'bag_uq.png']
@@ -484,7 +530,11 @@ def test_trace_from_a_recording_holds_what_the_loop_did(recorded_main_job):
 
     trace, _ = load_trace(recorded_main_job['bag'])
     decoded = recorded_main_job['decoded']
-    speeds = [m.velocity[0] for _, _, m in decoded['/joint_states']]
+    samples = {}  # a re-offered sample once: the stamp decides
+    for _, _, m in decoded['/joint_states']:
+        samples.setdefault(stamp_to_ns(m.header.stamp), m.velocity[0])
+    speeds = list(samples.values())
+    assert trace.meta['reoffered_samples'] == recorded_main_job['summary']['reoffers']['plant']
     assert list(trace.signals['speed_rpm']) == pytest.approx(
         [v * 30 / 3.141592653589793 for v in speeds]
     )

@@ -181,6 +181,7 @@ class ControllerNode(LifecycleNode):
         self.received = {TOPIC_MEASUREMENT: 0, TOPIC_ESTIMATES: 0}  # messages, accepted or not
         self.no_command_subscriber = 0  # measurements dropped: nobody matched on u_q_command
         self.reoffers = 0  # exact repeats of the last accepted measurement
+        self.decided_again = 0  # re-offers of the decided sample, answered with its decided again
         self._last_in = None  # (k, speed, i_q, u_q) of the last accepted measurement
         self.schedule = ScheduleClock(self.fs)  # run time of the reference schedule
         # the run-time speed reference (PMSM): topic speed_reference, README "Run-time speed
@@ -280,6 +281,7 @@ class ControllerNode(LifecycleNode):
         """Sample k offered again: say again that it is decided (once decided, never twice)."""
         self.reoffers += 1
         if k == self.last_k:
+            self.decided_again += 1
             self._publish_decided(k)
         elif self.sub_est.get_publisher_count() < 1:
             # offered again and still waiting: say why, it is no transient (README, "Discovery")
@@ -440,6 +442,7 @@ class ControllerNode(LifecycleNode):
             'received_estimates': self.received[TOPIC_ESTIMATES],
             'no_command_subscriber': self.no_command_subscriber,
             'reoffers': self.reoffers,
+            'decided_again': self.decided_again,
             'repeated_estimates': self.pairing.repeats,
         }
         out.update(self.rejects.as_dict())

@@ -299,6 +299,13 @@ def main(argv=None) -> int:
             'real_time_factor': (plant.k / plant.fs) / wall,
             'm_v': p['m'],
             'm_bar_v': p['m_bar'],
+            # the lockstep handshake's repeats (README "Lockstep handshake"): a recording holds
+            # each re-offered joint_states, the estimates sent again and the decided sent again
+            'reoffers': {
+                'plant': plant.reoffers,
+                'observer': observer.reoffers,
+                'controller_decided_again': controller.decided_again,
+            },
         }
         if recording is not None:
             summary['recording'] = recording
