@@ -161,7 +161,10 @@ if ((workers > 1)); then
     # --dist loadfile: a file's tests stay on one worker, so a module fixture is built once; each
     # worker keeps to its own DDS domain ids (test/domains.py).  The kernel cache is filled by the
     # pytest_sessionstart of the main process (test/conftest.py) before the workers start.
-    xdist=(-n "$workers" --dist loadfile)
+    # --max-worker-restart 0: a worker that dies (a crash in a test) fails the run at once and
+    # names the test; with restarts, pytest-xdist 3.8's loadfile scheduler can wait forever for
+    # the replacement (pytest-dev/pytest-xdist#784, #1378: seen here, a run parked at 89 %)
+    xdist=(-n "$workers" --dist loadfile --max-worker-restart 0)
 fi
 pyver="$("$VENV/bin/python" -c 'import platform; print(platform.python_version())')"
 cov_text=off

@@ -52,14 +52,23 @@ def ros_args(overrides=None, params_file=PMSM_YAML):
 
 
 class RosContext:
-    """A private rclpy Context initialised with the given --ros-args; use as a context manager."""
+    """
+    A private rclpy Context initialised with the given --ros-args; use as a context manager.
 
-    def __init__(self, overrides=None, params_file=PMSM_YAML):
+    ``domain_id``: None for the test process's ROS_DOMAIN_ID (shared with the other tests of
+    this xdist worker); a test that asserts what the whole graph holds (no publisher of a topic,
+    say) takes one of its own (``domains.private()``): a process another test killed stays in
+    the graph until its DDS participant's lease runs out.
+    """
+
+    def __init__(self, overrides=None, params_file=PMSM_YAML, domain_id=None):
         self.args = ros_args(overrides, params_file)
+        self.domain_id = domain_id
 
     def __enter__(self):
         self.context = rclpy.Context()
-        rclpy.init(args=['test'] + self.args, context=self.context)
+        kw = {} if self.domain_id is None else {'domain_id': self.domain_id}
+        rclpy.init(args=['test'] + self.args, context=self.context, **kw)
         return self.context
 
     def __exit__(self, *exc):

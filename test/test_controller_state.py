@@ -13,6 +13,7 @@ plant's and an independent counter's.
 import math
 import time
 
+import domains
 from nt_event_control.core.reference import rad_s_to_rpm
 from nt_event_control.nodes.contract import sample_index
 from nt_event_control.nodes.contract import sample_ns
@@ -47,7 +48,13 @@ STATE_TOPIC = '/controller/controller_state'
 
 def context_with(*extra):
     ctx = rclpy.Context()
-    rclpy.init(args=['test'] + ros_args(SCENARIO) + list(extra), context=ctx)
+    # a domain of its own: the state topic's subscribers are counted (a killed process of
+    # another test stays in the graph until its participant's lease runs out)
+    rclpy.init(
+        args=['test'] + ros_args(SCENARIO) + list(extra),
+        context=ctx,
+        domain_id=domains.private(),
+    )
     return ctx
 
 

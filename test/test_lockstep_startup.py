@@ -25,6 +25,7 @@ import sys
 import time
 
 from conftest import load
+import domains
 from nt_event_control.core.simulator import simulate
 from nt_event_control.nodes.contract import QOS_COMMAND
 from nt_event_control.nodes.contract import QOS_DECIDED
@@ -393,7 +394,8 @@ def test_pairing_ignores_repeated_estimates_and_rejects_changed_ones():
 
 def test_a_sample_waiting_for_estimates_with_no_observer_matched_says_so():
     """Re-offers of a sample whose estimates cannot come: a warning and a STALE status say why."""
-    with RosContext() as ctx:
+    # a domain of its own: "no observer anywhere" must hold for the whole graph
+    with RosContext(domain_id=domains.private()) as ctx:
         ctrl = ControllerNode(context=ctx)
         io = rclpy.create_node('io', context=ctx)
         pub_meas = io.create_publisher(JointState, 'joint_states', QOS_MEASUREMENT)
