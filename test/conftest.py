@@ -90,7 +90,9 @@ def pytest_configure(config):
     """Register the markers: ament lint (``-m linter`` runs them alone) and ``realtime``."""
     # pytest-rerunfailures comes with colcon-core; a verdict of this suite never needs a rerun
     if getattr(config.option, 'reruns', 0) or getattr(config.option, 'only_rerun', None):
-        raise pytest.UsageError('this suite does not rerun failed tests (README, "Tests, lint and coverage")')
+        raise pytest.UsageError(
+            'this suite does not rerun failed tests (README, "Tests, lint and coverage")'
+        )
     for name, text in (
         ('linter', 'a lint test (flake8, pep257, copyright)'),
         ('flake8', 'ament_flake8 with the stock ROS configuration'),

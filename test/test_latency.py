@@ -5,9 +5,10 @@
 
 import tracemalloc
 
+from nt_event_control.core.histogram import LogHistogram
+from nt_event_control.core.histogram import RESOLUTION
+from nt_event_control.core.histogram import SignedLogHistogram
 from nt_event_control.nodes.latency import DecisionLatency
-from nt_event_control.nodes.latency import LogHistogram
-from nt_event_control.nodes.latency import RESOLUTION
 import numpy as np
 import pytest
 
@@ -41,6 +42,30 @@ def test_quantiles_are_numpys_within_the_stated_resolution(data):
         assert abs(got / exact - 1.0) <= RESOLUTION + 1e-12, (q, got, exact)
     assert h.max == data.max() and h.min == data.min()  # exact
     assert h.quantile(0.5) <= h.quantile(0.99) <= h.max
+
+
+@pytest.mark.parametrize(
+    'data',
+    [
+        np.random.default_rng(3).normal(0.0, 2e-3, 20_001),  # a lag around 0, both signs
+        np.random.default_rng(4).normal(-5e-3, 1e-3, 3_000),  # a clock offset: all negative
+        np.concatenate([np.full(10, -1e-3), np.zeros(3), np.full(10, 2e-3)]),
+    ],
+    ids=['both_signs', 'negative', 'with_zeros'],
+)
+def test_signed_quantiles_are_numpys_within_the_stated_resolution(data):
+    h = SignedLogHistogram()
+    for v in data:
+        h.add(float(v))
+    assert h.count == len(data) and h.min == data.min() and h.max == data.max()
+    for q in QS:
+        exact = np.quantile(data, q, method='inverted_cdf')
+        got = h.quantile(q)
+        assert (
+            np.sign(got) == np.sign(exact) and abs(got - exact) <= RESOLUTION * abs(exact) + 1e-12
+        )
+    h.reset()
+    assert h.count == 0 and h.quantile(0.5) is None
 
 
 def test_resolution_is_what_the_module_states():

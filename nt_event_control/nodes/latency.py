@@ -18,10 +18,10 @@ sample's instant to the receipt of the controller's ``lockstep/decided`` for it:
 A node that runs for days keeps nothing per sample beyond a fixed window
 (:class:`DecisionLatency`) and fixed histograms (:class:`LogHistogram`):
 
-* quantiles come from log-spaced bins, ``BINS_PER_DECADE`` per decade from ``LOW_S`` to
-  ``HIGH_S``: a quantile is the geometric middle of its bin, clamped to the exact minimum and
-  maximum seen, so it is within ``RESOLUTION`` (relative) of the sample quantile of the data
-  (numpy's ``inverted_cdf``); the maximum is exact;
+* quantiles come from log-spaced bins (core/histogram.py), ``BINS_PER_DECADE`` per decade
+  from ``LOW_S`` to ``HIGH_S``: a quantile is the geometric middle of its bin, clamped to the
+  exact minimum and maximum seen, so it is within ``RESOLUTION`` (relative) of the sample
+  quantile of the data (numpy's ``inverted_cdf``); the maximum is exact;
 * a sample is **undecided** when no decision for it arrived: skipped by the controller (a later
   sample was decided), decided only after ``WINDOW`` newer samples were published (then counted
   in ``late`` too), or not decided yet when the summary is taken.  ``pending`` is the part of
@@ -38,15 +38,11 @@ from its serial reader thread and decides in the executor's).
 from __future__ import annotations
 
 from array import array
-import math
 import threading
 
+from ..core.histogram import LogHistogram
 
-LOW_S = 1e-6  # s; below it: the underflow bin (quantiles there are the exact minimum)
-HIGH_S = 100.0  # s; above it: the overflow bin (quantiles there are the exact maximum)
-BINS_PER_DECADE = 100
-# relative half-width of a bin: a quantile is within this factor of the sample quantile
-RESOLUTION = math.sqrt(10.0 ** (1.0 / BINS_PER_DECADE)) - 1.0  # 1.16 %
+
 WINDOW = 16_384  # samples a decision may come after its sample (0.82 s at 20 kHz, 8.2 s at 2 kHz)
 # the summary's figures the benches tabulate (DecisionLatency.summary has these and two counts)
 FIGURES = (
@@ -57,89 +53,6 @@ FIGURES = (
     'undecided_pending',
     'undecided_at_start',
 )
-
-
-class LogHistogram:
-    """
-    Counts of positive values in fixed log-spaced bins; quantiles to ``resolution``.
-
-    ``bins_per_decade`` bins per decade over [``low``, ``high``), plus an underflow bin (values
-    below ``low``, zero included) and an overflow bin.  Holds ``len(self)`` counters, the count,
-    the exact minimum and maximum: its memory does not depend on how many values it saw.
-    """
-
-    def __init__(self, low: float = LOW_S, high: float = HIGH_S, bins_per_decade=BINS_PER_DECADE):
-        if not (0.0 < low < high) or not math.isfinite(high):
-            raise ValueError(f'LogHistogram: need 0 < low < high, got low={low}, high={high}')
-        if int(bins_per_decade) < 1:
-            raise ValueError(f'LogHistogram: bins_per_decade must be >= 1, got {bins_per_decade}')
-        self.low, self.high = float(low), float(high)
-        self.bins_per_decade = int(bins_per_decade)
-        self._log_low = math.log10(self.low)
-        n = int(math.ceil((math.log10(self.high) - self._log_low) * self.bins_per_decade))
-        self._n = n  # regular bins; index 0 is underflow, n + 1 overflow
-        self.counts = array('q', bytes(8 * (n + 2)))
-        self.resolution = math.sqrt(10.0 ** (1.0 / self.bins_per_decade)) - 1.0
-        self.reset()
-
-    def __len__(self) -> int:
-        return len(self.counts)
-
-    def reset(self) -> None:
-        """Forget every value (the bins stay allocated)."""
-        counts = self.counts
-        for i in range(len(counts)):
-            counts[i] = 0
-        self.count = 0
-        self.min = None
-        self.max = None
-
-    def _index(self, v: float) -> int:
-        if not v >= self.low:  # NaN lands here too (the nodes never add one)
-            return 0
-        if v >= self.high:
-            return self._n + 1
-        i = int((math.log10(v) - self._log_low) * self.bins_per_decade)
-        return min(i, self._n - 1) + 1
-
-    def add(self, v: float) -> None:
-        """Count one value."""
-        self.counts[self._index(v)] += 1
-        self.count += 1
-        if self.min is None or v < self.min:
-            self.min = v
-        if self.max is None or v > self.max:
-            self.max = v
-
-    def edges(self, i: int) -> tuple:
-        """Return the [lower, upper) edges of regular bin ``i`` (1..n)."""
-        lo = 10.0 ** (self._log_low + (i - 1) / self.bins_per_decade)
-        return lo, 10.0 ** (self._log_low + i / self.bins_per_decade)
-
-    def quantile(self, q: float):
-        """
-        Return the quantile at q, 0 <= q <= 1, of the values counted; None if there are none.
-
-        The value of rank ceil(q n) (numpy's ``inverted_cdf``; rank 1 for q = 0) lies in one bin;
-        the answer is that bin's geometric middle clamped to [min, max]: within ``resolution``
-        of it.  Underflow and overflow bins answer the exact min and max.
-        """
-        if not 0.0 <= q <= 1.0:
-            raise ValueError(f'quantile: q must be within [0, 1], got {q}')
-        if not self.count:
-            return None
-        rank = max(1, math.ceil(q * self.count))
-        seen = 0
-        for i, c in enumerate(self.counts):
-            seen += c
-            if seen >= rank:
-                break
-        if i == 0:
-            return self.min
-        if i == self._n + 1:
-            return self.max
-        lo, hi = self.edges(i)
-        return min(max(math.sqrt(lo * hi), self.min), self.max)
 
 
 class DecisionLatency:

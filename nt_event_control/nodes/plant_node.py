@@ -78,7 +78,6 @@ from .health import plant_diagnostics
 from .history import declare_record
 from .history import history
 from .latency import DecisionLatency
-from .latency import LogHistogram
 from .parameters import declare_core_parameters
 from .parameters import StartupError
 from .realtime import declare_realtime
@@ -89,6 +88,7 @@ from .wire import measurement_layout
 from .wire import raw_callback
 from ..core.build import build_plant
 from ..core.errors import ParameterError
+from ..core.histogram import LogHistogram
 from ..core.params import PLANT
 
 

@@ -90,6 +90,7 @@ from .protocol import OUT_OF_RANGE
 from .protocol import PARTIAL
 from .protocol import USER_FRIENDLY
 from ..core.errors import ParameterError
+from ..core.histogram import SignedLogHistogram
 
 
 DISCONNECTED, CONFIGURING, CONFIGURED, RUNNING, FAULT, CLOSED = (
@@ -233,7 +234,7 @@ class CommanderLink:
         self.status_polls = 0
         self.drive_faults = 0
         self.measured_rate_hz = None
-        self.lag_ms = []  # arrival - t_k per sample, this connection (bounded)
+        self.lag = SignedLogHistogram()  # arrival - t_k [s], this connection (fixed memory)
         self._k = -1
         self._t0_ns = None
         self._echoes_pending = 0  # target lines written whose echo has not come back yet
@@ -682,7 +683,7 @@ class CommanderLink:
             self.last_sent_u = self._echoed_u = 0.0
             self._k = -1
             self._t0_ns = None
-            self.lag_ms = []
+            self.lag.reset()
             self._echoes_pending = 0
             self._echo_wait_since = None
             self._enable_expected.clear()
@@ -937,8 +938,7 @@ class CommanderLink:
             self.on_event('warning', f'dropped monitoring line {text[:60]!r}: {err} ({err.cause})')
             return
         lag_ms = (arrival_ns - self._t0_ns) / 1e6 - 1e3 * k / self.fs
-        if len(self.lag_ms) < 200_000:
-            self.lag_ms.append(lag_ms)
+        self.lag.add(lag_ms / 1e3)
         if abs(lag_ms) > self.max_lag_ms:
             self.lag_warnings += 1
             self.on_event(
@@ -1027,7 +1027,6 @@ class CommanderLink:
         return acked
 
     def counters(self) -> dict:
-        lags = sorted(self.lag_ms)
         out = {
             'state': self.state,
             'connections': self.connections,
@@ -1057,10 +1056,11 @@ class CommanderLink:
         }
         if self.drive_check is not None:
             out['drive_residual_v_max'] = round(self.drive_check.max_residual_v, 3)
-        if lags:
-            out['arrival_lag_ms_median'] = round(lags[len(lags) // 2], 3)
-            out['arrival_lag_ms_max'] = round(lags[-1], 3)
-            out['arrival_lag_ms_min'] = round(lags[0], 3)
+        lag = self.lag
+        if lag.count:  # the median within 1.2 %, the extremes exact
+            out['arrival_lag_ms_median'] = round(1e3 * lag.quantile(0.5), 3)
+            out['arrival_lag_ms_max'] = round(1e3 * lag.max, 3)
+            out['arrival_lag_ms_min'] = round(1e3 * lag.min, 3)
         return out
 
 
