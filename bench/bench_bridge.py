@@ -86,7 +86,13 @@ def _fifo(priority: int):
 
 
 def run_once(
-    m: float, seconds: float, domain: int, tmp: str, priority: int = 0, board_priority: int = 0
+    m: float,
+    seconds: float,
+    domain: int,
+    tmp: str,
+    priority: int = 0,
+    board_priority: int = 0,
+    composed: bool = False,
 ) -> dict:
     env = _env(domain)
     link = os.path.join(tmp, f'tty_{domain}')
@@ -124,13 +130,25 @@ def run_once(
         '-p',
         f'controller:m:={m}',
     ]
+    if composed:  # observer + controller on one executor (the recommended hardware setup)
+        logs['observer'].close()
+        logs['observer'] = logs['controller']
+        loop = {
+            'controller': _node(
+                'nt_event_control.nodes.composed', ref, env, logs['controller'], priority
+            )
+        }
+    else:
+        loop = {
+            'observer': _node(
+                'nt_event_control.nodes.observer_node', [], env, logs['observer'], priority
+            ),
+            'controller': _node(
+                'nt_event_control.nodes.controller_node', ref, env, logs['controller'], priority
+            ),
+        }
     procs = {
-        'observer': _node(
-            'nt_event_control.nodes.observer_node', [], env, logs['observer'], priority
-        ),
-        'controller': _node(
-            'nt_event_control.nodes.controller_node', ref, env, logs['controller'], priority
-        ),
+        **loop,
         'bridge': _node(
             'nt_event_control.nodes.bridge_node',
             # the simulated board is a process on a busy machine: its replies and lines can
@@ -167,8 +185,9 @@ def run_once(
         # the controller first, so that every command it decided reaches the bridge; the bridge
         # within the 0.5 s liveliness lease after it (no safe stop in the counts)
         for name in ('controller', 'observer'):
-            procs[name].send_signal(signal.SIGINT)
-            procs[name].wait(15)
+            if name in procs:
+                procs[name].send_signal(signal.SIGINT)
+                procs[name].wait(15)
         time.sleep(0.1)
         procs['bridge'].send_signal(signal.SIGINT)
         procs['bridge'].wait(15)
@@ -176,7 +195,7 @@ def run_once(
         for p in procs.values():
             if p.poll() is None:
                 p.kill()
-        for f in logs.values():
+        for f in set(logs.values()):
             f.close()
         device.stdin.write('quit\n')
         device.stdin.flush()
@@ -212,8 +231,9 @@ def run_once(
         + int(s['dropped_out_of_range']),
         'realtime_priority': priority,
         'realtime_applied': sum(
-            'real-time options:' in open(f.name).read() for f in logs.values()
+            'real-time options:' in open(f.name).read() for f in set(logs.values())
         ),
+        'layout': 'composed' if composed else 'three',
     }
     for key in LATENCY:
         out[key] = None if s[key] == 'None' else float(s[key])
@@ -234,6 +254,11 @@ def main(argv=None) -> int:
     )
     ap.add_argument('--repeats', type=int, default=1, help='runs of each (m, priority)')
     ap.add_argument(
+        '--composed',
+        action='store_true',
+        help='observer + controller in one process (the composed executable) beside the bridge',
+    )
+    ap.add_argument(
         '--board-priority',
         type=int,
         default=0,
@@ -249,7 +274,15 @@ def main(argv=None) -> int:
         for rep in range(a.repeats):
             for (m, p), rs in runs.items():
                 load = os.getloadavg()[0]
-                r = run_once(m, a.seconds, 140 + (os.getpid() + i) % 90, tmp, p, a.board_priority)
+                r = run_once(
+                    m,
+                    a.seconds,
+                    140 + (os.getpid() + i) % 90,
+                    tmp,
+                    p,
+                    a.board_priority,
+                    a.composed,
+                )
                 r['load_1min'] = round(load, 2)
                 rs.append(r)
                 i += 1
