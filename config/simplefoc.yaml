@@ -15,6 +15,13 @@
     model: pmsm
     # Hz; = the firmware's paced loop rate / monitor_downsample.  The bridge measures the line
     # rate at every (re)connection and refuses to enable the motor if it is off by > 2 %.
+    # Highest rate at which the loop's decision latency stays below one sample period at p99
+    # (paced, realtime_priority 80, 2 cores, quiet; README "Benchmarks", 2026-12-24):
+    #   all nodes in one process  3 kHz   (p99 0.23 ms; every sample decided up to 20 kHz)
+    #   plant/bridge + composed   1.5 kHz (p99 0.47 ms; at 2 kHz 0.53 ms, over the pty 0.52 ms)
+    #   three processes           1.5 kHz (p99 0.62 ms; at 2 kHz 0.58 ms)
+    # At 2 kHz every setup decides every sample with p99 below 1 ms: run the bridge with the
+    # composed executable and realtime_priority on hardware.
     sample_rate_hz: 2000.0
     duration_s: 12.0             # s; the simulated device's run (the bridge itself runs until stopped)
     pole_pairs: 4.0
