@@ -25,7 +25,9 @@ setup(
         ('share/' + package_name, ['package.xml']),
         (
             os.path.join('share', package_name, 'config'),
-            sorted(glob(os.path.join('config', '*.yaml'))),
+            sorted(
+                glob(os.path.join('config', '*.yaml')) + glob(os.path.join('config', '*.xml'))
+            ),
         ),
         (
             os.path.join('share', package_name, 'launch'),

@@ -32,6 +32,7 @@ import time
 
 from nt_event_control.simplefoc.sim.sketch import README_SKETCH
 import pytest
+from ros_helpers import udp_only_env
 
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -150,8 +151,13 @@ def board_process(link, wire_log, *extra) -> subprocess.Popen:
     return proc
 
 
-def bridge_process(link, log, *extra) -> subprocess.Popen:
-    """Start the bridge on ``link`` (config/simplefoc.yaml, autostart); output to ``log``."""
+def bridge_process(link, log, *extra, udp_only=False) -> subprocess.Popen:
+    """
+    Start the bridge on ``link`` (config/simplefoc.yaml, autostart); output to ``log``.
+
+    ``udp_only``: without Fast DDS's shared memory, as docs/faults_plant.md recommends for a
+    bridge that shares its computer ("A stalled writer"; ``ros_helpers.udp_only_env``).
+    """
     return subprocess.Popen(
         [
             sys.executable,
@@ -170,7 +176,7 @@ def bridge_process(link, log, *extra) -> subprocess.Popen:
         ],
         stdout=log,
         stderr=subprocess.STDOUT,
-        env=_env(),
+        env=udp_only_env(_env()) if udp_only else _env(),
         preexec_fn=loop_priority,
     )
 

@@ -23,6 +23,8 @@ from nt_event_control.nodes.contract import TOPIC_MEASUREMENT
 from nt_event_control.nodes.runner import make_executor
 import rclpy
 from ros_helpers import ros_args
+from ros_helpers import udp_only_env
+from ros_helpers import uses_shared_memory
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -146,9 +148,14 @@ class ControllerProcess:
     """
     ``python -m nt_event_control.nodes.controller_node`` from the repository root, on the domain.
 
-    ``udp_only``: Fast DDS without its shared-memory transport, so that a SIGKILL leaves no
-    segments behind in /dev/shm (liveliness works the same over UDP loopback).  ``nice``: run it
-    at LOOP_NICE.
+    ``udp_only``: Fast DDS without its shared-memory transport (``ros_helpers.udp_only_env``:
+    config/fastdds_udp_localhost.xml under ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT; under
+    LOCALHOST rmw_fastrtps adds shared memory itself and ignores FASTDDS_BUILTIN_TRANSPORTS), so
+    that the plant in this process reaches it over UDP only: a reliable writer's synchronous push
+    into the shared-memory port of a frozen or killed process waited 1-3 s (Fast DDS's port health
+    check) with the GIL held, and this whole process with it (docs/faults_plant.md, "A stalled
+    writer"); a SIGKILL also leaves no segments behind in /dev/shm.  :meth:`uses_shared_memory`
+    tells whether it took effect.  ``nice``: run it at LOOP_NICE.
     """
 
     def __init__(
@@ -164,7 +171,7 @@ class ControllerProcess:
             }
         )
         if udp_only:
-            env['FASTDDS_BUILTIN_TRANSPORTS'] = 'UDPv4'
+            env = udp_only_env(env)
         self.err_path = os.path.join(str(workdir), f'{name}.err')
         entry = [script] if script else ['-m', 'nt_event_control.nodes.controller_node']
         argv = [sys.executable] + entry + domain.args
@@ -183,6 +190,10 @@ class ControllerProcess:
     def output(self) -> str:
         with open(self.err_path, errors='replace') as fh:
             return fh.read()
+
+    def uses_shared_memory(self) -> bool:
+        """Return whether the process has a Fast DDS shared-memory segment or port mapped."""
+        return uses_shared_memory(self.pid)
 
     def triggers_in_summary(self) -> int:
         m = re.search(r'controller summary: .*?triggers=(\d+)', self.output())

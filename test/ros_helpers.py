@@ -16,6 +16,31 @@ import rclpy
 PMSM_YAML = os.path.join(CONFIG, 'pmsm.yaml')
 # ROS_DOMAIN_ID: set by conftest (domains.py)
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+# Fast DDS over UDP on 127.0.0.1 only, no shared memory (docs/faults_plant.md, "A stalled writer")
+UDP_ONLY_PROFILE = os.path.join(CONFIG, 'fastdds_udp_localhost.xml')
+
+
+def udp_only_env(env: dict) -> dict:
+    """
+    Return ``env`` for a process of the loop without Fast DDS's shared-memory transport.
+
+    Under LOCALHOST rmw_fastrtps (Jazzy) adds shared memory itself and ignores
+    FASTDDS_BUILTIN_TRANSPORTS, so the range is SYSTEM_DEFAULT and the profile gives the reach of
+    LOCALHOST over UDP.  A peer of a process killed or frozen in a test then never pushes into its
+    shared-memory port: such a push held the publishing process 1-3 s (GIL held).
+    """
+    return dict(
+        env,
+        ROS_AUTOMATIC_DISCOVERY_RANGE='SYSTEM_DEFAULT',
+        FASTRTPS_DEFAULT_PROFILES_FILE=UDP_ONLY_PROFILE,
+    )
+
+
+def uses_shared_memory(pid: int) -> bool:
+    """Return whether process ``pid`` has a Fast DDS shared-memory segment or port mapped."""
+    with open(f'/proc/{pid}/maps') as fh:
+        return any('/dev/shm/fastrtps' in line for line in fh)
+
 
 # A short scenario with both events of Sec. 6: reference step at 50 ms, load step at 150 ms.
 SHORT = {

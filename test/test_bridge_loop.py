@@ -58,6 +58,7 @@ from nt_event_control.simplefoc.protocol import CommanderConfig
 import pytest
 import rclpy
 from ros_helpers import RosContext
+from ros_helpers import uses_shared_memory
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_msgs.msg import UInt64MultiArray
@@ -150,7 +151,7 @@ def board(tmp_path):
         yield b
 
 
-def _start_bridge(link, log_path, *extra):
+def _start_bridge(link, log_path, *extra, udp_only=False):
     log = open(log_path, 'w')
     proc = bridge_process(
         link,
@@ -170,6 +171,7 @@ def _start_bridge(link, log_path, *extra):
         '-p',
         'bridge:rate_tolerance:=0.5',
         *extra,
+        udp_only=udp_only,
     )
     return proc, log
 
@@ -477,8 +479,10 @@ def test_bridge_zeroes_and_disables_the_motor_when_the_controller_dies(board, tm
     device, link, wire_log = board
     # the status poll's reply timeout is not what this test is about (the lease is): at 5 s a
     # loaded host once left a poll unanswered and the bridge configured the board again
+    # deployed as docs/faults_plant.md recommends on a shared computer: the bridge without Fast
+    # DDS's shared memory, so that the dead controller's port cannot hold its publish()
     bridge, bridge_log = _start_bridge(
-        link, str(tmp_path / 'bridge.log'), '-p', 'bridge:reply_timeout_s:=30.0'
+        link, str(tmp_path / 'bridge.log'), '-p', 'bridge:reply_timeout_s:=30.0', udp_only=True
     )
     ref_args = [
         '-p',
@@ -527,6 +531,7 @@ def test_bridge_zeroes_and_disables_the_motor_when_the_controller_dies(board, tm
                 'the loop did not run; bridge log:\n'
                 + open(str(tmp_path / 'bridge.log')).read()[-3000:]
             )
+            assert not uses_shared_memory(bridge.pid), 'the bridge was to use UDP only'
             t_kill = time.monotonic()
             n_kill = len(record)
             controller.kill()

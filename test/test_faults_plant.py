@@ -510,6 +510,7 @@ def test_dead_or_frozen_controller_gets_the_safe_output_within_the_lease(tmp_pat
             lambda: plant.commands_received >= 1 and plant.k > 50, timeout=HANG_S
         ), 'loop did not start:\n' + procs[0].output()
         assert plant.controller_alive and plant.u_q != 0.0
+        assert not procs[0].uses_shared_memory(), 'the controller was to use UDP only'
 
         # event-triggered silence (no noise, constant reference: nothing to send) is not a fault:
         # wait for a silence of 3 leases (the transient after the start may send for a while)
@@ -552,6 +553,7 @@ def test_dead_or_frozen_controller_gets_the_safe_output_within_the_lease(tmp_pat
         assert dom.spin_until(
             lambda: plant.controller_alive and plant.commands_received > n_before, timeout=HANG_S
         ), 'restarted controller sent nothing:\n' + procs[1].output()
+        assert not procs[1].uses_shared_memory(), 'the controller was to use UDP only'
         _applies_what_arrives(dom, plant, first=n_before)
         s = plant.summary()
         assert s['controller_lost'] == losses and s['commands_lost'] == 0
@@ -598,6 +600,7 @@ def test_hung_controller_gets_the_safe_output_within_the_lease(tmp_path):
         assert dom.spin_until(
             lambda: plant.commands_received >= 1 and plant.k > 50, timeout=HANG_S
         ), 'loop did not start:\n' + proc.output()
+        assert not proc.uses_shared_memory(), 'the controller was to use UDP only'
         dom.spin_for(2 * lease)
         assert plant.controller_lost == 0 and plant.u_q != 0.0
         t0 = time.monotonic()
