@@ -4,7 +4,7 @@
 """
 The speed reference changed three times through ``speed_reference`` while the loop runs.
 
-    python bench/reference_topic.py [--rtf 0.02] [--out docs/figures/speed_reference_topic.png]
+    python bench/reference_topic.py [--rtf 0.02] [--out doc/figures/speed_reference_topic.png]
 
 Runs plant, observer and controller in this process (one executor, ``config/pmsm.yaml``,
 20 kHz, 1.2 s simulated, schedule 500 rpm, no load) twice in lockstep and once paced at
@@ -202,7 +202,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     ap.add_argument('--rtf', type=float, default=0.02, help='real-time factor of the paced run')
     ap.add_argument(
-        '--out', default=os.path.join(ROOT, 'docs', 'figures', 'speed_reference_topic.png')
+        '--out', default=os.path.join(ROOT, 'doc', 'figures', 'speed_reference_topic.png')
     )
     args = ap.parse_args()
     runs = [run('lockstep', args.rtf), run('lockstep', args.rtf), run('paced', args.rtf)]

@@ -13,7 +13,7 @@
     FASTRTPS_DEFAULT_PROFILES_FILE=<share>/nt_event_control/config/fastdds_udp_localhost.xml \
       ros2 run nt_event_control bridge ...
 
-  Why (docs/faults_plant.md, "A stalled writer"): a reliable writer sends in the publishing
+  Why (doc/faults_and_safety.md, "A stalled writer"): a reliable writer sends in the publishing
   thread (rmw_fastrtps' default SYNCHRONOUS mode) with the Python GIL held; its shared-memory
   push to the port of a frozen or killed peer waited 1-3 s here, and the whole process with it.
   Peers that keep shared memory still talk to this one over UDP.

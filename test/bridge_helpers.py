@@ -155,7 +155,7 @@ def bridge_process(link, log, *extra, udp_only=False) -> subprocess.Popen:
     """
     Start the bridge on ``link`` (config/simplefoc.yaml, autostart); output to ``log``.
 
-    ``udp_only``: without Fast DDS's shared memory, as docs/faults_plant.md recommends for a
+    ``udp_only``: without Fast DDS's shared memory, as doc/faults_and_safety.md recommends for a
     bridge that shares its computer ("A stalled writer"; ``ros_helpers.udp_only_env``).
     """
     return subprocess.Popen(

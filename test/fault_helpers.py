@@ -153,7 +153,7 @@ class ControllerProcess:
     LOCALHOST rmw_fastrtps adds shared memory itself and ignores FASTDDS_BUILTIN_TRANSPORTS), so
     that the plant in this process reaches it over UDP only: a reliable writer's synchronous push
     into the shared-memory port of a frozen or killed process waited 1-3 s (Fast DDS's port health
-    check) with the GIL held, and this whole process with it (docs/faults_plant.md, "A stalled
+    check) with the GIL held, and this whole process with it (doc/faults_and_safety.md, "A stalled
     writer"); a SIGKILL also leaves no segments behind in /dev/shm.  :meth:`uses_shared_memory`
     tells whether it took effect.  ``nice``: run it at LOOP_NICE.
     """

@@ -16,7 +16,8 @@ import rclpy
 PMSM_YAML = os.path.join(CONFIG, 'pmsm.yaml')
 # ROS_DOMAIN_ID: set by conftest (domains.py)
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-# Fast DDS over UDP on 127.0.0.1 only, no shared memory (docs/faults_plant.md, "A stalled writer")
+# Fast DDS over UDP on 127.0.0.1 only, no shared memory (doc/faults_and_safety.md, "A stalled
+# writer")
 UDP_ONLY_PROFILE = os.path.join(CONFIG, 'fastdds_udp_localhost.xml')
 
 

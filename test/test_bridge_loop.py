@@ -479,7 +479,7 @@ def test_bridge_zeroes_and_disables_the_motor_when_the_controller_dies(board, tm
     device, link, wire_log = board
     # the status poll's reply timeout is not what this test is about (the lease is): at 5 s a
     # loaded host once left a poll unanswered and the bridge configured the board again
-    # deployed as docs/faults_plant.md recommends on a shared computer: the bridge without Fast
+    # deployed as doc/faults_and_safety.md recommends on a shared computer: the bridge without Fast
     # DDS's shared memory, so that the dead controller's port cannot hold its publish()
     bridge, bridge_log = _start_bridge(
         link, str(tmp_path / 'bridge.log'), '-p', 'bridge:reply_timeout_s:=30.0', udp_only=True

@@ -23,7 +23,7 @@ LICENSE_ID = 'Apache-2.0'
 LICENSE_TAG = 'SPDX-' + 'License-Identifier: ' + LICENSE_ID
 COPYRIGHT_TAG = 'SPDX-' + 'FileCopyrightText:'
 # files that cannot carry a comment (REUSE.toml covers them); everything else must
-NO_COMMENT = ('docs/figures/', 'docs/results.json', 'resource/', 'LICENSE', 'LICENSES/')
+NO_COMMENT = ('doc/figures/', 'doc/results.json', 'resource/', 'LICENSE', 'LICENSES/')
 
 
 def _tracked_files():

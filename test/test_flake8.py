@@ -20,7 +20,7 @@ import pytest
 
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-PYTHON_DIRS = ['nt_event_control', 'test', 'bench', 'docs', 'launch', 'setup.py']
+PYTHON_DIRS = ['nt_event_control', 'test', 'bench', 'doc', 'launch', 'setup.py']
 CHILD = (
     'import json, sys\n'
     'from ament_flake8.main import main_with_errors\n'

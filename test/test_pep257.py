@@ -10,7 +10,7 @@ import pytest
 
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-PYTHON_DIRS = ['nt_event_control', 'test', 'bench', 'docs', 'launch', 'setup.py']
+PYTHON_DIRS = ['nt_event_control', 'test', 'bench', 'doc', 'launch', 'setup.py']
 
 
 @pytest.mark.linter

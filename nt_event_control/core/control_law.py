@@ -9,7 +9,7 @@ The non-recursive control law, eqs. (10)-(11).
 
 in the paper's units of u.  The transmitted signal is w_tx = w / b (b the
 model's input gain) and the thresholds m, m_bar are given in transmitted units,
-so m_bar_u = |b| m_bar (equations.md, "Units of the trigger").  m = m_bar = 0 is
+so m_bar_u = |b| m_bar (doc/method.md, "Units of the trigger").  m = m_bar = 0 is
 the plain non-recursive controller of the paper's ref. [26] (Remark 5).
 """
 

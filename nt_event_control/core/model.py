@@ -15,7 +15,7 @@ disturbance and therefore gets an observer (eq. 4).
 ``input_gain`` (b) maps the transmitted actuation signal to the paper's u:
 ``u = b * u_tx``.  For the PMSM u_tx is the q-axis voltage in volts and
 b = -n_p psi_f / (J L_s); for the robot arm b = 1.  Thresholds of the trigger
-are expressed in the units of u_tx (see equations.md, "Units of the trigger").
+are expressed in the units of u_tx (see doc/method.md, "Units of the trigger").
 """
 
 from __future__ import annotations

@@ -26,7 +26,7 @@ Publishes one ``joint_states`` message per sample and ``/clock``; applies each
 The physics is :class:`nt_event_control.core.pmsm.PMSMPlant`, the same object
 the offline simulator integrates.
 
-Faults (``docs/faults_plant.md``).  The safe state is the drive **off**: all inverter
+Faults (``doc/faults_and_safety.md``).  The safe state is the drive **off**: all inverter
 switches open, the motor coasts (:class:`~nt_event_control.core.pmsm.PMSMPlant`, ``enabled``;
 i_q decays to 0 and stays there while the back-EMF is within the DC link), as SimpleFOC's
 ``ME0`` (``motor.disable()``) leaves a driver with an enable pin.  It is not 0 V, which would

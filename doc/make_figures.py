@@ -4,9 +4,9 @@
 """
 Regenerate every figure and results table of the README (offline core only, no ROS).
 
-    python docs/make_figures.py            # ~15 s on 2 cores (compiled kernels cached)
+    python doc/make_figures.py            # ~15 s on 2 cores (compiled kernels cached)
 
-Writes docs/figures/*.png, docs/results.json and docs/results.md: the reproduction runs, and
+Writes doc/figures/*.png, doc/results.json and doc/results.md: the reproduction runs, and
 the trade-off sweep of the PMSM scenario over m in [0, 1] V (0.05 V steps) and two m_bar,
 with the recommendation for a 115,200-baud and a 921,600-baud SimpleFOC link.
 """
