@@ -392,6 +392,7 @@ _NODES = [
         INT,
         20,
         'estimates older than this many samples are stale: estimate_loss_policy applies',
+        'samples',
     ),
     ParamSpec(
         'estimate_loss_policy',
@@ -405,7 +406,9 @@ _NODES = [
     ParamSpec(
         'real_time_factor', PLANT, FLOAT, 1.0, 'paced mode: simulated seconds per wall second'
     ),
-    ParamSpec('clock_every_samples', PLANT, INT, 20, 'publish /clock every this many samples'),
+    ParamSpec(
+        'clock_every_samples', PLANT, INT, 20, 'publish /clock every this many samples', 'samples'
+    ),
     ParamSpec(
         'lockstep_peers',
         PLANT,
@@ -442,12 +445,24 @@ _BRIDGE = [
         'current_q, current_d, velocity, angle (angle grows without bound: off by default)',
     ),
     ParamSpec(
-        'monitor_downsample', BRIDGE, INT, 10, 'firmware loop calls per monitoring line (MMD)'
+        'monitor_downsample',
+        BRIDGE,
+        INT,
+        10,
+        'firmware loop calls per monitoring line (MMD)',
+        'loop calls',
     ),
     ParamSpec(
-        'monitor_decimals', BRIDGE, INT, 3, 'decimals of each monitored value on the wire (MM#)'
+        'monitor_decimals',
+        BRIDGE,
+        INT,
+        3,
+        'decimals of each monitored value on the wire (MM#)',
+        'digits',
     ),
-    ParamSpec('target_decimals', BRIDGE, INT, 3, 'decimals of the voltage target on the wire'),
+    ParamSpec(
+        'target_decimals', BRIDGE, INT, 3, 'decimals of the voltage target on the wire', 'digits'
+    ),
     ParamSpec(
         'velocity_lpf_tf_s',
         BRIDGE,
@@ -564,6 +579,7 @@ _BRIDGE = [
         INT,
         20,
         'drive check: this many consecutive samples over the bound are a drive fault (0: off)',
+        'samples',
     ),
     ParamSpec(
         'wait_for_subscribers',
