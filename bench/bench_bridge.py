@@ -19,7 +19,7 @@ per second the controller ran, board -> host rates per second the bridge was con
 so the bytes are what crossed the pty, counted by the bridge.  (A pty has no baud rate: the
 shares of 115,200 bit/s are what the same bytes would need on a UART, 10 bits per byte.)
 
-Decision latency (issue 13): the bridge's summary gives, per sample, the time from the monitoring
+Decision latency: the bridge's summary gives, per sample, the time from the monitoring
 line's arrival to the receipt of the controller's ``lockstep/decided`` for it (nodes/latency.py;
 the sample's command, when it fires, is written before that), p50 / p99 / max, and the samples
 never decided (of them, the last ones published after the controller was stopped: ``pending``).

@@ -12,7 +12,7 @@ Each trial (``test/bridge_helpers.py``): the simulated board and the bridge as p
 the board driven at 1.5 V, then the pattern's signals ``--gap-ms`` apart.  A trial ended safe
 when the board is disabled with a zero target and received exactly one zero target and one
 ``ME0`` after the last command; it also counts the bridge's exit code 0 and tracebacks.  Run it
-through /work/bin/isolated (DDS traffic).  Prints a markdown table and, as the last line, one
+in a private network namespace (DDS traffic).  Prints a markdown table and, as the last line, one
 JSON object.  Not a test.
 """
 

@@ -26,7 +26,7 @@ Prints, from one run (about 3 minutes on a quiet 2-core machine), on the 12 s PM
    sweeps from another checkout too (e.g. main), alternating with this one, median of
    ``--sweep-repeats`` each (``--sweep-only``: this section alone).
 
-This machine is shared: every figure carries the 1-minute load average at its start, and wall
+Every figure carries the 1-minute load average at its start (the load matters), and wall
 and CPU time (CPU time is about what an idle machine's wall time would be).  Ratios (compiled
 against reference) are measured in the same run.  The last line is one JSON object with every
 figure.
@@ -140,7 +140,7 @@ def children_cpu() -> float:
 
 
 def speed_reference() -> float:
-    """CPU seconds of sum(range(10**7)) (median of 5): this machine's speed today."""
+    """CPU seconds of sum(range(10**7)) (median of 5): the host's speed at the time."""
     out = []
     for _ in range(5):
         c0 = time.process_time()

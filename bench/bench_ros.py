@@ -24,7 +24,7 @@ issue's goals: real-time factor >= 0.3 and loop rate >= 0.5 x bare rate.
 undecided samples) in one and three processes, with and without ``realtime_priority``: see
 ``bench/paced_latency.py``, which takes the arguments after ``--paced``.
 
-``--observe`` measures instead what observing the loop costs (issue 10): the real loop in three
+``--observe`` measures instead what observing the loop costs: the real loop in three
 settings, interleaved in the same run, each in a fresh context --
 
 * ``off``: no ``~/controller_state`` (``state_every_samples: 0``) and no /diagnostics status
@@ -346,7 +346,7 @@ def run_bare(pattern: dict) -> dict:
 PROCESS_LAYOUTS = {
     # name: the processes besides the plant, each a module of the tree's nt_event_control.nodes
     'three': ('observer_node', 'controller_node'),
-    'composed': ('composed',),  # observer + controller in one process (issue 13)
+    'composed': ('composed',),  # observer + controller in one process
 }
 
 
@@ -599,7 +599,7 @@ def pieces(args, loop_cpu_per_sample_s: float) -> None:
 
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
-    if argv[:1] == ['--paced']:  # issue 13, item 4: bench/paced_latency.py, its own arguments
+    if argv[:1] == ['--paced']:  # bench/paced_latency.py, with its own arguments
         import paced_latency
 
         return paced_latency.main(argv[1:])

@@ -2,7 +2,7 @@
 # SPDX-License-Identifier: Apache-2.0
 
 """
-The bridge's lifecycle against the simulated board, as README "Lifecycle of the bridge" shows it.
+The bridge's lifecycle against the simulated board, as doc/simplefoc_hardware.md shows it.
 
     python bench/lifecycle_walkthrough.py [--out DIR]
 

@@ -27,7 +27,7 @@ otherwise LOCALHOST (shared memory + UDP).
 Reported per kind: the time from the SIGKILL to the reader's liveliness-lost event (lease 0.25 s
 offered, 0.5 s requested), median, max, and the trials above 1 s; with measurements, the stall
 median and max.  ``--busy`` runs two busy loops beside it (one per core).  Run it inside
-``/work/bin/isolated``.  The last line is JSON.
+a private network namespace.  The last line is JSON.
 """
 
 from __future__ import annotations

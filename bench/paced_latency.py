@@ -27,8 +27,8 @@ decision latency per sample -- from the wall instant the sample is due to the re
 ones still in flight when the plant ended (``pending``: the plant ends at its last sample, it does
 not wait for the last decisions), and the achieved sample rate.  Quoted: the median over the runs
 of each figure, with the load average (1 min) at the start of each run: the machine is shared,
-the figures are indicative.  Run it inside ``/work/bin/isolated`` (or any private network
-namespace).  The last line is one JSON object with every run.
+the figures are indicative.  Run it inside a private network namespace (``unshare -n``).  The
+last line is one JSON object with every run.
 """
 
 from __future__ import annotations

@@ -15,7 +15,7 @@ simulated time before it (deterministic); paced, it is unstamped (zero stamp: th
 sample, what ``ros2 topic pub`` sends) and published when the plant passes that time.  A fourth
 node counts ``u_q_command`` messages independently.  Prints one line per run and a JSON summary;
 draws the speed and the reference of each run (the plant's record) into ``--out``.  Run it inside
-``/work/bin/isolated`` (or any private network namespace).
+a private network namespace (``unshare -n``).
 """
 
 from __future__ import annotations

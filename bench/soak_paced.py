@@ -5,7 +5,7 @@
 Paced soak of the three-process loop: trips, NaNs, stale episodes, memory (not a test).
 
     python bench/soak_paced.py [--minutes 10] [--rtf 0.05] [--install .colcon/install]
-                               [--params-file config/pmsm.yaml] [--out /tmp/soak]
+                               [--params-file config/pmsm.yaml] [--out out/soak]
                                [--warmup-sim-s 60] [--rss-out FILE]
 
 Starts ``plant``, ``observer`` and ``controller`` as three OS processes (``python -m
@@ -21,7 +21,7 @@ Every ``--sample-s`` it reads each child's resident memory (VmRSS).  At the end 
 and controller are stopped with SIGINT and their summary lines are parsed: trips (the plant),
 stale-estimate episodes and samples, rejections, resyncs and restarts (the controller, the
 observer).  The last line is one JSON object with every figure.  Run it inside
-``/work/bin/isolated`` (or any private network namespace).
+a private network namespace (``unshare -n``).
 
 Memory: each RSS sample is taken with the simulated time the plant has reached (the stamp of the
 last ``joint_states`` the witness saw).  Per node the result gives the RSS at the first sample and

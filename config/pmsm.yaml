@@ -5,7 +5,7 @@
 #   python -m nt_event_control.offline --params-file config/pmsm.yaml
 #   ros2 run nt_event_control controller --ros-args --params-file config/pmsm.yaml
 # Scenario, motor, observer, L and K are the paper's.  Where this file departs from the paper
-# (P, epsilon, m_bar, sensor noise) and why: README, "PMSM: literal vs shipped settings";
+# (P, epsilon, m_bar, sensor noise) and why: doc/reproduction.md, "PMSM: literal vs shipped settings";
 # the literal settings are in config/pmsm_paper_literal.yaml.
 /**:
   ros__parameters:

@@ -5,7 +5,7 @@
 #   python -m nt_event_control.offline --params-file config/pmsm.yaml
 #   ros2 run nt_event_control controller --ros-args --params-file config/pmsm.yaml
 # The paper's printed controller settings (P, epsilon) with everything else as config/pmsm.yaml.
-# They chatter: see README, "PMSM: literal vs shipped settings".
+# They chatter: see doc/reproduction.md, "PMSM: literal vs shipped settings".
 /**:
   ros__parameters:
     model: pmsm

@@ -1,11 +1,11 @@
 # SPDX-FileCopyrightText: 2026 nt_event_control maintainers
 # SPDX-License-Identifier: Apache-2.0
-# The SimpleFOC hardware bridge in place of the simulated plant (README, "SimpleFOC hardware bridge").
+# The SimpleFOC hardware bridge in place of the simulated plant (doc/simplefoc_hardware.md, "SimpleFOC hardware bridge").
 #   ros2 run nt_event_control bridge     --ros-args --params-file config/simplefoc.yaml
 #   ros2 run nt_event_control observer   --ros-args --params-file config/simplefoc.yaml
 #   ros2 run nt_event_control controller --ros-args --params-file config/simplefoc.yaml
 # The motor data are Table 1's; put your motor's here.  The loop runs at 2 kHz, not the paper's
-# 20 kHz: one monitoring line per sample has to cross the serial link (see README, "Serial
+# 20 kHz: one monitoring line per sample has to cross the serial link (see doc/simplefoc_hardware.md, "Serial
 # bandwidth"), and the shipped gains are stable down to about 2 kHz (at 1 kHz they are not).
 # The scenario stays within the motor's ratings (7 A): a speed step 500 -> 1200 rpm and a
 # 0.09 N m load step peak at 5.1 A and 5.7 A offline (6.5 A without the current limit).  The paper's 0.5 N m needs 19.5 A (30.5 A
@@ -16,7 +16,7 @@
     # Hz; = the firmware's paced loop rate / monitor_downsample.  The bridge measures the line
     # rate at every (re)connection and refuses to enable the motor if it is off by > 2 %.
     # Highest rate at which the loop's decision latency stays below one sample period at p99
-    # (paced, realtime_priority 80, 2 cores, quiet; README "Benchmarks", 2026-12-24):
+    # (paced, realtime_priority 80, 2 cores, quiet; doc/benchmarks.md):
     #   all nodes in one process  3 kHz   (p99 0.23 ms; every sample decided up to 20 kHz)
     #   plant/bridge + composed   1.5 kHz (p99 0.47 ms; at 2 kHz 0.53 ms, over the pty 0.52 ms)
     #   three processes           1.5 kHz (p99 0.62 ms; at 2 kHz 0.58 ms)
@@ -35,7 +35,7 @@
     rated_speed_rpm: 4107.0
     metrics_transient_s: 1.0
     metrics_recovery_band_rpm: 20.0
-    # Real-time options of each node process (README, "Real-time options"); read at start, off
+    # Real-time options of each node process (doc/ros_interface.md, "Real-time options"); read at start, off
     # by default.  Applied to every thread of the process (executor, Fast DDS, the serial
     # reader); where the system does not permit one, the node logs a warning naming it and runs
     # without it.  Measured on a shared 2-core host at load average 16-22 (indicative; medians
@@ -95,9 +95,9 @@
     m: 0.2
     m_bar: 1.2
     # A; the rating (rated_current_a), as SimpleFOC's motor.current_limit: the command is kept
-    # within R_s x 7 A - m = 2.32 V of the back-EMF, so |i_q| <= 7 A (README, "Current limit").
+    # within R_s x 7 A - m = 2.32 V of the back-EMF, so |i_q| <= 7 A (doc/faults_and_safety.md, "Current limit").
     # It cuts the periodic (m = 0) speed step's 9.2 A to 6.5 A; at m = 0.2 it acts on 2 samples.
     current_limit_a: 7.0
     # stale estimates: send nothing, keep the last command (zero_feedforward drops the load
-    # compensation and can trip the drive under load: README, "Faults and bad input")
+    # compensation and can trip the drive under load: doc/faults_and_safety.md, "Faults and bad input")
     estimate_loss_policy: hold_command

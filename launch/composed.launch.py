@@ -9,7 +9,7 @@ Observer and controller in one process, with the SimpleFOC bridge in it too by d
     ros2 launch nt_event_control composed.launch.py bridge:=false \
         params_file:=$(ros2 pkg prefix --share nt_event_control)/config/pmsm.yaml
 
-``bridge:=true`` (the default, the recommended hardware setup: README, "Composed process"):
+``bridge:=true`` (the default, the recommended hardware setup: doc/ros_interface.md):
 one process, ``composed_bridge``, runs bridge, observer and controller on one executor; the
 bridge is managed as in ``simplefoc_bridge.launch.py`` (``activate:=true`` configures and
 activates it at start, else ``ros2 lifecycle set /bridge configure`` / ``activate``).

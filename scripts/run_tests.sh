@@ -163,7 +163,7 @@ if ((workers > 1)); then
     # pytest_sessionstart of the main process (test/conftest.py) before the workers start.
     # --max-worker-restart 0: a worker that dies (a crash in a test) fails the run at once and
     # names the test; with restarts, pytest-xdist 3.8's loadfile scheduler can wait forever for
-    # the replacement (pytest-dev/pytest-xdist#784, #1378: seen here, a run parked at 89 %)
+    # the replacement (pytest-dev/pytest-xdist#784, pytest-dev/pytest-xdist#1378)
     xdist=(-n "$workers" --dist loadfile --max-worker-restart 0)
 fi
 pyver="$("$VENV/bin/python" -c 'import platform; print(platform.python_version())')"

@@ -13,7 +13,7 @@
 # 3.12 is ROS 2 Jazzy's on Ubuntu 24.04; the ROS wheels have cp311 and cp312 builds.
 # Environment:
 #   PYTHON=/path/to/python3      interpreter used to create the venv (default: Python 3.12,
-#                                ROS 2 Jazzy's on Ubuntu 24.04, where one runs on this machine
+#                                ROS 2 Jazzy's on Ubuntu 24.04, where one is installed
 #                                as python3.12 or in pyenv; else python3)
 #   NT_FORCE_VENV=1              rebuild the venv unconditionally
 set -euo pipefail

@@ -169,7 +169,7 @@ def bridge_process(link, log, *extra, udp_only=False) -> subprocess.Popen:
             '-p',
             f'bridge:port:={link}',
             '-p',
-            'bridge:autostart:=true',  # configure and activate at start, as before issue 9
+            'bridge:autostart:=true',  # configure and activate at start (not the default)
             '-p',
             'bridge:configure_attempts:=100',  # a starved simulated board fails the rate check
             *extra,
@@ -257,7 +257,7 @@ class BoardProcess:
 
 def stop_trial(directory, signals, gap_s=0.005) -> dict:
     """Run one trial; ``signals``: e.g. ``('SIGINT', 'SIGINT')``.  Return what happened."""
-    # ROS only here: the other helpers serve ROS-free tests too
+    # ROS only here: the other functions of this module serve ROS-free tests too
     from nt_event_control.nodes.contract import create_command_publisher
     from nt_event_control.nodes.runner import make_executor
     import rclpy

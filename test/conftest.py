@@ -91,7 +91,7 @@ def pytest_configure(config):
     # pytest-rerunfailures comes with colcon-core; a verdict of this suite never needs a rerun
     if getattr(config.option, 'reruns', 0) or getattr(config.option, 'only_rerun', None):
         raise pytest.UsageError(
-            'this suite does not rerun failed tests (README, "Tests, lint and coverage")'
+            'this suite does not rerun failed tests (doc/development.md)'
         )
     for name, text in (
         ('linter', 'a lint test (flake8, pep257, copyright)'),

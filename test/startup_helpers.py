@@ -58,7 +58,7 @@ def free_participants():
     A destroyed rclpy node stays in reference cycles (its callbacks are bound methods), and its
     participant lives until the garbage collector frees them.  Those that linger count against
     the 32 participants per host and domain that Fast DDS discovers with
-    ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (README, "Discovery on one host"): start-ups made
+    ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (doc/ros_interface.md): start-ups made
     after them got participant IDs above 31, their observer and controller never discovered
     each other, and the loop stalled at sample 0 (12 of 57 start-ups once).
     """

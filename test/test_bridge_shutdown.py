@@ -2,7 +2,7 @@
 # SPDX-License-Identifier: Apache-2.0
 
 """
-The bridge's safe stop runs exactly once on every exit path (issue 16, item 1).
+The bridge's safe stop runs exactly once on every exit path.
 
 Bridge and simulated board as processes (:mod:`bridge_helpers`): signals in quick
 succession, and SIGTERM then SIGINT; the board must end disabled with a zero target, having

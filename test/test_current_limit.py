@@ -6,7 +6,7 @@ The controller's current limit (``current_limit_a``, as SimpleFOC's ``motor.curr
 
 The candidate of eq. (11) is clamped to |w - n_p psi_f omega| <= R_s I_max - m before the
 voltage limit and the trigger, so that the held command stays within R_s I_max of the back-EMF
-(README, "Current limit").  Shown on the 2 kHz hardware scenario with the paper's 0.5 N m load
+(doc/faults_and_safety.md).  Shown on the 2 kHz hardware scenario with the paper's 0.5 N m load
 step, periodic and event-triggered.
 """
 

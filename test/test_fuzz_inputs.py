@@ -2,7 +2,7 @@
 # SPDX-License-Identifier: Apache-2.0
 
 """
-A broken or hostile publisher against the observer and the controller, in process (issue 15).
+A broken or hostile publisher against the observer and the controller, in process.
 
 A seeded generator interleaves a valid closed loop (the core's PMSM, driven by the commands the
 controller sends) with bursts of hostile ``joint_states`` and ``disturbance_estimates``: stamps

@@ -6,7 +6,7 @@
 
 Needs ``ros2 launch`` (ros2cli, ros2launch, launch, launch_ros) on PATH and the package on the
 ament index, as on a ROS 2 install; ``launch`` and ``launch_ros`` have no PyPI wheels, so
-``scripts/run_tests.sh`` here skips these tests (README, "ROS 2 package", says how they were
+``scripts/run_tests.sh`` here skips these tests (doc/ros_interface.md, says how they were
 run: launch, launch_ros, ros2cli, ros2launch, ros2pkg built from their jazzy branches).
 
 * a missing ``params_file`` is rejected before any process starts;

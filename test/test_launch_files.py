@@ -2,7 +2,7 @@
 # SPDX-License-Identifier: Apache-2.0
 
 """
-The launch files' own logic, without ``ros2 launch`` (issue 9: the bridge's ``activate``).
+The launch files' own logic, without ``ros2 launch`` (the bridge's ``activate``).
 
 ``launch`` and ``launch_ros`` have no PyPI wheels here (test/test_launch.py, which runs
 ``ros2 launch``, is skipped), so this test puts small stand-ins for the few classes the files use

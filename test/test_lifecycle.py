@@ -2,7 +2,7 @@
 # SPDX-License-Identifier: Apache-2.0
 
 """
-The bridge and the controller as managed nodes (issue 9, item 2).
+The bridge and the controller as managed nodes.
 
 Transitions are requested as ``ros2 lifecycle set`` does: ``lifecycle_msgs`` ChangeState and
 GetState service calls from a client node, all nodes in this process on one spinning executor.

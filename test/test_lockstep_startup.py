@@ -2,7 +2,7 @@
 # SPDX-License-Identifier: Apache-2.0
 
 """
-The lockstep start-up cannot deadlock (issue 9, item 3; README, "Lockstep handshake").
+The lockstep start-up cannot deadlock (doc/ros_interface.md, "Lockstep handshake").
 
 Before the handshake was complete, a plant written from the README alone stalled at sample 0 in
 6 of 46 start-ups: it cannot see whether the observer's estimates writer has matched the

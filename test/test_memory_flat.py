@@ -2,7 +2,7 @@
 # SPDX-License-Identifier: Apache-2.0
 
 """
-The running loop retains no Python object per sample (issue 9, item 4).
+The running loop retains no Python object per sample.
 
 test_memory_bounds.py checks the containers we know of; this one looks for any we do not.  The
 plant, observer and controller run in lockstep in this process with the settings a deployed node

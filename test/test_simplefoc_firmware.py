@@ -2,13 +2,13 @@
 # SPDX-License-Identifier: Apache-2.0
 
 """
-The bridge against the simulated board's firmware behaviours (issue 11), one test per failure mode.
+The bridge against the simulated board's firmware behaviours, one test per failure mode.
 
 Each test runs the bridge's serial side (:func:`nt_event_control.simplefoc.config.make_link`,
 what the node runs, no ROS) in a thread of this process against the simulated board
 (``sim_device``) in a process of its own on a real pty, with the board reproducing what the real
-firmware does (the firmware source is named in each test).  Every one of these failed against
-the bridge before issue 11 (README, "Firmware behaviours").
+firmware does (the firmware source is named in each test; doc/simplefoc_hardware.md, "Firmware
+behaviours").
 
 The board runs on its own clock, so these tests wait for states and counts with a liveness
 bound (``WAIT_S``), never for a time.  Board process and reader thread run at the raised
@@ -131,11 +131,11 @@ def test_a_board_reset_with_the_port_open_is_configured_again(tmp_path, rigs, de
     n = len(r.samples)
     assert wait_for(lambda: len(r.samples) > n + 200)  # the loop streams again
     if debug:  # the boot message, read as such or as board text while configuring again (when
-        # the sample watchdog came first on this host)
+        # the sample watchdog came first on a test host)
         assert r.said('a boot message') or any(
             'board text before @3' in t and 'MOT' in t for _, t in r.events
         )
-    else:  # whichever comes first on this host: the sample watchdog, or the status poll that
+    else:  # whichever comes first on the host: the sample watchdog, or the status poll that
         # the board answers late (after its boot) and in its power-up, user-friendly mode
         link = r.link
         assert link.sample_timeouts + link.status_timeouts >= 1 or r.said('user-friendly')

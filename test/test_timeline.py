@@ -215,7 +215,7 @@ def test_controller_on_ros_time_runs_the_schedule_from_its_first_sample():
         assert first[0]['fired'] == 1.0  # the first sample fires
         triggers = first[-1]['triggers']
         # a reconnect: one second of samples missing, stamps forward -- no clock reset.  Beyond
-        # max_gap_samples the sample clock needs 3 consistent messages (issue 15): the first two
+        # max_gap_samples the sample clock needs 3 consistent messages: the first two
         # are rejected as ahead of the sample clock, the third resyncs in O(1)
         g = k0 + STEP_AT + 5 + 20000
         rig.send(g, wait=False)

@@ -2,7 +2,7 @@
 # SPDX-License-Identifier: Apache-2.0
 
 """
-The loop's messages as bytes (nodes/wire.py, issue 13) against rclpy's own serialization.
+The loop's messages as bytes (nodes/wire.py) against rclpy's own serialization.
 
 * what the nodes publish deserializes, with rclpy, to the very message the typed code published
   before (every field, bit for bit: NaN, -0.0, infinities, the int32/uint32/uint64 limits);

@@ -250,7 +250,7 @@ def prepare(loop, n_samples: int) -> CompiledRun | None:
     """
     Pack ``loop`` for a compiled run, or None when a part has no compiled step.
 
-    The arrays are the objects' own: a run here advances them.
+    The arrays are the objects' own: a compiled run advances them.
     """
     from . import codegen  # noqa: PLC0415
     from .baseline import CommandFilteredBackstepping  # noqa: PLC0415

@@ -5,7 +5,7 @@
 Hardware bridge node: a SimpleFOC motor board over a serial port, in place of the simulated plant.
 
 It speaks the same topics as :mod:`.plant_node`, so ``observer`` and ``controller`` run
-unchanged (README, "Topic contract" and "SimpleFOC hardware bridge"):
+unchanged (doc/ros_interface.md, "Topic contract" and "SimpleFOC hardware bridge"):
 
 * each monitoring line of the board becomes one ``joint_states`` message
   ``[J, J + "_u_q"]``: angle [rad] (NaN unless monitored), speed [rad/s], i_q [A] (the board
@@ -22,7 +22,7 @@ unchanged (README, "Topic contract" and "SimpleFOC hardware bridge"):
 * ``lockstep/decided`` is read to measure each sample's decision latency (:mod:`.latency`):
   line arrival -> receipt of the controller's decision on that sample (its command, when it
   fires, is published and written before), p50 / p99 / max and the samples never decided, in
-  the summary and on /diagnostics.  That is one more callback per sample (measured here at
+  the summary and on /diagnostics.  That is one more callback per sample (measured at
   2 kHz: about 10-12 % of a core on a loaded 2-core host); ``decision_latency: false`` (read at
   start) does without the subscription and the figures.
 
@@ -32,7 +32,7 @@ disable, reconnect with back-off; board reset -> zero target, disable, configure
 not following -> zero target, disable, latched fault.  The serial work is
 :class:`..simplefoc.link.CommanderLink` (no ROS), run in a reader thread of this node.
 
-Managed node (``rclpy.lifecycle``; README, "Lifecycle of the bridge").  The motor is enabled
+Managed node (``rclpy.lifecycle``; doc/simplefoc_hardware.md).  The motor is enabled
 only while the node is **active**:
 
 * ``configure``: open the port, configure and verify the board (the link's ``configured``

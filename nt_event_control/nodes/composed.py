@@ -2,7 +2,7 @@
 # SPDX-License-Identifier: Apache-2.0
 
 """
-Observer and controller (and the bridge) as one process on one executor (issue 13).
+Observer and controller (and the bridge) as one process on one executor.
 
     composed         [--ros-args --params-file FILE ...]   observer + controller
     composed_bridge  [--ros-args --params-file FILE ...]   bridge + observer + controller
@@ -12,7 +12,7 @@ parameters (the same file sections ``/**/observer:``, ...) and topics: the loop'
 its topic contract do not change, only where the nodes run.  In one process their messages to
 each other (estimates; with the bridge also the measurement and the command) are delivered in
 process by the DDS layer, and one executor serves all of them, so a sample costs neither a
-process switch nor a wake-up per hop (README, "Composed process", has the figures).
+process switch nor a wake-up per hop (doc/ros_interface.md, "Composed process", has the figures).
 
 ``composed`` reads the shipped ``pmsm.yaml`` without a ``--params-file``, ``composed_bridge``
 the shipped ``simplefoc.yaml``.  Stopping is the runner's (:mod:`.runner`): the process stops

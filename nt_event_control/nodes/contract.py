@@ -4,7 +4,7 @@
 """
 The topic contract of the loop: topic names, QoS, command liveliness, stamps.
 
-Topic contract (README, "Topic contract", is the normative text):
+Topic contract (doc/ros_interface.md, "Topic contract", is the normative text):
 
 * ``joint_states`` (sensor_msgs/JointState), plant or bridge -> observer, controller;
   one message per sample, ``header.stamp`` = the sample instant t_k.
@@ -25,11 +25,11 @@ Topic contract (README, "Topic contract", is the normative text):
   (:mod:`.latency`).
 * ``/clock`` (rosgraph_msgs/Clock) from the simulated plant.
 
-The project's nodes publish and take the loop's messages as CDR bytes (:mod:`.wire`, issue 13):
+The project's nodes publish and take the loop's messages as CDR bytes (:mod:`.wire`):
 the same messages on the wire, so a typed publisher or subscriber of any of these topics sees
 no difference.
 
-Lockstep handshake (README, "Lockstep handshake", step by step).  The topics are volatile, so a
+Lockstep handshake (doc/ros_interface.md, step by step).  The topics are volatile, so a
 message written before its writer matched a reader is dropped, and no node sees every match of
 the loop (the plant cannot see the observer's estimates writer match the controller's reader).
 So:

@@ -10,7 +10,7 @@ offline simulator's very code) and, **only when the trigger fires**, publishes
 ``u_q_command``.  After every decision it publishes ``lockstep/decided``
 ``[k, triggers]`` (the plant's lockstep handshake; never the actuation topic).
 
-The start-up handshake (README, "Lockstep handshake"): a measurement is taken only while a
+The start-up handshake (doc/ros_interface.md): a measurement is taken only while a
 subscriber is matched on ``u_q_command`` (a command is never sent into an unmatched writer,
 where DDS would drop it and a lockstep plant would wait for it forever); the others are
 dropped and counted (``no_command_subscriber``), as if the controller were not there yet.  A
@@ -284,7 +284,7 @@ class ControllerNode(LifecycleNode):
             self.decided_again += 1
             self._publish_decided(k)
         elif self.sub_est.get_publisher_count() < 1:
-            # offered again and still waiting: say why, it is no transient (README, "Discovery")
+            # offered again and still waiting: say why, it is no transient (doc/ros_interface.md)
             self.log_once(
                 'warning',
                 'no_estimates_publisher',

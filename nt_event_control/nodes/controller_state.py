@@ -68,7 +68,7 @@ from ..core.reference import rad_s_to_rpm
 TOPIC_STATE = '~/controller_state'
 EVERY_PARAMETER = 'state_every_samples'
 # 20 samples: 1 kHz at the paper's 20 kHz (100 Hz at the bridge's 2 kHz); measured cost in the
-# lockstep loop below 5 % (README, "Controller state topic").
+# lockstep loop below 5 % (doc/operating.md, "Controller state topic").
 DEFAULT_EVERY = 20
 MAX_EVERY = 1_000_000
 # Reliable and keep-last: the loop never waits for a slow reader (old messages are overwritten),

@@ -11,7 +11,7 @@ twice, nothing is kept per sample -- and compares them with their values at the 
 (:class:`Deltas`), so that a level says what happened *in the last period*: a fault that has
 stopped goes back to OK at the next report, while lifetime totals stay in the values.
 
-Levels (README, "Observing the loop", has the table of messages):
+Levels (doc/operating.md, "Observing the loop", has the table of messages):
 
 * STALE: no data yet (the loop has not started, the board was never reached);
 * ERROR: the drive is off because of a fault: over-current trip (plant), board disconnected or a

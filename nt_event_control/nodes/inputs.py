@@ -323,7 +323,7 @@ class Pairing:
       measurement only while the store has room), in a store of at most ``cap`` entries;
       estimates of a decided sample only say that the observer is alive (``last_est_k``);
     * estimates equal to those already held or paired for the same sample are a **repeat** (the
-      observer answering a re-offer, README "Lockstep handshake"): ignored and counted in
+      observer answering a re-offer, doc/ros_interface.md): ignored and counted in
       ``repeats``, never rejected, never a second decision.
 
     An estimates message, whatever its stamp, can therefore neither reset the controller nor

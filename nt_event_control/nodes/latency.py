@@ -2,7 +2,7 @@
 # SPDX-License-Identifier: Apache-2.0
 
 """
-Per-sample decision latency of the loop, in fixed memory (issue 13, item 4).
+Per-sample decision latency of the loop, in fixed memory.
 
 The plant (paced) and the bridge measure, for every sample they publish, the time from the
 sample's instant to the receipt of the controller's ``lockstep/decided`` for it:

@@ -11,7 +11,7 @@ Managed-node plumbing shared by the bridge and the controller (``rclpy.lifecycle
   while unconfigured, configure twice, an unknown label) is refused with ``success = False`` and an
   error line naming the state and the transitions that are possible.  rclpy 7.1 (Jazzy) instead
   lets rcl's error escape from the ``change_state`` service callback, which ends the executor's
-  spin -- the node dies (ros2/rclpy#1209, fixed upstream by #1319);
+  spin -- the node dies (ros2/rclpy#1209, fixed upstream by ros2/rclpy#1319);
 * :func:`start` (autostart), :func:`request` (one transition from code, refused like a service
   request when impossible), :func:`shut_down` (``finalized`` from any primary state, on every exit
   path of the runner), :func:`state_label`.

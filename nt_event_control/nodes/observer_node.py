@@ -11,7 +11,7 @@ the reference-free frame (omega_ref = 0, see ``core/pmsm.py``), so it needs no
 reference and no jump handling.
 
 A measurement that repeats the last accepted one exactly (same stamp, same values: a lockstep
-plant offering an undecided sample again, README "Lockstep handshake") is a **re-offer**: the
+plant offering an undecided sample again, doc/ros_interface.md) is a **re-offer**: the
 estimates of that sample are published again, unchanged, and the bank is not stepped.
 
 Both topics are handled as bytes (:mod:`.wire`: a raw subscription, ``publish(bytes)``), the

@@ -13,7 +13,7 @@ runner applies them once the node is built, :func:`apply_to_nodes`):
 * ``lock_memory`` (bool): ``mlockall(MCL_CURRENT | MCL_FUTURE | MCL_ONFAULT)``: no page of the
   process is ever paged out; a page is locked when it is first touched, so a page the process has
   never used still faults once.  Without ``MCL_ONFAULT`` (kernels before 4.4: the fallback) every
-  mapped page is made resident at once: measured here, a 0.4 s stall of the node process after it
+  mapped page is made resident at once: measured, a 0.4 s stall of the node process after it
   became discoverable (the loop's first samples wait) and +420 MB resident per node process (thread
   stacks, heaps, library mappings), for no measured gain in steady state.
 

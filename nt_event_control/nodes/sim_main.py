@@ -94,7 +94,7 @@ def recorder_settled(recorder, plant, controller) -> bool:
 
 # Once the loop runs, the executor dispatches callbacks in its own (C++) loop for this long
 # before the progress, the timeout and the end are looked at: a return to Python per callback
-# (spin_once) cost about 4.5 us of CPU per message here (issue 13).
+# (spin_once) cost about 4.5 us of CPU per message.
 SPIN_SLICE_S = 0.05
 
 
@@ -299,7 +299,7 @@ def main(argv=None) -> int:
             'real_time_factor': (plant.k / plant.fs) / wall,
             'm_v': p['m'],
             'm_bar_v': p['m_bar'],
-            # the lockstep handshake's repeats (README "Lockstep handshake"): a recording holds
+            # the lockstep handshake's repeats (doc/ros_interface.md): a recording holds
             # each re-offered joint_states, the estimates sent again and the decided sent again
             'reoffers': {
                 'plant': plant.reoffers,

@@ -4,7 +4,7 @@
 """
 The controller's run-time speed reference: topic ``speed_reference``.
 
-README, "Run-time speed reference", specifies it.
+doc/ros_interface.md, "Run-time speed reference", specifies it.
 
 ``sensor_msgs/JointState``: ``velocity[0]`` is the new speed reference omega_ref [rad/s]
 (REP-103), ``name`` is empty or ``[joint_name]``, ``header.stamp`` the sample from which it

@@ -9,7 +9,7 @@ nanoseconds rounded exactly (:func:`grid_ns`; ``contract.sample_ns`` gives the s
 simulated plant's k).  Every stamp on ``joint_states`` is a point of this grid, so
 ``contract.sample_index(stamp)`` is an integer k.
 
-Two clocks put stamps on it (README, "Topic contract", Stamps):
+Two clocks put stamps on it (doc/ros_interface.md, "Topic contract", Stamps):
 
 * the **simulated plant**: simulated time, t_k = k / fs from 0 (also on ``/clock``);
 * the **bridge**: ROS time of the bridge node's clock (system time).  Sample j of a connection

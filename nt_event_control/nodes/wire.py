@@ -2,12 +2,12 @@
 # SPDX-License-Identifier: Apache-2.0
 
 """
-The loop's messages as CDR bytes, for rclpy's raw publish and subscribe (issue 13).
+The loop's messages as CDR bytes, for rclpy's raw publish and subscribe.
 
 What it costs.  A typed rclpy message costs far more than its bytes: every ``publish()``
 converts the Python object to C and serializes it, every delivery deserializes it and builds a
 new Python object (a JointState: the message, two Headers, three Times, a list of strings and
-three arrays).  Measured here in one process (ping-pong of a ``joint_states`` message between
+three arrays).  Measured in one process (ping-pong of a ``joint_states`` message between
 two nodes on one EventsExecutor, CPU per exchange of two messages): 98 us typed, 27.5 us raw.
 The nodes therefore publish bytes (``Publisher.publish(bytes)``) and subscribe with
 ``raw=True``; **nothing changes on the wire**: the types, the fields and the QoS of the topic
@@ -163,7 +163,7 @@ def joint_state_layout(names, n_position: int, n_velocity: int, n_effort: int) -
 
 
 def measurement_layout(joint: str) -> Layout:
-    """Return the layout of a contract ``joint_states`` message (README, "Topic contract")."""
+    """Return the layout of a contract ``joint_states`` message (doc/ros_interface.md)."""
     return joint_state_layout([joint, joint + '_u_q'], 2, 2, 2)
 
 

@@ -21,7 +21,7 @@ does not reset); a reset (:meth:`SimulatedSimpleFOC.reset`, or opening the port 
 Run it in a thread (:class:`SimulatedSimpleFOC`) or as a process::
 
     python -m nt_event_control.simplefoc.sim_device --params-file config/simplefoc.yaml \
-        --link /tmp/simplefoc [--loop-rate-hz 20000] [--motor-letter M] [--log FILE] \
+        --link /tmp/ttyFOC [--loop-rate-hz 20000] [--motor-letter M] [--log FILE] \
         [--set NAME=VALUE ...] [--sketch-preset readme|firmware_defaults] [--sketch NAME=VALUE ...]
 
 whose stdin takes ``unplug``, ``plug``, ``reset`` (the MCU resets, the port stays open),
