@@ -41,9 +41,7 @@ html_theme = 'alabaster'
 html_title = f'nt_event_control {release}'
 html_static_path = []
 
-# The link check runs in CI without a network: it checks the docs' own pages, anchors and files,
-# never an outside address.
-linkcheck_ignore = [r'https?://.*']
+# Internal links, anchors and images are checked by the build itself (-n -W: each is a warning).
 linkcheck_anchors = True
 
 nitpicky = True
@@ -52,14 +50,15 @@ nitpicky = True
 nitpick_ignore_regex = [(r'py:.*', r'.*')]
 
 
-def _is_clean_rest(text):
-    """Return whether docutils parses ``text`` without a message (Sphinx roles read as literals)."""
+def _is_clean_rest(text, env=None):
+    """Return whether docutils parses ``text`` without a message (Sphinx roles as literals)."""
     plain = re.sub(r':[\w:]+:`([^`]*)`', r'``\1``', text)
     stream = io.StringIO()
-    docutils.core.publish_doctree(
-        plain,
-        settings_overrides={'report_level': 1, 'halt_level': 5, 'warning_stream': stream},
-    )
+    settings = {'report_level': 1, 'halt_level': 5, 'warning_stream': stream, 'env': env}
+    try:
+        docutils.core.publish_doctree(plain, settings_overrides=settings)
+    except Exception:  # noqa: BLE001 - anything docutils cannot take is shown as written
+        return False
     return not stream.getvalue()
 
 
@@ -71,7 +70,7 @@ def _docstring_as_text(app, what, name, obj, options, lines):
     indented line an equation.  Those that parse cleanly render as reST; the rest verbatim.
     """
     text = '\n'.join(lines)
-    if not text.strip() or _is_clean_rest(text):
+    if not text.strip() or _is_clean_rest(text, app.env):
         return
     lines[:] = ['::', ''] + ['    ' + line if line else '' for line in lines] + ['']
 

@@ -15,6 +15,7 @@
 # Environment:
 #   NT_SKIP_COLCON=1   skip step 2 (quicker local iteration on the tests)
 #   NT_COVERAGE=0      do not measure coverage (steps 3-4 without it)
+#   NT_SKIP_DOCS=1     skip the docs build (sphinx-build -W -n of doc/, before the tests)
 #   NT_TEST_WORKERS=N  pytest-xdist workers of the first pass (default 2, one per core of the CI
 #                      machine; 1 when the arguments name one test path; 1 runs it in the pytest
 #                      process itself, e.g. for --pdb or -s)
@@ -124,6 +125,16 @@ if [[ "${NT_SKIP_COLCON:-0}" != "1" ]]; then
     export NT_EVENT_CONTROL_INSTALL_PREFIX="$PREFIX"
     # colcon install base for test/test_installed_processes.py (skipped when unset)
     export NT_INSTALL_PREFIX="$ROOT/.colcon/install"
+fi
+
+# The docs (doc/: Sphinx + MyST): warnings are errors, and with -n a broken internal link, anchor
+# or image is one too, so the build is the internal link check (no network needed; outside
+# addresses are not checked).  NT_SKIP_DOCS=1 skips it.
+if [[ "${NT_SKIP_DOCS:-0}" != "1" ]]; then
+    log "docs: sphinx-build -W --keep-going -n -b html doc"
+    "$VENV/bin/python" -m sphinx -W --keep-going -n -q -b html doc "$COLCON_DIR/doc/html" \
+        || die "the docs build failed (warnings are errors; see above)"
+    phase "docs build"
 fi
 
 COV_DIR="$ROOT/.coverage_data"
