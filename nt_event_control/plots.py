@@ -4,7 +4,7 @@
 """
 PNG figures of runs, in the style of the paper's Figs. 2-5 (robot arm) and 7-9 (PMSM).
 
-Shared by the offline simulator, the ROS ``sim`` main job and ``docs/make_figures.py``.
+Shared by the offline simulator, the ROS ``sim`` main job and ``doc/make_figures.py``.
 """
 
 from __future__ import annotations
@@ -19,6 +19,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 
+# the actuation-rate figure counts the commands of each window of this length [s]
+RATE_WINDOW_S = 0.1
+
+
 def _save(fig, out_dir, name):
     path = os.path.join(out_dir, name)
     fig.tight_layout()
@@ -30,6 +34,65 @@ def _save(fig, out_dir, name):
 def _inter_event(trace):
     tt = trace.t[trace.fired]
     return tt[1:], np.diff(tt)
+
+
+def actuation_rate(trace, window_s: float = RATE_WINDOW_S):
+    """Return (window starts [s], commands sent in each window, samples per window) of a run."""
+    dt = float(trace.meta.get('dt', trace.t[1] - trace.t[0] if len(trace.t) > 1 else 1.0))
+    fired = np.asarray(trace.fired, dtype=np.int64)
+    # a run shorter than one window is one (shorter) window
+    per_window = max(1, min(len(fired), int(round(window_s / dt))))
+    n = len(fired) // per_window * per_window  # whole windows only (a short last one is left out)
+    counts = fired[:n].reshape(-1, per_window).sum(axis=1)
+    starts = trace.t[0] + np.arange(len(counts)) * per_window * dt
+    return starts, counts, per_window
+
+
+def plot_actuation_rate(runs: dict, window_s: float = RATE_WINDOW_S):
+    """
+    Return the figure of the actuation rate: commands sent per ``window_s`` over time.
+
+    Each run ({label: trace}) is one step line; the periodic rate (a command every sample) is the
+    dashed line at the top, and the reference and load changes of the first run are marked.  The
+    axis is logarithmic above one command per window, linear below, so a silent window shows as 0.
+    """
+    fig, ax = plt.subplots(figsize=(11, 4.2))
+    periodic = None
+    for label, tr in runs.items():
+        starts, counts, per_window = actuation_rate(tr, window_s)
+        total = int(np.sum(tr.fired))
+        share = 100.0 * total / max(1, len(tr.fired))
+        digits = 1 if share >= 1.0 else 2
+        ax.step(
+            np.append(starts, starts[-1] + per_window * tr.meta.get('dt', 0.0)),
+            np.append(counts, counts[-1]),
+            where='post',
+            lw=1.1,
+            label=f'{label}: {total:,} commands ({share:.{digits}f} % of periodic)',
+        )
+        periodic = per_window
+    first = next(iter(runs.values()))
+    t_end = float(first.t[-1])
+    if periodic is not None:
+        label = f'periodic: {periodic:,} per window'
+        ax.axhline(periodic, color='k', ls='--', lw=0.9, label=label)
+    ax.set_yscale('symlog', linthresh=1.0)
+    ax.set_ylim(0, (periodic or 1) * 2.5)
+    for key, text, color, y in (
+        ('reference_changes_s', ' reference step', 'tab:green', 0.55),
+        ('load_changes_s', ' load step', 'tab:red', 0.25),
+    ):
+        for c in first.meta.get(key, []):
+            if 0.0 < c <= t_end:
+                ax.axvline(c, color=color, lw=1.0, ls=':')
+                ax.text(c, y, text, color=color, fontsize=8, va='center')
+    ax.set_xlim(first.t[0], t_end)
+    ax.set_xlabel('t [s]')
+    ax.set_ylabel(f'commands per {window_s * 1000:.0f} ms')
+    ax.set_title('actuation rate: u_q commands sent per window, against a command every sample')
+    ax.grid(alpha=0.3, which='both')
+    ax.legend(fontsize=8, loc='lower left', bbox_to_anchor=(0.0, 0.12))
+    return fig
 
 
 def plot_pmsm_runs(runs: dict, out_dir: str, prefix: str = 'pmsm') -> list[str]:
@@ -69,23 +132,7 @@ def plot_pmsm_runs(runs: dict, out_dir: str, prefix: str = 'pmsm') -> list[str]:
     axes[0].legend(fontsize=8)
     paths.append(_save(fig, out_dir, f'{prefix}_iq.png'))
 
-    fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
-    labels = list(runs)
-    counts = [int(tr.fired.sum()) for tr in runs.values()]
-    axes[0].bar(range(len(labels)), counts, color='tab:blue')
-    axes[0].set_xticks(range(len(labels)), labels, fontsize=8)
-    axes[0].set_yscale('log')
-    axes[0].set_ylabel('trigger count (12 s)')
-    for i, c in enumerate(counts):
-        axes[0].text(i, c, str(c), ha='center', va='bottom', fontsize=8)
-    for label, tr in runs.items():
-        axes[1].step(tr.t, np.cumsum(tr.fired), where='post', lw=1.0, label=label)
-    axes[1].set_yscale('log')
-    axes[1].set_xlabel('t [s]')
-    axes[1].set_ylabel('cumulative triggers')
-    axes[1].legend(fontsize=8)
-    axes[1].grid(alpha=0.3)
-    paths.append(_save(fig, out_dir, f'{prefix}_triggers.png'))
+    paths.append(_save(plot_actuation_rate(runs), out_dir, f'{prefix}_triggers.png'))
 
     fig, ax = plt.subplots(figsize=(11, 3.4))
     for label, tr in runs.items():
