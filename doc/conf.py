@@ -13,13 +13,16 @@ import docutils.core
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
-sys.path.insert(0, ROOT)  # autodoc imports nt_event_control.core from the checkout (no ROS needed)
+PACKAGE_XML = os.path.join(ROOT, 'package.xml')
+# rosdoc2 runs this file from a wrapping conf.py elsewhere: it sets release and sys.path itself
+if os.path.isfile(PACKAGE_XML):
+    sys.path.insert(0, ROOT)  # autodoc imports nt_event_control.core from the checkout (no ROS)
+    release = ET.parse(PACKAGE_XML).findtext('version')
+    version = release
 
 project = 'nt_event_control'
 author = 'nt_event_control maintainers'
 copyright = '2026, nt_event_control maintainers'  # noqa: A001 (Sphinx's name)
-release = ET.parse(os.path.join(ROOT, 'package.xml')).findtext('version')
-version = release
 
 extensions = ['myst_parser', 'sphinx.ext.autodoc', 'sphinx.ext.mathjax']
 source_suffix = {'.md': 'markdown'}
@@ -38,7 +41,7 @@ autodoc_typehints = 'none'
 os.environ.setdefault('NT_EVENT_CONTROL_JIT', '0')
 
 html_theme = 'alabaster'
-html_title = f'nt_event_control {release}'
+html_title = 'nt_event_control'
 html_static_path = []
 
 # Internal links, anchors and images are checked by the build itself (-n -W: each is a warning).

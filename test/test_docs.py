@@ -85,7 +85,7 @@ def test_the_parameter_page_is_current(generated):
     assert page == generated, 'doc/parameters.md is stale: run python doc/generate_parameters.py'
 
 
-# ---- the commands of the README and the docs ----------------------------------------------------
+# ---- the commands of the README and the docs -------------------------------------------------
 
 
 def _console_scripts():
@@ -262,3 +262,54 @@ def test_the_readme_is_a_landing_page():
         '-m sphinx -W --keep-going',
     ):
         assert must in text, must
+
+
+# ---- the quick start, end to end on a colcon install ------------------------------------------
+
+
+def test_the_quick_starts_main_job_runs_from_any_directory_on_the_install(tmp_path):
+    """
+    The README's ``ros2 run nt_event_control sim --duration ... --out ...``, installed.
+
+    Run from a directory that is not the checkout, with no ``--params-file`` (the shipped default
+    is found in the install): it prints the summary and the triggers equal the commands the plant
+    received and the commands an independent subscriber saw; the figures are written.
+    """
+    import json
+
+    import domains
+    from test_installed_processes import child_env
+    from test_installed_processes import install_prefix
+
+    prefix = install_prefix()
+    pkg_prefix = os.path.join(prefix, 'nt_event_control')
+    sim = os.path.join(pkg_prefix, 'lib', 'nt_event_control', 'sim')
+    site = [
+        os.path.join(pkg_prefix, 'lib', d, 'site-packages')
+        for d in os.listdir(os.path.join(pkg_prefix, 'lib'))
+        if d.startswith('python3')
+    ]
+    assert os.access(sim, os.X_OK) and site, (sim, site)
+    elsewhere = tmp_path / 'elsewhere'
+    elsewhere.mkdir()
+    env = child_env(domains.installed(), site[0], pkg_prefix, str(tmp_path / 'ros_log'))
+    proc = subprocess.run(
+        [sim, '--duration', '0.05', '--out', str(tmp_path / 'nt_sim'), '--no-progress'],
+        cwd=str(elsewhere),
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
+    assert 'no --params-file given: using the shipped default' in proc.stdout + proc.stderr
+    summary = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert summary['samples'] == 1001
+    assert summary['triggers'] > 0
+    assert (
+        summary['triggers']
+        == summary['commands_received_by_plant']
+        == summary['commands_seen_by_counter']
+    )
+    figures = sorted(os.listdir(tmp_path / 'nt_sim'))
+    assert {'sim_speed.png', 'sim_triggers.png'} <= set(figures), figures
