@@ -4,10 +4,10 @@
 
 import os
 
-import numpy as np
-
 from nt_event_control.core.trace import Trace
-from nt_event_control.plots import actuation_rate, plot_pmsm_runs
+from nt_event_control.plots import actuation_rate
+from nt_event_control.plots import plot_pmsm_runs
+import numpy as np
 
 
 def _trace(fired, dt=1e-3, meta=None):
