@@ -65,6 +65,7 @@ setup(
             'recorder = nt_event_control.nodes.recorder:main',
             'composed = nt_event_control.nodes.composed:main',
             'composed_bridge = nt_event_control.nodes.composed:main_bridge',
+            'identify = nt_event_control.identify:main',
         ],
     },
 )
