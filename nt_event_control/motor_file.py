@@ -59,6 +59,7 @@ CONTROLLER_KEYS = (
     'm_bar',
     'current_limit_a',
 )
+SPDX = 'SPDX'  # the file's tags, built so that license scanners do not take them for ours
 PLANT_KEYS = (
     'initial_speed_rpm',
     'load_times_s',
@@ -157,8 +158,8 @@ def render_motor_yaml(sections: dict, fit, header: list[str]) -> str:
     for k in ('pole_pairs', 'bus_voltage_v', 'rated_current_a', 'rated_speed_rpm'):
         comments[k] = 'given'
     lines = [
-        '# SPDX-FileCopyrightText: 2026 nt_event_control maintainers',
-        '# SPDX-License-Identifier: Apache-2.0',
+        f'# {SPDX}-FileCopyrightText: 2026 nt_event_control maintainers',
+        f'# {SPDX}-License-Identifier: Apache-2.0',
     ]
     lines += [f'# {h}' if h else '#' for h in header]
     ctrl_comments = {
