@@ -56,13 +56,14 @@ def default_spec(periodic: dict, rated_speed_rpm: float) -> Spec:
     """
     Return the spec when the user gives none, from the periodic (m = 0) run of the design.
 
-    Speed-error RMS within 0.5 % of the rated speed, load dip within 1.25 x and rise time within
-    3 x the periodic loop's, overshoot at most 20 %.
+    Speed-error RMS within 0.5 % of the rated speed and load dip within 2.5 % of it, or within
+    1.5 x and 1.25 x the periodic loop's where that is more (the periodic loop always meets its
+    own spec); rise time within 3 x the periodic loop's, overshoot at most 20 %.
     """
     rise = periodic.get('rise_time_s')
     return Spec(
-        rms_rpm=0.005 * rated_speed_rpm,
-        dip_rpm=1.25 * periodic['load_response_dip_rpm'],
+        rms_rpm=max(0.005 * rated_speed_rpm, 1.5 * periodic['speed_error_rms_rpm']),
+        dip_rpm=max(0.025 * rated_speed_rpm, 1.25 * periodic['load_response_dip_rpm']),
         rise_time_s=None if rise is None else 3.0 * rise,
         overshoot_pct=20.0,
     )

@@ -74,7 +74,7 @@ MIN_SEGMENT = 4  # samples; shorter runs of one u_q carry almost nothing but two
 DRIVE, COAST = 'drive', 'coast'
 NOISE_MARGIN = 1.5  # residual RMS allowed over the noise measured at rest
 NEGLIGIBLE_SHARE = 1e-3  # of a channel's variance: a residual this small is no misfit
-START_AGREEMENT = 1.5  # R, k_t, J within this factor of the segment-average estimates
+START_AGREEMENT = 1.5  # k_t, J within this factor of the segment-average estimates
 
 
 class IdentificationError(ValueError):
@@ -333,6 +333,28 @@ def initial_guess(record: Record, segs: list[Segment]) -> np.ndarray:
     return np.log([r, ls, kt, j, max(b, 1e-12)])
 
 
+def equation_error_guess(record: Record, segs: list[Segment]) -> np.ndarray:
+    """
+    Return a second start, log (R, L, k_t, J, B), by sample-wise equation error.
+
+    u_q = R i_q + k_t omega + L di_q/dt over every drive sample (forward differences), J and B
+    from the segment averages of :func:`initial_guess`.
+    """
+    rows, rhs = [], []
+    dt = 1.0 / record.sample_rate_hz
+    for s in segs:
+        if s.kind == DRIVE:
+            sl = slice(s.start, s.stop)
+            i, w = record.i_q[sl], record.speed[sl]
+            rows.append(np.stack([i[:-1], w[:-1], np.diff(i) / dt], axis=1))
+            rhs.append(np.full(i.size - 1, s.u_q))
+    r, kt, ls = np.linalg.lstsq(np.concatenate(rows), np.concatenate(rhs), rcond=None)[0]
+    base = initial_guess(record, segs)
+    if not (r > 0 and kt > 0 and ls > 0):
+        return np.full(5, np.nan)
+    return np.array([math.log(r), math.log(ls), math.log(kt), base[3], base[4]])
+
+
 def identify(
     record: Record,
     pole_pairs: float,
@@ -368,10 +390,11 @@ def identify(
         )
         return plain
     prob = _Problem(record, segs, coulomb)
-    p0 = initial_guess(record, segs)
+    starts = [initial_guess(record, segs), equation_error_guess(record, segs)]
     if coulomb:
-        prob.tc_scale = math.exp(p0[2]) * max(1e-3, float(np.max(np.abs(record.i_q)))) * 1e-2
-        p0 = np.append(p0, 0.0)
+        prob.tc_scale = math.exp(starts[0][2]) * max(1e-3, float(np.max(np.abs(record.i_q))))
+        prob.tc_scale *= 1e-2
+        starts = [np.append(p, 0.0) for p in starts]
     q_w, q_i = record.quantization
     floor = (q_w / math.sqrt(12.0), q_i / math.sqrt(12.0))
     prob.weights = (
@@ -379,8 +402,13 @@ def identify(
         max(floor[1], 1e-3 * float(np.max(np.abs(record.i_q)))),
     )
     sol = None
-    for _ in range(2):  # pass 1 with rough weights, pass 2 with the noise of pass 1's residuals
-        sol = least_squares(prob.residuals, p0, method='lm', x_scale=1.0, max_nfev=4000)
+    for n_pass in range(2):  # pass 1 with rough weights, pass 2 with the noise of pass 1's
+        if n_pass == 0:  # from each start; the lower cost goes on
+            sols = [least_squares(prob.residuals, p, method='lm', x_scale=1.0, max_nfev=4000)
+                    for p in starts if np.all(np.isfinite(p))]  # fmt: skip
+            sol = min(sols, key=lambda r: r.cost)
+        else:
+            sol = least_squares(prob.residuals, p0, method='lm', x_scale=1.0, max_nfev=4000)
         p0 = sol.x
         rw, ri, _, _ = prob.channel_residuals(p0)
         prob.weights = (
@@ -460,8 +488,7 @@ def identify(
                 f'(allowed {100 * max_unexplained:g} %): residual RMS {rms[ch]:.3g}'
             )
     start = np.exp(initial_guess(record, segs))
-    for n, name in ((0, 'stator_resistance_ohm'), (2, 'torque_constant_nm_per_a'),
-                    (3, 'rotor_inertia_kgm2')):  # fmt: skip
+    for n, name in ((2, 'torque_constant_nm_per_a'), (3, 'rotor_inertia_kgm2')):  # fmt: skip
         ratio = values[name] / start[n]
         if not 1.0 / START_AGREEMENT <= ratio <= START_AGREEMENT:
             fit.poor.append(

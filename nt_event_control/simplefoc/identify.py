@@ -11,8 +11,9 @@ One sequence (:func:`run_experiments`) runs on either drive:
 * :class:`PlantDrive` -- the simulated plant (:class:`~..core.pmsm.PMSMPlant`) at the sample
   rate, with the monitor's quantization, no serial link.
 
-The sequence, every sample checked against the current limit (default: the rated current) and
-the speed limit, the motor stopped (zero target, disabled) on any limit, fault or stop signal:
+The sequence starts from rest (a rotor that turns at the start stops it); every sample is
+checked against the current limit (default: the rated current) and the speed limit, and the
+motor stopped (zero target, disabled) on any limit, fault or stop signal:
 
 1. **probe**: pulses of u_q from standstill, each 10 ms on and 30 ms at 0 V, doubled from
    0.5 % of the voltage limit until the peak current reaches 15 % of the current limit.  From
@@ -35,6 +36,7 @@ the motor letter feeds the board's watchdog).
 
 from __future__ import annotations
 
+import contextlib
 import math
 import threading
 import time
@@ -111,7 +113,9 @@ class _Samples:
         return len(self.u)
 
     def record(self, fs, quantization, rest_noise=None) -> Record:
-        return Record(fs, self.u, self.i, self.w, self.en, quantization, rest_noise)
+        n = len(self.u)  # the lists grow in u, i, w, en order: the first n of each
+        return Record(fs, self.u[:n], self.i[:n], self.w[:n], self.en[:n], quantization,
+                      rest_noise)  # fmt: skip
 
 
 class PlantDrive:
@@ -215,6 +219,7 @@ class LinkDrive:
         self.enabled = False
         self.stopped_reason = None
         self._cond = threading.Condition()
+        self.lock = self._cond  # held while the samples are read as a record
         self._abort = None
         self._u = 0.0
         self._want_enabled = False
@@ -380,6 +385,13 @@ def run_experiments(drive, limits: Limits, log=print) -> Record:
     data = drive.data
     on, off = max(2, int(PROBE_ON_S * fs)), max(2, int(PROBE_OFF_S * fs))
     drive.run(0.0, off)
+    w_start = float(np.mean(np.abs(data.w[-off:])))
+    if w_start > LOCKED_SPEED * limits.speed_rad_s:
+        drive.stop('turning at start')
+        raise ExperimentAborted(
+            f'the rotor turns at {w_start * 30 / math.pi:.0f} rpm at the start: the experiments '
+            f'start from rest -- let it stop; motor disabled'
+        )
     noise_a = float(np.std(data.i[-off:]))
     rest_noise = (float(np.std(data.w[-off:])), noise_a)
     # 1. probe
@@ -461,4 +473,5 @@ def run_experiments(drive, limits: Limits, log=print) -> Record:
             break
     drive.stop('done')
     log(f'coast-down: {coasted / fs:.3g} s from {w0 * 30 / math.pi:.0f} rpm')
-    return data.record(fs, drive.quantization, rest_noise)
+    with getattr(drive, 'lock', contextlib.nullcontext()):  # the link's reader appends
+        return data.record(fs, drive.quantization, rest_noise)
