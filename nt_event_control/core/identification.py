@@ -401,11 +401,11 @@ def identify(
         max(floor[0], 1e-3 * float(np.max(np.abs(record.speed)))),
         max(floor[1], 1e-3 * float(np.max(np.abs(record.i_q)))),
     )
-    sol = None
+    p0 = starts[0]
     for n_pass in range(2):  # pass 1 with rough weights, pass 2 with the noise of pass 1's
         if n_pass == 0:  # from each start; the lower cost goes on
             sols = [least_squares(prob.residuals, p, method='lm', x_scale=1.0, max_nfev=4000)
-                    for p in starts if np.all(np.isfinite(p))]  # fmt: skip
+                    for p in starts if np.all(np.isfinite(p))]
             sol = min(sols, key=lambda r: r.cost)
         else:
             sol = least_squares(prob.residuals, p0, method='lm', x_scale=1.0, max_nfev=4000)
