@@ -385,8 +385,9 @@ def run_experiments(drive, limits: Limits, log=print) -> Record:
     data = drive.data
     on, off = max(2, int(PROBE_ON_S * fs)), max(2, int(PROBE_OFF_S * fs))
     drive.run(0.0, off)
-    w_start = float(np.mean(np.abs(data.w[-off:])))
-    if w_start > LOCKED_SPEED * limits.speed_rad_s:
+    rest = np.asarray(data.w[-off:])
+    w_start = abs(float(np.mean(rest)))  # the mean: the sensor noise averages out
+    if w_start > max(LOCKED_SPEED * limits.speed_rad_s, 3.0 * float(np.std(rest)) / off**0.5):
         drive.stop('turning at start')
         raise ExperimentAborted(
             f'the rotor turns at {w_start * 30 / math.pi:.0f} rpm at the start: the experiments '
