@@ -7,7 +7,7 @@ Identify a motor through its SimpleFOC board, design the controller for it, choo
     ros2 run nt_event_control identify --params-file config/simplefoc.yaml \
         [--port /dev/ttyACM0] [--baud-rate 921600] [--plant] \
         [--pole-pairs N] [--bus-voltage-v V] [--rated-current-a A] [--rated-speed-rpm RPM] \
-        [--current-limit-a A] [--max-speed-rpm RPM] [--budget-bps BIT_S] \
+        [--current-limit-a A] [--max-speed-rpm RPM] [--budget-bps BIT_S] [--inductance-h H] \
         [--spec-rms-rpm RPM] [--spec-dip-rpm RPM] [--spec-rise-s S] [--spec-overshoot-pct PCT] \
         [--board NAME] [--out motor.yaml] [--report-dir DIR]
 
@@ -69,6 +69,12 @@ def _parser():
     ap.add_argument('--spec-dip-rpm', type=float)
     ap.add_argument('--spec-rise-s', type=float)
     ap.add_argument('--spec-overshoot-pct', type=float)
+    ap.add_argument(
+        '--inductance-h',
+        type=float,
+        help='L_s from the data sheet [H]: given, not fitted (for a motor whose L_s / R_s is too '
+        'short for the sample rate)',
+    )
     ap.add_argument(
         '--max-interval',
         type=float,
@@ -136,6 +142,7 @@ def _run(args, stop) -> int:  # noqa: C901 - the steps in order, each a few line
             'current_limit_a',
             'max_speed_rpm',
             'budget_bps',
+            'inductance_h',
             'spec_rms_rpm',
             'spec_dip_rpm',
             'spec_rise_s',
@@ -167,7 +174,12 @@ def _run(args, stop) -> int:  # noqa: C901 - the steps in order, each a few line
         drive.close()
     _log(f'record: {len(record)} samples ({len(record) / record.sample_rate_hz:.2f} s); fitting')
     try:
-        fit = identify(record, params['pole_pairs'], max_relative_half_width=args.max_interval)
+        fit = identify(
+            record,
+            params['pole_pairs'],
+            max_relative_half_width=args.max_interval,
+            inductance_h=args.inductance_h,
+        )
     except IdentificationError as exc:
         print(f'error: the record cannot be fitted: {exc}; no file written', file=sys.stderr)
         return 4

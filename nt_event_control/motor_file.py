@@ -154,6 +154,8 @@ def render_motor_yaml(sections: dict, fit, header: list[str]) -> str:
         v, hw = fit.values[k], fit.half_width[k]
         rel = 100.0 * abs(hw / v) if v else math.inf
         comments[k] = f'identified: +-{hw:.3g} {UNITS[k]} (95 %, +-{rel:.2g} %)'
+        if k == 'stator_inductance_h' and hw == 0.0:
+            comments[k] = 'given (data sheet), not identified'
     comments['flux_linkage_wb'] += f" k_t {fit.values['torque_constant_nm_per_a']:.5g} N m/A"
     for k in ('pole_pairs', 'bus_voltage_v', 'rated_current_a', 'rated_speed_rpm'):
         comments[k] = 'given'

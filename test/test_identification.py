@@ -102,6 +102,17 @@ def test_with_sensor_noise_table1_is_within_5_percent_and_inside_its_intervals()
         assert err < 1.5 * fit.half_width[name] + 1e-3 * truth(pm), name
 
 
+def test_a_given_inductance_is_kept_and_the_rest_fitted():
+    pm = PMSMParameters()
+    record, _ = experiment(pm, speed_noise_rad_s=3.0 * math.pi / 30, current_noise_a=0.05)
+    fit = identify(record, pm.pole_pairs, inductance_h=2.1e-4)  # 5 % off the truth
+    assert fit.values['stator_inductance_h'] == pytest.approx(2.1e-4, rel=1e-12)
+    assert fit.half_width['stator_inductance_h'] == 0.0
+    assert any('L_s given' in n for n in fit.notes)
+    for name in ('torque_constant_nm_per_a', 'rotor_inertia_kgm2'):
+        assert fit.values[name] == pytest.approx(TRUE[name](pm), rel=0.01), name
+
+
 def test_a_locked_rotor_is_detected_and_the_drive_stopped():
     pm = PMSMParameters(rotor_inertia_kgm2=1.0e3)  # the rotor effectively cannot turn
     plant = PMSMPlant(pm, 1.0 / 2000.0, compiled=False)

@@ -183,7 +183,8 @@ class Fit:
 class _Problem:
     """The projected, weighted residuals of a record for a parameter vector (vectorized)."""
 
-    def __init__(self, record: Record, segs: list[Segment], coulomb: bool):
+    def __init__(self, record: Record, segs: list[Segment], coulomb: bool, fixed_log_l=None):
+        self.fixed_log_l = fixed_log_l  # log L_s when it is given, not fitted
         self.rec = record
         self.dt = 1.0 / record.sample_rate_hz
         self.coulomb = coulomb
@@ -210,7 +211,13 @@ class _Problem:
             self.c_sign = np.array([s.sign for s in coast])
         self.size = 2 * self.d_idx.size + (self.c_idx.size if coast else 0)
 
-    def theta(self, p) -> tuple:
+    def full(self, q) -> np.ndarray:
+        """Return the parameter vector with a given L_s put back in (the fit varies the rest)."""
+        q = np.asarray(q, dtype=float)
+        return q if self.fixed_log_l is None else np.insert(q, 1, self.fixed_log_l)
+
+    def theta(self, q) -> tuple:
+        p = self.full(q)
         t = tuple(math.exp(v) for v in p[:5])
         tc = p[5] * self.tc_scale if self.coulomb else 0.0
         return t + (tc,)
@@ -361,6 +368,7 @@ def identify(
     coulomb: bool | None = None,
     max_relative_half_width: float = 0.05,
     max_unexplained: float = 0.02,
+    inductance_h: float | None = None,
 ) -> Fit:
     """
     Fit the record; ``coulomb`` None: include T_c when it is significant (|T_c| > 3 sigma).
@@ -370,17 +378,19 @@ def identify(
     the record's noise at rest (``rest_noise``) while leaving more than NEGLIGIBLE_SHARE of its
     variance unexplained (without ``rest_noise``: the model leaves more than
     ``max_unexplained`` of a channel's variance unexplained).  B's interval is reported but
-    does not make a fit poor
-    (it is small next to the other terms for most motors).
+    does not make a fit poor (it is small next to the other terms for most motors).
+    ``inductance_h``: L_s given (from a data sheet), not fitted; its interval is then 0.
     """
     segs = segments(record)
     if not any(s.kind == DRIVE for s in segs):
         raise IdentificationError('the record has no drive segment to fit')
     if coulomb is None:
-        plain = identify(record, pole_pairs, False, max_relative_half_width, max_unexplained)
+        plain = identify(record, pole_pairs, False, max_relative_half_width, max_unexplained,
+                         inductance_h)  # fmt: skip
         if not any(s.kind == COAST for s in segs) and len({s.u_q for s in segs}) < 3:
             return plain
-        with_tc = identify(record, pole_pairs, True, max_relative_half_width, max_unexplained)
+        with_tc = identify(record, pole_pairs, True, max_relative_half_width, max_unexplained,
+                           inductance_h)  # fmt: skip
         tc, hw = with_tc.values['coulomb_friction_nm'], with_tc.half_width['coulomb_friction_nm']
         if abs(tc) > 3.0 * hw / Z95:
             with_tc.notes.append(f'Coulomb friction included: {tc:.4g} N m (> 3 sigma)')
@@ -389,8 +399,11 @@ def identify(
             f'Coulomb friction left out: {tc:.3g} +- {hw:.2g} N m is not significant'
         )
         return plain
-    prob = _Problem(record, segs, coulomb)
+    fixed = None if inductance_h is None else math.log(inductance_h)
+    prob = _Problem(record, segs, coulomb, fixed)
     starts = [initial_guess(record, segs), equation_error_guess(record, segs)]
+    if fixed is not None:
+        starts = [np.delete(p, 1) for p in starts]
     if coulomb:
         prob.tc_scale = math.exp(starts[0][2]) * max(1e-3, float(np.max(np.abs(record.i_q))))
         prob.tc_scale *= 1e-2
@@ -416,17 +429,20 @@ def identify(
             max(floor[1], float(np.sqrt(np.mean(ri**2)))) if ri.size else 1.0,
         )
     sol = least_squares(prob.residuals, p0, method='lm', x_scale=1.0, max_nfev=4000)
-    p = sol.x
+    q = sol.x
     res = sol.fun
     jac = sol.jac
     n_nuis = sum(2 if s.kind == DRIVE else 1 for s in segs)
-    dof = max(1, res.size - p.size - n_nuis)
+    dof = max(1, res.size - q.size - n_nuis)
     s2 = float(res @ res) / dof
     try:
         cov = s2 * np.linalg.inv(jac.T @ jac)
         sig = np.sqrt(np.maximum(np.diag(cov), 0.0))
     except np.linalg.LinAlgError:
-        sig = np.full(p.size, np.inf)
+        sig = np.full(q.size, np.inf)
+    if fixed is not None:
+        sig = np.insert(sig, 1, 0.0)
+    p = q
     theta = prob.theta(p)
     values = dict(zip(NAMES, theta))
     half = {n: Z95 * theta[i] * sig[i] for i, n in enumerate(NAMES[:5])}
@@ -454,7 +470,11 @@ def identify(
         float(pole_pairs),
         fitted=fitted,
     )
+    if fixed is not None:
+        fit.notes.append(f'L_s given: {inductance_h:.4g} H (not fitted)')
     for name in NAMES[:4]:
+        if fixed is not None and name == 'stator_inductance_h':
+            continue
         rel = fit.relative_half_width(name)
         if not rel <= max_relative_half_width:
             allowed = 100 * max_relative_half_width
