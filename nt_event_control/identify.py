@@ -400,8 +400,6 @@ def _design_and_write(args, sections, params, record, fit, truth, board, baud, c
             file=sys.stderr,
         )
         return 5
-    from .core.build import pmsm_parameters  # noqa: F401, PLC0415
-
     trace = _predicted_trace(pm, d.params, extra)
     draw_report_figure(os.path.join(report_dir, fig_name), record, fit, trace)
     md = report_markdown(fit, truth, d, choice, figures, serial, header, fig_name)
