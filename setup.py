@@ -37,6 +37,10 @@ setup(
             os.path.join('share', package_name, 'security'),
             sorted(glob(os.path.join('security', '*.xml'))),
         ),
+        (
+            os.path.join('share', package_name, 'firmware', 'nt_event_control_board'),
+            [os.path.join('firmware', 'nt_event_control_board', 'nt_event_control_board.ino')],
+        ),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

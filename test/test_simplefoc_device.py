@@ -363,6 +363,7 @@ BOOT_MESSAGES = [
     'MOT:Align sensor.',
     'MOT:sensor dir: CW',
     'MOT:PP check: OK!',
+    'Skip dir calib.',  # FOCMotor.cpp prints it unprefixed here too (its macro's else)
     'MOT:Zero elec. angle: 2.35',
     'MOT:Align current sense.',
     'MOT:Success: 1',

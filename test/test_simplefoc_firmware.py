@@ -8,7 +8,12 @@ Each test runs the bridge's serial side (:func:`nt_event_control.simplefoc.confi
 what the node runs, no ROS) in a thread of this process against the simulated board
 (``sim_device``) in a process of its own on a real pty, with the board reproducing what the real
 firmware does (the firmware source is named in each test).  Every one of these failed against
-the bridge before issue 11 (README, "Firmware behaviours").
+the bridge before (README, "Firmware behaviours").
+
+The tests parametrized with ``board`` run against the simulated board and against the real
+Arduino-FOC v2.4.0 firmware built for the host around the package's sketch
+(:mod:`firmware_board`, ``test/firmware/``; skipped with the reason when the upstream tarballs
+or a compiler are missing, or for a sketch variant the real build cannot be).
 
 The board runs on its own clock, so these tests wait for states and counts with a liveness
 bound (``WAIT_S``), never for a time.  Board process and reader thread run at the raised
@@ -24,9 +29,10 @@ import os
 import threading
 
 from bridge_helpers import at_loop_priority  # noqa: F401 (autouse fixture)
-from bridge_helpers import BoardProcess
 from bridge_helpers import raise_thread_priority
 from bridge_helpers import wait_for
+from firmware_board import BOARDS
+from firmware_board import make_board
 from nt_event_control.core.metrics import summarize
 from nt_event_control.core.params import read_params_file
 from nt_event_control.core.params import resolve
@@ -51,19 +57,24 @@ PARAMS = os.path.join(ROOT, 'config', 'simplefoc.yaml')
 WAIT_S = 30.0  # liveness bound: what must happen happens long before
 # not what these tests are about (the rate tests set rate_tolerance back to the 2 % default)
 RELAXED = {'reply_timeout_s': 2.0, 'sample_timeout_s': 5.0, 'rate_tolerance': 0.5}
+# The real sketch's command watchdog (100 ms) is fed by the bridge's keep-alive; these tests are
+# about other behaviours and must not depend on it (test_firmware_watchdog.py is about it)
+WATCHDOG_OFF_MS = 3_600_000
 STRICT_RATE = {'rate_tolerance': 0.02}
 
 
 class Rig:
     """A simulated board in a process and the bridge's link in a thread, on one pty."""
 
-    def __init__(self, tmp_path, sketch=README_SKETCH, plant=None, **bridge):
-        self.dev = BoardProcess(
+    def __init__(self, tmp_path, sketch=README_SKETCH, plant=None, board='simulated', **bridge):
+        self.dev = make_board(
+            board,
             PARAMS,
             str(tmp_path / 'ttyACM0'),
             overrides={'initial_speed_rpm': 0.0, **(plant or {})},
             log_path=str(tmp_path / 'wire.jsonl'),
             sketch=sketch,
+            watchdog_timeout_ms=WATCHDOG_OFF_MS,
         )
         self.wire_log = tmp_path / 'wire.jsonl'
         self.p = bridge_parameters(read_params_file(PARAMS))
@@ -116,7 +127,8 @@ def rigs():
 
 # ---- item 1: a reset with the port open ----------------------------------------------------
 @pytest.mark.parametrize('debug', [True, False])
-def test_a_board_reset_with_the_port_open_is_configured_again(tmp_path, rigs, debug):
+@pytest.mark.parametrize('board', BOARDS)
+def test_a_board_reset_with_the_port_open_is_configured_again(tmp_path, rigs, board, debug):
     """
     FOCMotor.cpp / BLDCMotor.cpp: after a reset the README sketch is silent (monitor_downsample 0).
 
@@ -124,7 +136,7 @@ def test_a_board_reset_with_the_port_open_is_configured_again(tmp_path, rigs, de
     poll does.
     """
     sketch = README_SKETCH.with_values(debug=debug, boot_time_scale=0.05)
-    r = rigs(tmp_path, sketch, sample_timeout_s=0.1).start()
+    r = rigs(tmp_path, sketch, board=board, sample_timeout_s=0.1).start()
     assert wait_for(lambda: r.link.connections == 1 and len(r.samples) > 200)
     r.dev.reset()
     assert wait_for(lambda: r.link.connections == 2)  # before: running, 0 samples, for good
@@ -138,11 +150,14 @@ def test_a_board_reset_with_the_port_open_is_configured_again(tmp_path, rigs, de
     else:  # whichever comes first on this host: the sample watchdog, or the status poll that
         # the board answers late (after its boot) and in its power-up, user-friendly mode
         link = r.link
-        assert link.sample_timeouts + link.status_timeouts >= 1 or r.said('user-friendly')
+        assert link.sample_timeouts + link.status_timeouts >= 1 or r.said('user-friendly'), (
+            r.events[-12:]
+        )
     assert r.dev.summary()['resets'] == 1
 
 
-def test_a_reset_to_the_firmware_default_monitoring_is_noticed(tmp_path, rigs):
+@pytest.mark.parametrize('board', BOARDS)
+def test_a_reset_to_the_firmware_default_monitoring_is_noticed(tmp_path, rigs, board):
     """
     FOCMotor.h: monitoring of target, Vq, velocity, angle every 100 calls after a reset.
 
@@ -154,23 +169,25 @@ def test_a_reset_to_the_firmware_default_monitoring_is_noticed(tmp_path, rigs):
     r = rigs(
         tmp_path,
         sketch,
+        board=board,
         monitor_variables=['voltage_q', 'current_q', 'velocity', 'angle'],
         link_capacity_check=False,
     ).start()
     assert wait_for(lambda: r.link.connections == 1 and len(r.samples) > 200)
     r.dev.reset()
     assert wait_for(lambda: r.link.connections == 2)  # before: wrong columns, for good
-    assert r.said('user-friendly')
+    assert r.said('user-friendly'), r.events[-12:]
 
 
 # ---- item 2: no current sense ----------------------------------------------------------------
 @pytest.mark.parametrize('at_boot', [False, True])
-def test_a_board_without_current_sense_is_refused(tmp_path, rigs, at_boot):
+@pytest.mark.parametrize('board', BOARDS)
+def test_a_board_without_current_sense_is_refused(tmp_path, rigs, board, at_boot):
     """FOCMotor::monitor prints motor.current, which voltage mode updates only from a sense."""
     sketch = README_SKETCH.with_values(
         current_sense=False, reset_on_open=at_boot, boot_time_scale=0.05
     )
-    r = rigs(tmp_path, sketch).start()
+    r = rigs(tmp_path, sketch, board=board).start()
     assert wait_for(lambda: r.link.connect_failures >= 2)
     assert r.link.connections == 0 and r.samples == []  # before: enabled, i_q = 0 published
     assert r.said('no current sense')
@@ -187,17 +204,19 @@ def test_a_board_without_current_sense_is_refused(tmp_path, rigs, at_boot):
     ],
     ids=['v2.3.2', 'free-running'],
 )
-def test_a_line_rate_9_percent_off_is_refused(tmp_path, rigs, sketch):
-    r = rigs(tmp_path, sketch, **STRICT_RATE).start()
+@pytest.mark.parametrize('board', BOARDS)
+def test_a_line_rate_9_percent_off_is_refused(tmp_path, rigs, board, sketch):
+    r = rigs(tmp_path, sketch, board=board, **STRICT_RATE).start()
     assert wait_for(lambda: r.link.connect_failures >= 2)
     assert r.link.connections == 0  # before: accepted by the 10 % tolerance, stamps 10 % off
     assert r.said('lines/s but sample_rate_hz is 2000 Hz')
     assert abs(r.link.measured_rate_hz / (20000 / 11) - 1.0) < 0.02
 
 
-def test_a_paced_board_is_measured_within_2_percent(tmp_path, rigs):
+@pytest.mark.parametrize('board', BOARDS)
+def test_a_paced_board_is_measured_within_2_percent(tmp_path, rigs, board):
     """The control of the 2 % check: the README sketch's paced loop is accepted."""
-    r = rigs(tmp_path, **STRICT_RATE).start()
+    r = rigs(tmp_path, board=board, **STRICT_RATE).start()
     assert wait_for(lambda: r.link.connections == 1)
     assert abs(r.link.measured_rate_hz / 2000.0 - 1.0) <= 0.02
 
@@ -211,9 +230,12 @@ def test_a_paced_board_is_measured_within_2_percent(tmp_path, rigs):
     ],
     ids=['supply-12V', 'firmware-defaults'],
 )
-def test_a_firmware_voltage_limit_other_than_bus_over_sqrt3_is_refused(tmp_path, rigs, sketch):
+@pytest.mark.parametrize('board', BOARDS)
+def test_a_firmware_voltage_limit_other_than_bus_over_sqrt3_is_refused(
+    tmp_path, rigs, board, sketch
+):
     """BLDCMotor::init clamps motor.voltage_limit to the driver's; MLU reads it back."""
-    r = rigs(tmp_path, sketch).start()
+    r = rigs(tmp_path, sketch, board=board).start()
     assert wait_for(lambda: r.link.connect_failures >= 2)
     assert r.link.connections == 0  # before: enabled, every volt applied twice
     assert r.said("the firmware's voltage limit (motor.voltage_limit, MLU) is 12 V")
@@ -222,8 +244,9 @@ def test_a_firmware_voltage_limit_other_than_bus_over_sqrt3_is_refused(tmp_path,
 
 # ---- item 5: boot ------------------------------------------------------------------------------
 @pytest.mark.parametrize('boot_timeout_s', [None, 3.0])
+@pytest.mark.parametrize('board', BOARDS)
 def test_a_board_that_resets_on_open_connects_without_being_reset_again(
-    tmp_path, rigs, boot_timeout_s
+    tmp_path, rigs, board, boot_timeout_s
 ):
     """
     Linux asserts DTR on every open; an auto-reset board then boots (BLDCMotor::init, alignment).
@@ -234,7 +257,7 @@ def test_a_board_that_resets_on_open_connects_without_being_reset_again(
     """
     sketch = README_SKETCH.with_values(reset_on_open=True, boot_time_scale=0.6)
     bridge = {} if boot_timeout_s is None else {'boot_timeout_s': boot_timeout_s}
-    r = rigs(tmp_path, sketch, **bridge).start()
+    r = rigs(tmp_path, sketch, board=board, **bridge).start()
     assert wait_for(lambda: r.link.connections == 1)
     s = r.dev.summary()
     assert s['opens'] == 1 and s['resets'] == 1  # one open, one reset, one boot
@@ -245,9 +268,10 @@ def test_a_board_that_resets_on_open_connects_without_being_reset_again(
 
 
 # ---- item 6: stale u_q -------------------------------------------------------------------------
-def test_the_published_u_q_is_0_once_the_board_disabled_the_motor(tmp_path, rigs):
+@pytest.mark.parametrize('board', BOARDS)
+def test_the_published_u_q_is_0_once_the_board_disabled_the_motor(tmp_path, rigs, board):
     """FOCMotor::loopFOC does not run while disabled: voltage.q stays, and is printed."""
-    r = rigs(tmp_path).start()
+    r = rigs(tmp_path, board=board).start()
     assert wait_for(lambda: r.link.connections == 1)
     assert r.link.send_target(2.0)
     assert wait_for(lambda: any(s.voltage_q_v == 2.0 for _, s, _ in r.samples[-10:]))
@@ -261,18 +285,20 @@ def test_the_published_u_q_is_0_once_the_board_disabled_the_motor(tmp_path, rigs
 
 
 # ---- item 7: Tf 0 ------------------------------------------------------------------------------
-def test_a_sketch_that_reads_the_velocity_too_still_streams_finite_speeds(tmp_path, rigs):
+@pytest.mark.parametrize('board', BOARDS)
+def test_a_sketch_that_reads_the_velocity_too_still_streams_finite_speeds(tmp_path, rigs, board):
     """lowpass_filter.cpp: two calls in one microsecond with Tf = 0 give NaN for good."""
-    r = rigs(tmp_path, README_SKETCH.with_values(extra_velocity_read=True)).start()
+    r = rigs(tmp_path, README_SKETCH.with_values(extra_velocity_read=True), board=board).start()
     assert wait_for(lambda: len(r.samples) > 200)  # before: every line 'nan', dropped
     assert all(math.isfinite(s.velocity_rad_s) for _, s, _ in r.samples)
     assert r.dev.summary()['velocity_lpf_tf_s'] == pytest.approx(1e-6)
 
 
 # ---- item 8: start-up order ----------------------------------------------------------------
-def test_a_partial_line_in_the_board_buffer_is_never_applied(tmp_path, rigs):
+@pytest.mark.parametrize('board', BOARDS)
+def test_a_partial_line_in_the_board_buffer_is_never_applied(tmp_path, rigs, board):
     """Commander.cpp keeps a line's start across an unplug; '@3' would complete it."""
-    r = rigs(tmp_path)
+    r = rigs(tmp_path, board=board)
     r.dev.start()
     with serial.Serial(r.dev.link, 115200) as ser:  # a target cut short: 'M1.' arrives
         ser.write(b'M1.')

@@ -7,7 +7,9 @@
 // The command watchdog: every line the Commander hands to this sketch's commands (the motor
 // letter 'M' and the watchdog letter 'W') feeds it.  When the motor is enabled and nothing has
 // fed it for more than WATCHDOG_TIMEOUT_MS, loop() zeroes the target, calls motor.disable()
-// (the driver's enable pin goes low: the motor coasts) and prints the line "WD:expired" once.
+// (the driver's enable pin goes low: the motor coasts), sets voltage.q and voltage.d to 0 (the
+// monitored voltage then says what is applied; disable() alone keeps the last value) and
+// prints the line "WD:expired" once.
 // Only an explicit "ME1" enables the motor again; a target line never does.
 //   W    keep-alive (in machine-readable mode the Commander echoes the id: the line "W")
 //   WT   the timeout, e.g. "WT100" (ms)
@@ -17,6 +19,7 @@
 //   NTEC_CURRENT_SENSE       1: the inline current sense is linked (required by the bridge)
 //   NTEC_SUPPLY_V            driver.voltage_power_supply in volts (default BUS_V)
 //   NTEC_MONITOR_DOWNSAMPLE  motor.monitor_downsample after setup() (default 0: silent until MMD)
+//   NTEC_WATCHDOG_TIMEOUT_MS WATCHDOG_TIMEOUT_MS (default 100)
 //   SIMPLEFOC_DISABLE_DEBUG  Arduino-FOC's own option: no boot messages
 
 #include <SimpleFOC.h>                        // Arduino-FOC >= 2.3.3
@@ -30,10 +33,14 @@
 #ifndef NTEC_MONITOR_DOWNSAMPLE
 #define NTEC_MONITOR_DOWNSAMPLE 0
 #endif
+#ifndef NTEC_WATCHDOG_TIMEOUT_MS
+#define NTEC_WATCHDOG_TIMEOUT_MS 100
+#endif
 
 const float BUS_V = 24.0f;                     // = bus_voltage_v
 const uint32_t LOOP_US = 50;                   // 20 kHz; sample_rate_hz = 1e6 / LOOP_US / monitor_downsample
-const uint32_t WATCHDOG_TIMEOUT_MS = 100;      // no line from the host for longer: motor disabled
+const uint32_t WATCHDOG_TIMEOUT_MS = NTEC_WATCHDOG_TIMEOUT_MS;  // no line from the host for longer:
+                                               // motor disabled
 BLDCMotor motor(4);                            // pole pairs
 BLDCDriver3PWM driver(PA8, PA9, PA10, PB10);   // with an enable pin: ME0 lets the motor coast
 MagneticSensorSPI sensor(AS5047_SPI, PA4);
@@ -102,6 +109,7 @@ void loop() {                                  // paced: one iteration every LOO
   if (motor.enabled && (uint32_t)(millis() - last_host_ms) > WATCHDOG_TIMEOUT_MS) {
     motor.target = 0;
     motor.disable();
+    motor.voltage.q = 0; motor.voltage.d = 0;  // disable() keeps them: the monitoring shows 0 V
     watchdog_tripped = true;
     Serial.println("WD:expired");              // once: the motor is disabled now
   }

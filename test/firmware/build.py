@@ -16,7 +16,8 @@ translation unit of its own (``firmware/nt_event_control_board/nt_event_control_
 default; variants through the ``-D`` options the sketch honours, or the test-only sketches in
 ``sketches/``).
 
-Everything lands in ``<checkout>/.firmware_cache/`` (git-ignored) under a key that hashes what
+Everything lands in ``<checkout>/.firmware_cache/`` (git-ignored; ``NT_FIRMWARE_CACHE_DIR``
+moves it) under a key that hashes what
 goes into it (tarballs, shims, sketch, options, compiler), so a build runs once and is reused
 until one of them changes; the library objects are shared by all sketch variants.
 
@@ -43,7 +44,7 @@ CHECKOUT = os.path.dirname(os.path.dirname(HERE))
 HOST = os.path.join(HERE, 'host')
 SKETCHES = os.path.join(HERE, 'sketches')
 SKETCH = os.path.join(CHECKOUT, 'firmware', 'nt_event_control_board', 'nt_event_control_board.ino')
-CACHE = os.path.join(CHECKOUT, '.firmware_cache')
+CACHE = os.environ.get('NT_FIRMWARE_CACHE_DIR', os.path.join(CHECKOUT, '.firmware_cache'))
 FOC_TARBALL = 'arduino-foc-2.4.0-src.tar.gz'
 API_TARBALL = 'arduinocore-api-src.tar.gz'
 FOC_DIR = 'Arduino-FOC-2.4.0'
@@ -144,7 +145,7 @@ def _compile(args):
     if not os.path.isfile(out):
         r = subprocess.run(cmd + ['-o', out + '.tmp'], capture_output=True, text=True)
         if r.returncode != 0:
-            raise RuntimeError(f'compiling failed: {" ".join(cmd)}\n{r.stderr}')
+            raise RuntimeError(f"compiling failed: {' '.join(cmd)}\n{r.stderr}")
         os.replace(out + '.tmp', out)
     return out
 
@@ -162,9 +163,12 @@ def build(sketch: str = SKETCH, defines=(), jobs: int = 2) -> str:
         cc = _compiler_id()
         # the upstream objects depend on the tarballs and the core headers only, the host's on
         # all of the shims: a change of a shim's .cpp does not rebuild the library
+        # Arduino-FOC's own options (SIMPLEFOC_*) are the library's as well as the sketch's
+        defines = sorted(defines)
+        lib_flags = CXXFLAGS + [f'-D{d}' for d in defines if d.startswith('SIMPLEFOC_')]
         headers = [os.path.join(HOST, f) for f in ('Arduino.h', 'SPI.h', 'Wire.h')]
-        lib = os.path.join(CACHE, 'lib-' + _digest(src, cc, CXXFLAGS, *headers))
-        host = os.path.join(CACHE, 'host-' + _digest(src, cc, CXXFLAGS, *_shim_files()))
+        lib = os.path.join(CACHE, 'lib-' + _digest(src, cc, lib_flags, *headers))
+        host = os.path.join(CACHE, 'host-' + _digest(src, cc, lib_flags, *_shim_files()))
         lib_key = _digest(lib, host)
         tasks = []
         for base, rels, out_dir, warn in (
@@ -176,8 +180,7 @@ def build(sketch: str = SKETCH, defines=(), jobs: int = 2) -> str:
             for rel in rels:
                 path = os.path.join(base, rel)
                 out = os.path.join(out_dir, os.path.basename(path).replace('.cpp', '.o'))
-                tasks.append(([CXX, *CXXFLAGS, *warn, *inc, '-c', path], out))
-        defines = sorted(defines)
+                tasks.append(([CXX, *lib_flags, *warn, *inc, '-c', path], out))
         sketch = os.path.abspath(sketch)
         deps = [sketch]
         if sketch.endswith('.cpp'):  # a test sketch that includes the package's sketch

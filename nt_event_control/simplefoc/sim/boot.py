@@ -59,6 +59,8 @@ def boot_timeline(sketch) -> list:
         t += 2 * 501 * 0.002 + 0.2
         say(mot + ('sensor dir: CW' if new else 'sensor_direction==CW'))
         say(mot + 'PP check: OK!')
+        if new:  # FOCMotor.cpp: `else SIMPLEFOC_MOTOR_DEBUG(...)` guards only the prefix
+            say('Skip dir calib.')
         t += 0.7 + 0.02
         say(mot + 'Zero elec. angle: 2.35')
         t += 0.2

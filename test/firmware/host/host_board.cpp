@@ -56,6 +56,7 @@ long lines_received = 0, loop_calls = 0;
 std::string rx_ring, tx_buf, rx_line, control_line;
 FILE* wire_log = nullptr;
 bool disable_requested = false;
+bool booting = true;  // setup() has not returned
 HostSketchState bound;  // pins of the sketch's objects, read once at start
 
 int64_t mono_ns() {
@@ -212,13 +213,14 @@ std::string summary() {
            "\"watchdog_tripped\": %d, \"speed_rad_s\": %.9g, \"i_q_a\": %.9g, "
            "\"i_d_a\": %.9g, \"angle_rad\": %.9g, \"applied_voltage_v\": %.9g, "
            "\"drive\": \"%s\", \"driver_fault\": %s, \"tripped\": false, \"resets\": %d, "
-           "\"opens\": %d}",
+           "\"opens\": %d, \"booting\": %s}",
            session, master_fd >= 0 ? "true" : "false", json_escape(params.link).c_str(),
            json_escape(slave_path).c_str(), loop_calls, vt_ns * 1e-9, skipped_ns * 1e-9,
            lines_received, rx_bytes, tx_bytes, rx_overflow_bytes, tx_dropped_bytes, s.verbose,
            s.enabled, s.target, s.voltage_q, s.voltage_limit, s.modulation,
            s.monitor_downsample, s.velocity_lpf_tf, s.current_lpf_tf, s.watchdog_tripped, w, i_q,
-           i_d, theta, u_q, drive, params.driver_fault ? "true" : "false", resets, opens);
+           i_d, theta, u_q, drive, params.driver_fault ? "true" : "false", resets, opens,
+           booting ? "true" : "false");
   return buf;
 }
 
@@ -340,11 +342,12 @@ void host_advance_ns(int64_t ns) {
 }
 
 void host_poll_io() {
-  if (watch_fd >= 0 && count_opens() > 0 && params.reset_on_open) {
-    reset();
-  }
-  read_serial();
-  read_control();
+  // one poll() for the three inputs, then only the reads that have something
+  struct pollfd pfd[3] = {{watch_fd, POLLIN, 0}, {master_fd, POLLIN, 0}, {0, POLLIN, 0}};
+  if (poll(pfd, 3, 0) <= 0) return;
+  if ((pfd[0].revents & POLLIN) && count_opens() > 0 && params.reset_on_open) reset();
+  if (pfd[1].revents & POLLIN) read_serial();
+  if (pfd[2].revents & (POLLIN | POLLHUP)) read_control();
 }
 
 // ---- what the Arduino side (host_arduino.cpp) reaches ---------------------------------------------
@@ -367,7 +370,11 @@ int host_delay_ns(int64_t ns) {
 }
 
 int host_rx_available() {
-  if (rx_ring.empty()) host_poll_io();
+  static int64_t polled_ns = -1;
+  if (rx_ring.empty() && vt_ns - polled_ns >= 20000) {  // the UART's ring, seen every 20 us
+    polled_ns = vt_ns;
+    host_poll_io();
+  }
   return (int)rx_ring.size();
 }
 
@@ -493,6 +500,7 @@ int main(int argc, char** argv) {
     slave_path = path;
     fcntl(master_fd, F_SETFD, FD_CLOEXEC);
     fcntl(slave_fd, F_SETFD, FD_CLOEXEC);
+    fcntl(master_fd, F_SETFL, fcntl(master_fd, F_GETFL) | O_NONBLOCK);
     watch_opens();
     params.driver_fault = fault != 0;
     if (load_age >= 0) {
@@ -509,6 +517,7 @@ int main(int argc, char** argv) {
   signal(SIGINT, on_signal);
   signal(SIGPIPE, SIG_IGN);
   setup();
+  booting = false;
   for (;;) {
     loop();
     loop_calls++;

@@ -12,6 +12,10 @@
 // The sensor sees the mechanical angle plus a mounting offset; the inline current sense's ADC
 // sees 1.65 V + i x shunt x gain, with white noise and 12-bit steps of 3.3 V.
 #include <math.h>
+#include <stdio.h>
+#include <unistd.h>
+
+#include <cmath>
 #include <random>
 #include <vector>
 
@@ -78,6 +82,11 @@ void advance() {
     if (d > STEP_NS) d = STEP_NS;
     step(d * 1e-9, m.t_ns);
     m.t_ns += d;
+  }
+  if (!std::isfinite(m.w) || !std::isfinite(m.i_q) || !std::isfinite(m.i_d)) {
+    fprintf(stderr, "error: the motor model diverged (speed %g rad/s): a load torque that "
+                    "spins the unpowered motor up, or an integration step too long\n", m.w);
+    _exit(4);
   }
 }
 
