@@ -126,6 +126,13 @@ if [[ "${NT_SKIP_COLCON:-0}" != "1" ]]; then
     export NT_INSTALL_PREFIX="$ROOT/.colcon/install"
 fi
 
+# The real-firmware tier's host build (test/firmware/build.py; cached in .firmware_cache/, so
+# only the first run compiles; the tests build their sketch variants the same way): built here so
+# that its time is a phase of its own.  Skipped with the reason without the upstream tarballs.
+if "$VENV/bin/python" test/firmware/build.py > /dev/null; then
+    phase "real-firmware host build"
+fi
+
 COV_DIR="$ROOT/.coverage_data"
 if [[ "${NT_COVERAGE:-1}" != "0" ]]; then
     # coverage's .pth hook starts measuring in every venv python that sees these variables

@@ -13,7 +13,10 @@ is; a :class:`~nt_event_control.simplefoc.sim.sketch.Sketch` that differs from t
 sketch maps to the build options the sketch honours (``NTEC_*``, ``SIMPLEFOC_DISABLE_DEBUG``),
 a test-only sketch (``test/firmware/sketches/``), or a host option (``reset_on_open``,
 ``rx_buffer_bytes``); what the real firmware cannot be (another release, a free-running loop)
-raises :class:`Unsupported` with the reason.
+raises :class:`Unsupported` with the reason.  The firmware's boot runs in real time with its own
+delays; a test that asks for a short boot (``boot_time_scale`` < 0.5) gets the sketch with a
+known alignment (``NTEC_ZERO_ELECTRIC_ANGLE``: Arduino-FOC's own ``zero_electric_angle``,
+``sensor_direction`` and ``skip_align``): 2 s instead of 7.3 s.
 
 :func:`start_real_board` starts one and returns ``(pty_path, process)`` for tests that drive
 the pty and the process themselves (the fault tests).  The real board's boot is the firmware's
@@ -40,6 +43,9 @@ import pytest
 HERE = os.path.dirname(os.path.abspath(__file__))
 SKETCHES = os.path.join(HERE, 'firmware', 'sketches')
 BOARDS = ['simulated', 'real']
+# rad; the host board's sensor is mounted 0.7 rad off the rotor's d axis, 4 pole pairs: what the
+# firmware's alignment finds (and prints, "MOT:Zero elec. angle: 2.80")
+ZERO_ELECTRIC_ANGLE = 2.8
 
 
 def _load_build():
@@ -94,7 +100,8 @@ def real_variant(sketch) -> tuple:
         elif name == 'rx_buffer_bytes':
             host += ['--rx-buffer-bytes', str(int(value))]
         elif name == 'boot_time_scale':
-            pass  # the firmware's own delays, in real time
+            if value < 0.5:  # a test that asks for a short boot: the aligned sketch's 2 s
+                defines.append(f'NTEC_ZERO_ELECTRIC_ANGLE={ZERO_ELECTRIC_ANGLE!r}f')
         else:
             raise Unsupported(f'no real-firmware variant for the sketch setting {name}={value!r}')
     return source, tuple(defines), tuple(host)

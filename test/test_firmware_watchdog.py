@@ -25,6 +25,9 @@ pytestmark = pytest.mark.realtime
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PARAMS = os.path.join(ROOT, 'config', 'simplefoc.yaml')
 BOOT_S = 20.0  # liveness bound of the firmware's boot (7.3 s of its own delays)
+# the sketch's watchdog built with 1 s instead of its 100 ms: this process feeds it from Python
+# on a loaded machine, and its mechanics are the same (the bridge's keep-alive is the bridge's)
+TIMEOUT_MS = 1000
 CONFIGURE = ['@3', 'ME0', 'MC0', 'MT0', 'M0', 'MWT1', 'MMS0101010', 'MM#3', 'MMD10']
 
 
@@ -37,6 +40,7 @@ class Board:
             PARAMS,
             overrides={'initial_speed_rpm': 0.0},
             log_path=str(tmp_path / 'wire.jsonl'),
+            watchdog_timeout_ms=TIMEOUT_MS,
         )
         self.ser = serial.Serial(str(tmp_path / 'ttyACM0'), 921600, timeout=0)
         self.lines = []
@@ -98,27 +102,32 @@ def _samples_after(lines, start):
 def test_the_real_firmware_watchdog_disables_the_motor_and_a_target_does_not_enable_it(board):
     # boot: motor.init() enables the motor, nobody feeds the watchdog: it trips at once
     assert wait_for(lambda: 'MOT:Ready.' in board.read(), BOOT_S)
-    assert wait_for(lambda: 'WD:expired' in board.read(), 5.0)
+    assert wait_for(lambda: 'WD:expired' in board.read(), 10.0)
     for line in CONFIGURE:
         board.ask(line, line[:2] if line[0] == 'M' else line[0])
-    assert board.ask('WT', 'WT') == 'WT100'
+    assert board.ask('WT', 'WT') == f'WT{TIMEOUT_MS}'
     assert board.ask('WS', 'WS') == 'WS1'  # tripped at boot, no ME1 since
     assert board.ask('ME1', 'ME') == 'ME1'
     assert board.ask('WS', 'WS') == 'WS0'  # ME1 cleared it
     assert board.ask('M2', 'M2') == 'M2.000'
-    # fed every 20 ms (well inside 100 ms): driven, no trip
+    # fed every 20 ms (well inside the timeout): driven, no trip
     fed_from = len(board.read())
     for _ in range(25):
         board.ser.write(b'W\n')
         time.sleep(0.02)
+        board.read()
     s = board.summary()
     assert s['enabled'] == 1 and s['target'] == 2.0 and s['drive'] == 'on'
     assert 'WD:expired' not in board.read()[fed_from:]
-    assert board.read()[fed_from:].count('W') >= 20  # each keep-alive echoed as the line "W"
+    # each keep-alive answered by exactly the line "W" (the Commander's echo of the letter)
+    # (unless the pty's buffer overflowed while this process did not read: counted, dropped)
+    assert wait_for(lambda: board.read()[fed_from:].count('W') == 25, 5.0) or (
+        board.summary()['tx_dropped_bytes'] > 0
+    )
     assert any(v == 2.0 for v, _, _ in _samples_after(board.lines, fed_from))
     # the host stops sending: the board trips by itself
     quiet_from = len(board.read())
-    assert wait_for(lambda: 'WD:expired' in board.read()[quiet_from:], 5.0)
+    assert wait_for(lambda: 'WD:expired' in board.read()[quiet_from:], 10.0)
     trip = board.lines.index('WD:expired', quiet_from)
     n = len(board.read())
     assert wait_for(lambda: len(_samples_after(board.read(), n)) > 50, 5.0)

@@ -172,6 +172,9 @@ def test_a_reset_to_the_firmware_default_monitoring_is_noticed(tmp_path, rigs, b
         board=board,
         monitor_variables=['voltage_q', 'current_q', 'velocity', 'angle'],
         link_capacity_check=False,
+        # the firmware's boot (2 s with the known alignment) within the poll's reply time, so
+        # that the poll is answered after it, as the simulated board's short boot is
+        **({'reply_timeout_s': 5.0} if board == 'real' else {}),
     ).start()
     assert wait_for(lambda: r.link.connections == 1 and len(r.samples) > 200)
     r.dev.reset()

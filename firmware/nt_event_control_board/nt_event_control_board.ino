@@ -20,6 +20,9 @@
 //   NTEC_SUPPLY_V            driver.voltage_power_supply in volts (default BUS_V)
 //   NTEC_MONITOR_DOWNSAMPLE  motor.monitor_downsample after setup() (default 0: silent until MMD)
 //   NTEC_WATCHDOG_TIMEOUT_MS WATCHDOG_TIMEOUT_MS (default 100)
+//   NTEC_ZERO_ELECTRIC_ANGLE the alignment's result (its boot message "Zero elec. angle: ..."),
+//                            sensor direction CW: initFOC() skips the sensor and current-sense
+//                            alignment (Arduino-FOC's own options): a 2 s boot instead of 7.3 s
 //   SIMPLEFOC_DISABLE_DEBUG  Arduino-FOC's own option: no boot messages
 
 #include <SimpleFOC.h>                        // Arduino-FOC >= 2.3.3
@@ -94,6 +97,11 @@ void setup() {
   motor.init();
 #if NTEC_CURRENT_SENSE
   current_sense.init(); motor.linkCurrentSense(&current_sense);
+#endif
+#ifdef NTEC_ZERO_ELECTRIC_ANGLE
+  motor.zero_electric_angle = NTEC_ZERO_ELECTRIC_ANGLE;
+  motor.sensor_direction = Direction::CW;
+  current_sense.skip_align = true;
 #endif
   motor.initFOC();                             // 4-8 s of fixed delays (boot_timeout_s covers them)
   command.add('M', onMotor, "motor");          // 'M' = motor_letter
