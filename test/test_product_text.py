@@ -45,7 +45,9 @@ PATTERNS = [
 ]
 
 # files that may name the tests' checkout-relative vendor directory (they find it or skip)
-SHARED_ALLOWED = ('test/conftest.py', 'test/vendor.py', 'test/vendor_helpers.py')
+SHARED_ALLOWED = (
+    'test/conftest.py', 'test/vendor.py', 'test/vendor_helpers.py', 'test/firmware/build.py',
+)
 # the changelog's version headings carry their release date (catkin_pkg's layout)
 CHANGELOG_HEADING = re.compile(r'^\d+\.\d+\.\d+ \(20\d\d-[01]\d-[0-3]\d\)$')
 # verbatim third-party copies and this file (its patterns and planted samples)
