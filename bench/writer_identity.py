@@ -97,8 +97,9 @@ def main() -> int:
         )
     print('get_publishers_info_by_topic:')
     for e in node.get_publishers_info_by_topic(TOPIC_COMMAND):
+        ns = e.node_namespace.rstrip('/')
         print(
-            f'  node {e.node_namespace.rstrip("/")}/{e.node_name}, gid '
+            f'  node {ns}/{e.node_name}, gid '
             f'{bytes(e.endpoint_gid).hex()} ({len(bytes(e.endpoint_gid))} bytes), liveliness '
             f'{e.qos_profile.liveliness.name}, lease {e.qos_profile.liveliness_lease_duration}, '
             f'compatible with the reader: {qos_check_compatible(e.qos_profile, qos)[0].name}'
@@ -135,8 +136,51 @@ def main() -> int:
         p.kill()
         p.wait()
     node.destroy_node()
+    print('the same two-argument callback under the EventsExecutor (what the nodes spin):')
+    print('  ' + events_executor_message_info())
     rclpy.shutdown()
     return 0
+
+
+def events_executor_message_info() -> str:
+    """Return what rclpy.experimental.EventsExecutor does with a message-info callback."""
+    import rclpy
+    from rclpy.experimental import EventsExecutor
+    from std_msgs.msg import Float64MultiArray
+
+    from nt_event_control.nodes.contract import create_command_publisher
+    from nt_event_control.nodes.contract import qos_command_subscription
+    from nt_event_control.nodes.contract import TOPIC_COMMAND
+
+    reader = rclpy.create_node('reader_events')
+    writer = rclpy.create_node('writer_events')
+    got = []
+    reader.create_subscription(
+        Float64MultiArray,
+        TOPIC_COMMAND,
+        lambda raw, info: got.append(info),
+        qos_command_subscription(0.5),
+        raw=True,
+    )
+    pub = create_command_publisher(writer)
+    ex = EventsExecutor()
+    ex.add_node(reader)
+    ex.add_node(writer)
+    try:
+        end = time.monotonic() + 1.0
+        while time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.02)
+        pub.publish(Float64MultiArray(data=[1.0]))
+        end = time.monotonic() + 0.5
+        while time.monotonic() < end and not got:
+            ex.spin_once(timeout_sec=0.02)
+        return f'delivered: {got}' if got else 'nothing delivered'
+    except Exception as err:  # what the executor raises is the finding
+        return f'{type(err).__name__}: {err}'
+    finally:
+        ex.shutdown()
+        reader.destroy_node()
+        writer.destroy_node()
 
 
 if __name__ == '__main__':

@@ -97,6 +97,8 @@ from .wire import command_layout
 from .wire import decided_layout
 from .wire import measurement_layout
 from .wire import raw_callback
+from .writers import declare_writer_parameter
+from .writers import OneWriter
 from ..core.errors import ParameterError
 from ..core.params import BRIDGE
 from ..core.params import BRIDGE_SPECS
@@ -138,6 +140,7 @@ class BridgeNode(LifecycleNode):
             True,
             'must be true or false',
         )
+        follow = declare_writer_parameter(self, 'command_writer', TOPIC_COMMAND)
         self.params = p = declare_core_parameters(
             self, BRIDGE, extra=list(BRIDGE_SPECS.values()) + [lease_spec]
         )
@@ -181,16 +184,30 @@ class BridgeNode(LifecycleNode):
         self.liveliness = CommandLiveliness(
             self, self._on_controller_lost, 'the next command re-enables the motor'
         )
+        # one writer per input (nodes/writers.py): a second one stops the motor
+        qos_cmd = qos_command_subscription(lease)
+        self.command_writer = OneWriter(
+            self, TOPIC_COMMAND, qos_cmd, follow, on_fault=self._on_command_writer_fault
+        )
+        decode = raw_callback(command_layout(), self._on_command, self.get_logger())
+
+        def on_command_raw(raw: bytes) -> None:
+            if self.command_writer.admit():
+                decode(raw)
+
         self.sub_cmd = self.create_subscription(
             Float64MultiArray,
             TOPIC_COMMAND,
-            raw_callback(command_layout(), self._on_command, self.get_logger()),
-            qos_command_subscription(lease),
+            on_command_raw,
+            qos_cmd,
             event_callbacks=SubscriptionEventCallbacks(
-                liveliness=self.liveliness, incompatible_qos=self._on_command_incompatible
+                liveliness=self.liveliness,
+                incompatible_qos=self._on_command_incompatible,
+                matched=self.command_writer.matched,
             ),
             raw=True,
         )
+        self.command_writer.bind(self.sub_cmd)
         self._layout = measurement_layout(p['joint_name'])  # joint_states as bytes (wire.py)
         # line arrival -> lockstep/decided receipt per sample, fixed memory (module latency)
         self.latency = DecisionLatency() if measure else None
@@ -431,6 +448,10 @@ class BridgeNode(LifecycleNode):
             f"{self.params['command_lease_s']} s)"
         )
 
+    def _on_command_writer_fault(self, text: str) -> None:
+        if self.active:
+            self.link.safe_stop(f'{TOPIC_COMMAND}: one writer per input broken: {text}')
+
     def _on_command_incompatible(self, info) -> None:
         self.get_logger().error(
             f'a {TOPIC_COMMAND} publisher offers QoS incompatible with this bridge (policy '
@@ -444,6 +465,7 @@ class BridgeNode(LifecycleNode):
         out = {
             'commands_received': self.commands_received,
             'commands_rejected': self.commands_rejected,
+            **self.command_writer.counters('commands'),
             'commands_inactive': self.commands_inactive,
             'controller_lost': self.liveliness.lost,
         }

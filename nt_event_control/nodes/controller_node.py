@@ -36,6 +36,7 @@ the same messages on the wire at a fraction of rclpy's per-message cost.
 
 from __future__ import annotations
 
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.lifecycle import LifecycleNode
 from sensor_msgs.msg import JointState
 from std_msgs.msg import UInt64MultiArray
@@ -56,6 +57,7 @@ from .health import controller_diagnostics
 from .history import declare_record
 from .history import history
 from .inputs import check_max_gap
+from .inputs import ClockContest
 from .inputs import FRESH
 from .inputs import Pairing
 from .inputs import read_estimates
@@ -80,6 +82,9 @@ from .wire import command_layout
 from .wire import decided_layout
 from .wire import estimates_layout
 from .wire import measurement_layout
+from .writers import declare_allowed_writers
+from .writers import declare_writer_parameter
+from .writers import OneWriter
 from ..core.build import build_controller
 from ..core.build import build_law
 from ..core.build import build_model
@@ -108,6 +113,9 @@ class ControllerNode(LifecycleNode):
         self.record_samples = declare_record(self)
         ref_values = declare_reference_parameters(self)
         autostart = lifecycle.declare_autostart(self, True)
+        follow_meas = declare_writer_parameter(self, 'measurement_writer', TOPIC_MEASUREMENT)
+        follow_est = declare_writer_parameter(self, 'estimates_writer', TOPIC_ESTIMATES)
+        ref_writers = declare_allowed_writers(self, 'reference_writers', 'speed_reference')
         self.params = p = declare_core_parameters(self, CONTROLLER)
         if p['controller_type'] != 'nonrecursive':
             raise StartupError(
@@ -127,14 +135,48 @@ class ControllerNode(LifecycleNode):
         self.active = False  # the lifecycle state is active: decide and publish commands
         self.inactive_samples = 0  # samples taken in while not active (nothing decided)
         self.active_from_k = None  # the first sample after the last activation
-        self.pub_cmd = create_command_publisher(self, live=lambda: self.active)
+        # an input fault (a second writer, a contested sample clock): the output of a dead
+        # controller, no command and no liveliness, until one consistent stream is back
+        self.fault = ''
+        self.fault_counts = {'writer': 0, 'clock_contested': 0}
+        self.fault_samples = 0  # samples taken in during a fault (nothing decided)
+        self.clock_contest = ClockContest()
+        self.pub_cmd = create_command_publisher(self, live=lambda: self.active and not self.fault)
         self.pub_decided = self.create_publisher(UInt64MultiArray, TOPIC_DECIDED, QOS_DECIDED)
-        self.create_subscription(
-            JointState, TOPIC_MEASUREMENT, self._on_measurement, QOS_MEASUREMENT, raw=True
+        self.meas_writer = OneWriter(
+            self,
+            TOPIC_MEASUREMENT,
+            QOS_MEASUREMENT,
+            follow_meas,
+            on_fault=self._on_writer_fault,
+            on_clear=self._update_fault,
+        )
+        self.est_writer = OneWriter(
+            self,
+            TOPIC_ESTIMATES,
+            QOS_ESTIMATES,
+            follow_est,
+            on_fault=self._on_writer_fault,
+            on_clear=self._update_fault,
+        )
+        self.sub_meas = self.create_subscription(
+            JointState,
+            TOPIC_MEASUREMENT,
+            self._on_measurement,
+            QOS_MEASUREMENT,
+            event_callbacks=SubscriptionEventCallbacks(matched=self.meas_writer.matched),
+            raw=True,
         )
         self.sub_est = self.create_subscription(
-            JointState, TOPIC_ESTIMATES, self._on_estimates, QOS_ESTIMATES, raw=True
+            JointState,
+            TOPIC_ESTIMATES,
+            self._on_estimates,
+            QOS_ESTIMATES,
+            event_callbacks=SubscriptionEventCallbacks(matched=self.est_writer.matched),
+            raw=True,
         )
+        self.meas_writer.bind(self.sub_meas)
+        self.est_writer.bind(self.sub_est)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._cmd = command_layout()  # u_q_command: data = [u_q], dim[0].label = u_q_volts
         self._decided = decided_layout()
@@ -196,6 +238,7 @@ class ControllerNode(LifecycleNode):
                     self.fs,
                     self.pm.rated_speed_rpm,
                     p['input_speed_limit_multiple'],
+                    ref_writers,
                 )
             except ParameterError as err:
                 raise StartupError(str(err)) from None
@@ -251,6 +294,8 @@ class ControllerNode(LifecycleNode):
     # ---- inputs -------------------------------------------------------------------------
     def _on_measurement(self, raw: bytes) -> None:
         self.received[TOPIC_MEASUREMENT] += 1
+        if not self.meas_writer.admit():
+            return
         try:
             _, _, k, speed, i_q, u_q = read_measurement(
                 raw, self._layout_meas, self.joint, self.limits, self.fs
@@ -264,8 +309,13 @@ class ControllerNode(LifecycleNode):
             verdict, _ = self.clock.admit(k)
         except Reject as err:
             self.rejects(err, TOPIC_MEASUREMENT)
+            if self.clock_contest.rejected(err.cause):
+                self.fault_counts['clock_contested'] += 1
+                self._update_fault()
             return
         self._last_in = (k, speed, i_q, u_q)
+        if self.clock_contest.accepted():
+            self._update_fault()
         if verdict == START and self.clock.starts > 1:
             self._clock_reset(k)
         elif verdict == RESYNC:  # the timeline goes on from k: what waits for others is void
@@ -305,6 +355,8 @@ class ControllerNode(LifecycleNode):
 
     def _on_estimates(self, raw: bytes) -> None:
         self.received[TOPIC_ESTIMATES] += 1
+        if not self.est_writer.admit():
+            return
         try:
             k, est = read_estimates(raw, self._layout_est, self.labels, self.est_limits, self.fs)
             m = self.pairing.estimates(k, est)
@@ -313,6 +365,35 @@ class ControllerNode(LifecycleNode):
             return
         if m is not None:
             self._decide(k, m[0], m[1], est)
+
+    # ---- input faults -------------------------------------------------------------------
+    def _on_writer_fault(self, text: str) -> None:
+        self.fault_counts['writer'] += 1
+        self._update_fault()
+
+    def _update_fault(self) -> None:
+        """Enter or leave the safe output: what is wrong with the inputs now ('' nothing)."""
+        parts = [f'{r.topic}: {r.fault}' for r in (self.meas_writer, self.est_writer) if r.fault]
+        if self.clock_contest.contested:
+            parts.append(
+                f'{TOPIC_MEASUREMENT}: sample clock contested (stamps of more than one stream)'
+            )
+        fault = '; '.join(parts)
+        if fault == self.fault:
+            return
+        was, self.fault = self.fault, fault
+        log = self.get_logger()
+        if fault and not was:
+            log.error(
+                f'input fault: {fault}; safe output: no command, {TOPIC_COMMAND} liveliness '
+                f'not asserted (a plant or bridge disables the drive as for a dead controller) '
+                f'until one consistent stream is back'
+            )
+        elif not fault:
+            self.ctrl.trigger.rearm()  # the held command is no longer what the drive applies
+            log.warning(f'input fault over ({was}): deciding again, the next sample fires')
+        if getattr(self, 'diagnostics', None) is not None:
+            self.diagnostics.force_update()
 
     def _clock_reset(self, k: int) -> None:
         """Start over like a fresh node: the sample clock restarted (a restarted simulation)."""
@@ -333,7 +414,7 @@ class ControllerNode(LifecycleNode):
 
     def _decide_without_estimates(self, k: int, speed: float, i_q: float) -> None:
         """Estimates are stale: apply estimate_loss_policy for sample k."""
-        if not self.active:
+        if not self.active or self.fault:
             self._decide(k, speed, i_q, None)  # not decided
             return
         self.stale_samples += 1
@@ -359,8 +440,11 @@ class ControllerNode(LifecycleNode):
 
     # ---- one sample ---------------------------------------------------------------------
     def _decide(self, k: int, speed: float, i_q: float, est, fresh: bool = True) -> None:
-        if not self.active:  # taken in and acknowledged, not decided
-            self.inactive_samples += 1
+        if not self.active or self.fault:  # taken in and acknowledged, not decided
+            if self.fault:
+                self.fault_samples += 1
+            else:
+                self.inactive_samples += 1
             self.pairing.decided(k)
             self._publish_decided(k)
             return
@@ -444,7 +528,13 @@ class ControllerNode(LifecycleNode):
             'reoffers': self.reoffers,
             'decided_again': self.decided_again,
             'repeated_estimates': self.pairing.repeats,
+            'input_faults_writer': self.fault_counts['writer'],
+            'input_faults_clock_contested': self.fault_counts['clock_contested'],
+            'input_fault_samples': self.fault_samples,
+            'input_fault': bool(self.fault),
         }
+        out.update(self.meas_writer.counters('joint_states'))
+        out.update(self.est_writer.counters('estimates'))
         out.update(self.rejects.as_dict())
         if self.speed_ref is not None:
             out.update(self.speed_ref.counters())

@@ -39,6 +39,7 @@ from .inputs import CLOCK_RESET
 from .inputs import NON_FINITE
 from .inputs import OUT_OF_ORDER
 from .latency import diagnostics_values as latency_values
+from .writers import add_writer_verdict
 
 
 REJECT_CAUSES = (NON_FINITE, BAD_LAYOUT, OUT_OF_ORDER, CLOCK_RESET)  # always listed, in this order
@@ -149,6 +150,7 @@ def controller_diagnostics(node) -> DiagnosticsPublisher:
                 'stale': node.stale_samples,
                 **{f'rejected {c}': n for c, n in node.rejects.counts.items()},
                 'references rejected': sref.rejects.total if sref is not None else 0,
+                'clock_contests': node.fault_counts['clock_contested'],
             }
         )
         rate = None
@@ -181,21 +183,34 @@ def controller_diagnostics(node) -> DiagnosticsPublisher:
                 ('speed references pending', sref.ref.pending),
             ] + [(f'reference rejected {c}', n) for c, n in sorted(sref.rejects.counts.items())]
         values += lifetime_values(node)
+        values += [
+            ('input fault', node.fault or 'none'),
+            ('input faults (writers)', node.fault_counts['writer']),
+            ('input faults (clock contested)', node.fault_counts['clock_contested']),
+            ('samples during input faults', node.fault_samples),
+        ]
+        values += node.meas_writer.values('joint_states') + node.est_writer.values('estimates')
         if node.state is not None:
             values.append(('controller_state every', node.state.every, 'samples'))
-        if first is None:
+        if first is None and not node.fault:
             if node.no_command_subscriber:  # measurements arrive, but nobody to command
                 return Report(Level.STALE, 'waiting for a u_q_command subscriber', values)
             return Report(
                 Level.STALE, 'waiting for joint_states and disturbance_estimates', values
             )
-        if last < first:  # measurements taken, none decided yet: the estimates are missing
+        if first is not None and last < first and not node.fault:  # no estimates yet
             if node.sub_est.get_publisher_count() < 1:
                 why = 'no publisher matched (observer missing or not discovered)'
             else:
                 why = 'none received for the samples taken'
             return Report(Level.STALE, f'waiting for disturbance_estimates: {why}', values)
         v = Verdict()
+        add_writer_verdict(v, node.meas_writer, Level.ERROR)
+        add_writer_verdict(v, node.est_writer, Level.ERROR)
+        if node.fault:
+            v.add(Level.ERROR, f'input fault (no command, no liveliness): {node.fault}')
+        elif d['clock_contests']:
+            v.add(Level.ERROR, f"sample clock contested {d['clock_contests']} time(s)")
         if not node.active:
             v.add(Level.WARN, 'not active: no commands sent (ros2 lifecycle set, activate)')
         rejected = rejected_in(d)
@@ -242,9 +257,12 @@ def observer_diagnostics(node) -> DiagnosticsPublisher:
             ('missed samples', node.missed_samples),
         ] + reject_values(node.rejects.counts)
         values += lifetime_values(node)
-        if node.samples == 0 and not node.rejects.total:
+        values += node.meas_writer.values('joint_states')
+        w = node.meas_writer
+        if node.samples == 0 and not node.rejects.total and not w.fault and not w.rejected:
             return Report(Level.STALE, 'waiting for joint_states', values)
         v = Verdict()
+        add_writer_verdict(v, w, Level.ERROR)
         rejected = rejected_in(d)
         if any(rejected.values()):
             v.add(Level.WARN, rejected_text(rejected))
@@ -293,7 +311,9 @@ def plant_diagnostics(node) -> DiagnosticsPublisher:
             values.append(('controller lag', node.lag_last, 'samples'))
         if not node.lockstep:
             values += latency_values(node.latency)
+        values += node.command_writer.values('command')
         v = Verdict()
+        add_writer_verdict(v, node.command_writer, Level.ERROR)
         if pl.tripped:
             v.add(
                 Level.ERROR,
@@ -417,7 +437,9 @@ def bridge_diagnostics(node) -> DiagnosticsPublisher:
             values += latency_values(node.latency)
         if link.fault_reason:
             values.append(('drive fault', link.fault_reason))
+        values += node.command_writer.values('command')
         v = Verdict()
+        add_writer_verdict(v, node.command_writer, Level.ERROR)
         state = link.state
         if state == L.FAULT:
             v.add(Level.ERROR, f'drive fault latched: {link.fault_reason}; restart the bridge')

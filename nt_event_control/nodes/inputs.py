@@ -302,6 +302,54 @@ class SampleClock:
         self.last, self._chain = None, None
 
 
+CLOCK_CAUSES = (OUT_OF_ORDER, CLOCK_RESET, AHEAD)
+CONTEST_STRIKES = TIMELINE_CONFIRM_MESSAGES  # clock rejections that make the clock contested
+CONTEST_CLEAR_MESSAGES = 10  # consecutive accepted messages that end a contest
+
+
+class ClockContest:
+    """
+    Whether the sample clock is contested: stamps of more than one stream (stamp capture).
+
+    One stream keeps its stamps in order, so rejections of the clock (``CLOCK_CAUSES``: repeats
+    and steps back, jumps far back, stamps ahead) are rare and isolated.  Stamps of two streams
+    keep producing them: a writer running ahead of the real samples takes the clock and every
+    real sample is rejected.  Contested: ``strikes`` clock rejections with fewer than ``clear``
+    consecutive accepted messages between any two; it ends after ``clear`` consecutive accepted
+    messages with no clock rejection between (one consistent stream, confirmed).
+    """
+
+    def __init__(self, strikes: int = CONTEST_STRIKES, clear: int = CONTEST_CLEAR_MESSAGES):
+        self.strikes_needed, self.clear = int(strikes), int(clear)
+        self.contested = False
+        self.episodes = 0  # contests begun
+        self._strikes = 0
+        self._clean = 0
+
+    def rejected(self, cause: str) -> bool:
+        """Take a rejection; return True when it begins a contest."""
+        if cause not in CLOCK_CAUSES:
+            return False
+        self._clean = 0
+        self._strikes += 1
+        if not self.contested and self._strikes >= self.strikes_needed:
+            self.contested = True
+            self.episodes += 1
+            return True
+        return False
+
+    def accepted(self) -> bool:
+        """Take an accepted message; return True when it ends a contest."""
+        self._clean += 1
+        if self._clean < self.clear:
+            return False
+        self._strikes = 0
+        if self.contested:
+            self.contested = False
+            return True
+        return False
+
+
 # actions of Pairing.measurement
 FRESH = 'fresh'  # decide now with the estimates returned
 STALE = 'stale'  # decide now under estimate_loss_policy

@@ -20,6 +20,7 @@ same messages on the wire at a fraction of rclpy's per-message cost.
 
 from __future__ import annotations
 
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
@@ -45,6 +46,8 @@ from .realtime import declare_realtime
 from .runner import run_node
 from .wire import estimates_layout
 from .wire import measurement_layout
+from .writers import declare_writer_parameter
+from .writers import OneWriter
 from ..core.build import build_observer
 from ..core.build import observer_exo
 from ..core.build import pmsm_parameters
@@ -62,6 +65,7 @@ class ObserverNode(Node):
         # before declare_core_parameters, whose unknown-override warning would name it
         self.diagnostics_period_s = declare_period(self)
         self.realtime = declare_realtime(self)  # applied by the runner (module realtime)
+        follow = declare_writer_parameter(self, 'measurement_writer', TOPIC_MEASUREMENT)
         self.params = p = declare_core_parameters(self, OBSERVER)
         try:
             self.bank = build_observer(p)
@@ -73,8 +77,17 @@ class ObserverNode(Node):
         self.b = self.bank.model.input_gain
         self.joint = p['joint_name']
         self.pub = self.create_publisher(JointState, TOPIC_ESTIMATES, QOS_ESTIMATES)
-        self.create_subscription(
-            JointState, TOPIC_MEASUREMENT, self._on_measurement, QOS_MEASUREMENT, raw=True
+        # one writer per input (nodes/writers.py): the plant's or the bridge's
+        self.meas_writer = OneWriter(self, TOPIC_MEASUREMENT, QOS_MEASUREMENT, follow)
+        self.meas_writer.bind(
+            self.create_subscription(
+                JointState,
+                TOPIC_MEASUREMENT,
+                self._on_measurement,
+                QOS_MEASUREMENT,
+                event_callbacks=SubscriptionEventCallbacks(matched=self.meas_writer.matched),
+                raw=True,
+            )
         )
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._layout_in = measurement_layout(self.joint)
@@ -102,6 +115,8 @@ class ObserverNode(Node):
 
     def _on_measurement(self, raw: bytes) -> None:
         self.received += 1
+        if not self.meas_writer.admit():
+            return
         try:
             sec, nanosec, k, speed, i_q, u_applied = read_measurement(
                 raw, self._layout_in, self.joint, self.limits, self.fs
@@ -165,6 +180,7 @@ class ObserverNode(Node):
             'last_sample': -1 if self.clock.last is None else self.clock.last,
         }
         out.update(self.rejects.as_dict())
+        out.update(self.meas_writer.counters('joint_states'))
         return out
 
     def on_exit(self) -> int:

@@ -86,6 +86,8 @@ from .wire import command_layout
 from .wire import decided_layout
 from .wire import measurement_layout
 from .wire import raw_callback
+from .writers import declare_writer_parameter
+from .writers import OneWriter
 from ..core.build import build_plant
 from ..core.errors import ParameterError
 from ..core.histogram import LogHistogram
@@ -111,6 +113,7 @@ class PlantNode(Node):
         self.diagnostics_period_s = declare_period(self)
         self.realtime = declare_realtime(self)  # applied by the runner (module realtime)
         self.record_samples = declare_record(self)
+        follow = declare_writer_parameter(self, 'command_writer', TOPIC_COMMAND)
         self.params = p = declare_core_parameters(self, PLANT)
         if p['time_mode'] not in ('lockstep', 'paced'):
             raise StartupError(
@@ -152,18 +155,32 @@ class PlantNode(Node):
             'applying commands as they arrive (the drive stays disabled until the next one)',
         )
         self.pub_clock = self.create_publisher(Clock, '/clock', 10)
+        # one writer per input (nodes/writers.py): the controller's, or none; while a second
+        # writer is matched the drive is disabled (its commands cannot be told apart)
+        qos_cmd = qos_command_subscription(lease)
+        self.command_writer = OneWriter(
+            self, TOPIC_COMMAND, qos_cmd, follow, on_fault=self._on_command_writer_fault
+        )
+        decode = raw_callback(command_layout(), self._on_command, self.get_logger())
+
+        def on_command_raw(raw: bytes) -> None:
+            if self.command_writer.admit():
+                decode(raw)
+
         self.sub_cmd = self.create_subscription(
             Float64MultiArray,
             TOPIC_COMMAND,
-            raw_callback(command_layout(), self._on_command, self.get_logger()),
-            qos_command_subscription(lease),
+            on_command_raw,
+            qos_cmd,
             event_callbacks=SubscriptionEventCallbacks(
                 liveliness=self.liveliness,
                 incompatible_qos=self._on_command_incompatible,
                 message_lost=self._on_command_lost,
+                matched=self.command_writer.matched,
             ),
             raw=True,
         )
+        self.command_writer.bind(self.sub_cmd)
         self.sub_decided = self.create_subscription(
             UInt64MultiArray,
             TOPIC_DECIDED,
@@ -285,6 +302,18 @@ class PlantNode(Node):
             f'arrives: {SAFE_STATE} (loss {self.controller_lost})'
         )
 
+    def _on_command_writer_fault(self, text: str) -> None:
+        """Go to the safe state now: a second writer on u_q_command (or another one alone)."""
+        self.u_q = SAFE_U_Q_V
+        self.plant.enabled = False
+        self.safe_log.append((self.k + 1, time.monotonic()))
+        self.get_logger().error(
+            f'{TOPIC_COMMAND}: safe state from sample {self.k + 1}: {SAFE_STATE}, until one '
+            f'writer is left and it sends a command'
+        )
+        if getattr(self, 'diagnostics', None) is not None:
+            self.diagnostics.force_update()
+
     def _on_command_incompatible(self, info) -> None:
         self.get_logger().error(
             f'a {TOPIC_COMMAND} publisher offers QoS incompatible with this plant (policy '
@@ -404,6 +433,7 @@ class PlantNode(Node):
             'commands_lost': self.commands_lost,
             'reoffers': self.reoffers,
         }
+        out.update(self.command_writer.counters('commands'))
         if pl.tripped:
             out['trip_time_s'] = pl.trip_time_s
             out['trip_i_q_a'] = pl.trip_i_q_a

@@ -22,6 +22,7 @@ import math
 
 from rcl_interfaces.msg import ParameterDescriptor
 from rcl_interfaces.msg import ParameterType
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.qos import DurabilityPolicy
 from rclpy.qos import HistoryPolicy
 from rclpy.qos import QoSProfile
@@ -38,6 +39,8 @@ from .inputs import RejectCounter
 from .parameters import declare_node_parameter
 from .parameters import StartupError
 from .timeline import SampleGrid
+from .writers import AllowedWriters
+from .writers import NOT_ALLOWED
 from ..core.errors import ParameterError
 from ..core.reference import rad_s_to_rpm
 from ..core.reference import rpm_to_rad_s
@@ -111,7 +114,9 @@ def check_reference_parameters(values, rated_speed_rpm: float, speed_multiple: f
 class SpeedReferenceInput:
     """Subscribes to ``speed_reference`` for a controller node and says what is in force."""
 
-    def __init__(self, node, values, joint: str, fs: float, rated_speed_rpm: float, multiple):
+    def __init__(
+        self, node, values, joint: str, fs: float, rated_speed_rpm: float, multiple, writers=()
+    ):
         limit, rate = check_reference_parameters(values, rated_speed_rpm, multiple)
         try:
             self.ref = RuntimeReference(limit, rate, 1.0 / fs, MAX_PENDING)
@@ -123,14 +128,24 @@ class SpeedReferenceInput:
         self.received = 0
         self.limit_rpm = rad_s_to_rpm(limit)
         self.rate_limit = rate
+        # the writers allowed (parameter reference_writers, nodes/writers.py; empty: any)
+        self.writers = AllowedWriters(node, TOPIC_SPEED_REFERENCE, QOS_SPEED_REFERENCE, writers)
         self.sub = node.create_subscription(
-            JointState, TOPIC_SPEED_REFERENCE, self._on_reference, QOS_SPEED_REFERENCE
+            JointState,
+            TOPIC_SPEED_REFERENCE,
+            self._on_reference,
+            QOS_SPEED_REFERENCE,
+            event_callbacks=SubscriptionEventCallbacks(matched=self.writers.matched),
         )
+        self.writers.bind(self.sub)
         self.topic = self.sub.topic_name
 
     def _on_reference(self, msg: JointState) -> None:
         self.received += 1
         try:
+            problem = self.writers.problem()
+            if problem:
+                raise Reject(NOT_ALLOWED, problem)
             problem = stamp_problem(msg.header.stamp)
             if problem:
                 raise Reject(BAD_STAMP, problem)
