@@ -232,7 +232,9 @@ class Loop:
             self.logs.append(rec)
         self.io = rclpy.create_node('fuzzer', context=ctx)
         self.pub_m = self.io.create_publisher(JointState, 'joint_states', QOS_MEASUREMENT)
-        self.pub_e = self.io.create_publisher(JointState, 'disturbance_estimates', QOS_ESTIMATES)
+        # hostile estimates go out through the observer's own writer (a broken observer): one
+        # writer per input, a second estimates writer would be a fault (test_second_writer_...)
+        self.pub_e = self.obs.pub
         self.commands, self.decided, self.published = [], [], []  # published: (k, estimates)
         self.io.create_subscription(
             Float64MultiArray,
@@ -253,7 +255,6 @@ class Loop:
         assert self.spin_until(
             lambda: (
                 self.pub_m.get_subscription_count() >= 2
-                and self.pub_e.get_subscription_count() >= 1
                 and self.obs.pub.get_subscription_count() >= 1
             )
         )
@@ -537,3 +538,133 @@ def test_shipped_observers_cannot_reach_the_controllers_estimate_bounds():
         reach = observer_reach(build_observer(params, model, compiled=False), pm, lim)
         bounds = estimate_limits(SteadyState(model), model.input_gain, model.u_limit)
         assert all(0 < r < b < math.inf for r, b in zip(reach, bounds)), (name, reach, bounds)
+
+
+# ---- a second writer on an input (one writer per input) -------------------------------------
+
+
+def _level(node) -> int:
+    status = node.diagnostics.publish()
+    return status.level[0], status.message
+
+
+def test_a_second_writer_on_an_input_is_never_used_and_stops_the_commands():
+    """
+    Rogue writers on joint_states and disturbance_estimates, each attack of the one-writer rule.
+
+    Per episode a rogue node matches, sends its stream interleaved with the valid one, and
+    leaves: a sign-flipped speed between the real samples, a stream 10 or 50 samples ahead
+    (stamp capture), estimates up to 1000 samples ahead (forged).  Asserted from counts: while it
+    is matched, nothing of that topic is used (every message of it counted ``second_writer``,
+    the valid ones included: they cannot be told apart), no command goes out, the controller's
+    liveliness is not asserted and /diagnostics is ERROR naming the rogue; after it left the
+    valid samples are decided again and a command fires; every command traces to a valid sample.
+    """
+    rng = random.Random(SEED + 1)
+    params = resolve(read_params_file(PMSM_YAML), {'speed_noise_rpm': 3.0})
+    plant = build_plant(params)
+    with RosContext(OVERRIDES) as ctx:
+        loop = Loop(ctx)
+        ctrl, obs = loop.ctrl, loop.obs
+        k = 5000
+        u_applied = 0.0
+        valid = set()
+
+        def valid_step(rogue=None):
+            nonlocal k, u_applied
+            u = loop.commands[-1] if loop.commands else 0.0
+            speed, i_q = plant.measure()
+            loop.send('m', measurement(k, speed, i_q, u_applied))
+            valid.add(k)
+            if rogue is not None:
+                rogue(k, speed, i_q, u_applied)
+            u_applied, _ = plant.advance(u, k / FS)
+            k += 1
+
+        for j in range(60):
+            valid_step()
+            if j % 8 == 0:
+                loop.barrier()
+        loop.barrier()
+        assert ctrl.totals['commands'] > 0 and not ctrl.fault
+        kinds = ['interleave', 'capture10', 'capture50', 'forged_estimates'] * 2
+        rng.shuffle(kinds)
+        for n, kind in enumerate(kinds):
+            node = rclpy.create_node(f'rogue_{n}', context=ctx)
+            topic = 'disturbance_estimates' if kind == 'forged_estimates' else 'joint_states'
+            qos = QOS_ESTIMATES if topic == 'disturbance_estimates' else QOS_MEASUREMENT
+            pub = node.create_publisher(JointState, topic, qos)
+            loop.ex.add_node(node)
+            if topic == 'disturbance_estimates':
+                rules = [ctrl.est_writer]
+            else:
+                rules = [obs.meas_writer, ctrl.meas_writer]
+            assert loop.spin_until(lambda: all(r.fault for r in rules) and ctrl.fault)
+            before = {id(r): r.counts['second_writer'] for r in rules}
+            commands = ctrl.totals['commands']
+            received = dict(ctrl.received)
+            obs_received = obs.received
+            sent = 0
+
+            def rogue(kv, speed, i_q, u):
+                nonlocal sent
+                if kind == 'interleave':  # sign-flipped speed, stamped 0.4 sample later
+                    ns = sample_ns(kv, FS) + int(0.4e9 / FS)
+                    pub.publish(measurement(speed=-speed, i_q=-i_q, u_q=u, ns=ns))
+                    loop.sent_m += 1
+                    sent += 1
+                elif kind.startswith('capture'):
+                    ahead = int(kind[len('capture'):])
+                    pub.publish(measurement(kv + ahead, -speed, -i_q, u))
+                    loop.sent_m += 1
+                    sent += 1
+                else:  # ~3 forged estimates per real sample, up to 1000 samples ahead
+                    for a in (1, 500, 1000):
+                        pub.publish(estimates(kv + a, (1e3, -1e3, 1e3)))
+                        loop.sent_e += 1
+                        sent += 1
+
+            for j in range(rng.randint(20, 40)):
+                valid_step(rogue)
+                if j % 8 == 0:
+                    loop.barrier()
+            loop.barrier()
+            # nothing of the topic used: all of it counted (valid messages included)
+            if topic == 'joint_states':
+                got = {
+                    id(obs.meas_writer): obs.received - obs_received,
+                    id(ctrl.meas_writer): ctrl.received['joint_states'] - received['joint_states'],
+                }
+            else:
+                got = {
+                    id(ctrl.est_writer): ctrl.received['disturbance_estimates']
+                    - received['disturbance_estimates']
+                }
+            for r in rules:
+                assert r.counts['second_writer'] - before[id(r)] == got[id(r)] >= sent
+            assert ctrl.totals['commands'] == commands  # no command while contested
+            level, message = _level(ctrl)
+            assert level == 2 and f'rogue_{n}' in message, message
+            if topic == 'joint_states':
+                level, message = _level(obs)
+                assert level == 2 and f'rogue_{n}' in message, message
+            # the rogue leaves: one writer again, decisions and a command come back
+            loop.ex.remove_node(node)
+            node.destroy_node()
+            assert loop.spin_until(lambda: not ctrl.fault and not any(r.fault for r in rules))
+            for j in range(3 + TIMEOUT + 2 + 1 + MAX_GAP):
+                valid_step()
+                if j % 8 == 0:
+                    loop.barrier()
+            loop.barrier()
+            assert ctrl.last_k == k - 1, (kind, ctrl.last_k, k)
+            assert ctrl.totals['commands'] > commands, kind  # the first decision fired
+        assert loop.spin_until(lambda: len(loop.commands) == ctrl.totals['commands'])
+        for u, (kd, ud) in zip(loop.commands, ctrl.decisions):
+            assert kd in valid and u == ud and math.isfinite(u)
+        d = ctrl.counters()
+        assert d['input_faults_writer'] == len(kinds)
+        assert d['joint_states_second_writer'] > 0 and d['estimates_second_writer'] > 0
+        print(f'second writers: {d}')
+        for nd in (obs, ctrl, loop.io):
+            nd.destroy_node()

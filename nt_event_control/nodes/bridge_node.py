@@ -187,7 +187,12 @@ class BridgeNode(LifecycleNode):
         # one writer per input (nodes/writers.py): a second one stops the motor
         qos_cmd = qos_command_subscription(lease)
         self.command_writer = OneWriter(
-            self, TOPIC_COMMAND, qos_cmd, follow, on_fault=self._on_command_writer_fault
+            self,
+            TOPIC_COMMAND,
+            qos_cmd,
+            follow,
+            on_fault=self._on_command_writer_fault,
+            remember=True,
         )
         decode = raw_callback(command_layout(), self._on_command, self.get_logger())
 
@@ -201,7 +206,7 @@ class BridgeNode(LifecycleNode):
             on_command_raw,
             qos_cmd,
             event_callbacks=SubscriptionEventCallbacks(
-                liveliness=self.liveliness,
+                liveliness=self._on_command_liveliness,
                 incompatible_qos=self._on_command_incompatible,
                 matched=self.command_writer.matched,
             ),
@@ -447,6 +452,10 @@ class BridgeNode(LifecycleNode):
             f'controller lost: no live {TOPIC_COMMAND} publisher (lease '
             f"{self.params['command_lease_s']} s)"
         )
+
+    def _on_command_liveliness(self, info) -> None:
+        self.command_writer.liveliness(info)  # first: which writer is followed
+        self.liveliness(info)
 
     def _on_command_writer_fault(self, text: str) -> None:
         if self.active:

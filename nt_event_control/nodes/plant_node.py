@@ -159,7 +159,12 @@ class PlantNode(Node):
         # writer is matched the drive is disabled (its commands cannot be told apart)
         qos_cmd = qos_command_subscription(lease)
         self.command_writer = OneWriter(
-            self, TOPIC_COMMAND, qos_cmd, follow, on_fault=self._on_command_writer_fault
+            self,
+            TOPIC_COMMAND,
+            qos_cmd,
+            follow,
+            on_fault=self._on_command_writer_fault,
+            remember=True,
         )
         decode = raw_callback(command_layout(), self._on_command, self.get_logger())
 
@@ -173,7 +178,7 @@ class PlantNode(Node):
             on_command_raw,
             qos_cmd,
             event_callbacks=SubscriptionEventCallbacks(
-                liveliness=self.liveliness,
+                liveliness=self._on_command_liveliness,
                 incompatible_qos=self._on_command_incompatible,
                 message_lost=self._on_command_lost,
                 matched=self.command_writer.matched,
@@ -301,6 +306,10 @@ class PlantNode(Node):
             f'expired or publisher gone); safe state from sample {self.k + 1} until a command '
             f'arrives: {SAFE_STATE} (loss {self.controller_lost})'
         )
+
+    def _on_command_liveliness(self, info) -> None:
+        self.command_writer.liveliness(info)  # first: which writer is followed
+        self.liveliness(info)
 
     def _on_command_writer_fault(self, text: str) -> None:
         """Go to the safe state now: a second writer on u_q_command (or another one alone)."""

@@ -8,10 +8,13 @@ The topic contract (``doc/one_writer.md``) gives each loop input exactly one wri
 ``u_q_command`` at the plant and the bridge, ``joint_states`` at the observer and the controller,
 ``disturbance_estimates`` at the controller.  The input follows **one** writer: the one named by
 its parameter (a node name such as ``/controller``; ``''``: the first one matched), for as long
-as that writer is in the graph.  A writer that was ever seen beside the followed one is an
-intruder and is never followed later (so a rogue writer cannot take over when the controller
-dies); a writer that appears alone after the followed one left the graph (a restarted
-controller) is followed, unless the parameter names another node.
+as that writer is in the graph; then the next one alone (a restarted plant or observer), unless
+the parameter names another node.  On ``u_q_command`` (``remember``), a writer that was ever seen
+beside the live followed one is an intruder and is never followed later, so a rogue writer
+cannot take over when the controller dies; and, with its liveliness, a newcomer that matches
+after the followed writer was seen dead is its successor (a restarted controller while the
+killed one stays in the graph for its participant's lease) and is followed at once, as long as
+at most one writer is alive.
 
 What rclpy 7.1 (Jazzy) tells a subscriber, measured with ``bench/writer_identity.py``: the
 message info of a message (a two-argument callback) holds ``source_timestamp``,
@@ -130,8 +133,18 @@ class OneWriter:
     ``on_fault(text)`` runs when a fault begins, ``on_clear()`` when it ends.
     """
 
-    def __init__(self, node, topic: str, qos, follow: str = '', on_fault=None, on_clear=None):
+    def __init__(
+        self,
+        node,
+        topic: str,
+        qos,
+        follow: str = '',
+        on_fault=None,
+        on_clear=None,
+        remember: bool = False,
+    ):
         self.node, self.topic, self.qos, self.follow = node, topic, qos, follow
+        self.remember = remember
         self.on_fault, self.on_clear = on_fault, on_clear
         self.sub = None
         self.followed = None  # the Writer followed
@@ -143,6 +156,11 @@ class OneWriter:
         self._n = -1  # matched writers at the last look at the graph
         self._stale = True  # look at the graph at the next message
         self._cause = UNATTRIBUTED  # why messages are not used now ('' they are)
+        # liveliness (u_q_command only; None: the topic has none): the alive count, whether the
+        # followed writer was seen dead, and the writers known dead (bounded)
+        self.alive_count = None
+        self._followed_dead = False
+        self._dead: dict = {}
         self._reported = 0  # messages not used, at the last report
         self.log = ThrottledLog(node.get_logger(), 1.0)
 
@@ -155,6 +173,21 @@ class OneWriter:
     def matched(self, info) -> None:
         """Look at the graph now (the matched event: a writer came or went)."""
         self._stale = True
+        if self.sub is not None:
+            self.refresh()
+
+    def liveliness(self, info) -> None:
+        """Take a liveliness-changed event of the subscription (u_q_command); look again."""
+        before, self.alive_count = self.alive_count, info.alive_count
+        if info.alive_count == 0 and self.followed is not None:
+            self._followed_dead = True
+            self._dead[self.followed.gid] = self.followed
+            while len(self._dead) > MAX_REMEMBERED:
+                self._dead.pop(next(iter(self._dead)))
+        elif before is not None and info.alive_count > before and self.matched_count <= 1:
+            self._followed_dead = False  # the only writer came back
+            if self.followed is not None:
+                self._dead.pop(self.followed.gid, None)
         if self.sub is not None:
             self.refresh()
 
@@ -186,18 +219,50 @@ class OneWriter:
                 self._remember(w)
         elif n == 1:
             cause = UNATTRIBUTED  # the graph cannot name it yet
-        else:
+        elif not self._succeeded(n, writers):
             cause = SECOND_WRITER
-            if self.followed is None:  # none followed yet: none of them will be
-                for w in writers:
-                    self._remember(w)
             others = [w for w in writers if self.followed is None or w.gid != self.followed.gid]
-            for w in others:
-                self._remember(w)
+            if self.followed is not None:
+                for w in others:
+                    self._remember(w)
             names = ', '.join(w.text() for w in others) or 'not yet named by the graph'
             fault = f'{n} writers matched; other than the one followed: {names}'
         self._cause = cause
         self._set_fault(fault)
+
+    def _succeeded(self, n: int, writers: list) -> bool:
+        """
+        Return whether several writers matched are one live writer and dead ones.
+
+        Only with liveliness (u_q_command): the followed writer was seen dead (its lease expired,
+        a killed controller stays in the graph for its participant's lease) and at most one
+        writer is alive.  A newcomer that matched after that is its successor (a restarted
+        controller) and is followed; a dead one that comes back makes the alive count 2.
+        """
+        if self.alive_count is None or self.alive_count > 1 or len(writers) != n:
+            return False
+        live = [w for w in writers if w.gid not in self._dead]
+        if self.followed is not None and self._followed_dead:
+            if len(live) != 1 or not self._may_follow(live[0]):
+                return False
+            if self._in_this_process(self.followed):
+                return False  # its liveliness says nothing in-process (contract.py)
+            self.followed, self._followed_dead = live[0], False
+            self.node.get_logger().warning(
+                f'{self.topic}: the writer followed is dead; following its successor '
+                f'{live[0].text()}'
+            )
+            return True
+        return len(live) == 1 and self.followed is not None and live[0].gid == self.followed.gid
+
+    def _in_this_process(self, w: Writer) -> bool:
+        """Return whether ``w`` is in this node's DDS participant (same GUID prefix)."""
+        me = (self.node.get_name(), self.node.get_namespace())
+        for name in self.node.get_topic_names_and_types():
+            for e in self.node.get_publishers_info_by_topic(name[0]):
+                if (e.node_name, e.node_namespace) == me:
+                    return bytes(e.endpoint_gid).hex()[:24] == w.gid[:24]
+        return False
 
     def _may_follow(self, w: Writer) -> bool:
         if w.gid in self.others:
@@ -205,7 +270,7 @@ class OneWriter:
         return not self.follow or w.node == self.follow
 
     def _remember(self, w: Writer) -> None:
-        if self.followed is not None and w.gid == self.followed.gid:
+        if not self.remember or (self.followed is not None and w.gid == self.followed.gid):
             return
         self.others.pop(w.gid, None)
         self.others[w.gid] = w
