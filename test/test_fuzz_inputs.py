@@ -31,6 +31,7 @@ import os
 import random
 import time
 
+import domains
 from nt_event_control.core.build import build_plant
 from nt_event_control.core.params import read_params_file
 from nt_event_control.core.params import resolve
@@ -563,7 +564,8 @@ def test_a_second_writer_on_an_input_is_never_used_and_stops_the_commands():
     rng = random.Random(SEED + 1)
     params = resolve(read_params_file(PMSM_YAML), {'speed_noise_rpm': 3.0})
     plant = build_plant(params)
-    with RosContext(OVERRIDES) as ctx:
+    # a domain of its own: a writer left in the shared domain by another test is a second writer
+    with RosContext(OVERRIDES, domain_id=domains.private()) as ctx:
         loop = Loop(ctx)
         ctrl, obs = loop.ctrl, loop.obs
         k = 5000
