@@ -32,7 +32,6 @@ import math
 import os
 import sys
 import tempfile
-import time
 
 
 ATTACKS = ('command', 'interleave', 'capture', 'estimates')
@@ -110,18 +109,14 @@ def run_attack(root: str, tmp: str, attack: str, samples: int) -> dict:
             m.effort = [i_q, u]
             return m
 
-        k0 = plant.k
-        n_log = len(plant.command_log)
         sent = 0
-        last = plant.k
-        end = time.monotonic() + HANG_S + samples / 50.0
-        while plant.k < k0 + samples and time.monotonic() < end:
-            dom.executor.spin_once(timeout_sec=0.001)
-            if plant.k == last:
-                continue
-            last = k = plant.k
-            speed, i_q = plant.record['speed'][-1], plant.record['i_q'][-1]
-            u = plant.record['u_applied'][-1]
+
+        def attack_step():
+            nonlocal sent
+            k = plant.k  # the sample just published
+            rec = plant.record
+            speed, i_q = (rec['speed'][-1], rec['i_q'][-1]) if rec['speed'] else (0.0, 0.0)
+            u = rec['u_applied'][-1] if rec['u_applied'] else 0.0
             t_ns = k * 1e9 / fs
             if attack == 'command':
                 pub.publish(Float64MultiArray(data=[-13.0]))
@@ -140,6 +135,26 @@ def run_attack(root: str, tmp: str, attack: str, samples: int) -> dict:
                     e.position = [0.5 * lim for lim in limits]
                     pub.publish(e)
                     sent += 1
+
+        class Tap:
+            """The plant's measurement publisher, and the attacker right after each sample."""
+
+            def __init__(self, real):
+                self.real = real
+
+            def publish(self, msg):
+                self.real.publish(msg)
+                attack_step()
+
+            def __getattr__(self, name):
+                return getattr(self.real, name)
+
+        k0 = plant.k
+        n_log = len(plant.command_log)
+        real_pub = plant.pub_meas
+        plant.pub_meas = Tap(real_pub)
+        dom.spin_until(lambda: plant.k >= k0 + samples, HANG_S + samples / 10.0)
+        plant.pub_meas = real_pub
         k1 = plant.k
         dom.spin_for(0.5)
         speeds = plant.record['speed'][k0:k1]
@@ -195,7 +210,7 @@ def main(argv=None) -> int:
     print('|---|---|---|---|---|---|---|---|')
     for r in rows:
         diag = ', '.join(
-            f'{name.split(":")[0]} {LEVELS.get(v, v)}'
+            f"{name.split(':')[0]} {LEVELS.get(v, v)}"
             for name, v in sorted(r['diagnostics_worst'].items())
         )
         print(

@@ -2,7 +2,7 @@
 # SPDX-License-Identifier: Apache-2.0
 
 """
-One writer per input at the plant: a rogue ``u_q_command`` writer, with and without a dead controller.
+One writer per input at the plant: a rogue ``u_q_command`` writer, with and without a controller.
 
 The rogue uses the contract's own command publisher (``contract.create_command_publisher``:
 reliable, 0.25 s MANUAL_BY_TOPIC lease), as a forgotten test node or a second launch would, and
@@ -21,8 +21,8 @@ from fault_helpers import restore_priority
 from nt_event_control.nodes.contract import create_command_publisher
 from nt_event_control.nodes.controller_node import ControllerNode
 from nt_event_control.nodes.observer_node import ObserverNode
-from nt_event_control.nodes.plant_node import PlantNode
 from nt_event_control.nodes.parameters import StartupError
+from nt_event_control.nodes.plant_node import PlantNode
 from nt_event_control.nodes.writers import check_node_name
 import pytest
 import rclpy
@@ -68,7 +68,7 @@ def _started(dom, plant):
 
 
 def _assert_safe_from(plant, k_safe):
-    """The drive was off over every sample integrated from ``k_safe`` on."""
+    """Check that the drive was off over every sample integrated from ``k_safe`` on."""
     u = list(plant.record['u_applied'])
     assert len(u) > k_safe + 5
     assert u[k_safe:] == [0.0] * (len(u) - k_safe), 'drive on after the safe state'
@@ -110,7 +110,9 @@ def test_a_rogue_command_writer_is_never_applied_and_disables_the_drive():
         node.destroy_node()
         dom.nodes.remove(node)
         assert dom.spin_until(lambda: not plant.command_writer.fault, HANG_S)
-        assert dom.spin_until(lambda: len(plant.command_log) > n_log and plant.plant.enabled, HANG_S)
+        assert dom.spin_until(
+            lambda: len(plant.command_log) > n_log and plant.plant.enabled, HANG_S
+        )
         assert plant.command_writer.followed.node == '/controller'
         assert all(u != ROGUE_U_V for _, u in plant.command_log)
     finally:
@@ -175,4 +177,3 @@ def test_writer_parameters_are_checked(bad):
         check_node_name('command_writer', bad)
     assert check_node_name('command_writer', 'controller') == '/controller'
     assert check_node_name('command_writer', '') == ''
-
