@@ -1,8 +1,8 @@
 # SPDX-FileCopyrightText: 2026 nt_event_control maintainers
 # SPDX-License-Identifier: Apache-2.0
 
+"""
 A rogue ``u_q_command`` writer, then the controller SIGKILLed: the time to the safe output.
-A rogue ``u_q_command`` writer, then the controller SIGKILLed: when is the output safe? (bench)
 
     python bench/bench_rogue_writer.py [--trials 20] [--target plant|bridge|both] [--tree DIR]
 
