@@ -298,7 +298,9 @@ def test_hostile_streams_never_actuate_nan_lock_out_or_hang():
     params = resolve(read_params_file(PMSM_YAML), {'speed_noise_rpm': 3.0})
     plant = build_plant(params)
     v_lim = plant.voltage_limit
-    with RosContext(OVERRIDES) as ctx:
+    # a domain of its own: its writers, until its participant is gone, would be second writers
+    # on the loop topics of the tests after it (one writer per input)
+    with RosContext(OVERRIDES, domain_id=domains.private()) as ctx:
         loop = Loop(ctx)
         ctrl, obs = loop.ctrl, loop.obs
         passes = set()  # stamps (samples) of every message that passes every check
