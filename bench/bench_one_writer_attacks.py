@@ -35,7 +35,7 @@ import tempfile
 
 
 ATTACKS = ('command', 'interleave', 'capture', 'estimates')
-HANG_S = 120.0
+HANG_S = 300.0
 LABELS = ['z_1_2', 'z_1_3', 'z_2_2']
 
 
@@ -45,6 +45,8 @@ def run_attack(root: str, tmp: str, attack: str, samples: int) -> dict:
     from fault_helpers import Domain
     from nt_event_control.core.build import build_controller
     from nt_event_control.core.build import build_model
+    from nt_event_control.core.params import read_params_file
+    from nt_event_control.core.params import resolve
     from nt_event_control.core.plausibility import estimate_limits
     from nt_event_control.nodes.contract import create_command_publisher
     from nt_event_control.nodes.contract import QOS_ESTIMATES
@@ -52,6 +54,7 @@ def run_attack(root: str, tmp: str, attack: str, samples: int) -> dict:
     from nt_event_control.nodes.observer_node import ObserverNode
     from nt_event_control.nodes.plant_node import PlantNode
     import rclpy
+    from ros_helpers import PMSM_YAML
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
@@ -89,8 +92,9 @@ def run_attack(root: str, tmp: str, attack: str, samples: int) -> dict:
             pub = create_command_publisher(node)
         elif attack == 'estimates':
             pub = node.create_publisher(JointState, 'disturbance_estimates', QOS_ESTIMATES)
-            model = build_model(p)
-            ctrl = build_controller(p, model)
+            full = resolve(read_params_file(PMSM_YAML), {})  # the controller's parameters
+            model = build_model(full)
+            ctrl = build_controller(full, model)
             limits = estimate_limits(ctrl.steady_state, model.input_gain, model.u_limit)
         else:
             pub = node.create_publisher(JointState, 'joint_states', QOS_MEASUREMENT)

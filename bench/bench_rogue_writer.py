@@ -267,7 +267,8 @@ def bridge_trial(root: str, tmp: str, i: int) -> dict:
             enabled_at_kill = False
         elif line == 'ME1':
             enabled_at_kill = True
-    after_kill = [t for t in stops if t > t_kill]
+    # only while the rogue lived (the bridge's own stop at the end of the trial is no answer)
+    after_kill = [t for t in stops if t_kill < t <= t_kill + AFTER_KILL_S]
     return {
         'rogue_applied': sum(1 for _, line in rows if line == rogue_line),
         'rogue_start_to_safe_s': None if first_stop is None else first_stop - t_rogue,
