@@ -25,6 +25,12 @@ Topic contract (README, "Topic contract", is the normative text):
   (:mod:`.latency`).
 * ``/clock`` (rosgraph_msgs/Clock) from the simulated plant.
 
+One writer per input (``doc/one_writer.md``, :mod:`.writers`): ``u_q_command``, ``joint_states``
+and ``disturbance_estimates`` each have exactly one writer; a reader follows the writer named by
+its parameter (``command_writer``, ``measurement_writer``, ``estimates_writer``) or the first one
+matched, and a second writer matched is a fault (nothing from the input used, the safe state);
+``speed_reference`` may have several (``reference_writers`` restricts them).
+
 The project's nodes publish and take the loop's messages as CDR bytes (:mod:`.wire`, issue 13):
 the same messages on the wire, so a typed publisher or subscriber of any of these topics sees
 no difference.
