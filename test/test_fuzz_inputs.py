@@ -672,3 +672,32 @@ def test_a_second_writer_on_an_input_is_never_used_and_stops_the_commands():
         print(f'second writers: {d}')
         for nd in (obs, ctrl, loop.io):
             nd.destroy_node()
+
+
+def test_a_contested_sample_clock_is_told_from_timeline_breaks():
+    from nt_event_control.nodes.inputs import ClockContest
+    from nt_event_control.nodes.inputs import CONTEST_CLEAR_MESSAGES
+    from nt_event_control.nodes.inputs import CONTEST_STRIKES
+
+    assert CONTEST_STRIKES == 7 and CONTEST_CLEAR_MESSAGES == 10
+    c = ClockContest()
+    # two timeline breaks in a row (each rejected twice before it is confirmed): no contest
+    for cause in ('clock_jumped_back', 'clock_jumped_back'):
+        assert not c.rejected(cause)
+    c.accepted()
+    for cause in ('clock_jumped_back', 'clock_jumped_back'):
+        assert not c.rejected(cause)
+    c.accepted()
+    assert not c.contested
+    # non-clock causes never count
+    assert not any(c.rejected('non_finite') for _ in range(20)) and not c.contested
+    # a capture: each real sample rejected, the writer ahead accepted between (the four
+    # rejections above still count: fewer than 10 accepted since)
+    began = [c.rejected('duplicate_or_out_of_order') or c.accepted() for _ in range(3)]
+    assert began == [False, False, True] and c.contested and c.episodes == 1
+    # one consistent stream confirmed: 10 accepted in a row end it, not 9
+    assert not any(c.accepted() for _ in range(CONTEST_CLEAR_MESSAGES - 1))
+    assert c.contested and c.accepted() and not c.contested
+    # and the strikes start over after a clean run
+    assert not any(c.rejected('ahead_of_sample_clock') for _ in range(CONTEST_STRIKES - 1))
+    assert c.rejected('ahead_of_sample_clock') and c.episodes == 2

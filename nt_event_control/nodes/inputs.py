@@ -303,7 +303,9 @@ class SampleClock:
 
 
 CLOCK_CAUSES = (OUT_OF_ORDER, CLOCK_RESET, AHEAD)
-CONTEST_STRIKES = TIMELINE_CONFIRM_MESSAGES  # clock rejections that make the clock contested
+# clock rejections that make the clock contested: more than two timeline breaks in a row cost
+# (each break is rejected TIMELINE_CONFIRM_MESSAGES - 1 times before it is confirmed)
+CONTEST_STRIKES = 2 * TIMELINE_CONFIRM_MESSAGES + 1
 CONTEST_CLEAR_MESSAGES = 10  # consecutive accepted messages that end a contest
 
 
