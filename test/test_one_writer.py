@@ -177,3 +177,35 @@ def test_writer_parameters_are_checked(bad):
         check_node_name('command_writer', bad)
     assert check_node_name('command_writer', 'controller') == '/controller'
     assert check_node_name('command_writer', '') == ''
+
+
+def test_a_speed_reference_from_a_writer_not_allowed_is_counted_and_rejected():
+    from nt_event_control.nodes.speed_reference import QOS_SPEED_REFERENCE
+    from sensor_msgs.msg import JointState
+
+    dom = Domain(LOOP, extra=['-p', "controller:reference_writers:=['/operator']"])
+    try:
+        ctrl = dom.add(ControllerNode(context=dom.context))
+        sref = ctrl.speed_ref
+        assert sref.writers.allowed == {'/operator'}
+
+        def send_from(name):
+            node = dom.add(rclpy.create_node(name, context=dom.context))
+            pub = node.create_publisher(JointState, 'speed_reference', QOS_SPEED_REFERENCE)
+            assert dom.spin_until(lambda: pub.get_subscription_count() >= 1, HANG_S)
+            dom.spin_for(0.2)
+            before = sref.received
+            pub.publish(JointState(velocity=[60.0]))
+            assert dom.spin_until(lambda: sref.received > before, HANG_S)
+            return node
+
+        stranger = send_from('stranger')
+        assert sref.rejects.counts['writer_not_allowed'] == 1 and sref.ref.accepted == 0
+        stranger.destroy_node()
+        dom.nodes.remove(stranger)
+        assert dom.spin_until(lambda: sref.sub.get_publisher_count() == 0, HANG_S)
+        send_from('operator')
+        assert sref.rejects.counts['writer_not_allowed'] == 1 and sref.ref.accepted == 1
+        assert ctrl.counters()['reference_rejected_writer_not_allowed'] == 1
+    finally:
+        dom.close()
