@@ -2,7 +2,7 @@
 # SPDX-License-Identifier: Apache-2.0
 
 """
-Benchmark of the ROS-free core, reference Python path against the compiled path (not a test).
+Benchmark of the ROS-free core, its functions as plain Python against compiled (not a test).
 
     python bench/bench_core.py [--repeats 3] [--params-file config/pmsm.yaml] [--quick]
 
@@ -11,14 +11,14 @@ Prints, from one run (about 3 minutes on a quiet 2-core machine), on the 12 s PM
 
 0. the machine's speed reference: CPU seconds of ``sum(range(10**7))`` in this Python (median
    of 5), so that figures from different days and machines can be compared;
-1. one whole run (simulation only), reference and compiled: wall time, x real time;
-2. one observer + controller sample called from Python, as the ROS nodes call it, reference
+1. one whole run (simulation only), plain Python and compiled: wall time, x real time;
+2. one observer + controller sample called from Python, as the ROS nodes call it, plain
    and compiled (median over blocks of 10,000 samples replayed from a recorded run) [us];
 3. the whole offline CLI as a subprocess, process start to exit, with its default outputs
-   (run.npz + metrics.json; the prepared run and the native kernel cached, the default
-   after a first run), and with --csv --plots: wall time, x real time;
-4. compile time, cold (an empty cache directory: the CLI's first run, numba's compilation and
-   the native library) and cached, and the nodes' per-sample steps and the sweep's lane loop
+   (run.npz + metrics.json; the compiled kernels in the cache, the default after a first
+   run), and with --csv --plots: wall time, x real time;
+4. compile time, cold (an empty cache directory: the CLI's first run, numba's compilation)
+   and cached, and the nodes' per-sample steps and the sweep's lane loop
    (core/lanes.py) cold / cached;
 5. the sweep command (``python -m nt_event_control.sweep``, default outputs: table and
    figure) at 1, 100 and 1,000 configurations of m: whole-process wall time and
@@ -283,7 +283,7 @@ def main() -> int:
     comp_runs, comp_cpu = time_runs(params, args.repeats, None)
     trace = simulate(params)
     n = trace.t.size
-    runs = (('reference Python', ref_runs, ref_cpu), ('compiled', comp_runs, comp_cpu))
+    runs = (('plain Python', ref_runs, ref_cpu), ('compiled', comp_runs, comp_cpu))
     for label, wall, cpu in runs:
         print(
             f'1. one run, {label}: median wall {med(wall):.4f} s = {dur / med(wall):.1f}x real '

@@ -34,8 +34,7 @@ from .core.trace import Trace
 from .core.validation import check_positive
 
 
-# sympy, scipy and numba are imported only when a run is built (not when its prepared form is
-# in the run cache, .core.run_cache): they take longer to import than the whole 12 s run
+# sympy, scipy and numba are imported only when a run is built (not for --help or a bad file)
 
 
 def trace_columns(trace: Trace) -> tuple[list[str], np.ndarray]:
@@ -205,58 +204,28 @@ def main(argv: list[str] | None = None) -> int:
 
 def _run(params: dict, n_samples: int, record: str, progress):
     """
-    Build (or load the prepared form of) the run and run it: (Trace or None, metrics, timing).
+    Build the run and run it: (Trace or None, metrics, timing).
 
-    A parameter set run before comes from :mod:`.core.run_cache` and runs in the kernel's
-    native library (no sympy, scipy or numba imported); otherwise it is built -- every rule
-    checked, ParameterError naming the first bad one -- run by numba, and stored for next
-    time.  The metrics are accumulated in the loop (:func:`.core.kernels.metrics_update`, as
-    the sweep does); without numba the reference path runs and :func:`.core.metrics.summarize`
-    computes them.
+    Building checks every rule (ParameterError naming the first bad one); the run is one
+    compiled call, with the metrics accumulated in the loop (:func:`.core.kernels.metrics_update`,
+    as the sweep does); without numba the same functions run as plain Python through the
+    objects and :func:`.core.metrics.summarize` computes the metrics.
     """
-    from .core import jit  # noqa: PLC0415
+    from .core import compiled_run  # noqa: PLC0415
+    from .core.simulator import build_loop  # noqa: PLC0415
 
     t0 = time.perf_counter()
-    entry = None
-    loop = None
-    use_cache = not jit.disabled_by_env()
-    if use_cache:
-        from .core import run_cache  # noqa: PLC0415
-
-        entry = run_cache.lookup(params, n_samples)
-    snapshot = None
-    if entry is not None:
-        run, report, native = entry.run, entry.report, entry.native
-        setup = 'prepared run from the cache' + (
-            ', native kernel' if native is not None else f' ({entry.native_error}), numba'
-        )
-    else:
-        from .core import compiled_run  # noqa: PLC0415
-        from .core.simulator import build_loop  # noqa: PLC0415
-
-        loop = build_loop(params)  # validates everything before anything runs
-        law = getattr(loop.controller, 'law', None)
-        report = f'P ({law.p_source}): {law.p_check.report()}' if law is not None else None
-        run = compiled_run.prepare(loop, n_samples) if use_cache else None
-        if run is not None:
-            import pickle  # noqa: PLC0415
-
-            snapshot = pickle.dumps(run, protocol=pickle.HIGHEST_PROTOCOL)
-        native = None
-        setup = 'build and kernel load'
-    if report is not None:
-        print(report, file=sys.stderr)
+    loop = build_loop(params)  # validates everything before anything runs
+    law = getattr(loop.controller, 'law', None)
+    if law is not None:
+        print(f'P ({law.p_source}): {law.p_check.report()}', file=sys.stderr)
+    run = compiled_run.prepare(loop, n_samples)
+    setup = 'build and kernel load'
     if run is not None:
-        from .core.compiled_run import CompileFailed  # noqa: PLC0415
-
         try:
-            return _run_prepared(
-                params, n_samples, record, progress, run, native, t0, setup, snapshot, report
-            )
-        except CompileFailed:  # numba could not compile the loop: the objects' own path
-            from .core.simulator import build_loop  # noqa: PLC0415
-
-            loop = build_loop(params) if entry is not None else loop
+            return _run_prepared(params, n_samples, record, progress, run, t0, setup)
+        except compiled_run.CompileFailed:  # numba could not compile the loop: the objects
+            pass
     from .core.metrics import summarize  # noqa: PLC0415
     from .core.simulator import simulate  # noqa: PLC0415
 
@@ -268,12 +237,12 @@ def _run(params: dict, n_samples: int, record: str, progress):
     )
     load_s = trace.meta.get('kernel_load_s', 0.0)
     counts = trace.meta
-    path = 'compiled' if trace.meta.get('compiled') else 'reference Python'
+    path = 'compiled' if trace.meta.get('compiled') else 'plain Python'
     return trace, metrics, _timing(path, setup, t1 - t0 + load_s, run_s - load_s, counts)
 
 
-def _run_prepared(params, n_samples, record, progress, run, native, t0, setup, snapshot, report):
-    """Run a prepared run (native or numba), metrics accumulated in the loop; store it."""
+def _run_prepared(params, n_samples, record, progress, run, t0, setup):
+    """Run a prepared (compiled) run, the metrics accumulated in the loop."""
     from .core.metrics import metrics_from_accumulators  # noqa: PLC0415
     from .core.metrics import metrics_spec  # noqa: PLC0415
 
@@ -284,17 +253,14 @@ def _run_prepared(params, n_samples, record, progress, run, native, t0, setup, s
         params.get('metrics_recovery_band_rpm', 5.0),
     )
     t1 = time.perf_counter()
-    trace, acc, _ = run.run(progress, record, metrics=ms, native=native)
+    trace, acc, _ = run.run(progress, record, metrics=ms)
     t2 = time.perf_counter()
     counts = run.counts()
     load_s = trace.meta['kernel_load_s'] if trace is not None else 0.0
     metrics = metrics_from_accumulators(acc, ms)
     if run.pmsm:
         metrics['voltage_clipped_samples'] = counts['voltage_clipped_samples']
-    if snapshot is not None:
-        _store(params, n_samples, run, snapshot, report)
-    path = 'native' if native is not None else 'compiled'
-    return trace, metrics, _timing(path, setup, t1 - t0 + load_s, t2 - t1 - load_s, counts)
+    return trace, metrics, _timing('compiled', setup, t1 - t0 + load_s, t2 - t1 - load_s, counts)
 
 
 def _timing(path: str, setup: str, setup_s: float, run_s: float, counts: dict) -> dict:
@@ -305,21 +271,6 @@ def _timing(path: str, setup: str, setup_s: float, run_s: float, counts: dict) -
         'run_s': run_s,
         'counts': counts,
     }
-
-
-def _store(params: dict, n_samples: int, run, snapshot: bytes, report: str | None) -> None:
-    """Keep the prepared run, and build the kernel's native library if there is none yet."""
-    from .core import native  # noqa: PLC0415
-    from .core import run_cache  # noqa: PLC0415
-
-    lib = desc = error = None
-    try:
-        desc = run.native_descriptor()
-        lib = run.build_native()
-    except native.NativeUnavailable as exc:
-        error = str(exc)
-        print(f'note: no native kernel ({error}); later runs load numba', file=sys.stderr)
-    run_cache.store(params, n_samples, snapshot, report, lib, desc, error)
 
 
 if __name__ == '__main__':

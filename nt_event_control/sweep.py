@@ -59,8 +59,8 @@ import yaml
 
 from .core import compiled_run
 from .core import jit
-from .core import kernels as K
 from .core import lanes
+from .core import layouts as L
 from .core.errors import ParameterError
 from .core.metrics import metrics_from_accumulators
 from .core.metrics import metrics_spec
@@ -209,13 +209,13 @@ def wire_thresholds(cfg, window_samples: int) -> np.ndarray:
 
 def link_figures(triggers: int, wacc: np.ndarray, span_s: float, window_s: float) -> dict:
     """Actuation messages and host->drive bits per second from a run's link accumulators."""
-    nbytes = int(wacc[K.WA_TOTAL])
+    nbytes = int(wacc[L.WA_TOTAL])
     return {
         'updates_per_s': triggers / span_s,
-        'updates_per_s_peak_100ms': float(wacc[K.WA_T_PEAK]) / window_s,
+        'updates_per_s_peak_100ms': float(wacc[L.WA_T_PEAK]) / window_s,
         'h2d_bytes': nbytes,
         'h2d_bit_s': BITS_PER_BYTE * nbytes / span_s,
-        'h2d_peak_bit_s_100ms': BITS_PER_BYTE * float(wacc[K.WA_PEAK]) / window_s,
+        'h2d_peak_bit_s_100ms': BITS_PER_BYTE * float(wacc[L.WA_PEAK]) / window_s,
     }
 
 
@@ -274,7 +274,7 @@ def _run_chunk(payload):
             return [(i, *r) for i, r in zip(indices, results)]
         for index, run, ms, wt in items:
             _, acc, wacc = run.run(record='none', metrics=ms, wire=wt, noise=_noise(run))
-            out.append((index, acc, wacc[: K.WA_RING].copy(), run.counts()))
+            out.append((index, acc, wacc[: L.WA_RING].copy(), run.counts()))
     return out
 
 

@@ -4,7 +4,7 @@
 """
 The compiled metrics equal the numpy reference; accumulated in a run they equal summarize().
 
-Also: the compiled path falls back to the reference Python, with a warning, when a part cannot
+Also: the compiled path falls back to plain Python, with a warning, when a part cannot
 be compiled.
 """
 

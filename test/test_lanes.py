@@ -13,8 +13,8 @@ from conftest import load
 from nt_event_control import sweep
 from nt_event_control.core import compiled_run
 from nt_event_control.core import jit
-from nt_event_control.core import kernels as K
 from nt_event_control.core import lanes
+from nt_event_control.core import layouts as L
 from nt_event_control.core.metrics import metrics_spec
 from nt_event_control.core.simulator import build_loop
 from nt_event_control.simplefoc.protocol import CommanderConfig
@@ -88,7 +88,7 @@ def test_lanes_give_each_configuration_its_own_run_exactly(case):
     want = []
     for run in runs:  # after the lanes: they must not have changed the runs' arrays
         _, acc, wacc = run.run(record='none', metrics=ms, wire=wt, noise=noise)
-        want.append((acc, wacc[: K.WA_RING], run.counts()))
+        want.append((acc, wacc[: L.WA_RING], run.counts()))
     assert len(got) == len(want) == len(configs)
     for i, ((acc, wacc, counts), (acc2, wacc2, counts2)) in enumerate(zip(want, got)):
         assert counts2 == counts, (i, configs[i])

@@ -63,10 +63,11 @@ def test_grid_syntax():
 
 def test_wire_thresholds_count_exactly_the_protocols_target_lines():
     from nt_event_control.core import kernels
+    from nt_event_control.core import layouts
 
     for cfg in (CommanderConfig(), CommanderConfig(motor_letter='A', eol='\r', target_decimals=1)):
         wt = sweep.wire_thresholds(cfg, 10)
-        first = kernels.WT_THRESHOLDS
+        first = layouts.WT_THRESHOLDS
         thresholds = wt[first:]
         edges = [x for th in thresholds for x in (th, np.nextafter(th, 0.0))]
         vals = list(np.random.default_rng(1).uniform(-120.0, 120.0, 5000)) + edges + [0.0, -0.0]

@@ -26,9 +26,10 @@ compensation states by forward Euler.  The paper's auxiliary control dynamics
 the paper's trigger (eq. 29) is used as printed: update when
 |v - u| >= gamma |u| + sigma or t - t_k >= t_max.
 
-By default a sample is one compiled call (``baseline_step`` of :mod:`.codegen`, with
-:func:`.kernels.baseline_candidate`); ``compiled=False`` runs the reference Python below.  A
-non-finite candidate resets the filters and compensation states (see :mod:`.controller`).
+A sample is :func:`.kernels.baseline_candidate` (the design above), then the actuator stage
+and trigger: by default one compiled call of them (``baseline_step`` of :mod:`.codegen`),
+``compiled=False`` calls them as plain Python.  A non-finite candidate resets the filters and
+compensation states (see :mod:`.controller`).
 """
 
 from __future__ import annotations
@@ -39,9 +40,9 @@ import numpy as np
 
 from . import codegen
 from . import jit
+from . import kernels as K
 from .controller import _new_decision
 from .controller import ActuatorStage
-from .controller import COMPILED_TRIGGERS
 from .controller import Decision
 from .errors import ParameterError
 from .model import StrictFeedbackModel
@@ -90,10 +91,8 @@ class CommandFilteredBackstepping(ActuatorStage):
         self._fv = np.zeros(n)
         self._kernel = None
         self.reset()
-        if jit.wanted(compiled) and type(trigger) in COMPILED_TRIGGERS:
+        if jit.wanted(compiled):
             jit.attempt(lambda: self._compile(warm_up), compiled, 'baseline controller')
-        elif compiled:
-            raise jit.JitUnavailable(f'baseline: no compiled rule for {type(trigger).__name__}')
 
     def _compile(self, warm_up: bool) -> None:
         gen = codegen.observer_kernels(self.model)
@@ -122,10 +121,7 @@ class CommandFilteredBackstepping(ActuatorStage):
 
     def reset_state(self) -> None:
         """Forget the command filters and compensation states (the trigger keeps its hold)."""
-        self.xc = None  # x_{2,c} .. x_{n,c}
-        self.xi = [0.0] * max(self.n - 1, 0)
-        self.state[:] = 0.0
-        self.state[0] = 1.0
+        K.baseline_reset(self.coefficients, self.state)
 
     def step(self, t, x, yr_derivs, estimates=(), exo=()) -> Decision:
         """One sample; ``estimates`` are ignored (the baseline has no observer)."""
@@ -146,34 +142,12 @@ class CommandFilteredBackstepping(ActuatorStage):
                     exo if type(exo) is tuple else tuple(exo),
                 ),
             )
-        n, k = self.n, self.k
-        args = list(x) + list(exo)
-        f = [fn(*args) for fn in self._f]
-        alphas = []
-        xc, xcd = yr_derivs[0], yr_derivs[1]
-        v_prev = 0.0
-        first = self.xc is None
-        if first:
-            self.xc = [0.0] * (n - 1)
-        for i in range(n):
-            z = x[i] - xc
-            a = -k[i] * z + xcd - f[i] - v_prev
-            if i == n - 1:
-                u_paper = a
-                break
-            alphas.append(a)
-            v_prev = z - self.xi[i]
-            if first:
-                self.xc[i] = a
-            xc = self.xc[i]
-            xcd = self.bw[i] * (a - xc)
-        # advance filters and compensation (values used above are those of this sample)
-        for i in range(n - 1):
-            old = self.xc[i]
-            self.xc[i] = old + self._decay[i] * (alphas[i] - old)
-            nxt = self.xi[i + 1] if i + 1 < n - 1 else 0.0
-            self.xi[i] += self.dt * (-k[i] * self.xi[i] + nxt + (old - alphas[i]))
-        dec = self.actuate(t, u_paper * self._inv_b)
+        fv = self._fv
+        with np.errstate(all='ignore'):  # IEEE results, silently (numba's error model)
+            fv[:] = [fn(*x, *exo) for fn in self._f]
+            yr0, yr1 = yr_derivs[0], yr_derivs[1]
+            w = K.baseline_candidate(self.coefficients, self.state, fv, x, yr0, yr1)
+            dec = self.actuate(t, w)
         if dec.non_finite:
             self.reset_state()
         return dec

@@ -82,7 +82,8 @@ def build_observer(
     Return the observer bank of eq. (4), ZOH-discretized at the sample period.
 
     ``compiled`` (here and in the other build functions): None -- the compiled per-sample
-    path when numba is available, False -- the reference Python, True -- compiled or an error.
+    path when numba is available, False -- the same functions as plain Python, True -- compiled
+    or an error.
     ``warm_up``: compile (or load) the per-sample step now, not at the first sample.
     """
     model = model or build_model(params)

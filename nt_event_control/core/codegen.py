@@ -4,23 +4,23 @@
 """
 Generate the model-specific kernels from the model's sympy expressions and compile them.
 
-The reference path evaluates f_i (eq. 1), the steady states x*_i (eqs. 8-9), y_r(t) and the
-simulated disturbances with functions that sympy's ``lambdify`` writes as Python source.  This
-module takes that very source, lifts every floating-point literal into a coefficient array
-(so one compiled function serves every parameter value: a sweep over J or epsilon compiles
-nothing new) and wraps it in functions with fixed array arguments that numba compiles:
+The model's f_i (eq. 1), steady states x*_i (eqs. 8-9), y_r(t) and simulated disturbances are
+functions that sympy's ``lambdify`` writes as Python source (what the objects of the core call when
+nothing is compiled). This module takes that very source, lifts every floating-point literal into a
+coefficient array (so one compiled function serves every parameter value: a sweep over J or epsilon
+compiles nothing new) and wraps it in functions with fixed array arguments that numba compiles:
 
 * ``f`` module (:func:`observer_kernels`): f_1..f_n, the observer bank step of eq. (4) for the
   model's disturbed channels, and the baseline controller step (which needs f);
-* ``control`` module (:func:`control_kernels`): x*_1..x*_{n+1} (eq. 9), the law w of eq. (11),
-  unrolled for the model's n, the back-EMF of a motor model (its current limit) and the
-  controller step (steady state, law, current limit, saturation, trigger);
+* ``control`` module (:func:`control_kernels`): x*_1..x*_{n+1} (eq. 9), the back-EMF of a motor
+  model (its current limit) and the controller step (steady state, the law of eq. 11 for the
+  model's n, current limit, saturation, trigger);
 * ``scenario`` module (:func:`scenario_kernels`): y_r(t), the simulated disturbances, the
   strict-feedback plant's RK4 step and the closed-loop runs of :mod:`.loops`.
 
-Every literal keeps the exact value the lambdified reference uses (it is parsed from the same
-text), and the expression trees are unchanged, so compiled and reference values are the same
-doubles.  The generic kernels come from :mod:`.kernels`; see :mod:`.jit` for caching.
+Every literal keeps the exact value of the lambdified function (it is parsed from the same
+text), and the expression trees are unchanged.  Everything else the generated functions do is a
+call of :mod:`.kernels`; see :mod:`.jit` for caching.
 """
 
 from __future__ import annotations
@@ -217,7 +217,7 @@ def _observer_kernels(model) -> Generated:
 
 
 def control_kernels(steady_state) -> Generated:
-    """x* (eq. 9), the law (11) unrolled for the model's order and the controller step."""
+    """x* (eq. 9) and the controller step (law of eq. 11, current limit, trigger) of a model."""
     return _memo(steady_state, 'control', lambda: _control_kernels(steady_state))
 
 
@@ -247,36 +247,13 @@ def _control_kernels(steady_state) -> Generated:
             out='_out',
         )
     ]
-    # eq. (11) as NonRecursiveLaw.w computes it: lc = [n, m_bar_u, 1/b, fb_1..fb_n, pb_1..pb_n];
-    # in two parts around the tanh, which the sweep's lanes (lanes.py) compute apart
-    law = ['def law_terms(_lc, _x, _xs):', f'    acc = _xs[{n}]', '    s = 0.0']
-    for j in range(n):
-        law += [
-            f'    e = _x[{j}] - _xs[{j}]',
-            f'    acc += _lc[{3 + j}] * e',
-            f'    s += _lc[{3 + n + j}] * e',
-        ]
-    law += ['    return acc, s']
-    parts.append('\n'.join(law))
-    parts.append(
-        'def law_finish(_lc, acc, th):\n'
-        '    if _lc[1] != 0.0:\n'
-        '        acc -= _lc[1] * th\n'
-        '    return acc * _lc[2]'
-    )
-    parts.append(
-        'def law_w(_lc, _x, _xs):\n'
-        '    acc, s = law_terms(_lc, _x, _xs)\n'
-        '    th = math.tanh(s) if _lc[1] != 0.0 else 0.0\n'
-        '    return law_finish(_lc, acc, th)'
-    )
-    funcs = ['steady_state', 'law_terms', 'law_finish', 'law_w', 'controller_step']
+    funcs = ['steady_state', 'controller_step']
     emf = model.back_emf_function()
     if emf is None:
         parts.append(
             'def controller_step(_mc, _lc, _st, _tr, _xs, _t, _x, _yr, _est, _exo):\n'
             '    steady_state(_mc, _yr, _est, _exo, _xs)\n'
-            '    return actuate(_st, _tr, _t, law_w(_lc, _x, _xs))'
+            f'    return actuate(_st, _tr, _t, law_w(_lc, _x, _xs, {n}))'
         )
     else:  # a motor: the current limit around its back-EMF (kernels.limit_current)
         names, _ = _lambdified(emf)
@@ -290,7 +267,7 @@ def _control_kernels(steady_state) -> Generated:
         parts.append(
             'def controller_step(_mc, _lc, _st, _tr, _xs, _t, _x, _yr, _est, _exo):\n'
             '    steady_state(_mc, _yr, _est, _exo, _xs)\n'
-            '    w = law_w(_lc, _x, _xs)\n'
+            f'    w = law_w(_lc, _x, _xs, {n})\n'
             '    return actuate_limited(_st, _tr, _t, w, back_emf(_mc, _x, _exo))'
         )
         funcs.append('back_emf')

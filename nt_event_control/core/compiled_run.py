@@ -18,17 +18,20 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
+import random
 import time
 
 import numpy as np
 
 from . import jit
 from . import kernels as K
+from . import layouts as L
 from . import loops
+from .pmsm import noise_uniforms
 from .trace import Trace
 
 
-NOISE_ARG = 9  # index of the noise table in the PMSM kernel's scenario arguments
+NOISE_ARG = 7  # index of the noise table in the PMSM kernel's scenario arguments
 
 
 class CompileFailed(Exception):
@@ -49,6 +52,8 @@ class CompiledRun:
     scenario: tuple  # the kernel's own arguments
     meta: dict  # static facts of the Trace (units, labels, change times, ...)
     fs: float
+    noise_state: tuple | None = None  # the PMSM's noise generator (random.Random) at the start
+    noise_state_after: tuple | None = None  # and after a run that drew its noise
 
     @property
     def pmsm(self) -> bool:
@@ -72,34 +77,36 @@ class CompiledRun:
         Runs with equal keys draw the same noise at every sample: the generator's state, the
         two levels and the length.
         """
-        if not self.pmsm:
+        if self.noise_state is None:
             return None
-        pc, mt, rs = self.scenario[2], self.scenario[3], self.scenario[4]
-        sn, cn = float(pc[K.PC_SPEED_NOISE]), float(pc[K.PC_CURRENT_NOISE])
+        pc = self.scenario[2]
+        sn, cn = float(pc[L.PC_SPEED_NOISE]), float(pc[L.PC_CURRENT_NOISE])
         if sn == 0.0 and cn == 0.0:
             return None
-        return (mt.tobytes(), rs.tobytes(), sn, cn, self.n_samples)
+        return (self.noise_state, sn, cn, self.n_samples)
 
     def noise_table(self) -> np.ndarray:
         """Sensor noise of every sample (:func:`.kernels.noise_table`), this run's state kept."""
-        pc, mt, rs = self.scenario[2], self.scenario[3], self.scenario[4]
-        out = np.empty((self.n_samples, 2))
-        jit.generic_kernels().noise_table(pc, mt.copy(), rs.copy(), out)
-        return out
+        return self._draw_noise()[0]
 
-    def run(
-        self, progress=None, record: str = 'full', metrics=None, wire=None, native=None, noise=None
-    ):
+    def _draw_noise(self):
+        rng = random.Random()
+        rng.setstate(self.noise_state)
+        uniforms = noise_uniforms(rng, self.n_samples)
+        out = np.empty((self.n_samples, 2))
+        jit.generic_kernels().noise_table(self.scenario[2], uniforms, out)
+        return out, rng.getstate()
+
+    def run(self, progress=None, record: str = 'full', metrics=None, wire=None, noise=None):
         """
         Run all samples; returns (Trace or None, metric accumulators, link accumulators).
 
         ``record``: 'full', 'metrics' (the Trace columns summarize reads) or 'none'.
         ``metrics``: spec array of :func:`.kernels.metrics_update` to accumulate in the loop;
         ``wire``: thresholds of :func:`.kernels.wire_bytes` to count the link's bytes.
-        ``native``: a :class:`.native.NativeKernel` of this kernel to run instead of numba's
-        (the same machine code, without importing numba).  ``noise``: the PMSM's sensor noise
-        drawn beforehand (:meth:`noise_table` of a run with the same :meth:`noise_key`); the
-        same doubles as drawing it in the loop, but the generator's state does not advance.
+        ``noise``: the PMSM's sensor noise drawn beforehand (:meth:`noise_table` of a run with
+        the same :meth:`noise_key`: a sweep shares one); None: drawn here from the run's
+        generator (:attr:`noise_state`), the doubles of the plant's ``measure()``.
         """
         n, ns = self.n, self.n_samples
         cols = ns if record != 'none' else 0
@@ -110,12 +117,12 @@ class CompiledRun:
         rec_e = np.empty((rows, self.n_estimates))
         rec_fired = np.empty(cols, dtype=np.bool_)
         rec_sat = np.empty(cols, dtype=np.bool_)
-        acc = np.zeros(K.MA_SIZE if metrics is not None else 0)
+        acc = np.zeros(L.MA_SIZE if metrics is not None else 0)
         ms = np.asarray(metrics if metrics is not None else np.zeros(1), dtype=float)
         if metrics is not None:
             K.metrics_reset(acc)
         wt = np.asarray(wire if wire is not None else np.zeros(0), dtype=float)
-        wacc = np.zeros(K.WA_RING + 2 * int(wt[K.WT_WINDOW]) if wire is not None else 1)
+        wacc = np.zeros(L.WA_RING + 2 * int(wt[L.WT_WINDOW]) if wire is not None else 1)
         records = (
             rec,
             record == 'full',
@@ -129,37 +136,33 @@ class CompiledRun:
             wt,
             wacc,
         )
+        t0 = time.perf_counter()
         scenario = self.scenario
+        if noise is None and self.noise_key() is not None:
+            noise, self.noise_state_after = self._draw_noise()
         if noise is not None:
             after = NOISE_ARG + 1
             scenario = scenario[:NOISE_ARG] + (noise,) + scenario[after:]
         args = (*self.common, *scenario, *records)
-        t0 = time.perf_counter()
-        if native is not None:
-            step = native.bind(args)
-        else:
-            kernel = self._kernel()
-            try:
-                kernel(0, 0, *args)  # compile or load the cache
-            except jit.compile_errors() as exc:
-                raise CompileFailed(' '.join(str(exc).split())[:400]) from None
-
-            def step(k0, k1):
-                kernel(k0, k1, *args)
+        kernel = self._kernel()
+        try:
+            kernel(0, 0, *args)  # compile or load the cache
+        except jit.compile_errors() as exc:
+            raise CompileFailed(' '.join(str(exc).split())[:400]) from None
 
         load_s = time.perf_counter() - t0
         chunks = 100 if progress is not None else 1
         edges = np.linspace(0, ns, chunks + 1).astype(int)
         for k0, k1 in zip(edges[:-1], edges[1:]):
             if k1 > k0:
-                step(int(k0), int(k1))
+                kernel(int(k0), int(k1), *args)
                 if progress is not None:
                     progress(int(k1), ns)
         if record == 'none':
             return None, acc, wacc
         meta = dict(self.meta)
         meta.update(self.counts())
-        meta.update({'compiled': True, 'kernel_load_s': load_s, 'native': native is not None})
+        meta.update({'compiled': True, 'kernel_load_s': load_s})
         signals = {}
         if self.pmsm:
             rpm = 60.0 / (2.0 * math.pi)
@@ -207,23 +210,6 @@ class CompiledRun:
             np.zeros(1),
         )
 
-    def native_descriptor(self) -> tuple:
-        """Argument layout of the loop kernel for :mod:`.native` (needs numba)."""
-        from numba import typeof  # noqa: PLC0415
-
-        from . import native  # noqa: PLC0415
-
-        args = (0, 0, *self.common, *self.scenario, *self._no_records())
-        return native.descriptor(tuple(typeof(a) for a in args))
-
-    def build_native(self) -> str:
-        """Build (or find) this kernel's shared library (:func:`.native.build`); its path."""
-        from . import native  # noqa: PLC0415
-
-        self.compile_kernel()
-        desc = self.native_descriptor()
-        return native.build(self._kernel(), desc, native.library_path(self.kernel_id, desc))
-
     def run_samples(self, k0: int, k1: int) -> None:
         """Run samples k0..k1-1, recording and accumulating nothing (k0 = k1: compile only)."""
         records = self._no_records()
@@ -236,13 +222,13 @@ class CompiledRun:
         """Counters after the run: triggers, non-finite and current-limited candidates, plant."""
         st, tr = self.common[14], self.common[15]
         out = {
-            'trigger_count': int(tr[K.TR_COUNT]),
-            'non_finite_candidates': int(st[K.ST_NON_FINITE]),
-            'current_limited_samples': int(st[K.ST_LIMITED]),
+            'trigger_count': int(tr[L.TR_COUNT]),
+            'non_finite_candidates': int(st[L.ST_NON_FINITE]),
+            'current_limited_samples': int(st[L.ST_LIMITED]),
         }
         if self.pmsm:
-            out['voltage_clipped_samples'] = int(self.scenario[1][K.PL_CLIPPED])
-            out['drive_tripped'] = bool(self.scenario[1][K.PL_TRIPPED])
+            out['voltage_clipped_samples'] = int(self.scenario[1][L.PL_CLIPPED])
+            out['drive_tripped'] = bool(self.scenario[1][L.PL_TRIPPED])
         return out
 
 
@@ -325,13 +311,11 @@ def prepare(loop, n_samples: int) -> CompiledRun | None:
             ref._zero,
             plant.state,
             plant.coefficients,
-            plant.rng_words,
-            plant.rng_state,
             np.array(sched.times, dtype=float),
             np.array(sched.values, dtype=float),
             np.array(load.times if load is not None else [0.0], dtype=float),
             np.array(load.values if load is not None else [0.0], dtype=float),
-            np.zeros((0, 2)),  # noise drawn in the loop (a sweep passes a shared table)
+            np.zeros((0, 2)),  # noise-free, or the table run() draws (a sweep shares one)
         )
         meta['load_changes_s'] = load.change_times() if load is not None else []
         kernel = 'loop_pmsm'
@@ -359,11 +343,14 @@ def prepare(loop, n_samples: int) -> CompiledRun | None:
         scenario=scenario,
         meta=meta,
         fs=float(params['sample_rate_hz']),
+        noise_state=plant.noise_state() if is_pmsm else None,
     )
 
 
 def write_back(loop, run: CompiledRun) -> None:
     """Copy what is not shared by reference back into the objects (the strict-feedback plant)."""
+    if run.noise_state_after is not None:
+        loop.plant.skip_noise(run.noise_state_after)
     if not run.pmsm:
         ps = run.scenario[3]
         loop.plant.t = float(ps[0])

@@ -15,10 +15,9 @@ the plain non-recursive controller of the paper's ref. [26] (Remark 5).
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
+from . import kernels
 from .errors import ParameterError
 from .lyapunov import check_p
 from .lyapunov import lyapunov_p
@@ -92,7 +91,7 @@ class NonRecursiveLaw:
         self._pb = tuple(p[j, n - 1] / (L**j * epsilon * L ** (n - 1)) for j in range(n))
         self._mbar_u = abs(self.b) * m_bar
         self._inv_b = 1.0 / self.b
-        # the same numbers for the compiled step (codegen.control_kernels: law_w)
+        # lc of kernels.law_terms
         self.coefficients = np.array(
             [float(n), self._mbar_u, self._inv_b] + [float(v) for v in self._fb + self._pb]
         )
@@ -101,19 +100,9 @@ class NonRecursiveLaw:
         """
         Return the transmitted candidate w/b at state x with steady states xstar.
 
-        xstar = [x*_1..x*_{n+1}].
+        xstar = [x*_1..x*_{n+1}] (:func:`.kernels.law_w` of :attr:`coefficients`).
         """
-        fb = self._fb
-        pb = self._pb
-        acc = xstar[self.n]
-        s = 0.0
-        for j in range(self.n):
-            e = x[j] - xstar[j]
-            acc += fb[j] * e
-            s += pb[j] * e
-        if self._mbar_u:
-            acc -= self._mbar_u * math.tanh(s)
-        return acc * self._inv_b
+        return kernels.law_w(self.coefficients, x, xstar, self.n)
 
     def eta(self, x, xstar) -> list[float]:
         """Coordinates eta of eq. (10), for logging."""

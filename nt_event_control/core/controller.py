@@ -9,8 +9,10 @@ controller: steady-state estimates from the observer's estimates (eq. 9), the
 candidate w (eq. 11), saturation to the actuator limit, and the trigger (eq. 12).
 The ROS controller node and the offline simulator both call exactly this.
 
-By default the sample runs as one compiled call (:mod:`.codegen`: ``controller_step``);
-``compiled=False`` runs the reference Python, which computes the same doubles.
+The steps are the functions of :mod:`.kernels` (the law :func:`.kernels.law_w`, the actuator
+stage :func:`.kernels.actuate_limited`, the trigger); by default the whole sample runs as one
+compiled call of them (:mod:`.codegen`: ``controller_step``), ``compiled=False`` calls them
+as plain Python.
 
 A motor model (the PMSM) has a current limit: see :class:`EventTriggeredController`.
 
@@ -31,15 +33,10 @@ import numpy as np
 from . import codegen
 from . import jit
 from . import kernels as K
+from . import layouts as L
 from .control_law import NonRecursiveLaw
 from .steady_state import SteadyState
 from .trigger import EventTrigger
-from .trigger import FixedThresholdTrigger
-from .trigger import PeriodicTrigger
-from .trigger import RelativeAbsoluteTrigger
-
-
-COMPILED_TRIGGERS = (FixedThresholdTrigger, PeriodicTrigger, RelativeAbsoluteTrigger)
 
 
 class Decision(NamedTuple):
@@ -63,29 +60,12 @@ class Decision(NamedTuple):
 _new_decision = tuple.__new__
 
 
-def saturate(w: float, limit: float | None) -> tuple[float, bool]:
-    """
-    Clip w to [-limit, limit]; returns (value, clipped).
-
-    A NaN is no number to clip: it comes back as it is, never clipped to a limit that would
-    look like a valid command.  :class:`ActuatorStage` rejects non-finite candidates before
-    they get here, and the trigger never holds one (:meth:`.trigger.EventTrigger.update`).
-    """
-    if limit is None or w != w:
-        return w, False
-    if w > limit:
-        return limit, True
-    if w < -limit:
-        return -limit, True
-    return w, False
-
-
 class ActuatorStage(jit.CompiledStep):
     """
     Non-finite guard, current limit, saturation, then trigger: the last stage of every controller.
 
     It counts clipped samples, current-limited samples and non-finite candidates.  The counters
-    live in ``stage`` (layout in :mod:`.kernels`), which the compiled step updates.
+    live in ``stage`` (layout in :mod:`.layouts`), which the step updates.
     ``current_band``: R I_max in transmitted units (None: no current limit; see
     :class:`EventTriggeredController`).
     """
@@ -99,82 +79,47 @@ class ActuatorStage(jit.CompiledStep):
     ):
         self.trigger = trigger
         self.u_limit = u_limit
-        self.stage = np.zeros(K.ST_SIZE)
-        self.stage[K.ST_LIMIT] = math.inf if u_limit is None else float(u_limit)
-        self.stage[K.ST_BAND] = math.inf if current_band is None else float(current_band)
-        self.stage[K.ST_LEAD] = 0.5 * float(sample_period_s)
-        self.stage[K.ST_EMF_PREV] = math.nan
+        self.stage = np.zeros(L.ST_SIZE)
+        self.stage[L.ST_LIMIT] = math.inf if u_limit is None else float(u_limit)
+        self.stage[L.ST_BAND] = math.inf if current_band is None else float(current_band)
+        self.stage[L.ST_LEAD] = 0.5 * float(sample_period_s)
+        self.stage[L.ST_EMF_PREV] = math.nan
 
     @property
     def current_band(self) -> float | None:
         """Return R I_max of the current limit (transmitted units), or None (no limit)."""
-        v = float(self.stage[K.ST_BAND])
+        v = float(self.stage[L.ST_BAND])
         return None if v == math.inf else v
 
     @property
     def current_limited_count(self) -> int:
         """Return how many samples had their candidate moved by the current limit."""
-        return int(self.stage[K.ST_LIMITED])
+        return int(self.stage[L.ST_LIMITED])
 
     @property
     def saturation_count(self) -> int:
         """Return how many samples had their candidate clipped to the actuator limit."""
-        return int(self.stage[K.ST_SATURATED])
+        return int(self.stage[L.ST_SATURATED])
 
     @saturation_count.setter
     def saturation_count(self, value: int) -> None:
-        self.stage[K.ST_SATURATED] = value
+        self.stage[L.ST_SATURATED] = value
 
     @property
     def non_finite_count(self) -> int:
         """Return how many candidates were NaN or infinite (never held, never sent)."""
-        return int(self.stage[K.ST_NON_FINITE])
-
-    def limit_current(self, w: float, back_emf: float) -> float:
-        """Clamp w to the current band: the reference Python of :func:`.kernels.limit_current`."""
-        st, tr = self.stage, self.trigger.state
-        h = float(st[K.ST_BAND])
-        if tr[K.TR_KIND] == K.KIND_FIXED:
-            h = h - float(tr[K.TR_P1])
-        if w > back_emf + h:
-            st[K.ST_LIMITED] += 1.0
-            return back_emf + h
-        if w < back_emf - h:
-            st[K.ST_LIMITED] += 1.0
-            return back_emf - h
-        return w
-
-    def back_emf_ahead(self, t: float, e: float) -> float:
-        """Extrapolate e half a sample ahead: the reference of :func:`.kernels.back_emf_ahead`."""
-        st = self.stage
-        ep = float(st[K.ST_EMF_PREV])
-        tp = float(st[K.ST_T_PREV])
-        st[K.ST_EMF_PREV] = e
-        st[K.ST_T_PREV] = t
-        if math.isnan(ep) or not t > tp:
-            return e
-        return e + (e - ep) * (float(st[K.ST_LEAD]) / (t - tp))
+        return int(self.stage[L.ST_NON_FINITE])
 
     def actuate(self, t: float, w_unsaturated: float, back_emf: float | None = None) -> Decision:
         """
-        Guard, limit, saturate and trigger: the reference of :func:`.kernels.actuate_limited`.
+        Guard, limit, saturate and trigger (:func:`.kernels.actuate_limited`).
 
         ``back_emf``: the motor's at t, for the current limit (None: no limit applied).
         """
-        if not math.isfinite(w_unsaturated):
-            self.stage[K.ST_NON_FINITE] += 1.0
-            return Decision(False, self.trigger.u, w_unsaturated, False, True)
-        if back_emf is not None:
-            back_emf = self.back_emf_ahead(t, back_emf)
-            w_unsaturated = self.limit_current(w_unsaturated, back_emf)
-            if not math.isfinite(w_unsaturated):  # a non-finite back-EMF (kernels.actuate)
-                self.stage[K.ST_NON_FINITE] += 1.0
-                return Decision(False, self.trigger.u, w_unsaturated, False, True)
-        w, clipped = saturate(w_unsaturated, self.u_limit)
-        if clipped:
-            self.stage[K.ST_SATURATED] += 1.0
-        fired, u = self.trigger.update(t, w)
-        return Decision(fired, u, w, clipped)
+        st, tr = self.stage, self.trigger.state
+        if back_emf is None:
+            return _new_decision(Decision, K.actuate(st, tr, t, w_unsaturated))
+        return _new_decision(Decision, K.actuate_limited(st, tr, t, w_unsaturated, back_emf))
 
     @property
     def trigger_count(self) -> int:
@@ -243,12 +188,10 @@ class EventTriggeredController(ActuatorStage):
         super().__init__(trigger, u_limit, current_band, sample_period_s)
         self.steady_state = steady_state
         self.law = law
-        self.last_xstar = None
+        self.last_xstar = np.zeros(self.law.n + 1)
         self._kernel = None
-        if jit.wanted(compiled) and type(trigger) in COMPILED_TRIGGERS:
+        if jit.wanted(compiled):
             jit.attempt(lambda: self._compile(warm_up), compiled, 'controller')
-        elif compiled:
-            raise jit.JitUnavailable(f'controller: no compiled rule for {type(trigger).__name__}')
 
     def _compile(self, warm_up: bool) -> None:
         gen = codegen.control_kernels(self.steady_state)
@@ -274,12 +217,6 @@ class EventTriggeredController(ActuatorStage):
         self.last_xstar = xstar
         self._kernel = step
 
-    def use_reference(self) -> None:
-        """Run the reference Python from now on (same state; e.g. when compiling failed)."""
-        self._kernel = None
-        if self.last_xstar is not None:
-            self.last_xstar = list(self.last_xstar)
-
     @property
     def law(self) -> NonRecursiveLaw:
         """Return the control law of eq. (11); a new one assigned applies from the next sample."""
@@ -294,7 +231,7 @@ class EventTriggeredController(ActuatorStage):
         """Forget the held command; the next sample fires (saturation count restarts)."""
         self.trigger.reset()
         self.saturation_count = 0
-        self.stage[K.ST_EMF_PREV] = math.nan  # no back-EMF slope across a restart
+        self.stage[L.ST_EMF_PREV] = math.nan  # no back-EMF slope across a restart
 
     def step(self, t: float, x, yr_derivs, estimates, exo=()) -> Decision:
         """One sample at time t [s] with state x and the observer's estimates."""
@@ -315,10 +252,11 @@ class EventTriggeredController(ActuatorStage):
                     exo if type(exo) is tuple else tuple(exo),
                 ),
             )
-        xstar = self.steady_state.values(yr_derivs, estimates, exo)
-        self.last_xstar = xstar
-        w = self._law.w(x, xstar)
-        emf = self._emf
-        if emf is None:
-            return self.actuate(t, w)
-        return self.actuate(t, w, emf(*x, *exo))
+        xstar = self.last_xstar
+        with np.errstate(all='ignore'):  # IEEE results, silently (numba's error model)
+            xstar[:] = self.steady_state.values(yr_derivs, estimates, exo)
+            w = K.law_w(self._lc, x, xstar, self._law.n)
+            emf = self._emf
+            if emf is None:
+                return self.actuate(t, w)
+            return self.actuate(t, w, emf(*x, *exo))

@@ -16,8 +16,8 @@ set, else ``$XDG_CACHE_HOME/nt_event_control`` (``~/.cache/nt_event_control``), 
 sub-directory per Python and numba version.  When that is not writable a private temporary
 directory is used for this process (compiled again next time) and a warning says so.
 
-**Without numba** (not installed, or ``NT_EVENT_CONTROL_JIT=0``) the core runs its reference
-Python path, which ``test/test_core_equality.py`` proves equal to the compiled one.
+**Without numba** (not installed, or ``NT_EVENT_CONTROL_JIT=0``) the core calls the same
+functions as plain Python; ``test/test_core_equality.py`` checks that both give the same run.
 """
 
 from __future__ import annotations
@@ -52,11 +52,11 @@ class CompiledStep:
 
     @property
     def compiled(self) -> bool:
-        """Return whether the compiled step runs (else the reference Python)."""
+        """Return whether the compiled step runs (else the same functions as plain Python)."""
         return self._kernel is not None
 
-    def use_reference(self) -> None:
-        """Run the reference Python from now on (before the first sample: same state)."""
+    def use_python(self) -> None:
+        """Run the same functions as plain Python from now on (the state is kept)."""
         self._kernel = None
 
 
@@ -68,7 +68,7 @@ def _numba():
             try:
                 import numba as mod  # noqa: PLC0415 - optional, heavy
             except ImportError as exc:  # pragma: no cover - numba is a pinned dependency
-                warn_once(f'numba is not importable ({exc}); running the reference Python path')
+                warn_once(f'numba is not importable ({exc}); running the kernels as plain Python')
                 mod = None
         _state['numba'] = mod
     return _state['numba']
@@ -80,11 +80,7 @@ def disabled_by_env() -> bool:
 
 
 def numba_version() -> str:
-    """
-    Return numba's version ('0' without it), without importing numba when it is not loaded.
-
-    (The offline CLI's cached path runs a native library and never imports numba.)
-    """
+    """Return numba's version ('0' without it), without importing numba when it is not loaded."""
     if 'numba' in _state:
         nb = _state['numba']
         return nb.__version__ if nb is not None else '0'
@@ -124,7 +120,7 @@ def wanted(compiled) -> bool:
     Return whether an object should try the compiled path.
 
     ``compiled``: None (default) -- when numba is available; True -- required (errors if not);
-    False -- the reference Python.
+    False -- the same functions as plain Python.
     """
     if compiled is False:
         return False
@@ -146,7 +142,7 @@ def compile_errors() -> tuple:
 
 def attempt(build, compiled, what: str) -> bool:
     """
-    Run ``build()`` (generate, compile, warm up); on failure fall back to the reference path.
+    Run ``build()`` (generate, compile, warm up); on failure fall back to plain Python.
 
     Falling back warns once with the reason; with ``compiled=True`` it raises instead.
     """
@@ -157,7 +153,7 @@ def attempt(build, compiled, what: str) -> bool:
         reason = ' '.join(f'{type(exc).__name__}: {exc}'.split())[:400]
     if compiled:
         raise JitUnavailable(f'{what}: {reason}')
-    warn_once(f'{what}: compiled path unavailable, running the reference Python ({reason})')
+    warn_once(f'{what}: compiled path unavailable, running the kernels as plain Python ({reason})')
     return False
 
 
@@ -345,10 +341,18 @@ def generic_kernels():
 
     with _lock:
         if 'generic' not in _state:
-            src = kernel_source(kernels)
+            src = generic_source()
             names = [n for n, v in vars(kernels).items() if callable(v) and not n.startswith('_')]
             _state['generic'] = load('kernels', src, names, kernels.ENTRY_POINTS)
         return _state['generic']
+
+
+def generic_source() -> str:
+    """Return :mod:`.layouts` and :mod:`.kernels` as one text: the generic module's source."""
+    from . import kernels  # noqa: PLC0415
+    from . import layouts  # noqa: PLC0415
+
+    return kernel_source(layouts) + '\n\n' + kernel_source(kernels)
 
 
 def stats(module) -> dict:

@@ -13,32 +13,34 @@ contiguous in memory, and runs several at once in vector registers (AVX2: 4 doub
 per-configuration chains of a sample (sensor, observer, law, trigger, plant) then overlap.
 
 Per lane, the operations and their order are those of :func:`.loops.loop_pmsm` with
-``record='none'`` and the sweep's accumulators (:func:`.kernels.account`), so each lane gives
-the very doubles of a single run.  A sample runs in three passes over the lanes: sensors,
-observer, steady states and the law up to its tanh (straight-line arithmetic: vectorized);
-the tanh (a libm call, no vector form); the rest of the law, the actuator stage and trigger,
-the metrics, the link's bytes and the plant (branches on each lane's data: one lane at a
-time, but still without a dependence between them).  Shared by every lane (one value per
-sample): time, reference and load schedules, sensor noise (one seed), the metric windows
+``record='none'`` and the sweep's accumulators (:func:`.kernels.account`): the same kernels, so
+each lane gives the very doubles of a single run.  A sample runs in three passes over the lanes:
+sensors, observer, steady states and the law up to its tanh (straight-line arithmetic:
+vectorized); the tanh (a libm call, no vector form); the rest of the law, the actuator stage
+and trigger, the metrics, the link's bytes and the plant (branches on each lane's data: one
+lane at a time, but still without a dependence between them).  Shared by every lane (one value
+per sample): time, reference and load schedules, sensor noise (one seed), the metric windows
 (:func:`.kernels.metrics_windows`) and the link's window slot.
 """
 
 import math
 
 from .kernels import actuate_limited
+from .kernels import law_finish
+from .kernels import law_terms
 from .kernels import metrics_add
 from .kernels import metrics_windows
-from .kernels import PL_IQ
-from .kernels import PL_SPEED
-from .kernels import PL_TRIP_TIME
-from .kernels import PL_TRIPPED
 from .kernels import pmsm_plant_step
 from .kernels import pmsm_state
 from .kernels import schedule_index
-from .kernels import WA_RING
 from .kernels import wire_add
 from .kernels import wire_bytes
-from .kernels import WT_WINDOW
+from .layouts import PL_IQ
+from .layouts import PL_SPEED
+from .layouts import PL_TRIP_TIME
+from .layouts import PL_TRIPPED
+from .layouts import WA_RING
+from .layouts import WT_WINDOW
 from .loops import bank_reset
 from .loops import bank_step
 from .loops import LP_U_PREV
@@ -57,14 +59,14 @@ LANE_ARRAYS = (
     'otmp',  # observer scratch
     'cc',  # control constants (codegen.control_kernels)
     'lc',  # law coefficients
-    'st',  # actuator stage: kernels.ST_*
-    'tr',  # trigger: kernels.TR_*
+    'st',  # actuator stage: layouts.ST_*
+    'tr',  # trigger: layouts.TR_*
     'xs',  # steady states x*
-    'pl',  # plant state: kernels.PL_*
-    'pc',  # plant coefficients: kernels.PC_*
-    'acc',  # metric accumulators: kernels.MA_*
+    'pl',  # plant state: layouts.PL_*
+    'pc',  # plant coefficients: layouts.PC_*
+    'acc',  # metric accumulators: layouts.MA_*
     'sc',  # this loop's scratch: SC_*
-    'wacc',  # link accumulators: kernels.WA_* and the two rings (last: its length varies)
+    'wacc',  # link accumulators: L.WA_* and the two rings (last: its length varies)
 )
 SC_ACC = 0  # the law's sum before the tanh term
 SC_S = 1  # the tanh's argument
@@ -81,14 +83,6 @@ LANES = 16  # the generator's value replaces this
 
 
 def steady_state(mc, yr, est, exo, out):
-    raise NotImplementedError  # generated (codegen.control_kernels)
-
-
-def law_terms(lc, x, xs):
-    raise NotImplementedError  # generated (codegen.control_kernels)
-
-
-def law_finish(lc, acc, th):
     raise NotImplementedError  # generated (codegen.control_kernels)
 
 
@@ -148,7 +142,7 @@ def loop_pmsm_lanes(
             lp[LP_X0] = x0[0]
             lp[LP_X0 + 1] = x0[1]
             steady_state(cc, yr, est, exo, xs)
-            acc0, s = law_terms(lc, x, xs)
+            acc0, s = law_terms(lc, x, xs, 2)  # eq. (31): n = 2
             sc[SC_ACC] = acc0
             sc[SC_S] = s
             sc[SC_X1] = x[0]

@@ -32,6 +32,7 @@ import numpy as np
 from . import jit
 from . import kernels as K
 from . import lane_loops
+from . import layouts as L
 from . import loops
 
 
@@ -229,7 +230,7 @@ def layout(run, window: int) -> dict:
     """Row offset and size of every lane array for this run's sizes (the ring: ``window``)."""
     arrays = _lane_arrays(run, None)
     sizes = {name: arrays[name].size for name in lane_loops.LANE_ARRAYS}
-    sizes['wacc'] = K.WA_RING + 2 * window
+    sizes['wacc'] = L.WA_RING + 2 * window
     out, row = {}, 0
     for name in lane_loops.LANE_ARRAYS:
         out[name] = (row, sizes[name])
@@ -240,7 +241,7 @@ def layout(run, window: int) -> dict:
 def _lane_arrays(run, metrics_acc) -> dict:
     """Return this run's arrays of :data:`.lane_loops.LANE_ARRAYS` (the ring left empty)."""
     c, s = run.common, run.scenario
-    acc = metrics_acc if metrics_acc is not None else np.zeros(K.MA_SIZE)
+    acc = metrics_acc if metrics_acc is not None else np.zeros(L.MA_SIZE)
     return {
         'lp': c[2],
         'b': np.array([c[1]], dtype=float),
@@ -320,7 +321,7 @@ def lane_key(run, ms: np.ndarray, wt: np.ndarray):
     s = run.scenario
     sizes = tuple(a.size for a in _lane_arrays(run, None).values())
     h = hashlib.sha256()
-    for part in (s[5], s[6], s[7], s[8], np.asarray(ms, dtype=float), np.asarray(wt, float)):
+    for part in (s[3], s[4], s[5], s[6], np.asarray(ms, dtype=float), np.asarray(wt, float)):
         h.update(np.ascontiguousarray(part).tobytes() + b'|')
     return (
         tuple(name for name, _ in run.modules[:3]),
@@ -357,7 +358,7 @@ def make_batches(runs: list, ms: np.ndarray, wt: np.ndarray) -> list:
     The runs are not changed.
     """
     first = runs[0]
-    rows = layout(first, int(wt[K.WT_WINDOW]))
+    rows = layout(first, int(wt[L.WT_WINDOW]))
     key = (tuple(name for name, _ in first.modules), tuple(sorted(rows.items())))
     if key not in _sources:
         mod = lane_module(first.modules, rows)
@@ -370,7 +371,7 @@ def make_batches(runs: list, ms: np.ndarray, wt: np.ndarray) -> list:
         head = np.zeros((head_rows, LANES))
         for lane in range(LANES):
             run = part[min(lane, len(part) - 1)]  # spare lanes repeat the last run
-            acc = np.zeros(K.MA_SIZE)
+            acc = np.zeros(L.MA_SIZE)
             K.metrics_reset(acc)
             for name, arr in _lane_arrays(run, acc).items():
                 off, size = rows[name]
@@ -399,7 +400,7 @@ def _bind(batch: LaneBatch, table: np.ndarray):
     probe = batch.probe
     s = probe.scenario
     ul = np.zeros(lane_loops.UL_SIZE)
-    args = (probe.fs, ul, s[0], s[5], s[6], s[7], s[8], table, batch.ms, batch.wt, buf)
+    args = (probe.fs, ul, s[0], s[3], s[4], s[5], s[6], table, batch.ms, batch.wt, buf)
     try:
         kernel(0, 0, *args)  # compile, or load from the disk cache
     except jit.compile_errors() as exc:
@@ -441,11 +442,11 @@ def run_lanes(batch: LaneBatch, noise: np.ndarray | None, progress=None) -> list
 
         st, tr, pl = col('st'), col('tr'), col('pl')
         counts = {
-            'trigger_count': int(tr[K.TR_COUNT]),
-            'non_finite_candidates': int(st[K.ST_NON_FINITE]),
-            'current_limited_samples': int(st[K.ST_LIMITED]),
-            'voltage_clipped_samples': int(pl[K.PL_CLIPPED]),
-            'drive_tripped': bool(pl[K.PL_TRIPPED]),
+            'trigger_count': int(tr[L.TR_COUNT]),
+            'non_finite_candidates': int(st[L.ST_NON_FINITE]),
+            'current_limited_samples': int(st[L.ST_LIMITED]),
+            'voltage_clipped_samples': int(pl[L.PL_CLIPPED]),
+            'drive_tripped': bool(pl[L.PL_TRIPPED]),
         }
-        out.append((col('acc'), col('wacc', K.WA_RING), counts))
+        out.append((col('acc'), col('wacc', L.WA_RING), counts))
     return out

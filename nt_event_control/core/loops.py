@@ -16,14 +16,13 @@ the objects hold the final state afterwards.
 import math
 
 from .kernels import account
-from .kernels import PL_IQ
-from .kernels import PL_SPEED
-from .kernels import PL_TRIP_TIME
-from .kernels import PL_TRIPPED
-from .kernels import pmsm_measure
 from .kernels import pmsm_plant_step
 from .kernels import pmsm_state
 from .kernels import schedule_index
+from .layouts import PL_IQ
+from .layouts import PL_SPEED
+from .layouts import PL_TRIP_TIME
+from .layouts import PL_TRIPPED
 
 
 # compiled by codegen.scenario_kernels
@@ -119,14 +118,14 @@ def loop_pmsm(
     k0, k1, fs, b, lp, kind,
     mc, oc, z, est, otmp,
     cc, lc, bc, bs, fv, st, tr, xs, yr,
-    pl, pc, mt, rs, ref_t, ref_rpm, load_t, load_v, noise,
+    pl, pc, ref_t, ref_rpm, load_t, load_v, noise,
     rec, full, rec_x, rec_e, rec_xs, rec_fired, rec_sat, acc, ms, wt, wacc,
 ):  # fmt: skip
     """
     Run samples k0..k1-1 of the PMSM loop (eq. 31): sensors, observer, controller, plant.
 
     ``noise``: the sensor noise of every sample, drawn beforehand (:func:`.kernels.noise_table`,
-    shared by the runs of a sweep), or shape (0, 2): drawn here from (mt, rs).
+    shared by the runs of a sweep), or shape (0, 2): noise-free sensors.
     """
     recording = rec.shape[1] > 0
     tabled = noise.shape[0] > 0
@@ -144,11 +143,11 @@ def loop_pmsm(
         exo = (w_ref,)
         speed = pl[PL_SPEED]
         i_q = pl[PL_IQ]
+        speed_m = speed
+        i_q_m = i_q
         if tabled:
             speed_m = speed + noise[k, 0]
             i_q_m = i_q + noise[k, 1]
-        else:
-            speed_m, i_q_m = pmsm_measure(pl, pc, mt, rs)
         x = pmsm_state(pc, speed_m, i_q_m, w_ref)
         x0 = pmsm_state(pc, speed_m, i_q_m, 0.0)
         if k == 0:

@@ -18,7 +18,7 @@ import math
 import numpy as np
 
 from . import jit
-from . import kernels as K
+from . import layouts as L
 
 
 def _window_mask(t: np.ndarray, starts, transient_s: float) -> np.ndarray:
@@ -54,44 +54,44 @@ def metrics_spec(
 def metrics_from_accumulators(acc: np.ndarray, ms: np.ndarray) -> dict:
     """Return the dict of :func:`summarize` from the accumulators of a run."""
     a = acc
-    n = int(a[K.MA_SAMPLES])
-    dt = float(ms[K.MS_DT])
-    trig = int(a[K.MA_TRIGGERS])
+    n = int(a[L.MA_SAMPLES])
+    dt = float(ms[L.MS_DT])
+    trig = int(a[L.MA_TRIGGERS])
     out = {
         'samples': n,
         'triggers': trig,
         'updates_saved_share': float(1.0 - trig / n),
-        'min_inter_event_s': float(a[K.MA_MIN_GAP]) if trig >= 2 else None,
+        'min_inter_event_s': float(a[L.MA_MIN_GAP]) if trig >= 2 else None,
         'mean_inter_event_s': (
-            float((a[K.MA_T_LAST] - a[K.MA_T_FIRST]) / (trig - 1)) if trig >= 2 else None
+            float((a[L.MA_T_LAST] - a[L.MA_T_FIRST]) / (trig - 1)) if trig >= 2 else None
         ),
-        'iae': float(a[K.MA_IAE] * dt),
-        'max_abs_error': float(a[K.MA_MAX_ERR]) if a[K.MA_KEPT] > 0 else None,
+        'iae': float(a[L.MA_IAE] * dt),
+        'max_abs_error': float(a[L.MA_MAX_ERR]) if a[L.MA_KEPT] > 0 else None,
         'max_abs_error_window': (
-            f'excludes {float(ms[K.MS_TRANSIENT])} s after t=0 and after each reference change'
+            f'excludes {float(ms[L.MS_TRANSIENT])} s after t=0 and after each reference change'
         ),
-        'final_abs_error': float(a[K.MA_FINAL_ERR]),
-        'control_energy': float(a[K.MA_ENERGY] * dt),
-        'saturated_samples': int(a[K.MA_SATURATED]),
+        'final_abs_error': float(a[L.MA_FINAL_ERR]),
+        'control_energy': float(a[L.MA_ENERGY] * dt),
+        'saturated_samples': int(a[L.MA_SATURATED]),
     }
     if not all(
         math.isfinite(v) for v in (out['iae'], out['final_abs_error'], out['control_energy'])
     ):
         out['diverged'] = True
-    if ms[K.MS_PMSM] == 0.0:
+    if ms[L.MS_PMSM] == 0.0:
         return out
     out['speed_dip_rpm'] = None
     out['recovery_time_s'] = None
-    if a[K.MA_PRE_N] > 0 and a[K.MA_WIN_N] > 0:
-        out['speed_before_load_rpm'] = float(a[K.MA_PRE])
-        out['load_response_dip_rpm'] = float(a[K.MA_PRE] - a[K.MA_WIN_MIN])
-        out['speed_dip_rpm'] = float(a[K.MA_WIN_DIP])
-        if not a[K.MA_OUT_LAST]:
-            back = float(a[K.MA_T_BACK] - ms[K.MS_T0]) if a[K.MA_OUT_ANY] else 0.0
+    if a[L.MA_PRE_N] > 0 and a[L.MA_WIN_N] > 0:
+        out['speed_before_load_rpm'] = float(a[L.MA_PRE])
+        out['load_response_dip_rpm'] = float(a[L.MA_PRE] - a[L.MA_WIN_MIN])
+        out['speed_dip_rpm'] = float(a[L.MA_WIN_DIP])
+        if not a[L.MA_OUT_LAST]:
+            back = float(a[L.MA_T_BACK] - ms[L.MS_T0]) if a[L.MA_OUT_ANY] else 0.0
             out['recovery_time_s'] = back
-    kept = a[K.MA_KEPT]
-    out['speed_error_rms_rpm'] = float(math.sqrt(a[K.MA_SQ_ERR_RPM] / kept)) if kept else None
-    out['max_abs_i_q_a'] = float(a[K.MA_MAX_IQ])
+    kept = a[L.MA_KEPT]
+    out['speed_error_rms_rpm'] = float(math.sqrt(a[L.MA_SQ_ERR_RPM] / kept)) if kept else None
+    out['max_abs_i_q_a'] = float(a[L.MA_MAX_IQ])
     return out
 
 
@@ -106,7 +106,7 @@ def summarize(
     if not jit.enabled():
         return summarize_reference(trace, transient_s, recovery_band_rpm, pre_window_s)
     ms = metrics_spec(trace.meta, trace.t.size, transient_s, recovery_band_rpm, pre_window_s)
-    acc = np.zeros(K.MA_SIZE)
+    acc = np.zeros(L.MA_SIZE)
     sig = trace.signals
     empty = np.zeros(0)
     jit.generic_kernels().metrics_over_trace(

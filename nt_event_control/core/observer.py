@@ -18,9 +18,9 @@ form is ``z^[k+1] = Ad z^[k] + Bd [v_k, x_i,k]`` with
 are unstable for the paper's PMSM gains at 20 kHz (|lambda dt| ~ 3.1); the
 ZOH form is stable for any dt.
 
-Two paths compute the same doubles: the reference Python (:func:`affine_update`, straight-line
-code per channel) and the compiled bank step that :mod:`.codegen` generates for the model
-(default when numba is available; ``compiled=False`` selects the reference).
+One channel's step is :func:`.kernels.zoh_channel_step`; the bank calls it per channel as
+plain Python, or as the compiled bank step that :mod:`.codegen` generates for the model
+(default when numba is available; ``compiled=False``: plain Python).
 """
 
 from __future__ import annotations
@@ -33,6 +33,7 @@ from scipy.linalg import expm
 
 from . import codegen
 from . import jit
+from . import kernels as K
 from .errors import ParameterError
 from .validation import check_finite_vector
 from .validation import check_hurwitz_coefficients
@@ -79,28 +80,6 @@ def _zoh(a_bytes, a_shape, b_bytes, b_shape, dt):
     return e[:r, :r], e[:r, r:]
 
 
-def affine_update(ad: np.ndarray, bd: np.ndarray):
-    """
-    Compile ``z -> Ad z + Bd [v, x]`` into straight-line Python on floats.
-
-    numpy's per-call overhead (~1 us per small matrix product) dominates at
-    r <= 4; the unrolled function is several times faster and is what runs
-    per sample in both the offline simulator and the observer node.
-    """
-    r = ad.shape[0]
-    terms = []
-    for j in range(r):
-        parts = [f'{float(ad[j, k])!r} * z[{k}]' for k in range(r) if ad[j, k] != 0.0]
-        parts += [f'{float(bd[j, 0])!r} * v', f'{float(bd[j, 1])!r} * x']
-        terms.append(' + '.join(parts))
-    src = 'def _update(z, v, x):\n    return [' + ',\n            '.join(terms) + ']\n'
-    namespace: dict = {}
-    exec(  # noqa: S102 - our own numeric source
-        compile(src, '<observer ZOH update>', 'exec'), namespace
-    )
-    return namespace['_update']
-
-
 class ChannelObserver:
     """
     Observer (4) for one disturbed channel ``channel`` (1-based) of an order-n plant.
@@ -138,35 +117,22 @@ class ChannelObserver:
         self.a, self.b = observer_matrices(gains, bandwidth)
         ad, bd = zoh_discretize(self.a, self.b, dt)
         self.ad, self.bd = ad, bd
-        self._step_fn = None  # the reference update, written on first use
-        self._z = [0.0] * r
-        self._bank = None  # (bank, offset) once a compiled bank holds the state
-
-    @property
-    def _step(self):
-        """Return the reference Python update of this channel (:func:`affine_update`)."""
-        if self._step_fn is None:
-            self._step_fn = affine_update(self.ad, self.bd)
-        return self._step_fn
+        # own arrays until a bank takes the state over (then its arrays, at an offset)
+        self._arrays = (np.zeros(r), 0, np.array(self.coefficients()), 0, np.zeros(r))
+        self._bank = None
 
     @property
     def z(self) -> list[float]:
         """Observer state [z^_1, ..., z^_r] (eq. 4)."""
-        if self._bank is None:
-            return self._z
-        bank, off = self._bank
-        end = off + self.order
-        return bank._z[off:end].tolist()
+        z, off = self._arrays[0], self._arrays[1]
+        return z[off:off + self.order].tolist()
 
     @z.setter
     def z(self, value) -> None:
-        if self._bank is None:
-            self._z = list(value)
-            return
-        bank, off = self._bank
-        end = off + self.order
-        bank._z[off:end] = value
-        bank._refresh_estimates()
+        z, off = self._arrays[0], self._arrays[1]
+        z[off:off + self.order] = value
+        if self._bank is not None:
+            self._bank._refresh_estimates()
 
     def reset(self, x_i: float) -> None:
         """Start at z^_1 = x_i with zero disturbance estimates."""
@@ -174,7 +140,10 @@ class ChannelObserver:
 
     def step(self, v: float, x_i: float) -> None:
         """Advance one sample with v = x_{i+1} + f_i and x_i held over it."""
-        self.z = self._step(self.z, v, x_i)
+        z, off, co, co_off, tmp = self._arrays
+        K.zoh_channel_step(z, off, self.order, co, co_off, v, x_i, tmp)
+        if self._bank is not None:
+            self._bank._refresh_estimates()
 
     def coefficients(self) -> list[float]:
         """Rows of [Ad | Bd], row-major: the layout of :func:`.kernels.zoh_channel_step`."""
@@ -219,27 +188,29 @@ class ObserverBank(jit.CompiledStep):
             self.observers.append(ChannelObserver(ch, self.n, gains[ch], bandwidths[ch], dt))
         self._f = model.f_functions()
         self.started = False
+        orders = [o.order for o in self.observers]
+        self._z = np.zeros(max(1, sum(orders)))
+        self._est = np.zeros(self.size)
+        self._tmp = np.zeros(max(orders, default=1))
+        self._oc = np.array([c for o in self.observers for c in o.coefficients()] or [0.0])
+        off = co = 0
+        for o in self.observers:
+            o._arrays = (self._z, off, self._oc, co, self._tmp)
+            o._bank = self
+            off += o.order
+            co += o.order * (o.order + 2)
         self._kernel = None
         if jit.wanted(compiled):
             jit.attempt(lambda: self._compile(warm_up), compiled, 'observer bank')
 
     def _compile(self, warm_up: bool) -> None:
         gen = codegen.observer_kernels(self.model)
-        orders = [o.order for o in self.observers]
-        self._z = np.zeros(max(1, sum(orders)))
-        self._est = np.zeros(self.size)
-        self._tmp = np.zeros(max(orders, default=1))
-        self._oc = np.array([c for o in self.observers for c in o.coefficients()] or [0.0])
         self._mc = gen.consts
         step = gen.module.bank_step
         if warm_up:  # compile (or load from the cache) now, for the types of the nodes' calls
             x = (0.0,) * self.n
             exo = (0.0,) * len(self.model.exogenous)
             step(self._mc, self._oc, self._z.copy(), self._est.copy(), self._tmp, x, 0.0, exo)
-        off = 0
-        for o in self.observers:
-            o._bank = (self, off)
-            off += o.order
         self._kernel = step
 
     def _refresh_estimates(self) -> None:
@@ -291,17 +262,18 @@ class ObserverBank(jit.CompiledStep):
             return
         n = self.n
         f = self._f
-        for o in self.observers:
-            i = o.channel - 1
-            nxt = x[i + 1] if i + 1 < n else u
-            o.z = o._step(o.z, nxt + f[i](*x, *exo), x[i])
+        z, oc, tmp = self._z, self._oc, self._tmp
+        off = co = 0
+        with np.errstate(all='ignore'):  # IEEE results, silently (numba's error model)
+            for o in self.observers:
+                i, r = o.channel - 1, o.order
+                nxt = x[i + 1] if i + 1 < n else u
+                K.zoh_channel_step(z, off, r, oc, co, nxt + f[i](*x, *exo), x[i], tmp)
+                off += r
+                co += r * (r + 2)
+        self._refresh_estimates()
 
     @property
     def estimates(self) -> list[float]:
         """Flat estimate vector (see class docstring)."""
-        if self._kernel is not None:
-            return self._est.tolist()
-        out = []
-        for o in self.observers:
-            out.extend(o.z[1:])
-        return out
+        return self._est.tolist()

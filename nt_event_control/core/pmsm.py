@@ -37,6 +37,7 @@ import numpy as np
 
 from . import jit
 from . import kernels as K
+from . import layouts as L
 from .errors import ParameterError
 from .validation import check_finite
 from .validation import check_nonnegative
@@ -194,15 +195,13 @@ class PMSMPlant:
     R_s: -22 A after a trip at 431 rad/s.
 
     :meth:`measure` adds white Gaussian sensor noise (standard deviations
-    ``speed_noise_rad_s`` and ``current_noise_a``, from a seeded generator so
-    runs are repeatable); the true state stays in ``speed`` and ``i_q``.  The generator is
-    CPython's ``random.Random(noise_seed)``; the compiled path runs the same Mersenne Twister
-    and ``gauss`` (:mod:`.kernels`), started from that generator's state, so both paths draw
-    the same numbers.
+    ``speed_noise_rad_s`` and ``current_noise_a``) drawn from CPython's
+    ``random.Random(noise_seed)`` (``gauss``), so runs are repeatable; the true state stays in
+    ``speed`` and ``i_q``.  A whole run draws the same numbers up front (:meth:`noise_table`).
 
     The state lives in ``state`` and the coefficients in ``coefficients`` (float64 arrays,
-    layout in :mod:`.kernels`).  By default :meth:`measure` and :meth:`advance` are compiled
-    calls (one per sample, the plant node's); ``compiled=False`` runs the reference Python.
+    layout in :mod:`.layouts`); a sample is :func:`.kernels.pmsm_plant_step` (compiled when
+    :mod:`.build` attaches the compiled steps).
     """
 
     def __init__(
@@ -234,9 +233,6 @@ class PMSMPlant:
         a = np.array([[-b / j, kt / j, 0.0], [-kt / ls, -rs / ls, 0.0], [1.0, 0.0, 0.0]])
         bm = np.array([[0.0, -1.0 / j], [1.0 / ls, 0.0], [0.0, 0.0]])
         ad, bd = zoh_discretize(a, bm, dt)
-        self._rows = tuple(
-            tuple(float(v) for v in ad[r]) + tuple(float(v) for v in bd[r]) for r in range(3)
-        )
         self.voltage_limit = p.voltage_limit_v
         self.speed_noise = check_nonnegative('speed_noise_rpm', speed_noise_rad_s)
         self.current_noise = check_nonnegative('current_noise_a', current_noise_a)
@@ -247,25 +243,24 @@ class PMSMPlant:
             if trip_current_a == math.inf
             else check_positive('trip current', trip_current_a)
         )
-        co = np.zeros(K.PC_SIZE)
-        co[:15] = [v for row in self._rows for v in row]
-        co[K.PC_LIMIT] = self.voltage_limit
-        co[K.PC_TRIP] = self.trip_current
-        co[K.PC_KT] = kt
-        co[K.PC_B] = b
-        co[K.PC_J] = j
-        co[K.PC_SPEED_NOISE] = self.speed_noise
-        co[K.PC_CURRENT_NOISE] = self.current_noise
+        co = np.zeros(L.PC_SIZE)
+        co[:15] = np.hstack([ad, bd]).ravel()  # the rows of [Ad | Bd]
+        co[L.PC_LIMIT] = self.voltage_limit
+        co[L.PC_TRIP] = self.trip_current
+        co[L.PC_KT] = kt
+        co[L.PC_B] = b
+        co[L.PC_J] = j
+        co[L.PC_SPEED_NOISE] = self.speed_noise
+        co[L.PC_CURRENT_NOISE] = self.current_noise
         am = np.array([[-b / j, 0.0], [1.0, 0.0]])  # coasting: omega, theta with i_q = 0
         cd, cb = zoh_discretize(am, np.array([[-1.0 / j], [0.0]]), dt)
-        co[K.PC_COAST_WW], co[K.PC_COAST_WT] = float(cd[0, 0]), float(cb[0, 0])
-        co[K.PC_COAST_TW], co[K.PC_COAST_TT] = float(cd[1, 0]), float(cb[1, 0])
+        co[L.PC_COAST_WW], co[L.PC_COAST_WT] = float(cd[0, 0]), float(cb[0, 0])
+        co[L.PC_COAST_TW], co[L.PC_COAST_TT] = float(cd[1, 0]), float(cb[1, 0])
         self.coefficients = co
-        self.state = np.zeros(K.PL_SIZE)
-        self.state[K.PL_TRIP_TIME] = math.nan
-        self.rng_words = np.zeros(K.MT_N, dtype=np.int64)
-        self.rng_state = np.zeros(3)
-        self._k_measure = self._k_step = None
+        self.state = np.zeros(L.PL_SIZE)
+        self.state[L.PL_TRIP_TIME] = math.nan
+        self._step = K.pmsm_plant_step  # the kernels, compiled when build attaches them
+        self._noise = K.noise_table
         self.reset(speed_rad_s, load_torque_nm)
         if jit.wanted(compiled):
             jit.attempt(lambda: self._compile(warm_up), compiled, 'PMSM plant')
@@ -273,46 +268,44 @@ class PMSMPlant:
     def _compile(self, warm_up: bool) -> None:
         mod = jit.generic_kernels()
         if warm_up:  # compile (or load from the cache) now
-            pl = self.state.copy()
-            mod.pmsm_measure(pl, self.coefficients, self.rng_words.copy(), self.rng_state.copy())
-            mod.pmsm_plant_step(pl, self.coefficients, 0.0, 0.0)
-        self._k_measure, self._k_step = mod.pmsm_measure, mod.pmsm_plant_step
+            mod.pmsm_plant_step(self.state.copy(), self.coefficients, 0.0, 0.0)
+        self._step, self._noise = mod.pmsm_plant_step, mod.noise_table
 
     @property
     def compiled(self) -> bool:
-        """Return whether the compiled steps run (else the reference Python)."""
-        return self._k_step is not None
+        """Return whether the compiled steps run (else the same kernels as plain Python)."""
+        return self._step is not K.pmsm_plant_step
 
-    def use_reference(self) -> None:
-        """Run the reference Python from now on (before the first sample only: the noise)."""
-        self._k_measure = self._k_step = None
+    def use_python(self) -> None:
+        """Run the kernels as plain Python from now on."""
+        self._step, self._noise = K.pmsm_plant_step, K.noise_table
 
     # the state, as attributes (views of ``state``)
     speed = property(
-        lambda self: float(self.state[K.PL_SPEED]),
-        lambda self, v: self.state.__setitem__(K.PL_SPEED, v),
+        lambda self: float(self.state[L.PL_SPEED]),
+        lambda self, v: self.state.__setitem__(L.PL_SPEED, v),
         doc='True speed omega [rad/s].',
     )
     i_q = property(
-        lambda self: float(self.state[K.PL_IQ]),
-        lambda self, v: self.state.__setitem__(K.PL_IQ, v),
+        lambda self: float(self.state[L.PL_IQ]),
+        lambda self, v: self.state.__setitem__(L.PL_IQ, v),
         doc='True q-axis current [A].',
     )
     theta = property(
-        lambda self: float(self.state[K.PL_THETA]),
-        lambda self, v: self.state.__setitem__(K.PL_THETA, v),
+        lambda self: float(self.state[L.PL_THETA]),
+        lambda self, v: self.state.__setitem__(L.PL_THETA, v),
         doc='Rotor angle [rad].',
     )
 
     @property
     def voltage_clipped(self) -> int:
         """Return how many samples had u_q clipped to the voltage limit."""
-        return int(self.state[K.PL_CLIPPED])
+        return int(self.state[L.PL_CLIPPED])
 
     @property
     def tripped(self) -> bool:
         """Return the over-current latch."""
-        return bool(self.state[K.PL_TRIPPED])
+        return bool(self.state[L.PL_TRIPPED])
 
     @property
     def enabled(self) -> bool:
@@ -322,26 +315,26 @@ class PMSMPlant:
         False: disabled, it coasts from the next sample on (see the class docstring) until
         enabled again.  A tripped drive stays off whatever this says (:attr:`off`).
         """
-        return not self.state[K.PL_DISABLED]
+        return not self.state[L.PL_DISABLED]
 
     @enabled.setter
     def enabled(self, value: bool) -> None:
-        self.state[K.PL_DISABLED] = 0.0 if value else 1.0
+        self.state[L.PL_DISABLED] = 0.0 if value else 1.0
 
     @property
     def off(self) -> bool:
         """Return whether the drive applies nothing (tripped or disabled): it coasts."""
-        return bool(self.state[K.PL_TRIPPED] or self.state[K.PL_DISABLED])
+        return bool(self.state[L.PL_TRIPPED] or self.state[L.PL_DISABLED])
 
     @property
     def trip_i_q_a(self) -> float | None:
         """Return the current that tripped the drive [A] (None: not tripped)."""
-        return float(self.state[K.PL_TRIP_IQ]) if self.tripped else None
+        return float(self.state[L.PL_TRIP_IQ]) if self.tripped else None
 
     @property
     def trip_time_s(self) -> float | None:
         """Return the sample instant at which the trip was seen [s] (None: not yet)."""
-        v = float(self.state[K.PL_TRIP_TIME])
+        v = float(self.state[L.PL_TRIP_TIME])
         return None if math.isnan(v) else v
 
     def reset(self, speed_rad_s: float, load_torque_nm: float = 0.0) -> None:
@@ -354,23 +347,35 @@ class PMSMPlant:
         p = self.params
         st = self.state
         speed = float(speed_rad_s)
-        st[K.PL_THETA] = 0.0
-        st[K.PL_SPEED] = speed
-        st[K.PL_IQ] = (p.viscous_damping_nms_per_rad * speed + load_torque_nm) / p.torque_constant
+        st[L.PL_THETA] = 0.0
+        st[L.PL_SPEED] = speed
+        st[L.PL_IQ] = (p.viscous_damping_nms_per_rad * speed + load_torque_nm) / p.torque_constant
         self._rng = random.Random(self.noise_seed)
-        _, words, gauss_next = self._rng.getstate()
-        self.rng_words[:] = words[: K.MT_N]
-        self.rng_state[:] = (words[K.MT_N], gauss_next is not None, gauss_next or 0.0)
 
     def measure(self) -> tuple[float, float]:
         """(speed [rad/s], i_q [A]) as a sensor sees them: true values plus noise."""
-        k = self._k_measure
-        if k is not None:
-            return k(self.state, self.coefficients, self.rng_words, self.rng_state)
         if self.speed_noise or self.current_noise:
             g = self._rng.gauss
             return self.speed + g(0.0, self.speed_noise), self.i_q + g(0.0, self.current_noise)
         return self.speed, self.i_q
+
+    def noise_state(self):
+        """Return the noise generator's state (``random.Random.getstate()``) at the next sample."""
+        return self._rng.getstate()
+
+    def skip_noise(self, state) -> None:
+        """Continue the noise from ``state`` (after a whole run drew its samples' noise)."""
+        self._rng.setstate(state)
+
+    def noise_table(self, samples: int):
+        """
+        Return the sensor noise of the next ``samples`` samples, (speed [rad/s], i_q [A]) each.
+
+        The doubles :meth:`measure` would add, in its order; the generator advances alike.
+        """
+        out = np.empty((samples, 2))
+        self._noise(self.coefficients, noise_uniforms(self._rng, samples), out)
+        return out
 
     def advance(self, u_q: float, t: float) -> tuple[float, float]:
         """
@@ -382,8 +387,8 @@ class PMSMPlant:
         tl = self.load_schedule(t) if self.load_schedule is not None else 0.0
         u_q = self.step(u_q, tl)
         st = self.state
-        if st[K.PL_TRIPPED] and math.isnan(st[K.PL_TRIP_TIME]):
-            st[K.PL_TRIP_TIME] = t + self.dt
+        if st[L.PL_TRIPPED] and math.isnan(st[L.PL_TRIP_TIME]):
+            st[L.PL_TRIP_TIME] = t + self.dt
         return u_q, tl
 
     def step(self, u_q: float, load_torque_nm: float) -> float:
@@ -392,57 +397,21 @@ class PMSMPlant:
 
         Returns the applied u_q (clipped; 0 while the drive is off: it coasts).
         """
-        k = self._k_step
-        if k is not None:
-            return k(self.state, self.coefficients, u_q, load_torque_nm)
-        st = self.state
-        if st[K.PL_TRIPPED] or st[K.PL_DISABLED]:
-            return self._coast(load_torque_nm)
-        lim = self.voltage_limit
-        if u_q > lim:
-            u_q = lim
-            st[K.PL_CLIPPED] += 1
-        elif u_q < -lim:
-            u_q = -lim
-            st[K.PL_CLIPPED] += 1
-        w, i, th = self.speed, self.i_q, self.theta
-        r0, r1, r2 = self._rows
-        self.speed = r0[0] * w + r0[1] * i + r0[3] * u_q + r0[4] * load_torque_nm
-        self.i_q = r1[0] * w + r1[1] * i + r1[3] * u_q + r1[4] * load_torque_nm
-        self.theta = th + r2[0] * w + r2[1] * i + r2[3] * u_q + r2[4] * load_torque_nm
-        self._trip_check()
-        return u_q
+        return self._step(self.state, self.coefficients, u_q, load_torque_nm)
 
-    def _trip_check(self) -> None:
-        st = self.state
-        i = self.i_q
-        if (i > self.trip_current or i < -self.trip_current) and not st[K.PL_TRIPPED]:
-            st[K.PL_TRIPPED] = 1.0
-            st[K.PL_TRIP_IQ] = i
 
-    def _coast(self, load_torque_nm: float) -> float:
-        """Run one sample with the drive off: the reference of :func:`.kernels.pmsm_coast_step`."""
-        co = self.coefficients
-        lim = self.voltage_limit
-        w, i, th = self.speed, self.i_q, self.theta
-        e = float(co[K.PC_KT]) * w
-        if i == 0.0 and -lim <= e <= lim:  # diodes blocked: no current, the motor coasts
-            ww, wt = float(co[K.PC_COAST_WW]), float(co[K.PC_COAST_WT])
-            tw, tt = float(co[K.PC_COAST_TW]), float(co[K.PC_COAST_TT])
-            self.speed = ww * w + wt * load_torque_nm
-            self.theta = th + tw * w + tt * load_torque_nm
-            return 0.0
-        r0, r1, r2 = self._rows
-        u = -(r1[0] * w + r1[1] * i + r1[4] * load_torque_nm) / r1[3]
-        nulled = True
-        if u > lim:
-            u = lim
-            nulled = False
-        elif u < -lim:
-            u = -lim
-            nulled = False
-        self.speed = r0[0] * w + r0[1] * i + r0[3] * u + r0[4] * load_torque_nm
-        self.i_q = 0.0 if nulled else r1[0] * w + r1[1] * i + r1[3] * u + r1[4] * load_torque_nm
-        self.theta = th + r2[0] * w + r2[1] * i + r2[3] * u + r2[4] * load_torque_nm
-        self._trip_check()
-        return 0.0
+def noise_uniforms(rng: random.Random, samples: int) -> np.ndarray:
+    """
+    Return the 2 x ``samples`` doubles of ``rng.random()`` that as many gauss pairs use.
+
+    Drawn at once as 32-bit words of the same generator (``getrandbits``: the words in the
+    order ``random()`` takes them), each double made as ``random()`` makes it from two words
+    (27 + 26 bits over 2^53): the generator ends where the gauss calls would leave it.
+    """
+    if rng.getstate()[2] is not None:
+        raise ValueError('the generator holds half a pair of normals (odd number of gauss calls)')
+    raw = rng.getrandbits(128 * samples).to_bytes(16 * samples, 'little') if samples else b''
+    words = np.frombuffer(raw, dtype='<u4').reshape(samples, 2, 2)
+    hi = (words[:, :, 0] >> 5).astype(float)
+    lo = (words[:, :, 1] >> 6).astype(float)
+    return (hi * 67108864.0 + lo) * (1.0 / 9007199254740992.0)

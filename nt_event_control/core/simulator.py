@@ -141,11 +141,11 @@ def simulate(
                 if compiled:
                     raise jit.JitUnavailable(f'closed loop: {exc}') from None
                 jit.warn_once(
-                    f'closed loop: compiling failed, running the reference Python ({exc})'
+                    f'closed loop: compiling failed, running the kernels as plain Python ({exc})'
                 )
                 for part in (loop.plant, loop.observer, loop.controller):
-                    if hasattr(part, 'use_reference'):
-                        part.use_reference()
+                    if hasattr(part, 'use_python'):
+                        part.use_python()
         return _simulate_objects(loop, params, n_samples, progress, record == RECORD_FULL)
 
 

@@ -4,8 +4,8 @@
 """
 The per-sample record of a run (:class:`Trace`), importable without sympy, scipy or numba.
 
-:mod:`.simulator` re-exports it; the offline CLI's cached path (:mod:`.run_cache`) builds it
-from a native run without importing the heavy modules.
+:mod:`.simulator` re-exports it; readers of recorded runs (the nodes' summary) need nothing
+heavier than numpy.
 """
 
 from __future__ import annotations

@@ -18,33 +18,29 @@ fires and is never held.  ``update`` returns (fired, u) where u is the value hel
 this sample.
 
 The state (kind, parameters, held u, t_k, count) lives in one float64 array, ``state``
-(layout in :mod:`.kernels`), which the compiled controller step reads and writes directly;
-the attributes below are views of it.  ``update`` here is the reference Python of
-:func:`.kernels.trigger_update`.
+(layout in :mod:`.layouts`), which the controller's step reads and writes directly; the
+attributes below are views of it.  The rules themselves are :func:`.kernels.trigger_update`
+(and :func:`.kernels.trigger_should_fire`).
 """
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from . import kernels as K
+from . import layouts as L
 from .validation import check_nonnegative
 from .validation import check_positive
-
-
-_TIME_TOL = K.TIME_TOL_S
 
 
 class EventTrigger:
     """Base: holds u between triggers, counts triggers, remembers t_k."""
 
-    kind = K.KIND_PERIODIC
+    kind = L.KIND_PERIODIC
 
     def __init__(self):
-        self.state = np.zeros(K.TR_SIZE)
-        self.state[K.TR_KIND] = self.kind
+        self.state = np.zeros(L.TR_SIZE)
+        self.state[L.TR_KIND] = self.kind
         self._set_parameters()
         self.reset()
 
@@ -54,32 +50,33 @@ class EventTrigger:
     def reset(self) -> None:
         """Forget the held value: the next sample fires."""
         st = self.state
-        st[K.TR_U] = 0.0
-        st[K.TR_STARTED] = 0.0
-        st[K.TR_T_LAST] = 0.0
-        st[K.TR_COUNT] = 0.0
+        st[L.TR_U] = 0.0
+        st[L.TR_STARTED] = 0.0
+        st[L.TR_T_LAST] = 0.0
+        st[L.TR_COUNT] = 0.0
 
     def rearm(self) -> None:
         """Make the next sample fire (the held value is no longer applied); the count goes on."""
-        self.state[K.TR_STARTED] = 0.0
+        self.state[L.TR_STARTED] = 0.0
 
     @property
     def u(self) -> float:
         """Held value (transmitted units)."""
-        return float(self.state[K.TR_U])
+        return float(self.state[L.TR_U])
 
     @property
     def t_last(self) -> float | None:
         """t_k of the last trigger instant [s] (None before the first)."""
-        return float(self.state[K.TR_T_LAST]) if self.state[K.TR_STARTED] else None
+        return float(self.state[L.TR_T_LAST]) if self.state[L.TR_STARTED] else None
 
     @property
     def count(self) -> int:
         """Trigger instants so far."""
-        return int(self.state[K.TR_COUNT])
+        return int(self.state[L.TR_COUNT])
 
     def should_fire(self, t: float, w: float) -> bool:
-        return True
+        """Return whether the rule fires on candidate w at t (once started: eq. 12 or 29)."""
+        return bool(K.trigger_should_fire(self.state, t, w))
 
     def update(self, t: float, w: float) -> tuple[bool, float]:
         """
@@ -89,29 +86,21 @@ class EventTrigger:
         actuator stage counts such candidates before they get here, and this rule keeps any
         other caller from holding one (``|w - u| > m`` would never be true again).
         """
-        st = self.state
-        if not math.isfinite(w):
-            return False, self.u
-        if not st[K.TR_STARTED] or self.should_fire(t, w):
-            st[K.TR_U] = w
-            st[K.TR_STARTED] = 1.0
-            st[K.TR_T_LAST] = t
-            st[K.TR_COUNT] += 1.0
-            return True, w
-        return False, self.u
+        fired = bool(K.trigger_update(self.state, t, w))
+        return fired, self.u
 
 
 class FixedThresholdTrigger(EventTrigger):
     """Eq. (12) with threshold m (transmitted units); m = 0 fires on every sample."""
 
-    kind = K.KIND_FIXED
+    kind = L.KIND_FIXED
 
     def __init__(self, m: float):
         self._m = check_nonnegative('m', m)
         super().__init__()
 
     def _set_parameters(self) -> None:
-        self.state[K.TR_P1] = self._m
+        self.state[L.TR_P1] = self._m
 
     @property
     def m(self) -> float:
@@ -123,21 +112,17 @@ class FixedThresholdTrigger(EventTrigger):
         self._m = check_nonnegative('m', value)
         self._set_parameters()
 
-    def should_fire(self, t: float, w: float) -> bool:
-        m = self._m
-        return m == 0.0 or abs(w - self.u) > m
-
 
 class PeriodicTrigger(EventTrigger):
     """Fires on every sample."""
 
-    kind = K.KIND_PERIODIC
+    kind = L.KIND_PERIODIC
 
 
 class RelativeAbsoluteTrigger(EventTrigger):
     """|w - u| >= gamma |u| + sigma, or t - t_k >= t_max (baseline, eq. 29)."""
 
-    kind = K.KIND_RELATIVE_ABSOLUTE
+    kind = L.KIND_RELATIVE_ABSOLUTE
 
     def __init__(self, gamma: float, sigma: float, t_max: float):
         self.gamma = check_nonnegative('baseline_gamma', gamma)
@@ -146,12 +131,6 @@ class RelativeAbsoluteTrigger(EventTrigger):
         super().__init__()
 
     def _set_parameters(self) -> None:
-        self.state[K.TR_P1] = self.gamma
-        self.state[K.TR_P2] = self.sigma
-        self.state[K.TR_P3] = self.t_max
-
-    def should_fire(self, t: float, w: float) -> bool:
-        u = self.u
-        return abs(w - u) >= self.gamma * abs(u) + self.sigma or t - self.t_last >= (
-            self.t_max - _TIME_TOL
-        )
+        self.state[L.TR_P1] = self.gamma
+        self.state[L.TR_P2] = self.sigma
+        self.state[L.TR_P3] = self.t_max
