@@ -63,7 +63,7 @@ import sys, time, json
 t0 = time.perf_counter()
 from nt_event_control.core.params import read_params_file, resolve
 from nt_event_control.core.simulator import build_loop
-from nt_event_control.core import compiled_run
+from nt_event_control.core.compiled import compiled_run
 from nt_event_control.core.build import build_model, build_observer, build_controller, build_plant
 p = resolve(read_params_file(sys.argv[1]))
 t1 = time.perf_counter()
@@ -75,7 +75,7 @@ m = build_model(p)
 build_plant(p, m); build_observer(p, m); build_controller(p, m)  # warm_up=True: node steps
 t3 = time.perf_counter()
 from nt_event_control import sweep
-from nt_event_control.core import lanes
+from nt_event_control.core.compiled import lanes
 from nt_event_control.core.metrics import metrics_spec
 wt = sweep.wire_thresholds(sweep.commander({}), 2000)
 batch = lanes.make_batches([run], metrics_spec(run.meta, 240001), wt)[0]

@@ -211,7 +211,7 @@ def _run(params: dict, n_samples: int, record: str, progress):
     as the sweep does); without numba the same functions run as plain Python through the
     objects and :func:`.core.metrics.summarize` computes the metrics.
     """
-    from .core import compiled_run  # noqa: PLC0415
+    from .core.compiled import compiled_run  # noqa: PLC0415
     from .core.simulator import build_loop  # noqa: PLC0415
 
     t0 = time.perf_counter()

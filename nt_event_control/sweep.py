@@ -57,10 +57,10 @@ import time
 import numpy as np
 import yaml
 
-from .core import compiled_run
-from .core import jit
-from .core import lanes
 from .core import layouts as L
+from .core.compiled import compiled_run
+from .core.compiled import jit
+from .core.compiled import lanes
 from .core.errors import ParameterError
 from .core.metrics import metrics_from_accumulators
 from .core.metrics import metrics_spec

@@ -42,7 +42,7 @@ def warm_compiled_kernels() -> str:
     they start load it instead of compiling.  What is measured is unchanged: the package's own
     lines run again in the tests; this only keeps the tracer out of numba.
     """
-    from nt_event_control.core import jit
+    from nt_event_control.core.compiled import jit
     from nt_event_control.core.simulator import simulate
 
     if not jit.enabled():
@@ -68,8 +68,8 @@ def warm_compiled_kernels() -> str:
 def warm_lanes() -> None:
     """Compile the sweep's lane loop (core/lanes.py) for the PMSM, as the sweep tests use it."""
     from nt_event_control import sweep
-    from nt_event_control.core import compiled_run
-    from nt_event_control.core import lanes
+    from nt_event_control.core.compiled import compiled_run
+    from nt_event_control.core.compiled import lanes
     from nt_event_control.core.metrics import metrics_spec
     from nt_event_control.core.simulator import build_loop
 

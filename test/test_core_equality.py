@@ -21,12 +21,12 @@ import sys
 
 from conftest import load
 from conftest import ROOT
-from nt_event_control.core import jit
 from nt_event_control.core import layouts
 from nt_event_control.core.build import build_controller
 from nt_event_control.core.build import build_model
 from nt_event_control.core.build import build_observer
 from nt_event_control.core.build import build_plant
+from nt_event_control.core.compiled import jit
 from nt_event_control.core.simulator import build_loop
 from nt_event_control.core.simulator import simulate
 import numpy as np

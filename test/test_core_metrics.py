@@ -12,10 +12,10 @@ import math
 import warnings
 
 from conftest import load
-from nt_event_control.core import codegen
-from nt_event_control.core import compiled_run
-from nt_event_control.core import jit
 from nt_event_control.core.build import build_observer
+from nt_event_control.core.compiled import codegen
+from nt_event_control.core.compiled import compiled_run
+from nt_event_control.core.compiled import jit
 from nt_event_control.core.metrics import metrics_from_accumulators
 from nt_event_control.core.metrics import metrics_spec
 from nt_event_control.core.metrics import summarize

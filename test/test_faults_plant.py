@@ -25,6 +25,7 @@ from fault_helpers import restore_priority
 from fault_helpers import Witness
 from nt_event_control.core.build import build_plant
 from nt_event_control.core.build import pmsm_parameters
+from nt_event_control.core.compiled.attach import attach
 from nt_event_control.core.errors import ParameterError
 from nt_event_control.core.pmsm import overcurrent_trip_current
 from nt_event_control.core.pmsm import PMSMPlant
@@ -133,9 +134,7 @@ def test_shipped_scenario_does_not_trip_and_is_bit_identical_without_a_trip_leve
 def _tripped_at_speed(compiled, fs, speed, load_nm):
     """Return a plant at ``speed`` rad/s whose drive tripped at 7 A on a step to -10 A."""
     pm = pmsm_parameters(load('pmsm.yaml'))
-    plant = PMSMPlant(
-        pm, 1 / fs, speed, load_nm, trip_current_a=7.0, compiled=compiled, warm_up=False
-    )
+    plant = attach(PMSMPlant(pm, 1 / fs, speed, load_nm, trip_current_a=7.0), compiled, False)
     u = pm.torque_constant * speed - pm.stator_resistance_ohm * 10.0  # -10 A (braking)
     for _ in range(100):
         plant.step(u, load_nm)
@@ -181,7 +180,7 @@ def test_a_trip_at_speed_lets_the_current_decay_to_zero_and_the_motor_coast(comp
     assert np.allclose(after, coast, rtol=1e-9, atol=0.0)
     assert speeds[k0] > 400.0 and speeds[-1] > 0.92 * speeds[k0]  # exp(-0.2 B / J) = 0.928
     # the short circuit the trip used to be brakes with -kt omega / R_s
-    short = PMSMPlant(pm, 1 / fs, 431.0, 0.0, compiled=compiled, warm_up=False)
+    short = attach(PMSMPlant(pm, 1 / fs, 431.0, 0.0), compiled, False)
     short.i_q = i_trip
     i_short = []
     for _ in range(int(0.2 * fs)):
@@ -230,7 +229,7 @@ def test_a_disabled_drive_coasts_and_is_enabled_again_but_a_trip_stays_latched(c
     pm = pmsm_parameters(load('pmsm.yaml'))
     kt, r = pm.torque_constant, pm.stator_resistance_ohm
     tl = kt * 3.0 - pm.viscous_damping_nms_per_rad * 200.0  # 3 A at 200 rad/s
-    plant = PMSMPlant(pm, 1 / FS, 200.0, tl, trip_current_a=7.0, compiled=compiled)
+    plant = attach(PMSMPlant(pm, 1 / FS, 200.0, tl, trip_current_a=7.0), compiled)
     u = kt * 200.0 + r * 3.0
     for _ in range(200):
         plant.step(u, tl)

@@ -498,7 +498,7 @@ def test_parse_rejects_implausible_values_bad_stamps_and_cuts_echoes():
 
 @pytest.mark.parametrize('compiled', [False, True])
 def test_no_trigger_rule_holds_a_non_finite_candidate(compiled):
-    from nt_event_control.core import jit
+    from nt_event_control.core.compiled import jit
     from nt_event_control.core.trigger import FixedThresholdTrigger
     from nt_event_control.core.trigger import PeriodicTrigger
     from nt_event_control.core.trigger import RelativeAbsoluteTrigger

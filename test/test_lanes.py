@@ -11,10 +11,10 @@ what the sweep keeps -- metric accumulators, link accumulators, counters -- exac
 
 from conftest import load
 from nt_event_control import sweep
-from nt_event_control.core import compiled_run
-from nt_event_control.core import jit
-from nt_event_control.core import lanes
 from nt_event_control.core import layouts as L
+from nt_event_control.core.compiled import compiled_run
+from nt_event_control.core.compiled import jit
+from nt_event_control.core.compiled import lanes
 from nt_event_control.core.metrics import metrics_spec
 from nt_event_control.core.simulator import build_loop
 from nt_event_control.simplefoc.protocol import CommanderConfig

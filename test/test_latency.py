@@ -5,9 +5,9 @@
 
 import tracemalloc
 
-from nt_event_control.core.histogram import LogHistogram
-from nt_event_control.core.histogram import RESOLUTION
-from nt_event_control.core.histogram import SignedLogHistogram
+from nt_event_control.histogram import LogHistogram
+from nt_event_control.histogram import RESOLUTION
+from nt_event_control.histogram import SignedLogHistogram
 from nt_event_control.nodes.latency import DecisionLatency
 import numpy as np
 import pytest

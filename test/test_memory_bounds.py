@@ -11,7 +11,7 @@ The paced plant's per-sample latency statistics (nodes/latency.py) keep a fixed 
 histograms: a paced run of more samples than its window leaves their sizes unchanged.
 """
 
-from nt_event_control.core.histogram import LogHistogram
+from nt_event_control.histogram import LogHistogram
 from nt_event_control.nodes.controller_node import ControllerNode
 from nt_event_control.nodes.history import RECORD_PARAMETER
 from nt_event_control.nodes.latency import DecisionLatency

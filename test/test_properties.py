@@ -26,7 +26,8 @@ from hypothesis import given
 from hypothesis import HealthCheck
 from hypothesis import settings
 from hypothesis import strategies as st
-from nt_event_control.core import jit
+from nt_event_control.core.compiled import jit
+from nt_event_control.core.compiled.attach import attach
 from nt_event_control.core.control_law import NonRecursiveLaw
 from nt_event_control.core.controller import EventTriggeredController
 from nt_event_control.core.errors import ParameterError
@@ -281,8 +282,7 @@ def test_valid_parameters_give_finite_w_and_the_trigger_semantics_of_eq12(s):
         law,
         FixedThresholdTrigger(s['m']),
         model.u_limit,
-        compiled=False,  # every example is a new model; the compiled path: the test below
-    )
+    )  # plain Python: every example is a new model; the compiled path: the test below
     limit = model.u_limit
     u_prev, fired, clipped = None, 0, 0
     x = yr = est = None
@@ -344,8 +344,9 @@ def test_compiled_controller_equals_reference_on_random_models(s):
             StrictFeedbackModel(name='prop', f=list(s['f']), disturbed=list(s['disturbed']))
         )
         ctrls.append(
-            EventTriggeredController(
-                ss, law, FixedThresholdTrigger(s['m']), model.u_limit, compiled=compiled
+            attach(
+                EventTriggeredController(ss, law, FixedThresholdTrigger(s['m']), model.u_limit),
+                compiled,
             )
         )
     ref, comp = ctrls

@@ -12,7 +12,7 @@ from conftest import CONFIG
 from conftest import load
 from nt_event_control import offline
 from nt_event_control import sweep
-from nt_event_control.core import jit
+from nt_event_control.core.compiled import jit
 from nt_event_control.core.simulator import simulate
 from nt_event_control.simplefoc.protocol import CommanderConfig
 import numpy as np

@@ -3,6 +3,11 @@
 
 """Trigger semantics of eq. (12) and of the baseline's rule (eq. 29)."""
 
+import math
+
+from hypothesis import given
+from hypothesis import settings
+from hypothesis import strategies as st
 from nt_event_control.core.errors import ParameterError
 from nt_event_control.core.trigger import FixedThresholdTrigger
 from nt_event_control.core.trigger import PeriodicTrigger
@@ -75,3 +80,69 @@ def test_reset_makes_next_sample_fire():
 def test_bad_trigger_parameters(make, name):
     with pytest.raises(ParameterError, match=f"'{name}'"):
         make()
+
+
+# ---- invariants of the rules, on random candidate sequences (hypothesis) -----------------------
+
+candidates = st.lists(
+    st.floats(-100.0, 100.0, allow_nan=False) | st.sampled_from([math.nan, math.inf, -math.inf]),
+    min_size=1,
+    max_size=200,
+)
+
+
+def _run(trigger, ws, dt=1e-3):
+    out = []
+    for k, w in enumerate(ws):
+        before = trigger.u
+        fired, u = trigger.update(k * dt, w)
+        out.append((k * dt, w, before, fired, u, trigger.t_last))
+    return out
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.floats(0.0, 10.0, allow_nan=False), candidates)
+def test_fixed_threshold_invariants_of_eq12(m, ws):
+    """u changes only at firing samples; between them |w - u| <= m; count = firings."""
+    trig = FixedThresholdTrigger(m)
+    rows = _run(trig, ws)
+    fired_count = 0
+    for t, w, before, fired, u, t_last in rows:
+        if not fired:
+            assert u == before  # the held value changes only at a trigger instant
+            if math.isfinite(w) and t_last is not None:
+                assert abs(w - u) <= m  # eq. (12): no deviation beyond m goes unsent
+        else:
+            fired_count += 1
+            assert u == w and math.isfinite(w) and t_last == t
+            assert fired_count == 1 or m == 0.0 or abs(w - before) > m  # fired for a reason
+    assert trig.count == fired_count  # one actuation message per trigger instant
+    finite = [w for w in ws if math.isfinite(w)]
+    if m == 0.0:
+        assert fired_count == len(finite)  # periodic: every good sample
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.floats(0.0, 0.5, allow_nan=False),
+    st.floats(0.0, 5.0, allow_nan=False),
+    st.floats(1e-3, 0.1, allow_nan=False),
+    candidates,
+)
+def test_relative_absolute_invariants_of_eq29(gamma, sigma, t_max, ws):
+    """Between firings |w - u| < gamma |u| + sigma and t - t_k < t_max; count = firings."""
+    trig = RelativeAbsoluteTrigger(gamma, sigma, t_max)
+    rows = _run(trig, ws)
+    fired_count = 0
+    t_k = None
+    for t, w, before, fired, u, t_last in rows:
+        if fired:
+            fired_count += 1
+            t_k = t
+            assert u == w and t_last == t
+        else:
+            assert u == before
+            if math.isfinite(w) and t_k is not None:
+                assert abs(w - u) < gamma * abs(u) + sigma
+                assert t - t_k < t_max - 1e-9  # kernels: fires at t - t_k >= t_max - 1 ns
+    assert trig.count == fired_count

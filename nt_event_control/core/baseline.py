@@ -27,8 +27,8 @@ the paper's trigger (eq. 29) is used as printed: update when
 |v - u| >= gamma |u| + sigma or t - t_k >= t_max.
 
 A sample is :func:`.kernels.baseline_candidate` (the design above), then the actuator stage
-and trigger: by default one compiled call of them (``baseline_step`` of :mod:`.codegen`),
-``compiled=False`` calls them as plain Python.  A non-finite candidate resets the filters and
+and trigger, called as plain Python; built through :mod:`.build`, one compiled call of them
+(``baseline_step`` of :mod:`.compiled.codegen`).  A non-finite candidate resets the filters and
 compensation states (see :mod:`.controller`).
 """
 
@@ -38,8 +38,6 @@ import math
 
 import numpy as np
 
-from . import codegen
-from . import jit
 from . import kernels as K
 from .controller import _new_decision
 from .controller import ActuatorStage
@@ -61,8 +59,6 @@ class CommandFilteredBackstepping(ActuatorStage):
         trigger: EventTrigger,
         dt: float,
         u_limit: float | None = None,
-        compiled=None,
-        warm_up=True,
     ):
         n = model.n
         self.k = check_finite_vector('baseline_gains', gains, length=n)
@@ -89,31 +85,7 @@ class CommandFilteredBackstepping(ActuatorStage):
         )
         self.state = np.zeros(1 + 3 * m)
         self._fv = np.zeros(n)
-        self._kernel = None
         self.reset()
-        if jit.wanted(compiled):
-            jit.attempt(lambda: self._compile(warm_up), compiled, 'baseline controller')
-
-    def _compile(self, warm_up: bool) -> None:
-        gen = codegen.observer_kernels(self.model)
-        self._mc = gen.consts
-        step = gen.module.baseline_step
-        n = self.n
-        if warm_up:  # compile (or load from the cache) now
-            exo = (0.0,) * len(self.model.exogenous)
-            step(
-                self._mc,
-                self.coefficients,
-                self.state.copy(),
-                self._fv,
-                self.stage.copy(),
-                self.trigger.state.copy(),
-                0.0,
-                (0.0,) * n,
-                (0.0,) * (n + 1),
-                exo,
-            )
-        self._kernel = step
 
     def reset(self) -> None:
         self.trigger.reset()

@@ -6,12 +6,14 @@ Build the core objects from a resolved parameter dict (see :mod:`.params`).
 
 Every rule is checked here or in the constructors this calls, each failure a
 :class:`~.errors.ParameterError` naming the parameter.  The ROS nodes and the
-offline simulator both build through these functions.
+offline simulator both build through these functions, which attach the compiled per-sample
+steps (:mod:`.compiled.attach`) to what they build.
 """
 
 from __future__ import annotations
 
 from .baseline import CommandFilteredBackstepping
+from .compiled.attach import attach
 from .control_law import NonRecursiveLaw
 from .controller import EventTriggeredController
 from .errors import ParameterError
@@ -89,9 +91,7 @@ def build_observer(
     model = model or build_model(params)
     gains = {ch: params[f'observer_gains_{ch}'] for ch in model.disturbed_channels}
     bws = {ch: params[f'observer_bandwidth_{ch}'] for ch in model.disturbed_channels}
-    return ObserverBank(
-        model, gains, bws, sample_period(params), compiled=compiled, warm_up=warm_up
-    )
+    return attach(ObserverBank(model, gains, bws, sample_period(params)), compiled, warm_up)
 
 
 def current_band(params, model: StrictFeedbackModel) -> float | None:
@@ -172,31 +172,29 @@ def build_controller(
     kind = params['controller_type']
     if kind == 'nonrecursive':
         law = build_law(params, model)
-        return EventTriggeredController(
+        ctrl = EventTriggeredController(
             steady_state if steady_state is not None else SteadyState(model),
             law,
             FixedThresholdTrigger(params['m']),
             model.u_limit,
-            compiled=compiled,
-            warm_up=warm_up,
             current_band=current_band(params, model),
             sample_period_s=sample_period(params),
         )
+        return attach(ctrl, compiled, warm_up)
     if kind == 'baseline':
         current_band(params, model)  # refuses a current limit
         trig = RelativeAbsoluteTrigger(
             params['baseline_gamma'], params['baseline_sigma'], params['baseline_t_max_s']
         )
-        return CommandFilteredBackstepping(
+        ctrl = CommandFilteredBackstepping(
             model,
             params['baseline_gains'],
             params['baseline_filter_bandwidths'],
             trig,
             sample_period(params),
             model.u_limit,
-            compiled=compiled,
-            warm_up=warm_up,
         )
+        return attach(ctrl, compiled, warm_up)
     raise ParameterError('controller_type', f"must be 'nonrecursive' or 'baseline', got {kind!r}")
 
 
@@ -236,7 +234,7 @@ def build_plant(params, model: StrictFeedbackModel | None = None, compiled=None,
     Return the simulated plant: :class:`PMSMPlant` or :class:`StrictFeedbackPlant`.
 
     (A strict-feedback plant has no per-sample compiled step of its own: it runs compiled
-    inside the offline loop only, :mod:`.loops`.)
+    inside the offline loop only, :mod:`.compiled.loops`.)
     """
     dt = sample_period(params)
     if params['model'] == 'pmsm':
@@ -254,10 +252,8 @@ def build_plant(params, model: StrictFeedbackModel | None = None, compiled=None,
             noise_seed=params['noise_seed'],
             load_schedule=load,
             trip_current_a=overcurrent_trip_current(pm, params['overcurrent_trip_multiple']),
-            compiled=compiled,
-            warm_up=warm_up,
         )
-        return plant
+        return attach(plant, compiled, warm_up)
     model = model or build_model(params)
     return StrictFeedbackPlant(
         model,

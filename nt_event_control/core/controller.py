@@ -10,9 +10,9 @@ candidate w (eq. 11), saturation to the actuator limit, and the trigger (eq. 12)
 The ROS controller node and the offline simulator both call exactly this.
 
 The steps are the functions of :mod:`.kernels` (the law :func:`.kernels.law_w`, the actuator
-stage :func:`.kernels.actuate_limited`, the trigger); by default the whole sample runs as one
-compiled call of them (:mod:`.codegen`: ``controller_step``), ``compiled=False`` calls them
-as plain Python.
+stage :func:`.kernels.actuate_limited`, the trigger), called as plain Python; built through
+:mod:`.build`, the whole sample is one compiled call of them instead (``controller_step``,
+attached by :mod:`.compiled.attach`).
 
 A motor model (the PMSM) has a current limit: see :class:`EventTriggeredController`.
 
@@ -30,8 +30,6 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import codegen
-from . import jit
 from . import kernels as K
 from . import layouts as L
 from .control_law import NonRecursiveLaw
@@ -60,7 +58,7 @@ class Decision(NamedTuple):
 _new_decision = tuple.__new__
 
 
-class ActuatorStage(jit.CompiledStep):
+class ActuatorStage:
     """
     Non-finite guard, current limit, saturation, then trigger: the last stage of every controller.
 
@@ -84,6 +82,17 @@ class ActuatorStage(jit.CompiledStep):
         self.stage[L.ST_BAND] = math.inf if current_band is None else float(current_band)
         self.stage[L.ST_LEAD] = 0.5 * float(sample_period_s)
         self.stage[L.ST_EMF_PREV] = math.nan
+
+    _kernel = None  # the compiled step, once attached (compiled.attach)
+
+    @property
+    def compiled(self) -> bool:
+        """Return whether the compiled step runs (else the same functions as plain Python)."""
+        return self._kernel is not None
+
+    def use_python(self) -> None:
+        """Run the same functions as plain Python from now on (the state is kept)."""
+        self._kernel = None
 
     @property
     def current_band(self) -> float | None:
@@ -177,8 +186,6 @@ class EventTriggeredController(ActuatorStage):
         law: NonRecursiveLaw,
         trigger: EventTrigger,
         u_limit: float | None = None,
-        compiled=None,
-        warm_up=True,
         current_band: float | None = None,
         sample_period_s: float = 0.0,
     ):
@@ -189,33 +196,6 @@ class EventTriggeredController(ActuatorStage):
         self.steady_state = steady_state
         self.law = law
         self.last_xstar = np.zeros(self.law.n + 1)
-        self._kernel = None
-        if jit.wanted(compiled):
-            jit.attempt(lambda: self._compile(warm_up), compiled, 'controller')
-
-    def _compile(self, warm_up: bool) -> None:
-        gen = codegen.control_kernels(self.steady_state)
-        n = self.law.n
-        self._cc = gen.consts
-        xstar = np.zeros(n + 1)
-        step = gen.module.controller_step
-        if warm_up:  # compile (or load from the cache) now, for the types of the nodes' calls
-            est = (0.0,) * len(self.steady_state.estimate_symbols)
-            exo = (0.0,) * len(self.steady_state.model.exogenous)
-            step(
-                self._cc,
-                self._lc,
-                self.stage.copy(),
-                self.trigger.state.copy(),
-                xstar.copy(),
-                0.0,
-                (0.0,) * n,
-                (0.0,) * (n + 1),
-                est,
-                exo,
-            )
-        self.last_xstar = xstar
-        self._kernel = step
 
     @property
     def law(self) -> NonRecursiveLaw:

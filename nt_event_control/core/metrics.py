@@ -7,8 +7,8 @@ Figures of merit of a run: resource use (triggers, inter-event times) and tracki
 :func:`summarize` accumulates them sample by sample with the compiled
 :func:`.kernels.metrics_update` -- the very function a compiled run (the sweep) calls in its
 loop, so a sweep's rows and single runs agree to the last bit.  :func:`summarize_reference` is
-the numpy formulation of the same definitions (the reference path, and the fallback without
-numba); they agree to rounding (summation order), ``test_core_metrics.py``.
+the numpy formulation of the same definitions (independent of the kernels, and the fallback
+without numba); they agree to rounding (summation order), ``test_core_metrics.py``.
 """
 
 from __future__ import annotations
@@ -17,7 +17,6 @@ import math
 
 import numpy as np
 
-from . import jit
 from . import layouts as L
 
 
@@ -103,6 +102,8 @@ def summarize(
 
     Compiled accumulation when numba is available, else :func:`summarize_reference`.
     """
+    from .compiled import jit  # noqa: PLC0415 - the compiled accumulation, when there is numba
+
     if not jit.enabled():
         return summarize_reference(trace, transient_s, recovery_band_rpm, pre_window_s)
     ms = metrics_spec(trace.meta, trace.t.size, transient_s, recovery_band_rpm, pre_window_s)

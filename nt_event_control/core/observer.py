@@ -19,8 +19,8 @@ are unstable for the paper's PMSM gains at 20 kHz (|lambda dt| ~ 3.1); the
 ZOH form is stable for any dt.
 
 One channel's step is :func:`.kernels.zoh_channel_step`; the bank calls it per channel as
-plain Python, or as the compiled bank step that :mod:`.codegen` generates for the model
-(default when numba is available; ``compiled=False``: plain Python).
+plain Python, or (attached by :mod:`.build` when numba is available) the compiled bank step
+that :mod:`.compiled.codegen` generates for the model.
 """
 
 from __future__ import annotations
@@ -31,8 +31,6 @@ from typing import Sequence
 import numpy as np
 from scipy.linalg import expm
 
-from . import codegen
-from . import jit
 from . import kernels as K
 from .errors import ParameterError
 from .validation import check_finite_vector
@@ -125,12 +123,14 @@ class ChannelObserver:
     def z(self) -> list[float]:
         """Observer state [z^_1, ..., z^_r] (eq. 4)."""
         z, off = self._arrays[0], self._arrays[1]
-        return z[off:off + self.order].tolist()
+        end = off + self.order
+        return z[off:end].tolist()
 
     @z.setter
     def z(self, value) -> None:
         z, off = self._arrays[0], self._arrays[1]
-        z[off:off + self.order] = value
+        end = off + self.order
+        z[off:end] = value
         if self._bank is not None:
             self._bank._refresh_estimates()
 
@@ -155,7 +155,7 @@ class ChannelObserver:
         return self.z[1:]
 
 
-class ObserverBank(jit.CompiledStep):
+class ObserverBank:
     """
     One :class:`ChannelObserver` per disturbed channel of a model (eq. 4).
 
@@ -170,9 +170,7 @@ class ObserverBank(jit.CompiledStep):
     see :mod:`pmsm`.
     """
 
-    def __init__(
-        self, model, gains: dict, bandwidths: dict, dt: float, compiled=None, warm_up=True
-    ):
+    def __init__(self, model, gains: dict, bandwidths: dict, dt: float):
         self.model = model
         self.n = model.n
         self.observers = []
@@ -199,19 +197,16 @@ class ObserverBank(jit.CompiledStep):
             o._bank = self
             off += o.order
             co += o.order * (o.order + 2)
-        self._kernel = None
-        if jit.wanted(compiled):
-            jit.attempt(lambda: self._compile(warm_up), compiled, 'observer bank')
+        self._kernel = None  # the compiled bank step, once attached (compiled.attach)
 
-    def _compile(self, warm_up: bool) -> None:
-        gen = codegen.observer_kernels(self.model)
-        self._mc = gen.consts
-        step = gen.module.bank_step
-        if warm_up:  # compile (or load from the cache) now, for the types of the nodes' calls
-            x = (0.0,) * self.n
-            exo = (0.0,) * len(self.model.exogenous)
-            step(self._mc, self._oc, self._z.copy(), self._est.copy(), self._tmp, x, 0.0, exo)
-        self._kernel = step
+    @property
+    def compiled(self) -> bool:
+        """Return whether the compiled step runs (else the same functions as plain Python)."""
+        return self._kernel is not None
+
+    def use_python(self) -> None:
+        """Run the same functions as plain Python from now on (the state is kept)."""
+        self._kernel = None
 
     def _refresh_estimates(self) -> None:
         off = e = 0

@@ -35,7 +35,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from . import jit
 from . import kernels as K
 from . import layouts as L
 from .errors import ParameterError
@@ -215,8 +214,6 @@ class PMSMPlant:
         noise_seed: int = 0,
         load_schedule=None,
         trip_current_a: float = math.inf,
-        compiled=None,
-        warm_up=True,
     ):
         self.params = params
         from .observer import zoh_discretize  # noqa: PLC0415 - scipy
@@ -262,14 +259,6 @@ class PMSMPlant:
         self._step = K.pmsm_plant_step  # the kernels, compiled when build attaches them
         self._noise = K.noise_table
         self.reset(speed_rad_s, load_torque_nm)
-        if jit.wanted(compiled):
-            jit.attempt(lambda: self._compile(warm_up), compiled, 'PMSM plant')
-
-    def _compile(self, warm_up: bool) -> None:
-        mod = jit.generic_kernels()
-        if warm_up:  # compile (or load from the cache) now
-            mod.pmsm_plant_step(self.state.copy(), self.coefficients, 0.0, 0.0)
-        self._step, self._noise = mod.pmsm_plant_step, mod.noise_table
 
     @property
     def compiled(self) -> bool:

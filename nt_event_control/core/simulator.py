@@ -26,8 +26,6 @@ from typing import Callable
 
 import numpy as np
 
-from . import compiled_run
-from . import jit
 from .build import build_controller
 from .build import build_model
 from .build import build_observer
@@ -37,6 +35,8 @@ from .build import PMSM_FIELDS
 from .build import pmsm_parameters
 from .build import Reference
 from .build import sample_period
+from .compiled import compiled_run
+from .compiled import jit
 from .reference import rad_s_to_rpm
 from .steady_state import SteadyState
 from .trace import Trace
@@ -116,9 +116,9 @@ def simulate(
     Run the closed loop described by a resolved parameter dict (or a prebuilt ``loop``).
 
     With compiled objects (the default when numba is available) the whole run is one compiled
-    call (:mod:`.loops`, in chunks when ``progress`` is given); otherwise the loop below calls
-    the objects once per sample, as the nodes do.  ``record``: ``'full'`` (every column of
-    :class:`Trace`) or ``'metrics'`` (what :func:`.metrics.summarize` reads: ``x``,
+    call (:mod:`.compiled.loops`, in chunks when ``progress`` is given); otherwise the loop
+    below calls the objects once per sample, as the nodes do.  ``record``: ``'full'`` (every
+    column of :class:`Trace`) or ``'metrics'`` (what :func:`.metrics.summarize` reads: ``x``,
     ``xstar`` and ``estimates`` are then empty, shape (samples, 0)).  ``stepwise``: call the
     objects once per sample even when they are compiled (the nodes' path; slower).
     """

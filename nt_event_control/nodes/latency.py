@@ -40,7 +40,7 @@ from __future__ import annotations
 from array import array
 import threading
 
-from ..core.histogram import LogHistogram
+from ..histogram import LogHistogram
 
 
 WINDOW = 16_384  # samples a decision may come after its sample (0.82 s at 20 kHz, 8.2 s at 2 kHz)

@@ -88,8 +88,8 @@ from .wire import measurement_layout
 from .wire import raw_callback
 from ..core.build import build_plant
 from ..core.errors import ParameterError
-from ..core.histogram import LogHistogram
 from ..core.params import PLANT
+from ..histogram import LogHistogram
 
 
 # the applied u_q the plant reports while its drive is off (no live controller, before the first

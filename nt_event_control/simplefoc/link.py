@@ -90,7 +90,7 @@ from .protocol import OUT_OF_RANGE
 from .protocol import PARTIAL
 from .protocol import USER_FRIENDLY
 from ..core.errors import ParameterError
-from ..core.histogram import SignedLogHistogram
+from ..histogram import SignedLogHistogram
 
 
 DISCONNECTED, CONFIGURING, CONFIGURED, RUNNING, FAULT, CLOSED = (

@@ -4,10 +4,10 @@
 """
 The offline closed loop as compiled code: samples k0..k1-1 of a run in one call.
 
-Per sample, in the order of :func:`.simulator.simulate` (its docstring is the specification):
+Per sample, in the order of :func:`..simulator.simulate` (its docstring is the specification):
 measure, observer (eq. 4) on the previous sample's inputs, controller (eqs. 9, 11, 12), record,
 plant.  The per-part kernels are the ones the objects of the core call one sample at a time
-(the ROS nodes' path): :mod:`.kernels` and the model's generated functions, which
+(the ROS nodes' path): :mod:`..kernels` and the model's generated functions, which
 :mod:`.codegen` binds to the names stood in for below when it compiles this file's source.
 All state lives in the arrays of those objects, so a run can be cut into chunks (progress) and
 the objects hold the final state afterwards.
@@ -15,14 +15,14 @@ the objects hold the final state afterwards.
 
 import math
 
-from .kernels import account
-from .kernels import pmsm_plant_step
-from .kernels import pmsm_state
-from .kernels import schedule_index
-from .layouts import PL_IQ
-from .layouts import PL_SPEED
-from .layouts import PL_TRIP_TIME
-from .layouts import PL_TRIPPED
+from ..kernels import account
+from ..kernels import pmsm_plant_step
+from ..kernels import pmsm_state
+from ..kernels import schedule_index
+from ..layouts import PL_IQ
+from ..layouts import PL_SPEED
+from ..layouts import PL_TRIP_TIME
+from ..layouts import PL_TRIPPED
 
 
 # compiled by codegen.scenario_kernels
@@ -124,7 +124,7 @@ def loop_pmsm(
     """
     Run samples k0..k1-1 of the PMSM loop (eq. 31): sensors, observer, controller, plant.
 
-    ``noise``: the sensor noise of every sample, drawn beforehand (:func:`.kernels.noise_table`,
+    ``noise``: the sensor noise of every sample, drawn beforehand (:func:`..kernels.noise_table`,
     shared by the runs of a sweep), or shape (0, 2): noise-free sensors.
     """
     recording = rec.shape[1] > 0

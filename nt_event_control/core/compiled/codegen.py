@@ -20,7 +20,7 @@ compiles nothing new) and wraps it in functions with fixed array arguments that 
 
 Every literal keeps the exact value of the lambdified function (it is parsed from the same
 text), and the expression trees are unchanged.  Everything else the generated functions do is a
-call of :mod:`.kernels`; see :mod:`.jit` for caching.
+call of :mod:`..kernels`; see :mod:`.jit` for caching.
 """
 
 from __future__ import annotations
@@ -33,8 +33,8 @@ import textwrap
 import numpy as np
 
 from . import jit
-from . import kernels
 from . import loops
+from .. import kernels
 
 
 class CodegenError(jit.JitUnavailable):
@@ -295,8 +295,8 @@ def scenario_kernels(f_kernels: Generated, control, reference=None, plant=None):
     """
     Compile the loops of :mod:`.loops` bound to these kernels, with y_r(t) and d(t) if given.
 
-    ``reference``: an :class:`~.reference.ExpressionReference` (strict-feedback models);
-    ``plant``: a :class:`~.robot_arm.StrictFeedbackPlant` (its disturbance expressions).
+    ``reference``: an :class:`~..reference.ExpressionReference` (strict-feedback models);
+    ``plant``: a :class:`~..robot_arm.StrictFeedbackPlant` (its disturbance expressions).
     """
     consts: list = []
     parts = []

@@ -6,7 +6,7 @@ Many PMSM runs in one compiled call, configurations side by side in vector regis
 
 A sweep's configurations of one model differ in their arrays (trigger threshold, gains, motor
 constants, ...), not in their code.  :func:`lane_module` writes the loop of
-:mod:`.lane_loops` and every per-sample kernel it calls -- the functions of :mod:`.kernels`
+:mod:`.lane_loops` and every per-sample kernel it calls -- the functions of :mod:`..kernels`
 and the model's generated ones (:mod:`.codegen`), their very source -- as functions of one
 buffer: an array argument ``pl`` of one configuration becomes the row offset of ``pl`` in the
 buffer, and ``pl[i]`` becomes ``buf[(pl + i) * LANES + lane]``.  The operations and their
@@ -30,10 +30,10 @@ import hashlib
 import numpy as np
 
 from . import jit
-from . import kernels as K
 from . import lane_loops
-from . import layouts as L
 from . import loops
+from .. import kernels as K
+from .. import layouts as L
 
 
 LANES = 16  # configurations per call: 4 AVX2 vectors of doubles per row

@@ -13,38 +13,38 @@ contiguous in memory, and runs several at once in vector registers (AVX2: 4 doub
 per-configuration chains of a sample (sensor, observer, law, trigger, plant) then overlap.
 
 Per lane, the operations and their order are those of :func:`.loops.loop_pmsm` with
-``record='none'`` and the sweep's accumulators (:func:`.kernels.account`): the same kernels, so
+``record='none'`` and the sweep's accumulators (:func:`..kernels.account`): the same kernels, so
 each lane gives the very doubles of a single run.  A sample runs in three passes over the lanes:
 sensors, observer, steady states and the law up to its tanh (straight-line arithmetic:
 vectorized); the tanh (a libm call, no vector form); the rest of the law, the actuator stage
 and trigger, the metrics, the link's bytes and the plant (branches on each lane's data: one
 lane at a time, but still without a dependence between them).  Shared by every lane (one value
 per sample): time, reference and load schedules, sensor noise (one seed), the metric windows
-(:func:`.kernels.metrics_windows`) and the link's window slot.
+(:func:`..kernels.metrics_windows`) and the link's window slot.
 """
 
 import math
 
-from .kernels import actuate_limited
-from .kernels import law_finish
-from .kernels import law_terms
-from .kernels import metrics_add
-from .kernels import metrics_windows
-from .kernels import pmsm_plant_step
-from .kernels import pmsm_state
-from .kernels import schedule_index
-from .kernels import wire_add
-from .kernels import wire_bytes
-from .layouts import PL_IQ
-from .layouts import PL_SPEED
-from .layouts import PL_TRIP_TIME
-from .layouts import PL_TRIPPED
-from .layouts import WA_RING
-from .layouts import WT_WINDOW
 from .loops import bank_reset
 from .loops import bank_step
 from .loops import LP_U_PREV
 from .loops import LP_X0
+from ..kernels import actuate_limited
+from ..kernels import law_finish
+from ..kernels import law_terms
+from ..kernels import metrics_add
+from ..kernels import metrics_windows
+from ..kernels import pmsm_plant_step
+from ..kernels import pmsm_state
+from ..kernels import schedule_index
+from ..kernels import wire_add
+from ..kernels import wire_bytes
+from ..layouts import PL_IQ
+from ..layouts import PL_SPEED
+from ..layouts import PL_TRIP_TIME
+from ..layouts import PL_TRIPPED
+from ..layouts import WA_RING
+from ..layouts import WT_WINDOW
 
 
 # one array of these per configuration (rows of the lane buffer, see lanes.py), in the order
@@ -99,7 +99,7 @@ def loop_pmsm_lanes(
 
     The arguments after ``wt`` are the lane arrays (:data:`LANE_ARRAYS`, in that order); the
     generator makes them rows of the lane buffer.  ``noise``: the sensor noise of every sample,
-    shared (:func:`.kernels.noise_table`), or shape (0, 2) for noise-free sensors.
+    shared (:func:`..kernels.noise_table`), or shape (0, 2) for noise-free sensors.
     """
     tabled = noise.shape[0] > 0
     dt = 1.0 / fs

@@ -4,7 +4,7 @@
 """
 Compile the per-sample kernels with numba, with the compiled code cached on disk.
 
-Source text -- :mod:`.kernels` as it is, and the model-specific functions that :mod:`.codegen`
+Source text -- :mod:`..kernels` as it is, and the model-specific functions that :mod:`.codegen`
 generates from the sympy expressions -- is written once to a file named by its hash in the
 cache directory and imported from there; every function in it is compiled with
 ``numba.njit(cache=True)``, so numba keeps the machine code beside that file and the next
@@ -336,8 +336,8 @@ def kernel_source(module) -> str:
 
 
 def generic_kernels():
-    """Return the compiled :mod:`.kernels` (one module for every model)."""
-    from . import kernels  # noqa: PLC0415
+    """Return the compiled :mod:`..kernels` (one module for every model)."""
+    from .. import kernels  # noqa: PLC0415
 
     with _lock:
         if 'generic' not in _state:
@@ -348,9 +348,9 @@ def generic_kernels():
 
 
 def generic_source() -> str:
-    """Return :mod:`.layouts` and :mod:`.kernels` as one text: the generic module's source."""
-    from . import kernels  # noqa: PLC0415
-    from . import layouts  # noqa: PLC0415
+    """Return :mod:`..layouts` and :mod:`..kernels` as one text: the generic module's source."""
+    from .. import kernels  # noqa: PLC0415
+    from .. import layouts  # noqa: PLC0415
 
     return kernel_source(layouts) + '\n\n' + kernel_source(kernels)
 

@@ -4,14 +4,14 @@
 """
 A whole closed-loop run as one compiled call, packed so that any process can run it.
 
-:func:`prepare` takes a built :class:`~.simulator.ClosedLoop` and returns a :class:`CompiledRun`:
+:func:`prepare` takes a built :class:`~..simulator.ClosedLoop` and returns a :class:`CompiledRun`:
 the source text of the compiled modules (:mod:`.jit`, :mod:`.codegen`) and the objects' own
 state and coefficient arrays.  :meth:`CompiledRun.run` runs :mod:`.loops` on them -- in this
 process, where the arrays are the objects' (so they hold the final state afterwards, as after
 stepping them), or pickled to a worker of the sweep (local pool or a Dask cluster), which needs
 numba and this package but neither sympy nor the parameter files.  A run can record every
-sample (:class:`~.simulator.Trace`) or only accumulate the metrics and the link bytes (the
-sweep: :func:`.kernels.account`).
+sample (:class:`~..simulator.Trace`) or only accumulate the metrics and the link bytes (the
+sweep: :func:`..kernels.account`).
 """
 
 from __future__ import annotations
@@ -24,11 +24,11 @@ import time
 import numpy as np
 
 from . import jit
-from . import kernels as K
-from . import layouts as L
 from . import loops
-from .pmsm import noise_uniforms
-from .trace import Trace
+from .. import kernels as K
+from .. import layouts as L
+from ..pmsm import noise_uniforms
+from ..trace import Trace
 
 
 NOISE_ARG = 7  # index of the noise table in the PMSM kernel's scenario arguments
@@ -86,7 +86,7 @@ class CompiledRun:
         return (self.noise_state, sn, cn, self.n_samples)
 
     def noise_table(self) -> np.ndarray:
-        """Sensor noise of every sample (:func:`.kernels.noise_table`), this run's state kept."""
+        """Sensor noise of every sample (:func:`..kernels.noise_table`), this run's state kept."""
         return self._draw_noise()[0]
 
     def _draw_noise(self):
@@ -102,8 +102,8 @@ class CompiledRun:
         Run all samples; returns (Trace or None, metric accumulators, link accumulators).
 
         ``record``: 'full', 'metrics' (the Trace columns summarize reads) or 'none'.
-        ``metrics``: spec array of :func:`.kernels.metrics_update` to accumulate in the loop;
-        ``wire``: thresholds of :func:`.kernels.wire_bytes` to count the link's bytes.
+        ``metrics``: spec array of :func:`..kernels.metrics_update` to accumulate in the loop;
+        ``wire``: thresholds of :func:`..kernels.wire_bytes` to count the link's bytes.
         ``noise``: the PMSM's sensor noise drawn beforehand (:meth:`noise_table` of a run with
         the same :meth:`noise_key`: a sweep shares one); None: drawn here from the run's
         generator (:attr:`noise_state`), the doubles of the plant's ``measure()``.
@@ -239,7 +239,7 @@ def prepare(loop, n_samples: int) -> CompiledRun | None:
     The arrays are the objects' own: a run here advances them.
     """
     from . import codegen  # noqa: PLC0415
-    from .baseline import CommandFilteredBackstepping  # noqa: PLC0415
+    from ..baseline import CommandFilteredBackstepping  # noqa: PLC0415
 
     params, model, plant, bank, ctrl = (
         loop.params,
