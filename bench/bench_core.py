@@ -19,7 +19,7 @@ Prints, from one run (about 3 minutes on a quiet 2-core machine), on the 12 s PM
    run), and with --csv --plots: wall time, x real time;
 4. compile time, cold (an empty cache directory: the CLI's first run, numba's compilation)
    and cached, and the nodes' per-sample steps and the sweep's lane loop
-   (core/lanes.py) cold / cached;
+   (core/compiled/lanes.py) cold / cached;
 5. the sweep command (``python -m nt_event_control.sweep``, default outputs: table and
    figure) at 1, 100 and 1,000 configurations of m: whole-process wall time and
    configurations per second (--quick: 1 and 20); ``--sweep-baseline DIR`` times the same

@@ -38,7 +38,7 @@ def warm_compiled_kernels() -> str:
 
     Done once per session with the coverage tracer paused: numba's compiler is Python that makes
     millions of calls, and under the tracer a cold compile took 301 s instead of about 12 s.  The
-    machine code lands in the kernel cache (core/jit.py), so the tests and the node processes
+    machine code lands in the kernel cache (compiled/jit.py), so the tests and the node processes
     they start load it instead of compiling.  What is measured is unchanged: the package's own
     lines run again in the tests; this only keeps the tracer out of numba.
     """
@@ -66,7 +66,7 @@ def warm_compiled_kernels() -> str:
 
 
 def warm_lanes() -> None:
-    """Compile the sweep's lane loop (core/lanes.py) for the PMSM, as the sweep tests use it."""
+    """Compile the sweep's lane loop (compiled/lanes.py) for the PMSM, as the sweep tests do."""
     from nt_event_control import sweep
     from nt_event_control.core.compiled import compiled_run
     from nt_event_control.core.compiled import lanes

@@ -2,7 +2,7 @@
 # SPDX-License-Identifier: Apache-2.0
 
 """
-The sweep's lanes (core/lanes.py): every configuration gets the doubles of its own run.
+The sweep's lanes (core/compiled/lanes.py): every configuration gets the doubles of its own run.
 
 Each case runs a group of configurations side by side in one compiled call and one at a time
 in the compiled loop (:meth:`.CompiledRun.run` with the sweep's accumulators), and compares

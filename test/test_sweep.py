@@ -33,7 +33,7 @@ SHORT = [
     '--set',
     'metrics_transient_s=0.1',
 ]
-# 8 configurations: enough for one batch of lanes (core/lanes.py, MIN_BATCH)
+# 8 configurations: enough for one batch of lanes (core/compiled/lanes.py, MIN_BATCH)
 GRID = ['--grid', 'm=0.2,0.4', '--grid', 'm_bar=1.2,2.0', '--grid', 'epsilon=100,300']
 
 
@@ -89,7 +89,7 @@ def test_small_sweep_rows_equal_single_offline_runs_exactly(small):
     assert [(r['m'], r['m_bar'], r['epsilon']) for r in rows] == [
         (m, mb, eps) for m in (0.2, 0.4) for mb in (1.2, 2.0) for eps in (100, 300)
     ]
-    assert doc['configurations_in_lanes'] == 8  # side by side in one call (core/lanes.py)
+    assert doc['configurations_in_lanes'] == 8  # side by side in one call (core/compiled/lanes.py)
     cfg = CommanderConfig()
     for r in rows:
         out = tmp / f"single{r['index']}"

@@ -18,7 +18,7 @@ sample's instant to the receipt of the controller's ``lockstep/decided`` for it:
 A node that runs for days keeps nothing per sample beyond a fixed window
 (:class:`DecisionLatency`) and fixed histograms (:class:`LogHistogram`):
 
-* quantiles come from log-spaced bins (core/histogram.py), ``BINS_PER_DECADE`` per decade
+* quantiles come from log-spaced bins (histogram.py), ``BINS_PER_DECADE`` per decade
   from ``LOW_S`` to ``HIGH_S``: a quantile is the geometric middle of its bin, clamped to the
   exact minimum and maximum seen, so it is within ``RESOLUTION`` (relative) of the sample
   quantile of the data (numpy's ``inverted_cdf``); the maximum is exact;
