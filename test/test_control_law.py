@@ -1,7 +1,7 @@
 # SPDX-FileCopyrightText: 2026 nt_event_control maintainers
 # SPDX-License-Identifier: Apache-2.0
 
-"""P and eq. (15); the control law (11) in transmitted units."""
+"""P and eq. (15); the control law (11) in transmitted units, and in matrix form."""
 
 import math
 
@@ -80,3 +80,50 @@ def test_thresholds_are_in_transmitted_units():
     law0 = NonRecursiveLaw(3.0, [2.5, 3.0], None, 0.3, 0.0, 0.0, -1.8e7)
     x, xs = [50.0, 1e4], [0.0, 0.0, 0.0]
     assert abs(law.w(x, xs) - law0.w(x, xs)) == pytest.approx(0.3, rel=1e-6)
+
+
+@pytest.mark.parametrize('compiled', [False, True])
+def test_pmsm_controller_candidate_is_eq11_in_matrix_form(compiled):
+    """The controller's w on a PMSM sample: eqs. (9)-(11) as matrices (equations.md, sec. 6)."""
+    from conftest import load
+    from nt_event_control.core.build import build_controller
+    from nt_event_control.core.build import build_model
+    from nt_event_control.core.build import pmsm_parameters
+
+    p = load('pmsm.yaml')
+    pm = pmsm_parameters(p)
+    ctrl = build_controller(p, build_model(p), compiled=compiled)
+    assert ctrl.compiled is compiled
+    kt, j, ls, r, bv = (
+        pm.torque_constant,
+        pm.rotor_inertia_kgm2,
+        pm.stator_inductance_h,
+        pm.stator_resistance_ohm,
+        pm.viscous_damping_nms_per_rad,
+    )
+    b = pm.input_gain
+    n, L, eps, mbar = 2, p['high_gain_L'], p['epsilon'], p['m_bar']
+    K = np.array(p['gain_K'])
+    P = ctrl.law.P
+    D = np.diag([L**i for i in range(n)])  # eta = D^-1 (x - x*), eq. (10)
+    B = np.array([0.0, 1.0])
+    rng = np.random.default_rng(11)
+    checked = 0
+    for k in range(200):
+        w_ref = float(rng.uniform(50.0, 160.0))
+        x = np.array([rng.uniform(-2.0, 2.0), rng.uniform(-2e3, 2e3)])
+        z12, z13, z22 = rng.uniform(-500.0, 500.0, 3)
+        # eq. (9), the PMSM's steady states (equations.md section 6)
+        xs2 = -z12
+        f2 = (-(kt**2) * 0.0 - r * j * xs2 + (kt**2 + r * bv) * w_ref) / (j * ls)
+        xstar = np.array([0.0, xs2])
+        xs3 = -z13 - f2 - z22
+        eta = np.linalg.solve(D, x - xstar)
+        arg = eta @ P @ B / (eps * L ** (n - 1))
+        w_u = -(L**n) * K @ eta + xs3 - abs(b) * mbar * math.tanh(arg)
+        dec = ctrl.step(k * 5e-5, tuple(x), (0.0, 0.0, 0.0), (z12, z13, z22), (w_ref,))
+        if dec.saturated:
+            continue
+        checked += 1
+        assert dec.w == pytest.approx(w_u / b, rel=1e-9, abs=1e-9)
+    assert checked > 50
