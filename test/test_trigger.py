@@ -103,7 +103,7 @@ def _run(trigger, ws, dt=1e-3):
 @settings(max_examples=200, deadline=None)
 @given(st.floats(0.0, 10.0, allow_nan=False), candidates)
 def test_fixed_threshold_invariants_of_eq12(m, ws):
-    """u changes only at firing samples; between them |w - u| <= m; count = firings."""
+    """The held u changes only at firing samples; between them |w - u| <= m; count = firings."""
     trig = FixedThresholdTrigger(m)
     rows = _run(trig, ws)
     fired_count = 0

@@ -45,21 +45,6 @@ class JitUnavailable(RuntimeError):
     """The compiled path cannot be used here (the reason is the message)."""
 
 
-class CompiledStep:
-    """An object of the core whose per-sample step is a compiled kernel (``_kernel``) or not."""
-
-    _kernel = None
-
-    @property
-    def compiled(self) -> bool:
-        """Return whether the compiled step runs (else the same functions as plain Python)."""
-        return self._kernel is not None
-
-    def use_python(self) -> None:
-        """Run the same functions as plain Python from now on (the state is kept)."""
-        self._kernel = None
-
-
 def _numba():
     """Return the numba module, or None when it is missing or disabled."""
     if 'numba' not in _state:
