@@ -2,7 +2,7 @@
 # SPDX-License-Identifier: Apache-2.0
 
 """
-The sweep's lanes (core/lanes.py): every configuration gets the doubles of its own run.
+The sweep's lanes (core/compiled/lanes.py): every configuration gets the doubles of its own run.
 
 Each case runs a group of configurations side by side in one compiled call and one at a time
 in the compiled loop (:meth:`.CompiledRun.run` with the sweep's accumulators), and compares
@@ -11,10 +11,10 @@ what the sweep keeps -- metric accumulators, link accumulators, counters -- exac
 
 from conftest import load
 from nt_event_control import sweep
-from nt_event_control.core import compiled_run
-from nt_event_control.core import jit
-from nt_event_control.core import kernels as K
-from nt_event_control.core import lanes
+from nt_event_control.core import layouts as L
+from nt_event_control.core.compiled import compiled_run
+from nt_event_control.core.compiled import jit
+from nt_event_control.core.compiled import lanes
 from nt_event_control.core.metrics import metrics_spec
 from nt_event_control.core.simulator import build_loop
 from nt_event_control.simplefoc.protocol import CommanderConfig
@@ -88,7 +88,7 @@ def test_lanes_give_each_configuration_its_own_run_exactly(case):
     want = []
     for run in runs:  # after the lanes: they must not have changed the runs' arrays
         _, acc, wacc = run.run(record='none', metrics=ms, wire=wt, noise=noise)
-        want.append((acc, wacc[: K.WA_RING], run.counts()))
+        want.append((acc, wacc[: L.WA_RING], run.counts()))
     assert len(got) == len(want) == len(configs)
     for i, ((acc, wacc, counts), (acc2, wacc2, counts2)) in enumerate(zip(want, got)):
         assert counts2 == counts, (i, configs[i])

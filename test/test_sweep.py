@@ -12,7 +12,7 @@ from conftest import CONFIG
 from conftest import load
 from nt_event_control import offline
 from nt_event_control import sweep
-from nt_event_control.core import jit
+from nt_event_control.core.compiled import jit
 from nt_event_control.core.simulator import simulate
 from nt_event_control.simplefoc.protocol import CommanderConfig
 import numpy as np
@@ -33,7 +33,7 @@ SHORT = [
     '--set',
     'metrics_transient_s=0.1',
 ]
-# 8 configurations: enough for one batch of lanes (core/lanes.py, MIN_BATCH)
+# 8 configurations: enough for one batch of lanes (core/compiled/lanes.py, MIN_BATCH)
 GRID = ['--grid', 'm=0.2,0.4', '--grid', 'm_bar=1.2,2.0', '--grid', 'epsilon=100,300']
 
 
@@ -63,10 +63,11 @@ def test_grid_syntax():
 
 def test_wire_thresholds_count_exactly_the_protocols_target_lines():
     from nt_event_control.core import kernels
+    from nt_event_control.core import layouts
 
     for cfg in (CommanderConfig(), CommanderConfig(motor_letter='A', eol='\r', target_decimals=1)):
         wt = sweep.wire_thresholds(cfg, 10)
-        first = kernels.WT_THRESHOLDS
+        first = layouts.WT_THRESHOLDS
         thresholds = wt[first:]
         edges = [x for th in thresholds for x in (th, np.nextafter(th, 0.0))]
         vals = list(np.random.default_rng(1).uniform(-120.0, 120.0, 5000)) + edges + [0.0, -0.0]
@@ -88,7 +89,7 @@ def test_small_sweep_rows_equal_single_offline_runs_exactly(small):
     assert [(r['m'], r['m_bar'], r['epsilon']) for r in rows] == [
         (m, mb, eps) for m in (0.2, 0.4) for mb in (1.2, 2.0) for eps in (100, 300)
     ]
-    assert doc['configurations_in_lanes'] == 8  # side by side in one call (core/lanes.py)
+    assert doc['configurations_in_lanes'] == 8  # side by side in one call (core/compiled/lanes.py)
     cfg = CommanderConfig()
     for r in rows:
         out = tmp / f"single{r['index']}"

@@ -90,8 +90,8 @@ from .writers import declare_writer_parameter
 from .writers import OneWriter
 from ..core.build import build_plant
 from ..core.errors import ParameterError
-from ..core.histogram import LogHistogram
 from ..core.params import PLANT
+from ..histogram import LogHistogram
 
 
 # the applied u_q the plant reports while its drive is off (no live controller, before the first
