@@ -65,7 +65,7 @@ FS = 2000.0
 
 def record_on_plant(pm, noise):
     plant = PMSMPlant(pm, 1.0 / FS, speed_noise_rad_s=noise[0] * math.pi / 30,
-                      current_noise_a=noise[1], compiled=False)  # fmt: skip
+                      current_noise_a=noise[1])  # fmt: skip
     lim = Limits(pm.rated_current_a, pm.rated_speed_rpm * math.pi / 30, pm.voltage_limit_v)
     drive = PlantDrive(plant, FS, lim)
     drive.start()

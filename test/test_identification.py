@@ -44,7 +44,7 @@ def limits(pm, speed_rpm=None):
 
 
 def experiment(pm, fs=2000.0, **plant_kwargs):
-    plant = PMSMPlant(pm, 1.0 / fs, compiled=False, **plant_kwargs)
+    plant = PMSMPlant(pm, 1.0 / fs, **plant_kwargs)
     lim = limits(pm)
     drive = PlantDrive(plant, fs, lim)
     drive.start()
@@ -54,7 +54,7 @@ def experiment(pm, fs=2000.0, **plant_kwargs):
 def test_the_fitted_model_is_the_plants_discrete_model():
     pm = PMSMParameters()
     dt = 1.0 / 2000.0
-    plant = PMSMPlant(pm, dt, compiled=False)
+    plant = PMSMPlant(pm, dt)
     theta = (pm.stator_resistance_ohm, pm.stator_inductance_h, pm.torque_constant,
              pm.rotor_inertia_kgm2, pm.viscous_damping_nms_per_rad)  # fmt: skip
     phi, gam = zoh_discretize(*continuous_model(theta), dt)
@@ -115,7 +115,7 @@ def test_a_given_inductance_is_kept_and_the_rest_fitted():
 
 def test_a_locked_rotor_is_detected_and_the_drive_stopped():
     pm = PMSMParameters(rotor_inertia_kgm2=1.0e3)  # the rotor effectively cannot turn
-    plant = PMSMPlant(pm, 1.0 / 2000.0, compiled=False)
+    plant = PMSMPlant(pm, 1.0 / 2000.0)
     lim = limits(pm)
     drive = PlantDrive(plant, 2000.0, lim)
     drive.start()
@@ -127,7 +127,7 @@ def test_a_locked_rotor_is_detected_and_the_drive_stopped():
 
 def test_a_speed_limit_reached_stops_the_drive_at_once():
     pm = PMSMParameters()
-    plant = PMSMPlant(pm, 1.0 / 2000.0, compiled=False)
+    plant = PMSMPlant(pm, 1.0 / 2000.0)
     lim = limits(pm, speed_rpm=30.0)
     drive = PlantDrive(plant, 2000.0, lim)
     drive.start()
