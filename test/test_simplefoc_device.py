@@ -30,6 +30,11 @@ import pytest
 import serial
 
 
+# the README sketch without its command watchdog: these tests step the board by hand and do not
+# feed it (the watchdog's own tests: test/test_board_watchdog.py)
+SKETCH = README_SKETCH.with_values(watchdog_timeout_ms=None)
+
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PARAMS = os.path.join(ROOT, 'config', 'simplefoc.yaml')
 BUS_V = 24.0
@@ -58,7 +63,7 @@ class Bench:
     waits until the client has every byte the board wrote: nothing depends on timing.
     """
 
-    def __init__(self, tmp_path, sketch=README_SKETCH, name='ttySFOC', **overrides):
+    def __init__(self, tmp_path, sketch=SKETCH, name='ttySFOC', **overrides):
         overrides.setdefault('initial_speed_rpm', 0.0)
         self.dev = SimulatedSimpleFOC(
             PARAMS,
@@ -220,7 +225,7 @@ def test_monitoring_one_line_per_downsample_calls_in_the_bridge_format(bench):
 @pytest.mark.parametrize('version, every', [('2.3.2', 11), ('2.3.3', 10), ('2.4.0', 10)])
 def test_monitor_prints_every_downsample_calls_and_one_more_before_2_3_3(tmp_path, version, every):
     """FOCMotor::monitor: ``monitor_cnt++ < monitor_downsample`` before v2.3.3 (11 at MMD10)."""
-    b = Bench(tmp_path, README_SKETCH.with_values(firmware_version=version))
+    b = Bench(tmp_path, SKETCH.with_values(firmware_version=version))
     try:
         assert b.reply('MMD10') == 'Monitor | downsample: 10'
         lines = b.run(11 * 10 * 100)
@@ -231,7 +236,7 @@ def test_monitor_prints_every_downsample_calls_and_one_more_before_2_3_3(tmp_pat
 
 def test_a_free_running_loop_gives_fewer_lines_than_loop_rate_over_downsample(tmp_path):
     """An iteration that prints takes one more period: 11 periods per line at MMD10."""
-    b = Bench(tmp_path, README_SKETCH.with_values(pacing='free'))
+    b = Bench(tmp_path, SKETCH.with_values(pacing='free'))
     try:
         b.cmd('MMD10')
         b.run(1)
@@ -264,7 +269,7 @@ def test_torque_mode_speed_rises_and_a_disabled_motor_coasts_with_a_stale_voltag
 
 
 def test_a_driver_without_enable_pin_shorts_the_windings_when_disabled(tmp_path):
-    b = Bench(tmp_path, README_SKETCH.with_values(driver_enable_pin=False))
+    b = Bench(tmp_path, SKETCH.with_values(driver_enable_pin=False))
     try:
         b.configure()
         b.cmd('ME1')
@@ -279,7 +284,7 @@ def test_a_driver_without_enable_pin_shorts_the_windings_when_disabled(tmp_path)
 
 
 def test_without_a_current_sense_current_q_is_exactly_zero(tmp_path):
-    b = Bench(tmp_path, README_SKETCH.with_values(current_sense=False))
+    b = Bench(tmp_path, SKETCH.with_values(current_sense=False))
     try:
         b.configure()
         b.cmd('ME1')
@@ -301,10 +306,10 @@ def test_without_a_current_sense_current_q_is_exactly_zero(tmp_path):
 @pytest.mark.parametrize(
     'sketch, target, volts, voltage_q',
     [
-        (README_SKETCH, 3.0, 3.0, 3.0),
-        (README_SKETCH, 20.0, 24.0 / math.sqrt(3.0), 13.856),  # motor.voltage_limit
+        (SKETCH, 3.0, 3.0, 3.0),
+        (SKETCH, 20.0, 24.0 / math.sqrt(3.0), 13.856),  # motor.voltage_limit
         # 12 V declared on a 24 V bus: the duty is computed on 12 V, so the motor gets 2x
-        (README_SKETCH.with_values(voltage_power_supply_v=12.0), 3.0, 6.0, 3.0),
+        (SKETCH.with_values(voltage_power_supply_v=12.0), 3.0, 6.0, 3.0),
         # the firmware's defaults: 12 V limit, sine PWM linear to 6 (of 12 declared) -> 12 V
         (FIRMWARE_DEFAULTS.with_values(controller_torque_voltage=True), 20.0, 12.0, 12.0),
     ],
@@ -342,7 +347,7 @@ def test_the_lowpass_filter_turns_nan_for_good_with_tf_0_and_two_calls_in_one_mi
 
 @pytest.mark.parametrize('tf, finite', [('0', False), ('0.000001', True)])
 def test_a_sketch_that_reads_the_velocity_too_gets_nan_with_tf_0(tmp_path, tf, finite):
-    b = Bench(tmp_path, README_SKETCH.with_values(extra_velocity_read=True))
+    b = Bench(tmp_path, SKETCH.with_values(extra_velocity_read=True))
     try:
         b.cmd('MVF' + tf)
         b.cmd('MMD10')
@@ -391,7 +396,7 @@ def test_a_reset_with_the_port_open_boots_silently_and_keeps_what_fits_the_uart_
 
 
 def test_boot_messages_and_time_without_a_current_sense_or_alignment(tmp_path):
-    sketch = README_SKETCH.with_values(
+    sketch = SKETCH.with_values(
         current_sense=False, align_sensor=False, firmware_version='2.3.5'
     )
     b = Bench(tmp_path, sketch)
@@ -413,7 +418,7 @@ def test_boot_messages_and_time_without_a_current_sense_or_alignment(tmp_path):
 
 
 def test_opening_the_port_resets_a_board_with_auto_reset(tmp_path):
-    b = Bench(tmp_path, README_SKETCH.with_values(reset_on_open=True, boot_time_scale=0.01))
+    b = Bench(tmp_path, SKETCH.with_values(reset_on_open=True, boot_time_scale=0.01))
     try:
         assert b.dev.summary()['resets'] == 1 and b.dev.summary()['opens'] == 1
         b.ser.close()

@@ -5,8 +5,9 @@ r"""
 A simulated SimpleFOC motor board behind a pseudo-terminal, to test the bridge without hardware.
 
 What it stands in for: a board running SimpleFOC firmware and a sketch (:mod:`.sim.sketch`; by
-default the README's) -- ``Commander`` with ``commander.add('M', onMotor)`` (eol ``'\n'``),
-``motor.monitor()`` in ``loop()`` -- driving the PMSM of
+default the README's) -- ``Commander`` with ``commander.add('M', onMotor)`` (eol ``'\n'``) and,
+with the sketch's watchdog, ``commander.add('W', onWatchdog)``, ``motor.monitor()`` in ``loop()``
+-- driving the PMSM of
 :class:`~nt_event_control.core.pmsm.PMSMPlant` (the params file's ``/**`` and ``/**/plant``
 sections).  A client opens the pty's slave (published through the symlink ``link``) with pyserial
 exactly as it would open ``/dev/ttyACM0``.
@@ -134,6 +135,10 @@ class SimulatedSimpleFOC:
                 raise ParameterError('log', f'cannot open {log_path}: {exc.strerror}') from None
         if not isinstance(sketch, Sketch):
             raise ParameterError('sketch', f'must be a Sketch, got {sketch!r}')
+        if sketch.watchdog_timeout_ms is not None and motor_letter == 'W':
+            raise ParameterError(
+                'motor_letter', "must not be 'W' with the sketch's watchdog (its command id)"
+            )
         self.sketch = sketch
         self.motor = FOCMotor(sketch.version)
         self.board = Board(build_plant(params), self.motor, loop_rate_hz, sketch)
@@ -141,6 +146,8 @@ class SimulatedSimpleFOC:
         self.loop_rate_hz = self.board.loop_rate_hz
         self.dt = self.board.dt
         self.commander = Commander(self.motor, self.board, motor_letter, on_line=self._on_line)
+        if sketch.watchdog_timeout_ms is not None:
+            self.commander.add('W', self.board.watchdog_command)
         self.commander.add_target_listener(self._on_target)
         self.commander.add_target_listener(self.board.on_target)
         self.targets_by_session: dict[int, int] = {}
@@ -306,6 +313,12 @@ class SimulatedSimpleFOC:
                 'tripped': p.tripped,
                 'driver_fault': b.fault,
                 'resets': b.resets,
+                'watchdog_timeout_ms': b.wd_timeout_ms,
+                'watchdog_tripped': b.wd_tripped,
+                'watchdog_trips': b.wd_trips,
+                'watchdog_trip_step': b.wd_trip_step,
+                'watchdog_trip_monotonic': b.wd_trip_monotonic,
+                'watchdog_max_feed_gap_s': b.wd_max_feed_gap_steps * self.dt,
                 'gate_holds': b.gate_holds,
                 'gate_held_s': b.gate_held_s,
                 'booting': b.booting,

@@ -35,8 +35,14 @@ The loop runs on its own clock: ``loop_rate_hz`` plant steps per wall-clock seco
 (time.monotonic), in batches at each wake-up (about every millisecond, or at once when input
 arrives); a backlog over 0.05 s is skipped and counted (``skipped_steps``).  The load schedule of
 the plant section runs on ``t_load``, the loop time since the first ``E`` command with a non-zero
-value (0 before that).  No command watchdog: while unplugged the loop keeps running with the last
-target applied.  A reset (:meth:`Board.reset`) runs the boot of :mod:`.boot` first.
+value (0 before that).  A reset (:meth:`Board.reset`) runs the boot of :mod:`.boot` first.
+
+The sketch's command watchdog (``watchdog_timeout_ms``; doc/board_watchdog.md): every line the
+Commander dispatches to a sketch command feeds it (:meth:`Board.sketch_command`); on the board's
+own clock, once the motor is enabled and no feed came for more than the timeout, the loop sets
+the target to 0, disables the motor and prints ``WD:expired``; ``ME1`` clears the tripped flag
+that ``WS`` reports.  ``setup()`` ends with a feed (the boot's end).  Without a watchdog (the
+firmware's defaults) the loop keeps running with the last target applied while unplugged.
 """
 
 from __future__ import annotations
@@ -97,6 +103,14 @@ class Board:
         self.skipped_steps = 0
         self.monitor_lines_sent = 0
         self.cpu_s = 0.0
+        # the sketch's command watchdog
+        self.wd_timeout_ms = sketch.watchdog_timeout_ms
+        self.wd_fed_step = 0  # step of the last feed
+        self.wd_tripped = False  # the watchdog disabled the motor since the last ME1 (WS1)
+        self.wd_trips = 0
+        self.wd_trip_step = None  # the last trip, on the board's clock [steps]
+        self.wd_trip_monotonic = None  # and on the host's (time.monotonic, within a wake-up)
+        self.wd_max_feed_gap_steps = 0  # longest wait between feeds while enabled
         motor.power_up(sketch, self.bus_voltage_v)
         motor.enabled = 1  # switched on long ago: booted, init() enabled it
         self.vel_y = plant.speed
@@ -105,6 +119,7 @@ class Board:
         motor.add_enable_listener(self._on_enable)  # the load clock starts at the first ME1
 
     def _on_enable(self) -> None:
+        self.wd_tripped = False
         if self.load_start is None:
             self.load_start = self.steps
         self.epoch += 1
@@ -146,6 +161,7 @@ class Board:
         self.busy = 0
         self.fault = False
         self.hold_zero = False
+        self.wd_tripped = False
         self.resets += 1
         self._boot = [
             (self.steps + int(round(t / self.dt)), what) for t, what in boot_timeline(self.sketch)
@@ -158,6 +174,7 @@ class Board:
         elif what == 'ready':
             self.hold_zero = False
             self.motor.lpf_velocity.timestamp_prev_us = self.now_us
+            self.wd_fed_step = self.steps  # setup() ends: the watchdog starts from now
         else:
             self.boot_lines.append(what)
 
@@ -238,9 +255,51 @@ class Board:
             if self._boot:
                 ran += self._boot_steps(n - ran, emit)
             else:
-                ran += self._loop_steps(n - ran, emit)
-                break
+                m = self._watchdog(n - ran, emit)
+                r = self._loop_steps(m, emit)
+                ran += r
+                if r < m:  # the test gate holds
+                    break
         return ran
+
+    # ---- the sketch's command watchdog --------------------------------------------------
+    def sketch_command(self) -> None:
+        """Feed the watchdog: the Commander dispatched a line to a sketch command."""
+        if self.motor.enabled:
+            self.wd_max_feed_gap_steps = max(
+                self.wd_max_feed_gap_steps, self.steps - self.wd_fed_step
+            )
+        self.wd_fed_step = self.steps
+
+    def _watchdog(self, n: int, emit) -> int:
+        """Trip the watchdog if it is due now; return how many of N periods run before it is."""
+        if self.wd_timeout_ms is None or not self.motor.enabled:
+            return n
+        # loop(): if (enabled && micros() - fed > timeout) -- the first period past the timeout
+        due = self.wd_fed_step + int(self.wd_timeout_ms * self.loop_rate_hz / 1000.0 + 1e-9) + 1
+        if self.steps < due:
+            return min(n, due - self.steps)
+        self.motor.target = 0.0
+        self.motor.set_enabled(False)
+        self.wd_tripped = True
+        self.wd_trips += 1
+        self.wd_trip_step, self.wd_trip_monotonic = self.steps, time.monotonic()
+        emit(b'WD:expired\r\n')
+        return n
+
+    def watchdog_command(self, rest: str) -> str:
+        """
+        Run the sketch's ``W`` callback; return what it prints after the Commander's ``W``.
+
+        ``WT``: the timeout in ms; ``WS``: 1 if the watchdog disabled the motor since the last
+        ``ME1``; anything else (a bare ``W``: the keep-alive) ends the line.
+        """
+        sub = rest[0]
+        if sub == 'T':
+            return f'T{self.wd_timeout_ms}\r\n'
+        if sub == 'S':
+            return f'S{int(self.wd_tripped)}\r\n'
+        return '\r\n'
 
     def _boot_steps(self, n: int, emit) -> int:
         """Run up to N periods of the boot (to its next event); return how many ran."""

@@ -19,6 +19,11 @@ The firmware's ``Commander`` (``src/communication/Commander.cpp``), one motor re
   ``SVPWM`` for 1; a type beyond 3 prints nothing, not even a line end).
 * PID, sensor, motor-parameter and FOC-parameter commands (``MVP1``, ``MSM0.1``, ``MR0.3``...)
   reply ``err``; a real board would answer them.
+* Sketch commands besides the motor (:meth:`Commander.add`, e.g. the watchdog's ``W``): the
+  Commander prints the id in machine-readable mode, then the sketch's callback prints what it
+  prints (through ``Serial``, whatever the verbose mode).  Every line dispatched to a sketch
+  command (the motor letter too) calls ``board.sketch_command()`` first: the sketch's
+  ``onMotor`` / ``onWatchdog`` feed the watchdog there.
 * A reset (:meth:`Commander.reset`) empties the line buffer and returns to user-friendly replies
   with 3 decimals.
 """
@@ -60,6 +65,7 @@ class Commander:
         self.on_line = on_line or (lambda text: None)
         self._rx_buf: list[str] = []
         self.out: list[str] = []
+        self.commands = {}  # id -> callback(rest) -> text the sketch prints
         self.reset()
         # records
         self.lines_received = 0
@@ -74,6 +80,10 @@ class Commander:
         self.decimal_places = 3
         self._rx_buf.clear()
         self.out.clear()
+
+    def add(self, command_id: str, callback) -> None:
+        """Register a sketch command (``commander.add``); ``callback(rest)`` returns its output."""
+        self.commands[command_id] = callback
 
     def add_target_listener(self, fn) -> None:
         """Call ``fn()`` for every target command received."""
@@ -166,8 +176,13 @@ class Commander:
             self._pm('#')
             self._pl(str(self.decimal_places))
         elif head == self.motor_letter:
+            self.board.sketch_command()
             self._pm(head)
             self._motor(rest)
+        elif head in self.commands:
+            self.board.sketch_command()
+            self._pm(head)
+            self.out.append(self.commands[head](rest))
 
     def _motor(self, s: str) -> None:
         """Commander::motor (the subset this device models)."""

@@ -6,10 +6,12 @@ What runs on the simulated board: the sketch's settings and the firmware version
 
 :data:`README_SKETCH` is the sketch of the README ("SimpleFOC hardware bridge"): a paced 20 kHz
 loop, a current sense, the driver and the motor limits set from the bus voltage, space-vector
-modulation, monitoring off until the bridge sends ``MMD``.  :data:`FIRMWARE_DEFAULTS` is a sketch
+modulation, monitoring off until the bridge sends ``MMD``, the command watchdog
+(``WATCHDOG_TIMEOUT_MS``, doc/board_watchdog.md).  :data:`FIRMWARE_DEFAULTS` is a sketch
 that sets none of it, so the board runs with the firmware's own defaults (``defaults.h``,
 ``FOCMotor.h``: a 12 V supply and voltage limit, sine PWM, velocity control, monitoring of target,
-voltage_q, velocity and angle every 100 calls) and a free-running ``loop()``.  Both are
+voltage_q, velocity and angle every 100 calls), a free-running ``loop()`` and no watchdog (no
+``W`` command registered: the Commander does not answer it).  Both are
 :class:`Sketch` values; ``--sketch NAME=VALUE`` (process form) changes one field.
 """
 
@@ -26,6 +28,7 @@ from ...core.errors import ParameterError
 PACINGS = ('paced', 'free')
 MODULATIONS = ('SinePWM', 'SpaceVectorPWM')
 DEF_POWER_SUPPLY_V = 12.0  # defaults.h: DEF_POWER_SUPPLY, also FOCMotor's voltage_limit
+WATCHDOG_TIMEOUT_MS = 100  # the shipped sketch's default (doc/board_watchdog.md: why 100 ms)
 
 
 @dataclass(frozen=True)
@@ -66,6 +69,12 @@ class Sketch:
       whose host side waits).
     * ``extra_velocity_read``: the sketch calls ``motor.shaftVelocity()`` itself right after
       ``move()`` (to print or use it): a second ``LPF_velocity`` call in the same microsecond.
+    * ``watchdog_timeout_ms``: the sketch's command watchdog, ``WATCHDOG_TIMEOUT_MS`` (None: no
+      watchdog, no ``W`` command).  Every line the Commander dispatches to a sketch command
+      (the motor letter, ``W``) feeds it; while the motor is enabled and no feed came for more
+      than this, ``loop()`` sets the target to 0, calls ``motor.disable()`` and prints
+      ``WD:expired`` once.  ``W`` is a keep-alive, ``WT`` replies the timeout (``WT100``),
+      ``WS`` whether the watchdog disabled the motor since the last ``ME1`` (``WS1``).
     * ``boot_time_scale``: the boot delays are multiplied by this (1: the firmware's; tests use
       less).  Not a firmware setting.
     """
@@ -85,6 +94,7 @@ class Sketch:
     reset_on_open: bool = False
     rx_buffer_bytes: int = 64
     extra_velocity_read: bool = False
+    watchdog_timeout_ms: int | None = WATCHDOG_TIMEOUT_MS
     boot_time_scale: float = 1.0
 
     def __post_init__(self):
@@ -99,6 +109,11 @@ class Sketch:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
                 raise ParameterError(name, f'must be an integer >= 0, got {v!r}')
+        w = self.watchdog_timeout_ms
+        if w is not None and (isinstance(w, bool) or not isinstance(w, int) or w < 1):
+            raise ParameterError(
+                'watchdog_timeout_ms', f'must be an integer number of ms >= 1 (or null), got {w!r}'
+            )
         for name in ('voltage_power_supply_v', 'driver_voltage_limit_v', 'motor_voltage_limit_v'):
             v = getattr(self, name)
             if v is not None and not _positive(v):
@@ -146,5 +161,6 @@ FIRMWARE_DEFAULTS = Sketch(
     driver_voltage_limit_v=DEF_POWER_SUPPLY_V,
     motor_voltage_limit_v=DEF_POWER_SUPPLY_V,
     modulation='SinePWM',
+    watchdog_timeout_ms=None,
 )
 PRESETS = {'readme': README_SKETCH, 'firmware_defaults': FIRMWARE_DEFAULTS}
