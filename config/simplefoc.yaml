@@ -66,6 +66,10 @@
     velocity_lpf_tf_s: 1.0e-6     # s; no filtering at a 50 us loop (0 can make it NaN for good)
     current_lpf_tf_s: 1.0e-6      # s; likewise for i_q
     command_lease_s: 0.5          # s; controller liveliness lease: zero target + disable when lost
+    # The sketch's command watchdog (doc/board_watchdog.md): the board disables the motor when no
+    # line came for WATCHDOG_TIMEOUT_MS (100 ms); read back with 'WT' at configure.
+    require_board_watchdog: true  # refuse a board without it (false: a warning at every activation)
+    watchdog_keepalive_s: 0.025   # s; 'W' when nothing else was written this long (<= timeout / 4)
 
 /**/plant:
   ros__parameters:

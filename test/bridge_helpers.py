@@ -266,7 +266,11 @@ def stop_trial(directory, signals, gap_s=0.005) -> dict:
     os.makedirs(directory, exist_ok=True)
     link = os.path.join(directory, 'ttyACM0')
     wire_log = os.path.join(directory, 'wire.jsonl')
-    board = board_process(link, wire_log, '--set', 'initial_speed_rpm=0.0')
+    # the board's watchdog widened: a trial judges the bridge's own safe stop, which a watchdog
+    # trip of a starved bridge (100 ms by default) would come before
+    board = board_process(
+        link, wire_log, '--set', 'initial_speed_rpm=0.0', '--sketch', 'watchdog_timeout_ms=60000'
+    )
     bridge = None
     out = {'signals': list(signals)}
     try:
@@ -340,7 +344,8 @@ def stop_trial(directory, signals, gap_s=0.005) -> dict:
     rx = _received(wire_log)
     last = max((i for i, ln in enumerate(rx) if ln == TARGET), default=-1)
     after = last + 1
-    out['after_last_target'] = [ln for ln in rx[after:] if ln != 'ME']  # no status polls
+    # no status polls, no keep-alives
+    out['after_last_target'] = [ln for ln in rx[after:] if ln not in ('ME', 'W')]
     b = out['board']
     out['safe'] = bool(
         out['driven']

@@ -79,6 +79,12 @@ REFERENCE = {'reference_times_s': [0.0, 1.0], 'reference_speed_rpm': [500.0, 120
 LOAD_SET = ['--set', 'load_times_s=[0.0, 2.0, 2.9]', '--set', 'load_torque_nm=[0.0, 0.09, 0.0]']
 UNPLUG_AT_S = 3.0
 UNPLUGGED_S = 1.0
+# With the board's command watchdog an unplug is the board stopping by itself, a latched fault
+# (test_board_watchdog_faults.py); the reconnect path below is that of a board without one.
+NO_WATCHDOG = ['--sketch', 'watchdog_timeout_ms=null']
+# The board's watchdog widened as the bridge's timeouts are: the bridge is a process on this busy
+# machine, whose lines to the board came up to 140 ms apart at a load average of 7 (100 ms default)
+WIDE_WATCHDOG = ['--sketch', 'watchdog_timeout_ms=2000']
 INJECTED = [
     0.777,
     -0.555,
@@ -131,12 +137,12 @@ def _mean_speed_rpm(record, t0, t1, session):
 
 
 @contextlib.contextmanager
-def _board(directory):
+def _board(directory, sketch=WIDE_WATCHDOG):
     """Run the simulated board as a process: (process, link path, wire log path)."""
     os.makedirs(directory, exist_ok=True)
     link = os.path.join(directory, 'ttyACM0')
     wire_log = os.path.join(directory, 'wire.jsonl')
-    proc = board_process(link, wire_log, '--loop-rate-hz', str(LOOP_RATE_HZ), *LOAD_SET)
+    proc = board_process(link, wire_log, '--loop-rate-hz', str(LOOP_RATE_HZ), *LOAD_SET, *sketch)
     try:
         yield proc, link, wire_log
     finally:
@@ -226,10 +232,12 @@ def _unplug_scenario(directory):
 
     Return what it measured (asserts only that it ran).
     """
-    with _board(directory) as (device, link, wire_log):
+    with _board(directory, NO_WATCHDOG) as (device, link, wire_log):
         bridge, bridge_log = _start_bridge(
             link,
             os.path.join(directory, 'bridge.log'),
+            '-p',
+            'bridge:require_board_watchdog:=false',
             # not what this scenario is about (the controller-death test below keeps 0.5 s): on a
             # loaded host this process's controller kept its liveliness late, the bridge took it
             # for lost and stopped the motor (46 times in one run at a load average of 20)

@@ -29,10 +29,16 @@ from conftest import CONFIG
 from nt_event_control.nodes.bridge_node import BridgeNode
 from nt_event_control.nodes.contract import create_command_publisher
 from nt_event_control.nodes.runner import make_executor
+from nt_event_control.simplefoc.sim.sketch import README_SKETCH
 import pytest
 import rclpy
 from ros_helpers import RosContext
 from std_msgs.msg import Float64MultiArray
+
+
+# the board's watchdog widened: these judge the bridge's own safe stop, which a watchdog trip of a
+# starved bridge (100 ms by default) would come before
+WIDE_WATCHDOG = README_SKETCH.with_values(watchdog_timeout_ms=60000)
 
 
 # The simulated board keeps the firmware's 2 kHz loop in Python, and the bridge refuses a board
@@ -66,6 +72,7 @@ def _board_and_node(tmp_path, ctx, node_class=BridgeNode):
         str(tmp_path / 'ttyACM0'),
         overrides={'initial_speed_rpm': 0.0},
         log_path=str(tmp_path / 'wire.jsonl'),
+        sketch=WIDE_WATCHDOG,
     ).start()
     # the node's reader thread inherits this thread's priority: that of a deployed bridge
     old = raise_thread_priority()
@@ -105,8 +112,8 @@ def _drive(ctx, node, dev, seconds_bound=60.0):
 
 
 def _stops(dev):
-    """Return what the board received after its last 1.5 V target (status polls left out)."""
-    rx = [text for text in dev.received() if text != 'ME']
+    """Return what the board received after its last 1.5 V target (no polls, no keep-alives)."""
+    rx = [text for text in dev.received() if text not in ('ME', 'W')]
     last = max(i for i, ln in enumerate(rx) if ln == 'M1.500')
     after = last + 1
     return rx[after:]
@@ -187,7 +194,7 @@ sys.exit(0)  # no on_exit, no destroy_node: the interpreter exits
 def test_the_interpreter_exiting_still_stops_the_board_once(tmp_path):
     """The reader is no daemon; threading's exit hook stops it, and it runs the safe stop."""
     link, wire = str(tmp_path / 'ttyACM0'), str(tmp_path / 'wire.jsonl')
-    dev = BoardProcess(SIMPLEFOC_YAML, link, log_path=wire).start()
+    dev = BoardProcess(SIMPLEFOC_YAML, link, log_path=wire, sketch=WIDE_WATCHDOG).start()
     try:
         r = subprocess.run(
             [sys.executable, '-c', EXIT_SCRIPT, SIMPLEFOC_YAML, link],

@@ -33,6 +33,7 @@ from nt_event_control.nodes.contract import TOPIC_MEASUREMENT
 from nt_event_control.nodes.parameters import StartupError
 from nt_event_control.nodes.runner import make_executor
 from nt_event_control.simplefoc import link as L
+from nt_event_control.simplefoc.sim.sketch import README_SKETCH
 from nt_event_control.simplefoc.sim_device import SimulatedSimpleFOC
 import pytest
 import rclpy
@@ -107,6 +108,9 @@ def _board(tmp_path):
         str(tmp_path / 'ttyACM0'),
         overrides={'initial_speed_rpm': 0.0},
         log_path=str(tmp_path / 'wire.jsonl'),
+        # widened as the bridge's timeouts are: board and bridge share this process's interpreter
+        # (the watchdog's own tests: test_board_watchdog*.py)
+        sketch=README_SKETCH.with_values(watchdog_timeout_ms=60000),
     )
     dev.start()
     return dev
@@ -127,8 +131,8 @@ def _bridge(ctx, port, **extra):
 
 
 def _rx(dev):
-    """Lines the board received (status polls ``ME`` left out)."""
-    return [text for _, _, text in dev.wire_log if text != 'ME']
+    """Lines the board received (status polls ``ME`` and keep-alives ``W`` left out)."""
+    return [text for _, _, text in dev.wire_log if text not in ('ME', 'W')]
 
 
 def _enable_lines(lines):

@@ -278,7 +278,16 @@ def test_killed_controller_turns_the_plant_to_warn_and_a_new_one_back_to_ok(tmp_
 
 def test_unplugged_board_turns_the_bridge_to_error_and_back_to_ok(tmp_path):
     link = str(tmp_path / 'ttyACM0')
-    board = board_process(link, str(tmp_path / 'wire.jsonl'), '--set', 'initial_speed_rpm=0.0')
+    # an unplug shorter than the board's watchdog timeout: the board did not stop by itself, so
+    # the bridge reconnects (a longer one latches: test_board_watchdog_faults.py)
+    board = board_process(
+        link,
+        str(tmp_path / 'wire.jsonl'),
+        '--set',
+        'initial_speed_rpm=0.0',
+        '--sketch',
+        'watchdog_timeout_ms=60000',
+    )
     bridge = None
     # the bridge process inherits this process's ROS_DOMAIN_ID (ros_helpers): the same domain
     dom = Domain(

@@ -396,9 +396,7 @@ def test_a_reset_with_the_port_open_boots_silently_and_keeps_what_fits_the_uart_
 
 
 def test_boot_messages_and_time_without_a_current_sense_or_alignment(tmp_path):
-    sketch = SKETCH.with_values(
-        current_sense=False, align_sensor=False, firmware_version='2.3.5'
-    )
+    sketch = SKETCH.with_values(current_sense=False, align_sensor=False, firmware_version='2.3.5')
     b = Bench(tmp_path, sketch)
     try:
         b.dev.reset()

@@ -52,12 +52,17 @@ WAIT_S = 30.0  # liveness bound: what must happen happens long before
 # not what these tests are about (the rate tests set rate_tolerance back to the 2 % default)
 RELAXED = {'reply_timeout_s': 2.0, 'sample_timeout_s': 5.0, 'rate_tolerance': 0.5}
 STRICT_RATE = {'rate_tolerance': 0.02}
+# nor about the board's command watchdog (test_board_watchdog_faults.py is): this process's
+# reader thread wrote nothing for up to 140 ms at a load average of 7 (the sketch's 100 ms)
+RELAXED_WATCHDOG_MS = 2000
 
 
 class Rig:
     """A simulated board in a process and the bridge's link in a thread, on one pty."""
 
     def __init__(self, tmp_path, sketch=README_SKETCH, plant=None, **bridge):
+        if sketch.watchdog_timeout_ms is not None:
+            sketch = sketch.with_values(watchdog_timeout_ms=RELAXED_WATCHDOG_MS)
         self.dev = BoardProcess(
             PARAMS,
             str(tmp_path / 'ttyACM0'),

@@ -151,6 +151,7 @@ class FakeBoard:
         self.silent = False
         self.friendly = False
         self.opened = []
+        self.watchdog = {'W': 'W', 'WT': 'WT100', 'WS': 'WS0'}  # {}: a sketch without one
         self.t_open = time.monotonic()
         self._ticks = 0
 
@@ -199,6 +200,8 @@ class FakeBoard:
                 return m + reply
         if line == f'{m}M#3':
             return f'{m}M3'
+        if line in ('W', 'WT', 'WS'):  # the shipped sketch's command watchdog
+            return self.watchdog.get(line)  # none: no reply at all (Commander.cpp)
         return line  # ME0/ME1, #6, MVF0.000001, MMS..., MMD..., targets echo as sent
 
     def read(self, n):
@@ -220,6 +223,7 @@ class FakeBoard:
         self.closed = True
 
 
+POLLS = (b'ME\n', b'W\n')  # written by the reader thread in between: status poll, keep-alive
 WAIT_S = 30.0  # a liveness bound: what must happen happens long before (never the verdict)
 
 
@@ -302,7 +306,7 @@ def test_targets_are_written_only_while_running_and_counted():
     stop, thread = start_running(link)
     n_before = len(board.written)
     assert link.send_target(2.25) and link.send_target(-3.5)
-    targets = [w for w in board.written[n_before:] if w != b'ME\n']  # status polls between
+    targets = [w for w in board.written[n_before:] if w not in POLLS]  # status polls between
     assert targets == [b'M2.250\n', b'M-3.500\n']
     assert wait_for(lambda: link.target_acks >= 2)  # the echoes of both targets
     assert link.targets_sent == 2
@@ -310,7 +314,7 @@ def test_targets_are_written_only_while_running_and_counted():
     link.safe_stop('test')
 
     def written():  # without the status polls, which the reader thread writes in between
-        return [w for w in board.written if w != b'ME\n']
+        return [w for w in board.written if w not in POLLS]
 
     assert written()[-1] == b'M0.000\nME0\n' and not link.motor_enabled
     assert link.send_target(1.5)

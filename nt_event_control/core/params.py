@@ -544,6 +544,24 @@ _BRIDGE = [
         's',
     ),
     ParamSpec(
+        'require_board_watchdog',
+        BRIDGE,
+        BOOL,
+        True,
+        "refuse a board whose sketch has no command watchdog (no reply to 'WT' at configure); "
+        'false runs it with a warning at every activation and WARN on /diagnostics (the motor '
+        'then keeps its last target whenever the host stops)',
+    ),
+    ParamSpec(
+        'watchdog_keepalive_s',
+        BRIDGE,
+        FLOAT,
+        0.025,
+        "while running, write the board watchdog's keep-alive 'W' when no other line was "
+        "written for this long; at most 1/4 of the board's timeout (read with 'WT')",
+        's',
+    ),
+    ParamSpec(
         'follow_check_tolerance_v',
         BRIDGE,
         FLOAT,

@@ -29,7 +29,10 @@ unchanged (README, "Topic contract" and "SimpleFOC hardware bridge"):
 Faults: controller liveliness lost (lease ``command_lease_s``) -> zero target and motor
 disabled until the next command; serial error or port gone -> best-effort zero target and
 disable, reconnect with back-off; board reset -> zero target, disable, configure again; drive
-not following -> zero target, disable, latched fault.  The serial work is
+not following, or the board's watchdog disabled the motor (this process stood still, or the
+cable was pulled; doc/board_watchdog.md) -> zero target, disable, latched fault.  The link's
+thread writes the watchdog's keep-alive (``watchdog_keepalive_s``); a board without a watchdog
+is refused at configure (``require_board_watchdog``).  The serial work is
 :class:`..simplefoc.link.CommanderLink` (no ROS), run in a reader thread of this node.
 
 Managed node (``rclpy.lifecycle``; README, "Lifecycle of the bridge").  The motor is enabled
@@ -302,6 +305,11 @@ class BridgeNode(LifecycleNode):
             )
             return FAILURE
         self.active = True
+        if link.watchdog_checked and link.board_watchdog_ms is None:
+            self.get_logger().warning(
+                'the board has no command watchdog (require_board_watchdog: false): if this '
+                'host stops (frozen, killed, cable pulled) the motor keeps its last target'
+            )
         wait = '' if self._loop_ready() else ' once the observer and controller are there'
         self.get_logger().info(f'active: the motor is enabled (ME1){wait}; samples published')
         return SUCCESS

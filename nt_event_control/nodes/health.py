@@ -405,6 +405,9 @@ def bridge_diagnostics(node) -> DiagnosticsPublisher:
             ('device errors', link.device_errors),
             ('safe stops', link.safe_stops),
             ('drive faults', link.drive_faults),
+            ('board watchdog', link.board_watchdog_ms, 'ms'),
+            ('keep-alives sent', link.keepalives_sent),
+            ('board watchdog trips', link.watchdog_trips),
             ('motor enabled', link.motor_enabled),
             ('controller alive', node.liveliness.alive),
             ('liveliness losses', node.liveliness.lost),
@@ -444,6 +447,12 @@ def bridge_diagnostics(node) -> DiagnosticsPublisher:
                 Level.STALE,
                 'active: motor enabled once the observer and controller are there',
                 values,
+            )
+        if link.watchdog_checked and link.board_watchdog_ms is None:
+            v.add(
+                Level.WARN,
+                'the board has no command watchdog (require_board_watchdog: false): the motor '
+                'keeps its last target if this host stops',
             )
         dropped_now = d['partial'] + d['malformed'] + d['out_of_range']
         if dropped_now:

@@ -163,7 +163,12 @@ def descriptor(spec: ParamSpec) -> ParameterDescriptor:
 
 
 # Ranges shown to users through `ros2 param describe`; the core still checks every rule.
-_FLOAT_RANGES = {'m': (0.0, 1e3), 'm_bar': (0.0, 1e3), 'real_time_factor': (1e-6, 1e3)}
+_FLOAT_RANGES = {
+    'm': (0.0, 1e3),
+    'm_bar': (0.0, 1e3),
+    'real_time_factor': (1e-6, 1e3),
+    'watchdog_keepalive_s': (1e-3, 10.0),
+}
 
 
 _INT_RANGES = {'clock_every_samples': (1, 1_000_000)}

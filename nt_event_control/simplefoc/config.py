@@ -78,6 +78,8 @@ def make_link(p: dict, **kwargs) -> CommanderLink:
         dtr=p['serial_dtr'],
         rts=p['serial_rts'],
         drive_check=drive_check(p),
+        require_watchdog=p['require_board_watchdog'],
+        keepalive_s=p['watchdog_keepalive_s'],
         **kwargs,
     )
 

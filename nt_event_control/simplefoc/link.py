@@ -23,7 +23,12 @@ Life of a connection (``state``):
     voltage limit read back, the filters read back, the monitoring.  The monitoring line rate
     is then measured for ``rate_check_s`` on the sample timeline and must be within
     ``rate_tolerance`` of ``sample_rate_hz``; a current column that is exactly 0 in every line
-    (or the boot message ``No current sense``) means no current sense.  A failure backs off and
+    (or the boot message ``No current sense``) means no current sense.  ``WT`` reads the sketch's
+    watchdog timeout: a board that does not answer has no watchdog and is refused
+    (``require_watchdog``) or run with a warning; ``keepalive_s`` must be at most a quarter of
+    the timeout.  ``WS`` says whether the watchdog disabled the motor since the last ``ME1``: after
+    this link had enabled the motor (and the board did not reset meanwhile) that is the board
+    stopping by itself, a latched fault.  A failure backs off and
     tries again **with the port left open** (closing and reopening resets boards with an
     auto-reset circuit).
 ``configured``
@@ -37,14 +42,19 @@ Life of a connection (``state``):
 ``running``
     ``ME1`` sent and acknowledged.  Monitoring lines become samples; every target is written at
     once, and the board's echo of it is counted (``target_acks``); ``ME`` is polled every
-    ``status_poll_s``.  The board reset or left machine-readable mode when: a target or a poll
-    is not answered within ``reply_timeout_s``, no monitoring line comes for
+    ``status_poll_s``; the keep-alive ``W`` is written whenever nothing else was for
+    ``keepalive_s`` (this thread, the one that owns the port, writes it: when it stands still,
+    the board's watchdog stops the motor).  The board reset or left machine-readable mode
+    when: a target or a poll is not answered within ``reply_timeout_s``, no monitoring line
+    comes for
     ``sample_timeout_s``, a boot message (``MOT: ...``) or a user-friendly reply
     (``Status: 1``) arrives.  Then zero target and ``ME0`` are written and the board is
     configured again, on the open port.
 ``fault``
     The drive stopped following (:mod:`.drive_check`: tripped, shut down, volts that are not
-    volts) or the board disabled or enabled the motor by itself (status poll).  Zero target and
+    volts) or the board disabled or enabled the motor by itself (status poll; its watchdog:
+    ``WD:expired``, or ``WS1`` once this thread runs again after standing still longer than
+    the board's timeout, or at the reconfiguration after a pulled cable).  Zero target and
     ``ME0`` are written, the fault is reported and **latched**: monitoring goes on (u_q
     published as 0), targets are dropped and counted, the motor is never enabled again until
     the bridge is restarted.
@@ -89,6 +99,8 @@ from .protocol import MALFORMED
 from .protocol import OUT_OF_RANGE
 from .protocol import PARTIAL
 from .protocol import USER_FRIENDLY
+from .protocol import WATCHDOG_EXPIRED
+from .protocol import WATCHDOG_ID
 from ..core.errors import ParameterError
 from ..core.histogram import SignedLogHistogram
 
@@ -104,6 +116,7 @@ DISCONNECTED, CONFIGURING, CONFIGURED, RUNNING, FAULT, CLOSED = (
 MAX_LINE_BYTES = 256  # longer without an end of line: garbage, dropped as malformed
 BOOT_TEXT_KEPT = 50  # boot messages kept from one configuration (for the log)
 NO_CURRENT_SENSE = 'No current sense'  # FOCMotor::initFOC's boot message
+KEEPALIVES_PER_TIMEOUT = 4  # keepalive_s <= the board's timeout / 4: three may be late or lost
 
 
 class LinkError(RuntimeError):
@@ -147,8 +160,11 @@ class CommanderLink:
         drive_check=None,
         serial_factory=None,
         ready=None,
+        require_watchdog: bool = True,
+        keepalive_s: float = 0.025,
     ):
         for name, value in (
+            ('watchdog_keepalive_s', keepalive_s),
             ('reply_timeout_s', reply_timeout_s),
             ('boot_timeout_s', boot_timeout_s),
             ('reconnect_backoff_initial_s', backoff_initial_s),
@@ -186,7 +202,11 @@ class CommanderLink:
                 f'must be at least 5 sample periods ({5 / sample_rate_hz:g} s at '
                 f'sample_rate_hz {sample_rate_hz:g}), got {sample_timeout_s!r}',
             )
-        for name, value in (('serial_dtr', dtr), ('serial_rts', rts)):
+        for name, value in (
+            ('serial_dtr', dtr),
+            ('serial_rts', rts),
+            ('require_board_watchdog', require_watchdog),
+        ):
             if not isinstance(value, bool):
                 raise ParameterError(name, f'must be true or false, got {value!r}')
         self.cfg, self.port, self.baud_rate, self.fs = cfg, port, baud_rate, float(sample_rate_hz)
@@ -195,6 +215,7 @@ class CommanderLink:
         self.rate_check_s, self.rate_tolerance = rate_check_s, rate_tolerance
         self.sample_timeout_s, self.status_poll_s = sample_timeout_s, status_poll_s
         self.dtr, self.rts = dtr, rts
+        self.require_watchdog, self.keepalive_s = require_watchdog, keepalive_s
         self.drive_check = drive_check
         self.on_sample = on_sample or (lambda k, sample, arrival_ns, u_q: None)
         self.on_event = on_event or (lambda level, text: None)
@@ -212,6 +233,17 @@ class CommanderLink:
         self.board_enabled = False  # as the board's E replies say, in stream order
         self.last_sent_u = 0.0  # the value the firmware holds (rounded as sent)
         self.fault_reason = None  # latched drive fault
+        # the board's command watchdog
+        self.board_watchdog_ms = None  # its timeout, read with WT at configure (None: none)
+        self.watchdog_checked = False  # WT was asked at the last configuration
+        self.keepalives_sent = 0
+        self.keepalive_acks = 0
+        self.watchdog_polls = 0  # WS written while running
+        self.watchdog_trips = 0  # the board's watchdog disabled a motor this link had enabled
+        self._enabled_since_reopen = False  # ME1 acknowledged since the last reopen()
+        self._last_write_t = 0.0
+        self.write_gap_max_s = 0.0  # longest time without a line to the board while running
+        self._last_read_t = None  # the last _read_running (a longer gap: this thread stood still)
         # counters
         self.bytes_sent = self.bytes_received = 0
         self.bytes_received_running = 0  # board -> host while the timeline runs (not configuring)
@@ -327,6 +359,7 @@ class CommanderLink:
             self._ser, self.state = None, DISCONNECTED
             self.motor_enabled = self.board_enabled = False
             self.fault_reason = None
+            self._enabled_since_reopen = False
             self._buf = b''
             self._pending_lines.clear()
             self._backoff, self._next_attempt = self.backoff_initial_s, 0.0
@@ -358,6 +391,10 @@ class CommanderLink:
             return False
         self.bytes_sent += len(data)
         self.commands_sent += data.count(self.cfg.eol.encode())
+        now = time.monotonic()
+        if self.state == RUNNING:  # how close this host came to the board's watchdog
+            self.write_gap_max_s = max(self.write_gap_max_s, now - self._last_write_t)
+        self._last_write_t = now
         if self.state in (RUNNING, FAULT):
             if targets:
                 if self._echoes_pending == 0:
@@ -536,6 +573,7 @@ class CommanderLink:
             problem = cfg.check_reply(line, text)
             if problem:
                 raise LinkError(problem)
+        self._check_watchdog(stop, boot_text)
         self.measured_rate_hz = rate = self._measure_rate(stop)
         if abs(rate / self.fs - 1.0) > self.rate_tolerance:
             raise LinkError(
@@ -550,6 +588,70 @@ class CommanderLink:
             return
         with self._lock:
             self._enter_configured_locked()
+
+    def _check_watchdog(self, stop, boot_text) -> None:
+        """
+        Read the board's watchdog timeout (``WT``) and state (``WS``); refuse what must be.
+
+        ``WS1`` after this link had enabled the motor, on a board that did not reset (no boot
+        message, no power-up reply in ``boot_text``), is the board stopping by itself: latched.
+        """
+        cfg = self.cfg
+        self.watchdog_checked = True
+        self._write_config(cfg.watchdog_timeout_query())
+        text = self._await_reply(rf'{WATCHDOG_ID}T\d+', self.reply_timeout_s, stop, 'WT')
+        if text is None:
+            self.board_watchdog_ms = None
+            if self.require_watchdog:
+                raise LinkError(
+                    f"the board has no command watchdog: no reply to 'WT' within "
+                    f'reply_timeout_s = {self.reply_timeout_s} s (the shipped sketch registers '
+                    f"commander.add('W', onWatchdog)); without one the motor keeps its last "
+                    f'target whenever this host stops (frozen, killed, cable pulled): flash the '
+                    f'shipped sketch, or set require_board_watchdog: false to run without; motor '
+                    f'not enabled'
+                )
+            self.on_event(
+                'warning',
+                "the board has no command watchdog (no reply to 'WT'): it keeps its last target "
+                'whenever this host stops; running without one (require_board_watchdog: false)',
+            )
+            return
+        ms = int(text[2:])
+        if self.keepalive_s * KEEPALIVES_PER_TIMEOUT > ms / 1000.0:
+            raise LinkError(
+                f'watchdog_keepalive_s = {self.keepalive_s} s is too long for the board\'s '
+                f'watchdog timeout of {ms} ms (WT): it must be at most '
+                f'1/{KEEPALIVES_PER_TIMEOUT} of it ({ms / 1000.0 / KEEPALIVES_PER_TIMEOUT:g} s), '
+                f'so that three keep-alives in a row may be late; motor not enabled'
+            )
+        self.board_watchdog_ms = ms
+        self._write_config(cfg.watchdog_state_query())
+        state = self._await_reply(rf'{WATCHDOG_ID}S[01]', self.reply_timeout_s, stop, 'WS')
+        if state is None:
+            raise LinkError(f"no reply to 'WS' within reply_timeout_s = {self.reply_timeout_s} s")
+        if state[-1] != '1':
+            return
+        kinds = {classify_text(t, cfg.motor_letter) for t in boot_text}
+        reset = bool(kinds & {BANNER, USER_FRIENDLY})  # a power-up state: its boot tripped it
+        if self._enabled_since_reopen and not reset and self.fault_reason is None:
+            self.watchdog_trips += 1
+            self.drive_faults += 1
+            self.fault_reason = (
+                f"the board's watchdog disabled the motor while this host was away (WS1 at the "
+                f'reconfiguration; no line from the host for more than {ms} ms)'
+            )
+            self.on_event(
+                'error',
+                f'board stopped by itself: {self.fault_reason}. The fault is latched (monitoring '
+                f'goes on, commands are dropped): deactivate, cleanup and configure to enable '
+                f'again',
+            )
+        else:
+            self.on_event(
+                'info',
+                "the board's watchdog had disabled the motor before this configuration (WS1)",
+            )
 
     def _enter_configured_locked(self) -> None:
         now = time.monotonic()
@@ -603,12 +705,18 @@ class CommanderLink:
                 return
             self._start_timeline(RUNNING)
             self.connections += 1
+            self._enabled_since_reopen = True
             self._wait_noted = False
         self.on_event(
             'info',
             f'connected to {self.port} at {self.baud_rate} baud; monitoring at '
             f'{self.measured_rate_hz:.1f} lines/s (sample_rate_hz {self.fs:g}); motor '
-            f'enabled (connection {self.connections})',
+            f'enabled (connection {self.connections}); board watchdog '
+            + (
+                f'{self.board_watchdog_ms} ms, keep-alive every {self.keepalive_s:g} s'
+                if self.board_watchdog_ms is not None
+                else 'NONE: the motor keeps its last target if this host stops'
+            ),
         )
 
     def _watch_configured(self) -> None:
@@ -690,6 +798,7 @@ class CommanderLink:
             self._poll_sent_at = None
             self._next_poll = time.monotonic() + self.status_poll_s
             self._last_line_t = time.monotonic()
+            self._last_read_t = None
             if self.drive_check is not None:
                 self.drive_check.reset()
 
@@ -700,6 +809,7 @@ class CommanderLink:
             self._ser.write(data)
             self.bytes_sent += len(data)
             self.commands_sent += data.count(self.cfg.eol.encode())
+            self._last_write_t = time.monotonic()
 
     def _lines(self) -> list:
         """
@@ -868,7 +978,23 @@ class CommanderLink:
                 if self._write_locked(self.cfg.status_query(), targets=0, enable=None):
                     self._poll_sent_at = now
                     self.status_polls += 1
+            if self.board_watchdog_ms is not None:
+                self._feed_watchdog_locked(now)
         return False
+
+    def _feed_watchdog_locked(self, now: float) -> None:
+        """
+        Write the keep-alive when nothing was written for ``keepalive_s`` (running).
+
+        After this thread stood still longer than the board's timeout, ask ``WS`` first.
+        """
+        last, self._last_read_t = self._last_read_t, now
+        if last is not None and now - last > self.board_watchdog_ms / 1000.0:
+            if self._write_locked(self.cfg.watchdog_state_query(), targets=0):
+                self.watchdog_polls += 1
+        if self.state == RUNNING and now - self._last_write_t >= self.keepalive_s:
+            if self._write_locked(self.cfg.watchdog_keepalive(), targets=0):
+                self.keepalives_sent += 1
 
     def _line_running(self, raw: bytes, arrival_ns: int) -> None:
         cfg = self.cfg
@@ -895,6 +1021,12 @@ class CommanderLink:
         if enabled is not None:
             self._enable_reply(enabled)
             return
+        if text == WATCHDOG_ID:
+            self.keepalive_acks += 1
+            return
+        if text == WATCHDOG_EXPIRED or text == WATCHDOG_ID + 'S1':
+            self._board_stopped_itself(text)
+            return
         kind = classify_text(text, cfg.motor_letter)
         if kind in (BANNER, USER_FRIENDLY):
             with self._lock:
@@ -909,6 +1041,22 @@ class CommanderLink:
         else:
             self.other_lines += 1
 
+    def _board_stopped_itself(self, text: str) -> None:
+        """Latch the board's watchdog stop (``WD:expired``, or ``WS1``): u_q 0 from this line."""
+        with self._lock:
+            self.board_enabled = False  # u_q 0 from this line on, in stream order
+            reason = (
+                f"the board's watchdog disabled the motor ({text}): no line from the host for "
+                f'more than {self.board_watchdog_ms} ms'
+            )
+            if self.state == RUNNING:
+                self.watchdog_trips += 1
+                self._drive_fault_locked(reason)
+            elif self.state == FAULT and 'watchdog' not in str(self.fault_reason):
+                self.watchdog_trips += 1
+                self.fault_reason = f'{self.fault_reason}; {reason}'
+                self.on_event('error', f'board stopped by itself: {reason} (fault latched)')
+
     def _enable_reply(self, enabled: int) -> None:
         with self._lock:
             if self._enable_expected:
@@ -922,6 +1070,9 @@ class CommanderLink:
                 self._drive_fault_locked(
                     'the board ' + ('disabled' if expected else 'enabled') + ' the motor by itself'
                 )
+                if not enabled and self.board_watchdog_ms is not None:  # was it the watchdog?
+                    if self._write_locked(self.cfg.watchdog_state_query(), targets=0):
+                        self.watchdog_polls += 1
             elif enabled and self.state == FAULT:
                 self._write_locked(self.cfg.enable(False), targets=0, enable=0)
 
@@ -1053,6 +1204,12 @@ class CommanderLink:
             'status_timeouts': self.status_timeouts,
             'drive_faults': self.drive_faults,
             'lag_warnings': self.lag_warnings,
+            'board_watchdog_ms': self.board_watchdog_ms,
+            'keepalives_sent': self.keepalives_sent,
+            'keepalive_acks': self.keepalive_acks,
+            'watchdog_polls': self.watchdog_polls,
+            'watchdog_trips': self.watchdog_trips,
+            'write_gap_max_ms': round(1e3 * self.write_gap_max_s, 1),
         }
         if self.drive_check is not None:
             out['drive_residual_v_max'] = round(self.drive_check.max_residual_v, 3)

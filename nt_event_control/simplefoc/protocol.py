@@ -27,7 +27,16 @@ line sent               meaning                                    machine-reada
 ``MMS0101010``          monitored variables (7 flags, see below)   ``MMS0101010``
 ``MMD10``               monitoring downsample                      ``MMD10``
 ``M2.500``              the target: in torque/voltage mode u_q [V] ``M2.500``
+``WT``                  the sketch's watchdog timeout [ms]         ``WT100`` (none: no watchdog)
+``WS``                  did the watchdog disable the motor since   ``WS0`` / ``WS1``
+                        the last ``ME1``?
+``W``                   the watchdog's keep-alive                  ``W``
 ======================  =========================================  ==============================
+
+The ``W`` lines are the shipped sketch's command watchdog (``commander.add('W', onWatchdog)``,
+doc/board_watchdog.md): every line dispatched to ``M`` or ``W`` feeds it; when the motor is
+enabled and nothing fed it for more than the timeout, the board zeroes the target, disables the
+motor and prints ``WD:expired``.  A Commander without it answers ``WT`` with nothing at all.
 
 (The docs' table lists ``E 0 - enable, 1 - disable``; the firmware does the opposite:
 ``Commander::motion`` calls ``enable()`` for a non-zero value.  The bridge follows the
@@ -78,6 +87,8 @@ REQUIRED_VARIABLES = ('current_q', 'velocity')  # the paper's states x1 (speed) 
 EOLS = {'\n': 'newline', '\r': 'carriage return'}
 
 MIN_LPF_TF_S = 1e-6  # the smallest low-pass Tf the bridge sends (0 can make the filter NaN)
+WATCHDOG_ID = 'W'  # the sketch's watchdog command (commander.add('W', onWatchdog))
+WATCHDOG_EXPIRED = 'WD:expired'  # printed once by the board when its watchdog disabled the motor
 BANNER_PREFIXES = ('MOT:', 'ERR-MOT:', 'WARN-MOT:')  # SimpleFOCDebug, printed by setup() only
 USER_FRIENDLY_PREFIXES = ('Status: ', 'Target: ', 'Verb:', 'Monitor | ', 'Motion:', 'Torque: ')
 BANNER, USER_FRIENDLY, ERROR_REPLY, OTHER = 'banner', 'user_friendly', 'error', 'other'
@@ -116,6 +127,10 @@ class CommanderConfig:
             raise ParameterError(
                 'motor_letter',
                 f'must be one upper-case letter (the id given to commander.add), got {letter!r}',
+            )
+        if letter == WATCHDOG_ID:
+            raise ParameterError(
+                'motor_letter', f"must not be {WATCHDOG_ID!r}: the sketch's watchdog command id"
             )
         if self.eol not in EOLS:
             raise ParameterError(
@@ -265,6 +280,18 @@ class CommanderConfig:
     def status_query(self) -> bytes:
         """Return ``ME``: the enable state, answered ``ME0`` / ``ME1`` in machine-readable mode."""
         return self.line(f'{self.motor_letter}E')
+
+    def watchdog_keepalive(self) -> bytes:
+        """Return the watchdog's keep-alive ``W``: it feeds the board's watchdog, nothing else."""
+        return self.line(WATCHDOG_ID)
+
+    def watchdog_timeout_query(self) -> bytes:
+        """Return ``WT``: answered ``WT<timeout_ms>`` by a sketch with the watchdog."""
+        return self.line(WATCHDOG_ID + 'T')
+
+    def watchdog_state_query(self) -> bytes:
+        """Return ``WS``: ``WS1`` if the watchdog disabled the motor since the last ``ME1``."""
+        return self.line(WATCHDOG_ID + 'S')
 
     def enable_reply(self, text: str):
         """Return 0 or 1 for a machine-readable enable reply (``ME0``), else None."""

@@ -440,7 +440,8 @@ def main(argv=None) -> int:
             raise ParameterError(
                 'sketch_preset', f"must be one of {', '.join(PRESETS)}, got {args.sketch_preset!r}"
             )
-        sketch = PRESETS[args.sketch_preset].with_values(**dict(parse_set(a) for a in args.sketch))
+        changes = {k: None if v == 'null' else v for k, v in map(parse_set, args.sketch)}
+        sketch = PRESETS[args.sketch_preset].with_values(**changes)  # null: e.g. no watchdog
         dev = SimulatedSimpleFOC(
             args.params_file, args.link, rate, args.motor_letter, overrides, args.log, sketch
         )
