@@ -21,6 +21,13 @@ from the file.  The bytes are then counted, not estimated, per run:
   and print: the plant's measured (noisy) speed and i_q and its integrated shaft angle, read
   from the plant object during the same simulation (the simulator does not record them).
 
+* host -> device besides the targets (the table "event-triggered + keep-alive"): what the
+  bridge's reader thread writes while running, replayed on the run's sample instants (it wakes
+  at each monitoring line): the status poll ``ME`` every ``status_poll_s`` and the board
+  watchdog's keep-alive ``W`` whenever no line was written for ``watchdog_keepalive_s``
+  (targets and polls feed the watchdog too); their replies ``ME1`` and ``W`` go device -> host.
+  Both periods from the file's bridge section, else the bridge's defaults.
+
 Rates are per second of run (samples / sample_rate_hz).  UART 8N1: 10 bits per byte
 (:func:`protocol.bits_per_second`).  The capacity is ``--baud`` (115200 bit/s unless told).
 The CommanderConfig is ``CommanderConfig()`` unless the file has a ``bridge`` section, whose
@@ -50,6 +57,7 @@ sys.path.insert(0, ROOT)
 # I100: numpy is imported above the sys.path insert, and flake8-import-order checks this group
 # in one sequence with it (nt_event_control sorts before numpy); numpy stays where it is
 from nt_event_control.core.errors import ParameterError  # noqa: E402, I100
+from nt_event_control.core.params import BRIDGE_SPECS  # noqa: E402
 from nt_event_control.core.params import read_params_file  # noqa: E402
 from nt_event_control.core.params import resolve  # noqa: E402
 from nt_event_control.core.simulator import build_loop  # noqa: E402
@@ -200,7 +208,38 @@ def link_figures(
     }
 
 
-def measure_run(params: dict, cfg: CommanderConfig, m: float, baud: int) -> dict:
+def housekeeping(fired, fs: float, cfg: CommanderConfig, poll_s: float, keepalive_s: float):
+    """
+    Replay the reader thread's writes besides the targets on the sample instants.
+
+    Return (status polls, keep-alives): ``ME`` every ``poll_s``, ``W`` when nothing was written
+    for ``keepalive_s`` (a target or a poll is a line to the board too: it feeds the watchdog).
+    """
+    polls = keepalives = 0
+    next_poll = poll_s
+    last_write = 0.0  # the enable (ME1) at t = 0 was the last line written
+    for k in range(len(fired)):
+        t = k / fs
+        if fired[k]:
+            last_write = t
+        if t >= next_poll:
+            polls += 1
+            next_poll = t + poll_s
+            last_write = t
+        if t - last_write >= keepalive_s - 1e-12:
+            keepalives += 1
+            last_write = t
+    return polls, keepalives
+
+
+def measure_run(
+    params: dict,
+    cfg: CommanderConfig,
+    m: float,
+    baud: int,
+    poll_s: float = 0.1,
+    keepalive_s: float = 0.025,
+) -> dict:
     loop = build_loop(params)
     fs = params['sample_rate_hz']
     rec = record_plant(loop.plant)
@@ -224,6 +263,13 @@ def measure_run(params: dict, cfg: CommanderConfig, m: float, baud: int) -> dict
     h2d_bytes_s = h2d_bytes / span_s
     h2d_bit_s = bits_per_second(h2d_bytes_s, BITS_PER_BYTE)
     h2d_peak_bit_s = bits_per_second(peak_rate(target_len, fs), BITS_PER_BYTE)
+    polls, keepalives = housekeeping(fired.tolist(), fs, cfg, poll_s, keepalive_s)
+    poll_bytes = polls * len(cfg.status_query())
+    keepalive_bytes = keepalives * len(cfg.watchdog_keepalive())
+    # replies: ME1 / W, ended by the firmware's \r\n
+    reply_bytes = polls * (len(cfg.enable(True)) - len(cfg.eol) + 2) + keepalives * (
+        len(cfg.watchdog_keepalive()) - len(cfg.eol) + 2
+    )
 
     sig = trace.signals
     speed = (sig['speed_rpm'] * (2.0 * math.pi / 60.0)).tolist()
@@ -259,6 +305,16 @@ def measure_run(params: dict, cfg: CommanderConfig, m: float, baud: int) -> dict
         'h2d_bit_s': h2d_bit_s,
         'h2d_pct': 100.0 * h2d_bit_s / baud,
         'h2d_peak_bit_s_100ms': h2d_peak_bit_s,
+        'status_poll_s': poll_s,
+        'watchdog_keepalive_s': keepalive_s,
+        'status_polls': polls,
+        'keepalives': keepalives,
+        'h2d_with_poll_bit_s': bits_per_second((h2d_bytes + poll_bytes) / span_s, BITS_PER_BYTE),
+        'h2d_with_keepalive_bit_s': bits_per_second(
+            (h2d_bytes + poll_bytes + keepalive_bytes) / span_s, BITS_PER_BYTE
+        ),
+        'h2d_with_keepalive_bytes': h2d_bytes + poll_bytes + keepalive_bytes,
+        'd2h_poll_keepalive_replies_bit_s': bits_per_second(reply_bytes / span_s, BITS_PER_BYTE),
         'target_line_bytes_mean': (h2d_bytes / triggers) if triggers else None,
         'min_standard_baud_h2d': min_standard_baud(h2d_bit_s),
         'angle_source': angle_in_trace or '0.0 (no angle in the trace)',
@@ -318,6 +374,44 @@ def table(runs: list[dict], baud: int, key: str | None) -> str:
                     f"{d['min_baud_d2h_bit_s']:,.0f}",
                     fmt_baud(d['min_standard_baud_d2h']),
                     f'{ratio:,.1f}' if ratio is not None else 'n/a',
+                ]
+            )
+            + ' |'
+        )
+    return '\n'.join(rows)
+
+
+def keepalive_table(runs: list[dict], baud: int) -> str:
+    """Return the host -> device table with the status poll and the watchdog's keep-alive."""
+    cap = f'{baud:,}'
+    periodic = runs[0]['h2d_with_keepalive_bytes']
+    head = [
+        'm [V]',
+        'triggers',
+        'targets only [bit/s]',
+        '+ status poll [bit/s]',
+        'keep-alives',
+        'event-triggered + keep-alive [bit/s]',
+        f'[% of {cap}]',
+        'periodic / this (all host→dev bytes)',
+        'dev→host replies to them [bit/s]',
+    ]
+    rows = ['| ' + ' | '.join(head) + ' |', '|' + '---|' * len(head)]
+    for r in runs:
+        b = r['h2d_with_keepalive_bytes']
+        rows.append(
+            '| '
+            + ' | '.join(
+                [
+                    f"{r['m_v']:g}" + (' (periodic)' if r['m_v'] == 0 else ''),
+                    f"{r['triggers']:,}",
+                    f"{r['h2d_bit_s']:,.0f}",
+                    f"{r['h2d_with_poll_bit_s']:,.0f}",
+                    f"{r['keepalives']:,}",
+                    f"{r['h2d_with_keepalive_bit_s']:,.0f}",
+                    f"{100 * r['h2d_with_keepalive_bit_s'] / baud:.2f}",
+                    f'{periodic / b:,.1f}' if b else 'n/a',
+                    f"{r['d2h_poll_keepalive_replies_bit_s']:,.0f}",
                 ]
             )
             + ' |'
@@ -399,10 +493,15 @@ def main(argv: list[str] | None = None) -> int:
         f'e.g. target {cfg.target(2.5)!r}'
     )
 
+    bp = bridge_parameters(sections) if bridge else None
+    poll_s = bp['status_poll_s'] if bp else BRIDGE_SPECS['status_poll_s'].default
+    keepalive_s = (
+        bp['watchdog_keepalive_s'] if bp else BRIDGE_SPECS['watchdog_keepalive_s'].default
+    )
     runs = []
     for m, p in sweep:
         print(f'  running m = {m:g} V ...', file=sys.stderr, flush=True)
-        r = measure_run(p, cfg, m, args.baud)
+        r = measure_run(p, cfg, m, args.baud, poll_s, keepalive_s)
         print(
             f"  m = {m:g} V: {r['triggers']} triggers, simulate {r['wall_simulate_s']:.1f} s, "
             f"count {r['wall_count_s']:.1f} s",
@@ -439,6 +538,14 @@ def main(argv: list[str] | None = None) -> int:
         )
         print()
         print(table(runs, args.baud, 'as_measured'))
+    print()
+    print(
+        f'Host → board with what the reader thread writes besides the targets: the status poll '
+        f'{cfg.status_query()!r} every {poll_s:g} s and the watchdog keep-alive '
+        f'{cfg.watchdog_keepalive()!r} when nothing was written for {keepalive_s:g} s:'
+    )
+    print()
+    print(keepalive_table(runs, args.baud))
     configured = bridge.get('baud_rate') if bridge else None
     print()
     for r in runs:
