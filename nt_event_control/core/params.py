@@ -562,6 +562,15 @@ _BRIDGE = [
         's',
     ),
     ParamSpec(
+        'malformed_stream_samples',
+        BRIDGE,
+        INT,
+        10,
+        'this many monitoring lines in a row that are no valid sample (malformed, nan, out of '
+        'range) while running are a latched fault: zero target, ME0; at configure at most 10 % '
+        'of the rate-check lines may be invalid',
+    ),
+    ParamSpec(
         'follow_check_tolerance_v',
         BRIDGE,
         FLOAT,

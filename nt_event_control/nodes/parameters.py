@@ -171,7 +171,7 @@ _FLOAT_RANGES = {
 }
 
 
-_INT_RANGES = {'clock_every_samples': (1, 1_000_000)}
+_INT_RANGES = {'clock_every_samples': (1, 1_000_000), 'malformed_stream_samples': (1, 1_000_000)}
 
 
 def declare_core_parameters(node, section: str, extra: list[ParamSpec] = ()) -> dict:

@@ -80,6 +80,7 @@ def make_link(p: dict, **kwargs) -> CommanderLink:
         drive_check=drive_check(p),
         require_watchdog=p['require_board_watchdog'],
         keepalive_s=p['watchdog_keepalive_s'],
+        invalid_samples_limit=p['malformed_stream_samples'],
         **kwargs,
     )
 

@@ -162,6 +162,7 @@ class CommanderLink:
         ready=None,
         require_watchdog: bool = True,
         keepalive_s: float = 0.025,
+        invalid_samples_limit: int = 10,
     ):
         for name, value in (
             ('watchdog_keepalive_s', keepalive_s),
@@ -202,6 +203,15 @@ class CommanderLink:
                 f'must be at least 5 sample periods ({5 / sample_rate_hz:g} s at '
                 f'sample_rate_hz {sample_rate_hz:g}), got {sample_timeout_s!r}',
             )
+        if (
+            isinstance(invalid_samples_limit, bool)
+            or not isinstance(invalid_samples_limit, int)
+            or invalid_samples_limit < 1
+        ):
+            raise ParameterError(
+                'malformed_stream_samples',
+                f'must be an integer >= 1 (monitoring lines), got {invalid_samples_limit!r}',
+            )
         for name, value in (
             ('serial_dtr', dtr),
             ('serial_rts', rts),
@@ -216,6 +226,9 @@ class CommanderLink:
         self.sample_timeout_s, self.status_poll_s = sample_timeout_s, status_poll_s
         self.dtr, self.rts = dtr, rts
         self.require_watchdog, self.keepalive_s = require_watchdog, keepalive_s
+        self.invalid_samples_limit = invalid_samples_limit
+        self._invalid_run = 0  # monitoring lines in a row that were no valid sample
+        self.invalid_stream_faults = 0
         self.drive_check = drive_check
         self.on_sample = on_sample or (lambda k, sample, arrival_ns, u_q: None)
         self.on_event = on_event or (lambda level, text: None)
@@ -799,6 +812,7 @@ class CommanderLink:
             self._next_poll = time.monotonic() + self.status_poll_s
             self._last_line_t = time.monotonic()
             self._last_read_t = None
+            self._invalid_run = 0
             if self.drive_check is not None:
                 self.drive_check.reset()
 
@@ -882,6 +896,7 @@ class CommanderLink:
         arrivals = []  # (k, arrival)
         zero_current = 0
         parsed = 0
+        first_bad = None
         t_first = None
         deadline = time.monotonic() + self.rate_check_s + 0.5
         while time.monotonic() < deadline and not stop.is_set():
@@ -896,7 +911,9 @@ class CommanderLink:
                 arrivals.append((len(arrivals), now))
                 try:
                     sample = self.cfg.parse_monitor(raw.decode('ascii', 'replace').strip())
-                except DroppedLine:
+                except DroppedLine as err:
+                    if first_bad is None:
+                        first_bad = f'{raw[:60]!r}: {err} ({err.cause})'
                     continue
                 parsed += 1
                 zero_current += sample.current_q_a == 0.0
@@ -907,7 +924,14 @@ class CommanderLink:
                 f'{len(arrivals)} monitoring lines within {self.rate_check_s + 0.5:.1f} s after '
                 f'{self.cfg.monitor_flags!r}: is motor.monitor() called in loop()?'
             )
-        if parsed >= 10 and zero_current == parsed:
+        if parsed < 10 or len(arrivals) - parsed > len(arrivals) // 10:
+            raise LinkError(
+                f'only {parsed} of {len(arrivals)} monitoring lines were valid samples (first '
+                f'bad one {first_bad}): the motor is never enabled without a stream of valid '
+                f'samples (a velocity printed as nan: the firmware low-pass filter holds a NaN '
+                f'for good once Tf = 0 met two calls in one microsecond; lowpass_filter.cpp)'
+            )
+        if zero_current == parsed:
             raise LinkError(_no_current_sense(f'current_q was exactly 0 in all {parsed} lines'))
         third = len(arrivals) // 3
         period = 1.0 / self.fs
@@ -1003,6 +1027,7 @@ class CommanderLink:
         except UnicodeDecodeError:
             self.dropped[MALFORMED] += 1
             self._k += 1  # a damaged line was still a sample of the board
+            self._invalid_sample(repr(raw[:40]), 'not ASCII')
             return
         text = text.strip(' ')
         if not text:
@@ -1087,7 +1112,9 @@ class CommanderLink:
         except DroppedLine as err:
             self.dropped[err.cause] += 1
             self.on_event('warning', f'dropped monitoring line {text[:60]!r}: {err} ({err.cause})')
+            self._invalid_sample(repr(text[:60]), f'{err} ({err.cause})')
             return
+        self._invalid_run = 0
         lag_ms = (arrival_ns - self._t0_ns) / 1e6 - 1e3 * k / self.fs
         self.lag.add(lag_ms / 1e3)
         if abs(lag_ms) > self.max_lag_ms:
@@ -1111,6 +1138,19 @@ class CommanderLink:
                 check.reset()
         self.samples += 1
         self.on_sample(k, sample, arrival_ns, u_q)
+
+    def _invalid_sample(self, text: str, why: str) -> None:
+        """Count a line that is no valid sample; too many in a row while running is a fault."""
+        self._invalid_run += 1
+        if self._invalid_run >= self.invalid_samples_limit and self.state == RUNNING:
+            with self._lock:
+                self.invalid_stream_faults += 1
+                self._drive_fault_locked(
+                    f'{self._invalid_run} monitoring lines in a row were no valid sample (the '
+                    f'last {text}: {why}; malformed_stream_samples = '
+                    f'{self.invalid_samples_limit}): nothing controls the motor on such a '
+                    f'stream (a NaN velocity filter: lowpass_filter.cpp, Tf = 0)'
+                )
 
     # ---- end ------------------------------------------------------------------------------
     def shutdown(self, timeout_s: float | None = None) -> bool:
@@ -1209,6 +1249,7 @@ class CommanderLink:
             'keepalive_acks': self.keepalive_acks,
             'watchdog_polls': self.watchdog_polls,
             'watchdog_trips': self.watchdog_trips,
+            'invalid_stream_faults': self.invalid_stream_faults,
             'write_gap_max_ms': round(1e3 * self.write_gap_max_s, 1),
         }
         if self.drive_check is not None:

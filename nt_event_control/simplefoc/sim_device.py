@@ -318,6 +318,7 @@ class SimulatedSimpleFOC:
                 'watchdog_trips': b.wd_trips,
                 'watchdog_trip_step': b.wd_trip_step,
                 'watchdog_trip_monotonic': b.wd_trip_monotonic,
+                'watchdog_trip_clock': b.wd_trip_clock,
                 'watchdog_max_feed_gap_s': b.wd_max_feed_gap_steps * self.dt,
                 'gate_holds': b.gate_holds,
                 'gate_held_s': b.gate_held_s,

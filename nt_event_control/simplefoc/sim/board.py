@@ -109,7 +109,9 @@ class Board:
         self.wd_tripped = False  # the watchdog disabled the motor since the last ME1 (WS1)
         self.wd_trips = 0
         self.wd_trip_step = None  # the last trip, on the board's clock [steps]
-        self.wd_trip_monotonic = None  # and on the host's (time.monotonic, within a wake-up)
+        self.wd_trip_monotonic = None  # when the loop ran it (time.monotonic, within a wake-up)
+        self.wd_trip_clock = None  # the trip step's time on the board's clock (time.monotonic)
+        self._clock = None  # (time.monotonic, steps, skipped_steps) at the start of run()
         self.wd_max_feed_gap_steps = 0  # longest wait between feeds while enabled
         motor.power_up(sketch, self.bus_voltage_v)
         motor.enabled = 1  # switched on long ago: booted, init() enabled it
@@ -207,6 +209,7 @@ class Board:
         cap = max(1, int(rate * BACKLOG_CAP_S))
         cpu0 = time.thread_time()
         t_base = time.monotonic()
+        self._clock = (t_base, self.steps, self.skipped_steps)
         done = 0  # steps run or skipped since t_base
         held_since = None
         while not stop.is_set():
@@ -284,6 +287,10 @@ class Board:
         self.wd_tripped = True
         self.wd_trips += 1
         self.wd_trip_step, self.wd_trip_monotonic = self.steps, time.monotonic()
+        if self._clock is not None:  # where the step falls on the board's own clock
+            t0, steps0, skipped0 = self._clock
+            ran = self.steps - steps0 + self.skipped_steps - skipped0
+            self.wd_trip_clock = t0 + ran / self.loop_rate_hz
         emit(b'WD:expired\r\n')
         return n
 
