@@ -11,8 +11,8 @@ its reader thread, as the node does.  The main thread reads commands from stdin:
 
 * ``target U``: ``send_target(U)``, answers ``ok``;
 * ``gil S``: holds the interpreter lock for S seconds in a C call that does not release it
-  (``ctypes.PyDLL(None).usleep``), after printing ``gil <time.monotonic()>``: the reader thread
-  cannot run meanwhile;
+  (``ctypes.PyDLL(None).usleep``), then prints ``gil <time.monotonic() just before the call>``:
+  the reader thread cannot run meanwhile;
 * ``state``: one JSON line: the link's counters, its fault reason, and ``driven_in_fault`` (the
   samples published with u_q != 0 while the fault was latched: must stay 0);
 * ``quit`` / EOF: stop the reader (its safe stop), print the state, exit.
@@ -62,6 +62,7 @@ def main(argv) -> int:
             say(f'event {level} {text}')
 
     link = make_link(p, on_sample=on_sample, on_event=on_event)
+    usleep = ctypes.PyDLL(None).usleep  # looked up now: nothing but the call itself later
     stop = threading.Event()
     reader = threading.Thread(target=link.run, args=(stop,), name='simplefoc-link')
     reader.start()
@@ -77,9 +78,10 @@ def main(argv) -> int:
             if word == 'target':
                 say('ok' if link.send_target(float(arg)) else 'dropped')
             elif word == 'gil':
-                say(f'gil {time.monotonic()!r}')
-                ctypes.PyDLL(None).usleep(int(float(arg) * 1e6))  # the GIL stays held
-                say('gil done')
+                us = int(float(arg) * 1e6)
+                t = time.monotonic()
+                usleep(us)  # the GIL stays held
+                say(f'gil {t!r}')
             elif word == 'state':
                 say('state ' + state())
             elif word == 'quit':

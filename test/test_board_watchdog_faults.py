@@ -18,6 +18,10 @@ import watchdog_faults as W
 
 
 pytestmark = pytest.mark.realtime  # the simulated board's 2 kHz loop, as test_simplefoc_firmware
+# widened as the other tests' timeouts are (the bench keeps the sketch's 100 ms): on this shared
+# host even a SCHED_FIFO bridge process wrote nothing for up to 110 ms now and then
+TIMEOUT_MS = 300
+FAULT_S = 0.8  # longer than it: the board must trip
 
 
 @pytest.fixture(scope='module', params=['simulated', 'real'])
@@ -26,14 +30,14 @@ def board(request, tmp_path_factory):
         factory, why = W.real_board_factory()
         if factory is None:
             pytest.skip(why)
-    b = W.start_board(request.param, str(tmp_path_factory.mktemp(request.param)))
+    b = W.start_board(request.param, str(tmp_path_factory.mktemp(request.param)), TIMEOUT_MS)
     yield b
     b.stop()
 
 
 @pytest.mark.parametrize('fault', W.FAULTS)
 def test_the_board_stops_by_itself_and_the_bridge_never_drives_it_again(board, fault):
-    r = W.fault_trial(board, fault)
+    r = W.fault_trial(board, fault, FAULT_S)
     assert not r['tripped_before_fault'], r  # the host itself stalled past the timeout first
     assert r['tripped'], r  # before: the board kept its 1.5 V
     after = r['board_after']

@@ -116,3 +116,29 @@ def test_the_finding_on_the_simulated_board_tf_0_and_a_second_velocity_read(
     assert r.link.connections == 0 and r.dev.summary()['enabled'] == 0  # never enabled
     assert r.dev.summary()['velocity_lpf_tf_s'] == pytest.approx(1e-6)  # set, and still NaN
     assert 'monitoring lines were valid samples' in r.link.last_failure
+
+
+# ---- (c) the current-sense check on a response ------------------------------------------------
+@pytest.mark.realtime
+def test_a_noiseless_current_sense_passes_the_test_pulse(tmp_path, rigs):  # noqa: F811
+    """Before, the check ran with the motor disabled: a noiseless sense read exactly 0, refused."""
+    (tmp_path / 'old').mkdir()
+    (tmp_path / 'new').mkdir()
+    old = rigs(tmp_path / 'old', plant={'current_noise_a': 0.0}, current_sense_test_a=0.0).start()
+    assert wait_for(lambda: old.link.connect_failures >= 1)
+    assert 'current_q was exactly 0 in all' in old.link.last_failure  # the finding
+    old.stop()
+    r = rigs(tmp_path / 'new', plant={'current_noise_a': 0.0}).start()
+    assert wait_for(lambda: r.link.connections == 1)  # the pulse drew its current: linked
+    assert r.link.current_test_peak_a >= 0.5  # of the 1 A at rest
+    rx = [w['rx'] for w in r.wire() if w['rx'] not in ('ME', 'W')]
+    first = rx.index('ME1')
+    assert rx[first - 1 : first + 3] == ['M0.360', 'ME1', 'M0.000', 'ME0']  # R_s x 1 A, then off
+
+
+@pytest.mark.realtime
+def test_no_current_sense_fails_the_test_pulse(tmp_path, rigs):  # noqa: F811
+    r = rigs(tmp_path, README_SKETCH.with_values(current_sense=False, debug=False)).start()
+    assert wait_for(lambda: r.link.connect_failures >= 2)
+    assert r.link.connections == 0 and r.link.current_test_peak_a == 0.0
+    assert 'test pulse' in r.link.last_failure and 'no current sense' in r.link.last_failure

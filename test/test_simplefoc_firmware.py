@@ -180,7 +180,11 @@ def test_a_board_without_current_sense_is_refused(tmp_path, rigs, at_boot):
     assert r.link.connections == 0 and r.samples == []  # before: enabled, i_q = 0 published
     assert r.said('no current sense')
     assert r.said('the board said so at boot') == at_boot  # ERR-MOT:No current sense.
-    assert 'ME1' not in [w['rx'] for w in r.wire()]
+    rx = [w['rx'] for w in r.wire() if w['rx'] not in ('ME', 'W')]
+    # enabled only for the current-sense test pulse (test_bridge_findings.py), never commanded
+    pulses = [i for i, ln in enumerate(rx) if ln == 'ME1']
+    assert all(rx[i + 1 : i + 3] == ['M0.000', 'ME0'] for i in pulses), rx
+    assert pulses or at_boot  # a board that said so at boot is refused before any pulse
 
 
 # ---- item 3: the loop rate ---------------------------------------------------------------------

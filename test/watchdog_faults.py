@@ -26,6 +26,7 @@ import time
 from bridge_helpers import BoardProcess
 from bridge_helpers import raise_thread_priority
 from bridge_helpers import wait_for
+from nt_event_control.simplefoc.sim.sketch import README_SKETCH
 
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -60,18 +61,26 @@ def real_board_factory():
     return start_real_board, None
 
 
-def start_board(kind: str, directory: str):
-    """Start the board: 'simulated' or 'real'; returns an object with the BoardProcess surface."""
+def start_board(kind: str, directory: str, watchdog_timeout_ms=None):
+    """
+    Start the board: 'simulated' or 'real'; returns an object with the BoardProcess surface.
+
+    ``watchdog_timeout_ms``: the sketch's timeout if not the default (WATCHDOG_TIMEOUT_MS).
+    """
     link = os.path.join(directory, 'ttyACM0')
     log = os.path.join(directory, 'wire.jsonl')
     if kind == 'real':
         factory, why = real_board_factory()
         if factory is None:
             raise RuntimeError(why)
-        return factory(SIMPLEFOC_YAML, link=link, log_path=log)
+        extra = {} if watchdog_timeout_ms is None else {'watchdog_timeout_ms': watchdog_timeout_ms}
+        return factory(SIMPLEFOC_YAML, link=link, log_path=log, **extra)
     # no load step: between trials the motor coasts, and a load would spin it backwards
     plant = {'initial_speed_rpm': 0.0, 'load_torque_nm': [0.0, 0.0]}
-    return BoardProcess(SIMPLEFOC_YAML, link, overrides=plant, log_path=log).start()
+    sketch = README_SKETCH
+    if watchdog_timeout_ms is not None:
+        sketch = sketch.with_values(watchdog_timeout_ms=watchdog_timeout_ms)
+    return BoardProcess(SIMPLEFOC_YAML, link, overrides=plant, log_path=log, sketch=sketch).start()
 
 
 class LinkProcess:
@@ -106,7 +115,7 @@ class LinkProcess:
             self.lines.append(line)
             if line.startswith('state '):
                 self.states.append(json.loads(line[6:]))
-            elif line.startswith('gil ') and line != 'gil done':
+            elif line.startswith('gil '):
                 self.gil_t = float(line[4:])
 
     def send(self, text: str) -> None:
@@ -146,7 +155,7 @@ def _enables(board) -> int:
     return sum(1 for ln in board.received() if ln == 'ME1')
 
 
-def fault_trial(board, fault: str) -> dict:
+def fault_trial(board, fault: str, fault_s: float = FAULT_S) -> dict:
     """Run one trial on a running board; return what happened (asserts only that it ran)."""
     out = {'fault': fault}
     link = LinkProcess(board.link)
@@ -166,9 +175,8 @@ def fault_trial(board, fault: str) -> dict:
         out['enables_before'] = _enables(board)
         pid = link.proc.pid
         if fault == 'gil':
-            link.send(f'gil {FAULT_S}')
-            assert wait_for(lambda: link.gil_t is not None)
-            t_fault = link.gil_t
+            link.send(f'gil {fault_s}')  # its time: printed once the lock is released
+            t_fault = None
         else:
             t_fault = time.monotonic()
             if fault == 'sigstop':
@@ -179,16 +187,23 @@ def fault_trial(board, fault: str) -> dict:
                 board._ask('unplug', 'unplugged')
         tripped = wait_for(lambda: board.summary()['watchdog_trips'] > out['trips_before'])
         s = board.summary()
+        if fault == 'gil':
+            assert wait_for(lambda: link.gil_t is not None)
+            t_fault = link.gil_t
         out['tripped'] = tripped
         # on the board's own clock (a starved simulated board runs its loop late, an MCU not)
         clock = s.get('watchdog_trip_clock') or s['watchdog_trip_monotonic']
         out['fault_to_disabled_s'] = clock - t_fault if tripped else None
         out['fault_to_trip_run_s'] = s['watchdog_trip_monotonic'] - t_fault if tripped else None
+        if (
+            tripped and out['fault_to_disabled_s'] < 0
+        ):  # it stalled between the check and the fault
+            out['tripped_before_fault'] = True
         out['board_after'] = {
             k: s[k]
             for k in ('enabled', 'target', 'drive', 'applied_voltage_v', 'tx_dropped_lines')
         }
-        remaining = FAULT_S - (time.monotonic() - t_fault)
+        remaining = fault_s - (time.monotonic() - t_fault)
         if remaining > 0:
             time.sleep(remaining)
         if fault == 'sigstop':

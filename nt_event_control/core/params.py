@@ -562,6 +562,16 @@ _BRIDGE = [
         's',
     ),
     ParamSpec(
+        'current_sense_test_a',
+        BRIDGE,
+        FLOAT,
+        1.0,
+        'current-sense check at configure: a pulse of R_s x this many amperes for 10 monitoring '
+        'lines, motor at rest; the board must report at least half of it (0: the old check, '
+        'current_q exactly 0 in every line of the rate check)',
+        'A',
+    ),
+    ParamSpec(
         'malformed_stream_samples',
         BRIDGE,
         INT,

@@ -81,6 +81,8 @@ def make_link(p: dict, **kwargs) -> CommanderLink:
         require_watchdog=p['require_board_watchdog'],
         keepalive_s=p['watchdog_keepalive_s'],
         invalid_samples_limit=p['malformed_stream_samples'],
+        current_test_a=p['current_sense_test_a'],
+        current_test_v=p['current_sense_test_a'] * p['stator_resistance_ohm'],
         **kwargs,
     )
 

@@ -116,6 +116,7 @@ DISCONNECTED, CONFIGURING, CONFIGURED, RUNNING, FAULT, CLOSED = (
 MAX_LINE_BYTES = 256  # longer without an end of line: garbage, dropped as malformed
 BOOT_TEXT_KEPT = 50  # boot messages kept from one configuration (for the log)
 NO_CURRENT_SENSE = 'No current sense'  # FOCMotor::initFOC's boot message
+CURRENT_TEST_LINES = 10  # monitoring lines of the current-sense test pulse (5 ms at 2 kHz)
 KEEPALIVES_PER_TIMEOUT = 4  # keepalive_s <= the board's timeout / 4: three may be late or lost
 
 
@@ -163,6 +164,8 @@ class CommanderLink:
         require_watchdog: bool = True,
         keepalive_s: float = 0.025,
         invalid_samples_limit: int = 10,
+        current_test_a: float = 0.0,
+        current_test_v: float = 0.0,
     ):
         for name, value in (
             ('watchdog_keepalive_s', keepalive_s),
@@ -227,6 +230,14 @@ class CommanderLink:
         self.dtr, self.rts = dtr, rts
         self.require_watchdog, self.keepalive_s = require_watchdog, keepalive_s
         self.invalid_samples_limit = invalid_samples_limit
+        for name, value in (
+            ('current_sense_test_a', current_test_a),
+            ('current_test_v', current_test_v),
+        ):
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise ParameterError(name, f'must be a finite number >= 0, got {value!r}')
+        self.current_test_a, self.current_test_v = float(current_test_a), float(current_test_v)
+        self.current_test_peak_a = None  # the largest |i_q| of the last test pulse
         self._invalid_run = 0  # monitoring lines in a row that were no valid sample
         self.invalid_stream_faults = 0
         self.drive_check = drive_check
@@ -588,6 +599,8 @@ class CommanderLink:
                 raise LinkError(problem)
         self._check_watchdog(stop, boot_text)
         self.measured_rate_hz = rate = self._measure_rate(stop)
+        if self.current_test_a > 0:
+            self._current_pulse(stop)
         if abs(rate / self.fs - 1.0) > self.rate_tolerance:
             raise LinkError(
                 f'monitoring arrives at {rate:.1f} lines/s but sample_rate_hz is {self.fs:g} Hz '
@@ -664,6 +677,60 @@ class CommanderLink:
             self.on_event(
                 'info',
                 "the board's watchdog had disabled the motor before this configuration (WS1)",
+            )
+
+    def _current_pulse(self, stop) -> None:
+        """
+        Check the current sense on a response the board must show: a small test pulse.
+
+        ``current_test_v`` (R_s x ``current_test_a``) is applied for ``CURRENT_TEST_LINES``
+        monitoring lines; the motor at rest draws up to ``current_test_a`` through R_s (its
+        back-EMF only lowers it), so a linked current sense must report at least half of it,
+        noiseless or not.  Without one current_q stays exactly 0: refused.
+        """
+        cfg = self.cfg
+        self._write_config(cfg.target(self.current_test_v) + cfg.enable(True))
+        peak, lines = 0.0, 0
+        try:
+            if (
+                self._await_reply(
+                    rf'{re.escape(cfg.motor_letter)}E1', self.reply_timeout_s, stop, 'ME1'
+                )
+                is None
+            ):
+                raise LinkError('no acknowledgement of the current-sense test pulse (ME1)')
+            deadline = time.monotonic() + self.reply_timeout_s
+            while lines < CURRENT_TEST_LINES and time.monotonic() < deadline and not stop.is_set():
+                for raw in self._lines():
+                    if not _looks_numeric(raw):
+                        continue
+                    try:
+                        sample = cfg.parse_monitor(raw.decode('ascii', 'replace').strip())
+                    except DroppedLine:
+                        continue
+                    lines += 1
+                    peak = max(peak, abs(sample.current_q_a))
+        finally:
+            self._write_config(cfg.target(0.0) + cfg.enable(False))
+        if (
+            self._await_reply(
+                rf'{re.escape(cfg.motor_letter)}E0', self.reply_timeout_s, stop, 'ME0'
+            )
+            is None
+        ):
+            raise LinkError('no acknowledgement of ME0 after the current-sense test pulse')
+        self.current_test_peak_a = peak
+        if lines < CURRENT_TEST_LINES:
+            raise LinkError(
+                f'{lines} monitoring lines during the current-sense test pulse within '
+                f'reply_timeout_s = {self.reply_timeout_s} s'
+            )
+        if peak < 0.5 * self.current_test_a:
+            raise LinkError(
+                _no_current_sense(
+                    f'a {self.current_test_v:.3f} V test pulse (up to {self.current_test_a:g} A '
+                    f'at rest) read at most {peak:.3f} A over {lines} lines'
+                )
             )
 
     def _enter_configured_locked(self) -> None:
@@ -931,7 +998,7 @@ class CommanderLink:
                 f'samples (a velocity printed as nan: the firmware low-pass filter holds a NaN '
                 f'for good once Tf = 0 met two calls in one microsecond; lowpass_filter.cpp)'
             )
-        if zero_current == parsed:
+        if zero_current == parsed and self.current_test_a == 0:  # no pulse: the stream only
             raise LinkError(_no_current_sense(f'current_q was exactly 0 in all {parsed} lines'))
         third = len(arrivals) // 3
         period = 1.0 / self.fs
