@@ -142,3 +142,52 @@ def test_no_current_sense_fails_the_test_pulse(tmp_path, rigs):  # noqa: F811
     assert wait_for(lambda: r.link.connect_failures >= 2)
     assert r.link.connections == 0 and r.link.current_test_peak_a == 0.0
     assert 'test pulse' in r.link.last_failure and 'no current sense' in r.link.last_failure
+
+
+# ---- (b) a supply setting above the bus -------------------------------------------------------
+@pytest.mark.realtime
+def test_a_supply_setting_above_the_bus_is_a_gain_fault(tmp_path, rigs):  # noqa: F811
+    """
+    driver.voltage_power_supply = 48 on a 24 V bus: MLU reads 13.856 V, every volt is half a volt.
+
+    The residual check alone did not see it (a 4 V command leaves 2 V, inside its bound); the gain
+    over a 400-sample window does, within two windows of the first command (0.4 s at 2 kHz).
+    """
+    # the bridge's configure-time pulse would refuse it already (next test): off here
+    r = rigs(
+        tmp_path, README_SKETCH.with_values(voltage_power_supply_v=48.0), current_sense_test_a=0.0
+    )
+    r.start()
+    assert wait_for(lambda: r.link.connections == 1)  # MLU passes: the finding
+    k0 = r.samples[-1][0]
+    assert r.link.send_target(4.0)
+    assert wait_for(lambda: r.link.state == FAULT)
+    assert 'applies 0.5' in r.link.fault_reason, r.link.fault_reason
+    k_fault = next(k for k, s, u in r.samples if k > k0 and u == 0.0)
+    assert k_fault - k0 <= 2 * 400 + 50  # samples, on the board's timeline
+    assert wait_for(lambda: r.dev.summary()['enabled'] == 0)
+
+
+def test_the_gain_check_passes_a_drive_that_follows_and_names_one_that_does_not():
+    from nt_event_control.simplefoc.drive_check import DriveCheck
+
+    r_s, l_s, kt, fs = 0.36, 2e-4, 0.0256, 2000.0
+    for gain, fault in ((1.0, False), (1.25, False), (0.5, True), (2.0, True), (0.8, False)):
+        check = DriveCheck(r_s, l_s, kt, fs, samples=10_000)  # the residual check out of the way
+        omega, reasons = 0.0, []
+        for k in range(1200):  # steady state at 4 V reported, gain x 4 V applied
+            u = 4.0
+            omega = gain * u / kt  # no load: the back-EMF takes the applied volts
+            reasons.append(check.update(u, 0.0, omega))
+        found = [x for x in reasons if x]
+        assert bool(found) == fault, (gain, found)
+        assert check.last_gain == pytest.approx(gain, rel=1e-6)
+
+
+@pytest.mark.realtime
+def test_a_supply_setting_above_the_bus_fails_the_configure_pulse(tmp_path, rigs):  # noqa: F811
+    """At 48 V on 24 V the test pulse at rest draws about half of R_s x 1 A: never enabled."""
+    r = rigs(tmp_path, README_SKETCH.with_values(voltage_power_supply_v=48.0)).start()
+    assert wait_for(lambda: r.link.connect_failures >= 1)
+    assert r.link.connections == 0 and 0.0 < r.link.current_test_peak_a < 0.5
+    assert 'driver.voltage_power_supply' in r.link.last_failure

@@ -603,6 +603,22 @@ _BRIDGE = [
         'drive check: this many consecutive samples over the bound are a drive fault (0: off)',
     ),
     ParamSpec(
+        'follow_check_gain_tolerance',
+        BRIDGE,
+        FLOAT,
+        0.3,
+        'drive check: the drive gain estimated over follow_check_gain_samples (the response to '
+        'u_q against the motor model) may be off 1 by this much (a supply setting above the bus)',
+    ),
+    ParamSpec(
+        'follow_check_gain_samples',
+        BRIDGE,
+        INT,
+        400,
+        'drive check: samples per gain estimate (0.2 s at 2 kHz); a window with less than '
+        'follow_check_tolerance_v rms is not judged',
+    ),
+    ParamSpec(
         'wait_for_subscribers',
         BRIDGE,
         INT,

@@ -57,6 +57,8 @@ def drive_check(p: dict):
         tolerance_v=p['follow_check_tolerance_v'],
         relative=p['follow_check_relative'],
         samples=p['follow_check_samples'],
+        gain_tolerance=p['follow_check_gain_tolerance'],
+        gain_samples=p['follow_check_gain_samples'],
     )
 
 
@@ -83,6 +85,7 @@ def make_link(p: dict, **kwargs) -> CommanderLink:
         invalid_samples_limit=p['malformed_stream_samples'],
         current_test_a=p['current_sense_test_a'],
         current_test_v=p['current_sense_test_a'] * p['stator_resistance_ohm'],
+        current_test_kt=p['pole_pairs'] * p['flux_linkage_wb'],
         **kwargs,
     )
 

@@ -166,6 +166,7 @@ class CommanderLink:
         invalid_samples_limit: int = 10,
         current_test_a: float = 0.0,
         current_test_v: float = 0.0,
+        current_test_kt: float = 0.0,
     ):
         for name, value in (
             ('watchdog_keepalive_s', keepalive_s),
@@ -237,6 +238,7 @@ class CommanderLink:
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise ParameterError(name, f'must be a finite number >= 0, got {value!r}')
         self.current_test_a, self.current_test_v = float(current_test_a), float(current_test_v)
+        self.current_test_kt = float(current_test_kt)  # n_p psi_f: the back-EMF per rad/s
         self.current_test_peak_a = None  # the largest |i_q| of the last test pulse
         self._invalid_run = 0  # monitoring lines in a row that were no valid sample
         self.invalid_stream_faults = 0
@@ -690,7 +692,7 @@ class CommanderLink:
         """
         cfg = self.cfg
         self._write_config(cfg.target(self.current_test_v) + cfg.enable(True))
-        peak, lines = 0.0, 0
+        peak, lines, omega0 = 0.0, 0, None
         try:
             if (
                 self._await_reply(
@@ -710,6 +712,8 @@ class CommanderLink:
                         continue
                     lines += 1
                     peak = max(peak, abs(sample.current_q_a))
+                    if omega0 is None:
+                        omega0 = sample.velocity_rad_s
         finally:
             self._write_config(cfg.target(0.0) + cfg.enable(False))
         if (
@@ -725,12 +729,25 @@ class CommanderLink:
                 f'{lines} monitoring lines during the current-sense test pulse within '
                 f'reply_timeout_s = {self.reply_timeout_s} s'
             )
-        if peak < 0.5 * self.current_test_a:
+        emf = self.current_test_kt * abs(omega0 or 0.0)
+        if peak == 0.0:
             raise LinkError(
                 _no_current_sense(
                     f'a {self.current_test_v:.3f} V test pulse (up to {self.current_test_a:g} A '
-                    f'at rest) read at most {peak:.3f} A over {lines} lines'
+                    f'at rest) read exactly 0 A over {lines} lines'
                 )
+            )
+        if emf > 0.25 * self.current_test_v:
+            raise LinkError(
+                f'the motor turns ({omega0:.1f} rad/s, back-EMF {emf:.2f} V): the current-sense '
+                f'test pulse needs it at rest; motor not enabled'
+            )
+        if peak < 0.5 * self.current_test_a:
+            raise LinkError(
+                f'a {self.current_test_v:.3f} V test pulse drew at most {peak:.3f} A of the '
+                f'{self.current_test_a:g} A the motor data give at rest: the current sense reads '
+                f'low, or the drive applies a fraction of the volts (driver.voltage_power_supply '
+                f'above the bus voltage: the duty is computed on it); motor not enabled'
             )
 
     def _enter_configured_locked(self) -> None:
