@@ -69,7 +69,10 @@ def main(argv=None) -> int:
             timeout_ms = board.summary()['watchdog_timeout_ms']
             for i in range(args.trials):
                 for f in faults:
-                    r = W.fault_trial(board, f)
+                    try:
+                        r = W.fault_trial(board, f)
+                    except AssertionError as err:  # the trial did not get to its fault
+                        r = {'fault': f, 'tripped_before_fault': True, 'error': str(err)[-300:]}
                     results[f].append(r)
                     print(
                         f'  trial {i + 1} {f}: '

@@ -153,7 +153,7 @@ def test_a_supply_setting_above_the_bus_is_a_gain_fault(tmp_path, rigs):  # noqa
     The residual check alone did not see it (a 4 V command leaves 2 V, inside its bound); the gain
     over a 400-sample window does, within two windows of the first command (0.4 s at 2 kHz).
     """
-    # the bridge's configure-time pulse would refuse it already (next test): off here
+    # the bridge's configure-time pulse would refuse it already (next test): off in this test
     r = rigs(
         tmp_path, README_SKETCH.with_values(voltage_power_supply_v=48.0), current_sense_test_a=0.0
     )
@@ -191,3 +191,32 @@ def test_a_supply_setting_above_the_bus_fails_the_configure_pulse(tmp_path, rigs
     assert wait_for(lambda: r.link.connect_failures >= 1)
     assert r.link.connections == 0 and 0.0 < r.link.current_test_peak_a < 0.5
     assert 'driver.voltage_power_supply' in r.link.last_failure
+
+
+# ---- (d) after a reconfiguration, no re-enable before the loop resumes -------------------------
+@pytest.mark.realtime
+def test_after_a_reset_the_motor_stays_disabled_until_the_next_command(tmp_path, rigs):  # noqa: F811
+    """
+    The finding: configured again under load, the board sat enabled at target 0 for about 6 s.
+
+    while the controller held its command (stale estimates).  Now the bridge does not send ME1
+    after a reconfiguration: the motor stays disabled, samples stream with u_q 0, and the
+    controller's next command enables it first (0 samples between that command and the enable).
+    """
+    sketch = README_SKETCH.with_values(boot_time_scale=0.05)
+    r = rigs(tmp_path, sketch, sample_timeout_s=0.1).start()
+    assert wait_for(lambda: r.link.connections == 1 and len(r.samples) > 200)
+    assert r.link.send_target(2.0)
+    assert wait_for(lambda: r.dev.summary()['enabled'] == 1)
+    r.dev.reset()
+    assert wait_for(lambda: r.link.connections == 2)
+    n = len(r.samples)
+    assert wait_for(lambda: len(r.samples) > n + 400)  # 0.2 s of the new timeline, no command
+    s = r.dev.summary()
+    assert s['enabled'] == 0 and not r.link.motor_enabled  # before: ME1 at once, target 0
+    assert all(u == 0.0 for _, _, u in r.samples[n:])
+    rx = [w['rx'] for w in r.wire() if w['rx'] not in ('ME', 'W')]
+    assert r.link.send_target(1.0)  # the loop resumes: enabled with its first command
+    assert wait_for(lambda: r.dev.summary()['enabled'] == 1 and r.dev.summary()['target'] == 1.0)
+    after = [w['rx'] for w in r.wire() if w['rx'] not in ('ME', 'W')][len(rx) :]
+    assert after[:2] == ['ME1', 'M1.000']

@@ -82,8 +82,8 @@ UNPLUGGED_S = 1.0
 # With the board's command watchdog an unplug is the board stopping by itself, a latched fault
 # (test_board_watchdog_faults.py); the reconnect path below is that of a board without one.
 NO_WATCHDOG = ['--sketch', 'watchdog_timeout_ms=null']
-# The board's watchdog widened as the bridge's timeouts are: the bridge is a process on this busy
-# machine, whose lines to the board came up to 140 ms apart at a load average of 7 (100 ms default)
+# The board's watchdog widened as the bridge's timeouts are: on a busy host the bridge's lines to
+# the board came up to 140 ms apart at a load average of 7 (the sketch's default is 100 ms)
 WIDE_WATCHDOG = ['--sketch', 'watchdog_timeout_ms=2000']
 INJECTED = [
     0.777,

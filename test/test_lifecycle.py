@@ -130,9 +130,21 @@ def _bridge(ctx, port, **extra):
     return BridgeNode(context=ctx, parameter_overrides=overrides)
 
 
+# the current-sense test pulse of every configuration: R_s x 1 A, then off (doc/board_watchdog.md)
+PULSE = ['M0.360', 'ME1', 'M0.000', 'ME0']
+
+
 def _rx(dev):
-    """Lines the board received (status polls ``ME`` and keep-alives ``W`` left out)."""
-    return [text for _, _, text in dev.wire_log if text not in ('ME', 'W')]
+    """Lines the board received (polls ``ME``, keep-alives ``W``, test pulses left out)."""
+    lines = [text for _, _, text in dev.wire_log if text not in ('ME', 'W')]
+    out, i = [], 0
+    while i < len(lines):
+        if lines[i : i + len(PULSE)] == PULSE:
+            i += len(PULSE)
+            continue
+        out.append(lines[i])
+        i += 1
+    return out
 
 
 def _enable_lines(lines):

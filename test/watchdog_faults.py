@@ -48,7 +48,14 @@ def link_priority() -> None:
         raise_thread_priority()
 
 
-LINK_SETS = ('reply_timeout_s=2.0', 'sample_timeout_s=5.0', 'rate_tolerance=0.5')
+# nor about the current-sense pulse at configure, which waits for the motor to be at rest: after
+# a trial it coasts for seconds (J/B = 2.7 s)
+LINK_SETS = (
+    'reply_timeout_s=2.0',
+    'sample_timeout_s=5.0',
+    'rate_tolerance=0.5',
+    'current_sense_test_a=0.0',
+)
 
 
 def real_board_factory():
@@ -151,6 +158,15 @@ class LinkProcess:
         self._reader.join(WAIT_S)
 
 
+def _last_unplug(board, default: float) -> float:
+    try:
+        with open(board.log_path) as fh:
+            times = [json.loads(r)['t'] for r in fh if '"unplugged"' in r]
+    except (OSError, ValueError, KeyError):
+        return default
+    return times[-1] if times else default
+
+
 def _enables(board) -> int:
     return sum(1 for ln in board.received() if ln == 'ME1')
 
@@ -161,10 +177,14 @@ def fault_trial(board, fault: str, fault_s: float = FAULT_S) -> dict:
     link = LinkProcess(board.link)
     try:
         assert link.wait_state(lambda s: s['state'] == 'running'), '\n'.join(link.lines[-30:])
+        trips0 = board.summary()['watchdog_trips']
         link.send(f'target {TARGET_V}')
-        assert wait_for(
-            lambda: board.summary()['target'] == TARGET_V and board.summary()['enabled'] == 1
-        )
+
+        def driven_or_tripped():
+            s = board.summary()
+            return s['watchdog_trips'] > trips0 or (s['target'] == TARGET_V and s['enabled'])
+
+        assert wait_for(driven_or_tripped)
         time.sleep(0.2)  # running, fed
         before = board.summary()
         out['trips_before'] = before['watchdog_trips']
@@ -187,6 +207,8 @@ def fault_trial(board, fault: str, fault_s: float = FAULT_S) -> dict:
                 board._ask('unplug', 'unplugged')
         tripped = wait_for(lambda: board.summary()['watchdog_trips'] > out['trips_before'])
         s = board.summary()
+        if fault == 'pty':  # the instant the board pulled its cable (its wire log)
+            t_fault = _last_unplug(board, t_fault)
         if fault == 'gil':
             assert wait_for(lambda: link.gil_t is not None)
             t_fault = link.gil_t

@@ -267,6 +267,9 @@ class CommanderLink:
         self.watchdog_polls = 0  # WS written while running
         self.watchdog_trips = 0  # the board's watchdog disabled a motor this link had enabled
         self._enabled_since_reopen = False  # ME1 acknowledged since the last reopen()
+        # configured again after a reset, a silent board or a lost port: the motor stays
+        # disabled until the controller's next command (send_target enables it first)
+        self._reconfigured = False
         self._last_write_t = 0.0
         self.write_gap_max_s = 0.0  # longest time without a line to the board while running
         self._last_read_t = None  # the last _read_running (a longer gap: this thread stood still)
@@ -331,6 +334,7 @@ class CommanderLink:
                     self.targets_dropped += 1
                     return False
                 self.motor_enabled = True
+                self._reconfigured = False
                 self.on_event('info', 'motor enabled again for a new command')
             if not self._write_locked(self.cfg.target(u_q_volts)):
                 self.targets_dropped += 1
@@ -385,7 +389,7 @@ class CommanderLink:
             self._ser, self.state = None, DISCONNECTED
             self.motor_enabled = self.board_enabled = False
             self.fault_reason = None
-            self._enabled_since_reopen = False
+            self._enabled_since_reopen = self._reconfigured = False
             self._buf = b''
             self._pending_lines.clear()
             self._backoff, self._next_attempt = self.backoff_initial_s, 0.0
@@ -437,6 +441,7 @@ class CommanderLink:
         if self.state in (DISCONNECTED, CLOSED):
             return
         self.serial_errors += 1
+        self._reconfigured = self._reconfigured or self.state in (RUNNING, FAULT)
         ser = self._detach_locked(DISCONNECTED)
         if ser is not None:
             try:
@@ -463,6 +468,7 @@ class CommanderLink:
         if self.state not in (RUNNING, FAULT):
             return
         self.reconfigurations += 1
+        self._reconfigured = True
         self._write_locked(self.cfg.target(0.0) + self.cfg.enable(False), targets=0)
         if self.state not in (RUNNING, FAULT):
             return  # the write failed: disconnected
@@ -601,7 +607,7 @@ class CommanderLink:
                 raise LinkError(problem)
         self._check_watchdog(stop, boot_text)
         self.measured_rate_hz = rate = self._measure_rate(stop)
-        if self.current_test_a > 0:
+        if self.current_test_a > 0 and self.fault_reason is None:  # latched: never enabled
             self._current_pulse(stop)
         if abs(rate / self.fs - 1.0) > self.rate_tolerance:
             raise LinkError(
@@ -783,6 +789,18 @@ class CommanderLink:
         cfg = self.cfg
         with self._lock:
             if self.state != CONFIGURED or not self.ready():
+                return
+            if self._reconfigured:  # the controller's loop must resume first: no ME1 now
+                self._start_timeline(RUNNING)
+                self.motor_enabled = self.board_enabled = False
+                self.connections += 1
+                self._wait_noted = False
+                self.on_event(
+                    'warning',
+                    f'configured again on {self.port} (connection {self.connections}): the motor '
+                    f'stays disabled until the controller sends its next command, which enables it '
+                    f'first (its estimates may be stale after the gap)',
+                )
                 return
             self._write_config(cfg.enable(True))
         if (

@@ -105,7 +105,7 @@ class Board:
         self.cpu_s = 0.0
         # the sketch's command watchdog
         self.wd_timeout_ms = sketch.watchdog_timeout_ms
-        self.wd_fed_step = 0  # step of the last feed
+        self.wd_fed_step = 0  # the last feed on the board's clock (steps run + skipped)
         self.wd_tripped = False  # the watchdog disabled the motor since the last ME1 (WS1)
         self.wd_trips = 0
         self.wd_trip_step = None  # the last trip, on the board's clock [steps]
@@ -176,7 +176,7 @@ class Board:
         elif what == 'ready':
             self.hold_zero = False
             self.motor.lpf_velocity.timestamp_prev_us = self.now_us
-            self.wd_fed_step = self.steps  # setup() ends: the watchdog starts from now
+            self.wd_fed_step = self._ticks  # setup() ends: the watchdog starts from now
         else:
             self.boot_lines.append(what)
 
@@ -270,9 +270,14 @@ class Board:
         """Feed the watchdog: the Commander dispatched a line to a sketch command."""
         if self.motor.enabled:
             self.wd_max_feed_gap_steps = max(
-                self.wd_max_feed_gap_steps, self.steps - self.wd_fed_step
+                self.wd_max_feed_gap_steps, self._ticks - self.wd_fed_step
             )
-        self.wd_fed_step = self.steps
+        self.wd_fed_step = self._ticks
+
+    @property
+    def _ticks(self) -> int:
+        """The board's clock in loop periods: run, and skipped by a starved simulation."""
+        return self.steps + self.skipped_steps
 
     def _watchdog(self, n: int, emit) -> int:
         """Trip the watchdog if it is due now; return how many of N periods run before it is."""
@@ -280,17 +285,18 @@ class Board:
             return n
         # loop(): if (enabled && micros() - fed > timeout) -- the first period past the timeout
         due = self.wd_fed_step + int(self.wd_timeout_ms * self.loop_rate_hz / 1000.0 + 1e-9) + 1
-        if self.steps < due:
-            return min(n, due - self.steps)
+        now = self._ticks
+        if now < due:
+            return min(n, due - now)
         self.motor.target = 0.0
         self.motor.set_enabled(False)
         self.wd_tripped = True
         self.wd_trips += 1
         self.wd_trip_step, self.wd_trip_monotonic = self.steps, time.monotonic()
-        if self._clock is not None:  # where the step falls on the board's own clock
+        if self._clock is not None:  # the period it fell due on the board's own clock (a starved
+            # simulation may have skipped past it: an MCU's loop would have run then)
             t0, steps0, skipped0 = self._clock
-            ran = self.steps - steps0 + self.skipped_steps - skipped0
-            self.wd_trip_clock = t0 + ran / self.loop_rate_hz
+            self.wd_trip_clock = t0 + (due - steps0 - skipped0) / self.loop_rate_hz
         emit(b'WD:expired\r\n')
         return n
 
