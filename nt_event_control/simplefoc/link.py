@@ -22,8 +22,11 @@ Life of a connection (``state``):
     its reply checked (``reply_timeout_s``): torque/voltage mode, space-vector modulation, the
     voltage limit read back, the filters read back, the monitoring.  The monitoring line rate
     is then measured for ``rate_check_s`` on the sample timeline and must be within
-    ``rate_tolerance`` of ``sample_rate_hz``; a current column that is exactly 0 in every line
-    (or the boot message ``No current sense``) means no current sense.  ``WT`` reads the sketch's
+    ``rate_tolerance`` of ``sample_rate_hz``, with at most 10 % of its lines invalid; then a
+    test pulse of ``current_test_v`` (R_s x ``current_test_a``) for 10 lines, motor at rest,
+    must draw at least half of ``current_test_a`` (exactly 0, or the boot message
+    ``No current sense``: no current sense; without the pulse, a current column that is exactly
+    0 in every line).  ``WT`` reads the sketch's
     watchdog timeout: a board that does not answer has no watchdog and is refused
     (``require_watchdog``) or run with a warning; ``keepalive_s`` must be at most a quarter of
     the timeout.  ``WS`` says whether the watchdog disabled the motor since the last ``ME1``: after
@@ -34,7 +37,9 @@ Life of a connection (``state``):
 ``configured``
     The board is configured and verified, the motor disabled.  It stays so until ``ready()``
     says the loop may start (the bridge is active, observer and controller listen), so the
-    timeline starts with them; meanwhile the monitoring is drained (not published), ``ME`` is
+    timeline starts with them (after a reconfiguration within one activation -- a reset, a silent
+    board, a lost port -- without ``ME1``: the motor stays disabled until the controller's next
+    command enables it, so it never sits enabled while the loop has not resumed); meanwhile the monitoring is drained (not published), ``ME`` is
     polled every ``status_poll_s`` and must answer ``ME0`` within ``reply_timeout_s``, and a boot
     message, a user-friendly reply or ``sample_timeout_s`` without a line sends it back to
     ``configuring``.  Then ``ME1`` is sent; a missing acknowledgement is a failed connection.
