@@ -133,7 +133,8 @@ def test_a_noiseless_current_sense_passes_the_test_pulse(tmp_path, rigs):  # noq
     assert r.link.current_test_peak_a >= 0.5  # of the 1 A at rest
     rx = [w['rx'] for w in r.wire() if w['rx'] not in ('ME', 'W')]
     first = rx.index('ME1')
-    assert rx[first - 1 : first + 3] == ['M0.360', 'ME1', 'M0.000', 'ME0']  # R_s x 1 A, then off
+    pulse = rx[first - 1:first + 3]
+    assert pulse == ['M0.360', 'ME1', 'M0.000', 'ME0']  # R_s x 1 A, then off
 
 
 @pytest.mark.realtime
@@ -195,7 +196,10 @@ def test_a_supply_setting_above_the_bus_fails_the_configure_pulse(tmp_path, rigs
 
 # ---- (d) after a reconfiguration, no re-enable before the loop resumes -------------------------
 @pytest.mark.realtime
-def test_after_a_reset_the_motor_stays_disabled_until_the_next_command(tmp_path, rigs):  # noqa: F811
+def test_after_a_reset_the_motor_stays_disabled_until_the_next_command(
+    tmp_path,
+    rigs,  # noqa: F811
+):
     """
     The finding: configured again under load, the board sat enabled at target 0 for about 6 s.
 
@@ -218,5 +222,6 @@ def test_after_a_reset_the_motor_stays_disabled_until_the_next_command(tmp_path,
     rx = [w['rx'] for w in r.wire() if w['rx'] not in ('ME', 'W')]
     assert r.link.send_target(1.0)  # the loop resumes: enabled with its first command
     assert wait_for(lambda: r.dev.summary()['enabled'] == 1 and r.dev.summary()['target'] == 1.0)
-    after = [w['rx'] for w in r.wire() if w['rx'] not in ('ME', 'W')][len(rx) :]
+    after = [w['rx'] for w in r.wire() if w['rx'] not in ('ME', 'W')]
+    after = after[len(rx):]
     assert after[:2] == ['ME1', 'M1.000']

@@ -176,6 +176,10 @@ def _start_bridge(link, log_path, *extra, udp_only=False):
         # nor about the line-rate check (test_simplefoc_firmware.py keeps its 2 %)
         '-p',
         'bridge:rate_tolerance:=0.5',
+        # the simulated board's load schedule starts at the first ME1: the configure's
+        # current-sense pulse would start it before the loop does (doc/board_watchdog.md)
+        '-p',
+        'bridge:current_sense_test_a:=0.0',
         *extra,
         udp_only=udp_only,
     )

@@ -207,8 +207,8 @@ def test_the_interpreter_exiting_still_stops_the_board_once(tmp_path):
         assert r.returncode == 0 and r.stdout.strip() == 'running', (r.stdout, r.stderr[-2000:])
 
         def stopped():  # the board has read the safe stop's lines (waited for: a liveness bound)
-            rx = dev.received()
-            enabled_at = rx.index('ME1') if 'ME1' in rx else len(rx)
+            rx = dev.received()  # the last ME1: the first is the current-sense test pulse's
+            enabled_at = len(rx) - rx[::-1].index('ME1') if 'ME1' in rx else len(rx)
             return 'ME0' in rx[enabled_at:]
 
         wait_for(stopped)
@@ -216,6 +216,6 @@ def test_the_interpreter_exiting_still_stops_the_board_once(tmp_path):
         dev.stop()
     with open(wire) as fh:
         rx = [json.loads(x)['rx'] for x in fh if '"rx"' in x]
-    enabled_at = rx.index('ME1') + 1
-    after_enable = [ln for ln in rx[enabled_at:] if ln != 'ME']
+    enabled_at = len(rx) - rx[::-1].index('ME1')  # after the pulse's ME1, the enable's
+    after_enable = [ln for ln in rx[enabled_at:] if ln not in ('ME', 'W')]
     assert after_enable == ['M0.000', 'ME0']

@@ -124,6 +124,9 @@ def _bridge(ctx, port, **extra):
         'sample_timeout_s': 10.0,
         'boot_timeout_s': 3.0,
         'configure_attempts': 100,  # a starved simulated board fails the line-rate check
+        # the simulated board's load schedule starts at the first ME1, the configure pulse's: by
+        # a later configure the load has spun the coasting motor and the pulse waits for rest
+        'current_sense_test_a': 0.0,
         **extra,
     }
     overrides = [Parameter(k, value=v) for k, v in values.items()]
@@ -139,7 +142,7 @@ def _rx(dev):
     lines = [text for _, _, text in dev.wire_log if text not in ('ME', 'W')]
     out, i = [], 0
     while i < len(lines):
-        if lines[i : i + len(PULSE)] == PULSE:
+        if lines[i:i + len(PULSE)] == PULSE:
             i += len(PULSE)
             continue
         out.append(lines[i])

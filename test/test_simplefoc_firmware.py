@@ -183,7 +183,7 @@ def test_a_board_without_current_sense_is_refused(tmp_path, rigs, at_boot):
     rx = [w['rx'] for w in r.wire() if w['rx'] not in ('ME', 'W')]
     # enabled only for the current-sense test pulse (test_bridge_findings.py), never commanded
     pulses = [i for i, ln in enumerate(rx) if ln == 'ME1']
-    assert all(rx[i + 1 : i + 3] == ['M0.000', 'ME0'] for i in pulses), rx
+    assert all(rx[i + 1:i + 3] == ['M0.000', 'ME0'] for i in pulses), rx
     assert pulses or at_boot  # a board that said so at boot is refused before any pulse
 
 

@@ -39,9 +39,10 @@ Life of a connection (``state``):
     says the loop may start (the bridge is active, observer and controller listen), so the
     timeline starts with them (after a reconfiguration within one activation -- a reset, a silent
     board, a lost port -- without ``ME1``: the motor stays disabled until the controller's next
-    command enables it, so it never sits enabled while the loop has not resumed); meanwhile the monitoring is drained (not published), ``ME`` is
-    polled every ``status_poll_s`` and must answer ``ME0`` within ``reply_timeout_s``, and a boot
-    message, a user-friendly reply or ``sample_timeout_s`` without a line sends it back to
+    command enables it, so it never sits enabled while the loop has not resumed); meanwhile the
+    monitoring is drained (not published), ``ME`` is polled every ``status_poll_s`` and must
+    answer ``ME0`` within ``reply_timeout_s``, and a boot message, a user-friendly reply or
+    ``sample_timeout_s`` without a line sends it back to
     ``configuring``.  Then ``ME1`` is sent; a missing acknowledgement is a failed connection.
     :meth:`disarm` (the bridge deactivated) comes back here from ``running``.
 ``running``
@@ -803,7 +804,8 @@ class CommanderLink:
                 self.on_event(
                     'warning',
                     f'configured again on {self.port} (connection {self.connections}): the motor '
-                    f'stays disabled until the controller sends its next command, which enables it '
+                    f'stays disabled until the controller sends its next command, which enables '
+                    f'it '
                     f'first (its estimates may be stale after the gap)',
                 )
                 return

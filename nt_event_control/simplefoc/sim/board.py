@@ -276,7 +276,7 @@ class Board:
 
     @property
     def _ticks(self) -> int:
-        """The board's clock in loop periods: run, and skipped by a starved simulation."""
+        """Return the board's clock in loop periods: run, and skipped by a starved simulation."""
         return self.steps + self.skipped_steps
 
     def _watchdog(self, n: int, emit) -> int:
