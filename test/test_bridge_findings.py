@@ -208,7 +208,9 @@ def test_after_a_reset_the_motor_stays_disabled_until_the_next_command(
     controller's next command enables it first (0 samples between that command and the enable).
     """
     sketch = README_SKETCH.with_values(boot_time_scale=0.05)
-    r = rigs(tmp_path, sketch, sample_timeout_s=0.1).start()
+    # the boot messages tell of the reset; the configure pulse (not what this is about) would wait
+    # for the coasting motor to come to rest (J/B = 2.7 s)
+    r = rigs(tmp_path, sketch, current_sense_test_a=0.0).start()
     assert wait_for(lambda: r.link.connections == 1 and len(r.samples) > 200)
     assert r.link.send_target(2.0)
     assert wait_for(lambda: r.dev.summary()['enabled'] == 1)
