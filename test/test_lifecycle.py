@@ -33,6 +33,7 @@ from nt_event_control.nodes.contract import TOPIC_MEASUREMENT
 from nt_event_control.nodes.parameters import StartupError
 from nt_event_control.nodes.runner import make_executor
 from nt_event_control.simplefoc import link as L
+from nt_event_control.simplefoc.sim.sketch import README_SKETCH
 from nt_event_control.simplefoc.sim_device import SimulatedSimpleFOC
 import pytest
 import rclpy
@@ -107,6 +108,9 @@ def _board(tmp_path):
         str(tmp_path / 'ttyACM0'),
         overrides={'initial_speed_rpm': 0.0},
         log_path=str(tmp_path / 'wire.jsonl'),
+        # widened as the bridge's timeouts are: board and bridge share this process's interpreter
+        # (the watchdog's own tests: test_board_watchdog*.py)
+        sketch=README_SKETCH.with_values(watchdog_timeout_ms=60000),
     )
     dev.start()
     return dev
@@ -120,15 +124,30 @@ def _bridge(ctx, port, **extra):
         'sample_timeout_s': 10.0,
         'boot_timeout_s': 3.0,
         'configure_attempts': 100,  # a starved simulated board fails the line-rate check
+        # the simulated board's load schedule starts at the first ME1, the configure pulse's: by
+        # a later configure the load has spun the coasting motor and the pulse waits for rest
+        'current_sense_test_a': 0.0,
         **extra,
     }
     overrides = [Parameter(k, value=v) for k, v in values.items()]
     return BridgeNode(context=ctx, parameter_overrides=overrides)
 
 
+# the current-sense test pulse of every configuration: R_s x 1 A, then off (doc/board_watchdog.md)
+PULSE = ['M0.360', 'ME1', 'M0.000', 'ME0']
+
+
 def _rx(dev):
-    """Lines the board received (status polls ``ME`` left out)."""
-    return [text for _, _, text in dev.wire_log if text != 'ME']
+    """Lines the board received (polls ``ME``, keep-alives ``W``, test pulses left out)."""
+    lines = [text for _, _, text in dev.wire_log if text not in ('ME', 'W')]
+    out, i = [], 0
+    while i < len(lines):
+        if lines[i:i + len(PULSE)] == PULSE:
+            i += len(PULSE)
+            continue
+        out.append(lines[i])
+        i += 1
+    return out
 
 
 def _enable_lines(lines):

@@ -57,16 +57,19 @@ PARAMS = os.path.join(ROOT, 'config', 'simplefoc.yaml')
 WAIT_S = 30.0  # liveness bound: what must happen happens long before
 # not what these tests are about (the rate tests set rate_tolerance back to the 2 % default)
 RELAXED = {'reply_timeout_s': 2.0, 'sample_timeout_s': 5.0, 'rate_tolerance': 0.5}
-# The real sketch's command watchdog (100 ms) is fed by the bridge's keep-alive; these tests are
-# about other behaviours and must not depend on it (test_firmware_watchdog.py is about it)
-WATCHDOG_OFF_MS = 3_600_000
 STRICT_RATE = {'rate_tolerance': 0.02}
+# nor about the board's command watchdog (test_board_watchdog_faults.py and
+# test_firmware_watchdog.py are): the reader thread of a test process on a loaded host can write
+# nothing for longer than the sketch's 100 ms
+RELAXED_WATCHDOG_MS = 2000
 
 
 class Rig:
     """A simulated board in a process and the bridge's link in a thread, on one pty."""
 
     def __init__(self, tmp_path, sketch=README_SKETCH, plant=None, board='simulated', **bridge):
+        if sketch.watchdog_timeout_ms is not None:
+            sketch = sketch.with_values(watchdog_timeout_ms=RELAXED_WATCHDOG_MS)
         self.dev = make_board(
             board,
             PARAMS,
@@ -74,7 +77,7 @@ class Rig:
             overrides={'initial_speed_rpm': 0.0, **(plant or {})},
             log_path=str(tmp_path / 'wire.jsonl'),
             sketch=sketch,
-            watchdog_timeout_ms=WATCHDOG_OFF_MS,
+            watchdog_timeout_ms=RELAXED_WATCHDOG_MS,
         )
         self.wire_log = tmp_path / 'wire.jsonl'
         self.p = bridge_parameters(read_params_file(PARAMS))
@@ -195,7 +198,11 @@ def test_a_board_without_current_sense_is_refused(tmp_path, rigs, board, at_boot
     assert r.link.connections == 0 and r.samples == []  # before: enabled, i_q = 0 published
     assert r.said('no current sense')
     assert r.said('the board said so at boot') == at_boot  # ERR-MOT:No current sense.
-    assert 'ME1' not in [w['rx'] for w in r.wire()]
+    rx = [w['rx'] for w in r.wire() if w['rx'] not in ('ME', 'W')]
+    # enabled only for the current-sense test pulse (test_bridge_findings.py), never commanded
+    pulses = [i for i, ln in enumerate(rx) if ln == 'ME1']
+    assert all(rx[i + 1:i + 3] == ['M0.000', 'ME0'] for i in pulses), rx
+    assert pulses or at_boot  # a board that said so at boot is refused before any pulse
 
 
 # ---- item 3: the loop rate ---------------------------------------------------------------------

@@ -559,6 +559,43 @@ _BRIDGE = [
         's',
     ),
     ParamSpec(
+        'require_board_watchdog',
+        BRIDGE,
+        BOOL,
+        True,
+        "refuse a board whose sketch has no command watchdog (no reply to 'WT' at configure); "
+        'false runs it with a warning at every activation and WARN on /diagnostics (the motor '
+        'then keeps its last target whenever the host stops)',
+    ),
+    ParamSpec(
+        'watchdog_keepalive_s',
+        BRIDGE,
+        FLOAT,
+        0.025,
+        "while running, write the board watchdog's keep-alive 'W' when no other line was "
+        "written for this long; at most 1/4 of the board's timeout (read with 'WT')",
+        's',
+    ),
+    ParamSpec(
+        'current_sense_test_a',
+        BRIDGE,
+        FLOAT,
+        1.0,
+        'current-sense check at configure: a pulse of R_s x this many amperes for 10 monitoring '
+        'lines, motor at rest; the board must report at least half of it (0: the old check, '
+        'current_q exactly 0 in every line of the rate check)',
+        'A',
+    ),
+    ParamSpec(
+        'malformed_stream_samples',
+        BRIDGE,
+        INT,
+        10,
+        'this many monitoring lines in a row that are no valid sample (malformed, nan, out of '
+        'range) while running are a latched fault: zero target, ME0; at configure at most 10 % '
+        'of the rate-check lines may be invalid',
+    ),
+    ParamSpec(
         'follow_check_tolerance_v',
         BRIDGE,
         FLOAT,
@@ -580,6 +617,22 @@ _BRIDGE = [
         20,
         'drive check: this many consecutive samples over the bound are a drive fault (0: off)',
         'samples',
+    ),
+    ParamSpec(
+        'follow_check_gain_tolerance',
+        BRIDGE,
+        FLOAT,
+        0.3,
+        'drive check: the drive gain estimated over follow_check_gain_samples (the response to '
+        'u_q against the motor model) may be off 1 by this much (a supply setting above the bus)',
+    ),
+    ParamSpec(
+        'follow_check_gain_samples',
+        BRIDGE,
+        INT,
+        400,
+        'drive check: samples per gain estimate (0.2 s at 2 kHz); a window with less than '
+        'follow_check_tolerance_v rms is not judged',
     ),
     ParamSpec(
         'wait_for_subscribers',

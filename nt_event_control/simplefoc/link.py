@@ -22,29 +22,45 @@ Life of a connection (``state``):
     its reply checked (``reply_timeout_s``): torque/voltage mode, space-vector modulation, the
     voltage limit read back, the filters read back, the monitoring.  The monitoring line rate
     is then measured for ``rate_check_s`` on the sample timeline and must be within
-    ``rate_tolerance`` of ``sample_rate_hz``; a current column that is exactly 0 in every line
-    (or the boot message ``No current sense``) means no current sense.  A failure backs off and
+    ``rate_tolerance`` of ``sample_rate_hz``, with at most 10 % of its lines invalid; then a
+    test pulse of ``current_test_v`` (R_s x ``current_test_a``) for 10 lines, motor at rest,
+    must draw at least half of ``current_test_a`` (exactly 0, or the boot message
+    ``No current sense``: no current sense; without the pulse, a current column that is exactly
+    0 in every line).  ``WT`` reads the sketch's
+    watchdog timeout: a board that does not answer has no watchdog and is refused
+    (``require_watchdog``) or run with a warning; ``keepalive_s`` must be at most a quarter of
+    the timeout.  ``WS`` says whether the watchdog disabled the motor since the last ``ME1``: after
+    this link had enabled the motor (and the board did not reset meanwhile) that is the board
+    stopping by itself, a latched fault.  A failure backs off and
     tries again **with the port left open** (closing and reopening resets boards with an
     auto-reset circuit).
 ``configured``
     The board is configured and verified, the motor disabled.  It stays so until ``ready()``
     says the loop may start (the bridge is active, observer and controller listen), so the
-    timeline starts with them; meanwhile the monitoring is drained (not published), ``ME`` is
-    polled every ``status_poll_s`` and must answer ``ME0`` within ``reply_timeout_s``, and a boot
-    message, a user-friendly reply or ``sample_timeout_s`` without a line sends it back to
+    timeline starts with them (after a reconfiguration within one activation -- a reset, a silent
+    board, a lost port -- without ``ME1``: the motor stays disabled until the controller's next
+    command enables it, so it never sits enabled while the loop has not resumed); meanwhile the
+    monitoring is drained (not published), ``ME`` is polled every ``status_poll_s`` and must
+    answer ``ME0`` within ``reply_timeout_s``, and a boot message, a user-friendly reply or
+    ``sample_timeout_s`` without a line sends it back to
     ``configuring``.  Then ``ME1`` is sent; a missing acknowledgement is a failed connection.
     :meth:`disarm` (the bridge deactivated) comes back here from ``running``.
 ``running``
     ``ME1`` sent and acknowledged.  Monitoring lines become samples; every target is written at
     once, and the board's echo of it is counted (``target_acks``); ``ME`` is polled every
-    ``status_poll_s``.  The board reset or left machine-readable mode when: a target or a poll
-    is not answered within ``reply_timeout_s``, no monitoring line comes for
+    ``status_poll_s``; the keep-alive ``W`` is written whenever nothing else was for
+    ``keepalive_s`` (this thread, the one that owns the port, writes it: when it stands still,
+    the board's watchdog stops the motor).  The board reset or left machine-readable mode
+    when: a target or a poll is not answered within ``reply_timeout_s``, no monitoring line
+    comes for
     ``sample_timeout_s``, a boot message (``MOT: ...``) or a user-friendly reply
     (``Status: 1``) arrives.  Then zero target and ``ME0`` are written and the board is
     configured again, on the open port.
 ``fault``
     The drive stopped following (:mod:`.drive_check`: tripped, shut down, volts that are not
-    volts) or the board disabled or enabled the motor by itself (status poll).  Zero target and
+    volts) or the board disabled or enabled the motor by itself (status poll; its watchdog:
+    ``WD:expired``, or ``WS1`` once this thread runs again after standing still longer than
+    the board's timeout, or at the reconfiguration after a pulled cable).  Zero target and
     ``ME0`` are written, the fault is reported and **latched**: monitoring goes on (u_q
     published as 0), targets are dropped and counted, the motor is never enabled again until
     the bridge is restarted.
@@ -89,6 +105,8 @@ from .protocol import MALFORMED
 from .protocol import OUT_OF_RANGE
 from .protocol import PARTIAL
 from .protocol import USER_FRIENDLY
+from .protocol import WATCHDOG_EXPIRED
+from .protocol import WATCHDOG_ID
 from ..core.errors import ParameterError
 from ..histogram import SignedLogHistogram
 
@@ -104,6 +122,8 @@ DISCONNECTED, CONFIGURING, CONFIGURED, RUNNING, FAULT, CLOSED = (
 MAX_LINE_BYTES = 256  # longer without an end of line: garbage, dropped as malformed
 BOOT_TEXT_KEPT = 50  # boot messages kept from one configuration (for the log)
 NO_CURRENT_SENSE = 'No current sense'  # FOCMotor::initFOC's boot message
+CURRENT_TEST_LINES = 10  # monitoring lines of the current-sense test pulse (5 ms at 2 kHz)
+KEEPALIVES_PER_TIMEOUT = 4  # keepalive_s <= the board's timeout / 4: three may be late or lost
 
 
 class LinkError(RuntimeError):
@@ -147,8 +167,15 @@ class CommanderLink:
         drive_check=None,
         serial_factory=None,
         ready=None,
+        require_watchdog: bool = True,
+        keepalive_s: float = 0.025,
+        invalid_samples_limit: int = 10,
+        current_test_a: float = 0.0,
+        current_test_v: float = 0.0,
+        current_test_kt: float = 0.0,
     ):
         for name, value in (
+            ('watchdog_keepalive_s', keepalive_s),
             ('reply_timeout_s', reply_timeout_s),
             ('boot_timeout_s', boot_timeout_s),
             ('reconnect_backoff_initial_s', backoff_initial_s),
@@ -186,7 +213,20 @@ class CommanderLink:
                 f'must be at least 5 sample periods ({5 / sample_rate_hz:g} s at '
                 f'sample_rate_hz {sample_rate_hz:g}), got {sample_timeout_s!r}',
             )
-        for name, value in (('serial_dtr', dtr), ('serial_rts', rts)):
+        if (
+            isinstance(invalid_samples_limit, bool)
+            or not isinstance(invalid_samples_limit, int)
+            or invalid_samples_limit < 1
+        ):
+            raise ParameterError(
+                'malformed_stream_samples',
+                f'must be an integer >= 1 (monitoring lines), got {invalid_samples_limit!r}',
+            )
+        for name, value in (
+            ('serial_dtr', dtr),
+            ('serial_rts', rts),
+            ('require_board_watchdog', require_watchdog),
+        ):
             if not isinstance(value, bool):
                 raise ParameterError(name, f'must be true or false, got {value!r}')
         self.cfg, self.port, self.baud_rate, self.fs = cfg, port, baud_rate, float(sample_rate_hz)
@@ -195,6 +235,19 @@ class CommanderLink:
         self.rate_check_s, self.rate_tolerance = rate_check_s, rate_tolerance
         self.sample_timeout_s, self.status_poll_s = sample_timeout_s, status_poll_s
         self.dtr, self.rts = dtr, rts
+        self.require_watchdog, self.keepalive_s = require_watchdog, keepalive_s
+        self.invalid_samples_limit = invalid_samples_limit
+        for name, value in (
+            ('current_sense_test_a', current_test_a),
+            ('current_test_v', current_test_v),
+        ):
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise ParameterError(name, f'must be a finite number >= 0, got {value!r}')
+        self.current_test_a, self.current_test_v = float(current_test_a), float(current_test_v)
+        self.current_test_kt = float(current_test_kt)  # n_p psi_f: the back-EMF per rad/s
+        self.current_test_peak_a = None  # the largest |i_q| of the last test pulse
+        self._invalid_run = 0  # monitoring lines in a row that were no valid sample
+        self.invalid_stream_faults = 0
         self.drive_check = drive_check
         self.on_sample = on_sample or (lambda k, sample, arrival_ns, u_q: None)
         self.on_event = on_event or (lambda level, text: None)
@@ -212,6 +265,20 @@ class CommanderLink:
         self.board_enabled = False  # as the board's E replies say, in stream order
         self.last_sent_u = 0.0  # the value the firmware holds (rounded as sent)
         self.fault_reason = None  # latched drive fault
+        # the board's command watchdog
+        self.board_watchdog_ms = None  # its timeout, read with WT at configure (None: none)
+        self.watchdog_checked = False  # WT was asked at the last configuration
+        self.keepalives_sent = 0
+        self.keepalive_acks = 0
+        self.watchdog_polls = 0  # WS written while running
+        self.watchdog_trips = 0  # the board's watchdog disabled a motor this link had enabled
+        self._enabled_since_reopen = False  # ME1 acknowledged since the last reopen()
+        # configured again after a reset, a silent board or a lost port: the motor stays
+        # disabled until the controller's next command (send_target enables it first)
+        self._reconfigured = False
+        self._last_write_t = 0.0
+        self.write_gap_max_s = 0.0  # longest time without a line to the board while running
+        self._last_read_t = None  # the last _read_running (a longer gap: this thread stood still)
         # counters
         self.bytes_sent = self.bytes_received = 0
         self.bytes_received_running = 0  # board -> host while the timeline runs (not configuring)
@@ -273,6 +340,7 @@ class CommanderLink:
                     self.targets_dropped += 1
                     return False
                 self.motor_enabled = True
+                self._reconfigured = False
                 self.on_event('info', 'motor enabled again for a new command')
             if not self._write_locked(self.cfg.target(u_q_volts)):
                 self.targets_dropped += 1
@@ -327,6 +395,7 @@ class CommanderLink:
             self._ser, self.state = None, DISCONNECTED
             self.motor_enabled = self.board_enabled = False
             self.fault_reason = None
+            self._enabled_since_reopen = self._reconfigured = False
             self._buf = b''
             self._pending_lines.clear()
             self._backoff, self._next_attempt = self.backoff_initial_s, 0.0
@@ -358,6 +427,10 @@ class CommanderLink:
             return False
         self.bytes_sent += len(data)
         self.commands_sent += data.count(self.cfg.eol.encode())
+        now = time.monotonic()
+        if self.state == RUNNING:  # how close this host came to the board's watchdog
+            self.write_gap_max_s = max(self.write_gap_max_s, now - self._last_write_t)
+        self._last_write_t = now
         if self.state in (RUNNING, FAULT):
             if targets:
                 if self._echoes_pending == 0:
@@ -374,6 +447,7 @@ class CommanderLink:
         if self.state in (DISCONNECTED, CLOSED):
             return
         self.serial_errors += 1
+        self._reconfigured = self._reconfigured or self.state in (RUNNING, FAULT)
         ser = self._detach_locked(DISCONNECTED)
         if ser is not None:
             try:
@@ -400,6 +474,7 @@ class CommanderLink:
         if self.state not in (RUNNING, FAULT):
             return
         self.reconfigurations += 1
+        self._reconfigured = True
         self._write_locked(self.cfg.target(0.0) + self.cfg.enable(False), targets=0)
         if self.state not in (RUNNING, FAULT):
             return  # the write failed: disconnected
@@ -536,7 +611,10 @@ class CommanderLink:
             problem = cfg.check_reply(line, text)
             if problem:
                 raise LinkError(problem)
+        self._check_watchdog(stop, boot_text)
         self.measured_rate_hz = rate = self._measure_rate(stop)
+        if self.current_test_a > 0 and self.fault_reason is None:  # latched: never enabled
+            self._current_pulse(stop)
         if abs(rate / self.fs - 1.0) > self.rate_tolerance:
             raise LinkError(
                 f'monitoring arrives at {rate:.1f} lines/s but sample_rate_hz is {self.fs:g} Hz '
@@ -550,6 +628,139 @@ class CommanderLink:
             return
         with self._lock:
             self._enter_configured_locked()
+
+    def _check_watchdog(self, stop, boot_text) -> None:
+        """
+        Read the board's watchdog timeout (``WT``) and state (``WS``); refuse what must be.
+
+        ``WS1`` after this link had enabled the motor, on a board that did not reset (no boot
+        message, no power-up reply in ``boot_text``), is the board stopping by itself: latched.
+        """
+        cfg = self.cfg
+        self.watchdog_checked = True
+        self._write_config(cfg.watchdog_timeout_query())
+        text = self._await_reply(rf'{WATCHDOG_ID}T\d+', self.reply_timeout_s, stop, 'WT')
+        if text is None:
+            self.board_watchdog_ms = None
+            if self.require_watchdog:
+                raise LinkError(
+                    f"the board has no command watchdog: no reply to 'WT' within "
+                    f'reply_timeout_s = {self.reply_timeout_s} s (the shipped sketch registers '
+                    f"commander.add('W', onWatchdog)); without one the motor keeps its last "
+                    f'target whenever this host stops (frozen, killed, cable pulled): flash the '
+                    f'shipped sketch, or set require_board_watchdog: false to run without; motor '
+                    f'not enabled'
+                )
+            self.on_event(
+                'warning',
+                "the board has no command watchdog (no reply to 'WT'): it keeps its last target "
+                'whenever this host stops; running without one (require_board_watchdog: false)',
+            )
+            return
+        ms = int(text[2:])
+        if self.keepalive_s * KEEPALIVES_PER_TIMEOUT > ms / 1000.0:
+            raise LinkError(
+                f'watchdog_keepalive_s = {self.keepalive_s} s is too long for the board\'s '
+                f'watchdog timeout of {ms} ms (WT): it must be at most '
+                f'1/{KEEPALIVES_PER_TIMEOUT} of it ({ms / 1000.0 / KEEPALIVES_PER_TIMEOUT:g} s), '
+                f'so that three keep-alives in a row may be late; motor not enabled'
+            )
+        self.board_watchdog_ms = ms
+        self._write_config(cfg.watchdog_state_query())
+        state = self._await_reply(rf'{WATCHDOG_ID}S[01]', self.reply_timeout_s, stop, 'WS')
+        if state is None:
+            raise LinkError(f"no reply to 'WS' within reply_timeout_s = {self.reply_timeout_s} s")
+        if state[-1] != '1':
+            return
+        kinds = {classify_text(t, cfg.motor_letter) for t in boot_text}
+        reset = bool(kinds & {BANNER, USER_FRIENDLY})  # a power-up state: its boot tripped it
+        if self._enabled_since_reopen and not reset and self.fault_reason is None:
+            self.watchdog_trips += 1
+            self.drive_faults += 1
+            self.fault_reason = (
+                f"the board's watchdog disabled the motor while this host was away (WS1 at the "
+                f'reconfiguration; no line from the host for more than {ms} ms)'
+            )
+            self.on_event(
+                'error',
+                f'board stopped by itself: {self.fault_reason}. The fault is latched (monitoring '
+                f'goes on, commands are dropped): deactivate, cleanup and configure to enable '
+                f'again',
+            )
+        else:
+            self.on_event(
+                'info',
+                "the board's watchdog had disabled the motor before this configuration (WS1)",
+            )
+
+    def _current_pulse(self, stop) -> None:
+        """
+        Check the current sense on a response the board must show: a small test pulse.
+
+        ``current_test_v`` (R_s x ``current_test_a``) is applied for ``CURRENT_TEST_LINES``
+        monitoring lines; the motor at rest draws up to ``current_test_a`` through R_s (its
+        back-EMF only lowers it), so a linked current sense must report at least half of it,
+        noiseless or not.  Without one current_q stays exactly 0: refused.
+        """
+        cfg = self.cfg
+        self._write_config(cfg.target(self.current_test_v) + cfg.enable(True))
+        peak, lines, omega0 = 0.0, 0, None
+        try:
+            if (
+                self._await_reply(
+                    rf'{re.escape(cfg.motor_letter)}E1', self.reply_timeout_s, stop, 'ME1'
+                )
+                is None
+            ):
+                raise LinkError('no acknowledgement of the current-sense test pulse (ME1)')
+            deadline = time.monotonic() + self.reply_timeout_s
+            while lines < CURRENT_TEST_LINES and time.monotonic() < deadline and not stop.is_set():
+                for raw in self._lines():
+                    if not _looks_numeric(raw):
+                        continue
+                    try:
+                        sample = cfg.parse_monitor(raw.decode('ascii', 'replace').strip())
+                    except DroppedLine:
+                        continue
+                    lines += 1
+                    peak = max(peak, abs(sample.current_q_a))
+                    if omega0 is None:
+                        omega0 = sample.velocity_rad_s
+        finally:
+            self._write_config(cfg.target(0.0) + cfg.enable(False))
+        if (
+            self._await_reply(
+                rf'{re.escape(cfg.motor_letter)}E0', self.reply_timeout_s, stop, 'ME0'
+            )
+            is None
+        ):
+            raise LinkError('no acknowledgement of ME0 after the current-sense test pulse')
+        self.current_test_peak_a = peak
+        if lines < CURRENT_TEST_LINES:
+            raise LinkError(
+                f'{lines} monitoring lines during the current-sense test pulse within '
+                f'reply_timeout_s = {self.reply_timeout_s} s'
+            )
+        emf = self.current_test_kt * abs(omega0 or 0.0)
+        if peak == 0.0:
+            raise LinkError(
+                _no_current_sense(
+                    f'a {self.current_test_v:.3f} V test pulse (up to {self.current_test_a:g} A '
+                    f'at rest) read exactly 0 A over {lines} lines'
+                )
+            )
+        if emf > 0.25 * self.current_test_v:
+            raise LinkError(
+                f'the motor turns ({omega0:.1f} rad/s, back-EMF {emf:.2f} V): the current-sense '
+                f'test pulse needs it at rest; motor not enabled'
+            )
+        if peak < 0.5 * self.current_test_a:
+            raise LinkError(
+                f'a {self.current_test_v:.3f} V test pulse drew at most {peak:.3f} A of the '
+                f'{self.current_test_a:g} A the motor data give at rest: the current sense reads '
+                f'low, or the drive applies a fraction of the volts (driver.voltage_power_supply '
+                f'above the bus voltage: the duty is computed on it); motor not enabled'
+            )
 
     def _enter_configured_locked(self) -> None:
         now = time.monotonic()
@@ -585,6 +796,19 @@ class CommanderLink:
         with self._lock:
             if self.state != CONFIGURED or not self.ready():
                 return
+            if self._reconfigured:  # the controller's loop must resume first: no ME1 now
+                self._start_timeline(RUNNING)
+                self.motor_enabled = self.board_enabled = False
+                self.connections += 1
+                self._wait_noted = False
+                self.on_event(
+                    'warning',
+                    f'configured again on {self.port} (connection {self.connections}): the motor '
+                    f'stays disabled until the controller sends its next command, which enables '
+                    f'it '
+                    f'first (its estimates may be stale after the gap)',
+                )
+                return
             self._write_config(cfg.enable(True))
         if (
             self._await_reply(
@@ -603,12 +827,18 @@ class CommanderLink:
                 return
             self._start_timeline(RUNNING)
             self.connections += 1
+            self._enabled_since_reopen = True
             self._wait_noted = False
         self.on_event(
             'info',
             f'connected to {self.port} at {self.baud_rate} baud; monitoring at '
             f'{self.measured_rate_hz:.1f} lines/s (sample_rate_hz {self.fs:g}); motor '
-            f'enabled (connection {self.connections})',
+            f'enabled (connection {self.connections}); board watchdog '
+            + (
+                f'{self.board_watchdog_ms} ms, keep-alive every {self.keepalive_s:g} s'
+                if self.board_watchdog_ms is not None
+                else 'NONE: the motor keeps its last target if this host stops'
+            ),
         )
 
     def _watch_configured(self) -> None:
@@ -690,6 +920,8 @@ class CommanderLink:
             self._poll_sent_at = None
             self._next_poll = time.monotonic() + self.status_poll_s
             self._last_line_t = time.monotonic()
+            self._last_read_t = None
+            self._invalid_run = 0
             if self.drive_check is not None:
                 self.drive_check.reset()
 
@@ -700,6 +932,7 @@ class CommanderLink:
             self._ser.write(data)
             self.bytes_sent += len(data)
             self.commands_sent += data.count(self.cfg.eol.encode())
+            self._last_write_t = time.monotonic()
 
     def _lines(self) -> list:
         """
@@ -772,6 +1005,7 @@ class CommanderLink:
         arrivals = []  # (k, arrival)
         zero_current = 0
         parsed = 0
+        first_bad = None
         t_first = None
         deadline = time.monotonic() + self.rate_check_s + 0.5
         while time.monotonic() < deadline and not stop.is_set():
@@ -786,7 +1020,9 @@ class CommanderLink:
                 arrivals.append((len(arrivals), now))
                 try:
                     sample = self.cfg.parse_monitor(raw.decode('ascii', 'replace').strip())
-                except DroppedLine:
+                except DroppedLine as err:
+                    if first_bad is None:
+                        first_bad = f'{raw[:60]!r}: {err} ({err.cause})'
                     continue
                 parsed += 1
                 zero_current += sample.current_q_a == 0.0
@@ -797,7 +1033,14 @@ class CommanderLink:
                 f'{len(arrivals)} monitoring lines within {self.rate_check_s + 0.5:.1f} s after '
                 f'{self.cfg.monitor_flags!r}: is motor.monitor() called in loop()?'
             )
-        if parsed >= 10 and zero_current == parsed:
+        if parsed < 10 or len(arrivals) - parsed > len(arrivals) // 10:
+            raise LinkError(
+                f'only {parsed} of {len(arrivals)} monitoring lines were valid samples (first '
+                f'bad one {first_bad}): the motor is never enabled without a stream of valid '
+                f'samples (a velocity printed as nan: the firmware low-pass filter holds a NaN '
+                f'for good once Tf = 0 met two calls in one microsecond; lowpass_filter.cpp)'
+            )
+        if zero_current == parsed and self.current_test_a == 0:  # no pulse: the stream only
             raise LinkError(_no_current_sense(f'current_q was exactly 0 in all {parsed} lines'))
         third = len(arrivals) // 3
         period = 1.0 / self.fs
@@ -868,7 +1111,23 @@ class CommanderLink:
                 if self._write_locked(self.cfg.status_query(), targets=0, enable=None):
                     self._poll_sent_at = now
                     self.status_polls += 1
+            if self.board_watchdog_ms is not None:
+                self._feed_watchdog_locked(now)
         return False
+
+    def _feed_watchdog_locked(self, now: float) -> None:
+        """
+        Write the keep-alive when nothing was written for ``keepalive_s`` (running).
+
+        After this thread stood still longer than the board's timeout, ask ``WS`` first.
+        """
+        last, self._last_read_t = self._last_read_t, now
+        if last is not None and now - last > self.board_watchdog_ms / 1000.0:
+            if self._write_locked(self.cfg.watchdog_state_query(), targets=0):
+                self.watchdog_polls += 1
+        if self.state == RUNNING and now - self._last_write_t >= self.keepalive_s:
+            if self._write_locked(self.cfg.watchdog_keepalive(), targets=0):
+                self.keepalives_sent += 1
 
     def _line_running(self, raw: bytes, arrival_ns: int) -> None:
         cfg = self.cfg
@@ -877,6 +1136,7 @@ class CommanderLink:
         except UnicodeDecodeError:
             self.dropped[MALFORMED] += 1
             self._k += 1  # a damaged line was still a sample of the board
+            self._invalid_sample(repr(raw[:40]), 'not ASCII')
             return
         text = text.strip(' ')
         if not text:
@@ -895,6 +1155,12 @@ class CommanderLink:
         if enabled is not None:
             self._enable_reply(enabled)
             return
+        if text == WATCHDOG_ID:
+            self.keepalive_acks += 1
+            return
+        if text == WATCHDOG_EXPIRED or text == WATCHDOG_ID + 'S1':
+            self._board_stopped_itself(text)
+            return
         kind = classify_text(text, cfg.motor_letter)
         if kind in (BANNER, USER_FRIENDLY):
             with self._lock:
@@ -909,6 +1175,22 @@ class CommanderLink:
         else:
             self.other_lines += 1
 
+    def _board_stopped_itself(self, text: str) -> None:
+        """Latch the board's watchdog stop (``WD:expired``, or ``WS1``): u_q 0 from this line."""
+        with self._lock:
+            self.board_enabled = False  # u_q 0 from this line on, in stream order
+            reason = (
+                f"the board's watchdog disabled the motor ({text}): no line from the host for "
+                f'more than {self.board_watchdog_ms} ms'
+            )
+            if self.state == RUNNING:
+                self.watchdog_trips += 1
+                self._drive_fault_locked(reason)
+            elif self.state == FAULT and 'watchdog' not in str(self.fault_reason):
+                self.watchdog_trips += 1
+                self.fault_reason = f'{self.fault_reason}; {reason}'
+                self.on_event('error', f'board stopped by itself: {reason} (fault latched)')
+
     def _enable_reply(self, enabled: int) -> None:
         with self._lock:
             if self._enable_expected:
@@ -922,6 +1204,9 @@ class CommanderLink:
                 self._drive_fault_locked(
                     'the board ' + ('disabled' if expected else 'enabled') + ' the motor by itself'
                 )
+                if not enabled and self.board_watchdog_ms is not None:  # was it the watchdog?
+                    if self._write_locked(self.cfg.watchdog_state_query(), targets=0):
+                        self.watchdog_polls += 1
             elif enabled and self.state == FAULT:
                 self._write_locked(self.cfg.enable(False), targets=0, enable=0)
 
@@ -936,7 +1221,9 @@ class CommanderLink:
         except DroppedLine as err:
             self.dropped[err.cause] += 1
             self.on_event('warning', f'dropped monitoring line {text[:60]!r}: {err} ({err.cause})')
+            self._invalid_sample(repr(text[:60]), f'{err} ({err.cause})')
             return
+        self._invalid_run = 0
         lag_ms = (arrival_ns - self._t0_ns) / 1e6 - 1e3 * k / self.fs
         self.lag.add(lag_ms / 1e3)
         if abs(lag_ms) > self.max_lag_ms:
@@ -960,6 +1247,19 @@ class CommanderLink:
                 check.reset()
         self.samples += 1
         self.on_sample(k, sample, arrival_ns, u_q)
+
+    def _invalid_sample(self, text: str, why: str) -> None:
+        """Count a line that is no valid sample; too many in a row while running is a fault."""
+        self._invalid_run += 1
+        if self._invalid_run >= self.invalid_samples_limit and self.state == RUNNING:
+            with self._lock:
+                self.invalid_stream_faults += 1
+                self._drive_fault_locked(
+                    f'{self._invalid_run} monitoring lines in a row were no valid sample (the '
+                    f'last {text}: {why}; malformed_stream_samples = '
+                    f'{self.invalid_samples_limit}): nothing controls the motor on such a '
+                    f'stream (a NaN velocity filter: lowpass_filter.cpp, Tf = 0)'
+                )
 
     # ---- end ------------------------------------------------------------------------------
     def shutdown(self, timeout_s: float | None = None) -> bool:
@@ -1053,6 +1353,13 @@ class CommanderLink:
             'status_timeouts': self.status_timeouts,
             'drive_faults': self.drive_faults,
             'lag_warnings': self.lag_warnings,
+            'board_watchdog_ms': self.board_watchdog_ms,
+            'keepalives_sent': self.keepalives_sent,
+            'keepalive_acks': self.keepalive_acks,
+            'watchdog_polls': self.watchdog_polls,
+            'watchdog_trips': self.watchdog_trips,
+            'invalid_stream_faults': self.invalid_stream_faults,
+            'write_gap_max_ms': round(1e3 * self.write_gap_max_s, 1),
         }
         if self.drive_check is not None:
             out['drive_residual_v_max'] = round(self.drive_check.max_residual_v, 3)
