@@ -4,11 +4,12 @@
 """
 What the package's launch files share: the params-file check and the shutdown rules.
 
-Imported by ``launch/*.launch.py`` only (it needs ``launch`` and ``launch_ros``, which a ROS 2
-install has and the PyPI wheels used for the tests here do not).
+Imported by ``launch/*.launch.py`` only: it needs ``launch`` and ``launch_ros``, which a ROS 2
+install has (they have no PyPI wheels; doc/ros_tools_testing.md says how the tests get them).
 """
 
 import os
+import tempfile
 
 from ament_index_python.packages import get_package_share_directory
 from launch.actions import DeclareLaunchArgument
@@ -18,6 +19,7 @@ from launch.event_handlers import OnProcessExit
 from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
+import yaml
 
 
 PACKAGE = 'nt_event_control'
@@ -72,13 +74,28 @@ def bridge_overrides(context) -> dict:
     return {'autostart': activate, **({'port': port} if port else {})}
 
 
+class NodeFailed(RuntimeError):
+    """A node of the launch exited with a status other than 0."""
+
+
 def shutdown_on_exit(action, reason: str, errors_only: bool) -> RegisterEventHandler:
-    """Shut the launch down when ``action`` exits (``errors_only``: with a status other than 0)."""
+    """
+    Shut the launch down when ``action`` exits (``errors_only``: with a status other than 0).
+
+    A status other than 0 is raised as :class:`NodeFailed` from the event handler: launch's
+    ``LaunchService.run`` catches an exception of an action or event handler, logs it (``Caught
+    exception in launch ...: <reason> (exit status N)``), shuts the launch down as a ``Shutdown``
+    event would (every other node gets SIGINT) and returns 1, so ``ros2 launch`` exits 1 and a
+    service manager or a script sees the failure.  A ``Shutdown`` event alone ends the launch
+    with 0.
+    """
 
     def on_exit(event, context):
-        if errors_only and event.returncode == 0:
+        if event.returncode != 0:
+            raise NodeFailed(f'{reason} (exit status {event.returncode})')
+        if errors_only:
             return None
-        return [EmitEvent(event=Shutdown(reason=f'{reason} (exit status {event.returncode})'))]
+        return [EmitEvent(event=Shutdown(reason=f'{reason} (exit status 0)'))]
 
     return RegisterEventHandler(OnProcessExit(target_action=action, on_exit=on_exit))
 
@@ -102,26 +119,43 @@ def loop_node(executable: str, namespace: str, parameters: list) -> Node:
     )
 
 
+def overrides_file(namespace: str, overrides: dict) -> str:
+    """
+    Write ``overrides`` ({node: {parameter: value}}) as a parameters file; return its path.
+
+    Each section is the node's fully qualified name, as launch_ros writes a node's dict
+    parameters: given after ``params_file`` it wins over every entry of that file for the node
+    (rcl applies the sections in the order they first appear, a later file's value replacing an
+    earlier one's in the same section).  ``-p node:name:=value`` before ``--params-file`` (what
+    launch_ros makes of ``ros_arguments``) would lose to the file's ``/**/node`` section.
+    """
+    prefix = '/' + namespace.strip('/') if namespace.strip('/') else ''
+    doc = {f'{prefix}/{node}': {'ros__parameters': dict(values)} for node, values in overrides.items()}
+    with tempfile.NamedTemporaryFile(
+        mode='w', prefix='nt_event_control_overrides_', suffix='.yaml', delete=False
+    ) as fh:
+        yaml.safe_dump(doc, fh, default_flow_style=False)
+    return fh.name
+
+
 def composed_process(executable: str, namespace: str, params_file: str, overrides=None) -> Node:
     """
     Return the process of several of the loop's nodes (``composed``, ``composed_bridge``).
 
     No ``name``: launch_ros would remap every node of the process to it; each node keeps its
-    own (= its params-file section).  ``overrides``: {node: {parameter: value}}, given as
-    ``-p node:parameter:=value`` (launch_ros's dict parameters would apply to every node of the
-    process).  Its SROS2 enclave is ``/nt_event_control/composed``.
+    own (= its params-file section).  ``overrides``: {node: {parameter: value}}, given in a
+    parameters file after ``params_file`` (:func:`overrides_file`; launch_ros's dict parameters
+    would apply to every node of the process).  Its SROS2 enclave is ``/nt_event_control/composed``.
     """
-    args = ['--enclave', f'/{PACKAGE}/composed']
-    for node, values in (overrides or {}).items():
-        for name, value in values.items():
-            text = str(value).lower() if isinstance(value, bool) else str(value)
-            args += ['-p', f'{node}:{name}:={text}']
+    parameters = [params_file]
+    if overrides:
+        parameters.append(overrides_file(namespace, overrides))
     return Node(
         package=PACKAGE,
         executable=executable,
         namespace=namespace,
-        parameters=[params_file],
-        ros_arguments=args,
+        parameters=parameters,
+        ros_arguments=['--enclave', f'/{PACKAGE}/composed'],
         output='screen',
         emulate_tty=True,
     )

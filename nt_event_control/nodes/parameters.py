@@ -18,6 +18,7 @@ from rcl_interfaces.msg import IntegerRange
 from rcl_interfaces.msg import ParameterDescriptor
 from rcl_interfaces.msg import ParameterType
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.exceptions import InvalidParameterValueException
 from rclpy.exceptions import ParameterUninitializedException
 from rclpy.parameter import Parameter
 
@@ -260,6 +261,10 @@ def _warn_unused_overrides(node) -> None:
 
 def _type_message(err: Exception, spec: ParamSpec) -> str:
     text = str(err).splitlines()[0] if str(err) else type(err).__name__
+    ranges = descriptor(spec).floating_point_range or descriptor(spec).integer_range
+    if isinstance(err, InvalidParameterValueException) and ranges:
+        # the value has the right type; rclpy refused it against the descriptor's range
+        return f'must be in [{ranges[0].from_value}, {ranges[0].to_value}] ({text})'
     return f'must be of type {spec.kind} ({text})'
 
 
