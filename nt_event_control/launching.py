@@ -130,7 +130,7 @@ def overrides_file(namespace: str, overrides: dict) -> str:
     launch_ros makes of ``ros_arguments``) would lose to the file's ``/**/node`` section.
     """
     prefix = '/' + namespace.strip('/') if namespace.strip('/') else ''
-    doc = {f'{prefix}/{node}': {'ros__parameters': dict(values)} for node, values in overrides.items()}
+    doc = {f'{prefix}/{node}': {'ros__parameters': dict(v)} for node, v in overrides.items()}
     with tempfile.NamedTemporaryFile(
         mode='w', prefix='nt_event_control_overrides_', suffix='.yaml', delete=False
     ) as fh:
@@ -145,7 +145,7 @@ def composed_process(executable: str, namespace: str, params_file: str, override
     No ``name``: launch_ros would remap every node of the process to it; each node keeps its
     own (= its params-file section).  ``overrides``: {node: {parameter: value}}, given in a
     parameters file after ``params_file`` (:func:`overrides_file`; launch_ros's dict parameters
-    would apply to every node of the process).  Its SROS2 enclave is ``/nt_event_control/composed``.
+    would apply to every node of the process).  SROS2 enclave: ``/nt_event_control/composed``.
     """
     parameters = [params_file]
     if overrides:

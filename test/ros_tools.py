@@ -44,7 +44,8 @@ HOW = (
 
 
 def vendor_dir() -> str:
-    return os.environ.get('NT_VENDOR_DIR') or os.path.join(os.path.dirname(ROOT), 'shared', 'vendor')
+    default = os.path.join(os.path.dirname(ROOT), 'shared', 'vendor')
+    return os.environ.get('NT_VENDOR_DIR') or default
 
 
 def underlay_key(tarball: str, python: str = sys.executable) -> str:

@@ -4,14 +4,16 @@
 """
 A node run by ``runner.run_node`` that stops in a chosen phase until told to go on.
 
-``python test/stop_probe.py PHASE``: in PHASE (``build``, ``callback``, ``on_exit`` or
-``destroy``) it prints ``PHASE: blocked`` and waits for one line on stdin, so that a test can
+``python test/stop_probe.py PHASE``: in PHASE (``build``, ``callback``, ``on_exit``,
+``destroy`` or ``finalize``, after ``run_node`` has returned) it prints ``PHASE: blocked`` and
+waits for one line on stdin, so that a test can
 send signals while the node is in exactly that phase; then it prints whether anything was
 raised into it.  Every other phase runs through and prints ``PHASE: done``.  Used by
 ``test_signals.py``.
 """
 
 import os
+import signal
 import sys
 import time
 
@@ -65,4 +67,8 @@ class ProbeNode(Node):
 
 
 if __name__ == '__main__':
-    sys.exit(run_node(ProbeNode, [sys.argv[0], '--ros-args', '-r', '__node:=stop_probe']))
+    status = run_node(ProbeNode, [sys.argv[0], '--ros-args', '-r', '__node:=stop_probe'])
+    phase('finalize')
+    ignored = all(signal.getsignal(s) == signal.SIG_IGN for s in (signal.SIGINT, signal.SIGTERM))
+    print(f'finalize: stop signals ignored: {ignored}', flush=True)
+    sys.exit(status)

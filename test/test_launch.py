@@ -145,6 +145,25 @@ def test_a_missing_params_file_is_rejected_before_anything_starts(env, tmp_path,
     assert proc.returncode == 1, out
 
 
+@pytest.mark.parametrize(
+    'launch_file, argument',
+    [
+        ('simplefoc_bridge.launch.py', 'activate'),
+        ('composed.launch.py', 'activate'),
+        ('composed.launch.py', 'bridge'),
+    ],
+)
+def test_a_true_false_argument_with_another_value_stops_the_launch(
+    env, tmp_path, launch_file, argument
+):
+    proc = launch(env, tmp_path, launch_file, f'{argument}:=yes')
+    out = finish(proc)
+    # launch's own check of the declared choices: the argument and its value, named
+    assert f'Argument "{argument}" provided value "yes" is not valid' in out, out
+    assert 'process started' not in out, out
+    assert proc.returncode == 1, out
+
+
 # --- the simulated loop: three processes ------------------------------------------------------
 
 
@@ -286,7 +305,7 @@ def run_bridge_launch(env, tmp_path, launch_file, *arguments):
 
 def assert_driven_then_stopped(out, rc, received, board):
     enabled_at = received.index('ME1')  # activate:=true reached the bridge
-    assert 'ME1' not in received[enabled_at + 1 :], received[-20:]
+    assert 'ME1' not in received[enabled_at + 1:], received[-20:]
     after = [ln for ln in received[enabled_at:] if ln != 'ME']  # status polls left out
     assert after[-2:] == ['M0.000', 'ME0'], after[-20:]  # the stop: zero target, disabled
     assert board['enabled'] in (0, False) and float(board['target']) == 0.0, board

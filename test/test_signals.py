@@ -9,9 +9,10 @@ it through its process group, so a node can get two (or more) stop signals in qu
 The runner (``nodes/runner.py``) turns each into a stop request; these tests check that
 
 * with a probe node held inside one phase (being built, inside an executor callback, in
-  ``on_exit``, in ``destroy_node``), SIGINT+SIGINT or SIGTERM+SIGINT sent then raise nothing
-  there, every later phase still runs once, and the process exits 0 (in ``on_exit`` and
-  ``destroy_node`` these are the second and third signal: a first SIGINT started the stop);
+  ``on_exit``, in ``destroy_node``, after ``run_node`` returned), SIGINT+SIGINT or
+  SIGTERM+SIGINT sent then raise nothing there, every later phase still runs once, and the
+  process exits 0 (from ``on_exit`` on these are the second and third signal: a first SIGINT
+  started the stop), and once ``run_node`` has returned the stop signals are ignored;
 * the real observer, controller and plant processes, in a running loop, exit 0 with their
   one summary line and no traceback on SIGINT+SIGINT (delivered one by one, and back to back),
   SIGTERM+SIGINT, SIGTERM alone and three SIGINTs (a single SIGINT:
@@ -39,7 +40,7 @@ import pytest
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 PROBE = os.path.join(HERE, 'stop_probe.py')
-PHASES = ('build', 'callback', 'on_exit', 'destroy')
+PHASES = ('build', 'callback', 'on_exit', 'destroy', 'finalize')
 WAIT_S = 180.0  # how long a test waits for a process to reach a state before it fails (a hang)
 
 
@@ -127,7 +128,7 @@ def test_signals_in_any_phase_raise_nothing_and_every_later_phase_runs_once(wher
     )
     lines = Lines(proc.stdout)
     try:
-        if where in ('on_exit', 'destroy'):
+        if where in ('on_exit', 'destroy', 'finalize'):
             lines.until('callback: done')  # spinning; a first SIGINT starts the stop
             send(proc, [signal.SIGINT])
         lines.until(f'{where}: blocked')
@@ -150,6 +151,9 @@ def test_signals_in_any_phase_raise_nothing_and_every_later_phase_runs_once(wher
             continue  # stopped while being built: it never spins, so no callback runs
         assert text.count(f'{name}: done') == 1, text
     assert text.count('stop_probe summary:') == 1, text
+    # from run_node's return on, a late stop signal cannot kill the process (finalization would
+    # restore their default action to Python-set handlers)
+    assert 'finalize: stop signals ignored: True' in text, text
     if where == 'build':
         assert 'ticks=0' in text and 'callback:' not in text
 

@@ -52,6 +52,25 @@ class StopRequest:
 
 def run_node(factory, args=None) -> int:
     """
+    Run the standard main of an executable (:func:`_run`) and return its exit status.
+
+    On the way out SIGINT and SIGTERM are ignored: the process only exits from here on.  Python's
+    finalization would otherwise put their default action back (it restores every handler set
+    from Python), and a stop signal still on its way, such as the SIGINT that ``ros2 launch``
+    forwards to a node already stopped by its process group's, killed the process after its
+    summary (status -2 instead of 0).
+    """
+    stop = StopRequest()
+    stop.install()  # before anything slow: a signal from now on is a request, never an exception
+    try:
+        return _run(factory, args, stop)
+    finally:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, signal.SIG_IGN)
+
+
+def _run(factory, args, stop: StopRequest) -> int:
+    """
     Run the standard main of an executable and return its exit status.
 
     Init (a missing ``--params-file`` -> one line, exit 2; none given -> the shipped default
@@ -59,9 +78,6 @@ def run_node(factory, args=None) -> int:
     one line, exit 2), apply the nodes' real-time options to the process (:mod:`.realtime`),
     spin until the node is ``finished`` or a stop is requested, ``on_exit``, destroy, shutdown.
     """
-    stop = StopRequest()
-    stop.install()  # before anything slow: a signal from now on is a request, never an exception
-
     import rclpy
     from rclpy.executors import ExternalShutdownException
     from rclpy.signals import SignalHandlerOptions
