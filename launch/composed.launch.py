@@ -32,6 +32,7 @@ from nt_event_control.launching import existing_params_file
 from nt_event_control.launching import launch_bool
 from nt_event_control.launching import shipped_config
 from nt_event_control.launching import shutdown_on_exit
+from nt_event_control.launching import sigint_to_launch_only
 
 
 def launch_setup(context):
@@ -47,6 +48,7 @@ def launch_setup(context):
 
 
 def generate_launch_description():
+    sigint_to_launch_only()
     return LaunchDescription(
         [
             DeclareLaunchArgument(

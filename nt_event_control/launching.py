@@ -9,7 +9,9 @@ install has (they have no PyPI wheels; doc/ros_tools_testing.md says how the tes
 """
 
 import os
+import signal
 import tempfile
+import threading
 
 from ament_index_python.packages import get_package_share_directory
 from launch.actions import DeclareLaunchArgument
@@ -40,6 +42,24 @@ def existing_params_file(path: str) -> str:
         shipped = os.path.dirname(shipped_config('pmsm.yaml'))
         raise RuntimeError(f'params_file {path!r} not found; the shipped files are in {shipped}')
     return path
+
+
+def sigint_to_launch_only() -> None:
+    """
+    In the ``ros2 launch`` process, let SIGINT reach launch's own handling only.
+
+    launch handles SIGINT through ``signal.set_wakeup_fd`` (its AsyncSafeSignalManager) and
+    leaves Python's default handler in place, which raises KeyboardInterrupt wherever the main
+    thread is.  A second SIGINT soon after the first (a process group's SIGINT twice, what
+    ``timeout -s INT`` or a service manager sends) raised it inside one of launch's tasks
+    (``TimerAction._wait_to_fire_event``: "Task exception was never retrieved"), and ``ros2
+    launch`` stayed alive after all its nodes had ended.  A Python handler that does nothing keeps
+    the C-level handler, so every SIGINT still reaches launch's manager through the wakeup fd
+    ("user interrupted with ctrl-c"), and none raises.  Called by each launch file while it is
+    loaded (launch loads them in its main thread; elsewhere it does nothing).
+    """
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, lambda signum, frame: None)
 
 
 def launch_bool(name: str, text: str) -> bool:

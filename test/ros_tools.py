@@ -176,3 +176,11 @@ def tools_env() -> dict:
 
 def available() -> bool:
     return _underlay()[0] is not None
+
+
+def tools_env_or_exit() -> dict:
+    """Return the environment of :func:`tools_env`, or exit with the reason (for bench/)."""
+    env, reason = _env()
+    if env is None:
+        sys.exit(f'error: {reason}')
+    return dict(env)

@@ -9,7 +9,8 @@ arrive (while the node is built, inside an executor callback, during ``on_exit``
 ``destroy_node``): the handler sets a flag and never raises.  The spin loop sees the flag
 within 0.1 s, the node's ``on_exit`` runs once (its summary line, the bridge's safe stop), then
 ``destroy_node`` and ``rclpy`` shutdown; the exit status is ``on_exit``'s (0 unless the node
-reports an error).  A second signal therefore cannot abort a callback (which the executor would
+reports an error), and the process exits at once (:func:`exit_now`), ignoring any stop signal
+still on its way.  A second signal therefore cannot abort a callback (which the executor would
 report as a failed callback, and which aborts the process) nor cut a safe stop short, as it did
 when ``ros2 launch`` without a terminal forwarded SIGINT to children that had already received
 it through their process group.  A node whose callback never returns is not stopped by signals
@@ -18,8 +19,11 @@ at all: ``ros2 launch`` escalates to SIGKILL after its timeouts (SIGQUIT or SIGK
 
 from __future__ import annotations
 
+import atexit
+import os
 import signal
 import sys
+import threading
 
 from .parameters import params_file_arguments
 from .parameters import StartupError
@@ -63,10 +67,39 @@ def run_node(factory, args=None) -> int:
     stop = StopRequest()
     stop.install()  # before anything slow: a signal from now on is a request, never an exception
     try:
-        return _run(factory, args, stop)
+        status = _run(factory, args, stop)
     finally:
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, signal.SIG_IGN)
+    if args is None:  # the process's own main (a console script, python -m)
+        exit_now(status)
+    return status
+
+
+def exit_now(status: int) -> None:
+    """
+    End the process with ``status`` once its work is done, without the interpreter's teardown.
+
+    The node has stopped (summary logged, the bridge's safe stop done, nodes destroyed, rclpy
+    shut down); what remains of a normal exit is Python's finalization of every module (numba,
+    llvmlite, rclpy's and Fast DDS's native objects): 2-3 s of CPU on a loaded 2-core machine,
+    which pushed the exit of a node stopped by ``ros2 launch`` past its 5 s ``sigterm_timeout``
+    (launch then escalated to SIGTERM).  So the ``atexit`` callbacks run (logging's flush,
+    coverage's data file), the standard streams are flushed and the process exits with
+    ``os._exit``.  A non-daemon thread still running is joined by the normal exit instead.
+    """
+    main = threading.main_thread()
+    if any(t is not main and not t.daemon and t.is_alive() for t in threading.enumerate()):
+        return
+    try:
+        atexit._run_exitfuncs()  # what a normal exit runs first (CPython's atexit module)
+    finally:
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError, AttributeError):
+                pass
+        os._exit(status)
 
 
 def _run(factory, args, stop: StopRequest) -> int:
