@@ -28,6 +28,7 @@ from ..core.params import BOOLS
 from ..core.params import FLOAT
 from ..core.params import FLOATS
 from ..core.params import INT
+from ..core.params import MODELS
 from ..core.params import ParamSpec
 from ..core.params import SHARED
 from ..core.params import specs_for
@@ -241,9 +242,15 @@ def declare_node_parameter(node, descriptor: ParameterDescriptor, default, rule:
 
 
 def unused_overrides(node) -> list:
-    """Names given a value (params file or -p) that the node never declared; rclpy ignores them."""
+    """
+    Names given a value (params file or -p) that the node never declared; rclpy ignores them.
+
+    The schema's shared parameters (a params file's ``/**`` section, meant for every node of the
+    loop) are not counted: a node that takes none of them, the recorder, ignores them by design.
+    """
     overrides = getattr(node, '_parameter_overrides', {})  # rclpy keeps them here (Jazzy)
-    return sorted(name for name in overrides if not node.has_parameter(name))
+    shared = {s.name for m in MODELS for s in specs_for(m).values() if s.section == SHARED}
+    return sorted(n for n in overrides if not node.has_parameter(n) and n not in shared)
 
 
 def _warn_unused_overrides(node) -> None:
