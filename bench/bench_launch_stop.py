@@ -87,8 +87,13 @@ def trial(env: dict, directory: str, pattern: str, gap_s: float) -> dict:
     try:
         witness = Witness(dom)
         proc = subprocess.Popen(
-            ['ros2', 'launch', 'nt_event_control', 'nt_event_control.launch.py',
-             f'params_file:={params}'],
+            [
+                'ros2',
+                'launch',
+                'nt_event_control',
+                'nt_event_control.launch.py',
+                f'params_file:={params}',
+            ],
             cwd=directory,
             env=dict(env, ROS_DOMAIN_ID=str(dom.domain_id), ROS_LOG_DIR=directory),
             stdin=subprocess.DEVNULL,
@@ -145,7 +150,9 @@ def trial(env: dict, directory: str, pattern: str, gap_s: float) -> dict:
         if re.search(rf'\[{name}-\d+\]: process has finished cleanly', text):
             codes[name] = 0
         else:
-            found = re.search(rf'\[{name}-\d+\]: process has died \[pid \d+, exit code (-?\d+)', text)
+            found = re.search(
+                rf'\[{name}-\d+\]: process has died \[pid \d+, exit code (-?\d+)', text
+            )
             codes[name] = int(found.group(1)) if found else None
     out['codes'] = codes
     out['all_exit_0'] = all(c == 0 for c in codes.values())

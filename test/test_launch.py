@@ -283,10 +283,14 @@ def run_bridge_launch(env, tmp_path, launch_file, *arguments):
         )
         # active and driven by the controller: the enable, then targets
         driven = wait_for(
-            lambda: 'ME1' in board_lines(wire_log)
-            and any(ln.startswith('M') and ln[1:2] in '-0123456789' for ln in
-                    board_lines(wire_log)[board_lines(wire_log).index('ME1'):])
-            or proc.poll() is not None,
+            lambda: (
+                'ME1' in board_lines(wire_log)
+                and any(
+                    ln.startswith('M') and ln[1:2] in '-0123456789'
+                    for ln in board_lines(wire_log)[board_lines(wire_log).index('ME1'):]
+                )
+                or proc.poll() is not None
+            ),
             timeout_s=HANG_S,
         )
         if proc.poll() is None:

@@ -49,7 +49,7 @@ HANG_S = 300.0  # a hang guard only
 TABLE = {
     'ros2 pkg prefix --share nt_event_control': (
         'test_pkg_prefix',
-        "prints the installed share directory (config/, launch/, security/ in it)",
+        'prints the installed share directory (config/, launch/, security/ in it)',
     ),
     'ros2 run nt_event_control sim --duration 1 --out /tmp/sim': (
         'test_sim_main_job',
@@ -85,7 +85,8 @@ TABLE = {
         'records the loop into runs/motor1; no warning about the shared /** entries; '
         'Ctrl-C: exit 0',
     ),
-    'ros2 run nt_event_control simplefoc_sim --params-file $CFG/simplefoc.yaml --link /tmp/ttyFOC': (
+    'ros2 run nt_event_control simplefoc_sim --params-file $CFG/simplefoc.yaml '
+    '--link /tmp/ttyFOC': (
         'test_the_bridge_lifecycle_by_hand',
         'a simulated board on a pty at --link',
     ),
@@ -170,11 +171,11 @@ TABLE = {
     ),
     'ros2 security create_enclave ~/nt_keystore /nt_event_control/$e': (
         'test_the_sros2_steps',
-        "for each enclave of the documented loop: its key and certificate",
+        'for each enclave of the documented loop: its key and certificate',
     ),
     'ros2 security create_permission ~/nt_keystore /nt_event_control/$e "$POLICY"': (
         'test_the_sros2_steps',
-        "for each enclave: permissions.xml (from the policy) and its signed permissions.p7s",
+        'for each enclave: permissions.xml (from the policy) and its signed permissions.p7s',
     ),
     'ros2 run nt_event_control controller --ros-args --enclave /nt_event_control/controller': (
         'test_the_sros2_steps',
@@ -226,7 +227,9 @@ def test_every_documented_command_is_in_the_table():
     assert documented, 'no ros2 command found in README.md or doc/'
     missing = sorted(documented - set(TABLE))
     stale = sorted(set(TABLE) - documented)
-    assert not missing, 'documented but not in TABLE (add a row and run it):\n' + '\n'.join(missing)
+    assert not missing, 'documented but not in TABLE (add a row and run it):\n' + '\n'.join(
+        missing
+    )
     assert not stale, 'in TABLE but no longer documented (remove or update):\n' + '\n'.join(stale)
     here = {n for n in dir(sys.modules[__name__]) if n.startswith('test_')}
     for command, (test, _) in TABLE.items():
@@ -271,8 +274,11 @@ class Shell:
             HOME=self.tmp,
         )
         share = subprocess.run(
-            ['ros2', 'pkg', 'prefix', '--share', PKG], env=self.env, capture_output=True,
-            text=True, check=True,
+            ['ros2', 'pkg', 'prefix', '--share', PKG],
+            env=self.env,
+            capture_output=True,
+            text=True,
+            check=True,
         ).stdout.strip()
         self.share = share
         self.vars = {
@@ -293,22 +299,33 @@ class Shell:
         out = []
         for w in words:
             for k, v in self.vars.items():
-                w = w.replace(k, v) if k.startswith('$') or w.startswith(k) else w
+                w = w.replace(k, v) if k != '~/' or w.startswith(k) else w
             out.append(w)
         return out + list(extra)
 
     def run(self, command: str, extra=(), timeout=HANG_S, env=None) -> subprocess.CompletedProcess:
         return subprocess.run(
-            self.argv(command, extra), cwd=self.cwd, env=env or self.env, capture_output=True,
-            text=True, timeout=timeout, stdin=subprocess.DEVNULL,
+            self.argv(command, extra),
+            cwd=self.cwd,
+            env=env or self.env,
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+            stdin=subprocess.DEVNULL,
         )
 
-    def start(self, command: str, extra=(), cwd=None, name=None, env=None) -> subprocess.Popen:
+    def start(
+        self, command: str, extra=(), cwd=None, name=None, env=None, stdin=subprocess.DEVNULL
+    ) -> subprocess.Popen:
         log = open(os.path.join(self.tmp, (name or str(len(self.procs))) + '.log'), 'w+')
         proc = subprocess.Popen(
             self.argv(command, extra) if command in TABLE else shlex.split(command) + list(extra),
-            cwd=cwd or self.cwd, env=env or self.env, stdout=log, stderr=subprocess.STDOUT,
-            stdin=subprocess.DEVNULL, start_new_session=True,
+            cwd=cwd or self.cwd,
+            env=env or self.env,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            stdin=stdin,
+            start_new_session=True,
         )
         proc.log = log
         self.procs.append(proc)
@@ -352,8 +369,11 @@ def test_pkg_prefix(shell_env, tmp_path):
         out = sh.run('ros2 pkg prefix --share nt_event_control')
         assert out.returncode == 0, out.stderr
         share = out.stdout.strip()
-        for sub in ('config/pmsm.yaml', 'launch/nt_event_control.launch.py',
-                    'security/nt_event_control.policy.xml'):
+        for sub in (
+            'config/pmsm.yaml',
+            'launch/nt_event_control.launch.py',
+            'security/nt_event_control.policy.xml',
+        ):
             assert os.path.isfile(os.path.join(share, sub)), (share, sub)
     finally:
         sh.close()
@@ -373,36 +393,51 @@ def test_sim_main_job(shell_env, tmp_path):
 def _state_reference(sh, timeout=HANG_S) -> dict:
     """Return {label: value} of the next controller_state message (``ros2 topic echo``)."""
     out = subprocess.run(
-        ['ros2', 'topic', 'echo', '--once', '--no-daemon', '/controller/controller_state',
-         'sensor_msgs/msg/JointState'],
-        env=sh.env, capture_output=True, text=True, timeout=timeout,
+        [
+            'ros2',
+            'topic',
+            'echo',
+            '--once',
+            '--no-daemon',
+            '/controller/controller_state',
+            'sensor_msgs/msg/JointState',
+        ],
+        env=sh.env,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
     )
     msg = yaml.safe_load(out.stdout.split('\n---')[0]) or {}
     return dict(zip(msg.get('name', []), msg.get('position', [])))
 
 
 def test_the_loop_by_hand(shell_env, tmp_path):
-    """Plant, observer, controller by ros2 run (shipped pmsm.yaml), then the operator's commands."""
+    """Run plant, observer, controller (shipped pmsm.yaml), then the operator's commands."""
     sh = Shell(shell_env, tmp_path)
     try:
         # the fallback: no --params-file -> the shipped pmsm.yaml (12 s, enough for this test)
         plant = sh.start(
-            'ros2 run nt_event_control plant', extra=['--ros-args', '-p', 'duration_s:=600.0'],
+            'ros2 run nt_event_control plant',
+            extra=['--ros-args', '-p', 'duration_s:=600.0'],
             name='plant',
         )
         observer = sh.start(
             f'ros2 run nt_event_control observer --ros-args --params-file '
-            f'{sh.vars["$CFG"]}/pmsm.yaml -p duration_s:=600.0', name='observer'
+            f"{sh.vars['$CFG']}/pmsm.yaml -p duration_s:=600.0",
+            name='observer',
         )
         controller = sh.start(
             'ros2 run nt_event_control controller --ros-args --params-file $CFG/pmsm.yaml',
-            extra=['-p', 'duration_s:=600.0'], name='controller',
+            extra=['-p', 'duration_s:=600.0'],
+            name='controller',
         )
         # the same controller line from the source checkout, where config/pmsm.yaml is: in a
         # domain of its own (a second /controller), up to its first log line, then stopped
         from_checkout = sh.start(
             'ros2 run nt_event_control controller --ros-args --params-file config/pmsm.yaml',
-            cwd=ROOT, name='checkout', env=dict(sh.env, ROS_DOMAIN_ID=str(private_domain())),
+            cwd=ROOT,
+            name='checkout',
+            env=dict(sh.env, ROS_DOMAIN_ID=str(private_domain())),
         )
         recorder = sh.start(
             'ros2 run nt_event_control recorder --ros-args -p path:=runs/motor1', name='recorder'
@@ -431,14 +466,24 @@ def test_the_loop_by_hand(shell_env, tmp_path):
         deact = sh.run('ros2 lifecycle set /controller deactivate', timeout=120)
         assert 'Transitioning successful' in deact.stdout, deact.stdout + deact.stderr
         get = subprocess.run(
-            ['ros2', 'lifecycle', 'get', '/controller'], env=sh.env, capture_output=True,
-            text=True, timeout=120,
+            ['ros2', 'lifecycle', 'get', '/controller'],
+            env=sh.env,
+            capture_output=True,
+            text=True,
+            timeout=120,
         )
         assert get.stdout.startswith('inactive'), get.stdout + get.stderr
         assert wait_for(lambda: 'P (lyapunov)' in sh.output(from_checkout), timeout_s=HANG_S)
-        results = {p: sh.stop(proc) for p, proc in [
-            ('recorder', recorder), ('checkout', from_checkout), ('controller', controller),
-            ('observer', observer), ('plant', plant)]}
+        results = {
+            p: sh.stop(proc)
+            for p, proc in [
+                ('recorder', recorder),
+                ('checkout', from_checkout),
+                ('controller', controller),
+                ('observer', observer),
+                ('plant', plant),
+            ]
+        }
     finally:
         sh.close()
     for name, (code, out) in results.items():
@@ -449,15 +494,28 @@ def test_the_loop_by_hand(shell_env, tmp_path):
         assert f'{name} summary:' in results[name][1], results[name][1]
     assert 'is not a parameter of node' not in results['recorder'][1], results['recorder'][1]
     assert glob.glob(os.path.join(sh.tmp, 'runs', 'motor1', '*.mcap')) or glob.glob(
-        os.path.join(sh.tmp, 'runs', 'motor1*')), os.listdir(sh.tmp)
+        os.path.join(sh.tmp, 'runs', 'motor1*')
+    ), os.listdir(sh.tmp)
 
 
 def _patient_bridge(tmp_path) -> str:
-    """A params file that lets a starved simulated board answer late (given after the doc's)."""
+    """Return a params file that lets a starved simulated board answer late."""
     path = tmp_path / 'patient.yaml'
-    path.write_text(yaml.safe_dump({'/**/bridge': {'ros__parameters': {
-        'reply_timeout_s': 5.0, 'sample_timeout_s': 30.0, 'configure_attempts': 100,
-        'wait_for_subscribers': 0, 'rate_tolerance': 0.5}}}))
+    path.write_text(
+        yaml.safe_dump(
+            {
+                '/**/bridge': {
+                    'ros__parameters': {
+                        'reply_timeout_s': 5.0,
+                        'sample_timeout_s': 30.0,
+                        'configure_attempts': 100,
+                        'wait_for_subscribers': 0,
+                        'rate_tolerance': 0.5,
+                    }
+                }
+            }
+        )
+    )
     return str(path)
 
 
@@ -478,13 +536,18 @@ def test_the_bridge_lifecycle_by_hand(shell_env, tmp_path):
     try:
         board = sh.start(
             'ros2 run nt_event_control simplefoc_sim --params-file $CFG/simplefoc.yaml '
-            '--link /tmp/ttyFOC', extra=['--log', wire, '--set', 'initial_speed_rpm=0.0'],
+            '--link /tmp/ttyFOC',
+            extra=['--log', wire, '--set', 'initial_speed_rpm=0.0'],
             name='board',
+            stdin=subprocess.PIPE,  # the board quits at the end of its stdin
         )
-        assert wait_for(lambda: os.path.exists(link), timeout_s=HANG_S), sh.output(board)
+        assert wait_for(lambda: os.path.exists(link) or board.poll() is not None, 60.0)
+        assert board.poll() is None, sh.output(board)
         bridge = sh.start(
             'ros2 run nt_event_control bridge --ros-args --params-file $CFG/simplefoc.yaml '
-            '-p bridge:port:=/tmp/ttyFOC', extra=patient, name='bridge',
+            '-p bridge:port:=/tmp/ttyFOC',
+            extra=patient,
+            name='bridge',
         )
         observer = sh.start(
             'ros2 run nt_event_control observer --ros-args --params-file $CFG/simplefoc.yaml',
@@ -507,15 +570,23 @@ def test_the_bridge_lifecycle_by_hand(shell_env, tmp_path):
             return sh.run(f'ros2 lifecycle set /bridge {transition}', timeout=HANG_S)
 
         early = lifecycle('activate')
-        assert 'Unknown transition requested, available ones are:' in early.stdout, early
+        assert early.returncode == 1, early
+        assert 'Unknown transition requested, available ones are:' in early.stderr, early
+        assert '- configure [1]' in early.stderr, early
         assert _received(wire) == []
         out = lifecycle('configure')
-        assert 'Transitioning successful' in out.stdout, out.stdout + out.stderr + sh.output(bridge)
+        assert 'Transitioning successful' in out.stdout, (
+            out.stdout + out.stderr + sh.output(bridge)
+        )
         assert _received(wire) and 'ME1' not in _received(wire)
         # 'ros2 param describe /bridge <name>' with <name> = port
         described = subprocess.run(
-            ['ros2', 'param', 'describe', '/bridge', 'port'], env=sh.env, capture_output=True,
-            text=True, timeout=120)
+            ['ros2', 'param', 'describe', '/bridge', 'port'],
+            env=sh.env,
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
         assert 'Type: string' in described.stdout, described.stdout + described.stderr
         out = lifecycle('activate')
         assert 'Transitioning successful' in out.stdout, out.stdout + out.stderr
@@ -533,8 +604,9 @@ def test_the_bridge_lifecycle_by_hand(shell_env, tmp_path):
         assert 'Transitioning successful' in out.stdout, out.stdout + out.stderr
         bridge.wait(HANG_S)
         codes = {'bridge': (bridge.returncode, sh.output(bridge))}
-        codes.update({n: sh.stop(p) for n, p in [('controller', controller),
-                                                  ('observer', observer)]})
+        codes.update(
+            {n: sh.stop(p) for n, p in [('controller', controller), ('observer', observer)]}
+        )
         rx = [ln for ln in _received(wire) if ln != 'ME']
         sh.stop(board)
     finally:
@@ -554,18 +626,33 @@ def test_composed_bridge_by_hand(shell_env, tmp_path):
         board = board_process(link, str(tmp_path / 'wire.jsonl'), '--set', 'initial_speed_rpm=0.0')
         proc = sh.start(
             'ros2 run nt_event_control composed_bridge --ros-args --params-file '
-            '$CFG/simplefoc.yaml -p bridge:port:=/dev/ttyACM0', name='composed_bridge',
+            '$CFG/simplefoc.yaml -p bridge:port:=/dev/ttyACM0',
+            name='composed_bridge',
         )
         get = None
         for _ in range(60):
-            get = subprocess.run(['ros2', 'lifecycle', 'get', '/bridge'], env=sh.env,
-                                 capture_output=True, text=True, timeout=120)
+            get = subprocess.run(
+                ['ros2', 'lifecycle', 'get', '/bridge'],
+                env=sh.env,
+                capture_output=True,
+                text=True,
+                timeout=120,
+            )
             if get.returncode == 0:
                 break
             time.sleep(2.0)
         assert get.stdout.startswith('unconfigured'), get.stdout + get.stderr
-        nodes = subprocess.run(['ros2', 'node', 'list', '--no-daemon'], env=sh.env,
-                               capture_output=True, text=True, timeout=120).stdout.split()
+        nodes = []
+        for _ in range(10):
+            nodes = subprocess.run(
+                ['ros2', 'node', 'list', '--no-daemon', '--spin-time', '5'],
+                env=sh.env,
+                capture_output=True,
+                text=True,
+                timeout=120,
+            ).stdout.split()
+            if {'/bridge', '/observer', '/controller'} <= set(nodes):
+                break
         assert {'/bridge', '/observer', '/controller'} <= set(nodes), nodes
         code, out = sh.stop(proc)
         board.communicate('quit\n', timeout=HANG_S)
@@ -576,31 +663,39 @@ def test_composed_bridge_by_hand(shell_env, tmp_path):
         assert f'{name} summary:' in out, out
 
 
-@pytest.mark.parametrize('command', [
-    'ros2 launch nt_event_control nt_event_control.launch.py',
-    'ros2 launch nt_event_control nt_event_control.launch.py '
-    'params_file:=$CFG/pmsm_paper_literal.yaml',
-    'ros2 launch nt_event_control composed.launch.py bridge:=false params_file:=$CFG/pmsm.yaml',
-])
+@pytest.mark.parametrize(
+    'command',
+    [
+        'ros2 launch nt_event_control nt_event_control.launch.py',
+        'ros2 launch nt_event_control nt_event_control.launch.py '
+        'params_file:=$CFG/pmsm_paper_literal.yaml',
+        'ros2 launch nt_event_control composed.launch.py bridge:=false '
+        'params_file:=$CFG/pmsm.yaml',
+    ],
+)
 def test_a_documented_launch_starts_and_stops(shell_env, tmp_path, command):
     sh = Shell(shell_env, tmp_path)
     try:
         proc = sh.start(command, name='launch')
-        assert wait_for(lambda: 'P (lyapunov)' in sh.output(proc) or proc.poll() is not None,
-                        timeout_s=HANG_S), sh.output(proc)
+        assert wait_for(
+            lambda: '] P (' in sh.output(proc) or proc.poll() is not None, timeout_s=HANG_S
+        ), sh.output(proc)
         code, out = sh.stop(proc)
     finally:
         sh.close()
     assert code == 0, out
-    names = ('observer', 'controller') if 'composed' in command else (
-        'plant', 'observer', 'controller')
+    names = (
+        ('observer', 'controller')
+        if 'composed' in command
+        else ('plant', 'observer', 'controller')
+    )
     for name in names:
         assert out.count(f'{name} summary:') == 1, out
     assert 'process has died' not in out and "sending signal 'SIGTERM'" not in out, out
 
 
 def _documented_enclaves() -> list:
-    """The enclave list of the SROS2 steps' ``for e in ...`` loop in the docs."""
+    """Return the enclave list of the SROS2 steps' ``for e in ...`` loop in the docs."""
     pages = [os.path.join(ROOT, 'README.md')]
     pages += sorted(glob.glob(os.path.join(ROOT, 'doc', '**', '*.md'), recursive=True))
     for page in pages:
@@ -634,19 +729,31 @@ def test_the_sros2_steps(shell_env, tmp_path):
                 'ros2 security create_permission ~/nt_keystore /nt_event_control/$e "$POLICY"',
             ):
                 argv = [w.replace('$e', e) for w in sh.argv(command)]
-                done = subprocess.run(argv, env=sh.env, capture_output=True, text=True,
-                                      timeout=HANG_S, cwd=sh.tmp)
+                done = subprocess.run(
+                    argv, env=sh.env, capture_output=True, text=True, timeout=HANG_S, cwd=sh.tmp
+                )
                 assert done.returncode == 0, (argv, done.stdout + done.stderr)
             enclave = os.path.join(keystore, 'enclaves', 'nt_event_control', e)
-            for f in ('cert.pem', 'key.pem', 'permissions.xml', 'permissions.p7s',
-                      'governance.p7s'):
+            for f in (
+                'cert.pem',
+                'key.pem',
+                'permissions.xml',
+                'permissions.p7s',
+                'governance.p7s',
+            ):
                 assert os.path.isfile(os.path.join(enclave, f)), (e, os.listdir(enclave))
         # Enforce: this Fast DDS has no DDS Security, so the node must refuse to start
-        secure = dict(sh.env, ROS_SECURITY_KEYSTORE=keystore, ROS_SECURITY_ENABLE='true',
-                      ROS_SECURITY_STRATEGY='Enforce')
+        secure = dict(
+            sh.env,
+            ROS_SECURITY_KEYSTORE=keystore,
+            ROS_SECURITY_ENABLE='true',
+            ROS_SECURITY_STRATEGY='Enforce',
+        )
         run = sh.run(
-            'ros2 run nt_event_control controller --ros-args --enclave /nt_event_control/controller',
-            env=secure, timeout=HANG_S,
+            'ros2 run nt_event_control controller --ros-args --enclave '
+            '/nt_event_control/controller',
+            env=secure,
+            timeout=HANG_S,
         )
         assert run.returncode != 0, run.stdout + run.stderr
         assert 'summary' not in run.stdout + run.stderr
@@ -656,6 +763,8 @@ def test_the_sros2_steps(shell_env, tmp_path):
     # every enclave a launch file or executable uses must get its keys from the documented loop
     missing = sorted(policy - documented)
     if missing == ['composed'] and 'composed' not in documented:
-        pytest.xfail('the documented SROS2 loop makes no enclave for composed (the policy has '
-                     'one): add composed to its "for e in ..." list')
+        pytest.xfail(
+            'the documented SROS2 loop makes no enclave for composed (the policy has '
+            'one): add composed to its "for e in ..." list'
+        )
     assert not missing, missing
