@@ -3,6 +3,7 @@
 # SPDX-License-Identifier: Apache-2.0
 # The one command that sets up and runs the tests:
 #   1. scripts/setup_env.sh            (create/refresh .venv, idempotent)
+#   1b. the ROS 2 tools underlay       .ros_underlay/ (when NT_VENDOR_DIR has their sources)
 #   2. colcon build of this package    into .colcon/{build,install,log}
 #      and a check of what got installed
 #   3. pytest on test/                 (extra arguments are passed to pytest), with line
@@ -15,6 +16,8 @@
 # Environment:
 #   NT_SKIP_COLCON=1   skip step 2 (quicker local iteration on the tests)
 #   NT_COVERAGE=0      do not measure coverage (steps 3-4 without it)
+#   NT_VENDOR_DIR=DIR  where ros2-python-tools-src.tar.gz and build_underlay.sh are
+#                      (default ../shared/vendor); NT_ROS_UNDERLAY=DIR uses a built underlay
 #   NT_TEST_WORKERS=N  pytest-xdist workers of the first pass (default 2, one per core of the CI
 #                      machine; 1 when the arguments name one test path; 1 runs it in the pytest
 #                      process itself, e.g. for --pdb or -s)
@@ -67,6 +70,36 @@ unset _ROS_WHEELS_BOOTSTRAP_COMPLETE
 export NT_EVENT_CONTROL_CACHE_DIR="${NT_EVENT_CONTROL_CACHE_DIR:-$ROOT/.jit_cache}"
 # Keep DDS discovery on the loopback interface unless the caller chose otherwise.
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
+
+# The ROS 2 command line tools (launch, launch_ros, ros2cli, sros2) for test/test_launch.py and
+# test/test_ros2_commands.py: colcon-built from their sources in NT_VENDOR_DIR (default
+# ../shared/vendor) over this venv, once, into .ros_underlay/<tarball sha256>-py<X.Y>/ (kept
+# between runs like the kernel cache; built again for a new tarball, Python or venv).  Without
+# the tarball those tests skip and say how to run them (test/ros_tools.py).
+VENDOR_DIR="${NT_VENDOR_DIR:-$ROOT/../shared/vendor}"
+TOOLS_TAR="$VENDOR_DIR/ros2-python-tools-src.tar.gz"
+if [[ -z "${NT_ROS_UNDERLAY:-}" && -f "$TOOLS_TAR" && -f "$VENDOR_DIR/build_underlay.sh" ]]; then
+    pyxy="$("$VENV/bin/python" -c 'import sys; print("%d.%d" % sys.version_info[:2])')"
+    UNDERLAY="$ROOT/.ros_underlay/$(sha256sum "$TOOLS_TAR" | cut -c1-12)-py$pyxy"
+    venv_id="$(stat -c '%i %Y' "$VENV/pyvenv.cfg")"
+    if [[ "$(cat "$UNDERLAY/.built_for" 2>/dev/null)" != "$venv_id" ]]; then
+        log "ROS 2 tools underlay: building into ${UNDERLAY#"$ROOT"/}/ (build_underlay.sh)"
+        rm -rf "$ROOT/.ros_underlay"
+        mkdir -p "$ROOT/.ros_underlay"
+        if ! bash "$VENDOR_DIR/build_underlay.sh" "$VENV" "$UNDERLAY" "$TOOLS_TAR" \
+                > "$ROOT/.ros_underlay/build.log" 2>&1; then
+            cat "$ROOT/.ros_underlay/build.log" >&2
+            die "the ROS 2 tools underlay did not build"
+        fi
+        echo "$venv_id" > "$UNDERLAY/.built_for"
+        phase "ROS 2 tools underlay build"
+    else
+        log "ROS 2 tools underlay: ${UNDERLAY#"$ROOT"/}/ (cached)"
+    fi
+    export NT_ROS_UNDERLAY="$UNDERLAY"
+else
+    log "ROS 2 tools underlay: not built (no $TOOLS_TAR); the launch and ros2 CLI tests skip"
+fi
 
 if [[ "${NT_SKIP_COLCON:-0}" != "1" ]]; then
     log "colcon build ($PKG) into ${COLCON_DIR#"$ROOT"/}/"
