@@ -84,7 +84,7 @@ if [[ "${NT_SKIP_COLCON_TEST:-0}" != "1" ]]; then
     fi
     log "colcon test ${pytest_args[*]}"
     set +e
-    colcon test --packages-select "$PKG" --event-handlers console_direct+ "${pytest_args[@]}"
+    colcon test --event-handlers console_direct+ "${pytest_args[@]}"
     set -e
     log "colcon test-result --verbose"
     colcon test-result --verbose
