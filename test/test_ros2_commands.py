@@ -678,7 +678,7 @@ def test_a_documented_launch_starts_and_stops(shell_env, tmp_path, command):
     try:
         proc = sh.start(command, name='launch')
         assert wait_for(
-            lambda: '] P (' in sh.output(proc) or proc.poll() is not None, timeout_s=HANG_S
+            lambda: ': P (' in sh.output(proc) or proc.poll() is not None, timeout_s=HANG_S
         ), sh.output(proc)
         code, out = sh.stop(proc)
     finally:
