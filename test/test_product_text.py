@@ -45,8 +45,11 @@ PATTERNS = [
 ]
 
 # files that may name the tests' checkout-relative vendor directory (they find it or skip)
+# the test tiers that build upstream sources find them in NT_VENDOR_DIR, by default beside the
+# checkout; these files name that default (and nothing else may point outside the repository)
 SHARED_ALLOWED = (
     'test/conftest.py', 'test/vendor.py', 'test/vendor_helpers.py', 'test/firmware/build.py',
+    'test/ros_tools.py', 'scripts/run_tests.sh', 'scripts/ros_workspace.sh',
 )
 # the changelog's version headings carry their release date (catkin_pkg's layout)
 CHANGELOG_HEADING = re.compile(r'^\d+\.\d+\.\d+ \(20\d\d-[01]\d-[0-3]\d\)$')

@@ -18,6 +18,7 @@ from rcl_interfaces.msg import IntegerRange
 from rcl_interfaces.msg import ParameterDescriptor
 from rcl_interfaces.msg import ParameterType
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.exceptions import InvalidParameterValueException
 from rclpy.exceptions import ParameterUninitializedException
 from rclpy.parameter import Parameter
 
@@ -27,6 +28,7 @@ from ..core.params import BOOLS
 from ..core.params import FLOAT
 from ..core.params import FLOATS
 from ..core.params import INT
+from ..core.params import MODELS
 from ..core.params import ParamSpec
 from ..core.params import SHARED
 from ..core.params import specs_for
@@ -245,9 +247,15 @@ def declare_node_parameter(node, descriptor: ParameterDescriptor, default, rule:
 
 
 def unused_overrides(node) -> list:
-    """Names given a value (params file or -p) that the node never declared; rclpy ignores them."""
+    """
+    Names given a value (params file or -p) that the node never declared; rclpy ignores them.
+
+    The schema's shared parameters (a params file's ``/**`` section, meant for every node of the
+    loop) are not counted: a node that takes none of them, the recorder, ignores them by design.
+    """
     overrides = getattr(node, '_parameter_overrides', {})  # rclpy keeps them here (Jazzy)
-    return sorted(name for name in overrides if not node.has_parameter(name))
+    shared = {s.name for m in MODELS for s in specs_for(m).values() if s.section == SHARED}
+    return sorted(n for n in overrides if not node.has_parameter(n) and n not in shared)
 
 
 def _warn_unused_overrides(node) -> None:
@@ -265,6 +273,10 @@ def _warn_unused_overrides(node) -> None:
 
 def _type_message(err: Exception, spec: ParamSpec) -> str:
     text = str(err).splitlines()[0] if str(err) else type(err).__name__
+    ranges = descriptor(spec).floating_point_range or descriptor(spec).integer_range
+    if isinstance(err, InvalidParameterValueException) and ranges:
+        # the value has the right type; rclpy refused it against the descriptor's range
+        return f'must be in [{ranges[0].from_value}, {ranges[0].to_value}] ({text})'
     return f'must be of type {spec.kind} ({text})'
 
 
