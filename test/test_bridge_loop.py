@@ -44,7 +44,6 @@ from bridge_helpers import board_process
 from bridge_helpers import bridge_process
 from bridge_helpers import loop_priority
 from conftest import CONFIG
-from nt_event_control.nodes.contract import create_command_publisher
 from nt_event_control.nodes.contract import QOS_COMMAND
 from nt_event_control.nodes.contract import QOS_DECIDED
 from nt_event_control.nodes.contract import QOS_MEASUREMENT
@@ -290,7 +289,9 @@ def _unplug_scenario(directory):
                 probe.create_subscription(JointState, 'joint_states', on_meas, QOS_MEASUREMENT)
                 probe.create_subscription(Float64MultiArray, 'u_q_command', on_cmd, QOS_COMMAND)
                 probe.create_subscription(UInt64MultiArray, TOPIC_DECIDED, on_decided, QOS_DECIDED)
-                injector = create_command_publisher(probe)
+                # injected through the controller's own writer: a writer of its own would be a
+                # second writer, and the bridge would use no command at all (doc/one_writer.md)
+                injector = controller.pub_cmd
                 ex = make_executor(ctx)
                 for n in (observer, controller, probe):
                     ex.add_node(n)
