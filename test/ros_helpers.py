@@ -77,6 +77,19 @@ def ros_args(overrides=None, params_file=PMSM_YAML):
     return args
 
 
+def destroy_nodes_of(context) -> int:
+    """Destroy every node of ``context`` still alive in this process; return how many."""
+    from rclpy.node import Node
+
+    nodes = [o for o in gc.get_objects() if isinstance(o, Node) and o.context is context]
+    for node in nodes:
+        try:
+            node.destroy_node()
+        except Exception:  # noqa: B902 - a node half torn down already: nothing more to free
+            pass
+    return len(nodes)
+
+
 class RosContext:
     """
     A private rclpy Context initialised with the given --ros-args; use as a context manager.
@@ -92,12 +105,21 @@ class RosContext:
         self.domain_id = domain_id
 
     def __enter__(self):
+        # nodes of an earlier test that are garbage now (a node is in reference cycles) go with
+        # their participant before this one joins the domain: alive, each of their u_q_command,
+        # joint_states or disturbance_estimates writers is a second writer (doc/one_writer.md)
+        gc.collect()
         self.context = rclpy.Context()
         kw = {} if self.domain_id is None else {'domain_id': self.domain_id}
         rclpy.init(args=['test'] + self.args, context=self.context, **kw)
         return self.context
 
-    def __exit__(self, *exc):
+    def __exit__(self, exc_type, *exc):
+        if exc_type is not None:
+            # the failed test's traceback (kept by pytest for its report) holds its nodes, and a
+            # node keeps the context's participant and writers alive: the tests after it would
+            # meet them as second writers on the test process's domain
+            destroy_nodes_of(self.context)
         rclpy.shutdown(context=self.context)
         # free the participant now: lingering ones count against Fast DDS's 32 participants per
         # host and domain under LOCALHOST discovery (startup_helpers.free_participants)
