@@ -4,7 +4,7 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>nt_event_control</name>
-  <version>0.5.1</version>
+  <version>0.6.0</version>
   <description>Event-based control: a ROS-free numerical core plus rclpy nodes (plant, observer, controller, simulation driver) and offline tools.</description>
   <maintainer email="maintainers@nt-event-control.invalid">nt_event_control maintainers</maintainer>
   <license>Apache-2.0</license>
