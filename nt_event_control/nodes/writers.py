@@ -69,6 +69,9 @@ UNATTRIBUTED = 'unattributed'
 NOT_ALLOWED = 'writer_not_allowed'
 CAUSES = (SECOND_WRITER, OTHER_WRITER, UNATTRIBUTED)
 MAX_REMEMBERED = 32  # intruders remembered (never followed later)
+# the node name the graph gives a writer whose participant has not told its node names yet
+# (rmw_fastrtps): such a writer cannot be told from the node a parameter names, not yet
+UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'
 
 
 class Writer(NamedTuple):
@@ -79,6 +82,11 @@ class Writer(NamedTuple):
 
     def text(self) -> str:
         return f'{self.node} (gid {self.gid})'
+
+    @property
+    def named(self) -> bool:
+        """Return whether the graph knows this writer's node name yet."""
+        return not self.node.endswith('/' + UNKNOWN_NODE)
 
 
 def _fqn(namespace: str, name: str) -> str:
@@ -206,6 +214,11 @@ class OneWriter:
         fault, cause = '', ''
         if n == 0:
             cause = UNATTRIBUTED
+        elif n == 1 and len(writers) == 1 and self.follow and not writers[0].named and (
+            self.followed is None or writers[0].gid != self.followed.gid
+        ):
+            cause = UNATTRIBUTED  # not yet named: it may be the node the parameter names
+            self._stale = True
         elif n == 1 and len(writers) == 1:
             w = writers[0]
             if self.followed is None and self._may_follow(w):
@@ -400,8 +413,9 @@ class AllowedWriters:
         n = self.sub.get_publisher_count()
         if n != self._n or self._stale:
             writers = writers_of(self.node, self.topic, self.qos)
-            self._n, self._stale = n, len(writers) != n
-            self._strangers = [w for w in writers if w.node not in self.allowed]
+            unnamed = any(not w.named for w in writers)  # not yet named: look again
+            self._n, self._stale = n, len(writers) != n or unnamed
+            self._strangers = [w for w in writers if w.named and w.node not in self.allowed]
         if not self._strangers and not self._stale:
             return ''
         names = ', '.join(w.text() for w in self._strangers) or 'not yet named by the graph'
