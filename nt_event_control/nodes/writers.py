@@ -105,15 +105,24 @@ def check_node_name(parameter: str, value) -> str:
     return value
 
 
+# the node that writes each loop input in the shipped launch files, the example of each description
+EXAMPLE_WRITER = {
+    'command_writer': '/controller',
+    'measurement_writer': '/plant or /bridge',
+    'estimates_writer': '/observer',
+}
+
+
 def declare_writer_parameter(node, name: str, topic: str) -> str:
     """Declare the node-name parameter of the writer that input ``topic`` follows; return it."""
+    example = EXAMPLE_WRITER.get(name, '/controller')
     value = declare_node_parameter(
         node,
         ParameterDescriptor(
             name=name,
             type=ParameterType.PARAMETER_STRING,
             description=f'the node whose {topic} writer this node follows (fully qualified, '
-            f"e.g. /controller); '': the first writer matched (read at start)",
+            f"e.g. {example}); '': the first writer matched (read at start)",
             read_only=True,
         ),
         '',
