@@ -18,8 +18,9 @@ monotonic clock: a starved simulated board runs its loop late, an MCU would not;
 which the loop ran the trip is in the JSON as ``fault_to_trip_run_s``).  The
 goal for these board-side faults: <= the watchdog timeout + 2 sample periods (100 + 1 ms).
 
-``--board real`` runs them against the real-firmware host build (``test/firmware/real_board.py``,
-``start_real_board``); without it the program says so and exits 2.  Prints one markdown table
+``--board real`` runs them against the real Arduino-FOC 2.4.0 firmware built for the host
+(``test/firmware_board.py``; the sketch with its alignment known, a 2 s boot); without the vendor
+tarballs or a C++ compiler the program says so and exits 2.  Prints one markdown table
 and, last, one JSON line.
 """
 
@@ -56,8 +57,8 @@ def main(argv=None) -> int:
         print(f'error: unknown fault(s) {bad} (known: {known})', file=sys.stderr)
         return 2
     if args.board == 'real':
-        factory, why = W.real_board_factory()
-        if factory is None:
+        why = W.real_board_unavailable()
+        if why:
             print(f'error: --board real: {why}', file=sys.stderr)
             return 2
     load0 = os.getloadavg()

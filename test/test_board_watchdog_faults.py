@@ -9,8 +9,10 @@ SIGSTOPped, SIGKILLed, held with the interpreter lock in a C call, or its cable 
 (``test/watchdog_faults.py``).  Asserted: the board's own watchdog disabled the motor (enable
 low, target 0, no volts applied), and once the bridge runs again it reports the stop as a
 latched fault naming the watchdog, publishes nothing as if the motor were driven, and nothing
-enables the motor again.  The times are ``bench/bench_watchdog_faults.py``'s.  The real-firmware
-board runs when ``test/firmware/real_board.py`` provides ``start_real_board``.
+enables the motor again.  The times are ``bench/bench_watchdog_faults.py``'s.  The real board
+is the Arduino-FOC 2.4.0 firmware's host build (:mod:`firmware_board`), one boot for the four
+faults (2 s, the sketch with its alignment known); it is skipped, with the reason, without the
+vendor tarballs or a C++ compiler.
 """
 
 import pytest
@@ -27,8 +29,8 @@ FAULT_S = 0.8  # longer than it: the board must trip
 @pytest.fixture(scope='module', params=['simulated', 'real'])
 def board(request, tmp_path_factory):
     if request.param == 'real':
-        factory, why = W.real_board_factory()
-        if factory is None:
+        why = W.real_board_unavailable()
+        if why:
             pytest.skip(why)
     b = W.start_board(request.param, str(tmp_path_factory.mktemp(request.param)), TIMEOUT_MS)
     yield b

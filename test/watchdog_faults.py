@@ -4,13 +4,13 @@
 """
 One trial of a host-side fault against the board's command watchdog (test and bench share it).
 
-A board (the simulated one as its own process, or the real-firmware host build when
-``real_board.start_real_board`` is importable) and the bridge's serial side as a process of its
-own (:mod:`link_process`).  The bridge configures the board, enables it and sends 1.5 V; then
-the fault: ``sigstop`` (the bridge frozen 0.5 s, then SIGCONT), ``sigkill``, ``gil`` (its main
+A board (the simulated one as its own process, or the real Arduino-FOC firmware's host build,
+:mod:`firmware_board`, when the vendor tarballs and a C++ compiler are there) and the bridge's
+serial side as a process of its own (:mod:`link_process`).  The bridge configures the board,
+enables it and sends 1.5 V; then the fault: ``sigstop`` (the bridge frozen 0.5 s, then SIGCONT), ``sigkill``, ``gil`` (its main
 thread holds the interpreter lock 0.5 s in a C call), ``pty`` (the cable pulled for 0.5 s, then
 plugged back).  What is recorded: the time from the fault to the board's own trip (its clock,
-read on the host's monotonic clock), the board's state after it (enable, target, applied volts),
+placed on the host's monotonic clock), the board's state after it (enable, target, applied volts),
 and, once the bridge runs again, what it reports (state, fault reason, samples published as if
 driven) and whether anything enabled the motor again.
 """
@@ -58,14 +58,16 @@ LINK_SETS = (
 )
 
 
-def real_board_factory():
-    """Return ``start_real_board`` of the real-firmware tier, or None with the reason."""
-    try:
-        sys.path.insert(0, os.path.join(ROOT, 'test', 'firmware'))
-        from real_board import start_real_board  # noqa: F401
-    except ImportError as err:
-        return None, f'the real-firmware board is not available ({err})'
-    return start_real_board, None
+def real_board_unavailable():
+    """Return why the real-firmware board cannot run (no tarballs, no compiler), or None."""
+    from firmware_board import build
+
+    return build.skip_reason()
+
+
+# the real firmware's sketch with its alignment known (NTEC_ZERO_ELECTRIC_ANGLE): a 2 s boot
+# instead of 7.3 s; the watchdog and the loop are the sketch's own
+REAL_SKETCH = README_SKETCH.with_values(boot_time_scale=0.1)
 
 
 def start_board(kind: str, directory: str, watchdog_timeout_ms=None):
@@ -77,17 +79,36 @@ def start_board(kind: str, directory: str, watchdog_timeout_ms=None):
     link = os.path.join(directory, 'ttyACM0')
     log = os.path.join(directory, 'wire.jsonl')
     if kind == 'real':
-        factory, why = real_board_factory()
-        if factory is None:
-            raise RuntimeError(why)
-        extra = {} if watchdog_timeout_ms is None else {'watchdog_timeout_ms': watchdog_timeout_ms}
-        return factory(SIMPLEFOC_YAML, link=link, log_path=log, **extra)
+        from firmware_board import RealBoardProcess
+
+        why = real_board_unavailable()
+        if why:
+            raise RuntimeError(f'the real-firmware board is not available: {why}')
+        # the motor at rest, no load (the host board applies none unless asked)
+        board = RealBoardProcess(
+            SIMPLEFOC_YAML,
+            link,
+            overrides={'initial_speed_rpm': 0.0},
+            log_path=log,
+            sketch=REAL_SKETCH,
+            watchdog_timeout_ms=watchdog_timeout_ms,
+        )
+        return board.start()  # returns once setup() has returned (its boot trip may follow)
+    if kind != 'simulated':
+        raise ValueError(f"board must be 'simulated' or 'real', got {kind!r}")
     # no load step: between trials the motor coasts, and a load would spin it backwards
     plant = {'initial_speed_rpm': 0.0, 'load_torque_nm': [0.0, 0.0]}
     sketch = README_SKETCH
     if watchdog_timeout_ms is not None:
         sketch = sketch.with_values(watchdog_timeout_ms=watchdog_timeout_ms)
     return BoardProcess(SIMPLEFOC_YAML, link, overrides=plant, log_path=log, sketch=sketch).start()
+
+
+def _tx_dropped(summary: dict):
+    """Board output lost because nobody read the port: lines (simulated) or bytes (real)."""
+    if 'tx_dropped_lines' in summary:
+        return {'tx_dropped_lines': summary['tx_dropped_lines']}
+    return {'tx_dropped_bytes': summary['tx_dropped_bytes']}
 
 
 class LinkProcess:
@@ -222,8 +243,8 @@ def fault_trial(board, fault: str, fault_s: float = FAULT_S) -> dict:
         ):  # it stalled between the check and the fault
             out['tripped_before_fault'] = True
         out['board_after'] = {
-            k: s[k]
-            for k in ('enabled', 'target', 'drive', 'applied_voltage_v', 'tx_dropped_lines')
+            **{k: s[k] for k in ('enabled', 'target', 'drive', 'applied_voltage_v')},
+            **_tx_dropped(s),
         }
         remaining = fault_s - (time.monotonic() - t_fault)
         if remaining > 0:

@@ -59,5 +59,7 @@ struct HostSketchState {
 };
 void host_sketch_state(HostSketchState* out);
 void host_sketch_disable();                 // the sketch's own protection: motor.disable()
+int host_watchdog_tripped();                // the sketch's watchdog_tripped flag
+int host_watchdog_timeout_ms();             // its WATCHDOG_TIMEOUT_MS (-1: none)
 
 #endif

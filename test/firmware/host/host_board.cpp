@@ -57,6 +57,12 @@ std::string rx_ring, tx_buf, rx_line, control_line;
 FILE* wire_log = nullptr;
 bool disable_requested = false;
 bool booting = true;  // setup() has not returned
+// the watchdog's trips (its flag rising after a loop() call, as the sketch prints WD:expired):
+// how many since power-up, and the last one's instant on the board's clock (its time placed on
+// CLOCK_MONOTONIC: origin + board time) and on CLOCK_MONOTONIC when the loop ran it
+int wd_trips = 0;
+bool wd_was_tripped = false;
+int64_t wd_trip_board_ns = -1, wd_trip_mono_ns = -1;
 HostSketchState bound;  // pins of the sketch's objects, read once at start
 
 int64_t mono_ns() {
@@ -192,6 +198,13 @@ void read_serial() {
 }
 
 // ---- reset, summary, control -------------------------------------------------------------------
+std::string seconds_or_null(int64_t ns) {
+  if (ns < 0) return "null";
+  char buf[32];
+  snprintf(buf, sizeof buf, "%.6f", ns * 1e-9);
+  return buf;
+}
+
 std::string summary() {
   HostSketchState s;
   host_sketch_state(&s);
@@ -213,14 +226,17 @@ std::string summary() {
            "\"watchdog_tripped\": %d, \"speed_rad_s\": %.9g, \"i_q_a\": %.9g, "
            "\"i_d_a\": %.9g, \"angle_rad\": %.9g, \"applied_voltage_v\": %.9g, "
            "\"drive\": \"%s\", \"driver_fault\": %s, \"tripped\": false, \"resets\": %d, "
-           "\"opens\": %d, \"booting\": %s}",
+           "\"opens\": %d, \"booting\": %s, \"watchdog_timeout_ms\": %d, "
+           "\"watchdog_trips\": %d, \"watchdog_trip_clock\": %s, "
+           "\"watchdog_trip_monotonic\": %s}",
            session, master_fd >= 0 ? "true" : "false", json_escape(params.link).c_str(),
            json_escape(slave_path).c_str(), loop_calls, vt_ns * 1e-9, skipped_ns * 1e-9,
            lines_received, rx_bytes, tx_bytes, rx_overflow_bytes, tx_dropped_bytes, s.verbose,
            s.enabled, s.target, s.voltage_q, s.voltage_limit, s.modulation,
            s.monitor_downsample, s.velocity_lpf_tf, s.current_lpf_tf, s.watchdog_tripped, w, i_q,
            i_d, theta, u_q, drive, params.driver_fault ? "true" : "false", resets, opens,
-           booting ? "true" : "false");
+           booting ? "true" : "false", host_watchdog_timeout_ms(), wd_trips,
+           seconds_or_null(wd_trip_board_ns).c_str(), seconds_or_null(wd_trip_mono_ns).c_str());
   return buf;
 }
 
@@ -521,6 +537,13 @@ int main(int argc, char** argv) {
   for (;;) {
     loop();
     loop_calls++;
+    bool tripped = host_watchdog_tripped() != 0;
+    if (tripped && !wd_was_tripped) {
+      wd_trips++;
+      wd_trip_board_ns = origin_ns + vt_ns;
+      wd_trip_mono_ns = mono_ns();
+    }
+    wd_was_tripped = tripped;
     if (disable_requested) {
       disable_requested = false;
       host_sketch_disable();

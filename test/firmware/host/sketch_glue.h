@@ -28,4 +28,14 @@ void host_sketch_state(HostSketchState* s) {
 
 void host_sketch_disable() { motor.disable(); }
 
+int host_watchdog_tripped() { return watchdog_tripped ? 1 : 0; }  // read after every loop()
+
+int host_watchdog_timeout_ms() {  // the sketch's WATCHDOG_TIMEOUT_MS; -1: a sketch without one
+#ifdef NTEC_WATCHDOG_TIMEOUT_MS
+  return (int)(NTEC_WATCHDOG_TIMEOUT_MS);
+#else
+  return -1;
+#endif
+}
+
 #endif
