@@ -18,6 +18,14 @@ delays; a test that asks for a short boot (``boot_time_scale`` < 0.5) gets the s
 known alignment (``NTEC_ZERO_ELECTRIC_ANGLE``: Arduino-FOC's own ``zero_electric_angle``,
 ``sensor_direction`` and ``skip_align``): 2 s instead of 7.3 s.
 
+Its summary has the simulated board's watchdog keys too (what the fault trials of
+``test/watchdog_faults.py`` read): ``watchdog_timeout_ms`` (the sketch's
+``WATCHDOG_TIMEOUT_MS``), ``watchdog_trips`` (the sketch's ``watchdog_tripped`` rising after a
+``loop()`` call, since this process started), ``watchdog_trip_clock`` (the last trip on the
+board's clock, placed on CLOCK_MONOTONIC, seconds) and ``watchdog_trip_monotonic`` (when the
+host ran that loop, CLOCK_MONOTONIC, seconds); lost output is counted in bytes
+(``tx_dropped_bytes``), not lines.
+
 :func:`start_real_board` starts one and returns ``(pty_path, process)`` for tests that drive
 the pty and the process themselves (the fault tests).  The real board's boot is the firmware's
 own, in real time: 7.3 s with the sketch's alignment (``boot_timeout_s`` 10 s covers it).
@@ -99,6 +107,10 @@ def real_variant(sketch) -> tuple:
             host += ['--reset-on-open', str(int(value))]
         elif name == 'rx_buffer_bytes':
             host += ['--rx-buffer-bytes', str(int(value))]
+        elif name == 'watchdog_timeout_ms':
+            if value is None:
+                raise Unsupported("the package's sketch always has its command watchdog")
+            defines.append(f'NTEC_WATCHDOG_TIMEOUT_MS={int(value)}')
         elif name == 'boot_time_scale':
             if value < 0.5:  # a test that asks for a short boot: the aligned sketch's 2 s
                 defines.append(f'NTEC_ZERO_ELECTRIC_ANGLE={ZERO_ELECTRIC_ANGLE!r}f')
@@ -145,7 +157,8 @@ def executable(sketch=README_SKETCH, watchdog_timeout_ms=None) -> tuple:
     if reason:
         pytest.skip(reason)
     source, defines, host = real_variant(sketch)
-    if watchdog_timeout_ms is not None:
+    if watchdog_timeout_ms is not None:  # over the sketch value's
+        defines = tuple(d for d in defines if not d.startswith('NTEC_WATCHDOG_TIMEOUT_MS='))
         defines += (f'NTEC_WATCHDOG_TIMEOUT_MS={int(watchdog_timeout_ms)}',)
     return build.build(source, defines), list(host)
 

@@ -104,6 +104,11 @@ def start_board(kind: str, directory: str, watchdog_timeout_ms=None):
     return BoardProcess(SIMPLEFOC_YAML, link, overrides=plant, log_path=log, sketch=sketch).start()
 
 
+def _skipped(summary: dict):
+    """Board time a starved board lost: seconds (real host board) or loop periods (simulated)."""
+    return summary.get('skipped_s', summary.get('skipped_steps'))
+
+
 def _tx_dropped(summary: dict):
     """Board output lost because nobody read the port: lines (simulated) or bytes (real)."""
     if 'tx_dropped_lines' in summary:
@@ -246,6 +251,9 @@ def fault_trial(board, fault: str, fault_s: float = FAULT_S) -> dict:
             **{k: s[k] for k in ('enabled', 'target', 'drive', 'applied_voltage_v')},
             **_tx_dropped(s),
         }
+        # the board starved between the check and the trip (host board: its firmware's clock
+        # did not see that time, so it tripped that much later; simulated: counted as run)
+        out['board_skipped'] = _skipped(s) - _skipped(before)
         remaining = fault_s - (time.monotonic() - t_fault)
         if remaining > 0:
             time.sleep(remaining)
