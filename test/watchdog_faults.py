@@ -9,8 +9,9 @@ A board (the simulated one as its own process, or the real Arduino-FOC firmware'
 serial side as a process of its own (:mod:`link_process`).  The bridge configures the board,
 enables it and sends 1.5 V; then the fault: ``sigstop`` (the bridge frozen 0.5 s, then
 SIGCONT), ``sigkill``, ``gil`` (its main thread holds the interpreter lock 0.5 s in a C call),
-``pty`` (the cable pulled for 0.5 s, then plugged back).  What is recorded: the time from the fault to the board's own trip (its clock,
-placed on the host's monotonic clock), the board's state after it (enable, target, applied volts),
+``pty`` (the cable pulled for 0.5 s, then plugged back).  What is recorded: the time from the
+fault to the board's own trip (its clock, placed on the host's monotonic clock), the board's
+state after it (enable, target, applied volts),
 and, once the bridge runs again, what it reports (state, fault reason, samples published as if
 driven) and whether anything enabled the motor again.
 """
