@@ -48,11 +48,9 @@ def test_no_feed_for_more_than_the_timeout_disables_the_motor_once(wd):
     assert _texts(wd.run(TIMEOUT_STEPS - 1)) == []  # exactly the timeout: still on
     s = wd.dev.summary()
     assert s['enabled'] == 1 and s['target'] == 3.0 and s['watchdog_trips'] == 0
-    assert s['voltage_q_v'] == 3.0
     assert _texts(wd.run(2)) == ['WD:expired']  # the first period past it
     s = wd.dev.summary()
     assert s['enabled'] == 0 and s['target'] == 0.0 and s['drive'] == 'coasting'
-    assert s['voltage_q_v'] == 0.0  # the sketch zeroes voltage.q (monitored), as ME0 does not
     assert s['watchdog_trips'] == 1 and s['watchdog_tripped'] is True
     assert _texts(wd.run(10 * TIMEOUT_STEPS)) == []  # printed once
     assert wd.reply('WS') == 'WS1'

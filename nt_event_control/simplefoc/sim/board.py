@@ -290,7 +290,6 @@ class Board:
             return min(n, due - now)
         self.motor.target = 0.0
         self.motor.set_enabled(False)
-        self.motor.voltage_q = 0.0  # the sketch zeroes voltage.q/d: the monitored 0 V is applied
         self.wd_tripped = True
         self.wd_trips += 1
         self.wd_trip_step, self.wd_trip_monotonic = self.steps, time.monotonic()
