@@ -620,6 +620,7 @@ def test_hung_controller_gets_the_safe_output_within_the_lease(tmp_path):
 # ---- bursts: no lost actuation in paced mode ----------------------------------------------------
 
 
+@pytest.mark.realtime  # the controller process must keep 200 samples/s beside the plant's
 def test_no_lost_actuation_in_a_burst_across_processes_paced(tmp_path):
     # m = 0: every sample fires (with the shipped m = 0.2 a step fires at most ~10 samples in a
     # row); the reference step makes the values swing across the voltage range

@@ -613,7 +613,11 @@ class CommanderLink:
                 raise LinkError(problem)
         self._check_watchdog(stop, boot_text)
         self.measured_rate_hz = rate = self._measure_rate(stop)
-        if self.current_test_a > 0 and self.fault_reason is None:  # latched: never enabled
+        # The pulse belongs to the configure: within one activation (a replug, a reset) the current
+        # sense was shown on this configure, the motor is not enabled again before the controller's
+        # next command, and a motor still coasting would refuse the pulse for seconds (J/B)
+        verified = self._reconfigured and self.current_test_peak_a is not None
+        if self.current_test_a > 0 and self.fault_reason is None and not verified:
             self._current_pulse(stop)
         if abs(rate / self.fs - 1.0) > self.rate_tolerance:
             raise LinkError(
