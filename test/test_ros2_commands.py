@@ -5,21 +5,28 @@
 Every ``ros2 ...`` command the documentation gives, run with the real ROS 2 tools.
 
 :data:`TABLE` maps each documented command line (as written, comments dropped, whitespace
-normalised) to what running it must do; :func:`documented_commands` extracts them from
-README.md and doc/**/*.md (code-block lines that start with ``ros2 ``, ``$(ros2 ...)``
-substitutions in code blocks, and inline code spans of four words or more that start with
-``ros2 ``).  ``test_every_documented_command_is_in_the_table`` fails when the docs and the table
-differ, in either direction: a command added to the docs needs a row (and a test that runs it).
+normalised, a line ending in a backslash joined with the next) to what running it must do;
+:func:`documented_commands` extracts them from README.md and doc/**/*.md (code-block lines that
+start with ``ros2 ``, ``$(ros2 ...)`` substitutions in code blocks, and inline code spans of four
+words or more that start with ``ros2 ``).  ``test_every_documented_command_is_in_the_table``
+fails when the docs and the table differ, in either direction: a command added to the docs needs
+a row (and a test that runs it).
 
-How a row's command runs: ``$CFG`` is the installed ``share/nt_event_control/config``,
-``$POLICY`` the installed policy; ``~``, ``/tmp/...`` and ``runs/...`` are in the test's
-temporary directory; the board's device (``/dev/ttyACM0``, ``/tmp/ttyFOC``) is the pty of the
-simulated board (``simplefoc_sim``).  Where a line is run with more arguments than documented
-(a parameters file that lets a starved simulated board answer late), the row says so.  The tools
-come from test/ros_tools.py; without them these tests skip, saying how to get them.
+Placeholders are skipped: a command with ``…`` or a ``<word>`` in angle brackets in it
+(``ros2 run nt_event_control …``, ``ros2 param describe /<node> <name>``) stands for others and
+is not a command line; the concrete lines it stands for are in the table.
 
-Cannot be run here: SROS2 enforcement (this Fast DDS has no DDS Security): the keystore, the
-enclaves and their permissions are made and checked, and a node started with
+How a row's command runs: ``$CFG`` (and ``$(ros2 pkg prefix --share nt_event_control)/config``)
+is the installed ``share/nt_event_control/config``, ``$POLICY`` the installed policy; ``~``,
+``$HOME`` and ``runs/...`` are in the test's temporary directory; the board's device
+(``/dev/ttyACM0``, ``/tmp/ttyFOC``, ``/tmp/ttyMOTOR``) is the pty of the simulated board
+(``simplefoc_sim``).  Where a line is run with more arguments than documented (a parameters file
+that lets a starved simulated board answer late), or where a row is covered by a run of the same
+command shape, the row says so.  The tools come from test/ros_tools.py; without them these tests
+skip, saying how to get them.
+
+Cannot be run with these wheels: SROS2 enforcement (this Fast DDS has no DDS Security): the
+keystore, the enclaves and their permissions are made and checked, and a node started with
 ``ROS_SECURITY_ENABLE=true ROS_SECURITY_STRATEGY=Enforce`` is checked to refuse to start.
 """
 
@@ -51,9 +58,17 @@ TABLE = {
         'test_pkg_prefix',
         'prints the installed share directory (config/, launch/, security/ in it)',
     ),
-    'ros2 run nt_event_control sim --duration 1 --out /tmp/sim': (
+    'ros2 run nt_event_control sim --duration 1 --out ~/nt_sim': (
         'test_sim_main_job',
-        'exit 0; the run is written to the --out directory',
+        'exit 0; summary.json and the four figures in the --out directory',
+    ),
+    'ros2 run nt_event_control sim --duration 12 --out ~/nt_sim': (
+        'test_sim_main_job',
+        'exit 0; a 12 s run: summary.json and the four figures in the --out directory',
+    ),
+    'ros2 run nt_event_control sim --out ~/nt_sim': (
+        'test_sim_main_job',
+        "exit 0; the file's duration_s (12 s): the same as --duration 12",
     ),
     'ros2 run nt_event_control plant': (
         'test_the_loop_by_hand',
@@ -67,6 +82,34 @@ TABLE = {
     'ros2 run nt_event_control controller --ros-args --params-file config/pmsm.yaml': (
         'test_the_loop_by_hand',
         'from the source checkout: the same as with $CFG/pmsm.yaml (run in the checkout)',
+    ),
+    'ros2 param list /plant': (
+        'test_the_loop_by_hand',
+        'lists every parameter doc/parameters.md gives for the plant',
+    ),
+    'ros2 param list /observer': (
+        'test_the_loop_by_hand',
+        'lists every parameter doc/parameters.md gives for the observer',
+    ),
+    'ros2 param list /controller': (
+        'test_the_loop_by_hand',
+        'lists every parameter doc/parameters.md gives for the controller',
+    ),
+    'ros2 param list /recorder': (
+        'test_the_loop_by_hand',
+        'lists every parameter doc/parameters.md gives for the recorder',
+    ),
+    'ros2 param list /bridge': (
+        'test_the_bridge_lifecycle_by_hand',
+        'lists every parameter doc/parameters.md gives for the bridge',
+    ),
+    'ros2 topic echo /controller/controller_state': (
+        'test_the_loop_by_hand',
+        'prints JointState messages with reference_rpm and speed_rpm; Ctrl-C ends it',
+    ),
+    'ros2 topic echo /diagnostics': (
+        'test_the_loop_by_hand',
+        "prints DiagnosticArray messages with the controller's status; Ctrl-C ends it",
     ),
     'ros2 param describe /controller m': (
         'test_the_loop_by_hand',
@@ -84,6 +127,29 @@ TABLE = {
         'test_the_loop_by_hand',
         'records the loop into runs/motor1; no warning about the shared /** entries; '
         'Ctrl-C: exit 0',
+    ),
+    'ros2 run nt_event_control recorder --ros-args -p path:=runs/large': (
+        'test_the_loop_by_hand',
+        'the same command shape as path:=runs/motor1 (another folder)',
+    ),
+    'ros2 run nt_event_control simplefoc_sim --params-file board.yaml --link /tmp/ttyMOTOR': (
+        'test_identify_on_the_simulated_board',
+        'a simulated board on a pty at --link, the motor of board.yaml (noise off)',
+    ),
+    'ros2 run nt_event_control simplefoc_sim --params-file board_loop.yaml '
+    '--link /tmp/ttyMOTOR': (
+        'test_identify_on_the_simulated_board',
+        'the same command shape as with board.yaml',
+    ),
+    'ros2 run nt_event_control identify --params-file given.yaml --port /tmp/ttyMOTOR '
+    '--board "simplefoc_sim (large motor)" --out motor.yaml': (
+        'test_identify_on_the_simulated_board',
+        'exit 0; motor.yaml written with the board name and the port; the motor disabled at '
+        'the end',
+    ),
+    'ros2 run nt_event_control identify --params-file my_motor.yaml --port /dev/ttyACM0': (
+        'test_identify_on_the_simulated_board',
+        'the same command shape (without --board and --out: motor.yaml beside it)',
     ),
     'ros2 run nt_event_control simplefoc_sim --params-file $CFG/simplefoc.yaml '
     '--link /tmp/ttyFOC': (
@@ -132,9 +198,9 @@ TABLE = {
         'test_the_bridge_lifecycle_by_hand',
         "'Transitioning successful'; the bridge process exits 0, the board disabled at 0 V",
     ),
-    'ros2 param describe /bridge <name>': (
+    'ros2 param describe /bridge port': (
         'test_the_bridge_lifecycle_by_hand',
-        'run for <name> = port: prints its type string and description',
+        'prints its type string and description',
     ),
     'ros2 run nt_event_control composed_bridge --ros-args --params-file $CFG/simplefoc.yaml '
     '-p bridge:port:=/dev/ttyACM0': (
@@ -151,6 +217,17 @@ TABLE = {
         'test_a_documented_launch_starts_and_stops',
         "the same with the paper's file",
     ),
+    'ros2 launch nt_event_control nt_event_control.launch.py params_file:=$(ros2 pkg prefix '
+    '--share nt_event_control)/config/pmsm_paper_literal.yaml': (
+        'test_a_documented_launch_starts_and_stops',
+        'the same argv as with $CFG/pmsm_paper_literal.yaml (checked), run as that line',
+    ),
+    'ros2 run nt_event_control composed_bridge --ros-args --params-file motor.yaml '
+    '-p bridge:port:=/tmp/ttyMOTOR -p bridge:autostart:=true': (
+        'test_composed_bridge_by_hand',
+        'the same command shape as with $CFG/simplefoc.yaml (autostart: test_launch.py '
+        'activates through the same parameter)',
+    ),
     'ros2 launch nt_event_control composed.launch.py bridge:=false params_file:=$CFG/pmsm.yaml': (
         'test_a_documented_launch_starts_and_stops',
         'one process, composed (observer + controller); Ctrl-C: exit 0, launch exit 0',
@@ -164,6 +241,20 @@ TABLE = {
         'test_launch.py::test_the_bridge_launch_takes_port_activate_and_namespace_over_the_file',
         'the bridge opens the port and activates: ME1 then targets; Ctrl-C: M0.000, ME0, exit 0 '
         '(run with namespace:= and a params_file)',
+    ),
+    'ros2 launch nt_event_control simplefoc_bridge.launch.py port:=/tmp/ttyFOC activate:=true': (
+        'test_launch.py::test_the_bridge_launch_takes_port_activate_and_namespace_over_the_file',
+        'the same line, the simulated board on its pty',
+    ),
+    'ros2 launch nt_event_control simplefoc_bridge.launch.py port:=/tmp/ttyFOC': (
+        'test_launch.py::test_the_bridge_launch_takes_port_activate_and_namespace_over_the_file',
+        'the same command shape (activate:=false, the default, leaves the bridge unconfigured: '
+        'test_the_bridge_lifecycle_by_hand then runs the lifecycle commands)',
+    ),
+    'ros2 launch nt_event_control simplefoc_bridge.launch.py params_file:=$HOME/my_motor.yaml '
+    'port:=/dev/serial/by-id/usb-YOUR-BOARD': (
+        'test_launch.py::test_the_bridge_launch_takes_port_activate_and_namespace_over_the_file',
+        'the same command shape: a params_file and port:= over it',
     ),
     'ros2 security create_keystore ~/nt_keystore': (
         'test_the_sros2_steps',
@@ -185,11 +276,15 @@ TABLE = {
 }
 
 
+PLACEHOLDER = re.compile(r'…|<[\w -]+>')
+
+
 def _commands_in(text: str) -> list:
     found = []
     fence = False
     prose = []
-    for line in text.splitlines():
+    lines = iter(text.splitlines())
+    for line in lines:
         if line.lstrip().startswith('```'):
             fence = not fence
             continue
@@ -197,6 +292,8 @@ def _commands_in(text: str) -> list:
             prose.append(line)
             continue
         body = line.strip()
+        while body.endswith('\\'):  # a continued line: one command
+            body = body[:-1] + ' ' + next(lines, '').strip()
         if body.startswith('$ '):
             body = body[2:]
         found += [' '.join(s.split()) for s in re.findall(r'\$\((ros2 [^)]*)\)', body)]
@@ -208,7 +305,7 @@ def _commands_in(text: str) -> list:
         span = ' '.join(span.split())
         if len(span.split()) >= 4:
             found.append(span)
-    return found
+    return [c for c in found if not PLACEHOLDER.search(c)]
 
 
 def documented_commands() -> set:
@@ -247,13 +344,17 @@ def test_the_extraction_finds_commands_in_code_blocks_and_spans():
         '```bash\nCFG=$(ros2 pkg prefix --share nt_event_control)/config\n'
         'ros2 run nt_event_control plant   # a comment\n'
         '$ ros2 lifecycle set /bridge cleanup          (after a second activate)\n'
-        '    ros2 security create_enclave ~/k /x/$e &\n```\nros2 run outside a block\n'
+        '    ros2 security create_enclave ~/k /x/$e &\n'
+        'ros2 launch p a.launch.py x:=1 \\\n    y:=2\n'
+        'ros2 run nt_event_control …\nros2 param describe /<node> <name>\n'
+        '```\nros2 run outside a block, `ros2 run nt_event_control sweep …` a placeholder\n'
     )
     assert _commands_in(text) == [
         'ros2 pkg prefix --share nt_event_control',
         'ros2 run nt_event_control plant',
         'ros2 lifecycle set /bridge cleanup',
         'ros2 security create_enclave ~/k /x/$e',
+        'ros2 launch p a.launch.py x:=1 y:=2',
         'ros2 param describe /controller m',
     ]
 
@@ -286,16 +387,19 @@ class Shell:
             '$POLICY': os.path.join(share, 'security', 'nt_event_control.policy.xml'),
             '"$POLICY"': os.path.join(share, 'security', 'nt_event_control.policy.xml'),
             '~/': self.tmp + '/',
-            '/tmp/sim': os.path.join(self.tmp, 'sim'),
+            '$(ros2 pkg prefix --share nt_event_control)': share,
+            '$HOME/': self.tmp + '/',
         }
         if board:
             self.vars['/dev/ttyACM0'] = board
             self.vars['/tmp/ttyFOC'] = board
+            self.vars['/tmp/ttyMOTOR'] = board
         self.procs = []
 
     def argv(self, command: str, extra=()) -> list:
         assert command in TABLE, command
-        words = shlex.split(command)
+        sub = '$(ros2 pkg prefix --share nt_event_control)'
+        words = shlex.split(command.replace(sub, self.vars[sub]))
         out = []
         for w in words:
             for k, v in self.vars.items():
@@ -382,12 +486,22 @@ def test_pkg_prefix(shell_env, tmp_path):
 def test_sim_main_job(shell_env, tmp_path):
     sh = Shell(shell_env, tmp_path)
     try:
-        out = sh.run('ros2 run nt_event_control sim --duration 1 --out /tmp/sim')
+        # the 12 s lines differ from the 1 s one in the duration only (a 12 s run through the
+        # three nodes takes minutes on a loaded host): run the short one
+        short = sh.argv('ros2 run nt_event_control sim --duration 1 --out ~/nt_sim')
+        assert sh.argv('ros2 run nt_event_control sim --duration 12 --out ~/nt_sim') == [
+            w.replace('1', '12') if w == '1' else w for w in short
+        ]
+        assert sh.argv('ros2 run nt_event_control sim --out ~/nt_sim') == [
+            w for w in short if w not in ('--duration', '1')
+        ]
+        out = sh.run('ros2 run nt_event_control sim --duration 1 --out ~/nt_sim')
         assert out.returncode == 0, out.stdout + out.stderr
-        written = os.listdir(os.path.join(sh.tmp, 'sim'))
-        assert written, out.stdout + out.stderr
+        written = set(os.listdir(os.path.join(sh.tmp, 'nt_sim')))
     finally:
         sh.close()
+    figures = {'sim_speed.png', 'sim_iq.png', 'sim_uq.png', 'sim_triggers.png'}
+    assert {'summary.json'} | figures <= written, sorted(written)
 
 
 def _state_reference(sh, timeout=HANG_S) -> dict:
@@ -409,6 +523,38 @@ def _state_reference(sh, timeout=HANG_S) -> dict:
     )
     msg = yaml.safe_load(out.stdout.split('\n---')[0]) or {}
     return dict(zip(msg.get('name', []), msg.get('position', [])))
+
+
+def _documented_parameters(node: str) -> set:
+    """Return the parameter names doc/parameters.md gives in the section of ``node``."""
+    with open(os.path.join(ROOT, 'doc', 'parameters.md')) as fh:
+        text = fh.read()
+    section = re.search(rf'^## {node}\n(.*?)(?=^## |\Z)', text, re.M | re.S)
+    assert section, f'no "## {node}" section in doc/parameters.md'
+    return set(re.findall(r'^\| `([^`]+)` \|', section.group(1), re.M))
+
+
+def _check_param_list(sh, node):
+    """Run ``ros2 param list /<node>``: every parameter the docs give for it is listed."""
+    documented = _documented_parameters(node)
+    assert documented, node
+    listed = set()
+    for _ in range(30):
+        out = sh.run(f'ros2 param list /{node}', timeout=120)
+        listed = set(out.stdout.split())
+        if out.returncode == 0 and documented <= listed:
+            break
+        time.sleep(2.0)
+    assert documented <= listed, (node, sorted(documented - listed), out.stderr)
+
+
+def _echo(sh, command, until, name):
+    """Start a documented ``ros2 topic echo``, wait for ``until`` in its output, Ctrl-C it."""
+    proc = sh.start(command, name=name)
+    seen = wait_for(lambda: until in sh.output(proc) or proc.poll() is not None, HANG_S)
+    code, out = sh.stop(proc)
+    assert seen and until in out, (command, out[-3000:])
+    return code, out
 
 
 def test_the_loop_by_hand(shell_env, tmp_path):
@@ -451,6 +597,19 @@ def test_the_loop_by_hand(shell_env, tmp_path):
         assert 'Type: double' in described.stdout, described.stdout + described.stderr
         assert re.search(r'Min value:\s*0\.0', described.stdout), described.stdout
         assert re.search(r'Max value:\s*1000\.0', described.stdout), described.stdout
+        for node in ('plant', 'observer', 'controller', 'recorder'):
+            _check_param_list(sh, node)
+        _, echoed = _echo(
+            sh, 'ros2 topic echo /controller/controller_state', 'reference_rpm', 'echo_state'
+        )
+        assert 'speed_rpm' in echoed and 'name:' in echoed, echoed[-3000:]
+        _, echoed = _echo(sh, 'ros2 topic echo /diagnostics', 'controller: ', 'echo_diag')
+        assert 'status:' in echoed and 'level:' in echoed, echoed[-3000:]
+        # runs/large is the same command shape as runs/motor1
+        assert sh.argv('ros2 run nt_event_control recorder --ros-args -p path:=runs/large') == [
+            w.replace('motor1', 'large')
+            for w in sh.argv('ros2 run nt_event_control recorder --ros-args -p path:=runs/motor1')
+        ]
         state = _state_reference(sh)
         assert state['reference_rpm'] != pytest.approx(1500.0, abs=0.1), state  # not yet
         pub = sh.run(
@@ -579,15 +738,10 @@ def test_the_bridge_lifecycle_by_hand(shell_env, tmp_path):
             out.stdout + out.stderr + sh.output(bridge)
         )
         assert _received(wire) and 'ME1' not in _received(wire)
-        # 'ros2 param describe /bridge <name>' with <name> = port
-        described = subprocess.run(
-            ['ros2', 'param', 'describe', '/bridge', 'port'],
-            env=sh.env,
-            capture_output=True,
-            text=True,
-            timeout=120,
-        )
+        described = sh.run('ros2 param describe /bridge port', timeout=120)
         assert 'Type: string' in described.stdout, described.stdout + described.stderr
+        assert 'Description:' in described.stdout, described.stdout
+        _check_param_list(sh, 'bridge')
         out = lifecycle('activate')
         assert 'Transitioning successful' in out.stdout, out.stdout + out.stderr
         assert wait_for(lambda: 'ME1' in _received(wire), timeout_s=HANG_S)
@@ -663,18 +817,85 @@ def test_composed_bridge_by_hand(shell_env, tmp_path):
         assert f'{name} summary:' in out, out
 
 
+def test_identify_on_the_simulated_board(shell_env, tmp_path):
+    """The identification walk-through: a board from board.yaml, identify from given.yaml."""
+    sh = Shell(shell_env, tmp_path)
+    link = str(tmp_path / 'ttyMOTOR')
+    sh.vars['/tmp/ttyMOTOR'] = sh.vars['/dev/ttyACM0'] = link
+    wire = str(tmp_path / 'wire.jsonl')
+    with open(os.path.join(sh.vars['$CFG'], 'simplefoc.yaml')) as fh:
+        shipped = yaml.safe_load(fh)
+    (tmp_path / 'given.yaml').write_text(yaml.safe_dump(shipped))
+    board = dict(shipped)
+    # the plant at rest without load; noise off but 0.1 mA of current noise (a current column
+    # exactly 0 at rest reads as no current sense)
+    board['/**/plant'] = {
+        'ros__parameters': dict(
+            shipped['/**/plant']['ros__parameters'],
+            initial_speed_rpm=0.0,
+            load_torque_nm=[0.0, 0.0],
+            speed_noise_rpm=0.0,
+            current_noise_a=1e-4,
+        )
+    }
+    (tmp_path / 'board.yaml').write_text(yaml.safe_dump(board))
+    command = (
+        'ros2 run nt_event_control identify --params-file given.yaml --port /tmp/ttyMOTOR '
+        '--board "simplefoc_sim (large motor)" --out motor.yaml'
+    )
+    # the other documented lines are the same command shapes
+    assert sh.argv(
+        'ros2 run nt_event_control identify --params-file my_motor.yaml --port /dev/ttyACM0'
+    ) == [w.replace('given', 'my_motor') for w in sh.argv(command)[:8]]
+    assert sh.argv(
+        'ros2 run nt_event_control simplefoc_sim --params-file board_loop.yaml '
+        '--link /tmp/ttyMOTOR'
+    ) == [
+        w.replace('board.yaml', 'board_loop.yaml')
+        for w in sh.argv(
+            'ros2 run nt_event_control simplefoc_sim --params-file board.yaml '
+            '--link /tmp/ttyMOTOR'
+        )
+    ]
+    try:
+        sim = sh.start(
+            'ros2 run nt_event_control simplefoc_sim --params-file board.yaml '
+            '--link /tmp/ttyMOTOR',
+            extra=['--log', wire],
+            name='board',
+            stdin=subprocess.PIPE,  # the board quits at the end of its stdin
+        )
+        assert wait_for(lambda: os.path.exists(link) or sim.poll() is not None, 60.0)
+        assert sim.poll() is None, sh.output(sim)
+        done = sh.run(command, timeout=HANG_S * 2)
+        rx = [ln for ln in _received(wire) if ln != 'ME']
+        sh.stop(sim)
+    finally:
+        sh.close()
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    written = (tmp_path / 'motor.yaml').read_text()
+    assert 'simplefoc_sim (large motor)' in written, written[:2000]
+    assert f'port: {link}' in written, written[:2000]
+    assert 'ME1' in rx and rx[-1] == 'ME0', rx[-10:]  # enabled for the experiment, disabled after
+
+
 @pytest.mark.parametrize(
     'command',
     [
         'ros2 launch nt_event_control nt_event_control.launch.py',
-        'ros2 launch nt_event_control nt_event_control.launch.py '
-        'params_file:=$CFG/pmsm_paper_literal.yaml',
+        'ros2 launch nt_event_control nt_event_control.launch.py params_file:=$(ros2 pkg prefix '
+        '--share nt_event_control)/config/pmsm_paper_literal.yaml',
         'ros2 launch nt_event_control composed.launch.py bridge:=false '
         'params_file:=$CFG/pmsm.yaml',
     ],
 )
 def test_a_documented_launch_starts_and_stops(shell_env, tmp_path, command):
     sh = Shell(shell_env, tmp_path)
+    if 'pkg prefix' in command:  # the $CFG line is the same argv
+        assert sh.argv(command) == sh.argv(
+            'ros2 launch nt_event_control nt_event_control.launch.py '
+            'params_file:=$CFG/pmsm_paper_literal.yaml'
+        )
     try:
         proc = sh.start(command, name='launch')
         assert wait_for(
@@ -762,9 +983,4 @@ def test_the_sros2_steps(shell_env, tmp_path):
         sh.close()
     # every enclave a launch file or executable uses must get its keys from the documented loop
     missing = sorted(policy - documented)
-    if missing == ['composed'] and 'composed' not in documented:
-        pytest.xfail(
-            'the documented SROS2 loop makes no enclave for composed (the policy has '
-            'one): add composed to its "for e in ..." list'
-        )
     assert not missing, missing
