@@ -204,21 +204,21 @@ def run_once(
     s = dict(
         kv.split('=', 1) for kv in re.search(r'bridge summary: (.*)', text).group(1).split(', ')
     )
-    # samples_total: the samples it decided (samples= is the last sample index + 1, on ROS time)
+    # samples_total: the samples it decided (last_sample= is an index, on the board's time)
     ctl = re.search(
-        r'controller summary: .*triggers=(\d+) .*samples_total=(\d+)',
+        r'controller summary: samples_total=(\d+), triggers=(\d+)',
         open(logs['controller'].name).read(),
     )
     samples = int(s['samples'])
     run_s = samples / 2000.0  # the bridge's connection: board -> host bytes were counted over it
-    ctl_s = int(ctl.group(2)) / 2000.0  # the controller's decisions: every target within it
+    ctl_s = int(ctl.group(1)) / 2000.0  # the controller's decisions: every target within it
     out = {
         'm_v': m,
         'loop_s': round(ctl_s, 3),
         'bridge_s': round(run_s, 3),
         'samples': samples,
-        'controller_samples': int(ctl.group(2)),
-        'controller_triggers': int(ctl.group(1)),
+        'controller_samples': int(ctl.group(1)),
+        'controller_triggers': int(ctl.group(2)),
         'targets_sent': int(s['targets_sent']),
         'target_acks': int(s['target_acks']),
         'status_polls': int(s['status_polls']),

@@ -423,7 +423,7 @@ def run_processes(tree: str, layout: str, params_file: str, duration: float) -> 
             node.destroy_node()
         plant = dict(re.findall(r'(\w+)=([\w.]+)', text['plant_node'].split('plant summary:')[-1]))
         ctrl = re.search(
-            r'controller summary: samples=(\d+), triggers=(\d+)', ''.join(text.values())
+            r'controller summary: samples_total=(\d+), triggers=(\d+)', ''.join(text.values())
         )
         if ctrl is None or not plant.get('samples'):
             raise RuntimeError(f'{layout} run of {tree} failed:\n' + '\n'.join(text.values()))

@@ -192,8 +192,8 @@ def parse_plant_summary(text: str) -> dict:
 
 
 def parse_controller_summary(text: str) -> dict:
-    m = re.search(r'controller summary: samples=(\d+), triggers=(\d+)', text)
-    assert m, "the controller logged no 'controller summary: samples=..., triggers=...' line"
+    m = re.search(r'controller summary: samples_total=(\d+), triggers=(\d+)', text)
+    assert m, "the controller logged no 'controller summary: samples_total=..., triggers=...' line"
     return {'samples': int(m.group(1)), 'triggers': int(m.group(2))}
 
 

@@ -507,6 +507,8 @@ class ControllerNode(LifecycleNode):
 
         ``triggers`` and ``saturated`` are those of the current timeline (``trigger_count``, what
         ``lockstep/decided`` reports); the ``*_total`` counts and the rest are for the node's life.
+        ``samples_total`` is a count (the samples decided while active); ``last_sample`` is an
+        index (k of the last sample taken in, on the sample clock: from a board, its time).
         """
         out = {
             'samples_total': self.totals['samples'],
@@ -544,9 +546,10 @@ class ControllerNode(LifecycleNode):
         d = self.counters()
         refs = '' if self.speed_ref is None else self.speed_ref.text() + ', '
         self.get_logger().info(
-            f'controller summary: samples={self.last_k + 1}, triggers={self.trigger_count} '
+            f"controller summary: samples_total={d['samples_total']}, "
+            f'triggers={self.trigger_count} '
             f"(this timeline), triggers_total={d['triggers_total']}, "
-            f"commands_total={d['commands_total']}, samples_total={d['samples_total']}, "
+            f"commands_total={d['commands_total']}, last_sample={d['last_sample']}, "
             f"timeline_restarts={d['timeline_restarts']}, resyncs={d['resyncs']}, "
             f"saturated={d['saturated']}, saturated_total={d['saturated_total']}, "
             f"non_finite_candidates={d['non_finite_candidates']}, "

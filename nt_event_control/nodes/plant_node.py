@@ -429,11 +429,25 @@ class PlantNode(Node):
 
     # ---- end ----------------------------------------------------------------------------
     def summary(self) -> dict:
+        """
+        Return the run's counts.
+
+        ``controller_triggers`` is the count carried by the last ``lockstep/decided`` message
+        received, that of sample ``last_decided_sample`` (-1: none yet).  The controller publishes
+        a sample's command before its ``lockstep/decided``, on another topic, and either may
+        arrive first; the plant advances past sample k once both are in.  So in lockstep,
+        ``commands_received`` equals ``controller_triggers`` once the run has ``finished``; in a
+        stopped run it is one more when the last command arrived without its decision
+        (``last_decided_sample`` < ``samples`` - 1), one less when the decision of the last
+        sample arrived before its command (``last_decided_sample`` = ``samples`` - 1).
+        """
         pl = self.plant
         out = {
             'samples': self.k + 1,
             'commands_received': self.commands_received,
             'controller_triggers': self.decided_triggers,
+            'last_decided_sample': self.decided_k,
+            'finished': self.finished,
             'voltage_clipped_samples': pl.voltage_clipped,
             'time_mode': self.params['time_mode'],
             'tripped': pl.tripped,
@@ -462,7 +476,7 @@ class PlantNode(Node):
         s = self.summary()
         self.get_logger().info('plant summary: ' + ', '.join(f'{k}={v}' for k, v in s.items()))
         # only a finished run must balance: a stopped one may end between a command and its
-        # sample's lockstep/decided message
+        # sample's lockstep/decided message (summary())
         if self.lockstep and self.finished and s['commands_received'] != s['controller_triggers']:
             self.get_logger().error("commands received != controller's trigger count")
             return 1
