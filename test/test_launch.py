@@ -259,7 +259,8 @@ def run_bridge_launch(env, tmp_path, launch_file, *arguments):
     """
     Start ``launch_file`` beside a simulated board, wait until the board is driven, Ctrl-C.
 
-    The params file says ``port: /dev/nt_no_such_port`` and ``autostart: false``: only the
+    The params file says ``port: /dev/nt_no_such_port`` and ``autostart: false`` (and no
+    current-sense pulse at configure, whose ``ME1`` is not the activation's): only the
     launch arguments ``port:=<the board's pty>`` and ``activate:=true`` can bring the board up.
     Return (launch output, launch exit code, the lines the board received, its summary).
     """
@@ -269,6 +270,8 @@ def run_bridge_launch(env, tmp_path, launch_file, *arguments):
     changes = {('/**/bridge', k): v for k, v in PATIENT_BRIDGE.items()}
     changes[('/**/bridge', 'port')] = '/dev/nt_no_such_port'
     changes[('/**/bridge', 'autostart')] = False
+    # the configure pulse off: its ME1 and test target would read as the activation's
+    changes[('/**/bridge', 'current_sense_test_a')] = 0.0
     params = params_copy(tmp_path, 'simplefoc.yaml', changes)
     proc = None
     try:

@@ -134,7 +134,8 @@ TABLE = {
     ),
     'ros2 run nt_event_control simplefoc_sim --params-file board.yaml --link /tmp/ttyMOTOR': (
         'test_identify_on_the_simulated_board',
-        'a simulated board on a pty at --link, the motor of board.yaml (noise off)',
+        'a simulated board on a pty at --link, the motor of board.yaml (noise off); run with '
+        'a 1 s board watchdog (a starved host)',
     ),
     'ros2 run nt_event_control simplefoc_sim --params-file board_loop.yaml '
     '--link /tmp/ttyMOTOR': (
@@ -160,7 +161,7 @@ TABLE = {
     '-p bridge:port:=/tmp/ttyFOC': (
         'test_the_bridge_lifecycle_by_hand',
         'starts unconfigured; nothing sent to the board (run with a patient-bridge params file '
-        'after $CFG/simplefoc.yaml)',
+        'after $CFG/simplefoc.yaml, the configure current-sense pulse off)',
     ),
     'ros2 run nt_event_control bridge --ros-args --params-file $CFG/simplefoc.yaml '
     '-p bridge:port:=/dev/ttyACM0': (
@@ -658,7 +659,7 @@ def test_the_loop_by_hand(shell_env, tmp_path):
 
 
 def _patient_bridge(tmp_path) -> str:
-    """Return a params file that lets a starved simulated board answer late."""
+    """Return a params file that lets a starved simulated board answer late (no pulse)."""
     path = tmp_path / 'patient.yaml'
     path.write_text(
         yaml.safe_dump(
@@ -670,6 +671,8 @@ def _patient_bridge(tmp_path) -> str:
                         'configure_attempts': 100,
                         'wait_for_subscribers': 0,
                         'rate_tolerance': 0.5,
+                        # no current-sense pulse at configure: no ME1 before activate
+                        'current_sense_test_a': 0.0,
                     }
                 }
             }
@@ -861,7 +864,8 @@ def test_identify_on_the_simulated_board(shell_env, tmp_path):
         sim = sh.start(
             'ros2 run nt_event_control simplefoc_sim --params-file board.yaml '
             '--link /tmp/ttyMOTOR',
-            extra=['--log', wire],
+            # a starved host may leave the board 100 ms without a line: a 1 s watchdog
+            extra=['--log', wire, '--sketch', 'watchdog_timeout_ms=1000'],
             name='board',
             stdin=subprocess.PIPE,  # the board quits at the end of its stdin
         )
