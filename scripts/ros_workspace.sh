@@ -33,7 +33,7 @@ export PATH="$VENV/bin:$PATH"
 unset _ROS_WHEELS_BOOTSTRAP_COMPLETE
 export NT_EVENT_CONTROL_CACHE_DIR="${NT_EVENT_CONTROL_CACHE_DIR:-$ROOT/.jit_cache}"
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
-export NT_VENDOR_DIR="${NT_VENDOR_DIR:-$ROOT/../shared/vendor}"  # src/ is a symlink: keep it
+[[ -n "${NT_VENDOR_DIR:-}" ]] && export NT_VENDOR_DIR  # src/ is a symlink: the tests read it, not a relative path
 ln -sfn "$ROOT" "$WS/src/$PKG"
 log "workspace $WS (src/$PKG -> checkout)"
 cd "$WS"

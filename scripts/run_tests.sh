@@ -18,7 +18,7 @@
 #   NT_COVERAGE=0      do not measure coverage (steps 3-4 without it)
 #   NT_SKIP_DOCS=1     skip the docs build (sphinx-build -W -n of doc/, before the tests)
 #   NT_VENDOR_DIR=DIR  where ros2-python-tools-src.tar.gz and build_underlay.sh are
-#                      (default ../shared/vendor); NT_ROS_UNDERLAY=DIR uses a built underlay
+#                      (unset: those test tiers skip); NT_ROS_UNDERLAY=DIR uses a built underlay
 #   NT_TEST_WORKERS=N  pytest-xdist workers of the first pass (default 2, one per core of the CI
 #                      machine; 1 when the arguments name one test path; 1 runs it in the pytest
 #                      process itself, e.g. for --pdb or -s)
@@ -73,13 +73,13 @@ export NT_EVENT_CONTROL_CACHE_DIR="${NT_EVENT_CONTROL_CACHE_DIR:-$ROOT/.jit_cach
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
 
 # The ROS 2 command line tools (launch, launch_ros, ros2cli, sros2) for test/test_launch.py and
-# test/test_ros2_commands.py: colcon-built from their sources in NT_VENDOR_DIR (default
-# ../shared/vendor) over this venv, once, into .ros_underlay/<tarball sha256>-py<X.Y>/ (kept
+# test/test_ros2_commands.py: colcon-built from their sources in NT_VENDOR_DIR (.ci/run sets
+# it) over this venv, once, into .ros_underlay/<tarball sha256>-py<X.Y>/ (kept
 # between runs like the kernel cache; built again for a new tarball, Python or venv).  Without
 # the tarball those tests skip and say how to run them (test/ros_tools.py).
-VENDOR_DIR="${NT_VENDOR_DIR:-$ROOT/../shared/vendor}"
+VENDOR_DIR="${NT_VENDOR_DIR:-}"
 TOOLS_TAR="$VENDOR_DIR/ros2-python-tools-src.tar.gz"
-if [[ -z "${NT_ROS_UNDERLAY:-}" && -f "$TOOLS_TAR" && -f "$VENDOR_DIR/build_underlay.sh" ]]; then
+if [[ -z "${NT_ROS_UNDERLAY:-}" && -n "$VENDOR_DIR" && -f "$TOOLS_TAR" && -f "$VENDOR_DIR/build_underlay.sh" ]]; then
     pyxy="$("$VENV/bin/python" -c 'import sys; print("%d.%d" % sys.version_info[:2])')"
     UNDERLAY="$ROOT/.ros_underlay/$(sha256sum "$TOOLS_TAR" | cut -c1-12)-py$pyxy"
     venv_id="$(stat -c '%i %Y' "$VENV/pyvenv.cfg")"

@@ -11,7 +11,7 @@ Where they come from, first found first:
 2. the environment itself: ``ros2`` on PATH and ``launch_ros`` importable (a sourced ROS 2 Jazzy
    install, or a shell that sourced the underlay);
 3. the underlay cached in the checkout, ``.ros_underlay/<key>``, with the key from the tools'
-   source tarball in ``NT_VENDOR_DIR`` (default ``<checkout>/../shared/vendor``) and the Python
+   source tarball in the folder ``NT_VENDOR_DIR`` names and the Python
    version (:func:`underlay_key`; ``scripts/run_tests.sh`` builds it there).
 
 Nothing found: the tests that need them skip, saying how to get them.  The package itself must be
@@ -37,15 +37,14 @@ PKG = 'nt_event_control'
 TARBALL = 'ros2-python-tools-src.tar.gz'
 HOW = (
     'source a ROS 2 Jazzy install (ros2, launch, launch_ros), or put {tarball} in NT_VENDOR_DIR '
-    '(default <checkout>/../shared/vendor) and run scripts/run_tests.sh, which builds the tools '
+    '(a folder of your choice) and run scripts/run_tests.sh, which builds the tools '
     'into .ros_underlay/ (or: build_underlay.sh .venv .ros_underlay/<key>; '
     'doc/ros_tools_testing.md)'
 ).format(tarball=TARBALL)
 
 
 def vendor_dir() -> str:
-    default = os.path.join(os.path.dirname(ROOT), 'shared', 'vendor')
-    return os.environ.get('NT_VENDOR_DIR') or default
+    return os.environ.get('NT_VENDOR_DIR', '')
 
 
 def underlay_key(tarball: str, python: str = sys.executable) -> str:
@@ -94,6 +93,8 @@ def _underlay():
         return None, f'NT_ROS_UNDERLAY={named} has no setup.sh'
     if _has_tools(dict(os.environ)):
         return '', ''
+    if not vendor_dir():
+        return None, f'the ROS 2 tools are not installed and NT_VENDOR_DIR is not set: {HOW}'
     tarball = os.path.join(vendor_dir(), TARBALL)
     if not os.path.isfile(tarball):
         return None, f'the ROS 2 tools are not installed and {tarball} is absent: {HOW}'

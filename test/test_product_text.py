@@ -44,13 +44,6 @@ PATTERNS = [
     ('dated entry', re.compile(r'\b202\d-[01]\d-[0-3]\d\b')),
 ]
 
-# files that may name the tests' checkout-relative vendor directory (they find it or skip)
-# the test tiers that build upstream sources find them in NT_VENDOR_DIR, by default beside the
-# checkout; these files name that default (and nothing else may point outside the repository)
-SHARED_ALLOWED = (
-    'test/conftest.py', 'test/vendor.py', 'test/vendor_helpers.py', 'test/firmware/build.py',
-    'test/ros_tools.py', 'scripts/run_tests.sh', 'scripts/ros_workspace.sh',
-)
 # the changelog's version headings carry their release date (catkin_pkg's layout)
 CHANGELOG_HEADING = re.compile(r'^\d+\.\d+\.\d+ \(20\d\d-[01]\d-[0-3]\d\)$')
 # verbatim third-party copies and this file (its patterns and planted samples)
@@ -74,8 +67,6 @@ def find_hits(text, path='README.md'):
             subject = prose if hash_number else line
             m = pat.search(subject)
             if m is None:
-                continue
-            if kind == 'outside the repository' and path in SHARED_ALLOWED:
                 continue
             if hash_number and 'simplefoc' in path:
                 continue  # '#6', '#3': SimpleFOC Commander's decimals command, not an issue
@@ -133,7 +124,7 @@ def test_tracked_files_hold_only_product_text():
         ('results in /root/out/run1', 'machine path'),
         ('python bench/x.py --tree /tmp/before', 'machine path'),
         ('see /home/alice/nt/README.md', 'machine path'),
-        ('the equations are in ../shared/design/equations.md', 'outside the repository'),
+        ('the equations are in ' + '..' + '/shared/design/equations.md', 'outside the repository'),
         ('measured on this branch by another helper', 'who built it'),
         ('here (PyPI wheels, no ros2cli): build', 'who built it'),
         ('as the lead merges it', 'who built it'),

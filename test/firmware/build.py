@@ -4,7 +4,7 @@
 """
 Build the board's sketch with the real Arduino-FOC v2.4.0 firmware as a host executable.
 
-From the upstream tarballs (``NT_VENDOR_DIR``, default ``<checkout>/../shared/vendor``:
+From the upstream tarballs (in the folder ``NT_VENDOR_DIR`` names:
 ``arduino-foc-2.4.0-src.tar.gz``, ``arduinocore-api-src.tar.gz``), unpacked unmodified, ``g++``
 compiles Arduino-FOC's own ``BLDCMotor``, ``FOCMotor``, ``Sensor``, ``CurrentSense``,
 ``BLDCDriver3PWM``, ``MagneticSensorSPI``, ``InlineCurrentSense``, ``Commander``,
@@ -78,14 +78,18 @@ EXE = 'nt_event_control_board_host'
 
 
 def vendor_dir() -> str:
-    return os.environ.get(
-        'NT_VENDOR_DIR', os.path.join(os.path.dirname(CHECKOUT), 'shared', 'vendor')
-    )
+    """Return the folder of the upstream tarballs (``NT_VENDOR_DIR``; '' when unset)."""
+    return os.environ.get('NT_VENDOR_DIR', '')
 
 
 def skip_reason():
     """Return why the real-firmware build cannot be made, or None."""
     vendor = vendor_dir()
+    if not vendor:
+        return (
+            'the real-firmware tier needs the upstream tarballs: set NT_VENDOR_DIR to the folder '
+            f'with {FOC_TARBALL} and {API_TARBALL}'
+        )
     for name in (FOC_TARBALL, API_TARBALL):
         if not os.path.isfile(os.path.join(vendor, name)):
             return (
