@@ -70,7 +70,6 @@ import time
 
 from rcl_interfaces.msg import ParameterDescriptor
 from rcl_interfaces.msg import ParameterType
-from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.lifecycle import LifecycleNode
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -197,25 +196,13 @@ class BridgeNode(LifecycleNode):
             on_fault=self._on_command_writer_fault,
             remember=True,
         )
-        decode = raw_callback(command_layout(), self._on_command, self.get_logger())
-
-        def on_command_raw(raw: bytes) -> None:
-            if self.command_writer.admit():
-                decode(raw)
-
-        self.sub_cmd = self.create_subscription(
+        self.sub_cmd = self.command_writer.subscribe(
             Float64MultiArray,
-            TOPIC_COMMAND,
-            on_command_raw,
-            qos_cmd,
-            event_callbacks=SubscriptionEventCallbacks(
-                liveliness=self._on_command_liveliness,
-                incompatible_qos=self._on_command_incompatible,
-                matched=self.command_writer.matched,
-            ),
-            raw=True,
+            raw_callback(command_layout(), self._on_command, self.get_logger()),
+            admit=True,
+            liveliness=self._on_command_liveliness,
+            incompatible_qos=self._on_command_incompatible,
         )
-        self.command_writer.bind(self.sub_cmd)
         self._layout = measurement_layout(p['joint_name'])  # joint_states as bytes (wire.py)
         # line arrival -> lockstep/decided receipt per sample, fixed memory (module latency)
         self.latency = DecisionLatency() if measure else None

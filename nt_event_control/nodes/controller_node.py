@@ -36,7 +36,6 @@ the same messages on the wire at a fraction of rclpy's per-message cost.
 
 from __future__ import annotations
 
-from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.lifecycle import LifecycleNode
 from sensor_msgs.msg import JointState
 from std_msgs.msg import UInt64MultiArray
@@ -159,24 +158,8 @@ class ControllerNode(LifecycleNode):
             on_fault=self._on_writer_fault,
             on_clear=self._update_fault,
         )
-        self.sub_meas = self.create_subscription(
-            JointState,
-            TOPIC_MEASUREMENT,
-            self._on_measurement,
-            QOS_MEASUREMENT,
-            event_callbacks=SubscriptionEventCallbacks(matched=self.meas_writer.matched),
-            raw=True,
-        )
-        self.sub_est = self.create_subscription(
-            JointState,
-            TOPIC_ESTIMATES,
-            self._on_estimates,
-            QOS_ESTIMATES,
-            event_callbacks=SubscriptionEventCallbacks(matched=self.est_writer.matched),
-            raw=True,
-        )
-        self.meas_writer.bind(self.sub_meas)
-        self.est_writer.bind(self.sub_est)
+        self.sub_meas = self.meas_writer.subscribe(JointState, self._on_measurement)
+        self.sub_est = self.est_writer.subscribe(JointState, self._on_estimates)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._cmd = command_layout()  # u_q_command: data = [u_q], dim[0].label = u_q_volts
         self._decided = decided_layout()

@@ -20,7 +20,6 @@ same messages on the wire at a fraction of rclpy's per-message cost.
 
 from __future__ import annotations
 
-from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
@@ -79,16 +78,7 @@ class ObserverNode(Node):
         self.pub = self.create_publisher(JointState, TOPIC_ESTIMATES, QOS_ESTIMATES)
         # one writer per input (nodes/writers.py): the plant's or the bridge's
         self.meas_writer = OneWriter(self, TOPIC_MEASUREMENT, QOS_MEASUREMENT, follow)
-        self.meas_writer.bind(
-            self.create_subscription(
-                JointState,
-                TOPIC_MEASUREMENT,
-                self._on_measurement,
-                QOS_MEASUREMENT,
-                event_callbacks=SubscriptionEventCallbacks(matched=self.meas_writer.matched),
-                raw=True,
-            )
-        )
+        self.meas_writer.subscribe(JointState, self._on_measurement)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._layout_in = measurement_layout(self.joint)
         self._layout_out = estimates_layout(self.bank.labels())

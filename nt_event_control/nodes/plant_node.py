@@ -55,7 +55,6 @@ import time
 
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
-from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -166,26 +165,14 @@ class PlantNode(Node):
             on_fault=self._on_command_writer_fault,
             remember=True,
         )
-        decode = raw_callback(command_layout(), self._on_command, self.get_logger())
-
-        def on_command_raw(raw: bytes) -> None:
-            if self.command_writer.admit():
-                decode(raw)
-
-        self.sub_cmd = self.create_subscription(
+        self.sub_cmd = self.command_writer.subscribe(
             Float64MultiArray,
-            TOPIC_COMMAND,
-            on_command_raw,
-            qos_cmd,
-            event_callbacks=SubscriptionEventCallbacks(
-                liveliness=self._on_command_liveliness,
-                incompatible_qos=self._on_command_incompatible,
-                message_lost=self._on_command_lost,
-                matched=self.command_writer.matched,
-            ),
-            raw=True,
+            raw_callback(command_layout(), self._on_command, self.get_logger()),
+            admit=True,
+            liveliness=self._on_command_liveliness,
+            incompatible_qos=self._on_command_incompatible,
+            message_lost=self._on_command_lost,
         )
-        self.command_writer.bind(self.sub_cmd)
         self.sub_decided = self.create_subscription(
             UInt64MultiArray,
             TOPIC_DECIDED,

@@ -55,6 +55,7 @@ from typing import NamedTuple
 
 from rcl_interfaces.msg import ParameterDescriptor
 from rcl_interfaces.msg import ParameterType
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.qos import qos_check_compatible
 from rclpy.qos import QoSCompatibility
 
@@ -185,6 +186,29 @@ class OneWriter:
         self.sub = sub
         self.refresh()
         return self
+
+    def subscribe(self, msg_type, callback, admit: bool = False, **events):
+        """
+        Create the node's raw subscription of this input, bound here; return it.
+
+        Its matched event comes here; ``events`` are its other event callbacks (``liveliness``,
+        ``incompatible_qos``, ``message_lost``).  ``admit``: ``callback`` gets only the messages
+        :meth:`admit` lets through (the followed writer's, nothing while the input is contested).
+        """
+        def admitted(raw: bytes) -> None:
+            if self.admit():
+                callback(raw)
+
+        sub = self.node.create_subscription(
+            msg_type,
+            self.topic,
+            admitted if admit else callback,
+            self.qos,
+            event_callbacks=SubscriptionEventCallbacks(matched=self.matched, **events),
+            raw=True,
+        )
+        self.bind(sub)
+        return sub
 
     # ---- events -----------------------------------------------------------------------
     def matched(self, info) -> None:
