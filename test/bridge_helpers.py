@@ -122,6 +122,12 @@ def wait_for(cond, timeout_s=WAIT_S, poll_s=0.01):
     return False
 
 
+# No load torque on the simulated board.  simplefoc.yaml's load step comes 10 s after the first
+# ME1 (the bridge's current-sense test pulse is one) and turns a motor the bridge holds disabled:
+# a test that judges the link, not the loop, would then wait on a pulse that needs it at rest.
+NO_LOAD = ('--set', 'load_torque_nm=[0.0, 0.0]')
+
+
 def board_process(link, wire_log, *extra) -> subprocess.Popen:
     """Start ``sim_device`` at ``link`` (stdin/stdout text pipes); return once it is plugged."""
     proc = subprocess.Popen(
@@ -269,7 +275,13 @@ def stop_trial(directory, signals, gap_s=0.005) -> dict:
     # the board's watchdog widened: a trial judges the bridge's own safe stop, which a watchdog
     # trip of a starved bridge (100 ms by default) would come before
     board = board_process(
-        link, wire_log, '--set', 'initial_speed_rpm=0.0', '--sketch', 'watchdog_timeout_ms=60000'
+        link,
+        wire_log,
+        '--set',
+        'initial_speed_rpm=0.0',
+        *NO_LOAD,
+        '--sketch',
+        'watchdog_timeout_ms=60000',
     )
     bridge = None
     out = {'signals': list(signals)}

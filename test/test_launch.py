@@ -28,6 +28,7 @@ import signal
 import subprocess
 
 from bridge_helpers import board_process
+from bridge_helpers import NO_LOAD
 from bridge_helpers import wait_for
 from fault_helpers import Domain
 from fault_helpers import private_domain
@@ -266,7 +267,7 @@ def run_bridge_launch(env, tmp_path, launch_file, *arguments):
     """
     link = str(tmp_path / 'ttyFOC')
     wire_log = str(tmp_path / 'wire.jsonl')
-    board = board_process(link, wire_log, '--set', 'initial_speed_rpm=0.0')
+    board = board_process(link, wire_log, '--set', 'initial_speed_rpm=0.0', *NO_LOAD)
     changes = {('/**/bridge', k): v for k, v in PATIENT_BRIDGE.items()}
     changes[('/**/bridge', 'port')] = '/dev/nt_no_such_port'
     changes[('/**/bridge', 'autostart')] = False

@@ -25,6 +25,7 @@ import time
 
 from bridge_helpers import board_process
 from bridge_helpers import bridge_process
+from bridge_helpers import NO_LOAD
 from bridge_helpers import SIMPLEFOC_YAML
 from diagnostic_msgs.msg import DiagnosticArray
 from fault_helpers import ControllerProcess
@@ -260,9 +261,11 @@ def test_killed_controller_turns_the_plant_to_warn_and_a_new_one_back_to_ok(tmp_
             lambda: plant.commands_received > received and seen.is_(name, Level.OK, '', n),
             HANG_S,
         ), 'no OK after the new controller:\n' + procs[1].output()
-        assert seen.levels(name)[-3:] == [Level.OK, Level.WARN, Level.OK], seen.levels(name)
-        assert values(seen.last(name))['controller alive'] == 'true'
-        assert values(seen.last(name))['liveliness losses'] == '1'
+        # judged on the first OK after the new controller: a later status may rightly be WARN
+        # again (a starved controller lagging or losing its lease), which is not this test's point
+        back = next(s for s in seen.by_name[name][n:] if level_of(s) == Level.OK)
+        assert values(back)['controller alive'] == 'true'
+        assert values(back)['liveliness losses'] == '1'
         print_transitions(
             seen, name, ('controller alive', 'liveliness losses', 'u_q in force [V]')
         )
@@ -285,6 +288,7 @@ def test_unplugged_board_turns_the_bridge_to_error_and_back_to_ok(tmp_path):
         str(tmp_path / 'wire.jsonl'),
         '--set',
         'initial_speed_rpm=0.0',
+        *NO_LOAD,
         '--sketch',
         'watchdog_timeout_ms=60000',
     )

@@ -41,6 +41,7 @@ import sys
 import time
 
 from bridge_helpers import board_process
+from bridge_helpers import NO_LOAD
 from bridge_helpers import wait_for
 from fault_helpers import private_domain
 import pytest
@@ -780,7 +781,9 @@ def test_composed_bridge_by_hand(shell_env, tmp_path):
     link = str(tmp_path / 'ttyFOC')
     sh.vars['/dev/ttyACM0'] = link
     try:
-        board = board_process(link, str(tmp_path / 'wire.jsonl'), '--set', 'initial_speed_rpm=0.0')
+        board = board_process(
+            link, str(tmp_path / 'wire.jsonl'), '--set', 'initial_speed_rpm=0.0', *NO_LOAD
+        )
         proc = sh.start(
             'ros2 run nt_event_control composed_bridge --ros-args --params-file '
             '$CFG/simplefoc.yaml -p bridge:port:=/dev/ttyACM0',
