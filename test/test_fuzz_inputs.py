@@ -44,6 +44,7 @@ from nt_event_control.nodes.contract import sample_ns
 from nt_event_control.nodes.contract import stamp_to_ns
 from nt_event_control.nodes.contract import TIMELINE_CONFIRM_MESSAGES
 from nt_event_control.nodes.controller_node import ControllerNode
+from nt_event_control.nodes.controller_state import QOS_STATE
 from nt_event_control.nodes.inputs import ECHO_CHARS
 from nt_event_control.nodes.observer_node import ObserverNode
 from nt_event_control.nodes.runner import make_executor
@@ -671,6 +672,74 @@ def test_a_second_writer_on_an_input_is_never_used_and_stops_the_commands():
         assert d['joint_states_second_writer'] > 0 and d['estimates_second_writer'] > 0
         print(f'second writers: {d}')
         for nd in (obs, ctrl, loop.io):
+            nd.destroy_node()
+
+
+def test_a_contested_sample_clock_holds_the_safe_output_and_says_so_on_the_state_topic():
+    """
+    Stamp capture by the followed writer itself: no second writer to blame, the clock is.
+
+    The one writer sends, beside each real sample k, a sign-flipped one stamped 50 samples
+    ahead.  Asserted from what the controller did: the clock is contested, no command goes out
+    while it is, /diagnostics is ERROR naming the contested clock, the cause is counted, and
+    ~/controller_state says so (``input_fault`` 1, no candidate, no command in force); once the
+    real stream alone has been confirmed, decisions and a command come back and the state says
+    ``input_fault`` 0 again.
+    """
+    params = resolve(read_params_file(PMSM_YAML), {'speed_noise_rpm': 3.0})
+    plant = build_plant(params)
+    with RosContext(OVERRIDES, domain_id=domains.private()) as ctx:
+        loop = Loop(ctx)
+        ctrl = loop.ctrl
+        states = []
+        loop.io.create_subscription(
+            JointState,
+            '/controller/controller_state',
+            lambda m: states.append((sample_of(m), dict(zip(m.name, m.position)))),
+            QOS_STATE,
+        )
+        assert loop.spin_until(lambda: ctrl.state._pub.get_subscription_count() >= 1)
+        k = 5000
+        u_applied = 0.0
+
+        def step(ahead=0, n=1):
+            nonlocal k, u_applied
+            for j in range(n):
+                u = loop.commands[-1] if loop.commands else 0.0
+                speed, i_q = plant.measure()
+                loop.send('m', measurement(k, speed, i_q, u_applied))
+                if ahead:
+                    loop.send('m', measurement(k + ahead, -speed, -i_q, u_applied))
+                u_applied, _ = plant.advance(u, k / FS)
+                k += 1
+                if j % 8 == 0:
+                    loop.barrier()
+            loop.barrier()
+
+        step(n=60)
+        assert ctrl.totals['commands'] > 0 and not ctrl.fault
+        commands = ctrl.totals['commands']
+        step(ahead=50, n=80)
+        assert ctrl.clock_contest.contested and ctrl.fault
+        assert ctrl.totals['commands'] == commands  # nothing sent while contested
+        level, message = _level(ctrl)
+        assert level == 2 and 'contested' in message, message
+        captured_to = k + 50
+        step(n=50 + 10 + 3 + TIMEOUT + 2 + MAX_GAP + 1)  # past the captured stamps, confirmed
+        assert not ctrl.fault and not ctrl.clock_contest.contested
+        assert ctrl.totals['commands'] > commands  # the first decision fired
+        assert ctrl.counters()['input_faults_clock_contested'] == 1
+        assert loop.spin_until(lambda: len(states) >= ctrl.state.published)
+        faulted = [(kk, v) for kk, v in states if v['input_fault'] == 1.0]
+        assert faulted, 'no state message during the contest'
+        for kk, v in faulted:
+            assert math.isnan(v['candidate_w_v']) and math.isnan(v['held_u_v']), (kk, v)
+            assert v['fired'] == 0.0 and v['fired_in_window'] == 0.0, (kk, v)
+        last_k, last = states[-1]
+        assert last['input_fault'] == 0.0 and last_k > captured_to
+        assert math.isfinite(last['held_u_v'])
+        print(f'state messages in the contest: {len(faulted)} of {len(states)}')
+        for nd in (loop.obs, ctrl, loop.io):
             nd.destroy_node()
 
 

@@ -420,16 +420,18 @@ class ControllerNode(LifecycleNode):
             self.pairing.decided(k)
             self.totals['samples'] += 1
             self._publish_decided(k)
+            self._publish_state(k, speed)
 
     # ---- one sample ---------------------------------------------------------------------
     def _decide(self, k: int, speed: float, i_q: float, est, fresh: bool = True) -> None:
         if not self.active or self.fault:  # taken in and acknowledged, not decided
-            if self.fault:
-                self.fault_samples += 1
-            else:
-                self.inactive_samples += 1
             self.pairing.decided(k)
             self._publish_decided(k)
+            if self.fault:
+                self.fault_samples += 1
+                self._publish_state(k, speed)  # says the safe output holds
+            else:
+                self.inactive_samples += 1
             return
         if fresh:
             self._last_est = est
@@ -455,8 +457,12 @@ class ControllerNode(LifecycleNode):
             self.totals['commands'] += 1
             self.decisions.append((k, dec.u))
         self._publish_decided(k)
+        self._publish_state(k, speed, dec, t)
+
+    def _publish_state(self, k: int, speed: float, dec=None, t=None) -> None:
+        """Publish ~/controller_state on the samples of its grid (``dec`` None: not decided)."""
         if self.state is not None and k % self.state.every == 0:
-            self.state.publish(k, t, speed, dec)
+            self.state.publish(k, self.schedule.time(k) if t is None else t, speed, dec)
 
     def _publish_decided(self, k: int) -> None:
         self.pub_decided.publish(self._decided.pack(k, self.ctrl.trigger_count))

@@ -15,8 +15,9 @@ label                      value
 ``reference_rpm``          speed reference omega_ref at t_k [rpm]
 ``speed_rpm``              measured speed [rpm]
 ``error_rpm``              tracking error omega_ref - omega [rpm]
-``candidate_w_v``          candidate w of eq. (11) after saturation [V]
-``held_u_v``               command held after this sample (the last one sent) [V]
+``candidate_w_v``          candidate w of eq. (11) after saturation [V] (NaN: not decided)
+``held_u_v``               command held after this sample (the last one sent) [V] (NaN during
+                           an input fault: no command of this controller is in force)
 ``fired``                  1 if this sample fired (sent u_q_command), else 0
 ``fired_in_window``        commands sent since the previous state message
 ``triggers``               trigger count of this timeline (= ``lockstep/decided`` data[1] and the
@@ -24,6 +25,8 @@ label                      value
 ``saturated``              1 if this sample's candidate was clipped to the voltage limit
 ``saturated_in_window``    clipped samples since the previous state message
 ``stale_estimates``        1 while the disturbance estimates are stale (estimate_loss_policy)
+``input_fault``            1 while an input fault (a second writer, a contested sample clock)
+                           holds the safe output: no command, liveliness not asserted
 ``schedule_time_s``        time on the reference schedule [s] (contract: sample clock or run time)
 ``steady_state_x1_rad_s``  x1* of eq. (9) [rad/s]
 ``steady_state_x2_rad_s2`` x2* [rad/s^2]
@@ -42,6 +45,8 @@ It is never the actuation topic: the command still goes on ``u_q_command`` only,
 message is published after the command and ``lockstep/decided`` of its sample.  Per sample the
 controller does one integer test (``k % every``); the message is assembled only on the samples
 that publish it.  ``state_every_samples: 0`` turns the topic off (the publisher is not created).
+Samples that are not decided (an input fault, stale estimates under ``hold_command``) publish it
+too, with the candidate NaN and ``fired`` 0.
 """
 
 from __future__ import annotations
@@ -92,6 +97,7 @@ LABELS = (
     'saturated',
     'saturated_in_window',
     'stale_estimates',
+    'input_fault',
     'schedule_time_s',
 )
 STEADY_STATE_LABELS = ('steady_state_x1_rad_s', 'steady_state_x2_rad_s2', 'steady_state_u_v')
@@ -151,8 +157,12 @@ class ControllerState:
         self._last_triggers = None
         self._last_saturated = None
 
-    def publish(self, k: int, t: float, speed: float, dec) -> None:
-        """Publish the state after the decision ``dec`` on sample k (run time t [s])."""
+    def publish(self, k: int, t: float, speed: float, dec=None) -> None:
+        """
+        Publish the state after the decision ``dec`` on sample k (run time t [s]).
+
+        ``dec`` None: the sample was not decided (an input fault, stale estimates held).
+        """
         node = self.node
         ctrl = node.ctrl
         triggers = ctrl.trigger_count
@@ -166,18 +176,24 @@ class ControllerState:
         self._last_triggers, self._last_saturated = triggers, saturated
         w_ref = node.w_ref if node.w_ref is not None else node.ref.exo(t)[0]  # as decided
         xstar = ctrl.last_xstar
+        fault = bool(node.fault)
+        if dec is None:
+            w, u, fired, sat = math.nan, (math.nan if fault else ctrl.trigger.u), 0.0, 0.0
+        else:
+            w, u, fired, sat = float(dec.w), float(dec.u), float(dec.fired), float(dec.saturated)
         values = [
             rad_s_to_rpm(w_ref),
             rad_s_to_rpm(speed),
             rad_s_to_rpm(w_ref - speed),
-            float(dec.w),
-            float(dec.u),
-            float(dec.fired),
+            w,
+            u,
+            fired,
             float(fired_window),
             float(triggers),
-            float(dec.saturated),
+            sat,
             float(sat_window),
             float(node.estimates_stale),
+            float(fault),
             float(t),
         ]
         if xstar is None:

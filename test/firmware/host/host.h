@@ -9,8 +9,12 @@
 // deadline) moves on to the next microsecond, delay()/delayMicroseconds() add their time.  That
 // time is held to CLOCK_MONOTONIC: when the board is more than HOST_BATCH_NS ahead of the wall
 // clock it sleeps until the wall clock has caught up, so it runs at real time in batches of
-// about a millisecond (as the simulated board does) without a busy loop; a board that fell
-// more than HOST_BACKLOG_NS behind (starved) skips ahead, counted.
+// about a millisecond (as the simulated board does) without a busy loop.  A board that fell
+// behind (its process starved, which an MCU never is) runs without sleeping until it has caught
+// up, so the firmware's clock loses no time: a watchdog due in a starved stretch trips at its
+// instant on the board's clock, late only in when the host ran it; the serial bytes that came
+// meanwhile reach the firmware at their arrival on the board's clock.  Only a board more than
+// HOST_BACKLOG_NS behind (stopped, not starved) skips ahead, counted.
 #ifndef NTEC_HOST_H
 #define NTEC_HOST_H
 
@@ -19,7 +23,7 @@
 
 const int64_t HOST_CALL_NS = 100;           // one micros()/millis() call
 const int64_t HOST_BATCH_NS = 1000000;      // 1 ms
-const int64_t HOST_BACKLOG_NS = 50000000;   // 50 ms
+const int64_t HOST_BACKLOG_NS = 1000000000;  // 1 s
 
 int64_t host_now_ns();                      // the board's time since power-up
 void host_advance_ns(int64_t ns);           // the board's time moves on (and is held to the wall)

@@ -30,6 +30,7 @@
 #include <time.h>
 #include <unistd.h>
 
+#include <deque>
 #include <string>
 #include <vector>
 
@@ -177,24 +178,46 @@ int count_opens() {
   return n;
 }
 
+// Bytes read from the pty wait, stamped with their arrival on the board's clock, until the
+// board's time has reached it: a board catching up on a backlog sees them when it would have.
+std::deque<std::pair<int64_t, std::string>> rx_pending;
+size_t rx_pending_bytes = 0;
+const size_t RX_PENDING_MAX = 65536;  // beyond it, the bytes wait in the pty
+
+void release_rx() {
+  while (!rx_pending.empty() && rx_pending.front().first <= vt_ns) {
+    std::string& chunk = rx_pending.front().second;
+    size_t room = params.rx_buffer_bytes ? params.rx_buffer_bytes - rx_ring.size() : chunk.size();
+    if (room == 0 && !in_delay) return;  // what does not fit waits, as on a wire
+    size_t n = room < chunk.size() ? room : chunk.size();
+    rx_ring.append(chunk, 0, n);
+    if (room == 0) {
+      // while the firmware is held in delay() the bytes on the wire find the ring full and are
+      // lost (as the UART's)
+      n = chunk.size();
+      rx_overflow_bytes += n;
+    }
+    rx_pending_bytes -= n;
+    if (n == chunk.size()) {
+      rx_pending.pop_front();
+    } else {
+      chunk.erase(0, n);
+    }
+  }
+}
+
 void read_serial() {
   if (master_fd < 0) return;
   char buf[4096];
-  for (;;) {
-    size_t room = params.rx_buffer_bytes ? params.rx_buffer_bytes - rx_ring.size() : sizeof buf;
-    if (room > sizeof buf) room = sizeof buf;
-    // while the firmware is held in delay() the bytes on the wire find the ring full and are
-    // lost (as the UART's); otherwise what does not fit waits (in the pty), as on a wire
-    if (room == 0 && !in_delay) return;
-    ssize_t n = read(master_fd, buf, room ? room : sizeof buf);
-    if (n <= 0) return;
+  int64_t arrived = mono_ns() - origin_ns;
+  while (rx_pending_bytes < RX_PENDING_MAX) {
+    ssize_t n = read(master_fd, buf, sizeof buf);
+    if (n <= 0) break;
     rx_bytes += n;
-    if (room == 0) {
-      rx_overflow_bytes += n;
-      continue;
-    }
-    rx_ring.append(buf, n);
+    rx_pending.emplace_back(arrived, std::string(buf, n));
+    rx_pending_bytes += n;
   }
+  release_rx();
 }
 
 // ---- reset, summary, control -------------------------------------------------------------------
@@ -340,10 +363,10 @@ void clock_sync() {
       wall = mono_ns() - origin_ns;
       if (!in_delay) break;  // at a loop's pace, input is run at once
     }
-  } else if (vt_ns + HOST_BACKLOG_NS < wall) {  // starved: the board lost this time
+  } else if (vt_ns + HOST_BACKLOG_NS < wall) {  // starved for longer than it can replay
     skipped_ns += wall - vt_ns;
     origin_ns += wall - vt_ns;
-  }
+  }  // behind by less: the loop runs without sleeping until it has caught up
 }
 
 }  // namespace
@@ -387,6 +410,7 @@ int host_delay_ns(int64_t ns) {
 
 int host_rx_available() {
   static int64_t polled_ns = -1;
+  if (rx_ring.empty()) release_rx();
   if (rx_ring.empty() && vt_ns - polled_ns >= 20000) {  // the UART's ring, seen every 20 us
     polled_ns = vt_ns;
     host_poll_io();
