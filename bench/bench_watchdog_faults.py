@@ -7,6 +7,9 @@ Host faults against the board's command watchdog: fault -> board disabled, per f
     python bench/bench_watchdog_faults.py [--board simulated|real] [--trials 20]
         [--faults sigstop,sigkill,gil,pty]
 
+``--trials``: trials per fault that got to their fault (a trial in which the host stood still
+past the timeout before it is counted apart and run again, at most 3 x ``--trials`` attempts).
+
 Each trial (``test/watchdog_faults.py``, shared with ``test/test_board_watchdog_faults.py``): the
 bridge's serial side as a process of its own (SCHED_FIFO 20 where allowed, as a deployed bridge
 with ``realtime_priority``) configures the board, enables it at 1.5 V, and then is SIGSTOPped
@@ -68,8 +71,17 @@ def main(argv=None) -> int:
         board = W.start_board(args.board, d)
         try:
             timeout_ms = board.summary()['watchdog_timeout_ms']
-            for i in range(args.trials):
-                for f in faults:
+            # --trials counts the trials that got to their fault: a trial in which the host
+            # stood still past the timeout first is counted apart and run again (at most
+            # 3 x --trials attempts per fault)
+            def valid(f):
+                return sum(not r['tripped_before_fault'] for r in results[f])
+
+            for i in range(3 * args.trials):
+                todo = [f for f in faults if valid(f) < args.trials]
+                if not todo:
+                    break
+                for f in todo:
                     try:
                         r = W.fault_trial(board, f)
                     except AssertionError as err:  # the trial did not get to its fault
@@ -90,7 +102,8 @@ def main(argv=None) -> int:
     load1 = os.getloadavg()
     goal_ms = timeout_ms + 2e3 * SAMPLE_PERIOD_S
     print(
-        f'board {args.board}, watchdog {timeout_ms} ms, {args.trials} trials per fault, '
+        f'board {args.board}, watchdog {timeout_ms} ms, {args.trials} trials per fault '
+        '(that got to it), '
         f'load average {load0[0]:.1f} -> {load1[0]:.1f} (2 cores), '
         f'wall {time.monotonic() - t0:.0f} s'
     )

@@ -126,9 +126,12 @@ def test_bad_arguments_name_the_parameter(tmp_path, arg, name):
 
 def test_on_the_simulated_board_the_estimates_are_the_truth(tmp_path):
     # 0.1 mA of current noise: a current column exactly 0 at rest means no current sense to the
-    # link (a real sensor always reads some noise)
+    # link (a real sensor always reads some noise); no load (the truth is the motor alone, and
+    # simplefoc.yaml's load step, 10 s after the first ME1, would turn a motor held disabled)
     board = BoardProcess(
-        SIMPLEFOC_YAML, str(tmp_path / 'tty'), {'speed_noise_rpm': 0.0, 'current_noise_a': 1e-4}
+        SIMPLEFOC_YAML,
+        str(tmp_path / 'tty'),
+        {'speed_noise_rpm': 0.0, 'current_noise_a': 1e-4, 'load_torque_nm': [0.0, 0.0]},
     ).start()
     try:
         out = tmp_path / 'motor.yaml'
