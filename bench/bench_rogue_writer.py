@@ -311,6 +311,13 @@ def main(argv=None) -> int:
     ap.add_argument('--trials', type=int, default=20, help='trials per target (default 20)')
     ap.add_argument('--target', choices=('plant', 'bridge', 'both'), default='both')
     ap.add_argument('--tree', default=None, help='another checkout to measure (default: this)')
+    ap.add_argument(
+        '--keep',
+        default=None,
+        metavar='DIR',
+        help="keep each trial's logs (bridge log, board wire log) in DIR (default: a temporary "
+        "folder, removed)",
+    )
     args = ap.parse_args(argv)
     root = os.path.abspath(args.tree or os.path.dirname(os.path.dirname(__file__)))
     sys.path.insert(0, os.path.join(root, 'test'))
@@ -319,7 +326,10 @@ def main(argv=None) -> int:
     os.chdir(root)
     targets = ('plant', 'bridge') if args.target == 'both' else (args.target,)
     results = {}
-    with tempfile.TemporaryDirectory() as tmp:
+    if args.keep:
+        os.makedirs(args.keep, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=args.keep) as tmp_dir:
+        tmp = os.path.abspath(args.keep) if args.keep else tmp_dir
         for target in targets:
             rows = []
             for i in range(args.trials):
