@@ -582,6 +582,40 @@ def _control(proc, word, answer):
     return line
 
 
+def test_started_in_the_background_the_board_runs_until_a_stop_signal(tmp_path):
+    """
+    stdin /dev/null (``simplefoc_sim ... &`` in a script): no end of file that quits it.
+
+    It answers on its port, and SIGINT ends it with exit 0 and its summary as the last line.
+    """
+    link = str(tmp_path / 'ttySFOC')
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'nt_event_control.simplefoc.sim_device', '--params-file', PARAMS,
+         '--link', link, '--sketch', 'boot_time_scale=0.01'],  # fmt: skip
+        cwd=ROOT,
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert proc.stdout.readline().startswith('plugged ')
+        c = Client(link)
+        line, expected = CFG.setup_sequence()[0]
+        got = c.reply(line.decode().strip())  # an answer comes: still running after EOF
+        assert got is not None and re.fullmatch(expected, got), (line, expected, got)
+        assert proc.poll() is None
+        c.ser.close()
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=WAIT_S)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, err
+    assert json.loads(out.strip().splitlines()[-1])['lines_received'] >= 1
+
+
 def test_process_plug_unplug_reset_quit(tmp_path):
     log = tmp_path / 'wire.jsonl'
     proc, link = _start_process(

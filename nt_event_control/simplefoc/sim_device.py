@@ -30,7 +30,9 @@ whose stdin takes ``unplug``, ``plug``, ``reset`` (the MCU resets, the port stay
 ``motor.disable()``), ``gate <epoch> <k> <triggers>`` / ``gate off`` (the test gate of
 :mod:`.sim.board`), ``summary`` (the JSON summary now, one line), ``quit`` (EOF: quit), which
 answers ``plugged <slave>`` / ``unplugged`` / ``ok <word>`` on stdout, and which prints its JSON
-summary as the last line on quit, SIGTERM or SIGINT.
+summary as the last line on quit, SIGTERM or SIGINT.  Only a pipe, socket or file on stdin is
+read so; from a terminal or ``/dev/null`` (started with ``&``) the board runs until SIGINT or
+SIGTERM.
 """
 
 from __future__ import annotations
@@ -40,7 +42,9 @@ from collections import deque
 from dataclasses import asdict
 import json
 import math
+import os
 import signal
+import stat
 import sys
 import threading
 import time
@@ -397,6 +401,21 @@ def _on_signal(signum, frame):
     raise _Quit()
 
 
+def _control_channel() -> bool:
+    """
+    Return whether stdin is a control channel: a pipe, a socket or a file (a test, a script).
+
+    A terminal is not (a board started in the background with ``&`` that read it would be
+    stopped by SIGTTIN), nor is ``/dev/null`` (a background job of a script: end of file at
+    once); the board then runs until SIGINT or SIGTERM.
+    """
+    try:
+        mode = os.fstat(sys.stdin.fileno()).st_mode
+    except (AttributeError, OSError, ValueError):
+        return False
+    return stat.S_ISFIFO(mode) or stat.S_ISSOCK(mode) or stat.S_ISREG(mode)
+
+
 ACTIONS = {'reset': 'reset', 'fault': 'driver_fault', 'disable': 'sketch_disable'}
 
 
@@ -453,6 +472,9 @@ def main(argv=None) -> int:
     old = {s: signal.signal(s, _on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
     try:
         print(f'plugged {dev.slave_path}', flush=True)
+        if not _control_channel():  # a terminal or /dev/null: run until a stop signal
+            while True:
+                signal.pause()
         while True:
             line = sys.stdin.readline()
             word = line.strip()
