@@ -315,8 +315,8 @@ def main(argv=None) -> int:
         '--keep',
         default=None,
         metavar='DIR',
-        help="keep each trial's logs (bridge log, board wire log) in DIR (default: a temporary "
-        "folder, removed)",
+        help='keep the logs of each trial (bridge log, board wire log) in DIR (default: a '
+        'temporary folder, removed)',
     )
     args = ap.parse_args(argv)
     root = os.path.abspath(args.tree or os.path.dirname(os.path.dirname(__file__)))

@@ -74,6 +74,7 @@ def main(argv=None) -> int:
             # --trials counts the trials that got to their fault: a trial in which the host
             # stood still past the timeout first is counted apart and run again (at most
             # 3 x --trials attempts per fault)
+
             def valid(f):
                 return sum(not r['tripped_before_fault'] for r in results[f])
 

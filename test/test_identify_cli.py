@@ -19,12 +19,15 @@ from bridge_helpers import BoardProcess
 from nt_event_control.core.params import read_params_file
 from nt_event_control.core.params import resolve
 from nt_event_control.simplefoc.config import bridge_parameters
+from nt_event_control.simplefoc.sim.sketch import README_SKETCH
 import pytest
 import yaml
 
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SIMPLEFOC_YAML = os.path.join(ROOT, 'config', 'simplefoc.yaml')
+# the board's watchdog widened where a test judges something else (a starved host trips 100 ms)
+WIDE_WATCHDOG = README_SKETCH.with_values(watchdog_timeout_ms=60000)
 GIMBAL = {
     'pole_pairs': 11.0,
     'stator_inductance_h': 2.2e-3,
@@ -132,6 +135,7 @@ def test_on_the_simulated_board_the_estimates_are_the_truth(tmp_path):
         SIMPLEFOC_YAML,
         str(tmp_path / 'tty'),
         {'speed_noise_rpm': 0.0, 'current_noise_a': 1e-4, 'load_torque_nm': [0.0, 0.0]},
+        sketch=WIDE_WATCHDOG,  # judged on the estimates: a starved host trips 100 ms
     ).start()
     try:
         out = tmp_path / 'motor.yaml'
@@ -173,7 +177,9 @@ def test_a_board_without_current_sense_is_refused(tmp_path):
 
 
 def test_a_stop_signal_mid_way_disables_the_motor_and_writes_nothing(tmp_path):
-    board = BoardProcess(SIMPLEFOC_YAML, str(tmp_path / 'tty')).start()
+    # the board's watchdog widened: this test judges the stop signal, and a starved host would
+    # trip the 100 ms watchdog first (a test of its own: test_board_watchdog_faults.py)
+    board = BoardProcess(SIMPLEFOC_YAML, str(tmp_path / 'tty'), sketch=WIDE_WATCHDOG).start()
     out = tmp_path / 'motor.yaml'
     env = dict(os.environ, PYTHONPATH=ROOT + os.pathsep + os.environ.get('PYTHONPATH', ''))
     err = open(tmp_path / 'stderr.txt', 'w+')
