@@ -2,9 +2,10 @@
 # SPDX-License-Identifier: Apache-2.0
 
 """
-Importing the package first gives one BLAS thread: no helper thread for a real-time process
-to wait on (a simulated board at SCHED_FIFO spun for minutes in OpenBLAS's exec_blas_async_wait
-inside scipy.linalg.expm), and a user's own setting wins.
+Importing the package first gives one BLAS thread.
+
+No helper thread for a real-time process to wait on (a simulated board at SCHED_FIFO spun for
+minutes in OpenBLAS's exec_blas_async_wait inside scipy.linalg.expm); a user's own setting wins.
 """
 
 import os

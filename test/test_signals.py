@@ -235,3 +235,32 @@ def test_loop_nodes_exit_0_with_their_summary_on_repeated_stop_signals(case, tmp
         assert text.count(f'{name} summary:') == 1, f'{name}: no single summary line:\n{text}'
         for bad in ('Traceback', 'KeyboardInterrupt', 'Exception', 'FATAL'):
             assert bad not in text, f'{name} on {case}:\n{text}'
+
+
+@pytest.mark.parametrize('name', ['plant', 'observer', 'controller'])
+def test_a_stop_signal_while_the_executable_imports_is_a_request(name, tmp_path):
+    """
+    The console script's entry point (nodes/entry.py), SIGINT between its handler and the import.
+
+    As when a launch is stopped while its nodes start: the node is built, stopped at once, and
+    exits 0 with its summary (before, the import raised KeyboardInterrupt: -2, no summary).
+    """
+    code = (
+        'import os, signal\n'
+        'from nt_event_control.nodes import entry\n'
+        'entry.before_import = lambda: os.kill(os.getpid(), signal.SIGINT)\n'
+        f'raise SystemExit(entry.{name}())\n'
+    )
+    params = os.path.join(ROOT, 'config', 'pmsm.yaml')
+    env = dict(os.environ, PYTHONPATH=ROOT + os.pathsep + os.environ.get('PYTHONPATH', ''))
+    proc = subprocess.run(
+        [sys.executable, '-c', code, '--ros-args', '--params-file', params],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=WAIT_S * 6,  # a hang guard only
+    )
+    text = proc.stdout + proc.stderr
+    assert proc.returncode == 0, text
+    assert text.count(f'{name} summary:') == 1, text
+    assert 'KeyboardInterrupt' not in text and 'Traceback' not in text, text

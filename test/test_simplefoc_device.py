@@ -584,7 +584,7 @@ def _control(proc, word, answer):
 
 def test_started_in_the_background_the_board_runs_until_a_stop_signal(tmp_path):
     """
-    stdin /dev/null (``simplefoc_sim ... &`` in a script): no end of file that quits it.
+    On /dev/null as stdin (``simplefoc_sim ... &`` in a script) no end of file quits it.
 
     It answers on its port, and SIGINT ends it with exit 0 and its summary as the last line.
     """

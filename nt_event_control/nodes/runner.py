@@ -25,33 +25,13 @@ import signal
 import sys
 import threading
 
+from . import stop as _stop
 from .parameters import params_file_arguments
 from .parameters import StartupError
+from .stop import StopRequest
 
 
 DEFAULT_PARAMS_FILE = 'pmsm.yaml'
-
-
-class StopRequest:
-    """
-    SIGINT / SIGTERM as a flag: the handler records the signal and returns.
-
-    ``signals`` lists every signal received, in order (the runner logs how many arrived).
-    """
-
-    def __init__(self):
-        self.signals = []
-
-    def __call__(self, signum, frame) -> None:
-        self.signals.append(signum)
-
-    @property
-    def requested(self) -> bool:
-        return bool(self.signals)
-
-    def install(self) -> None:
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, self)
 
 
 def run_node(factory, args=None) -> int:
@@ -64,8 +44,10 @@ def run_node(factory, args=None) -> int:
     forwards to a node already stopped by its process group's, killed the process after its
     summary (status -2 instead of 0).
     """
-    stop = StopRequest()
-    stop.install()  # before anything slow: a signal from now on is a request, never an exception
+    # before anything slow: a signal from now on is a request, never an exception (an entry
+    # point of .entry installed it before the node's module was imported: its signals count)
+    stop = (_stop.take_early() if args is None else None) or StopRequest()
+    stop.install()
     try:
         status = _run(factory, args, stop)
     finally:
