@@ -134,7 +134,12 @@ def test_on_the_simulated_board_the_estimates_are_the_truth(tmp_path):
     board = BoardProcess(
         SIMPLEFOC_YAML,
         str(tmp_path / 'tty'),
-        {'speed_noise_rpm': 0.0, 'current_noise_a': 1e-4, 'load_torque_nm': [0.0, 0.0]},
+        {
+            'speed_noise_rpm': 0.0,
+            'current_noise_a': 1e-4,
+            'load_torque_nm': [0.0, 0.0],
+            'initial_speed_rpm': 0.0,  # at rest: the current-sense pulse waits for it otherwise
+        },
         sketch=WIDE_WATCHDOG,  # judged on the estimates: a starved host trips 100 ms
     ).start()
     try:
@@ -179,7 +184,14 @@ def test_a_board_without_current_sense_is_refused(tmp_path):
 def test_a_stop_signal_mid_way_disables_the_motor_and_writes_nothing(tmp_path):
     # the board's watchdog widened: this test judges the stop signal, and a starved host would
     # trip the 100 ms watchdog first (a test of its own: test_board_watchdog_faults.py)
-    board = BoardProcess(SIMPLEFOC_YAML, str(tmp_path / 'tty'), sketch=WIDE_WATCHDOG).start()
+    # at rest and without the load step (simplefoc.yaml starts at 500 rpm: the current-sense
+    # pulse waits until the motor has coasted to rest, which a loaded host stretched past 20 s)
+    board = BoardProcess(
+        SIMPLEFOC_YAML,
+        str(tmp_path / 'tty'),
+        {'initial_speed_rpm': 0.0, 'load_torque_nm': [0.0, 0.0]},
+        sketch=WIDE_WATCHDOG,
+    ).start()
     out = tmp_path / 'motor.yaml'
     env = dict(os.environ, PYTHONPATH=ROOT + os.pathsep + os.environ.get('PYTHONPATH', ''))
     err = open(tmp_path / 'stderr.txt', 'w+')
@@ -191,7 +203,9 @@ def test_a_stop_signal_mid_way_disables_the_motor_and_writes_nothing(tmp_path):
         )  # fmt: skip
         deadline = time.monotonic() + 120.0
         while 'steps:' not in (tmp_path / 'stderr.txt').read_text():  # mid-way: the staircase
-            assert proc.poll() is None and time.monotonic() < deadline
+            assert proc.poll() is None and time.monotonic() < deadline, (
+                tmp_path / 'stderr.txt'
+            ).read_text()[-3000:]
             time.sleep(0.02)
         running = board.summary()
         proc.send_signal(signal.SIGINT)
