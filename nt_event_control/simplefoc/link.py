@@ -613,12 +613,6 @@ class CommanderLink:
                 raise LinkError(problem)
         self._check_watchdog(stop, boot_text)
         self.measured_rate_hz = rate = self._measure_rate(stop)
-        # The pulse belongs to the configure: within one activation (a replug, a reset) the current
-        # sense was shown on this configure, the motor is not enabled again before the controller's
-        # next command, and a motor still coasting would refuse the pulse for seconds (J/B)
-        verified = self._reconfigured and self.current_test_peak_a is not None
-        if self.current_test_a > 0 and self.fault_reason is None and not verified:
-            self._current_pulse(stop)
         if abs(rate / self.fs - 1.0) > self.rate_tolerance:
             raise LinkError(
                 f'monitoring arrives at {rate:.1f} lines/s but sample_rate_hz is {self.fs:g} Hz '
@@ -627,6 +621,14 @@ class CommanderLink:
                 f'monitor_downsample, and Arduino-FOC must be >= 2.3.3 (older releases print '
                 f'every monitor_downsample + 1 calls); motor not enabled'
             )
+        # The current-sense pulse comes after every other check: it turns the motor a little, and
+        # a configure that failed after it left a coasting motor that refused the next attempt's
+        # pulse for seconds (J/B).  It belongs to the configure: within one activation (a replug,
+        # a reset) the current sense was shown on this configure, the motor is not enabled again
+        # before the controller's next command, and a coasting motor would refuse the pulse
+        verified = self._reconfigured and self.current_test_peak_a is not None
+        if self.current_test_a > 0 and self.fault_reason is None and not verified:
+            self._current_pulse(stop)
         if self.fault_reason is not None:  # latched: configured, never enabled again
             self._start_timeline(FAULT)
             return
