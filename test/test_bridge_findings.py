@@ -142,7 +142,9 @@ def test_no_current_sense_fails_the_test_pulse(tmp_path, rigs):  # noqa: F811
     r = rigs(tmp_path, README_SKETCH.with_values(current_sense=False, debug=False)).start()
     assert wait_for(lambda: r.link.connect_failures >= 2)
     assert r.link.connections == 0 and r.link.current_test_peak_a == 0.0
-    assert 'test pulse' in r.link.last_failure and 'no current sense' in r.link.last_failure
+    # the first attempt's pulse names it; a later attempt may find the shaft it turned still
+    # coasting, and then does not pulse again until it is at rest
+    assert r.said('no current sense') and r.said('test pulse'), r.events
 
 
 # ---- (b) a supply setting above the bus -------------------------------------------------------

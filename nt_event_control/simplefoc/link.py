@@ -246,6 +246,7 @@ class CommanderLink:
         self.current_test_a, self.current_test_v = float(current_test_a), float(current_test_v)
         self.current_test_kt = float(current_test_kt)  # n_p psi_f: the back-EMF per rad/s
         self.current_test_peak_a = None  # the largest |i_q| of the last test pulse
+        self._speed_before_pulse = None  # rad/s: the last line of the rate check
         self._invalid_run = 0  # monitoring lines in a row that were no valid sample
         self.invalid_stream_faults = 0
         self.drive_check = drive_check
@@ -709,6 +710,15 @@ class CommanderLink:
         noiseless or not.  Without one current_q stays exactly 0: refused.
         """
         cfg = self.cfg
+        # at rest before the pulse, on the last line of the rate check (motor disabled): a pulse
+        # into a turning motor, repeated at each retry, kept a light shaft turning for good
+        omega = self._speed_before_pulse or 0.0
+        if self.current_test_kt * abs(omega) > 0.25 * self.current_test_v:
+            raise LinkError(
+                f'the motor turns ({omega:.1f} rad/s, back-EMF '
+                f'{self.current_test_kt * abs(omega):.2f} V): the current-sense test pulse needs '
+                f'it at rest; motor not enabled'
+            )
         self._write_config(cfg.target(self.current_test_v) + cfg.enable(True))
         peak, lines, omega0 = 0.0, 0, None
         try:
@@ -1009,6 +1019,7 @@ class CommanderLink:
         every line: no current sense.
         """
         arrivals = []  # (k, arrival)
+        self._speed_before_pulse = None
         zero_current = 0
         parsed = 0
         first_bad = None
@@ -1032,6 +1043,7 @@ class CommanderLink:
                     continue
                 parsed += 1
                 zero_current += sample.current_q_a == 0.0
+                self._speed_before_pulse = sample.velocity_rad_s
             if t_first is not None and now - t_first >= self.rate_check_s:
                 break
         if len(arrivals) < 6:
