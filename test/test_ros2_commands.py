@@ -730,7 +730,14 @@ def test_the_bridge_lifecycle_by_hand(shell_env, tmp_path):
         assert _received(wire) == []  # nothing sent while unconfigured
 
         def lifecycle(transition):
-            return sh.run(f'ros2 lifecycle set /bridge {transition}', timeout=HANG_S)
+            # each ros2 call is a new participant: until it has discovered the bridge it answers
+            # 'Node not found' (seen once on a loaded host right after a successful 'get')
+            for _ in range(30):
+                done = sh.run(f'ros2 lifecycle set /bridge {transition}', timeout=HANG_S)
+                if done.stderr.strip() != 'Node not found':
+                    return done
+                time.sleep(1.0)
+            return done
 
         early = lifecycle('activate')
         assert early.returncode == 1, early
