@@ -135,11 +135,41 @@ def _run(factory, args, stop: StopRequest) -> int:
                 f'{len(stop.signals)} stop signals received; stopped once (on the first)'
             )
         on_exit = getattr(node, 'on_exit', None)
-        return int(on_exit() or 0) if on_exit else 0
+        status = int(on_exit() or 0) if on_exit else 0
+        if args is None:  # the process's own main: the teardown below must not hang it
+            _exit_if_teardown_hangs(status)
+        return status
     finally:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+
+
+TEARDOWN_S = 3.0  # s: destroying the node and shutting rclpy down takes well under this
+
+
+def _exit_if_teardown_hangs(status: int) -> None:
+    """
+    Exit with ``status`` if the teardown after the summary takes longer than ``TEARDOWN_S``.
+
+    The summary is out and the node's own stop is done (the bridge's safe stop is in its
+    ``on_exit``); what follows is destroying the node and shutting rclpy and Fast DDS down.  An
+    observer stopped by ``ros2 launch`` once stood still there after its summary (its plant had
+    just exited) until launch killed it 15 s later (-9), SIGINT and SIGTERM being ignored from
+    then on by design.
+    """
+
+    def expire():
+        print(
+            f'teardown took more than {TEARDOWN_S:g} s after the summary; exiting',
+            file=sys.stderr,
+            flush=True,
+        )
+        os._exit(status)
+
+    timer = threading.Timer(TEARDOWN_S, expire)
+    timer.daemon = True
+    timer.start()
 
 
 def make_executor(context=None):
