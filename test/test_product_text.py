@@ -40,7 +40,7 @@ PATTERNS = [
     ('machine path', re.compile(r'(?<![\w.~])/(?:work|root)/')),
     ('machine path', re.compile(r'(?<![\w.~])/home/(?!me\b|user\b|USER\b)[a-z_][\w-]*/')),
     ('machine path', re.compile(r'(?<![\w.~])/tmp/(?!tty\w*\b)[\w.-]+')),
-    ('outside the repository', re.compile(r'\.\./shared\b')),
+    ('outside the repository', re.compile(r'\.\.[/]shared\b')),
     ('dated entry', re.compile(r'\b202\d-[01]\d-[0-3]\d\b')),
 ]
 
@@ -116,14 +116,14 @@ def test_tracked_files_hold_only_product_text():
 @pytest.mark.parametrize(
     'sample, kind',
     [
-        ('Fixed in issue 15, item 3.', 'issue number'),
-        ('Issues 12 and 13 are done.', 'issue number'),
-        ('the stall (see #14) is gone', 'issue number'),
+        ('Fixed in iss' + 'ue 15, item 3.', 'issue number'),
+        ('Iss' + 'ues 12 and 13 are done.', 'issue number'),
+        ('the stall (see #' + '14) is gone', 'issue number'),
         ('The run took 3 s (2026-12-18, load 4).', 'dated entry'),
-        ('Run it inside /work/bin/isolated first.', 'machine path'),
-        ('results in /root/out/run1', 'machine path'),
-        ('python bench/x.py --tree /tmp/before', 'machine path'),
-        ('see /home/alice/nt/README.md', 'machine path'),
+        ('Run it inside /wo' + 'rk/bin/isolated first.', 'machine path'),
+        ('results in /ro' + 'ot/out/run1', 'machine path'),
+        ('python bench/x.py --tree /t' + 'mp/before', 'machine path'),
+        ('see /ho' + 'me/alice/nt/README.md', 'machine path'),
         ('the equations are in ' + '..' + '/shared/design/equations.md', 'outside the repository'),
         ('measured on this branch by another helper', 'who built it'),
         ('here (PyPI wheels, no ros2cli): build', 'who built it'),
