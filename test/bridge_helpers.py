@@ -128,7 +128,7 @@ def wait_for(cond, timeout_s=WAIT_S, poll_s=0.01):
 NO_LOAD = ('--set', 'load_torque_nm=[0.0, 0.0]')
 
 
-def board_process(link, wire_log, *extra) -> subprocess.Popen:
+def board_process(link, wire_log, *extra, params_file=SIMPLEFOC_YAML) -> subprocess.Popen:
     """Start ``sim_device`` at ``link`` (stdin/stdout text pipes); return once it is plugged."""
     proc = subprocess.Popen(
         [
@@ -136,7 +136,7 @@ def board_process(link, wire_log, *extra) -> subprocess.Popen:
             '-m',
             'nt_event_control.simplefoc.sim_device',
             '--params-file',
-            SIMPLEFOC_YAML,
+            params_file,
             '--link',
             link,
             '--log',
@@ -210,7 +210,7 @@ class BoardProcess:
         self.params_file = params_file
         self.link = os.path.abspath(link)
         self.log_path = log_path
-        self.args = ['--params-file', params_file, *sketch_args(sketch)]
+        self.args = list(sketch_args(sketch))
         for name, value in (overrides or {}).items():
             self.args += ['--set', f'{name}={json.dumps(value)}']
         self.proc = None
@@ -219,7 +219,7 @@ class BoardProcess:
     def start(self):
         if self.proc is None:
             log = self.log_path or os.devnull
-            self.proc = board_process(self.link, log, *self.args[2:])
+            self.proc = board_process(self.link, log, *self.args, params_file=self.params_file)
         return self
 
     def _ask(self, word, answer):

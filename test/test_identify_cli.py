@@ -161,6 +161,46 @@ def test_on_the_simulated_board_the_estimates_are_the_truth(tmp_path):
     assert f'port: {board.link}' in out.read_text()
 
 
+# a motor whose R_s is small against k_t: at 0 V a slow turn brakes through R_s with amperes
+LARGE = {
+    'pole_pairs': 5.0,
+    'stator_inductance_h': 1.0e-4,
+    'stator_resistance_ohm': 0.05,
+    'viscous_damping_nms_per_rad': 2.0e-5,
+    'rotor_inertia_kgm2': 4.0e-4,
+    'flux_linkage_wb': 0.01,
+    'bus_voltage_v': 48.0,
+    'rated_current_a': 25.0,
+    'rated_speed_rpm': 4000.0,
+}
+
+
+def test_the_noise_at_rest_is_measured_once_the_motor_stands(tmp_path):
+    # the link's current-sense pulse at configuration leaves the rotor turning slowly; on this
+    # motor the braking at 0 V draws i_q = -k_t w / R_s (about 1 A per rad/s), which is not the
+    # sensors' noise: the noise written for the plant (and used for the fit's weights, the
+    # pulse count and the m sweep) must be the board's 3 rpm and 0.05 A
+    motor_file = params_file(tmp_path, LARGE, name='board.yaml')
+    board = BoardProcess(
+        motor_file,
+        str(tmp_path / 'tty'),
+        {'load_torque_nm': [0.0, 0.0], 'initial_speed_rpm': 0.0},
+        sketch=WIDE_WATCHDOG,  # judged on the noise: a starved host trips 100 ms
+    ).start()
+    try:
+        out = tmp_path / 'motor.yaml'
+        proc = identify('--params-file', motor_file, '--port', board.link, '--out', str(out))
+        summary = board.summary()
+    finally:
+        board.stop()
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert summary['enabled'] == 0 and summary['target'] == 0.0
+    plant = yaml.safe_load(out.read_text())['/**/plant']['ros__parameters']
+    assert plant['current_noise_a'] == pytest.approx(0.05, rel=0.25)
+    assert plant['speed_noise_rpm'] == pytest.approx(3.0, rel=0.25)
+    assert '40 pulses' in proc.stderr  # the pulse count follows the noise (10 x at 0.3 A)
+
+
 def test_a_board_without_current_sense_is_refused(tmp_path):
     from nt_event_control.simplefoc.sim.sketch import README_SKETCH
 

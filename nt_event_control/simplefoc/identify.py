@@ -357,6 +357,13 @@ class LinkDrive:
             self._thread.join(timeout=5.0)
 
 
+def _detrended_std(x) -> float:
+    """Return the standard deviation about the least-squares line (a drift is not noise)."""
+    x = np.asarray(x, dtype=float)
+    t = np.arange(x.size, dtype=float)
+    return float(np.std(x - np.polyval(np.polyfit(t, x, 1), t)))
+
+
 def _settle(drive, u_q: float, limits: Limits) -> int:
     """Hold u_q until the speed settles; return the samples held."""
     fs = drive.fs
@@ -393,8 +400,13 @@ def run_experiments(drive, limits: Limits, log=print) -> Record:
             f'the rotor turns at {w_start * 30 / math.pi:.0f} rpm at the start: the experiments '
             f'start from rest -- let it stop; motor disabled'
         )
-    noise_a = float(np.std(data.i[-off:]))
-    rest_noise = (float(np.std(data.w[-off:])), noise_a)
+    # the noise at rest, once the motor stands: the link's current-sense pulse at configuration
+    # may leave it coasting slowly, and at 0 V it brakes through R_s (i_q = -k_t w / R_s, amperes
+    # on a low-resistance motor) for a few electrical-mechanical time constants
+    _settle(drive, 0.0, limits)
+    drive.run(0.0, off)
+    rest_noise = (_detrended_std(data.w[-off:]), _detrended_std(data.i[-off:]))
+    noise_a = rest_noise[1]
     # 1. probe
     u = PROBE_START * limits.voltage_v
     gain = None

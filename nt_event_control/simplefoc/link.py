@@ -123,6 +123,9 @@ MAX_LINE_BYTES = 256  # longer without an end of line: garbage, dropped as malfo
 BOOT_TEXT_KEPT = 50  # boot messages kept from one configuration (for the log)
 NO_CURRENT_SENSE = 'No current sense'  # FOCMotor::initFOC's boot message
 CURRENT_TEST_LINES = 10  # monitoring lines of the current-sense test pulse (5 ms at 2 kHz)
+# the rate check's last lines whose mean speed says "at rest" before the pulse: one line's
+# speed noise (3 rpm) alone is a back-EMF of 25 % of the pulse on a motor of 0.05 ohm
+REST_SPEED_LINES = 50
 KEEPALIVES_PER_TIMEOUT = 4  # keepalive_s <= the board's timeout / 4: three may be late or lost
 
 
@@ -246,7 +249,7 @@ class CommanderLink:
         self.current_test_a, self.current_test_v = float(current_test_a), float(current_test_v)
         self.current_test_kt = float(current_test_kt)  # n_p psi_f: the back-EMF per rad/s
         self.current_test_peak_a = None  # the largest |i_q| of the last test pulse
-        self._speed_before_pulse = None  # rad/s: the last line of the rate check
+        self._speed_before_pulse = None  # rad/s: mean of the rate check's last lines
         self._invalid_run = 0  # monitoring lines in a row that were no valid sample
         self.invalid_stream_faults = 0
         self.drive_check = drive_check
@@ -710,8 +713,9 @@ class CommanderLink:
         noiseless or not.  Without one current_q stays exactly 0: refused.
         """
         cfg = self.cfg
-        # at rest before the pulse, on the last line of the rate check (motor disabled): a pulse
-        # into a turning motor, repeated at each retry, kept a light shaft turning for good
+        # at rest before the pulse, on the mean speed of the rate check's last lines (motor
+        # disabled): a pulse into a turning motor, repeated at each retry, kept a light shaft
+        # turning for good
         omega = self._speed_before_pulse or 0.0
         if self.current_test_kt * abs(omega) > 0.25 * self.current_test_v:
             raise LinkError(
@@ -765,7 +769,9 @@ class CommanderLink:
                     f'at rest) read exactly 0 A over {lines} lines'
                 )
             )
-        if emf > 0.25 * self.current_test_v:
+        # a low reading is explained by a turning motor's back-EMF (its first line, noisy: only
+        # to name the cause; a pulse that drew its current showed the current sense anyway)
+        if peak < 0.5 * self.current_test_a and emf > 0.25 * self.current_test_v:
             raise LinkError(
                 f'the motor turns ({omega0:.1f} rad/s, back-EMF {emf:.2f} V): the current-sense '
                 f'test pulse needs it at rest; motor not enabled'
@@ -1020,6 +1026,7 @@ class CommanderLink:
         """
         arrivals = []  # (k, arrival)
         self._speed_before_pulse = None
+        speeds = deque(maxlen=REST_SPEED_LINES)
         zero_current = 0
         parsed = 0
         first_bad = None
@@ -1043,9 +1050,11 @@ class CommanderLink:
                     continue
                 parsed += 1
                 zero_current += sample.current_q_a == 0.0
-                self._speed_before_pulse = sample.velocity_rad_s
+                speeds.append(sample.velocity_rad_s)
             if t_first is not None and now - t_first >= self.rate_check_s:
                 break
+        if speeds:
+            self._speed_before_pulse = math.fsum(speeds) / len(speeds)
         if len(arrivals) < 6:
             raise LinkError(
                 f'{len(arrivals)} monitoring lines within {self.rate_check_s + 0.5:.1f} s after '
