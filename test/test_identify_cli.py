@@ -196,8 +196,8 @@ def test_the_noise_at_rest_is_measured_once_the_motor_stands(tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert summary['enabled'] == 0 and summary['target'] == 0.0
     plant = yaml.safe_load(out.read_text())['/**/plant']['ros__parameters']
-    assert plant['current_noise_a'] == pytest.approx(0.05, rel=0.25)
-    assert plant['speed_noise_rpm'] == pytest.approx(3.0, rel=0.25)
+    assert plant['current_noise_a'] == pytest.approx(0.05, rel=0.15)  # 0.2 s: std within 4 %
+    assert plant['speed_noise_rpm'] == pytest.approx(3.0, rel=0.15)
     assert '40 pulses' in proc.stderr  # the pulse count follows the noise (10 x at 0.3 A)
 
 

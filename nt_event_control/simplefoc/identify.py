@@ -54,6 +54,7 @@ SPEED_TOP = 0.7  # of the speed limit
 COAST_END, COAST_MAX_S = 0.4, 1.5
 SETTLE_CHUNK_S, SETTLE_MIN_S, SETTLE_MAX_S = 0.010, 0.030, 0.6
 LOCKED_SPEED = 0.02  # of the speed limit
+REST_NOISE_S = 0.2  # the noise at rest measured over this long
 PULSES, PULSES_MAX_FACTOR, PULSE_S = 40, 10.0, 0.010
 
 
@@ -404,8 +405,9 @@ def run_experiments(drive, limits: Limits, log=print) -> Record:
     # may leave it coasting slowly, and at 0 V it brakes through R_s (i_q = -k_t w / R_s, amperes
     # on a low-resistance motor) for a few electrical-mechanical time constants
     _settle(drive, 0.0, limits)
-    drive.run(0.0, off)
-    rest_noise = (_detrended_std(data.w[-off:]), _detrended_std(data.i[-off:]))
+    n_rest = max(off, int(REST_NOISE_S * fs))  # 400 samples at 2 kHz: the std within 4 %
+    drive.run(0.0, n_rest)
+    rest_noise = (_detrended_std(data.w[-n_rest:]), _detrended_std(data.i[-n_rest:]))
     noise_a = rest_noise[1]
     # 1. probe
     u = PROBE_START * limits.voltage_v
