@@ -9,8 +9,9 @@ Figures from a recording: the main job's PMSM figures (``plots.py``) drawn from 
 Reads ``joint_states`` (speed, i_q, applied u_q), ``lockstep/decided`` (``[k, triggers]``: the
 trigger instants), ``u_q_command`` (the held voltage) and, when recorded, the controller's
 ``controller/controller_state`` (the speed reference) with ``rosbags``, so it needs no ROS.
-Writes ``bag_speed.png``, ``bag_iq.png``, ``bag_triggers.png`` and ``bag_uq.png`` (the windows of
-the Sec. 6 scenario: the reference step at 8 s and the load step at 10 s) and prints, as its last
+Writes ``bag_speed.png``, ``bag_iq.png``, ``bag_triggers.png`` and ``bag_uq.png`` (windows around
+the first change of the recorded reference and, since the load is not recorded, around 10 s: the
+Sec. 6 scenario's load step) and prints, as its last
 stdout line, one JSON object: ``samples``, ``triggers``, ``commands``, ``messages_per_topic``,
 ``figures``.  The reference line comes from the state topic's ``reference_rpm`` (every
 ``state_every_samples`` samples, held in between); a bag without it has no reference line.

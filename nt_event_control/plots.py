@@ -95,22 +95,57 @@ def plot_actuation_rate(runs: dict, window_s: float = RATE_WINDOW_S):
     return fig
 
 
+def _step_windows(tr) -> list[tuple[float, float, str]]:
+    """
+    Return the speed step's and the load step's windows with their titles, from the run itself.
+
+    Each window is 50 ms before to 250 ms after the first change; the title says from what to
+    what the reference or the load changed.  The changes come from the run's ``meta``
+    (``reference_changes_s``, ``load_changes_s``); a recording has neither, so its reference
+    change is found in ``speed_ref_rpm`` and its load step is taken at the Sec. 6 scenario's 10 s.
+    """
+    sp, dt, t_end = tr.signals, tr.meta.get('dt', 0.0), float(tr.t[-1])
+    out = []
+
+    def at(name, t):
+        return float(sp[name][min(len(tr.t) - 1, max(0, int(np.searchsorted(tr.t, t))))])
+
+    if 'reference_changes_s' in tr.meta:
+        refs = [c for c in tr.meta['reference_changes_s'] if 0.0 < c <= t_end]
+    else:  # a recording: where the held reference first changes
+        ref = np.asarray(sp.get('speed_ref_rpm', []), dtype=float)
+        ok = np.flatnonzero(np.isfinite(ref))
+        moved = ok[1:][np.diff(ref[ok]) != 0.0] if ok.size > 1 else ok[:0]
+        refs = [float(tr.t[moved[0]])] if moved.size else []
+    if refs:
+        c = refs[0]
+        before, after = at('speed_ref_rpm', c - dt), at('speed_ref_rpm', c)
+        out.append((c - 0.05, c + 0.25, f'reference step {before:.0f} -> {after:.0f} rpm'))
+    if 'load_changes_s' in tr.meta and 'load_torque_nm' in sp:
+        loads = [c for c in tr.meta['load_changes_s'] if 0.0 < c <= t_end]
+        if loads:
+            c = loads[0]
+            before, after = at('load_torque_nm', c - dt), at('load_torque_nm', c)
+            out.append((c - 0.05, c + 0.25, f'load step {before:.3g} -> {after:.3g} N m'))
+    elif t_end >= 10.25:  # the load is not recorded: the Sec. 6 scenario's step at 10 s
+        out.append((9.95, 10.25, 'around t = 10 s (the scenario load step)'))
+    return out or [(float(tr.t[0]), t_end, 'speed')]
+
+
 def plot_pmsm_runs(runs: dict, out_dir: str, prefix: str = 'pmsm') -> list[str]:
     """Figs. 7-9 analogues for one or more PMSM runs ({label: trace})."""
     os.makedirs(out_dir, exist_ok=True)
     paths = []
-    fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
+    first = next(iter(runs.values()))
+    windows = _step_windows(first)
+    fig, axes = plt.subplots(1, len(windows), figsize=(5.5 * len(windows), 3.8), squeeze=False)
+    axes = axes[0]
     for (label, tr), ls in zip(runs.items(), ['-', '--', '-.', ':', '-']):
         sp = tr.signals
-        for ax, (a, b) in zip(axes, [(7.95, 8.25), (9.95, 10.25)]):
+        for ax, (a, b, _) in zip(axes, windows):
             w = (tr.t >= a) & (tr.t <= b)
             ax.plot(tr.t[w], sp['speed_rpm'][w], ls, lw=1.0, label=label)
-    first = next(iter(runs.values()))
-    for ax, (a, b), title in zip(
-        axes,
-        [(7.95, 8.25), (9.95, 10.25)],
-        ['reference step 500 -> 1500 rpm', 'load step 0.5 N m'],
-    ):
+    for ax, (a, b, title) in zip(axes, windows):
         w = (first.t >= a) & (first.t <= b)
         ax.plot(first.t[w], first.signals['speed_ref_rpm'][w], 'k:', lw=0.8, label='reference')
         ax.set_xlabel('t [s]')
@@ -120,23 +155,26 @@ def plot_pmsm_runs(runs: dict, out_dir: str, prefix: str = 'pmsm') -> list[str]:
     axes[0].legend(fontsize=8)
     paths.append(_save(fig, out_dir, f'{prefix}_speed.png'))
 
-    fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
+    fig, axes = plt.subplots(1, len(windows), figsize=(5.5 * len(windows), 3.8), squeeze=False)
+    axes = axes[0]
     for (label, tr), ls in zip(runs.items(), ['-', '--', '-.', ':', '-']):
-        for ax, (a, b) in zip(axes, [(7.95, 8.25), (9.95, 10.25)]):
+        for ax, (a, b, _) in zip(axes, windows):
             w = (tr.t >= a) & (tr.t <= b)
             ax.plot(tr.t[w], tr.signals['i_q_a'][w], ls, lw=1.0, label=label)
-    for ax in axes:
+    for ax, (_, _, title) in zip(axes, windows):
         ax.set_xlabel('t [s]')
         ax.set_ylabel('i_q [A]')
+        ax.set_title(title)
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
     paths.append(_save(fig, out_dir, f'{prefix}_iq.png'))
 
     paths.append(_save(plot_actuation_rate(runs), out_dir, f'{prefix}_triggers.png'))
 
+    a, b, _ = windows[-1]  # the held u_q around the load step (the last window)
     fig, ax = plt.subplots(figsize=(11, 3.4))
     for label, tr in runs.items():
-        w = (tr.t >= 9.95) & (tr.t <= 10.1)
+        w = (tr.t >= a) & (tr.t <= a + 0.15)
         ax.step(tr.t[w], tr.u[w], where='post', lw=0.9, label=f'{label} (held u_q)')
     ax.set_xlabel('t [s]')
     ax.set_ylabel('u_q [V]')

@@ -64,3 +64,37 @@ def test_the_triggers_figure_is_written_for_several_runs(tmp_path):
     paths = plot_pmsm_runs(runs, str(tmp_path), prefix='t')
     triggers = os.path.join(str(tmp_path), 't_triggers.png')
     assert triggers in paths and os.path.getsize(triggers) > 10_000
+
+
+def test_the_step_figures_follow_the_run_not_the_paper():
+    from nt_event_control.plots import _step_windows
+
+    n, dt = 1000, 1e-3
+    tr = _trace(np.zeros(n, dtype=bool))
+    t = np.arange(n) * dt
+    tr.signals['speed_ref_rpm'] = np.where(t < 0.25, 490.0, 1170.0)
+    tr.signals['load_torque_nm'] = np.where(t < 0.35, 0.0, 0.628)
+    windows = _step_windows(tr)
+    titles = [w[2] for w in windows]
+    assert titles == ['reference step 490 -> 1170 rpm', 'load step 0 -> 0.628 N m']
+    assert np.allclose([w[:2] for w in windows], [(0.2, 0.5), (0.3, 0.6)])
+    # a run without a step (a constant reference, no load change) has one window: the whole run
+    tr.meta['reference_changes_s'], tr.meta['load_changes_s'] = [], []
+    assert _step_windows(tr) == [(0.0, t[-1], 'speed')]
+
+
+def test_a_recording_finds_its_reference_step_in_the_held_reference():
+    from nt_event_control.plots import _step_windows
+
+    n, dt = 12_000, 1e-3
+    tr = _trace(np.zeros(n, dtype=bool))
+    del tr.meta['reference_changes_s'], tr.meta['load_changes_s']  # as plot_bag builds it
+    del tr.signals['load_torque_nm']
+    t = np.arange(n) * dt
+    ref = np.where(t < 8.0, 500.0, 1500.0)
+    ref[:30] = np.nan  # before the first state message
+    tr.signals['speed_ref_rpm'] = ref
+    windows = _step_windows(tr)
+    assert windows[0][2] == 'reference step 500 -> 1500 rpm'
+    assert np.allclose(windows[0][:2], (7.95, 8.25))
+    assert np.allclose(windows[1][:2], (9.95, 10.25))
