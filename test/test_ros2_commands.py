@@ -224,11 +224,21 @@ TABLE = {
         'test_a_documented_launch_starts_and_stops',
         'the same argv as with $CFG/pmsm_paper_literal.yaml (checked), run as that line',
     ),
-    'ros2 run nt_event_control composed_bridge --ros-args --params-file motor.yaml '
-    '-p bridge:port:=/tmp/ttyMOTOR -p bridge:autostart:=true': (
-        'test_composed_bridge_by_hand',
-        'the same command shape as with $CFG/simplefoc.yaml (autostart: test_launch.py '
-        'activates through the same parameter)',
+    'ros2 run nt_event_control sim --params-file motor.yaml --out run_large_ros': (
+        'test_identify_on_the_simulated_board',
+        'the three nodes on the written motor.yaml (run with --duration 1): exit 0, the plant '
+        "received every trigger, the figures' titles name the file's speed step",
+    ),
+    'ros2 run nt_event_control composed --ros-args --params-file motor.yaml '
+    '-p observer:realtime_priority:=80 -p controller:realtime_priority:=80': (
+        'test_identify_on_the_simulated_board',
+        'observer + controller on motor.yaml beside the bridge; Ctrl-C: two summaries, exit 0',
+    ),
+    'ros2 run nt_event_control bridge --ros-args --params-file motor.yaml '
+    '-p port:=/tmp/ttyMOTOR -p autostart:=true -p realtime_priority:=80': (
+        'test_identify_on_the_simulated_board',
+        'the live loop on the board: the motor enabled, targets written = controller triggers '
+        '(the controller stopped first), Ctrl-C: exit 0, the board ends with ME0',
     ),
     'ros2 launch nt_event_control composed.launch.py bridge:=false params_file:=$CFG/pmsm.yaml': (
         'test_a_documented_launch_starts_and_stops',
@@ -884,6 +894,50 @@ def test_identify_on_the_simulated_board(shell_env, tmp_path):
         done = sh.run(command, timeout=HANG_S * 2)
         rx = [ln for ln in _received(wire) if ln != 'ME']
         sh.stop(sim)
+        sim_run = sh.run(
+            'ros2 run nt_event_control sim --params-file motor.yaml --out run_large_ros',
+            extra=['--duration', '1'],
+        )
+        # live: a fresh board at rest (identify leaves the motor coasting from its last level,
+        # and the bridge's configure refuses a turning motor) with the scenario's load step
+        loop = dict(board)
+        loop['/**/plant'] = {
+            'ros__parameters': dict(
+                board['/**/plant']['ros__parameters'],
+                load_times_s=[0.0, 10.0],
+                load_torque_nm=[0.0, 0.09],
+            )
+        }
+        (tmp_path / 'board_loop.yaml').write_text(yaml.safe_dump(loop))
+        os.unlink(wire)
+        assert wait_for(lambda: not os.path.lexists(link), 60.0)  # the first board's link gone
+        sim = sh.start(
+            'ros2 run nt_event_control simplefoc_sim --params-file board_loop.yaml '
+            '--link /tmp/ttyMOTOR',
+            extra=['--log', wire, '--sketch', 'watchdog_timeout_ms=1000'],
+            name='board_loop',
+            stdin=subprocess.PIPE,
+        )
+        assert wait_for(lambda: os.path.exists(link) or sim.poll() is not None, 60.0)
+        assert sim.poll() is None, sh.output(sim)
+        composed = sh.start(
+            'ros2 run nt_event_control composed --ros-args --params-file motor.yaml '
+            '-p observer:realtime_priority:=80 -p controller:realtime_priority:=80',
+            name='composed',
+        )
+        bridge = sh.start(
+            'ros2 run nt_event_control bridge --ros-args --params-file motor.yaml '
+            '-p port:=/tmp/ttyMOTOR -p autostart:=true -p realtime_priority:=80',
+            name='bridge',
+        )
+        assert wait_for(lambda: 'motor enabled' in sh.output(bridge), HANG_S), sh.output(bridge)
+        time.sleep(2.0)
+        # the controller first, so that every command it decided reaches the bridge
+        c_code, c_out = sh.stop(composed)
+        b_code, b_out = sh.stop(bridge)
+        live_codes, live_out = (c_code, b_code), c_out + b_out
+        live_rx = [ln for ln in _received(wire) if ln != 'ME']
+        sh.stop(sim)
     finally:
         sh.close()
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
@@ -891,6 +945,15 @@ def test_identify_on_the_simulated_board(shell_env, tmp_path):
     assert 'simplefoc_sim (large motor)' in written, written[:2000]
     assert f'port: {link}' in written, written[:2000]
     assert 'ME1' in rx and rx[-1] == 'ME0', rx[-10:]  # enabled for the experiment, disabled after
+    # the loop on the written file: through the three nodes, then live on the board
+    assert sim_run.returncode == 0, sim_run.stdout[-3000:] + sim_run.stderr[-3000:]
+    summary = json.loads(sim_run.stdout.strip().splitlines()[-1])
+    assert summary['triggers'] == summary['commands_received_by_plant'] > 0, summary
+    assert live_codes == (0, 0), live_out
+    triggers = int(re.search(r'controller summary: .*?triggers_total=(\d+)', live_out).group(1))
+    sent = int(re.search(r'bridge summary: .*?targets_sent=(\d+)', live_out).group(1))
+    assert 'motor enabled' in live_out and triggers == sent > 0, live_out[-3000:]
+    assert live_rx[-1] == 'ME0', live_rx[-10:]
 
 
 @pytest.mark.parametrize(
