@@ -14,6 +14,7 @@ from nt_event_control.core.identification import segments
 from nt_event_control.core.observer import zoh_discretize
 from nt_event_control.core.pmsm import PMSMParameters
 from nt_event_control.core.pmsm import PMSMPlant
+from nt_event_control.simplefoc.identify import ExperimentAborted
 from nt_event_control.simplefoc.identify import LimitReached
 from nt_event_control.simplefoc.identify import Limits
 from nt_event_control.simplefoc.identify import LockedRotor
@@ -123,6 +124,37 @@ def test_a_locked_rotor_is_detected_and_the_drive_stopped():
         run_experiments(drive, lim, log=lambda text: None)
     assert not plant.enabled
     assert len(drive.data) > 0
+
+
+def test_a_slowly_turning_rotor_is_braked_at_0_v_then_identified():
+    # what the bridge's current-sense pulse at configure leaves on a light rotor (about 100 rpm
+    # on this one): 0 V brakes it through R_s within the current limit, then the sequence runs
+    record, drive = experiment(GIMBAL, speed_rad_s=100.0 * math.pi / 30)
+    assert abs(drive.data.w[0]) > 9.0  # it was turning at the first sample
+    fit = identify(record, GIMBAL.pole_pairs)
+    assert fit.values['rotor_inertia_kgm2'] == pytest.approx(GIMBAL.rotor_inertia_kgm2, rel=1e-3)
+
+
+def test_a_rotor_driven_from_outside_is_refused_and_the_drive_stopped():
+    # a torque from outside holds the rotor at T R_s / k_t^2 = 176 rpm against the 0 V brake
+    plant = PMSMPlant(GIMBAL, 1.0 / 2000.0, speed_rad_s=18.4, load_schedule=lambda t: -0.01)
+    lim = limits(GIMBAL)
+    drive = PlantDrive(plant, 2000.0, lim)
+    drive.start()
+    with pytest.raises(ExperimentAborted, match=r'the rotor turns at 17\d rpm after .* s at 0 V'):
+        run_experiments(drive, lim, log=lambda text: None)
+    assert not plant.enabled
+
+
+def test_a_rotor_too_fast_to_brake_within_the_limit_stops_at_the_limit():
+    # 0 V at 1150 rpm would draw k_t w / R_s = 1.18 A of the gimbal motor's 1 A: the limit stops it
+    plant = PMSMPlant(GIMBAL, 1.0 / 2000.0, speed_rad_s=1150.0 * math.pi / 30)
+    lim = limits(GIMBAL)
+    drive = PlantDrive(plant, 2000.0, lim)
+    drive.start()
+    with pytest.raises(LimitReached, match='current limit'):
+        run_experiments(drive, lim, log=lambda text: None)
+    assert not plant.enabled
 
 
 def test_a_speed_limit_reached_stops_the_drive_at_once():

@@ -11,9 +11,9 @@ One sequence (:func:`run_experiments`) runs on either drive:
 * :class:`PlantDrive` -- the simulated plant (:class:`~..core.pmsm.PMSMPlant`) at the sample
   rate, with the monitor's quantization, no serial link.
 
-The sequence starts from rest (a rotor that turns at the start stops it); every sample is
-checked against the current limit (default: the rated current) and the speed limit, and the
-motor stopped (zero target, disabled) on any limit, fault or stop signal:
+The sequence starts from rest (0 V until the speed settles; a rotor still turning then stops
+it); every sample is checked against the current limit (default: the rated current) and the
+speed limit, and the motor stopped (zero target, disabled) on any limit, fault or stop signal:
 
 1. **probe**: pulses of u_q from standstill, each 10 ms on and 30 ms at 0 V, doubled from
    0.5 % of the voltage limit until the peak current reaches 15 % of the current limit.  From
@@ -145,6 +145,7 @@ class PlantDrive:
         self.enabled = False
         self.stopped_reason = None
         self._u = 0.0
+        self._k = 0  # samples advanced: the time of the plant's load schedule
 
     def start(self) -> None:
         self.plant.enabled = True
@@ -174,7 +175,8 @@ class PlantDrive:
                 self.stop(why)
                 raise LimitReached(why + ': zero target, motor disabled')
             self._u = 0.0 if u_q is None else float(u_q)
-            self.plant.step(self._u if self.enabled else 0.0, 0.0)
+            self.plant.advance(self._u if self.enabled else 0.0, self._k / self.fs)  # its T_L(t)
+            self._k += 1
 
     def stop(self, reason: str = 'done') -> None:
         self._u = 0.0
@@ -392,19 +394,21 @@ def run_experiments(drive, limits: Limits, log=print) -> Record:
     fs = drive.fs
     data = drive.data
     on, off = max(2, int(PROBE_ON_S * fs)), max(2, int(PROBE_OFF_S * fs))
+    # 0 V until the speed settles: the link's current-sense pulse at configuration may leave a
+    # light rotor turning slowly (a gimbal motor: about 100 rpm), and at 0 V it brakes through R_s
+    # (i_q = -k_t w / R_s, every sample checked against the current limit); a rotor still turning
+    # then is driven from outside, or too fast to brake within the limit
     drive.run(0.0, off)
+    _settle(drive, 0.0, limits)
     rest = np.asarray(data.w[-off:])
     w_start = abs(float(np.mean(rest)))  # the mean: the sensor noise averages out
     if w_start > max(LOCKED_SPEED * limits.speed_rad_s, 3.0 * float(np.std(rest)) / off**0.5):
         drive.stop('turning at start')
         raise ExperimentAborted(
-            f'the rotor turns at {w_start * 30 / math.pi:.0f} rpm at the start: the experiments '
-            f'start from rest -- let it stop; motor disabled'
+            f'the rotor turns at {w_start * 30 / math.pi:.0f} rpm after '
+            f'{len(data) / fs:.2g} s at 0 V: the experiments start from rest -- let it stop; '
+            f'motor disabled'
         )
-    # the noise at rest, once the motor stands: the link's current-sense pulse at configuration
-    # may leave it coasting slowly, and at 0 V it brakes through R_s (i_q = -k_t w / R_s, amperes
-    # on a low-resistance motor) for a few electrical-mechanical time constants
-    _settle(drive, 0.0, limits)
     n_rest = max(off, int(REST_NOISE_S * fs))  # 400 samples at 2 kHz: the std within 4 %
     drive.run(0.0, n_rest)
     rest_noise = (_detrended_std(data.w[-n_rest:]), _detrended_std(data.i[-n_rest:]))
