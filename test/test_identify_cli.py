@@ -127,27 +127,38 @@ def test_bad_arguments_name_the_parameter(tmp_path, arg, name):
 # ---- through the serial link, against the simulated board on a pty
 
 
+def identify_on_board(tmp_path, motor_file, plant, out):
+    """
+    Run identify on a simulated board of ``motor_file`` (plant overrides ``plant``).
+
+    Return (process, the board's summary at the end, the link).  The board's watchdog is wide:
+    these tests judge the estimates, and a starved host trips 100 ms.
+    """
+    board = BoardProcess(motor_file, str(tmp_path / 'tty'), plant, sketch=WIDE_WATCHDOG).start()
+    try:
+        proc = identify('--params-file', motor_file, '--port', board.link, '--out', str(out))
+        summary = board.summary()
+    finally:
+        board.stop()
+    return proc, summary, board.link
+
+
 def test_on_the_simulated_board_the_estimates_are_the_truth(tmp_path):
     # 0.1 mA of current noise: a current column exactly 0 at rest means no current sense to the
     # link (a real sensor always reads some noise); no load (the truth is the motor alone, and
     # simplefoc.yaml's load step, 10 s after the first ME1, would turn a motor held disabled)
-    board = BoardProcess(
+    out = tmp_path / 'motor.yaml'
+    proc, summary, link = identify_on_board(
+        tmp_path,
         SIMPLEFOC_YAML,
-        str(tmp_path / 'tty'),
         {
             'speed_noise_rpm': 0.0,
             'current_noise_a': 1e-4,
             'load_torque_nm': [0.0, 0.0],
             'initial_speed_rpm': 0.0,  # at rest: the current-sense pulse waits for it otherwise
         },
-        sketch=WIDE_WATCHDOG,  # judged on the estimates: a starved host trips 100 ms
-    ).start()
-    try:
-        out = tmp_path / 'motor.yaml'
-        proc = identify('--params-file', SIMPLEFOC_YAML, '--port', board.link, '--out', str(out))
-        summary = board.summary()
-    finally:
-        board.stop()
+        out,
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert summary['enabled'] == 0 and summary['target'] == 0.0  # disabled at the end
     p = resolve(read_params_file(str(out)))
@@ -158,7 +169,7 @@ def test_on_the_simulated_board_the_estimates_are_the_truth(tmp_path):
     assert p['viscous_damping_nms_per_rad'] == pytest.approx(
         truth['viscous_damping_nms_per_rad'], rel=0.05
     )
-    assert f'port: {board.link}' in out.read_text()
+    assert f'port: {link}' in out.read_text()
 
 
 # a motor whose R_s is small against k_t: at 0 V a slow turn brakes through R_s with amperes
@@ -181,18 +192,10 @@ def test_the_noise_at_rest_is_measured_once_the_motor_stands(tmp_path):
     # sensors' noise: the noise written for the plant (and used for the fit's weights, the
     # pulse count and the m sweep) must be the board's 3 rpm and 0.05 A
     motor_file = params_file(tmp_path, LARGE, name='board.yaml')
-    board = BoardProcess(
-        motor_file,
-        str(tmp_path / 'tty'),
-        {'load_torque_nm': [0.0, 0.0], 'initial_speed_rpm': 0.0},
-        sketch=WIDE_WATCHDOG,  # judged on the noise: a starved host trips 100 ms
-    ).start()
-    try:
-        out = tmp_path / 'motor.yaml'
-        proc = identify('--params-file', motor_file, '--port', board.link, '--out', str(out))
-        summary = board.summary()
-    finally:
-        board.stop()
+    out = tmp_path / 'motor.yaml'
+    proc, summary, _ = identify_on_board(
+        tmp_path, motor_file, {'load_torque_nm': [0.0, 0.0], 'initial_speed_rpm': 0.0}, out
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert summary['enabled'] == 0 and summary['target'] == 0.0
     plant = yaml.safe_load(out.read_text())['/**/plant']['ros__parameters']
