@@ -140,7 +140,9 @@ def collect() -> list[dict]:
     for cfg in ('pmsm.yaml', 'simplefoc.yaml'):
         contexts[cfg] = rclpy.Context()
         shipped = os.path.join(ROOT, 'config', cfg)
-        args = ['generate_parameters', '--ros-args', '--params-file', shipped]
+        # a namespace of its own: nodes of another loop on the domain are not its writers
+        ns = f'/nt_generate_parameters_{os.getpid()}'
+        args = ['generate_parameters', '--ros-args', '--params-file', shipped, '-r', f'__ns:={ns}']
         rclpy.init(args=args, context=contexts[cfg])
     try:
         with tempfile.TemporaryDirectory() as tmp:

@@ -209,3 +209,53 @@ def test_a_speed_reference_from_a_writer_not_allowed_is_counted_and_rejected():
         assert ctrl.counters()['reference_rejected_writer_not_allowed'] == 1
     finally:
         dom.close()
+
+
+def test_a_rogue_already_matched_when_the_plant_is_built_is_a_fault_from_the_start():
+    # the writer check runs as the subscription is made, inside the node's constructor: the
+    # fault handler must find the node's state there (it once raised AttributeError)
+    dom = Domain(LOOP)
+    try:
+        rogue, _ = _rogue(dom, [])  # two writers: with none named the plant follows one alone
+        create_command_publisher(dom.add(rclpy.create_node('second_rogue', context=dom.context)))
+        assert dom.spin_until(lambda: rogue.count_publishers('u_q_command') == 2, HANG_S)
+        plant = dom.add(PlantNode(context=dom.context))
+        assert '2 writers matched' in plant.command_writer.fault, plant.command_writer.fault
+        assert len(plant.safe_log) == 1 and plant.safe_log[0][0] == 1
+        assert plant.u_q == 0.0 and not plant.plant.enabled
+    finally:
+        dom.close()
+
+
+def test_a_rogue_already_matched_when_the_controller_is_built_is_a_fault_from_the_start():
+    from nt_event_control.nodes.contract import QOS_MEASUREMENT
+    from sensor_msgs.msg import JointState
+
+    dom = Domain(LOOP)
+    try:
+        for name in ('rogue_plant', 'second_rogue'):
+            rogue = dom.add(rclpy.create_node(name, context=dom.context))
+            rogue.create_publisher(JointState, 'joint_states', QOS_MEASUREMENT)
+        assert dom.spin_until(lambda: rogue.count_publishers('joint_states') == 2, HANG_S)
+        ctrl = dom.add(ControllerNode(context=dom.context))
+        assert '2 writers matched' in ctrl.meas_writer.fault, ctrl.meas_writer.fault
+        assert ctrl.fault and ctrl.fault_counts['writer'] == 1
+    finally:
+        dom.close()
+
+
+def test_a_rogue_already_matched_when_the_bridge_is_built_is_a_fault_from_the_start(tmp_path):
+    from bridge_helpers import SIMPLEFOC_YAML
+    from nt_event_control.nodes.bridge_node import BridgeNode
+
+    port = str(tmp_path / 'no_board')  # unconfigured: the port is never opened here
+    dom = Domain({}, extra=['--params-file', SIMPLEFOC_YAML, '-p', f'bridge:port:={port}'])
+    try:
+        rogue, _ = _rogue(dom, [])
+        create_command_publisher(dom.add(rclpy.create_node('second_rogue', context=dom.context)))
+        assert dom.spin_until(lambda: rogue.count_publishers('u_q_command') == 2, HANG_S)
+        bridge = dom.add(BridgeNode(context=dom.context))
+        assert '2 writers matched' in bridge.command_writer.fault, bridge.command_writer.fault
+        assert not bridge.active
+    finally:
+        dom.close()

@@ -186,6 +186,7 @@ class BridgeNode(LifecycleNode):
         self.liveliness = CommandLiveliness(
             self, self._on_controller_lost, 'the next command re-enables the motor'
         )
+        self.active = False  # before the writer check below: its fault handler reads it
         # one writer per input (nodes/writers.py): a second one stops the motor
         qos_cmd = qos_command_subscription(lease)
         self.command_writer = OneWriter(

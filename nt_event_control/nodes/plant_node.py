@@ -147,6 +147,31 @@ class PlantNode(Node):
         self.n_samples = int(round(p['duration_s'] * self.fs)) + 1
         self.lockstep = p['time_mode'] == 'lockstep'
 
+        # the state first: the command writer's check runs as its subscription is made, and its
+        # fault handler (a second writer already matched) takes the drive to its safe state
+        joint = p['joint_name']
+        self._layout = measurement_layout(joint)  # joint_states as bytes (nodes/wire.py)
+        self._msg = b''  # the last measurement published
+        self._clock_msg = Clock()
+        self.k = 0  # the sample whose measurement was published last
+        self.u_q = SAFE_U_Q_V  # command in force (V); none before the first one: drive disabled
+        self.u_applied = 0.0  # what was applied over [t_{k-1}, t_k)
+        self.commands_received = 0
+        self.decided_k = -1
+        self.decided_triggers = 0
+        self.finished = False
+        # bounded by record_samples (nodes/history.py): nothing by default, -1 the whole run
+        n = self.record_samples
+        self.record = {'speed': history(n), 'i_q': history(n), 'u_applied': history(n)}
+        self.record['load'] = history(n)
+        self.command_log = history(n)  # (sample at which it is applied, u_q)
+        self.safe_log = history(n)  # (sample from which 0 V applies, time.monotonic()) per loss
+        # paced, per sample, fixed memory: due instant -> lockstep/decided receipt [s], and the
+        # lag at each decision (plant sample - decided sample) [samples; 0 lands in underflow]
+        self.latency = DecisionLatency()
+        self.lag = LogHistogram(low=1.0, high=1e12)
+        self.lag_last = None  # plant sample - controller's last decided sample, at the last tick
+
         self.pub_meas = self.create_publisher(JointState, TOPIC_MEASUREMENT, QOS_MEASUREMENT)
         self.liveliness = CommandLiveliness(
             self,
@@ -181,28 +206,6 @@ class PlantNode(Node):
             raw=True,
         )
 
-        joint = p['joint_name']
-        self._layout = measurement_layout(joint)  # joint_states as bytes (nodes/wire.py)
-        self._msg = b''  # the last measurement published
-        self._clock_msg = Clock()
-        self.k = 0  # the sample whose measurement was published last
-        self.u_q = SAFE_U_Q_V  # command in force (V); none before the first one: drive disabled
-        self.u_applied = 0.0  # what was applied over [t_{k-1}, t_k)
-        self.commands_received = 0
-        self.decided_k = -1
-        self.decided_triggers = 0
-        self.finished = False
-        # bounded by record_samples (nodes/history.py): nothing by default, -1 the whole run
-        n = self.record_samples
-        self.record = {'speed': history(n), 'i_q': history(n), 'u_applied': history(n)}
-        self.record['load'] = history(n)
-        self.command_log = history(n)  # (sample at which it is applied, u_q)
-        self.safe_log = history(n)  # (sample from which 0 V applies, time.monotonic()) per loss
-        # paced, per sample, fixed memory: due instant -> lockstep/decided receipt [s], and the
-        # lag at each decision (plant sample - decided sample) [samples; 0 lands in underflow]
-        self.latency = DecisionLatency()
-        self.lag = LogHistogram(low=1.0, high=1e12)
-        self.lag_last = None  # plant sample - controller's last decided sample, at the last tick
         self._ns_per_sample = 1e9 / (p['real_time_factor'] * self.fs)  # wall time per sample
         # the paced timer: one sample of wall time, within [PACED_TICK_MIN_S, PACED_TICK_MAX_S]
         self.paced_tick_s = min(
