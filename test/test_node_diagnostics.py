@@ -249,7 +249,12 @@ def test_killed_controller_turns_the_plant_to_warn_and_a_new_one_back_to_ok(tmp_
         n = seen.count(name)
         procs[0].kill()
         assert dom.spin_until(lambda: seen.is_(name, Level.WARN, 'controller lost', n), HANG_S)
-        warn = [s for s in seen.by_name[name][n:] if level_of(s) == Level.WARN][0]
+        # the status that says so (an earlier WARN may be another one: a lag while the lease ran)
+        warn = next(
+            s
+            for s in seen.by_name[name][n:]
+            if level_of(s) == Level.WARN and 'controller lost' in s.message
+        )
         assert values(warn)['controller alive'] == 'false'
         assert values(warn)['liveliness losses'] == '1'
         assert values(warn)['u_q in force [V]'] == '0'
