@@ -180,16 +180,36 @@ def graph_of(nodes, context) -> dict:
         probe.destroy_node()
 
 
-def settled_graph(dom, nodes) -> dict:
-    """Spin until two successive looks at the graph agree and show every node's rosout."""
-    last = None
+def _complete(enclaves, graph) -> bool:
+    """Return whether each node shows rosout and all its policy grants (not provisional)."""
+    rules = profiles()
+    for node, seen in graph.items():
+        if '/rosout' not in seen['publish']:
+            return False
+        allowed = rules[(enclaves[node], node)]
+        for kind in ('publish', 'subscribe', 'reply'):
+            if {n for n, provisional in allowed[kind].items() if not provisional} - seen[kind]:
+                return False
+    return True
+
+
+def settled_graph(dom, nodes, enclave) -> dict:
+    """
+    Spin until the graph shows each node with what its policy grants, then once more; return it.
+
+    ``enclave``: one enclave for all the nodes, or {node name: enclave}.  A loaded host shows a
+    node's endpoints one by one: two equal looks in a row were once taken for the whole graph.
+    An endpoint never created shows after the hang guard, as the graph is then.
+    """
+    enclaves = enclave if isinstance(enclave, dict) else {n.get_name(): enclave for n in nodes}
+    now = None
     for _ in range(int(HANG_S / 0.2)):
         dom.spin_for(0.2)
         now = graph_of(nodes, dom.context)
-        if now == last and all('/rosout' in g['publish'] for g in now.values()):
-            return now
-        last = now
-    pytest.fail(f'the graph did not settle: {last}')
+        if _complete(enclaves, now):
+            dom.spin_for(0.5)  # anything more it creates (not in the policy) shows too
+            return graph_of(nodes, dom.context)
+    return now
 
 
 def check_against_policy(enclave: str, graph: dict) -> None:
@@ -206,6 +226,7 @@ def check_against_policy(enclave: str, graph: dict) -> None:
 
 
 SIM_TIME = ['-p', 'observer:use_sim_time:=true', '-p', 'controller:use_sim_time:=true']
+PLANT_LOOP = ('plant', 'observer', 'controller')
 
 
 def test_plant_observer_controller_create_exactly_what_their_enclaves_allow():
@@ -218,10 +239,10 @@ def test_plant_observer_controller_create_exactly_what_their_enclaves_allow():
     try:
         nodes = [dom.add(cls(context=dom.context)) for cls in (PlantNode, ObserverNode)]
         nodes.append(dom.add(ControllerNode(context=dom.context)))
-        graph = settled_graph(dom, nodes)
+        graph = settled_graph(dom, nodes, {n: f'/nt_event_control/{n}' for n in PLANT_LOOP})
     finally:
         dom.close()
-    for node in ('plant', 'observer', 'controller'):
+    for node in PLANT_LOOP:
         check_against_policy(f'/nt_event_control/{node}', {node: graph[node]})
 
 
@@ -236,7 +257,7 @@ def test_the_sim_job_creates_exactly_what_its_enclave_allows(record, tmp_path):
             nodes.append(RecorderNode(path=str(tmp_path / 'bag'), context=dom.context))
         for node in nodes:
             dom.add(node)
-        graph = settled_graph(dom, nodes)
+        graph = settled_graph(dom, nodes, '/nt_event_control/sim')
     finally:
         dom.close()
     expected = {'plant', 'observer', 'controller', 'command_counter'}
@@ -250,7 +271,7 @@ def test_the_recorder_creates_exactly_what_its_enclave_allows(tmp_path):
     dom = Domain({})
     try:
         recorder = dom.add(RecorderNode(path=str(tmp_path / 'bag'), context=dom.context))
-        graph = settled_graph(dom, [recorder])
+        graph = settled_graph(dom, [recorder], '/nt_event_control/recorder')
     finally:
         dom.close()
     check_against_policy('/nt_event_control/recorder', graph)
@@ -266,7 +287,7 @@ def test_the_bridge_creates_exactly_what_its_enclave_allows(tmp_path):
     )
     try:
         bridge = dom.add(BridgeNode(context=dom.context))
-        graph = settled_graph(dom, [bridge])
+        graph = settled_graph(dom, [bridge], '/nt_event_control/bridge')
     finally:
         dom.close()
     check_against_policy('/nt_event_control/bridge', graph)
@@ -283,7 +304,7 @@ def test_the_composed_process_creates_exactly_what_its_enclave_allows(tmp_path):
     )
     try:
         nodes = [dom.add(n) for n in loop_factory(True)(context=dom.context).nodes]
-        graph = settled_graph(dom, nodes)
+        graph = settled_graph(dom, nodes, '/nt_event_control/composed')
     finally:
         dom.close()
     assert set(graph) == {'observer', 'controller', 'bridge'}
