@@ -159,14 +159,16 @@ def create_command_publisher(node, live=None):
     from rclpy.clock import ClockType
     from std_msgs.msg import Float64MultiArray
 
-    pub = node.create_publisher(Float64MultiArray, TOPIC_COMMAND, QOS_COMMAND)
-    if live is None:
-        assert_now = pub.assert_liveliness
-    else:
+    from rclpy.exceptions import InvalidHandle
 
-        def assert_now():
-            if live():
+    pub = node.create_publisher(Float64MultiArray, TOPIC_COMMAND, QOS_COMMAND)
+
+    def assert_now():
+        if live is None or live():
+            try:
                 pub.assert_liveliness()
+            except InvalidHandle:  # the node is being destroyed: its timer ran once more
+                pass
 
     assert_now()
     node.create_timer(
