@@ -41,8 +41,25 @@ import threading
 IDENTIFY_SAMPLE_TIMEOUT_S = 0.5
 
 
-class _Stopped(Exception):
-    """SIGINT or SIGTERM."""
+class _Stopped(BaseException):
+    """SIGINT or SIGTERM (a BaseException: no ``except Exception`` on the way swallows it)."""
+
+
+class _StopRequest(threading.Event):
+    """
+    A stop signal's flag, its name, and whether the handler may raise at once.
+
+    While a drive is open the handler only sets the flag: the drive checks it every few
+    milliseconds and stops the motor itself (zero target, ``ME0``) before it raises; an exception
+    raised between two bytecodes of the link's code could land inside a serial write or a held
+    lock.  Before and after the experiments (reading the file, fitting, designing) no hardware is
+    in use and the handler raises at once.
+    """
+
+    def __init__(self):
+        super().__init__()
+        self.name = None
+        self.drive_open = False
 
 
 def _parser():
@@ -99,11 +116,13 @@ def _positive(name, v):
 
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
-    stop = threading.Event()
+    stop = _StopRequest()
 
     def on_signal(signum, frame):
+        stop.name = stop.name or signal.Signals(signum).name
         stop.set()
-        raise _Stopped(signal.Signals(signum).name)
+        if not stop.drive_open:
+            raise _Stopped(stop.name)
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
@@ -164,14 +183,20 @@ def _run(args, stop) -> int:  # noqa: C901 - the steps in order, each a few line
         f'identify: {board}; limits {limits.current_a:g} A, '
         f'{limits.speed_rad_s * 30 / math.pi:.0f} rpm, {limits.voltage_v:.4g} V'
     )
+    stop.drive_open = True
     try:
         drive.start()
         record = run_experiments(drive, limits, _log)
     except ExperimentAborted as exc:
+        if stop.is_set():
+            raise _Stopped(stop.name) from None  # the drive stopped the motor on the flag
         print(f'error: {exc}', file=sys.stderr)
         return 3
     finally:
         drive.close()
+        stop.drive_open = False
+    if stop.is_set():  # the signal came as the last experiment ended
+        raise _Stopped(stop.name)
     _log(f'record: {len(record)} samples ({len(record) / record.sample_rate_hz:.2f} s); fitting')
     try:
         fit = identify(

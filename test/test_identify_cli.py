@@ -264,3 +264,37 @@ def test_a_stop_signal_mid_way_disables_the_motor_and_writes_nothing(tmp_path):
     assert summary['enabled'] == 0 and summary['target'] == 0.0
     assert not out.exists() and not (tmp_path / 'report.md').exists()
     assert math.isfinite(summary['speed_rad_s'])
+
+
+def test_a_stop_signal_inside_a_guarded_io_call_is_not_swallowed(tmp_path, monkeypatch, capsys):
+    # the link's serial calls map their errors with ``except Exception``; a SIGINT landing inside
+    # one must still end the run as a stop (exit 3, the signal named, the motor stopped by the
+    # drive), not be taken for an I/O error
+    from nt_event_control import identify as cli
+    from nt_event_control.simplefoc import identify as experiments
+
+    drives = []
+    calls = [0]
+    sample = experiments.PlantDrive._sample
+
+    def guarded_sample(self):
+        calls[0] += 1
+        if calls[0] == 300:  # mid-way through the first hold at 0 V
+            drives.append(self)
+            try:
+                os.kill(os.getpid(), signal.SIGINT)
+                time.sleep(0.05)  # the handler runs here, inside the guarded call
+            except Exception:
+                pass
+        return sample(self)
+
+    monkeypatch.setattr(experiments.PlantDrive, '_sample', guarded_sample)
+    out = tmp_path / 'motor.yaml'
+    rc = cli.main(['--params-file', SIMPLEFOC_YAML, '--plant', '--out', str(out)])
+    err = capsys.readouterr().err
+    assert rc == 3, err[-2000:]
+    assert 'stopped by SIGINT' in err
+    assert drives and drives[0].stopped_reason in ('stop signal', 'closed')
+    assert not drives[0].enabled and not drives[0].plant.enabled
+    assert calls[0] < 400  # it stopped at the next sample, not at the end of the experiments
+    assert not out.exists()
