@@ -4,6 +4,7 @@
 """Shared fixtures: parameter dicts resolved from the shipped configuration files."""
 
 import os
+import sys
 import time
 
 import domains
@@ -30,6 +31,16 @@ def pmsm_params():
 @pytest.fixture
 def arm_params():
     return load('robot_arm.yaml')
+
+
+@pytest.fixture(autouse=True)
+def free_shut_down_contexts():
+    """After each test, its shut-down rclpy contexts leave the domain (ros_helpers)."""
+    yield
+    if 'rclpy' in sys.modules:
+        from ros_helpers import free_shut_down_contexts as free
+
+        free()
 
 
 def warm_compiled_kernels() -> str:

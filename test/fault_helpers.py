@@ -22,6 +22,7 @@ from nt_event_control.nodes.contract import TOPIC_COMMAND
 from nt_event_control.nodes.contract import TOPIC_MEASUREMENT
 from nt_event_control.nodes.runner import make_executor
 import rclpy
+from ros_helpers import destroy_nodes_of
 from ros_helpers import ros_args
 from ros_helpers import udp_only_env
 from ros_helpers import uses_shared_memory
@@ -102,6 +103,7 @@ class Domain:
         self.executor.shutdown()
         for n in self.nodes:
             n.destroy_node()
+        destroy_nodes_of(self.context)  # any other node made on it (ros_helpers.RosContext)
         rclpy.try_shutdown(context=self.context)
 
 

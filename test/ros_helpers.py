@@ -5,6 +5,7 @@
 
 import gc
 import os
+import sys
 
 from conftest import CONFIG
 from nt_event_control.core.params import SHARED
@@ -90,6 +91,40 @@ def destroy_nodes_of(context) -> int:
     return len(nodes)
 
 
+def free_shut_down_contexts() -> int:
+    """
+    Destroy every rclpy Context of this process already shut down, its nodes first.
+
+    A shut-down context whose Python object is still referenced (by a failed test's traceback,
+    which pytest keeps for its report, by a reference cycle, by a test's local variable until the
+    test returns) keeps its DDS participant, and with it its writers and readers, in the domain:
+    a later test on the same domain id meets them as second writers or as a graph not its own,
+    and its discovery traffic slows that test's participants.  Run after each test (conftest).
+    Return how many were destroyed.
+    """
+    rclpy_context = sys.modules.get('rclpy.context')
+    if rclpy_context is None:
+        return 0
+    from rclpy._rclpy_pybind11 import InvalidHandle
+
+    from rclpy.utilities import get_default_context
+
+    default = get_default_context()
+    freed = 0
+    for ctx in [o for o in gc.get_objects() if isinstance(o, rclpy_context.Context)]:
+        if ctx is default or ctx.handle is None:
+            continue  # rclpy's global one (rclpy.init() may come again), or never initialised
+        try:
+            if ctx.ok():
+                continue  # in use (a module's fixture, say)
+        except InvalidHandle:
+            continue  # destroyed already
+        destroy_nodes_of(ctx)
+        ctx.destroy()
+        freed += 1
+    return freed
+
+
 class RosContext:
     """
     A private rclpy Context initialised with the given --ros-args; use as a context manager.
@@ -115,13 +150,14 @@ class RosContext:
         return self.context
 
     def __exit__(self, exc_type, *exc):
-        if exc_type is not None:
-            # the failed test's traceback (kept by pytest for its report) holds its nodes, and a
-            # node keeps the context's participant and writers alive: the tests after it would
-            # meet them as second writers on the test process's domain
-            destroy_nodes_of(self.context)
-        rclpy.shutdown(context=self.context)
-        # free the participant now: lingering ones count against Fast DDS's 32 participants per
-        # host and domain under LOCALHOST discovery (startup_helpers.free_participants)
+        # every node of the context goes, the test's own and any it left: a node still alive
+        # (held by a failed test's traceback, which pytest keeps for its report, or by a
+        # reference cycle) keeps the context's participant and its writers in the domain, where
+        # the tests after it meet them as second writers or as a graph that is not theirs
+        destroy_nodes_of(self.context)
+        rclpy.try_shutdown(context=self.context)
+        # the participant goes with the context (free_shut_down_contexts, after the test):
+        # lingering ones count against Fast DDS's 32 participants per host and domain under
+        # LOCALHOST discovery (startup_helpers.free_participants)
         gc.collect()
         return False
