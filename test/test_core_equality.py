@@ -11,6 +11,8 @@ independent formulations do that: test_control_law, test_steady_state, test_obse
 test_trigger, test_reproduction).  On every shipped configuration (and the baseline) the whole
 compiled run, and the per-sample compiled calls the nodes make, give the interpreted run's
 trigger instants exactly and its values within 1e-9 (relative; in practice the same doubles).
+The interpreted whole run is the same loop (compiled/loops.py) as plain Python; the per-sample
+path steps the objects as the nodes do.
 """
 
 import math
@@ -91,6 +93,29 @@ def test_compiled_run_equals_interpreted_run(runs, case):
     assert_traces_equal(ref, got)
     for key in ('current_limited_samples', 'drive_tripped'):
         assert ref.meta.get(key) == got.meta.get(key), key
+
+
+@pytest.mark.parametrize('cfg', ['pmsm.yaml', 'robot_arm.yaml'])
+def test_the_interpreted_run_is_the_same_loop_not_the_objects_stepped(cfg, monkeypatch):
+    """``compiled=False`` runs compiled/loops.py as plain Python: no object's step is called."""
+    p = load(cfg, duration_s=0.05)
+    loop = build_loop(p, compiled=False)
+
+    def stepped(*a, **k):
+        raise AssertionError('an object was stepped: the objects loop ran, not loops.py')
+
+    for part, names in (
+        (loop.controller, ('step',)),
+        (loop.observer, ('step', 'reset')),
+        (loop.plant, ('measure', 'advance', 'step')),
+    ):
+        for name in names:
+            if hasattr(type(part), name):
+                monkeypatch.setattr(type(part), name, stepped)
+    trace = simulate(p, loop=loop, compiled=False)
+    assert trace.meta['compiled'] is False and trace.meta['trigger_count'] > 0
+    # the objects hold the final state afterwards, as after stepping them
+    assert int(loop.controller.trigger.state[layouts.TR_COUNT]) == trace.meta['trigger_count']
 
 
 def test_the_limit_and_the_trip_cases_exercise_what_they_are_for(runs):

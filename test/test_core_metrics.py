@@ -74,7 +74,7 @@ def test_metrics_accumulated_in_a_run_equal_summarize_of_its_trace_exactly(cfg, 
 def test_a_part_that_does_not_compile_falls_back_to_the_reference_with_a_warning(monkeypatch):
     p = load('pmsm.yaml', duration_s=0.05)
 
-    def broken(model):
+    def broken(model, *_):
         raise codegen.CodegenError('test: this model cannot be compiled')
 
     monkeypatch.setattr(codegen, 'observer_kernels', broken)
@@ -86,7 +86,7 @@ def test_a_part_that_does_not_compile_falls_back_to_the_reference_with_a_warning
         build_observer(p, compiled=True)
     with warnings.catch_warnings():
         warnings.simplefilter('ignore', RuntimeWarning)
-        tr = simulate(p)  # the objects loop, the observer in Python
+        tr = simulate(p)  # the objects loop: no module for this model, compiled or not
     ref = simulate(p, compiled=False)
     assert tr.meta['compiled'] is False
     assert np.array_equal(tr.fired, ref.fired) and np.array_equal(tr.u, ref.u)

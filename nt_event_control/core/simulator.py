@@ -115,12 +115,14 @@ def simulate(
     """
     Run the closed loop described by a resolved parameter dict (or a prebuilt ``loop``).
 
-    With compiled objects (the default when numba is available) the whole run is one compiled
-    call (:mod:`.compiled.loops`, in chunks when ``progress`` is given); otherwise the loop
-    below calls the objects once per sample, as the nodes do.  ``record``: ``'full'`` (every
-    column of :class:`Trace`) or ``'metrics'`` (what :func:`.metrics.summarize` reads: ``x``,
-    ``xstar`` and ``estimates`` are then empty, shape (samples, 0)).  ``stepwise``: call the
-    objects once per sample even when they are compiled (the nodes' path; slower).
+    The whole run is one call of the loop of :mod:`.compiled.loops` (in chunks when
+    ``progress`` is given) on the objects' state arrays: compiled with compiled objects (the
+    default when numba is available), else the same functions as plain Python.  ``record``:
+    ``'full'`` (every column of :class:`Trace`) or ``'metrics'`` (what
+    :func:`.metrics.summarize` reads: ``x``, ``xstar`` and ``estimates`` are then empty, shape
+    (samples, 0)).  ``stepwise``: call the objects' own step methods once per sample instead,
+    as the nodes do (slower); a plant someone wrapped or whose methods were replaced (a delayed
+    actuator, a recording hook) always runs that way.
     """
     if record not in (RECORD_FULL, RECORD_METRICS):
         raise ValueError(f'record must be {RECORD_FULL!r} or {RECORD_METRICS!r}, got {record!r}')
@@ -129,14 +131,18 @@ def simulate(
     duration = params['duration_s'] if duration_s is None else duration_s
     n_samples = int(round(duration / dt)) + 1
     run = None
-    if compiled is not False and not stepwise:
-        run = compiled_run.prepare(loop, n_samples)
+    if not stepwise:
+        # the loop of compiled/loops.py, compiled when the objects are, else the same functions
+        # as plain Python; None for a plant someone wrapped or hooked, or a model the code
+        # generator cannot write (its objects then run on sympy's own functions)
+        if compiled is not False:
+            run = compiled_run.prepare(loop, n_samples)
+        if run is None:
+            run = compiled_run.prepare(loop, n_samples, python=True)
     with gc_paused():
-        if run is not None:
+        while run is not None:
             try:
-                trace, _, _ = run.run(progress, record)
-                compiled_run.write_back(loop, run)
-                return trace
+                return _run_packed(loop, run, progress, record)
             except compiled_run.CompileFailed as exc:
                 if compiled:
                     raise jit.JitUnavailable(f'closed loop: {exc}') from None
@@ -146,7 +152,14 @@ def simulate(
                 for part in (loop.plant, loop.observer, loop.controller):
                     if hasattr(part, 'use_python'):
                         part.use_python()
+                run = None if run.python else compiled_run.prepare(loop, n_samples, python=True)
         return _simulate_objects(loop, params, n_samples, progress, record == RECORD_FULL)
+
+
+def _run_packed(loop, run, progress, record) -> Trace:
+    trace, _, _ = run.run(progress, record)
+    compiled_run.write_back(loop, run)
+    return trace
 
 
 @contextlib.contextmanager

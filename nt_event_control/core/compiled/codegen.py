@@ -134,10 +134,10 @@ class Generated:
         self.consts = np.array(consts, dtype=float) if consts else np.zeros(1)
 
 
-def _compile(kind: str, parts: list[str], functions: list[str], imports: list, entry_points):
+def _compile(kind, parts: list[str], functions: list[str], imports: list, entry_points, python):
     head = _PRELUDE + ''.join(f'from {m.__name__} import *\n' for m in imports)
     body = head + '\n\n' + '\n\n\n'.join(parts) + '\n'
-    return jit.load(kind, body, functions, entry_points)
+    return jit.load(kind, body, functions, entry_points, python)
 
 
 # ---------------------------------------------------------------- f and the observer bank
@@ -150,12 +150,16 @@ def _memo(owner, key, make):
     return cache[key]
 
 
-def observer_kernels(model) -> Generated:
-    """f_i, f_values, the bank step/reset of eq. (4) and the baseline step, for ``model``."""
-    return _memo(model, 'f', lambda: _observer_kernels(model))
+def observer_kernels(model, python: bool = False) -> Generated:
+    """
+    f_i, f_values, the bank step/reset of eq. (4) and the baseline step, for ``model``.
+
+    ``python``: the same module imported as plain Python (:func:`.jit.load`), here and below.
+    """
+    return _memo(model, ('f', python), lambda: _observer_kernels(model, python))
 
 
-def _observer_kernels(model) -> Generated:
+def _observer_kernels(model, python) -> Generated:
     n = model.n
     xs = [f'x{i + 1}' for i in range(n)]
     exo = list(model.exogenous)
@@ -210,18 +214,19 @@ def _observer_kernels(model) -> Generated:
     )
     funcs += ['f_values', 'bank_reset', 'bank_step', 'baseline_step']
     entry = ('bank_step', 'baseline_step')
-    return Generated(_compile('f', parts, funcs, [jit.generic_kernels()], entry), consts)
+    imports = [jit.generic_kernels(python)]
+    return Generated(_compile('f', parts, funcs, imports, entry, python), consts)
 
 
 # ---------------------------------------------------------------- steady states, law, controller
 
 
-def control_kernels(steady_state) -> Generated:
+def control_kernels(steady_state, python: bool = False) -> Generated:
     """x* (eq. 9) and the controller step (law of eq. 11, current limit, trigger) of a model."""
-    return _memo(steady_state, 'control', lambda: _control_kernels(steady_state))
+    return _memo(steady_state, ('control', python), lambda: _control_kernels(steady_state, python))
 
 
-def _control_kernels(steady_state) -> Generated:
+def _control_kernels(steady_state, python) -> Generated:
     n = steady_state.model.n
     model = steady_state.model
     argnames, _ = _lambdified(steady_state._fn)
@@ -272,7 +277,8 @@ def _control_kernels(steady_state) -> Generated:
         )
         funcs.append('back_emf')
     entry = ('controller_step',)
-    return Generated(_compile('control', parts, funcs, [jit.generic_kernels()], entry), consts)
+    imports = [jit.generic_kernels(python)]
+    return Generated(_compile('control', parts, funcs, imports, entry, python), consts)
 
 
 # ---------------------------------------------------------------- scenario: y_r, plant, loops
@@ -291,12 +297,13 @@ def _expressions_function(name: str, fn, const_values, consts: list) -> str:
     return _function(name, ['_c', '_t', '_out'], ['t = _t'], fn, consts, '_c', out='_out')
 
 
-def scenario_kernels(f_kernels: Generated, control, reference=None, plant=None):
+def scenario_kernels(f_kernels: Generated, control, reference=None, plant=None, python=False):
     """
     Compile the loops of :mod:`.loops` bound to these kernels, with y_r(t) and d(t) if given.
 
     ``reference``: an :class:`~..reference.ExpressionReference` (strict-feedback models);
-    ``plant``: a :class:`~..robot_arm.StrictFeedbackPlant` (its disturbance expressions).
+    ``plant``: a :class:`~..robot_arm.StrictFeedbackPlant` (its disturbance expressions);
+    ``python``: plain Python (``f_kernels`` and ``control`` must be too).
     """
     consts: list = []
     parts = []
@@ -309,7 +316,7 @@ def scenario_kernels(f_kernels: Generated, control, reference=None, plant=None):
         parts.append(_expressions_function('disturbance', plant._d, None, consts))
     else:
         parts.append('def disturbance(_c, _t, _out):\n    pass')
-    imports = [jit.generic_kernels(), f_kernels.module]
+    imports = [jit.generic_kernels(python), f_kernels.module]
     if control is not None:
         imports.append(control.module)
     else:  # a baseline run: no steady states; the loop's other branch needs a name only
@@ -322,7 +329,7 @@ def scenario_kernels(f_kernels: Generated, control, reference=None, plant=None):
     if control is None:
         funcs.append('controller_step')
     entry = loops.ENTRY_POINTS
-    return Generated(_compile('scenario', parts, funcs, imports, entry), consts)
+    return Generated(_compile('scenario', parts, funcs, imports, entry, python), consts)
 
 
 @functools.lru_cache(maxsize=None)

@@ -54,6 +54,7 @@ class CompiledRun:
     fs: float
     noise_state: tuple | None = None  # the PMSM's noise generator (random.Random) at the start
     noise_state_after: tuple | None = None  # and after a run that drew its noise
+    python: bool = False  # the modules run as plain Python (not compiled)
 
     @property
     def pmsm(self) -> bool:
@@ -94,7 +95,7 @@ class CompiledRun:
         rng.setstate(self.noise_state)
         uniforms = noise_uniforms(rng, self.n_samples)
         out = np.empty((self.n_samples, 2))
-        jit.generic_kernels().noise_table(self.scenario[2], uniforms, out)
+        jit.generic_kernels(self.python).noise_table(self.scenario[2], uniforms, out)
         return out, rng.getstate()
 
     def run(self, progress=None, record: str = 'full', metrics=None, wire=None, noise=None):
@@ -162,7 +163,7 @@ class CompiledRun:
             return None, acc, wacc
         meta = dict(self.meta)
         meta.update(self.counts())
-        meta.update({'compiled': True, 'kernel_load_s': load_s})
+        meta.update({'compiled': not self.python, 'kernel_load_s': load_s})
         signals = {}
         if self.pmsm:
             rpm = 60.0 / (2.0 * math.pi)
@@ -232,11 +233,13 @@ class CompiledRun:
         return out
 
 
-def prepare(loop, n_samples: int) -> CompiledRun | None:
+def prepare(loop, n_samples: int, python: bool = False) -> CompiledRun | None:
     """
     Pack ``loop`` for a compiled run, or None when a part has no compiled step.
 
-    The arrays are the objects' own: a compiled run advances them.
+    The arrays are the objects' own: a compiled run advances them.  ``python``: the same
+    modules as plain Python (numba not needed; the objects may be compiled or not, their
+    arrays are the same).
     """
     from . import codegen  # noqa: PLC0415
     from ..baseline import CommandFilteredBackstepping  # noqa: PLC0415
@@ -248,19 +251,27 @@ def prepare(loop, n_samples: int) -> CompiledRun | None:
         loop.observer,
         loop.controller,
     )
-    if not getattr(bank, 'compiled', False) or not getattr(ctrl, 'compiled', False):
-        return None
     is_pmsm = params['model'] == 'pmsm'
-    if is_pmsm and not getattr(plant, 'compiled', False):
+    parts = (bank, ctrl, plant) if is_pmsm else (bank, ctrl)
+    if not python and not all(getattr(part, 'compiled', False) for part in parts):
         return None
+    from ..pmsm import PMSMPlant  # noqa: PLC0415
+    from ..robot_arm import StrictFeedbackPlant  # noqa: PLC0415
+
+    if type(plant) not in (PMSMPlant, StrictFeedbackPlant):
+        return None  # a plant wrapped by someone (a delayed actuator, say): its objects run it
     if any(name in vars(plant) for name in ('measure', 'advance', 'step')):
         return None  # someone hooked the plant's methods (bench_serial records through them)
     try:
-        gen_f = codegen.observer_kernels(model)
+        gen_f = codegen.observer_kernels(model, python)
         steady = getattr(ctrl, 'steady_state', None)
-        gen_c = codegen.control_kernels(steady) if steady is not None else None
+        gen_c = codegen.control_kernels(steady, python) if steady is not None else None
         scen = codegen.scenario_kernels(
-            gen_f, gen_c, reference=loop.reference.expression, plant=None if is_pmsm else plant
+            gen_f,
+            gen_c,
+            reference=loop.reference.expression,
+            plant=None if is_pmsm else plant,
+            python=python,
         )
     except jit.JitUnavailable:
         return None
@@ -273,7 +284,7 @@ def prepare(loop, n_samples: int) -> CompiledRun | None:
         bc, bs, fv = ctrl.coefficients, ctrl.state, ctrl._fv
     else:
         kind = loops.NONRECURSIVE
-        cc, lc, xs = ctrl._cc, ctrl._lc, ctrl.last_xstar
+        cc, lc, xs = gen_c.consts, ctrl._lc, ctrl.last_xstar  # cc: the literals of x*
         bc, bs, fv = dummy, dummy, np.zeros(n)
     common = (
         float(params['sample_rate_hz']),
@@ -330,7 +341,7 @@ def prepare(loop, n_samples: int) -> CompiledRun | None:
             np.zeros((8, n)),
         )
         kernel = 'loop_sf'
-    mods = [jit.generic_kernels(), gen_f.module] + ([gen_c.module] if gen_c else [])
+    mods = [jit.generic_kernels(python), gen_f.module] + ([gen_c.module] if gen_c else [])
     mods.append(scen.module)
     return CompiledRun(
         modules=[(m.__name__, jit.module_text(m)) for m in mods],
@@ -344,6 +355,7 @@ def prepare(loop, n_samples: int) -> CompiledRun | None:
         meta=meta,
         fs=float(params['sample_rate_hz']),
         noise_state=plant.noise_state() if is_pmsm else None,
+        python=python,
     )
 
 

@@ -17,7 +17,9 @@ sub-directory per Python and numba version.  When that is not writable a private
 directory is used for this process (compiled again next time) and a warning says so.
 
 **Without numba** (not installed, or ``NT_EVENT_CONTROL_JIT=0``) the core calls the same
-functions as plain Python; ``test/test_core_equality.py`` checks that both give the same run.
+functions as plain Python, the whole-run loop included (:func:`load` with ``python=True``: the
+same text without the compiling footer); ``test/test_core_equality.py`` checks that both give
+the same run.
 """
 
 from __future__ import annotations
@@ -228,6 +230,7 @@ FOOTER = (
     '        **_JIT_OPTIONS,\n'
     '    )(globals()[_name])\n'
 )
+PYTHON_FOOTER = '\n# run as plain Python: the same functions, not compiled\n'
 
 
 def jit_options() -> dict:
@@ -247,7 +250,7 @@ def jit_options() -> dict:
     return {'_nrt': False} if nb is not None and hasattr(CPUTargetOptions, '_nrt') else {}
 
 
-def load(kind: str, body: str, functions: list[str], entry_points=()):
+def load(kind: str, body: str, functions: list[str], entry_points=(), python: bool = False):
     """
     Import the generated module whose text is ``body`` with ``functions`` compiled by numba.
 
@@ -256,18 +259,20 @@ def load(kind: str, body: str, functions: list[str], entry_points=()):
     the per-sample steps and the loops): inlining the small helpers makes the loop ~30 %
     faster, inlining everything would double the first compilation for nothing more.  Raises
     :class:`JitUnavailable` without numba.
+
+    ``python``: the same text without the compiling footer, imported as plain Python (a module
+    of its own name, so both can live in one process); needs no numba.
     """
-    if not enabled():
+    if not python and not enabled():
         raise JitUnavailable('numba is not available')
     text = (
         HEADER
         + body
         + f'\n\n_JIT_FUNCTIONS = {sorted(set(functions))!r}\n'
         + f'_JIT_ENTRY_POINTS = {sorted(set(entry_points))!r}\n'
-        + f'_JIT_OPTIONS = {jit_options()!r}\n'
-        + FOOTER
+        + (PYTHON_FOOTER if python else f'_JIT_OPTIONS = {jit_options()!r}\n' + FOOTER)
     )
-    name = module_name(kind, text)
+    name = module_name(kind + ('_py' if python else ''), text)
     with _lock:
         mod = sys.modules.get(name)
         if mod is not None:
@@ -283,7 +288,7 @@ def load_named(name: str, text: str):
         mod = sys.modules.get(name)
         if mod is not None:
             return mod
-        if not enabled():
+        if FOOTER in text and not enabled():
             raise JitUnavailable('numba is not available')
         path = os.path.join(cache_dir(), name + '.py')
         _write_once(path, text)
@@ -320,16 +325,17 @@ def kernel_source(module) -> str:
         return fh.read()
 
 
-def generic_kernels():
-    """Return the compiled :mod:`..kernels` (one module for every model)."""
+def generic_kernels(python: bool = False):
+    """Return :mod:`..kernels` compiled (one module for every model), or as Python (``python``)."""
     from .. import kernels  # noqa: PLC0415
 
+    key = 'generic_py' if python else 'generic'
     with _lock:
-        if 'generic' not in _state:
+        if key not in _state:
             src = generic_source()
             names = [n for n, v in vars(kernels).items() if callable(v) and not n.startswith('_')]
-            _state['generic'] = load('kernels', src, names, kernels.ENTRY_POINTS)
-        return _state['generic']
+            _state[key] = load('kernels', src, names, kernels.ENTRY_POINTS, python)
+        return _state[key]
 
 
 def generic_source() -> str:
