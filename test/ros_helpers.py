@@ -79,15 +79,46 @@ def ros_args(overrides=None, params_file=PMSM_YAML):
 
 
 def destroy_nodes_of(context) -> int:
-    """Destroy every node of ``context`` still alive in this process; return how many."""
+    """
+    Destroy every node of ``context`` still alive in this process; return how many.
+
+    Its executors are shut down first: an executor holds every entity it waits on "in use" (the
+    EventsExecutor in C++, the Python executors in the generator of their last wait), and rclpy
+    defers the destruction of an entity in use, so a node destroyed under a live executor kept
+    its writers in the graph.
+    """
     from rclpy.node import Node
 
     nodes = [o for o in gc.get_objects() if isinstance(o, Node) and o.context is context]
+    # each node knows its executor (rclpy's EventsExecutor is a C++ object the garbage collector
+    # does not track: found through its nodes)
+    executors = {}
+    for node in nodes:
+        try:
+            ex = node.executor
+        except Exception:  # noqa: B902 - a node half torn down: no executor to find
+            ex = None
+        if ex is not None:
+            executors[id(ex)] = ex
+    for ex in executors.values():
+        try:
+            ex.shutdown(timeout_sec=0)
+        except Exception:  # noqa: B902 - half torn down already: nothing more to release
+            pass
     for node in nodes:
         try:
             node.destroy_node()
         except Exception:  # noqa: B902 - a node half torn down already: nothing more to free
             pass
+        # rclpy's LifecycleNode.destroy_node leaves its state machine, which holds the rcl node
+        # (and its lifecycle services): the node stays in the graph until the Python object is
+        # freed, and a node in a reference cycle through rclpy's C++ callbacks never is
+        machine = getattr(node, '_state_machine', None)
+        if machine is not None:
+            try:
+                machine.destroy_when_not_in_use()
+            except Exception:  # noqa: B902 - destroyed already
+                pass
     return len(nodes)
 
 

@@ -14,6 +14,7 @@ import time
 import domains
 import rclpy
 from ros_helpers import free_shut_down_contexts
+from ros_helpers import ros_args
 from std_msgs.msg import Float64
 
 
@@ -44,6 +45,41 @@ def test_a_shut_down_context_with_a_live_node_leaves_the_graph_once_freed():
         assert publishers_seen(looker, 0, 30.0) == 0
         assert looker_ctx.ok()  # a context in use is kept
         rclpy.utilities.get_default_context().ok()  # rclpy's own not destroyed (would raise)
+    finally:
+        looker.destroy_node()
+        rclpy.shutdown(context=looker_ctx)
+
+
+def test_a_lifecycle_node_left_under_its_executor_leaves_the_graph_once_freed():
+    # the pattern a test leaves behind: the controller (a LifecycleNode) still added to a live
+    # EventsExecutor (nodes.runner.make_executor) and held by a reference cycle
+    from nt_event_control.nodes.controller_node import ControllerNode
+    from nt_event_control.nodes.runner import make_executor
+
+    domain_id = domains.private()
+    left = rclpy.Context()
+    rclpy.init(args=['test'] + ros_args({}), context=left, domain_id=domain_id)
+    holder = {}
+    holder['node'] = ControllerNode(context=left)
+    holder['executor'] = make_executor(context=left)
+    holder['executor'].add_node(holder['node'])
+    holder['self'] = holder  # a cycle
+    holder['executor'].spin_once(timeout_sec=0.05)
+    rclpy.shutdown(context=left)
+    looker_ctx = rclpy.Context()
+    rclpy.init(args=[], context=looker_ctx, domain_id=domain_id)
+    looker = rclpy.create_node('looker', context=looker_ctx)
+
+    def names_seen(want, timeout):
+        end = time.monotonic() + timeout
+        while ('controller' in looker.get_node_names()) != want and time.monotonic() < end:
+            time.sleep(0.05)
+        return 'controller' in looker.get_node_names()
+
+    try:
+        assert names_seen(True, 30.0)  # shut down, still in the graph
+        assert free_shut_down_contexts() >= 1
+        assert not names_seen(False, 30.0)
     finally:
         looker.destroy_node()
         rclpy.shutdown(context=looker_ctx)
