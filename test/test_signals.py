@@ -264,3 +264,35 @@ def test_a_stop_signal_while_the_executable_imports_is_a_request(name, tmp_path)
     assert proc.returncode == 0, text
     assert text.count(f'{name} summary:') == 1, text
     assert 'KeyboardInterrupt' not in text and 'Traceback' not in text, text
+
+
+TEARDOWN_HANG = r"""
+import ctypes, sys
+from nt_event_control.nodes import runner
+print('summary', flush=True)
+runner._exit_if_teardown_hangs(0)
+# a native call that blocks holding the interpreter lock (PyDLL does not release it): the
+# runner's Python timer cannot run, as when rclpy's teardown stood still in Fast DDS
+ctypes.PyDLL(None).sleep(60)
+print('not reached', flush=True)
+"""
+
+
+def test_a_teardown_blocked_in_native_code_still_ends_the_process_with_its_stack():
+    from nt_event_control.nodes import runner
+
+    proc = subprocess.run(
+        [sys.executable, '-c', TEARDOWN_HANG],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=WAIT_S,  # a hang guard; without the backstop the process sleeps 60 s
+        env=dict(os.environ, PYTHONPATH=ROOT + os.pathsep + os.environ.get('PYTHONPATH', '')),
+    )
+    # faulthandler's native watchdog: every thread's stack on stderr, exit status 1, and the
+    # Python timer's line never printed (it could not run)
+    assert proc.returncode == 1, (proc.returncode, proc.stderr)
+    assert 'not reached' not in proc.stdout
+    assert 'Timeout (0:00:0' in proc.stderr and 'File "<string>"' in proc.stderr, proc.stderr
+    assert 'teardown took more than' not in proc.stderr
+    assert runner.TEARDOWN_S + runner.TEARDOWN_BACKSTOP_S < 5.0  # inside launch's sigterm_timeout

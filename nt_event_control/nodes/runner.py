@@ -20,6 +20,7 @@ at all: ``ros2 launch`` escalates to SIGKILL after its timeouts (SIGQUIT or SIGK
 from __future__ import annotations
 
 import atexit
+import faulthandler
 import os
 import signal
 import sys
@@ -146,6 +147,7 @@ def _run(factory, args, stop: StopRequest) -> int:
 
 
 TEARDOWN_S = 3.0  # s: destroying the node and shutting rclpy down takes well under this
+TEARDOWN_BACKSTOP_S = 1.0  # s after TEARDOWN_S: inside launch's 5 s sigterm_timeout
 
 
 def _exit_if_teardown_hangs(status: int) -> None:
@@ -156,7 +158,9 @@ def _exit_if_teardown_hangs(status: int) -> None:
     ``on_exit``); what follows is destroying the node and shutting rclpy and Fast DDS down.  An
     observer stopped by ``ros2 launch`` once stood still there after its summary (its plant had
     just exited) until launch killed it 15 s later (-9), SIGINT and SIGTERM being ignored from
-    then on by design.
+    then on by design.  If even this timer cannot run (the interpreter lock held by a blocked
+    native call), faulthandler ends the process 1 s later with status 1 and every thread's
+    stack on stderr.
     """
 
     def expire():
@@ -170,6 +174,14 @@ def _exit_if_teardown_hangs(status: int) -> None:
     timer = threading.Timer(TEARDOWN_S, expire)
     timer.daemon = True
     timer.start()
+    # the timer is a Python thread: it cannot run while the main thread holds the interpreter
+    # lock inside a native call that blocks (a plant stopped by ros2 launch beside two busy loops
+    # stood still after its summary, printed nothing, and was killed 15 s later). faulthandler's
+    # watchdog is a native thread: it prints every thread's stack (where it hung) and exits 1
+    try:
+        faulthandler.dump_traceback_later(TEARDOWN_S + TEARDOWN_BACKSTOP_S, exit=True)
+    except (AttributeError, ValueError, OSError):  # stderr without a file descriptor
+        pass
 
 
 def make_executor(context=None):
