@@ -71,6 +71,9 @@ def exit_now(status: int) -> None:
     coverage's data file), the standard streams are flushed and the process exits with
     ``os._exit``.  A non-daemon thread still running is joined by the normal exit instead.
     """
+    # the teardown is over: the native backstop (_exit_if_teardown_hangs) was for it alone, not
+    # for the atexit callbacks (a coverage data file written on a loaded host)
+    faulthandler.cancel_dump_traceback_later()
     main = threading.main_thread()
     if any(t is not main and not t.daemon and t.is_alive() for t in threading.enumerate()):
         return

@@ -235,7 +235,10 @@ class CompiledRun:
 
 def prepare(loop, n_samples: int, python: bool = False) -> CompiledRun | None:
     """
-    Pack ``loop`` for a compiled run, or None when a part has no compiled step.
+    Pack ``loop`` for one call of the loop, or None when it cannot run there.
+
+    None: a part has no compiled step (unless ``python``), the plant is wrapped or hooked, or
+    the code generator cannot write the model.
 
     The arrays are the objects' own: a compiled run advances them.  ``python``: the same
     modules as plain Python (numba not needed; the objects may be compiled or not, their
