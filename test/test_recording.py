@@ -337,6 +337,10 @@ def spin(ex, seconds):
         ex.spin_once(timeout_sec=0.05)
 
 
+# the loop's writers whose messages the recorder's counts are compared with
+LOOP_WRITERS = ('/joint_states', '/disturbance_estimates', '/u_q_command', '/lockstep/decided')
+
+
 def recorder_matched(plant, observer, controller):
     """Tell whether every loop publisher has matched the recorder (one reader more each)."""
     return (
@@ -376,6 +380,9 @@ def run_loop_with_recorder(tmp_path, stop_at_sample, sig, extra_publishers=None)
                 nodes.append(extra_publishers(ctx))
             wait_for(lambda: recorder_matched(plant, observer, controller), 'the recorder match')
             status = RecorderStatus(ctx)
+            # and matched from the recorder's side too (discovery is not symmetric: a reliable
+            # volatile reader does not see what was sent before it knew the writer)
+            status.wait_for_publishers(LOOP_WRITERS)
             ex = make_executor(context=ctx)
             for n in nodes:
                 ex.add_node(n)
@@ -433,6 +440,16 @@ class RecorderStatus:
             if s.name == 'recorder: recording':
                 self.values = {kv.key: kv.value for kv in s.values}
 
+    def wait_for_publishers(self, topics, timeout_s=60.0):
+        def done():
+            return all(int(self.values.get(f'publishers on {t}', 0)) >= 1 for t in topics)
+
+        end = time.monotonic() + timeout_s
+        while not done() and time.monotonic() < end:
+            self.ex.spin_once(timeout_sec=0.1)
+        seen = {t: self.values.get(f'publishers on {t}') for t in topics}
+        assert done(), f'the recorder has not matched the writers of {topics}: {seen}'
+
     def wait_for_counts(self, expected, timeout_s=180.0):
         def done():
             return all(self.values.get(f'messages on {t}') == str(n) for t, n in expected.items())
@@ -442,7 +459,8 @@ class RecorderStatus:
             self.ex.spin_once(timeout_sec=0.1)
         self.ex.shutdown()
         seen = {t: self.values.get(f'messages on {t}') for t in expected}
-        assert done(), f'the recorder reports {seen}, the loop sent {expected}'
+        lost = {t: self.values.get(f'lost in transport on {t}') for t in expected}
+        assert done(), f'the recorder reports {seen} (lost in transport {lost}); sent {expected}'
 
 
 def extra_topic_publishers(ctx):
@@ -472,6 +490,7 @@ def test_recorder_started_before_the_loop_records_all_of_it_and_closes_on_sigint
     print(f"\nre-offers in the loop: plant {r['reoffers']}, observer {r['estimates_again']}")
     assert r['rc'] == 0, r['output']
     assert 'recorder summary:' in r['output'] and 'Traceback' not in r['output']
+    assert 'lost_in_transport=0' in r['output']
     decoded = read_bag(r['bag'])
     counts = check_bag_is_complete(r['bag'], decoded)
     assert len(decoded['/u_q_command']) == r['triggers'] == r['received']
@@ -502,6 +521,7 @@ def test_loop_stopping_mid_run_leaves_a_valid_bag_closed_on_sigterm(tmp_path):
     r = run_loop_with_recorder(tmp_path, stop_at_sample=2500, sig=signal.SIGTERM)
     assert not r['finished'] and 2500 <= r['samples'] < 6001
     assert r['rc'] == 0, r['output']
+    assert 'lost_in_transport=0' in r['output']
     decoded = read_bag(r['bag'])
     check_bag_is_complete(r['bag'], decoded)
     assert len(decoded['/u_q_command']) == r['triggers'] == r['received']
@@ -613,10 +633,14 @@ def test_recorder_status_goes_stale_ok_error_with_its_counts(tmp_path, monkeypat
         level, message, values = status_of(recorder)
         assert level == Level.STALE and message.startswith('no message yet')
         wait_for(lambda: pub.get_subscription_count() >= 1, 'the recorder match')
+        spin_until(ex, lambda: recorder._subs['/joint_states'].get_publisher_count() >= 1)
         pub.publish(JointState(name=['motor']))
         spin_until(ex, lambda: recorder.bag.message_counts()['/joint_states'] == 1)
         level, message, values = status_of(recorder)
         assert level == Level.OK and values['messages on /joint_states'] == '1'
+        assert values['publishers on /joint_states'] == '1'
+        assert values['publishers on /u_q_command'] == '0'
+        assert values['lost in transport on /joint_states'] == '0'
         assert values['path'] == str(tmp_path / 'run')
 
         def disk_full(*args):

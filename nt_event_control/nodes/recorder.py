@@ -30,6 +30,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rcl_interfaces.msg import ParameterType
 from rclpy.clock import Clock
 from rclpy.clock import ClockType
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -199,6 +200,7 @@ class RecorderNode(Node):
             self._now_ns = time.time_ns
         self.failed = None  # the first write error; the bag is closed as it stands
         self.dropped = 0  # messages not written after a write error
+        self.lost = {}  # per topic: messages DDS reports lost in transport (should stay 0)
         self._subs = {}
         for topic, cls, qos in LOOP_TOPICS:
             self._record(self.resolve_topic_name(topic), cls, qos, self._subscription_qos(qos))
@@ -314,7 +316,23 @@ class RecorderNode(Node):
             except Exception as err:  # disk full, ...: stop writing, say so, keep the bag
                 self._on_write_failed(err)
 
-        self._subs[topic] = self.create_subscription(cls, topic, on_message, qos, raw=True)
+        def on_lost(info) -> None:
+            self.lost[topic] = self.lost.get(topic, 0) + info.total_count_change
+            self.get_logger().error(
+                f'{topic}: {info.total_count_change} message(s) lost in transport (not in the '
+                f'bag)',
+                throttle_duration_sec=1.0,
+            )
+
+        self.lost[topic] = 0
+        self._subs[topic] = self.create_subscription(
+            cls,
+            topic,
+            on_message,
+            qos,
+            raw=True,
+            event_callbacks=SubscriptionEventCallbacks(message_lost=on_lost),
+        )
 
     def _record_discovered(self, topic: str, msgtype: str) -> None:
         """Subscribe to an extra topic, matching what its publishers offer (if any are up)."""
@@ -377,6 +395,9 @@ class RecorderNode(Node):
             ('dropped after a write error', self.dropped),
         ]
         values += [(f'messages on {topic}', n) for topic, n in counts.items()]
+        # matched from this side: a message sent before its writer is matched here is not seen
+        values += [(f'publishers on {t}', s.get_publisher_count()) for t, s in self._subs.items()]
+        values += [(f'lost in transport on {t}', n) for t, n in self.lost.items()]
         values += [(f'waiting for the type of {topic}', True) for topic in self._waiting]
         if self.failed is not None:
             return Report(Level.ERROR, f'writing failed: {self.failed}', values)
@@ -401,7 +422,8 @@ class RecorderNode(Node):
         per_topic = ', '.join(f'{t}={n}' for t, n in s['messages_per_topic'].items())
         self.get_logger().info(
             f"recorder summary: path={s['path']} messages={s['messages']} "
-            f"size_mb={s['size_mb']:.3f} ({per_topic}); dropped={self.dropped}"
+            f"size_mb={s['size_mb']:.3f} ({per_topic}); dropped={self.dropped} "
+            f'lost_in_transport={sum(self.lost.values())}'
         )
         return 1 if self.failed is not None else 0
 
