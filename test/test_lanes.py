@@ -128,3 +128,50 @@ def test_a_kernel_the_rewrite_cannot_handle_is_refused(body, words):
     gen = lanes._Generator(lanes._functions([f'def f(a, i):\n{body}']))
     with pytest.raises(lanes.LaneUnsupported, match=words):
         gen.variant('f', (True, False))
+
+
+def _loop_source():
+    from nt_event_control.core.compiled import loops
+
+    return jit.kernel_source(loops)
+
+
+def test_the_lane_loop_is_the_single_runs_loop_specialized():
+    """The sweep writes loops.loop_pmsm for its lanes: the record and the baseline folded away."""
+    runs, ms, wt = _prepared('pmsm.yaml', SHORT, [{}])
+    rows = lanes.layout(runs[0], int(wt[L.WT_WINDOW]))
+    text, _ = lanes.lane_source(runs[0].modules, rows)
+    loop = lanes._functions([text])[lanes.ROOT]
+    body = _names_in(loop)
+    assert 'record' not in body and 'baseline_step' not in body and 'tanh' in body
+    # what the lanes do not share went into the buffer; what they share stayed an argument
+    params = [a.arg for a in loop.args.args]
+    assert params[:2] == ['k0', 'k1'] and params[-1] == lanes.BUFFER
+    assert not set(params) & set(lanes.LANE_ARRAYS)
+    assert 'kind' not in params and 'rec' not in params
+
+
+def _names_in(fdef):
+    import ast
+
+    return {n.id for n in ast.walk(fdef) if isinstance(n, ast.Name)} | {
+        n.attr for n in ast.walk(fdef) if isinstance(n, ast.Attribute)
+    }
+
+
+@pytest.mark.parametrize(
+    'old,new,words',
+    [
+        # a pass-1 local read in pass 3: with 16 lanes it would be the last lane's speed
+        ('sc[SC_SPEED] * rpm', 'speed * rpm', "'speed'"),
+        # and read after the passes
+        ('    ul[UL_REF] = ri\n', '    ul[UL_REF] = ri\n    ul[UL_LOAD] = x0[0]\n', "'x0'"),
+    ],
+)
+def test_a_value_carried_between_passes_in_a_local_is_refused(old, new, words):
+    text = _loop_source()
+    assert old in text
+    loop = lanes._functions([text.replace(old, new, 1)])[lanes.ROOT]
+    lanes._check_passes(lanes._functions([text])[lanes.ROOT])  # the shipped loop passes
+    with pytest.raises(lanes.LaneUnsupported, match=words):
+        lanes._check_passes(loop)

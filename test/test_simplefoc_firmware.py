@@ -140,9 +140,12 @@ def test_a_board_reset_with_the_port_open_is_configured_again(tmp_path, rigs, bo
     """
     sketch = README_SKETCH.with_values(debug=debug, boot_time_scale=0.05)
     r = rigs(tmp_path, sketch, board=board, sample_timeout_s=0.1).start()
-    assert wait_for(lambda: r.link.connections == 1 and len(r.samples) > 200)
+    # with a 0.1 s sample watchdog a starved board process (a loaded host) can cost a
+    # reconnection before the reset too: count from the connection the reset meets
+    assert wait_for(lambda: r.link.connections >= 1 and len(r.samples) > 200)
+    before = r.link.connections
     r.dev.reset()
-    assert wait_for(lambda: r.link.connections == 2)  # before: running, 0 samples, for good
+    assert wait_for(lambda: r.link.connections > before)  # before: running, 0 samples, for good
     n = len(r.samples)
     assert wait_for(lambda: len(r.samples) > n + 200)  # the loop streams again
     if debug:  # the boot message, read as such or as board text while configuring again (when

@@ -317,17 +317,22 @@ def scenario_kernels(f_kernels: Generated, control, reference=None, plant=None, 
     else:
         parts.append('def disturbance(_c, _t, _out):\n    pass')
     imports = [jit.generic_kernels(python), f_kernels.module]
+    stubs = []  # a loop's branch that this run never takes still needs its names
     if control is not None:
         imports.append(control.module)
-    else:  # a baseline run: no steady states; the loop's other branch needs a name only
-        parts.append(
+        if not hasattr(control.module, 'back_emf'):  # not a motor: loop_pmsm is not run
+            stubs.append('def back_emf(_mc, _x, _exo):\n    raise ValueError("no back-EMF")')
+    else:  # a baseline run: no steady states
+        stubs += [
             'def controller_step(_mc, _lc, _st, _tr, _xs, _t, _x, _yr, _est, _exo):\n'
-            '    return actuate(_st, _tr, _t, 0.0)'
-        )
+            '    return actuate(_st, _tr, _t, 0.0)',
+            'def steady_state(_mc, _yr, _est, _exo, _out):\n    pass',
+            'def back_emf(_mc, _x, _exo):\n    return 0.0',
+        ]
+    parts += stubs
     parts.append(loops_source())
     funcs = ['reference_derivs', 'disturbance'] + list(loops.FUNCTIONS)
-    if control is None:
-        funcs.append('controller_step')
+    funcs += [text.split('(', 1)[0].removeprefix('def ') for text in stubs]
     entry = loops.ENTRY_POINTS
     return Generated(_compile('scenario', parts, funcs, imports, entry, python), consts)
 

@@ -291,7 +291,7 @@ def prepare(loop, n_samples: int, python: bool = False) -> CompiledRun | None:
         bc, bs, fv = dummy, dummy, np.zeros(n)
     common = (
         float(params['sample_rate_hz']),
-        float(model.input_gain),
+        np.array([float(model.input_gain)]),
         np.zeros(loops.LP_X0 + n),
         kind,
         gen_f.consts,
@@ -330,6 +330,8 @@ def prepare(loop, n_samples: int, python: bool = False) -> CompiledRun | None:
             np.array(load.times if load is not None else [0.0], dtype=float),
             np.array(load.values if load is not None else [0.0], dtype=float),
             np.zeros((0, 2)),  # noise-free, or the table run() draws (a sweep shares one)
+            np.zeros(loops.UL_SIZE),
+            np.zeros(loops.SC_SIZE),
         )
         meta['load_changes_s'] = load.change_times() if load is not None else []
         kernel = 'loop_pmsm'

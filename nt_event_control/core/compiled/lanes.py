@@ -5,14 +5,17 @@
 Many PMSM runs in one compiled call, configurations side by side in vector registers (sweep).
 
 A sweep's configurations of one model differ in their arrays (trigger threshold, gains, motor
-constants, ...), not in their code.  :func:`lane_module` writes the loop of
-:mod:`.lane_loops` and every per-sample kernel it calls -- the functions of :mod:`..kernels`
-and the model's generated ones (:mod:`.codegen`), their very source -- as functions of one
-buffer: an array argument ``pl`` of one configuration becomes the row offset of ``pl`` in the
-buffer, and ``pl[i]`` becomes ``buf[(pl + i) * LANES + lane]``.  The operations and their
-order do not change, only where each configuration's numbers live, so every lane gives the
-doubles of a single run (``test/test_sweep.py`` checks the rows against single offline runs;
-``test/test_lanes.py`` the lanes against :func:`.loops.loop_pmsm`).  The compiler sees LANES
+constants, ...), not in their code.  :func:`lane_module` writes :func:`.loops.loop_pmsm` -- the
+loop every offline PMSM run runs, written in passes ``for _ln in range(LANES)`` -- and every
+per-sample kernel it calls (the functions of :mod:`..kernels` and the model's generated ones,
+:mod:`.codegen`; their very source) as functions of one buffer: an array argument ``pl`` of one
+configuration becomes the row offset of ``pl`` in the buffer, and ``pl[i]`` becomes
+``buf[(pl + i) * LANES + lane]``.  What a sweep's lanes do not do is fixed first
+(:data:`SPECIALIZED`: the non-recursive controller, no record, metrics and link accounted), its
+branches folded away and the arguments left unused dropped.  The operations and their order do
+not change, only where each configuration's numbers live, so every lane gives the doubles of a
+single run (``test/test_sweep.py`` checks the rows against single offline runs;
+``test/test_lanes.py`` the lanes against single compiled runs).  The compiler sees LANES
 independent, contiguous copies of the same straight-line arithmetic and vectorizes it.
 
 :func:`lane_key` says which prepared runs (:class:`.compiled_run.CompiledRun`) can share a
@@ -30,7 +33,6 @@ import hashlib
 import numpy as np
 
 from . import jit
-from . import lane_loops
 from . import loops
 from .. import kernels as K
 from .. import layouts as L
@@ -43,7 +45,35 @@ LANES = 16  # configurations per call: 4 AVX2 vectors of doubles per row
 MIN_BATCH = 7
 BUFFER = '_LS'  # the buffer's name in the generated source
 LANE = '_ln'  # the lane index
-ROOT = 'loop_pmsm_lanes'
+ROOT = 'loop_pmsm'
+# what the lanes of a sweep fix in loops.loop_pmsm before it is written for them
+SPECIALIZED = {
+    'kind': loops.NONRECURSIVE,  # the paper's controller (the baseline runs one at a time)
+    'recording': False,  # a sweep keeps the accumulators only
+    'metered': True,
+    'wired': True,
+}
+# one array of these per configuration (rows of the lane buffer): loop_pmsm's arguments that
+# differ between the configurations of a sweep
+LANE_ARRAYS = (
+    'lp',  # loop state: loops.LP_*
+    'b',  # [input gain b of the model]
+    'mc',  # model constants (codegen.observer_kernels)
+    'oc',  # observer coefficients
+    'z',  # observer states
+    'est',  # observer estimates
+    'otmp',  # observer scratch
+    'cc',  # control constants (codegen.control_kernels)
+    'lc',  # law coefficients
+    'st',  # actuator stage: layouts.ST_*
+    'tr',  # trigger: layouts.TR_*
+    'xs',  # steady states x*
+    'pl',  # plant state: layouts.PL_*
+    'pc',  # plant coefficients: layouts.PC_*
+    'acc',  # metric accumulators: layouts.MA_*
+    'sc',  # the loop's scratch between passes: loops.SC_*
+    'wacc',  # link accumulators: L.WA_* and the two rings (last: its length varies)
+)
 # buffer indices as unsigned integers: numba then adds no test for a negative (from-the-end)
 # index, so the compiler sees every address as base + constant + lane
 UNSIGNED = '_lane_index'
@@ -223,28 +253,121 @@ def _const_factory(value: int):
     return lambda: ast.Constant(value)
 
 
+class _Specialize(ast.NodeTransformer):
+    """Fix names to constants (their assignments go) and fold the branches that become static."""
+
+    def __init__(self, fixed: dict, constants: dict):
+        self.fixed = fixed
+        self.constants = constants
+
+    def visit_Assign(self, node):  # noqa: N802
+        targets = node.targets
+        if len(targets) == 1 and isinstance(targets[0], ast.Name) and targets[0].id in self.fixed:
+            return None
+        return self.generic_visit(node)
+
+    def visit_Name(self, node):  # noqa: N802
+        if node.id in self.fixed and isinstance(node.ctx, ast.Load):
+            return ast.copy_location(ast.Constant(self.fixed[node.id]), node)
+        return node
+
+    def visit_If(self, node):  # noqa: N802
+        node = self.generic_visit(node)
+        value = _static_truth(node.test, self.constants)
+        if value is None:
+            node.body = node.body or [ast.Pass()]
+            return node
+        return (node.body if value else node.orelse) or None
+
+
+def _static_truth(test, constants: dict):
+    """Return the truth of a test of constants and module constants only, else None."""
+    names = {n.id for n in ast.walk(test) if isinstance(n, ast.Name)}
+    if not names <= constants.keys() or any(isinstance(n, ast.Call) for n in ast.walk(test)):
+        return None
+    code = compile(ast.fix_missing_locations(ast.Expression(copy.deepcopy(test))), ROOT, 'eval')
+    return bool(eval(code, {'__builtins__': {}}, dict(constants)))  # noqa: S307 - own source
+
+
+def _specialize(fdef: ast.FunctionDef, fixed: dict, constants: dict) -> ast.FunctionDef:
+    fdef = _Specialize(fixed, constants).visit(copy.deepcopy(fdef))
+    for sub in ast.walk(fdef):  # a block left empty by the folding
+        for field in ('body', 'orelse'):
+            block = getattr(sub, field, None)
+            if field == 'body' and isinstance(block, list) and not block:
+                setattr(sub, field, [ast.Pass()])
+    return ast.fix_missing_locations(fdef)
+
+
+def _is_lane_loop(node) -> bool:
+    return isinstance(node, ast.For) and isinstance(node.target, ast.Name) and (
+        node.target.id == LANE
+    )
+
+
+def _names(node, bound: bool, skip=None) -> set:
+    """Names bound (or loaded) in node's subtree, not looking into ``skip`` nodes."""
+    out = set()
+    stack = [node]
+    while stack:
+        sub = stack.pop()
+        if skip is not None and sub is not node and skip(sub):
+            continue
+        if isinstance(sub, ast.Name) and isinstance(sub.ctx, ast.Store if bound else ast.Load):
+            out.add(sub.id)
+        stack.extend(ast.iter_child_nodes(sub))
+    return out
+
+
+def _check_passes(fdef: ast.FunctionDef) -> None:
+    """
+    Refuse a local of one lane pass read outside it: with LANES lanes it would be the last's.
+
+    Such a value must go through an array (the scratch ``sc``), as :func:`.loops.loop_pmsm`
+    says.  A name a pass binds itself before reading it is that pass's own.
+    """
+    passes = [n for n in ast.walk(fdef) if _is_lane_loop(n)]
+    shared = _names(fdef, True, skip=_is_lane_loop) - {a.arg for a in fdef.args.args}
+    for p in passes:
+        own = _names(p, True) - {LANE}
+        for other in passes:
+            if other is p:
+                continue
+            leak = (_names(other, False) & own) - _names(other, True) - shared
+            if leak:
+                raise LaneUnsupported(
+                    f'{ROOT}, line {other.lineno}: {sorted(leak)} of the pass at line '
+                    f'{p.lineno} read in another pass (carry it in an array)'
+                )
+        outside = (_names(fdef, False, skip=_is_lane_loop) & own) - shared
+        if outside:
+            raise LaneUnsupported(
+                f'{ROOT}: {sorted(outside)} of the pass at line {p.lineno} read outside it'
+            )
+
+
 # ---------------------------------------------------------------- layout and module
 
 
 def layout(run, window: int) -> dict:
     """Row offset and size of every lane array for this run's sizes (the ring: ``window``)."""
     arrays = _lane_arrays(run, None)
-    sizes = {name: arrays[name].size for name in lane_loops.LANE_ARRAYS}
+    sizes = {name: arrays[name].size for name in LANE_ARRAYS}
     sizes['wacc'] = L.WA_RING + 2 * window
     out, row = {}, 0
-    for name in lane_loops.LANE_ARRAYS:
+    for name in LANE_ARRAYS:
         out[name] = (row, sizes[name])
         row += sizes[name]
     return out
 
 
 def _lane_arrays(run, metrics_acc) -> dict:
-    """Return this run's arrays of :data:`.lane_loops.LANE_ARRAYS` (the ring left empty)."""
+    """Return this run's arrays of :data:`LANE_ARRAYS` (the ring left empty)."""
     c, s = run.common, run.scenario
     acc = metrics_acc if metrics_acc is not None else np.zeros(L.MA_SIZE)
     return {
         'lp': c[2],
-        'b': np.array([c[1]], dtype=float),
+        'b': c[1],
         'mc': c[4],
         'oc': c[5],
         'z': c[6],
@@ -258,17 +381,17 @@ def _lane_arrays(run, metrics_acc) -> dict:
         'pl': s[1],
         'pc': s[2],
         'acc': acc,
-        'sc': np.zeros(lane_loops.SC_SIZE),
+        'sc': s[9],
         'wacc': np.zeros(0),
     }
 
 
-def _constants(module) -> str:
-    return ''.join(
-        f'{k} = {v!r}\n'
+def _int_constants(module) -> dict:
+    return {
+        k: v
         for k, v in vars(module).items()
         if k.isupper() and isinstance(v, int) and not isinstance(v, bool) and k != 'LANES'
-    )
+    }
 
 
 def lane_source(modules: list, rows: dict) -> tuple[str, list]:
@@ -283,20 +406,28 @@ def lane_source(modules: list, rows: dict) -> tuple[str, list]:
     texts = [jit.kernel_source(K)] + [text for _, text in modules[1:]]
     sources = _functions(texts)
     gen = _Generator(sources)
-    root = _functions([jit.kernel_source(lane_loops)])[ROOT]
-    handles = {name: _const_factory(rows[name][0]) for name in lane_loops.LANE_ARRAYS}
+    constants = _int_constants(loops)
+    root = _functions([jit.kernel_source(loops)])[ROOT]
+    root = _specialize(root, SPECIALIZED, constants)
+    _check_passes(root)
+    handles = {name: _const_factory(rows[name][0]) for name in LANE_ARRAYS}
     out = _Lanes(gen, ROOT, handles, root=True).rewrite(root, handles, ())
-    out.args.args.append(ast.arg(BUFFER))
+    used = _names(out, False)
+    out.args.args = [a for a in out.args.args if a.arg in used] + [ast.arg(BUFFER)]
     parts = gen.parts + [ast.unparse(ast.fix_missing_locations(out))]
     head = (
         _PRELUDE
         + f'from {kernels_name} import *\n\n'
-        + _constants(loops)
-        + _constants(lane_loops)
+        + ''.join(f'{k} = {v!r}\n' for k, v in constants.items())
         + f'LANES = {LANES}\n'
         + f'from numpy import uint64 as {UNSIGNED}\n'
     )
     return head + '\n\n' + '\n\n\n'.join(parts) + '\n', list(gen.done.values())
+
+
+def lane_parameters(text: str) -> list:
+    """Return the parameters of the lane module's loop (its source ``text``), in order."""
+    return [a.arg for a in _functions([text])[ROOT].args.args]
 
 
 def lane_module(modules: list, rows: dict):
@@ -339,6 +470,7 @@ class LaneBatch:
     """Up to LANES prepared runs of one :func:`lane_key`, packed for one call (picklable)."""
 
     modules: list  # [(name, text)]: the generic kernels, then the lane module
+    params: list  # the lane loop's parameters after k0, k1 (lane_parameters)
     rows: dict  # layout()
     count: int  # runs in the batch; the spare lanes repeat the last one
     head: np.ndarray  # (rows before the ring, LANES): every lane's arrays at the start
@@ -362,8 +494,10 @@ def make_batches(runs: list, ms: np.ndarray, wt: np.ndarray) -> list:
     key = (tuple(name for name, _ in first.modules), tuple(sorted(rows.items())))
     if key not in _sources:
         mod = lane_module(first.modules, rows)
-        _sources[key] = (mod.__name__, jit.module_text(mod))
-    modules = [first.modules[0], _sources[key]]
+        text = jit.module_text(mod)
+        _sources[key] = ((mod.__name__, text), lane_parameters(text)[2:])
+    lane_mod, params = _sources[key]
+    modules = [first.modules[0], lane_mod]
     head_rows = rows['wacc'][0]
     out = []
     for i in range(0, len(runs), LANES):
@@ -382,7 +516,8 @@ def make_batches(runs: list, ms: np.ndarray, wt: np.ndarray) -> list:
                 end = off + size
                 head[off:end, lane] = arr
         spec = np.asarray(ms, dtype=float)
-        out.append(LaneBatch(modules, rows, len(part), head, part[0], spec, np.asarray(wt, float)))
+        wt = np.asarray(wt, float)
+        out.append(LaneBatch(modules, params, rows, len(part), head, part[0], spec, wt))
     return out
 
 
@@ -399,8 +534,23 @@ def _bind(batch: LaneBatch, table: np.ndarray):
     grid[: batch.head.shape[0]] = batch.head
     probe = batch.probe
     s = probe.scenario
-    ul = np.zeros(lane_loops.UL_SIZE)
-    args = (probe.fs, ul, s[0], s[3], s[4], s[5], s[6], table, batch.ms, batch.wt, buf)
+    values = {
+        'fs': probe.fs,
+        'yr': s[0],
+        'ref_t': s[3],
+        'ref_rpm': s[4],
+        'load_t': s[5],
+        'load_v': s[6],
+        'noise': table,
+        'ul': np.zeros(loops.UL_SIZE),
+        'ms': batch.ms,
+        'wt': batch.wt,
+        BUFFER: buf,
+    }
+    try:
+        args = tuple(values[name] for name in batch.params)
+    except KeyError as exc:
+        raise LaneUnsupported(f'{ROOT}: no lane value for its argument {exc}') from None
     try:
         kernel(0, 0, *args)  # compile, or load from the disk cache
     except jit.compile_errors() as exc:

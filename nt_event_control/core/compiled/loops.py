@@ -16,13 +16,22 @@ the objects hold the final state afterwards.
 import math
 
 from ..kernels import account
+from ..kernels import actuate_limited
+from ..kernels import law_finish
+from ..kernels import law_terms
+from ..kernels import metrics_add
+from ..kernels import metrics_windows
 from ..kernels import pmsm_plant_step
 from ..kernels import pmsm_state
 from ..kernels import schedule_index
+from ..kernels import wire_add
+from ..kernels import wire_bytes
 from ..layouts import PL_IQ
 from ..layouts import PL_SPEED
 from ..layouts import PL_TRIP_TIME
 from ..layouts import PL_TRIPPED
+from ..layouts import WA_RING
+from ..layouts import WT_WINDOW
 
 
 # compiled by codegen.scenario_kernels
@@ -34,6 +43,8 @@ GENERATED = (
     'bank_reset',
     'bank_step',
     'controller_step',
+    'steady_state',
+    'back_emf',
     'baseline_step',
     'f_values',
     'reference_derivs',
@@ -52,11 +63,23 @@ REC_LOAD = 7  # PMSM: T_L [N m]
 REC_U_APPLIED = 8  # PMSM: applied u_q [V]
 REC_SIZE = 9
 
-# loop state carried between chunks
-LP_REF = 0  # index into the reference schedule
-LP_LOAD = 1  # index into the load schedule
-LP_U_PREV = 2  # input applied over the previous sample (transmitted units)
-LP_X0 = 3  # observer-frame state of the previous sample, n entries
+# loop state of a configuration, carried between samples and chunks
+LP_U_PREV = 0  # input applied over the previous sample (transmitted units)
+LP_X0 = 1  # observer-frame state of the previous sample, n entries
+# PMSM loop state shared by the configurations of a sweep (their schedules are the same)
+UL_REF = 0  # index into the reference schedule
+UL_LOAD = 1  # index into the load schedule
+UL_SIZE = 2
+# PMSM scratch: a sample's values carried from one pass to the next (loop_pmsm)
+SC_ACC = 0  # the law's sum before the tanh term
+SC_S = 1  # the tanh's argument
+SC_TH = 2  # its tanh
+SC_X1 = 3  # state x_1 of eq. (31)
+SC_X2 = 4  # state x_2
+SC_SPEED = 5  # true speed [rad/s] before the plant step
+SC_I_Q = 6  # true i_q [A] before the plant step
+SC_SIZE = 7
+LANES = 1  # configurations per pass: one here; lanes.py writes the loop for more
 NONRECURSIVE = 0
 BASELINE = 1
 
@@ -75,6 +98,14 @@ def controller_step(mc, lc, st, tr, xs, t, x, yr, est, exo):
 
 def baseline_step(mc, bc, bs, fv, st, tr, t, x, yr, exo):
     raise NotImplementedError  # generated (codegen.observer_kernels)
+
+
+def steady_state(mc, yr, est, exo, out):
+    raise NotImplementedError  # generated (codegen.control_kernels)
+
+
+def back_emf(mc, x, exo):
+    raise NotImplementedError  # generated (codegen.control_kernels): a motor's only
 
 
 def f_values(mc, x, exo, out):
@@ -117,64 +148,120 @@ def record(k, rec, full, rec_x, rec_e, rec_xs, rec_fired, rec_sat, x, est, xs, y
 def loop_pmsm(
     k0, k1, fs, b, lp, kind,
     mc, oc, z, est, otmp,
-    cc, lc, bc, bs, fv, st, tr, xs, yr,
-    pl, pc, ref_t, ref_rpm, load_t, load_v, noise,
+    cc, lc, bc, bs, fv, st, tr, xs,
+    yr, pl, pc, ref_t, ref_rpm, load_t, load_v, noise, ul, sc,
     rec, full, rec_x, rec_e, rec_xs, rec_fired, rec_sat, acc, ms, wt, wacc,
 ):  # fmt: skip
     """
     Run samples k0..k1-1 of the PMSM loop (eq. 31): sensors, observer, controller, plant.
 
     ``noise``: the sensor noise of every sample, drawn beforehand (:func:`..kernels.noise_table`,
-    shared by the runs of a sweep), or shape (0, 2): noise-free sensors.
+    shared by the runs of a sweep), or shape (0, 2): noise-free sensors.  ``ul``: the shared
+    loop state (``UL_*``); ``sc``: the scratch that carries a sample's values between the passes.
+
+    A sample is three passes ``for _ln in range(LANES)`` over one configuration (LANES = 1):
+    sensors, observer (eq. 4), steady states (eq. 9) and the law's sums (eq. 11); the law's tanh;
+    the rest of the law, current limit and trigger (eq. 12), record, metrics, link, plant.
+    :mod:`.lanes` writes this very function for LANES configurations of a sweep side by side
+    (with ``kind``, ``recording``, ``metered`` and ``wired`` fixed), where the first pass is
+    straight-line arithmetic the compiler vectorizes across them and the tanh (a libm call) is
+    apart.  So a value of one pass that another pass needs goes through ``sc`` (or the state
+    arrays), never a local.
     """
     recording = rec.shape[1] > 0
+    metered = acc.shape[0] > 0
+    wired = wt.shape[0] > 0
     tabled = noise.shape[0] > 0
-    accounting = acc.shape[0] > 0 or wt.shape[0] > 0
     dt = 1.0 / fs
-    ri = int(lp[LP_REF])
-    li = int(lp[LP_LOAD])
-    u_prev = lp[LP_U_PREV]
-    x0p = (lp[LP_X0], lp[LP_X0 + 1])
     obs_exo = (0.0,)
+    rpm = 60.0 / (2.0 * math.pi)
+    ri = int(ul[UL_REF])
+    li = int(ul[UL_LOAD])
+    window = 1
+    if wired:
+        window = int(wt[WT_WINDOW])
     for k in range(k0, k1):
         t = k / fs
         ri = schedule_index(ref_t, ri, t)
         w_ref = ref_rpm[ri] * (2.0 * math.pi / 60.0)
         exo = (w_ref,)
-        speed = pl[PL_SPEED]
-        i_q = pl[PL_IQ]
-        speed_m = speed
-        i_q_m = i_q
+        noise_speed = 0.0
+        noise_i_q = 0.0
         if tabled:
-            speed_m = speed + noise[k, 0]
-            i_q_m = i_q + noise[k, 1]
-        x = pmsm_state(pc, speed_m, i_q_m, w_ref)
-        x0 = pmsm_state(pc, speed_m, i_q_m, 0.0)
-        if k == 0:
-            bank_reset(z, est, x0)
-        else:
-            bank_step(mc, oc, z, est, otmp, x0p, b * u_prev, obs_exo)
-        dec = decide(kind, mc, cc, lc, bc, bs, fv, st, tr, xs, t, x, yr, est, exo)
-        record(k, rec, full, rec_x, rec_e, rec_xs, rec_fired, rec_sat, x, est, xs, yr[0], dec)
-        if accounting:
-            account(k, t, x[0], yr[0], dec, speed, i_q, w_ref, acc, ms, wt, wacc)
+            noise_speed = noise[k, 0]
+            noise_i_q = noise[k, 1]
         li = schedule_index(load_t, li, t)
         tl = load_v[li]
-        u_prev = pmsm_plant_step(pl, pc, dec[1], tl)
-        if pl[PL_TRIPPED] != 0.0 and math.isnan(pl[PL_TRIP_TIME]):
-            pl[PL_TRIP_TIME] = t + dt
-        if recording:
-            rec[REC_SPEED, k] = speed
-            rec[REC_I_Q, k] = i_q
-            rec[REC_W_REF, k] = w_ref
-            rec[REC_LOAD, k] = tl
-            rec[REC_U_APPLIED, k] = u_prev
-        x0p = x0
-    lp[LP_REF] = ri
-    lp[LP_LOAD] = li
-    lp[LP_U_PREV] = u_prev
-    lp[LP_X0] = x0p[0]
-    lp[LP_X0 + 1] = x0p[1]
+        keep = False
+        pre = False
+        win = False
+        if metered:
+            keep, pre, win = metrics_windows(ms, t)
+        slot = WA_RING + k % window  # kernels.wire_update
+        ring_full = k >= window - 1
+        first = k == 0
+        for _ln in range(LANES):  # sensors, observer (eq. 4), x* (eq. 9), the sums of eq. (11)
+            speed = pl[PL_SPEED]
+            i_q = pl[PL_IQ]
+            speed_m = speed
+            i_q_m = i_q
+            if tabled:
+                speed_m = speed + noise_speed
+                i_q_m = i_q + noise_i_q
+            x = pmsm_state(pc, speed_m, i_q_m, w_ref)
+            x0 = pmsm_state(pc, speed_m, i_q_m, 0.0)
+            if first:
+                bank_reset(z, est, x0)
+            else:
+                x0p = (lp[LP_X0], lp[LP_X0 + 1])
+                bank_step(mc, oc, z, est, otmp, x0p, b[0] * lp[LP_U_PREV], obs_exo)
+            lp[LP_X0] = x0[0]
+            lp[LP_X0 + 1] = x0[1]
+            if kind == NONRECURSIVE:
+                steady_state(cc, yr, est, exo, xs)
+                acc0, s = law_terms(lc, x, xs, 2)  # eq. (31): n = 2
+                sc[SC_ACC] = acc0
+                sc[SC_S] = s
+            sc[SC_X1] = x[0]
+            sc[SC_X2] = x[1]
+            sc[SC_SPEED] = speed
+            sc[SC_I_Q] = i_q
+        for _ln in range(LANES):  # the law's tanh (libm)
+            if kind == NONRECURSIVE:
+                if lc[1] != 0.0:
+                    sc[SC_TH] = math.tanh(sc[SC_S])
+        for _ln in range(LANES):  # law, current limit, trigger (eq. 12), record, plant
+            x = (sc[SC_X1], sc[SC_X2])
+            if kind == NONRECURSIVE:
+                w = law_finish(lc, sc[SC_ACC], sc[SC_TH])
+                dec = actuate_limited(st, tr, t, w, back_emf(cc, x, exo))
+            else:
+                dec = baseline_step(mc, bc, bs, fv, st, tr, t, x, yr, exo)
+            if recording:
+                record(
+                    k, rec, full, rec_x, rec_e, rec_xs, rec_fired, rec_sat, x, est, xs, yr[0], dec
+                )
+            fired = dec[0]
+            u = dec[1]
+            if metered:
+                metrics_add(
+                    acc, ms, keep, pre, win, t, x[0] - yr[0], u, fired, dec[3],
+                    sc[SC_SPEED] * rpm, w_ref * rpm, sc[SC_I_Q],
+                )  # fmt: skip
+            if wired:
+                wire_add(wacc, window, slot, ring_full, wire_bytes(wt, u) if fired else 0.0)
+            u_prev = pmsm_plant_step(pl, pc, u, tl)
+            if pl[PL_TRIPPED] != 0.0 and math.isnan(pl[PL_TRIP_TIME]):
+                pl[PL_TRIP_TIME] = t + dt
+            lp[LP_U_PREV] = u_prev
+            if recording:
+                rec[REC_SPEED, k] = sc[SC_SPEED]
+                rec[REC_I_Q, k] = sc[SC_I_Q]
+                rec[REC_W_REF, k] = w_ref
+                rec[REC_LOAD, k] = tl
+                rec[REC_U_APPLIED, k] = u_prev
+    ul[UL_REF] = ri
+    ul[UL_LOAD] = li
 
 
 def sf_rhs(mc, dc, t, x, u, fv, dv, out):
@@ -240,7 +327,7 @@ def loop_sf(
         if k == 0:
             bank_reset(z, est, x)
         else:
-            bank_step(mc, oc, z, est, otmp, x0p, b * u_prev, ())
+            bank_step(mc, oc, z, est, otmp, x0p, b[0] * u_prev, ())
         reference_derivs(rc, t, yrb)
         dec = decide(kind, mc, cc, lc, bc, bs, fv, st, tr, xs, t, x, yrb, est, ())
         record(k, rec, full, rec_x, rec_e, rec_xs, rec_fired, rec_sat, x, est, xs, yrb[0], dec)
@@ -248,6 +335,6 @@ def loop_sf(
             account(k, t, x[0], yrb[0], dec, 0.0, 0.0, 0.0, acc, ms, wt, wacc)
         for j in range(n):
             x0p[j] = x[j]
-        sf_plant_step(mc, dc, ps, dt, substeps, b * dec[1], work)
+        sf_plant_step(mc, dc, ps, dt, substeps, b[0] * dec[1], work)
         u_prev = dec[1]
     lp[LP_U_PREV] = u_prev
