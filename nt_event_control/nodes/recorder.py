@@ -420,10 +420,12 @@ class RecorderNode(Node):
             self.get_logger().error(str(err))
             return 1
         per_topic = ', '.join(f'{t}={n}' for t, n in s['messages_per_topic'].items())
+        lost = ', '.join(f'{t}={n}' for t, n in self.lost.items() if n)
+        lost = f' ({lost})' if lost else ''
         self.get_logger().info(
             f"recorder summary: path={s['path']} messages={s['messages']} "
             f"size_mb={s['size_mb']:.3f} ({per_topic}); dropped={self.dropped} "
-            f'lost_in_transport={sum(self.lost.values())}'
+            f'lost_in_transport={sum(self.lost.values())}{lost}'
         )
         return 1 if self.failed is not None else 0
 
