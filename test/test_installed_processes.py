@@ -12,7 +12,9 @@ process, and checks that every trigger the controller counted reached the plant 
 the counter exactly once.
 
 The install prefix comes from ``NT_INSTALL_PREFIX`` (``scripts/run_tests.sh`` sets it
-to ``.colcon/install`` after its colcon build); without it the test is skipped.
+to ``.colcon/install`` after its colcon build) or, under ``colcon test``, from the workspace's
+install of this package on the ament index (:func:`install_prefix`); without either the test is
+skipped.
 """
 
 import glob
@@ -54,13 +56,43 @@ TIMEOUT_S = 120.0
 
 
 def install_prefix() -> str:
-    """Return the colcon install base from NT_INSTALL_PREFIX, or skip."""
+    """
+    Return the colcon install base of this checkout, or skip.
+
+    ``NT_INSTALL_PREFIX`` names it (``scripts/run_tests.sh``); else, under ``colcon test``, the
+    workspace's install of this package is on the ament index (``AMENT_PREFIX_PATH``), in
+    colcon's default isolated layout (``<base>/nt_event_control``), with this checkout's
+    package.xml (not another install of the package).
+    """
     prefix = os.environ.get('NT_INSTALL_PREFIX')
-    if not prefix:
+    if prefix:
+        return prefix
+    found = _indexed_install()
+    if found is None:
         pytest.skip(
-            'NT_INSTALL_PREFIX is not set (scripts/run_tests.sh sets it after its colcon build)'
+            'NT_INSTALL_PREFIX is not set (scripts/run_tests.sh sets it after its colcon build) '
+            'and no colcon install of this checkout is on AMENT_PREFIX_PATH (colcon test puts '
+            "the workspace's there)"
         )
-    return prefix
+    return found
+
+
+def _indexed_install():
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    with open(os.path.join(root, 'package.xml'), 'rb') as fh:
+        ours = fh.read()
+    for path in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
+        marker = os.path.join(path, 'share', 'ament_index', 'resource_index', 'packages', PKG)
+        isolated = os.path.basename(os.path.normpath(path)) == PKG  # colcon's default layout
+        if not path or not isolated or not os.path.isfile(marker):
+            continue
+        try:
+            with open(os.path.join(path, 'share', PKG, 'package.xml'), 'rb') as fh:
+                if fh.read() == ours:
+                    return os.path.dirname(os.path.normpath(path))
+        except OSError:
+            continue
+    return None
 
 
 def installed_paths(prefix: str) -> tuple[dict, str, str]:

@@ -5,7 +5,8 @@
 Parameter files from any directory: a missing one is one line naming it; none given, the default.
 
 The installed-executable tests run ``lib/nt_event_control/<node>`` from a directory that is not
-the checkout (skipped without ``NT_INSTALL_PREFIX``, which ``scripts/run_tests.sh`` sets).
+the checkout (skipped without an install: ``NT_INSTALL_PREFIX``, which ``scripts/run_tests.sh``
+sets, or the workspace's under ``colcon test``).
 """
 
 import os
@@ -16,6 +17,7 @@ from conftest import CONFIG
 from nt_event_control.nodes.parameters import params_file_arguments
 from nt_event_control.nodes.parameters import StartupError
 import pytest
+from test_installed_processes import install_prefix
 
 
 def test_a_missing_params_file_is_one_line_naming_it_and_the_shipped_files(tmp_path, monkeypatch):
@@ -70,12 +72,10 @@ def test_params_file_after_a_double_dash_is_not_a_ros_argument():
 
 
 def installed(name: str) -> tuple[str, dict]:
-    prefix = os.environ.get('NT_INSTALL_PREFIX')
-    if not prefix:
-        pytest.skip('NT_INSTALL_PREFIX is not set (scripts/run_tests.sh sets it)')
     from test_installed_processes import child_env
     from test_installed_processes import installed_paths
 
+    prefix = install_prefix()
     exes, params, site = installed_paths(prefix)
     return exes[name], child_env(
         0, site, os.path.join(prefix, 'nt_event_control'), os.path.join(prefix, 'log')
@@ -92,7 +92,7 @@ def test_installed_executable_names_a_missing_file_in_one_line_from_any_director
         text=True,
         timeout=120,
     )
-    share = os.path.join(os.environ['NT_INSTALL_PREFIX'], 'nt_event_control', 'share')
+    share = os.path.join(install_prefix(), 'nt_event_control', 'share')
     assert proc.returncode == 2, proc.stdout + proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: parameters file 'config/pmsm.yaml'")
@@ -112,7 +112,7 @@ def test_installed_executable_without_a_params_file_runs_the_shipped_default(tmp
     finally:
         if proc.poll() is None:
             proc.kill()
-    share = os.path.join(os.environ['NT_INSTALL_PREFIX'], 'nt_event_control', 'share')
+    share = os.path.join(install_prefix(), 'nt_event_control', 'share')
     default = os.path.join(share, 'nt_event_control', 'config', 'pmsm.yaml')
     assert first.strip() == f'no --params-file given: using the shipped default {default}'
     assert proc.returncode == 0, first + rest
