@@ -166,6 +166,8 @@ def test_a_supply_setting_above_the_bus_is_a_gain_fault(tmp_path, rigs):  # noqa
     assert r.link.send_target(4.0)
     assert wait_for(lambda: r.link.state == FAULT)
     assert 'applies 0.5' in r.link.fault_reason, r.link.fault_reason
+    # the reader thread latches the fault, then hands on the sample (with u_q 0): wait for it
+    assert wait_for(lambda: any(k > k0 and u == 0.0 for k, s, u in r.samples))
     k_fault = next(k for k, s, u in r.samples if k > k0 and u == 0.0)
     assert k_fault - k0 <= 2 * 400 + 50  # samples, on the board's timeline
     assert wait_for(lambda: r.dev.summary()['enabled'] == 0)
